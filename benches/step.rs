@@ -8,10 +8,10 @@ use std::hint::black_box;
 use std::time::Duration;
 
 use criterion::{Criterion, criterion_group, criterion_main};
-use steadyhand::transport::record::{DeviceRecord, DofVec, Record};
+use steadyhand::record::{DeviceRecord, DofVec, Record, Recorder, RecorderConfig, SessionInfo};
 use steadyhand::transport::{
-    Body, DeviceState, Emulated, EmulatorConfig, InProcessLink, Link, ManualClock, Packet,
-    Recorder, RecorderConfig, SessionInfo, decode, encode,
+    Body, DeviceState, Emulated, EmulatorConfig, InProcessLink, Link, ManualClock, Packet, decode,
+    encode,
 };
 use steadyhand::{
     BackwardSample, CompensatorKind, DelayProfile, ForwardSample, MassDamper, Scenario, Vector,

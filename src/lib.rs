@@ -4,13 +4,27 @@
 //! the virtual environment are far apart on a delayed network, with the master-model-based
 //! Smith predictor (MMSP).
 //!
-//! This facade re-exports the core ([`core`]: models, compensators, simulator, metrics) and
-//! the transport ([`transport`]: packets, links, network emulation), and adds the live
-//! [`runtime`] (device and VE nodes with safety) used by the `steadyhand` program.
+//! This crate is a facade, like bevy's root crate: it only re-exports the crates of the
+//! workspace (the crate map is in `docs/ARCHITECTURE.md`) and holds the `steadyhand` program.
+//!
+//! | module | crate | what |
+//! |---|---|---|
+//! | the root | `steadyhand-core` | models, compensator halves, VE, delays, simulator, metrics (no I/O) |
+//! | [`transport`] | `steadyhand-transport` | wire format, links (UDP, iceoryx2 with `shm`, in-process), emulator |
+//! | [`runtime`] | `steadyhand-runtime` | sans-IO device and VE nodes, and the [`runtime::host::Host`] that drives one over a link |
+//! | [`record`] | `steadyhand-record` | MCAP recording and reading (feature `record`) |
+//!
+//! Cargo features: `cli` (default: the program, with `shm` and `record`), `shm` (iceoryx2),
+//! `record` (MCAP). An app that embeds the halves over its own link takes
+//! `default-features = false`.
+//!
+//! The core's items and modules are re-exported at the root (`steadyhand::MmspDeviceHalf`,
+//! `steadyhand::compensator`); the core crate is deliberately not re-exported as `core`,
+//! which would shadow Rust's own `core` after `use steadyhand::*`.
 #![deny(missing_docs)]
 
-pub mod runtime;
-
-pub use steadyhand_core as core;
 pub use steadyhand_core::*;
+#[cfg(feature = "record")]
+pub use steadyhand_record as record;
+pub use steadyhand_runtime as runtime;
 pub use steadyhand_transport as transport;

@@ -4,7 +4,7 @@
 use std::process::{Command, Output, Stdio};
 use std::time::{Duration, Instant};
 
-use steadyhand::transport::record::{Recording, schema};
+use steadyhand::record::{Recording, schema};
 use steadyhand::{CompensatorKind, Metrics, Scenario, simulate};
 
 fn steadyhand(args: &[&str]) -> Output {

@@ -4,7 +4,7 @@
 use std::collections::HashSet;
 use std::process::Command;
 
-use steadyhand::transport::record::{Recording, schema};
+use steadyhand::record::{Recording, schema};
 use steadyhand::transport::{Body, PacketKind, decode};
 
 fn frames(rec: &Recording, topic: &str, kind: PacketKind) -> Vec<Vec<u8>> {

@@ -16,7 +16,7 @@ use std::path::PathBuf;
 use clap::Args;
 use serde::Serialize;
 use serde_json::{Value, json};
-use steadyhand::transport::record::{Recording, Table, schema};
+use steadyhand::record::{Recording, Table, schema};
 use steadyhand::transport::{PacketKind, decode};
 use steadyhand::{BoundednessRule, Metrics};
 

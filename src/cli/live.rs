@@ -9,9 +9,10 @@ use std::time::Duration;
 
 use clap::{Args, ValueEnum};
 use serde::Serialize;
+use steadyhand::record::SessionInfo;
 use steadyhand::transport::{
     DecodeErrorCounts, Emulated, EmulatorConfig, EmulatorStats, Endpoint, EndpointStats, Jitter,
-    Link, LinkError, LinkStats, Loss, SessionInfo, ShmLink, ShmRole, UdpLink,
+    Link, LinkError, LinkStats, Loss, ShmLink, ShmRole, UdpLink,
 };
 use steadyhand::{CompensatorKind, DelayProfile, Scenario};
 

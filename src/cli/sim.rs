@@ -5,8 +5,8 @@ use std::io::BufWriter;
 use std::path::PathBuf;
 
 use clap::Args;
-use steadyhand::transport::SessionInfo;
-use steadyhand::transport::record::{Compression, write_trace};
+use steadyhand::record::SessionInfo;
+use steadyhand::record::{Compression, write_trace};
 use steadyhand::{CompensatorKind, Metrics, simulate};
 
 #[derive(Debug, Args)]

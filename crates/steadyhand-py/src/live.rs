@@ -11,20 +11,21 @@ use pyo3::create_exception;
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 use pyo3::types::{PyBytes, PyDict};
-use steadyhand::runtime::recording::NodeRecorder;
-use steadyhand::runtime::{
-    DeviceNode as RsDeviceNode, DeviceNodeConfig, DeviceSpec, EnvironmentNode as RsEnvironmentNode,
-    EnvironmentNodeConfig, SimulatedDevice, WatchdogConfig, session,
-};
-use steadyhand::transport::{
-    Body, DecodeError as RsDecodeError, DeviceState, Emulated, EmulatorConfig, EmulatorStats,
-    Endpoint, EnvironmentForce, Link, Packet as RsPacket, SessionInfo, ShmLink, ShmRole, UdpLink,
-    decode, encode_to_vec,
-};
 use steadyhand_core::compensator::{BoxedDeviceHalf, BoxedEnvironmentHalf};
 use steadyhand_core::{
     BackwardSample, CompensatorKind, CompensatorParams, DelayProfile, ForwardSample, MAX_DOF,
     MassDamperParams, Vector, VirtualEnvironment as RsVirtualEnvironment,
+};
+use steadyhand_record::SessionInfo;
+use steadyhand_runtime::recording::NodeRecorder;
+use steadyhand_runtime::{
+    DeviceNode as RsDeviceNode, DeviceNodeConfig, DeviceSpec, EnvironmentNode as RsEnvironmentNode,
+    EnvironmentNodeConfig, SimulatedDevice, WatchdogConfig, session,
+};
+use steadyhand_transport::{
+    Body, DecodeError as RsDecodeError, DeviceState, Emulated, EmulatorConfig, EmulatorStats,
+    Endpoint, EnvironmentForce, Link, Packet as RsPacket, ShmLink, ShmRole, UdpLink, decode,
+    encode_to_vec,
 };
 
 use crate::{Error, guarded, param_err, scenario_from_py};

@@ -1,5 +1,5 @@
 //! MCAP recordings from Python: `simulate(..., record=path)` writes the trace with
-//! `steadyhand::transport::record::write_trace`; `read_mcap(path)` reads one back into the
+//! `steadyhand_record::write_trace`; `read_mcap(path)` reads one back into the
 //! same arrays `simulate` returns.
 
 use std::path::{Path, PathBuf};
@@ -8,10 +8,10 @@ use numpy::{PyArray1, PyArrayMethods};
 use pyo3::exceptions::PyOSError;
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
-use steadyhand::transport::SessionInfo;
-use steadyhand::transport::record::{Compression, RecordError, Recording, write_trace};
 use steadyhand_core::trace::COLUMNS;
 use steadyhand_core::{CompensatorKind, Metrics, Scenario, Trace};
+use steadyhand_record::SessionInfo;
+use steadyhand_record::{Compression, RecordError, Recording, write_trace};
 
 use crate::{Error, data, guarded, metric_to_py};
 

@@ -13,12 +13,11 @@
 //!   [`Clock`].
 //! - [`receiver`]: the [`NewestWins`] filter; [`endpoint`]: [`Endpoint`], a boxed link plus
 //!   encode/decode plus newest-wins plus error counters.
-//! - [`record`]: MCAP recording of sessions ([`Recorder`], a writer thread behind a queue
-//!   that never blocks the loop; [`TapLink`] to record raw frames) and reading them back
-//!   ([`Recording`]).
 //!
-//! This crate knows the payload types of the MMSP loop (device state, environment force) but
-//! nothing of compensators.
+//! This crate carries frames and nothing else: it knows the payload types of the MMSP loop
+//! (device state, environment force) but nothing of compensators, scenarios or recordings
+//! (those are `steadyhand-runtime` and `steadyhand-record`). The iceoryx2 link is behind the
+//! cargo feature `shm` (on by default).
 
 #![deny(missing_docs)]
 
@@ -29,7 +28,7 @@ pub mod in_process;
 pub mod link;
 pub mod packet;
 pub mod receiver;
-pub mod record;
+#[cfg(feature = "shm")]
 pub mod shm;
 pub mod udp;
 
@@ -43,6 +42,6 @@ pub use packet::{
     PacketKind, decode, decode_expecting_dof, encode, encode_to_vec,
 };
 pub use receiver::{NewestWins, NewestWinsStats, Verdict};
-pub use record::{RecordSender, Recorder, RecorderConfig, Recording, SessionInfo, TapLink};
+#[cfg(feature = "shm")]
 pub use shm::{ShmConfig, ShmLink, ShmLinkThreadsafe, ShmRole, WireFrame};
 pub use udp::UdpLink;

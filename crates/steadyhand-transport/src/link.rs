@@ -113,6 +113,7 @@ impl<L: Link + ?Sized> Link for Box<L> {
 /// Waits for `poll` to yield a frame, spinning (with `yield_now`) for the first
 /// [`SPIN_FOR`] and then sleeping in [`SLEEP_SLICE`] steps, until `timeout` has passed.
 /// Used by links that have no blocking wait of their own.
+#[cfg(feature = "shm")]
 pub(crate) fn poll_until<T>(
     timeout: Duration,
     mut poll: impl FnMut() -> Result<Option<T>, LinkError>,

@@ -128,7 +128,7 @@ impl<W: Write + Seek> McapSink<W> {
         {
             let metadata = BTreeMap::from([
                 ("direction".to_owned(), direction.to_owned()),
-                ("wire_version".to_owned(), crate::packet::VERSION.to_string()),
+                ("wire_version".to_owned(), steadyhand_transport::packet::VERSION.to_string()),
             ]);
             channels[TOPICS.len() + i] =
                 writer.add_channel(wire, topic, schema::WIRE_ENCODING, &metadata)?;

@@ -36,8 +36,8 @@ use steadyhand_core::{
 };
 use steadyhand_transport::{Body, Endpoint, EndpointStats, LinkStats};
 
-use crate::runtime::session::{PeerEvent, Session, send_best_effort};
-use crate::runtime::{NodeError, wire};
+use crate::session::{PeerEvent, Session, send_best_effort};
+use crate::{NodeError, wire};
 
 /// The longest a received sample is extrapolated (ticks); after that it is held.
 pub const MAX_HOLD_TICKS: f64 = 20.0;

@@ -8,10 +8,13 @@
 //!
 //! [`Endpoint`]: steadyhand_transport::Endpoint
 
+#![deny(missing_docs)]
+
 pub mod device;
 pub mod device_node;
 pub mod environment_node;
 pub mod pacer;
+#[cfg(feature = "record")]
 pub mod recording;
 pub mod safety;
 pub mod session;

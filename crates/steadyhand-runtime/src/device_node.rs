@@ -1,7 +1,7 @@
 //! The device-side node: a haptic device, the compensator's device half and a link.
 //!
 //! Per [`DeviceNode::step`] (call it from the device's 1 kHz callback or use
-//! [`crate::runtime::pacer::run`]):
+//! [`crate::pacer::run`]):
 //! 1. drain the link: the newest EnvironmentForce wins; control packets run the
 //!    [`Session`] handshake (a new VE session resets the device half: its model state x_c
 //!    belonged to the old VE);
@@ -22,10 +22,10 @@ use steadyhand_core::compensator::BoxedDeviceHalf;
 use steadyhand_core::{BackwardSample, CompensatorKind, CompensatorParams, Vector};
 use steadyhand_transport::{Body, Endpoint, EndpointStats, LinkStats};
 
-use crate::runtime::device::HapticDevice;
-use crate::runtime::safety::{ForceLimiter, LinkEvent, LinkState, Watchdog, WatchdogConfig};
-use crate::runtime::session::{PeerEvent, Session, send_best_effort};
-use crate::runtime::{NodeError, RttSummary, wire};
+use crate::device::HapticDevice;
+use crate::safety::{ForceLimiter, LinkEvent, LinkState, Watchdog, WatchdogConfig};
+use crate::session::{PeerEvent, Session, send_best_effort};
+use crate::{NodeError, RttSummary, wire};
 
 /// How the device node is set up.
 #[derive(Debug, Clone, Copy, PartialEq)]

@@ -10,12 +10,12 @@ use proptest::prelude::*;
 use steadyhand_core::environment::WallParams;
 use steadyhand_core::operator::OperatorConfig;
 use steadyhand_core::{CompensatorKind, Scenario, Trace, simulate};
-use steadyhand_transport::record::{
-    self, Compression, DelayRecord, DeviceRecord, DofVec, McapSink, Record, RecordError,
-    RecorderConfig, Recording, SessionInfo, TapLink, schema,
+use steadyhand_record::{
+    self as record, Compression, DelayRecord, DeviceRecord, DofVec, McapSink, Record, RecordError,
+    Recorder, RecorderConfig, Recording, SessionInfo, TapLink, schema,
 };
 use steadyhand_transport::{
-    Body, DeviceState, InProcessLink, Link, ManualClock, Packet, Recorder, decode, encode_to_vec,
+    Body, DeviceState, InProcessLink, Link, ManualClock, Packet, decode, encode_to_vec,
 };
 
 fn temp_path(name: &str) -> std::path::PathBuf {

@@ -2,8 +2,8 @@
 
 use std::time::Duration;
 
-use crate::clock::Clock;
-use crate::link::{Link, LinkError, LinkStats};
+use steadyhand_transport::Clock;
+use steadyhand_transport::link::{Link, LinkError, LinkStats};
 
 use super::schema::{FrameRecord, Record};
 use super::writer::RecordSender;
@@ -12,9 +12,9 @@ use super::writer::RecordSender;
 /// received from it to a recorder, on [`super::schema::PACKETS_TX`] and
 /// [`super::schema::PACKETS_RX`], stamped with `clock`'s reading in ns.
 ///
-/// Put it between the [`crate::Endpoint`] and the link (or the emulator) to record the
+/// Put it between the [`steadyhand_transport::Endpoint`] and the link (or the emulator) to record the
 /// frames as the node sends and receives them; give it the node's clock (a
-/// [`crate::ManualClock`] set to the node time each tick stamps frames with the tick they
+/// [`steadyhand_transport::ManualClock`] set to the node time each tick stamps frames with the tick they
 /// belong to, the same time the packets carry in `sent_ns`). Recording never blocks and never
 /// fails the link: a frame the recorder has no room for is counted as dropped there.
 pub struct TapLink<L: Link, C: Clock> {

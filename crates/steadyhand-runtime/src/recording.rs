@@ -12,16 +12,14 @@ use std::time::{Duration, Instant};
 
 use serde::Serialize;
 use steadyhand_core::Vector;
-use steadyhand_transport::record::{
+use steadyhand_record::{
     DelayRecord, DeviceRecord, EnvironmentRecord, ForceRecord, LinkRecord, LoopRecord, Record,
     WatchdogRecord,
 };
-use steadyhand_transport::{
-    EmulatorStats, EndpointStats, Link, LinkStats, ManualClock, RecordSender, Recorder,
-    RecorderConfig, SessionInfo, TapLink,
-};
+use steadyhand_record::{RecordSender, Recorder, RecorderConfig, SessionInfo, TapLink};
+use steadyhand_transport::{EmulatorStats, EndpointStats, Link, LinkStats, ManualClock};
 
-use crate::runtime::{
+use crate::{
     DeviceNode, DeviceTick, EnvironmentNode, EnvironmentTick, HapticDevice, LinkEvent, LinkState,
     RttSummary,
 };

@@ -25,7 +25,7 @@
 //! | `/packets/tx`, `/packets/rx` | live nodes | raw frames |
 //!
 //! The packet topics carry each frame's bytes exactly as sent or received (layout in
-//! [`crate::packet`]): message encoding `steadyhand-wire`, schema `steadyhand.WireFrame`
+//! [`steadyhand_transport::packet`]): message encoding `steadyhand-wire`, schema `steadyhand.WireFrame`
 //! whose data is the layout as text ([`schema::WIRE_SCHEMA_TEXT`]), channel metadata
 //! `direction` (`tx`/`rx`) and `wire_version`.
 //!
@@ -185,7 +185,7 @@ impl SessionInfo {
     ) -> Result<Self, RecordError> {
         let dof = u8::try_from(scenario.dof)
             .ok()
-            .filter(|d| (1..=crate::packet::MAX_DOF as u8).contains(d))
+            .filter(|d| (1..=steadyhand_transport::packet::MAX_DOF as u8).contains(d))
             .ok_or_else(|| RecordError::Format(format!("dof {} out of range", scenario.dof)))?;
         Ok(Self {
             role: role.to_owned(),
@@ -242,7 +242,7 @@ impl SessionInfo {
         put("seed", self.seed.map_or_else(|| "none".to_owned(), |s| s.to_string()));
         put("log_time", self.log_time.clone());
         put("steadyhand_version", env!("CARGO_PKG_VERSION").to_owned());
-        put("wire_version", crate::packet::VERSION.to_string());
+        put("wire_version", steadyhand_transport::packet::VERSION.to_string());
         put("format_version", FORMAT_VERSION.to_string());
         for (k, v) in &self.extra {
             m.entry(k.clone()).or_insert_with(|| v.clone());

@@ -307,7 +307,7 @@ impl Recording {
         let bad = |reason: String| RecordError::Format(reason);
         let session = self.session().ok_or_else(|| bad("no session metadata".into()))?;
         let dof = self.dof().ok_or_else(|| bad("session metadata lacks dof".into()))?;
-        if !(1..=crate::packet::MAX_DOF).contains(&dof) {
+        if !(1..=steadyhand_transport::packet::MAX_DOF).contains(&dof) {
             return Err(bad(format!("dof {dof} out of range")));
         }
         let dt: f64 = session

@@ -15,8 +15,8 @@ use serde::Serialize;
 use serde::ser::{SerializeSeq, Serializer};
 use steadyhand_core::Vector;
 
-use crate::link::MAX_FRAME_LEN;
-use crate::packet::MAX_DOF;
+use steadyhand_transport::link::MAX_FRAME_LEN;
+use steadyhand_transport::packet::MAX_DOF;
 
 /// Topic of the device state: `t`, `x_m`, `v_m`, `x_h`, `v_h`.
 pub const DEVICE: &str = "/device";
@@ -46,7 +46,7 @@ pub const JSON_ENCODING: &str = "json";
 /// Schema encoding of the JSON topics.
 pub const JSON_SCHEMA_ENCODING: &str = "jsonschema";
 /// Message encoding of the raw packet topics: the message data is one frame exactly as it
-/// went over (or came off) the link, in the layout of [`crate::packet`].
+/// went over (or came off) the link, in the layout of [`steadyhand_transport::packet`].
 pub const WIRE_ENCODING: &str = "steadyhand-wire";
 /// Schema name of the raw packet topics.
 pub const WIRE_SCHEMA_NAME: &str = "steadyhand.WireFrame";
