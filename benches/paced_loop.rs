@@ -5,7 +5,8 @@
 //! - **empty**: `pacer::run` with a tick that does nothing: what the machine gives any loop.
 //! - **in-process**: a `DeviceNode` (simulated fig4 device, MMSP device half, watchdog,
 //!   limiter) and an `EnvironmentNode` (MMSP VE half, fig4 VE) on two threads of this process,
-//!   each paced by `pacer::run`, over an `InProcessLink`.
+//!   each driven and paced by the runtime's `Host` (as the CLI's nodes are), over an
+//!   `InProcessLink`.
 //! - **UDP**, **iceoryx2**: the real programs, `steadyhand serve` and `steadyhand device`, as
 //!   two processes on 127.0.0.1 / shared memory with zero emulated delay; the numbers are the
 //!   device's own report (`--json`).
@@ -20,15 +21,15 @@
 
 use std::ops::ControlFlow;
 use std::process::{Command, Stdio};
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
 use serde_json::Value;
 use steadyhand::runtime::{
-    DeviceNode, DeviceNodeConfig, DeviceSpec, EnvironmentNode, EnvironmentNodeConfig,
-    SimulatedDevice, WatchdogConfig, pacer,
+    DeviceNode, DeviceNodeConfig, DeviceSpec, EnvironmentNode, EnvironmentNodeConfig, Host,
+    LinkSpec, Pacer, SimulatedDevice, pacer,
 };
-use steadyhand::transport::{Endpoint, InProcessLink};
-use steadyhand::{CompensatorKind, MAX_DOF, Scenario};
+use steadyhand::transport::InProcessLink;
+use steadyhand::{Scenario, VirtualEnvironment};
 
 const BIN: &str = env!("CARGO_BIN_EXE_steadyhand");
 
@@ -74,55 +75,34 @@ fn in_process(rate: f64, duration: Duration) -> Row {
     let (device_link, ve_link) = InProcessLink::pair();
     let ve = std::thread::spawn(move || {
         let s = scenario(rate);
-        let endpoint = Endpoint::new(Box::new(ve_link), 1).expect("endpoint");
-        let config = EnvironmentNodeConfig {
-            compensator: CompensatorKind::Mmsp,
-            params: s.compensator_params(),
-            environment: s.environment.clone(),
-            dt: s.dt,
-            rate_hz: rate,
-            session_id: 2,
-            max_plausible: 1e3,
-            smooth_playout: true,
-        };
-        let mut node = EnvironmentNode::<1>::new(endpoint, config).expect("VE node");
-        let mut last = Duration::ZERO;
-        pacer::run(rate, Some(duration + Duration::from_secs(5)), None, |now| {
-            last = now;
-            node.step(now).expect("VE step");
+        let world = VirtualEnvironment::<1>::new(&s.environment, s.dt).expect("VE");
+        let config =
+            EnvironmentNodeConfig { session_id: 2, ..EnvironmentNodeConfig::from_scenario(&s) };
+        let node = EnvironmentNode::new(world, config).expect("VE node");
+        let mut host = Host::new(node, LinkSpec::custom(Box::new(ve_link))).expect("VE host");
+        let pacer = Pacer::new(rate).expect("pacer");
+        host.run(pacer, Some(duration + Duration::from_secs(5)), None, |node, _| {
             if node.peer_left() { ControlFlow::Break(()) } else { ControlFlow::Continue(()) }
         })
-        .expect("pacer");
-        let _ = node.finish(last);
+        .expect("VE loop");
+        let end = host.elapsed();
+        let _ = host.finish(end);
     });
     let s = scenario(rate);
-    let spec = DeviceSpec { max_force: 20.0, max_stiffness: 1e4, workspace: [0.5; MAX_DOF] };
-    let device = SimulatedDevice::<1>::new(&s, spec).expect("device");
-    let endpoint = Endpoint::new(Box::new(device_link), 1).expect("endpoint");
-    let config = DeviceNodeConfig {
-        compensator: CompensatorKind::Mmsp,
-        params: s.compensator_params(),
-        dt: s.dt,
-        rate_hz: rate,
-        session_id: 1,
-        watchdog: WatchdogConfig::default(),
-        max_plausible_force: 2000.0,
-    };
-    let mut node = DeviceNode::new(device, endpoint, config).expect("device node");
-    let clock = Instant::now();
-    while !node.handshake(clock.elapsed()).expect("handshake") {
-        assert!(clock.elapsed() < Duration::from_secs(10), "the VE thread never answered");
-        std::thread::sleep(Duration::from_millis(1));
-    }
-    let offset = clock.elapsed();
-    let summary = pacer::run(rate, Some(duration), None, |now| {
-        node.step(offset + now).expect("device step");
-        ControlFlow::Continue(())
-    })
-    .expect("pacer");
-    node.finish(clock.elapsed()).expect("bye");
+    let device = SimulatedDevice::<1>::new(&s, DeviceSpec::new(20.0)).expect("device");
+    let config = DeviceNodeConfig { session_id: 1, ..DeviceNodeConfig::from_scenario(&s) };
+    let node = DeviceNode::new(device, config).expect("device node");
+    let mut host = Host::new(node, LinkSpec::custom(Box::new(device_link))).expect("host");
+    host.wait_for_peer(Duration::from_secs(10), None).expect("the VE thread never answered");
+    let summary = host
+        .run(Pacer::new(rate).expect("pacer"), Some(duration), None, |_, _| {
+            ControlFlow::Continue(())
+        })
+        .expect("device loop");
+    let rtt = host.node().rtt();
+    let end = host.elapsed();
+    host.finish(end).expect("bye");
     ve.join().expect("VE thread");
-    let rtt = node.rtt();
     from_summary("in-process (threads)", &summary, (rtt.count > 0).then_some(rtt.p50_ms))
 }
 

@@ -76,7 +76,7 @@ fn serve_ours(link: Box<dyn Link>) {
             v: Vector::<1>::new(state.v[0]),
             energy: state.energy,
         };
-        let (x_mr, v_mr) = half.reference(Some(&sample));
+        let (x_mr, v_mr) = half.reference(&steadyhand::Latest::of(sample));
         let f_e = ve.step(&x_mr, &v_mr);
         let reply = half.feedback(&f_e);
         let mut force = EnvironmentForce::default();

@@ -7,8 +7,6 @@ use std::hint::black_box;
 use std::time::Duration;
 
 use criterion::{Criterion, Throughput, criterion_group, criterion_main};
-use steadyhand::environment::WallParams;
-use steadyhand::operator::OperatorConfig;
 use steadyhand::{CompensatorKind, Scenario, Simulator, simulate};
 
 /// Steps per measured iteration of the step loops.
@@ -16,20 +14,7 @@ const STEPS: u64 = 10_000;
 
 /// fig4 as a 3-DOF contact against a diagonal wall.
 fn three_dof() -> Scenario {
-    let mut s = Scenario::preset("fig4").expect("preset");
-    let d = 1.0 / 3f64.sqrt();
-    s.dof = 3;
-    let wall = s.environment.walls[0].clone();
-    s.environment.walls = vec![WallParams {
-        position: vec![0.2 * d; 3],
-        normal: vec![-d; 3],
-        stiffness: wall.stiffness,
-        damping: wall.damping,
-    }];
-    if let OperatorConfig::Force { signal, .. } = s.operator.clone() {
-        s.operator = OperatorConfig::Force { signal, direction: Some(vec![d; 3]) };
-    }
-    s
+    Scenario::preset("fig4-3dof").expect("preset")
 }
 
 fn whole_run(c: &mut Criterion) {

@@ -36,7 +36,11 @@ fn compensator_halves(c: &mut Criterion) {
                 let x = Vector::<1>::new(0.2 * phase);
                 let v = Vector::<1>::new(0.1);
                 let back = BackwardSample { f: Vector::<1>::new(phase), energy: 0.0 };
-                black_box(device.step(black_box(&x), black_box(&v), Some(black_box(&back))))
+                black_box(device.step(
+                    black_box(&x),
+                    black_box(&v),
+                    black_box(&steadyhand::Latest::of(back)),
+                ))
             })
         });
         let mut env = kind.environment_half::<1>(&params, s.dt).expect("VE half");
@@ -49,7 +53,7 @@ fn compensator_halves(c: &mut Criterion) {
                     v: Vector::<1>::new(0.1),
                     energy: 0.0,
                 };
-                let r = env.reference(Some(black_box(&fwd)));
+                let r = env.reference(black_box(&steadyhand::Latest::of(fwd)));
                 black_box(env.feedback(black_box(&Vector::<1>::new(phase))));
                 black_box(r)
             })

@@ -21,6 +21,25 @@
 //! The core's items and modules are re-exported at the root (`steadyhand::MmspDeviceHalf`,
 //! `steadyhand::compensator`); the core crate is deliberately not re-exported as `core`,
 //! which would shadow Rust's own `core` after `use steadyhand::*`.
+//!
+//! ```
+//! use std::time::Duration;
+//! use steadyhand::runtime::{DeviceNode, DeviceNodeConfig, DeviceSpec, SimulatedDevice};
+//! use steadyhand::{CompensatorKind, Metrics, Scenario, simulate};
+//!
+//! // The paper's figure 4, simulated: MMSP keeps the delayed contact bounded.
+//! let scenario = Scenario::preset("fig4").unwrap();
+//! let trace = simulate(&scenario, CompensatorKind::Mmsp).unwrap();
+//! assert!(Metrics::of(&trace).bounded);
+//!
+//! // The same device half live: a sans-IO node, ticked by hand here (a `runtime::Host` would
+//! // pace it and carry its packets over UDP or shared memory).
+//! let device = SimulatedDevice::<1>::new(&scenario, DeviceSpec::new(20.0)).unwrap();
+//! let mut node = DeviceNode::new(device, DeviceNodeConfig::from_scenario(&scenario)).unwrap();
+//! let tick = node.tick(Duration::ZERO).unwrap();
+//! assert_eq!(tick.x_h, tick.x_m, "no force has come back yet: x_c = 0");
+//! assert!(node.poll_transmit().is_some(), "a Hello for the VE");
+//! ```
 #![deny(missing_docs)]
 
 pub use steadyhand_core::*;

@@ -96,6 +96,54 @@ fn bad_input_is_a_clear_error_not_a_panic() {
     }
 }
 
+#[test]
+fn a_bad_scenario_file_is_one_line_naming_the_file_the_line_and_the_key() {
+    let dir = tempdir();
+    let fig4 = Scenario::preset("fig4").unwrap().to_toml_string().unwrap();
+    let line_of = |text: &str, needle: &str| text.lines().position(|l| l == needle).unwrap() + 1;
+    for (name, from, to, message) in [
+        ("type.toml", "mass = 0.2", "mass = \"a\"", "invalid type: string \"a\", expected f64"),
+        (
+            "syntax.toml",
+            "mass = 0.2",
+            "mass = ",
+            "string values must be quoted, expected literal string",
+        ),
+    ] {
+        let text = fig4.replacen(from, to, 1);
+        let line = line_of(&text, to);
+        let path = dir.join(name);
+        std::fs::write(&path, &text).unwrap();
+        let file = path.to_str().unwrap();
+
+        let out = steadyhand(&["sim", file]);
+        assert!(!out.status.success());
+        let err = String::from_utf8(out.stderr).unwrap();
+        assert_eq!(err, format!("error: {file}: line {line}, key `device.mass`: {message}\n"));
+
+        // --verbose (anywhere on the line) adds the parser's report, which shows the line.
+        let out = steadyhand(&["--verbose", "sim", file]);
+        let verbose = String::from_utf8(out.stderr).unwrap();
+        assert!(verbose.starts_with(&err), "{verbose}");
+        assert!(verbose.lines().count() > 2, "{verbose}");
+        assert!(verbose.contains(&format!("{line} | {to}")), "{verbose}");
+        let out = steadyhand(&["sim", file, "--verbose"]);
+        assert_eq!(String::from_utf8(out.stderr).unwrap(), verbose);
+    }
+    // A value out of its plausible range: one line with the file's name, the field and the range.
+    let path = dir.join("absurd.toml");
+    std::fs::write(&path, fig4.replacen("amplitude = 1.0", "amplitude = 1e308", 1)).unwrap();
+    let file = path.to_str().unwrap();
+    let out = steadyhand(&["sim", file]);
+    assert_eq!(
+        String::from_utf8(out.stderr).unwrap(),
+        format!(
+            "error: {file}: operator.signal.amplitude = 1e308 N is outside the plausible range \
+             [-1e4, 1e4] N\n"
+        )
+    );
+}
+
 fn tempdir() -> std::path::PathBuf {
     let dir = std::env::temp_dir().join(format!(
         "steadyhand-cli-{}-{:?}",

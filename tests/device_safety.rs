@@ -1,5 +1,5 @@
 //! Every force the device node commands is finite and within the device's limit, whatever
-//! the peer sends: NaN/Inf (rejected by the decoder), implausibly huge values (rejected by
+//! the peer sends (datagrams handed to the sans-IO node directly, on a manual clock): NaN/Inf (rejected by the decoder), implausibly huge values (rejected by
 //! the node), and extreme but plausible values (clamped).
 
 use std::time::Duration;
@@ -7,27 +7,21 @@ use std::time::Duration;
 use steadyhand::runtime::{
     DeviceNode, DeviceNodeConfig, DeviceSpec, SimulatedDevice, WatchdogConfig,
 };
-use steadyhand::transport::{Body, EnvironmentForce, InProcessLink, Link, Packet, encode_to_vec};
+use steadyhand::transport::{Body, EnvironmentForce, Packet, encode_to_vec};
 use steadyhand::{CompensatorKind, MAX_DOF, Scenario};
 
 const MAX_FORCE: f64 = 10.0;
 
-fn node(kind: CompensatorKind) -> (DeviceNode<1, SimulatedDevice<1>>, InProcessLink) {
+fn node(kind: CompensatorKind) -> DeviceNode<1, SimulatedDevice<1>> {
     let scenario = Scenario::preset("fig4").unwrap();
-    let spec = DeviceSpec { max_force: MAX_FORCE, max_stiffness: 1e4, workspace: [0.5; MAX_DOF] };
-    let device = SimulatedDevice::<1>::new(&scenario, spec).unwrap();
-    let (ours, theirs) = InProcessLink::pair_with_capacity(64);
-    let endpoint = steadyhand::transport::Endpoint::new(Box::new(ours), 1).unwrap();
+    let device = SimulatedDevice::<1>::new(&scenario, DeviceSpec::new(MAX_FORCE)).unwrap();
     let config = DeviceNodeConfig {
         compensator: kind,
-        params: scenario.compensator_params(),
-        dt: scenario.dt,
-        rate_hz: 1000.0,
         session_id: 7,
         watchdog: WatchdogConfig { timeout: Duration::from_millis(50), ramp: Duration::ZERO },
-        max_plausible_force: 100.0 * MAX_FORCE,
+        ..DeviceNodeConfig::from_scenario(&scenario)
     };
-    (DeviceNode::new(device, endpoint, config).unwrap(), theirs)
+    DeviceNode::new(device, config).unwrap()
 }
 
 fn force_frame(seq: u64, f: f64) -> Vec<u8> {
@@ -58,7 +52,7 @@ fn poisoned_frame(seq: u64, value: f64) -> Vec<u8> {
 #[test]
 fn hostile_and_extreme_forces_never_leave_the_node_unbounded() {
     for kind in [CompensatorKind::Mmsp, CompensatorKind::None] {
-        let (mut node, mut peer) = node(kind);
+        let mut node = node(kind);
         let mut seq = 0;
         let mut clamped_ticks = 0;
         for k in 0..20_000u64 {
@@ -72,8 +66,9 @@ fn hostile_and_extreme_forces_never_leave_the_node_unbounded() {
                 5 => force_frame(seq, f64::MAX / 2.0), // implausible: rejected
                 _ => force_frame(seq, 3.0),  // ordinary
             };
-            peer.send(&frame).unwrap();
-            let tick = node.step(Duration::from_millis(k)).unwrap();
+            let now = Duration::from_millis(k);
+            node.handle_datagram(now, &frame).unwrap();
+            let tick = node.tick(now).unwrap();
             let f = tick.force[0];
             assert!(f.is_finite(), "{kind}: tick {k} commanded {f}");
             assert!(f.abs() <= MAX_FORCE + 1e-12, "{kind}: tick {k} commanded {f} N");
@@ -95,14 +90,15 @@ fn hostile_and_extreme_forces_never_leave_the_node_unbounded() {
 fn the_mmsp_model_integrates_exactly_the_force_the_device_felt() {
     // A clamped force must be clamped for the model too, or x_h = x_m + x_c stops
     // cancelling F_e (eq. 4): compare the x_h stream under a clamped push with free space.
-    let (mut pushed, mut peer) = node(CompensatorKind::Mmsp);
-    let (mut free, _free_peer) = node(CompensatorKind::Mmsp);
+    let mut pushed = node(CompensatorKind::Mmsp);
+    let mut free = node(CompensatorKind::Mmsp);
     for k in 0..3000u64 {
+        let now = Duration::from_millis(k);
         if k % 10 == 0 {
-            peer.send(&force_frame(k + 1, 500.0)).unwrap();
+            pushed.handle_datagram(now, &force_frame(k + 1, 500.0)).unwrap();
         }
-        let a = pushed.step(Duration::from_millis(k)).unwrap();
-        let b = free.step(Duration::from_millis(k)).unwrap();
+        let a = pushed.tick(now).unwrap();
+        let b = free.tick(now).unwrap();
         assert!((a.x_h[0] - b.x_h[0]).abs() < 1e-12, "x_h diverged at tick {k}");
         assert!(a.force[0].abs() <= MAX_FORCE);
         if k > 100 {

@@ -118,11 +118,16 @@ fn shm_ends(name: &str) -> Ends {
     }
 }
 
-/// Largest distance from `live[k]` to the range the simulated signal spans within
-/// ±`window` steps of k: the two loops run on different clocks, so samples may arrive a few
-/// ticks earlier or later than in the simulation, but the signal must stay in that tube.
+/// The 95th percentile over k of the distance from `live[k]` to the range the simulated
+/// signal spans within ±`window` steps of k: the two loops run on different clocks, so
+/// samples may arrive a few ticks earlier or later than in the simulation, but the signal
+/// must stay in that tube. A percentile, not the largest distance, so that a loop the OS
+/// stalls for a few ms (its missed ticks then run in a burst) is still checked rather than
+/// excused; the exact, tick-by-tick comparison of the same session is in
+/// `tests/sans_io_session.rs`, on a manual clock.
 fn tube_error(live: &[f64], sim: &[f64], window: usize) -> f64 {
-    live.iter()
+    let mut errors: Vec<f64> = live
+        .iter()
         .enumerate()
         .map(|(k, v)| {
             let lo = k.saturating_sub(window).min(sim.len() - 1);
@@ -138,7 +143,9 @@ fn tube_error(live: &[f64], sim: &[f64], window: usize) -> f64 {
                 0.0
             }
         })
-        .fold(0.0, f64::max)
+        .collect();
+    errors.sort_by(f64::total_cmp);
+    errors[(errors.len() * 95 / 100).min(errors.len() - 1)]
 }
 
 /// A fig4 session (τ1 = 1 s, τ2 = 0.5 s, 6 s of device time at 1 kHz) compared with the
@@ -189,22 +196,12 @@ fn fig4_session_matches_the_simulator(ends: Ends, name: &str) {
     assert!(x_h_err < 1e-9, "x_h differs from the simulation by {x_h_err}");
 
     // What comes back depends on when packets arrive on two free-running clocks: compare
-    // within a ±50-tick tube. Stated tolerance: 0.5 N on F_e (a tenth of its peak), 5 mm on
-    // x_m and x_mr. On an idle machine the deviation is below 0.2 N; on a loaded one, late
-    // ticks are caught up in bursts, and the VE's smooth playout needs a few ticks to lock
-    // on again after each.
+    // within a ±50-tick tube, 95 % of the ticks. Stated tolerance: 0.5 N on F_e (a tenth of its
+    // peak), 5 mm on x_m and x_mr. On an idle machine the deviation is below 0.2 N; on a
+    // loaded one, late ticks are caught up in bursts, and the VE's smooth playout needs a few
+    // ticks to lock on again after each.
     let f_err = tube_error(&live["f_e_recv"], &sim.f_e_recv, 50);
     let timing = format!("device loop {}\nVE loop {}", dev_report["loop"], ve_report["loop"]);
-    // A loop stalled for more than a few ticks (the OS gave the core away) replays the missed
-    // ticks in a burst; the comparison below holds for loops that kept their schedule.
-    let stall_us = [&dev_report, &ve_report]
-        .iter()
-        .map(|r| r["loop"]["period_error_max_us"].as_f64().unwrap())
-        .fold(0.0, f64::max);
-    if stall_us > 5_000.0 {
-        eprintln!("a loop stalled for {stall_us:.0} µs: timing comparison skipped\n{timing}");
-        return;
-    }
     assert!(f_err < 0.5, "f_e_recv leaves the simulation's tube by {f_err} N\n{timing}");
     let x_err = tube_error(&live["x_m"], &sim.x_m, 50);
     assert!(x_err < 0.005, "x_m leaves the simulation's tube by {x_err} m\n{timing}");

@@ -1,4 +1,5 @@
-//! The matched-model invariants of design.md §2, which are exact in discrete time when
+//! The matched-model invariants (docs/ARCHITECTURE.md, "Discrete time: rules and
+//! invariants"), which are exact in discrete time when
 //! M̂ = M and B̂ = B (paper eq. 4–8).
 
 use steadyhand::channel::delay_steps;

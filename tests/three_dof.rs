@@ -1,22 +1,11 @@
 //! A 3-DOF contact with a diagonal wall reproduces the 1-DOF result along the wall normal.
 
-use steadyhand::environment::WallParams;
-use steadyhand::operator::OperatorConfig;
 use steadyhand::{CompensatorKind, Scenario, simulate};
 
-fn diagonal(scenario: &Scenario) -> Scenario {
-    let d = 1.0 / 3f64.sqrt();
-    let mut s = scenario.clone();
-    s.dof = 3;
-    let wall = &scenario.environment.walls[0];
-    s.environment.walls = vec![WallParams {
-        position: vec![0.2 * d; 3],
-        normal: vec![-d; 3],
-        stiffness: wall.stiffness,
-        damping: wall.damping,
-    }];
-    let OperatorConfig::Force { signal, .. } = &scenario.operator else { unreachable!() };
-    s.operator = OperatorConfig::Force { signal: signal.clone(), direction: Some(vec![d; 3]) };
+/// The preset `fig4-3dof` (fig4 with its wall and force on the diagonal) over as long as `one`.
+fn diagonal(one: &Scenario) -> Scenario {
+    let mut s = Scenario::preset("fig4-3dof").unwrap();
+    s.duration = one.duration;
     s
 }
 

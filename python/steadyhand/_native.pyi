@@ -168,7 +168,7 @@ class DeviceHalf:
         f_e: Sequence[float] | None = None,
         energy: float = 0.0,
     ) -> tuple[list[float], list[float], list[float], float]:
-        """Returns ``(feedback, x_h, v_h, energy)``; push the device with ``-feedback``."""
+        """Returns ``(f_e_recv, x_h, v_h, energy)``; push the device with ``-f_e_recv`` (α F_e(t − τ2))."""
 
 class EnvironmentHalf:
     """A compensator's VE half (MMSP: eq. 5)."""

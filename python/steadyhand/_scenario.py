@@ -762,7 +762,8 @@ class Scenario(_Node):
     @classmethod
     def preset(cls, name: str) -> Scenario:
         """The built-in scenario ``name`` (see :func:`steadyhand.presets`): ``fig4``,
-        ``fig5-tau1``, ``fig5-tau2``, ``fig5-both``, ``fig6``. Raises Error for an unknown
+        ``fig5-tau1``, ``fig5-tau2``, ``fig5-both``, ``fig6``, ``fig4-3dof`` (fig4 with its
+        wall and force on the diagonal of a 3-DOF device). Raises Error for an unknown
         name."""
         return cls._from_data(_native.preset(name))
 

@@ -94,7 +94,7 @@ class DeviceHalf(_Half):
         energy: float = 0.0,
     ) -> tuple[list[float], list[float], list[float], float]:
         """One step with the device state and the newest force received (None before the
-        first). Returns ``(feedback, x_h, v_h, energy)``: push the device with ``-feedback``
+        first). Returns ``(f_e_recv, x_h, v_h, energy)``: push the device with ``-f_e_recv``
         (MMSP: α F_e(t − τ2)) and send x_h, v_h, energy to the VE."""
         return self._half.step(x_m, v_m, f_e, energy)
 
@@ -232,7 +232,8 @@ class DeviceNode:
         return self._node.handshake(now)
 
     def step(self, now: float) -> dict[str, Any]:
-        """One tick: ``{"x_m", "x_h", "feedback", "force", "gain", "link"}``."""
+        """One tick: ``{"x_m", "x_h", "f_e_recv", "force", "gain", "link"}`` (``f_e_recv`` is
+        α F_e(t − τ2); ``link`` is "waiting", "connected" or "lost")."""
         return self._node.step(now)
 
     def stats(self) -> dict[str, Any]:

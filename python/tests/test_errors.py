@@ -94,6 +94,13 @@ def test_other_invalid_values_name_their_field() -> None:
         r"environment\.probe\.mass must be positive": (
             lambda s: setattr(s.environment.probe, "mass", float("inf"))
         ),
+        # Finite but physically absurd: the plausible range is named.
+        r"^operator\.signal\.amplitude = 1e308 N is outside the plausible range \[-1e4, 1e4\] N$": (
+            lambda s: setattr(s.operator.signal, "amplitude", 1e308)
+        ),
+        r"^device\.mass = 5e3 kg is outside the plausible range \(0, 1e3\] kg$": (
+            lambda s: setattr(s.device, "mass", 5000.0)
+        ),
     }
     for pattern, mutate in cases.items():
         s = sh.Scenario.preset("fig4")
@@ -103,7 +110,8 @@ def test_other_invalid_values_name_their_field() -> None:
 
 
 def test_bad_toml_and_unknown_fields() -> None:
-    with pytest.raises(sh.Error, match="scenario TOML"):
+    # One line naming the line and the key.
+    with pytest.raises(sh.Error, match=r"^line 1, key `name`: string values must be quoted[^\n]*$"):
         sh.Scenario.from_toml("name = ")
     text = sh.Scenario.preset("fig4").to_toml().replace("friction = 3.0", "frixion = 3.0", 1)
     with pytest.raises(sh.Error, match="frixion"):

@@ -1,4 +1,5 @@
-"""The matched-model invariants of design.md §2, checked from Python with numpy.
+"""The matched-model invariants (docs/ARCHITECTURE.md, "Discrete time: rules and invariants"),
+checked from Python with numpy.
 
 With M̂ = M and B̂ = B (paper eq. 4–8):
 

@@ -248,4 +248,6 @@ def test_rust_environment_node_from_python_against_a_rust_device(
     assert report["bounded"] is True, report
     assert stats["states_received"] > 1000 and stats["peer_joins"] == 1, stats
     assert 0.5 < peak < 20.0 and stats["all_finite"] is True
-    assert os.environ.get("STEADYHAND_BIN", "target/debug/steadyhand")
+    assert steadyhand_bin.is_file() and os.access(steadyhand_bin, os.X_OK), (
+        f"the device ran from {steadyhand_bin}, which must be an executable file ($STEADYHAND_BIN)"
+    )

@@ -36,17 +36,9 @@ FIELDS = {
 
 
 def _three_dof() -> sh.Scenario:
-    text = sh.Scenario.preset("fig4").to_toml()
-    s = sh.Scenario.from_toml(text)
-    d = 1.0 / np.sqrt(3.0)
-    data = s.to_dict()
-    data["dof"] = 3
-    wall = data["environment"]["walls"][0]
-    wall["position"] = [0.2 * d] * 3
-    wall["normal"] = [-d] * 3
-    data["operator"]["direction"] = [d] * 3
-    data["duration"] = 2.0
-    return sh.Scenario.from_dict(data)
+    s = sh.Scenario.preset("fig4-3dof")
+    s.duration = 2.0
+    return s
 
 
 def _scenarios() -> list[tuple[sh.Scenario, str]]:

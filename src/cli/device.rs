@@ -4,19 +4,18 @@
 use std::net::UdpSocket;
 use std::ops::ControlFlow;
 use std::sync::atomic::AtomicBool;
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
 use clap::Args;
 use indicatif::ProgressBar;
 use serde::Serialize;
 use steadyhand::runtime::{
-    DeviceNode, DeviceNodeConfig, DeviceSpec, LinkState, LoopSummary, RttSummary, SimulatedDevice,
-    WatchdogConfig, pacer, session,
+    DeviceNode, DeviceNodeConfig, DeviceSpec, Host, HostError, LoopSummary, NodeRecorder, Pacer,
+    RecordingReport, RttSummary, SimulatedDevice, WatchdogConfig,
 };
-use steadyhand::{BoundednessRule, MAX_DOF, Scenario};
+use steadyhand::{BoundednessRule, Scenario};
 
 use super::live::{LiveArgs, PacketReport, Recording, Role, columns, print_table, seconds};
-use steadyhand::runtime::recording::{NodeRecorder, RecordingReport};
 
 #[derive(Debug, Clone, Args)]
 pub struct DeviceArgs {
@@ -108,50 +107,32 @@ fn session<const N: usize>(
 ) -> Result<DeviceReport, Box<dyn std::error::Error>> {
     let duration = seconds("duration", args.live.duration)?;
     let wait = seconds("wait-for-peer", Some(args.wait_for_peer))?.unwrap_or_default();
-    let spec =
-        DeviceSpec { max_force: args.max_force, max_stiffness: 1e4, workspace: [0.5; MAX_DOF] };
-    let device = SimulatedDevice::<N>::new(scenario, spec)?;
-    let mut recorder = match &args.live.record {
-        Some(path) => {
-            Some(NodeRecorder::create(path, &args.live.session_info("device", scenario)?)?)
-        }
-        None => None,
-    };
-    let (endpoint, emulator) =
-        args.live.endpoint(Role::Device, scenario, udp, recorder.as_ref())?;
+    let device = SimulatedDevice::<N>::new(scenario, DeviceSpec::new(args.max_force))?;
     let config = DeviceNodeConfig {
         compensator: args.live.compensator,
-        params: scenario.compensator_params(),
-        dt: scenario.dt,
         rate_hz: args.live.rate,
-        session_id: session::new_session_id(),
         watchdog: WatchdogConfig {
             timeout: Duration::from_millis(args.watchdog_timeout_ms),
             ramp: Duration::from_millis(args.watchdog_ramp_ms),
         },
-        max_plausible_force: 100.0 * args.max_force,
+        ..DeviceNodeConfig::from_scenario(scenario)
     };
-    let mut node = DeviceNode::new(device, endpoint, config)?;
+    let node = DeviceNode::new(device, config)?;
+    let mut host = Host::new(node, args.live.link_spec(Role::Device, scenario, udp)?)?;
+    if let Some(path) = &args.live.record {
+        host.record(NodeRecorder::create(path, &args.live.session_info("device", scenario)?)?);
+    }
 
     // Hello until the VE answers, so the operator does not start pushing into nothing.
-    let clock = Instant::now();
-    loop {
-        let now = clock.elapsed();
-        if let Some(r) = &recorder {
-            r.set_time(now);
+    if let Err(e) = host.wait_for_peer(wait, Some(stop)) {
+        let end = host.elapsed();
+        host.finish(end)?;
+        return Err(match e {
+            HostError::NoPeer(_) => format!("no VE answered within {:.1} s", wait.as_secs_f64()),
+            other => other.to_string(),
         }
-        if node.handshake(now)? {
-            break;
-        }
-        if clock.elapsed() > wait {
-            return Err(format!("no VE answered within {:.1} s", wait.as_secs_f64()).into());
-        }
-        if stop.load(std::sync::atomic::Ordering::Relaxed) {
-            return Err("interrupted while waiting for the VE".into());
-        }
-        std::thread::sleep(Duration::from_millis(1));
+        .into());
     }
-    let offset = clock.elapsed();
 
     let header = columns(&["t", "wall"], 1)
         .into_iter()
@@ -163,76 +144,51 @@ fn session<const N: usize>(
     let (mut peak_recv, mut peak_force, mut peak_f_h, mut peak_x) =
         (0.0f64, 0.0f64, 0.0f64, 0.0f64);
     let mut all_finite = true;
-    let mut failure = None;
-    let mut last_progress = Duration::ZERO;
-    let summary = pacer::run(args.live.rate, duration, Some(stop), |now| {
-        let t = node.device().time();
-        let started = recorder.as_mut().map(|r| r.begin_tick(offset + now));
-        let tick = match node.step(offset + now) {
-            Ok(tick) => tick,
-            Err(e) => {
-                failure = Some(e);
-                return ControlFlow::Break(());
-            }
-        };
-        let f_h = *node.device().operator_force();
-        peak_recv = peak_recv.max(tick.feedback.norm());
+    let mut last_progress = 0u64;
+    let dt = scenario.dt;
+    let run = host.run(Pacer::new(args.live.rate)?, duration, Some(stop), |_, tick| {
+        let t = tick.tick as f64 * dt;
+        let f_h = tick.f_h.unwrap_or_else(steadyhand::Vector::zeros);
+        peak_recv = peak_recv.max(tick.f_e_recv.norm());
         peak_force = peak_force.max(tick.force.norm());
         peak_f_h = peak_f_h.max(f_h.norm());
         peak_x = peak_x.max(tick.x_m.norm());
-        all_finite &= tick.x_m.iter().chain(tick.feedback.iter()).all(|v| v.is_finite());
-        if let (Some(r), Some(started)) = (recorder.as_mut(), started) {
-            r.device_tick(started, t, &tick, &f_h, emulator.delay_now(), &node, emulator.stats());
-        }
+        all_finite &= tick.x_m.iter().chain(tick.f_e_recv.iter()).all(|v| v.is_finite());
         if let Some(rec) = rec.as_mut() {
-            let link = match tick.link {
-                LinkState::Waiting => 0.0,
-                LinkState::Connected => 1.0,
-                LinkState::Lost => 2.0,
-            };
             rec.push(
-                [t, (offset + now).as_secs_f64()]
+                [t, tick.now.as_secs_f64()]
                     .into_iter()
                     .chain(f_h.iter().copied())
                     .chain(tick.x_m.iter().copied())
                     .chain(tick.v_m.iter().copied())
                     .chain(tick.x_h.iter().copied())
                     .chain(tick.v_h.iter().copied())
-                    .chain(tick.feedback.iter().copied())
+                    .chain(tick.f_e_recv.iter().copied())
                     .chain(tick.force.iter().copied())
-                    .chain([tick.gain, link]),
+                    .chain([tick.gain, f64::from(tick.link.code())]),
             );
         }
+        let ms = (t * 1000.0) as u64;
         if let Some(bar) = progress
-            && now - last_progress >= Duration::from_millis(100)
+            && ms >= last_progress + 100
         {
-            last_progress = now;
-            bar.set_position(now.as_millis() as u64);
+            last_progress = ms;
+            bar.set_position(ms);
             bar.set_message(format!(
-                "x_m {:+.3} m  F_e {:+.3} N  link {:?}",
-                tick.x_m[0], tick.feedback[0], tick.link
+                "x_m {:+.3} m  F_e {:+.3} N  link {}",
+                tick.x_m[0], tick.f_e_recv[0], tick.link
             ));
         }
         ControlFlow::Continue(())
-    })?;
-    let end = clock.elapsed();
-    if let Some(r) = &recorder {
-        r.set_time(end);
-    }
-    node.finish(end)?;
-    emulator.drain();
-    let recording = match recorder {
-        Some(r) => {
-            r.link(node.endpoint_stats(), node.link_stats(), emulator.stats(), Some(node.rtt()));
-            Some(r.finish()?)
-        }
-        None => None,
-    };
-    if let Some(e) = failure {
-        return Err(e.into());
-    }
+    });
+    let stats = host.node().stats();
+    let rtt = host.node().rtt();
+    let end = host.elapsed();
+    // Say Bye, deliver what the emulator holds and close the recording even after a failure.
+    let finished = host.finish(end);
+    let summary = run?;
+    let finished = finished?;
     Recording::write_if(&rec, &args.live.trace)?;
-    let stats = node.stats();
     let rule = BoundednessRule::default();
     Ok(DeviceReport {
         role: "device",
@@ -240,8 +196,8 @@ fn session<const N: usize>(
         compensator: args.live.compensator.to_string(),
         scenario: scenario.name.clone(),
         steps: stats.steps,
-        packets: PacketReport::new(node.endpoint_stats(), node.link_stats(), emulator.stats()),
-        rtt: node.rtt(),
+        packets: PacketReport::new(finished.endpoint, finished.link, finished.emulator),
+        rtt,
         loop_timing: summary,
         peak_f_e_recv: peak_recv,
         peak_force,
@@ -255,6 +211,6 @@ fn session<const N: usize>(
         compensator_resets: stats.compensator_resets,
         all_finite,
         bounded: rule.judge(all_finite, peak_recv, peak_f_h, peak_x),
-        recording,
+        recording: finished.recording,
     })
 }

@@ -1,18 +1,17 @@
-//! What `serve`, `device` and `demo` share: link options, building the emulated link, and
+//! What `serve`, `device` and `demo` share: link options, the link they give the host, and
 //! the final report.
 
-use std::cell::RefCell;
 use std::net::SocketAddr;
 use std::path::PathBuf;
-use std::rc::Rc;
 use std::time::Duration;
 
 use clap::{Args, ValueEnum};
 use serde::Serialize;
 use steadyhand::record::SessionInfo;
+use steadyhand::runtime::host::{LinkSpec, Transport as HostTransport};
 use steadyhand::transport::{
-    DecodeErrorCounts, Emulated, EmulatorConfig, EmulatorStats, Endpoint, EndpointStats, Jitter,
-    Link, LinkError, LinkStats, Loss, ShmLink, ShmRole, UdpLink,
+    DecodeErrorCounts, EmulatorConfig, EmulatorStats, EndpointStats, Jitter, LinkStats, Loss,
+    ShmRole,
 };
 use steadyhand::{CompensatorKind, DelayProfile, Scenario};
 
@@ -168,105 +167,39 @@ impl LiveArgs {
         Ok(config)
     }
 
-    /// Builds the emulated link and the endpoint over it (through `recorder`'s packet tap if
-    /// recording). Returns the endpoint and a handle to read the emulator's counters later.
-    pub fn endpoint(
+    /// The link of `role`: the transport (UDP on `udp` if given, else bound to `--bind`, or
+    /// iceoryx2) and the emulator on what this node sends.
+    pub fn link_spec(
         &self,
         role: Role,
         scenario: &Scenario,
         udp: Option<std::net::UdpSocket>,
-        recorder: Option<&steadyhand::runtime::recording::NodeRecorder>,
-    ) -> Result<(Endpoint, EmulatorHandle), Box<dyn std::error::Error>> {
+    ) -> Result<LinkSpec, Box<dyn std::error::Error>> {
         let emulator = self.emulator(role, scenario)?;
         let (default_bind, default_peer) = match role {
             Role::Environment => ("127.0.0.1:7700", "127.0.0.1:7701"),
             Role::Device => ("127.0.0.1:7701", "127.0.0.1:7700"),
         };
-        let inner: Box<dyn Link> = match self.transport {
+        let transport = match self.transport {
             Transport::Udp => {
                 let peer = self.peer.unwrap_or_else(|| default_peer.parse().expect("literal"));
-                let link = match udp {
-                    Some(socket) => UdpLink::from_socket(socket, peer)?,
-                    None => {
-                        let bind =
-                            self.bind.unwrap_or_else(|| default_bind.parse().expect("literal"));
-                        UdpLink::bind(bind, peer)
-                            .map_err(|e| format!("cannot bind UDP {bind}: {e}"))?
-                    }
-                };
-                Box::new(link)
+                match udp {
+                    Some(socket) => HostTransport::UdpSocket { socket, peer },
+                    None => HostTransport::Udp {
+                        bind: self.bind.unwrap_or_else(|| default_bind.parse().expect("literal")),
+                        peer,
+                    },
+                }
             }
-            Transport::Shm => {
-                let shm_role = match role {
+            Transport::Shm => HostTransport::Shm {
+                role: match role {
                     Role::Device => ShmRole::Device,
                     Role::Environment => ShmRole::Environment,
-                };
-                Box::new(ShmLink::open(shm_role, &self.service)?)
-            }
+                },
+                service: self.service.clone(),
+            },
         };
-        let shared = Rc::new(RefCell::new(Emulated::new(inner, emulator)?));
-        let link: Box<dyn Link> = Box::new(SharedLink(shared.clone()));
-        let link = match recorder {
-            Some(r) => r.tap(link),
-            None => link,
-        };
-        let endpoint = Endpoint::new(link, scenario.dof as u8)?;
-        Ok((endpoint, EmulatorHandle(shared)))
-    }
-}
-
-type EmulatedLink = Emulated<Box<dyn Link>>;
-
-/// Lets the endpoint own the emulated link while the report can still read its counters.
-struct SharedLink(Rc<RefCell<EmulatedLink>>);
-
-impl Link for SharedLink {
-    fn send(&mut self, frame: &[u8]) -> Result<(), LinkError> {
-        self.0.borrow_mut().send(frame)
-    }
-
-    fn try_recv(&mut self, buf: &mut [u8]) -> Result<Option<usize>, LinkError> {
-        self.0.borrow_mut().try_recv(buf)
-    }
-
-    fn recv_timeout(
-        &mut self,
-        buf: &mut [u8],
-        timeout: Duration,
-    ) -> Result<Option<usize>, LinkError> {
-        self.0.borrow_mut().recv_timeout(buf, timeout)
-    }
-
-    fn stats(&self) -> LinkStats {
-        self.0.borrow().stats()
-    }
-}
-
-/// Read access to the emulator's counters.
-pub struct EmulatorHandle(Rc<RefCell<EmulatedLink>>);
-
-impl EmulatorHandle {
-    /// What the emulator did so far.
-    pub fn stats(&self) -> EmulatorStats {
-        self.0.borrow().emulator_stats()
-    }
-
-    /// The base delay τ(t) (s) the emulator applies to a frame sent now (without jitter).
-    pub fn delay_now(&self) -> f64 {
-        use steadyhand::transport::Clock;
-        let e = self.0.borrow();
-        e.config().delay.at(e.clock().now().as_secs_f64())
-    }
-
-    /// Delivers the frames still held (a Bye sent just before exiting would otherwise die
-    /// with the process), waiting at most the largest configured delay plus a margin.
-    pub fn drain(&self) {
-        let limit = Duration::from_secs_f64(self.0.borrow().config().delay.max_delay() + 0.5);
-        let start = std::time::Instant::now();
-        while self.0.borrow().held() > 0 && start.elapsed() < limit {
-            self.0.borrow_mut().poll();
-            std::thread::sleep(Duration::from_millis(1));
-        }
+        Ok(LinkSpec { transport, emulator })
     }
 }
 

@@ -21,6 +21,10 @@ use clap::{Parser, Subcommand};
 pub struct Cli {
     #[command(subcommand)]
     command: Command,
+    /// On an error, print the full detail after the one-line message (e.g. the TOML parser's
+    /// report with the offending line marked).
+    #[arg(long, global = true)]
+    pub verbose: bool,
 }
 
 #[derive(Debug, Subcommand)]
@@ -77,8 +81,34 @@ pub fn load_scenario(spec: &str) -> Result<steadyhand::Scenario, Box<dyn std::er
     if spec.ends_with(".toml") || path.is_file() {
         let text = std::fs::read_to_string(path)
             .map_err(|e| format!("cannot read scenario file {spec}: {e}"))?;
-        Ok(steadyhand::Scenario::from_toml_str(&text)?)
+        steadyhand::Scenario::from_toml_str(&text)
+            .map_err(|error| ScenarioFileError { file: spec.to_owned(), error }.into())
     } else {
         Ok(steadyhand::Scenario::preset(spec)?)
+    }
+}
+
+/// A scenario file that does not parse or validate: one line, the file's name first
+/// (`mine.toml: line 12, key `device.mass`: invalid type: …`).
+#[derive(Debug)]
+pub struct ScenarioFileError {
+    file: String,
+    error: steadyhand::ParamError,
+}
+
+impl std::fmt::Display for ScenarioFileError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "{}: {}", self.file, self.error)
+    }
+}
+
+impl std::error::Error for ScenarioFileError {}
+
+/// The detail `--verbose` prints after the one-line message of `error`, if it has any: for a
+/// TOML error in a scenario file, the parser's full report.
+pub fn verbose_detail<'e>(error: &'e (dyn std::error::Error + 'static)) -> Option<&'e str> {
+    match &error.downcast_ref::<ScenarioFileError>()?.error {
+        steadyhand::ParamError::Toml(toml) => Some(toml.detail()),
+        _ => None,
     }
 }

@@ -3,15 +3,15 @@
 
 use std::ops::ControlFlow;
 use std::sync::atomic::AtomicBool;
-use std::time::Duration;
 
 use clap::Args;
 use serde::Serialize;
-use steadyhand::runtime::{EnvironmentNode, EnvironmentNodeConfig, LoopSummary, pacer, session};
-use steadyhand::{BoundednessRule, Scenario};
+use steadyhand::runtime::{
+    EnvironmentNode, EnvironmentNodeConfig, Host, LoopSummary, NodeRecorder, Pacer, RecordingReport,
+};
+use steadyhand::{BoundednessRule, Scenario, VirtualEnvironment};
 
 use super::live::{LiveArgs, PacketReport, Recording, Role, columns, print_table, seconds};
-use steadyhand::runtime::recording::{NodeRecorder, RecordingReport};
 
 #[derive(Debug, Clone, Args)]
 pub struct ServeArgs {
@@ -79,23 +79,18 @@ fn serve<const N: usize>(
     stop: &AtomicBool,
 ) -> Result<ServeReport, Box<dyn std::error::Error>> {
     let duration = seconds("duration", args.live.duration)?;
-    let mut recorder = match &args.live.record {
-        Some(path) => Some(NodeRecorder::create(path, &args.live.session_info("ve", scenario)?)?),
-        None => None,
-    };
-    let (endpoint, emulator) =
-        args.live.endpoint(Role::Environment, scenario, None, recorder.as_ref())?;
     let config = EnvironmentNodeConfig {
         compensator: args.live.compensator,
-        params: scenario.compensator_params(),
-        environment: scenario.environment.clone(),
-        dt: scenario.dt,
         rate_hz: args.live.rate,
-        session_id: session::new_session_id(),
-        max_plausible: 1e3,
         smooth_playout: !args.no_smoothing,
+        ..EnvironmentNodeConfig::from_scenario(scenario)
     };
-    let mut node = EnvironmentNode::<N>::new(endpoint, config)?;
+    let world = VirtualEnvironment::<N>::new(&scenario.environment, scenario.dt)?;
+    let node = EnvironmentNode::new(world, config)?;
+    let mut host = Host::new(node, args.live.link_spec(Role::Environment, scenario, None)?)?;
+    if let Some(path) = &args.live.record {
+        host.record(NodeRecorder::create(path, &args.live.session_info("ve", scenario)?)?);
+    }
     eprintln!("steadyhand serve: VE node up ({:?}), waiting for a device", args.live.transport);
 
     let header = columns(&["wall"], 1)
@@ -104,23 +99,12 @@ fn serve<const N: usize>(
         .collect();
     let expected_rows = duration.map_or(0, |d| (d.as_secs_f64() * args.live.rate) as usize + 16);
     let mut rec = args.live.trace.as_ref().map(|_| Recording::new(header, expected_rows));
-    let mut failure = None;
-    let mut last_now = Duration::ZERO;
-    let summary = pacer::run(args.live.rate, duration, Some(stop), |now| {
-        last_now = now;
-        let started = recorder.as_mut().map(|r| r.begin_tick(now));
-        let tick = match node.step(now) {
-            Ok(t) => t,
-            Err(e) => {
-                failure = Some(e);
-                return ControlFlow::Break(());
-            }
-        };
+    let run = host.run(Pacer::new(args.live.rate)?, duration, Some(stop), |node, tick| {
         if tick.active
             && let Some(rec) = rec.as_mut()
         {
             rec.push(
-                [now.as_secs_f64()]
+                [tick.now.as_secs_f64()]
                     .into_iter()
                     .chain(tick.x_mr.iter().copied())
                     .chain(tick.v_mr.iter().copied())
@@ -129,31 +113,18 @@ fn serve<const N: usize>(
                     .chain(tick.f_e.iter().copied()),
             );
         }
-        if let (Some(r), Some(started)) = (recorder.as_mut(), started) {
-            r.environment_tick(started, &tick, emulator.delay_now(), &node, emulator.stats());
-        }
         if args.until_bye && node.peer_left() {
             return ControlFlow::Break(());
         }
         ControlFlow::Continue(())
-    })?;
-    if let Some(r) = &recorder {
-        r.set_time(last_now);
-    }
-    node.finish(last_now)?;
-    emulator.drain();
-    let recording = match recorder {
-        Some(r) => {
-            r.link(node.endpoint_stats(), node.link_stats(), emulator.stats(), None);
-            Some(r.finish()?)
-        }
-        None => None,
-    };
-    if let Some(e) = failure {
-        return Err(e.into());
-    }
+    });
+    let stats = host.node().stats();
+    // Say Bye, deliver what the emulator holds and close the recording even after a failure.
+    let end = host.elapsed();
+    let finished = host.finish(end);
+    let summary = run?;
+    let finished = finished?;
     Recording::write_if(&rec, &args.live.trace)?;
-    let stats = node.stats();
     let rule = BoundednessRule::default();
     Ok(ServeReport {
         role: "ve",
@@ -162,7 +133,7 @@ fn serve<const N: usize>(
         scenario: scenario.name.clone(),
         steps: stats.steps,
         active_steps: stats.active_steps,
-        packets: PacketReport::new(node.endpoint_stats(), node.link_stats(), emulator.stats()),
+        packets: PacketReport::new(finished.endpoint, finished.link, finished.emulator),
         loop_timing: summary,
         peak_f_e: stats.peak_f_e,
         peak_x_e: stats.peak_x_e,
@@ -172,6 +143,6 @@ fn serve<const N: usize>(
         resets: stats.resets,
         all_finite: stats.all_finite,
         bounded: stats.all_finite && stats.peak_x_e <= rule.position_limit,
-        recording,
+        recording: finished.recording,
     })
 }

@@ -1,4 +1,5 @@
-//! A delayed, newest-wins sample channel in discrete time (design.md §2).
+//! A delayed, newest-wins sample channel in discrete time (docs/ARCHITECTURE.md, "Discrete
+//! time: rules and invariants").
 //!
 //! A sample sent at step k with delay τ(k) becomes available from step
 //! `k + ceil(τ(k)/dt)`. The receiver always holds the newest sample (highest send step) that
@@ -12,6 +13,7 @@
 
 use std::collections::VecDeque;
 
+use crate::compensator::Latest;
 use crate::error::{ParamError, non_negative, positive};
 
 /// Steps a sample with delay `delay` (s) spends in a channel stepping at `dt` (s):
@@ -32,7 +34,7 @@ struct Pending<T> {
 pub struct DelayChannel<T> {
     dt: f64,
     pending: VecDeque<Pending<T>>,
-    current: Option<T>,
+    current: Latest<T>,
     superseded: u64,
 }
 
@@ -43,7 +45,12 @@ impl<T: Copy> DelayChannel<T> {
         positive("dt", dt)?;
         non_negative("max_delay", max_delay)?;
         let capacity = delay_steps(max_delay, dt) as usize + 2;
-        Ok(Self { dt, pending: VecDeque::with_capacity(capacity), current: None, superseded: 0 })
+        Ok(Self {
+            dt,
+            pending: VecDeque::with_capacity(capacity),
+            current: Latest::none(),
+            superseded: 0,
+        })
     }
 
     /// Sends `value` at step `step` with delay `delay` seconds. Steps must not decrease
@@ -57,12 +64,13 @@ impl<T: Copy> DelayChannel<T> {
         self.pending.push_back(Pending { arrival, value });
     }
 
-    /// The newest sample that has arrived by step `step`, if any.
-    pub fn receive(&mut self, step: u64) -> Option<&T> {
-        while self.pending.front().is_some_and(|p| p.arrival <= step) {
-            self.current = self.pending.pop_front().map(|p| p.value);
+    /// The newest sample that has arrived by step `step`, held: what a compensator half takes.
+    pub fn receive(&mut self, step: u64) -> &Latest<T> {
+        while let Some(p) = self.pending.front().copied().filter(|p| p.arrival <= step) {
+            self.pending.pop_front();
+            self.current.arrive(p.value);
         }
-        self.current.as_ref()
+        &self.current
     }
 
     /// Samples that were overtaken by a newer one and will never be delivered.
@@ -89,7 +97,7 @@ mod tests {
         let mut got = Vec::new();
         for k in 0..10u64 {
             ch.send(k, 0.003, k);
-            got.push(ch.receive(k).copied());
+            got.push(ch.receive(k).get().copied());
         }
         assert_eq!(got[..3], [None, None, None]);
         for (k, g) in got.iter().enumerate().skip(3) {
@@ -105,9 +113,9 @@ mod tests {
         let mut ch = DelayChannel::new(1.0, 10.0).unwrap();
         ch.send(0, 5.0, 'a');
         ch.send(1, 1.0, 'b');
-        assert_eq!(ch.receive(1), None);
-        assert_eq!(ch.receive(2), Some(&'b'));
-        assert_eq!(ch.receive(6), Some(&'b'));
+        assert_eq!(ch.receive(1).get(), None);
+        assert_eq!(ch.receive(2).get(), Some(&'b'));
+        assert_eq!(ch.receive(6).get(), Some(&'b'));
         assert_eq!(ch.superseded(), 1);
     }
 
@@ -115,7 +123,7 @@ mod tests {
     fn receive_holds_the_last_sample_when_nothing_new_arrives() {
         let mut ch = DelayChannel::new(1.0, 2.0).unwrap();
         ch.send(0, 0.0, 7);
-        assert_eq!(ch.receive(0), Some(&7));
-        assert_eq!(ch.receive(100), Some(&7));
+        assert_eq!(ch.receive(0).get(), Some(&7));
+        assert_eq!(ch.receive(100).get(), Some(&7));
     }
 }

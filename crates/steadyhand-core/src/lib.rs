@@ -35,6 +35,7 @@ pub mod compensator;
 pub mod delay;
 pub mod environment;
 pub mod error;
+pub mod limits;
 pub mod metrics;
 pub mod model;
 pub mod operator;
@@ -42,12 +43,14 @@ pub mod presets;
 pub mod scenario;
 pub mod sim;
 pub mod trace;
+pub mod world;
 
 pub use compensator::{
     BackwardSample, BaselineParams, CompensatorKind, CompensatorParams, DeviceCommand, DeviceHalf,
-    EnvironmentHalf, ForwardSample, MmspDeviceHalf, MmspEnvironmentHalf, SmithEnvironmentHalf,
-    SmithParams, TdpaDeviceHalf, TdpaEnvironmentHalf, TdpaParams, UncompensatedDeviceHalf,
-    UncompensatedEnvironmentHalf, WaveDeviceHalf, WaveEnvironmentHalf, WaveParams,
+    EnvironmentHalf, ForwardSample, Latest, MmspDeviceHalf, MmspEnvironmentHalf,
+    SmithEnvironmentHalf, SmithParams, TdpaDeviceHalf, TdpaEnvironmentHalf, TdpaParams,
+    UncompensatedDeviceHalf, UncompensatedEnvironmentHalf, WaveDeviceHalf, WaveEnvironmentHalf,
+    WaveParams,
 };
 pub use delay::DelayProfile;
 pub use environment::{EnvironmentConfig, VirtualEnvironment};
@@ -58,6 +61,7 @@ pub use operator::{Operator, OperatorConfig, Signal};
 pub use scenario::Scenario;
 pub use sim::{Simulator, simulate};
 pub use trace::Trace;
+pub use world::World;
 
 /// Largest number of degrees of freedom a scenario, trace or packet may have.
 pub const MAX_DOF: usize = 6;

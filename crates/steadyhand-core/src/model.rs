@@ -1,8 +1,9 @@
 //! The linear mass-damper `M ẍ + B ẋ = u` and its one discretization.
 //!
 //! The same [`MassDamperZoh`] coefficients drive the device plant (M, B) and both MMSP model
-//! copies (M̂, B̂): design.md §2 requires one discretization everywhere, or the cancellation of
-//! eq. (4)–(8) is only approximate.
+//! copies (M̂, B̂): with one discretization everywhere the cancellation of eq. (4)–(8) is exact
+//! in discrete time; with two it is only approximate (docs/ARCHITECTURE.md, "Discrete time:
+//! rules and invariants").
 //!
 //! # Discretization: exact zero-order hold
 //!
@@ -17,8 +18,8 @@
 //! and for B = 0 (no friction) its limit `v += dt/M·u`, `x += dt·v + dt²/(2M)·u`. `1 − e` is
 //! computed with `expm1`, and for `a·dt < 10⁻³` the coefficients come from their Taylor series
 //! in `a·dt` (the closed form cancels catastrophically there), so that tiny friction and zero
-//! friction join continuously. The map is linear, which is
-//! what makes `x_h = x_m + x_c` independent of F_e in discrete time (design.md §2).
+//! friction join continuously. The map is linear, which is what makes `x_h = x_m + x_c`
+//! independent of F_e in discrete time.
 
 use nalgebra::SVector;
 use serde::{Deserialize, Serialize};

@@ -1,4 +1,5 @@
-//! The paper's scenarios (design.md §3) as ready-made [`Scenario`]s.
+//! The paper's scenarios (its §4, figures 4–6) as ready-made [`Scenario`]s, plus `fig4-3dof`,
+//! figure 4 on a 3-DOF device.
 //!
 //! The paper fixes the device (m = 0.2 kg, b = 3 N·s/m), the wall position (0.20 m) and the
 //! delays; it gives no wall stiffness, coupling gains or force amplitude. The values chosen
@@ -26,7 +27,7 @@ use crate::operator::{OperatorConfig, Signal};
 use crate::scenario::{Delays, Scenario};
 
 /// Names of all presets, in the order `steadyhand presets` lists them.
-pub const NAMES: [&str; 5] = ["fig4", "fig5-tau1", "fig5-tau2", "fig5-both", "fig6"];
+pub const NAMES: [&str; 6] = ["fig4", "fig5-tau1", "fig5-tau2", "fig5-both", "fig6", "fig4-3dof"];
 
 /// The preset called `name`.
 pub fn by_name(name: &str) -> Result<Scenario, ParamError> {
@@ -36,6 +37,7 @@ pub fn by_name(name: &str) -> Result<Scenario, ParamError> {
         "fig5-tau2" => Ok(fig5_tau2()),
         "fig5-both" => Ok(fig5_both()),
         "fig6" => Ok(fig6()),
+        "fig4-3dof" => Ok(fig4_3dof()),
         other => Err(ParamError::UnknownPreset(other.to_owned())),
     }
 }
@@ -133,5 +135,27 @@ pub fn fig6() -> Scenario {
     s.name = "fig6".into();
     s.description = "as fig4 with model error: m_hat = 0.3 kg, b_hat = 5 N s/m".into();
     s.model = MassDamperParams { mass: 0.3, friction: 5.0 };
+    s
+}
+
+/// Figure 4 on a 3-DOF device: the same device, model, delays, coupling, probe and wall, with
+/// the wall plane and the operator force turned onto the diagonal `d = (1, 1, 1)/√3`. The
+/// wall passes through `0.2·d` with outward normal `−d`, and F_h(t) acts along `d`. The
+/// device, model and probe are isotropic, so the motion stays on the diagonal and its
+/// component along `d` is fig4's 1-DOF run (to rounding): a 3-DOF check of the whole loop,
+/// VE solve included.
+pub fn fig4_3dof() -> Scenario {
+    let mut s = fig4();
+    let d = 1.0 / 3f64.sqrt();
+    s.name = "fig4-3dof".into();
+    s.description =
+        "fig4 in 3 DOF: wall and operator force along the diagonal (1,1,1)/sqrt(3)".into();
+    s.dof = 3;
+    let wall = &mut s.environment.walls[0];
+    wall.position = vec![0.2 * d; 3];
+    wall.normal = vec![-d; 3];
+    if let OperatorConfig::Force { direction, .. } = &mut s.operator {
+        *direction = Some(vec![d; 3]);
+    }
     s
 }

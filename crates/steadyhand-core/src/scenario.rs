@@ -30,7 +30,7 @@ use serde::{Deserialize, Serialize};
 use crate::compensator::{BaselineParams, CompensatorParams};
 use crate::delay::DelayProfile;
 use crate::environment::EnvironmentConfig;
-use crate::error::{ParamError, finite, positive};
+use crate::error::{ParamError, TomlError, finite, positive};
 use crate::model::MassDamperParams;
 use crate::operator::OperatorConfig;
 
@@ -97,6 +97,9 @@ fn default_alpha() -> f64 {
 
 impl Scenario {
     /// Checks every field; the error names the first offending one.
+    ///
+    /// First what the constructors check (finite values, positive masses, vector lengths,
+    /// …), then that every value lies in its plausible range ([`crate::limits`]).
     pub fn validate(&self) -> Result<(), ParamError> {
         positive("duration", self.duration)?;
         positive("dt", self.dt)?;
@@ -121,7 +124,7 @@ impl Scenario {
         self.delays.tau1.validate("delays.tau1")?;
         self.delays.tau2.validate("delays.tau2")?;
         self.baselines.validate("baselines")?;
-        Ok(())
+        crate::limits::check_scenario(self)
     }
 
     /// Number of steps the simulation runs: `round(duration / dt)`.
@@ -153,19 +156,98 @@ impl Scenario {
     }
 
     /// Parses and validates a scenario from TOML text.
+    ///
+    /// A syntax or type error is a [`ParamError::Toml`] whose message is one line naming the
+    /// line and the key, e.g. ``line 12, key `device.mass`: invalid type: string "a",
+    /// expected f64``; [`TomlError::detail`] has the parser's full report.
     pub fn from_toml_str(text: &str) -> Result<Self, ParamError> {
-        let s: Scenario = toml::from_str(text).map_err(|e| ParamError::Toml(e.to_string()))?;
+        let s = parse_toml(text).map_err(ParamError::Toml)?;
         s.validate()?;
         Ok(s)
     }
 
     /// The scenario as TOML text that [`Scenario::from_toml_str`] reads back.
     pub fn to_toml_string(&self) -> Result<String, ParamError> {
-        toml::to_string(self).map_err(|e| ParamError::Toml(e.to_string()))
+        toml::to_string(self)
+            .map_err(|e| ParamError::Toml(TomlError::new(None, None, e.to_string(), e.to_string())))
     }
 
     /// A built-in scenario by name (see [`crate::presets`]).
     pub fn preset(name: &str) -> Result<Self, ParamError> {
         crate::presets::by_name(name)
+    }
+}
+
+/// Deserializes a scenario, locating any error by line and dotted key.
+fn parse_toml(text: &str) -> Result<Scenario, TomlError> {
+    let de = toml::Deserializer::parse(text).map_err(|e| {
+        // A syntax error: the parser knows where, not in which field.
+        let line = e.span().map(|span| line_of(text, span.start));
+        let key = line.and_then(|line| key_on_line(text, line));
+        TomlError::new(line, key, e.message(), e.to_string())
+    })?;
+    serde_path_to_error::deserialize(de).map_err(|e| {
+        let path = e.path().to_string();
+        let e = e.into_inner();
+        // An error of the document itself (a missing top-level field) has no useful line.
+        let root = path == ".";
+        let line = if root { None } else { e.span().map(|span| line_of(text, span.start)) };
+        TomlError::new(line, (!root).then_some(path), e.message(), e.to_string())
+    })
+}
+
+/// The 1-based line holding byte `offset` of `text`.
+fn line_of(text: &str, offset: usize) -> usize {
+    let end = offset.min(text.len());
+    text.as_bytes()[..end].iter().filter(|&&b| b == b'\n').count() + 1
+}
+
+/// The dotted key assigned on 1-based `line` (`key = …`), prefixed with the table header
+/// above it: a best guess for syntax errors, for which the parser names no key.
+fn key_on_line(text: &str, line: usize) -> Option<String> {
+    fn bare_key(s: &str) -> Option<&str> {
+        let s = s.trim();
+        let valid = s.starts_with(|c: char| c.is_ascii_alphabetic() || c == '_')
+            && s.chars().all(|c| c.is_ascii_alphanumeric() || "_-.".contains(c));
+        valid.then_some(s)
+    }
+    let (key, _) = text.lines().nth(line - 1)?.split_once('=')?;
+    let key = bare_key(key)?;
+    let table = text
+        .lines()
+        .take(line - 1)
+        .filter_map(|l| {
+            let l = l.split('#').next().unwrap_or_default().trim();
+            let inner = l.strip_prefix('[')?.strip_suffix(']')?;
+            bare_key(inner.trim_start_matches('[').trim_end_matches(']'))
+        })
+        .last();
+    Some(match table {
+        Some(table) => format!("{table}.{key}"),
+        None => key.to_owned(),
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn syntax_errors_name_the_line_and_the_key_under_its_table() {
+        let text = "name = \"x\"\nduration = 1.0\n[device]\nmass = \nfriction = 3.0\n";
+        let Err(ParamError::Toml(e)) = Scenario::from_toml_str(text) else { panic!() };
+        assert_eq!((e.line(), e.key()), (Some(4), Some("device.mass")), "{e}");
+        assert!(e.to_string().starts_with("line 4, key `device.mass`: "), "{e}");
+        assert!(!e.to_string().contains('\n'), "{e}");
+        assert!(e.detail().lines().count() > 1, "{}", e.detail());
+        // A line that assigns nothing has no key.
+        let Err(ParamError::Toml(e)) = Scenario::from_toml_str("[device\n") else { panic!() };
+        assert_eq!((e.line(), e.key()), (Some(1), None), "{e}");
+    }
+
+    #[test]
+    fn a_missing_top_level_field_names_neither_line_nor_key() {
+        let Err(ParamError::Toml(e)) = Scenario::from_toml_str("name = \"x\"\n") else { panic!() };
+        assert_eq!(e.to_string(), "missing field `duration`");
     }
 }

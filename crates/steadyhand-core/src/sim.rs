@@ -1,4 +1,5 @@
-//! The deterministic fixed-step simulator (design.md §1–§2).
+//! The deterministic fixed-step simulator of the loop in docs/ARCHITECTURE.md ("The loop",
+//! "Discrete time: rules and invariants").
 //!
 //! Per step k (t = k·dt), in this order:
 //! 1. the device half reads the newest F_e sample that has come through τ2 and returns the
@@ -132,7 +133,7 @@ impl<const N: usize, D: DeviceHalf<N>, E: EnvironmentHalf<N>> Simulator<N, D, E>
         let tau2 = self.tau2.at(t);
         self.backward.send(k, tau2, reply);
 
-        self.plant.step(&(f_h - command.feedback));
+        self.plant.step(&(f_h - command.f_e_recv));
         self.k += 1;
         Row {
             t,
@@ -146,7 +147,7 @@ impl<const N: usize, D: DeviceHalf<N>, E: EnvironmentHalf<N>> Simulator<N, D, E>
             x_e: self.env.x_e,
             v_e: self.env.v_e,
             f_e,
-            f_e_recv: command.feedback,
+            f_e_recv: command.f_e_recv,
             tau1,
             tau2,
         }

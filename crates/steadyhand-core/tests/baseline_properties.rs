@@ -2,7 +2,7 @@
 //! or construction, never a panic; valid ones give finite forces.
 
 use proptest::prelude::*;
-use steadyhand_core::{CompensatorKind, DelayProfile, ParamError, Scenario, simulate};
+use steadyhand_core::{CompensatorKind, DelayProfile, ParamError, Scenario, limits, simulate};
 
 /// Any f64, with the special values well represented.
 fn any_f64() -> impl Strategy<Value = f64> {
@@ -25,7 +25,10 @@ fn mostly(lo: f64, hi: f64) -> impl Strategy<Value = f64> {
 fn typed(e: &ParamError) -> bool {
     matches!(
         e,
-        ParamError::NotPositive { .. } | ParamError::Negative { .. } | ParamError::Invalid { .. }
+        ParamError::NotPositive { .. }
+            | ParamError::Negative { .. }
+            | ParamError::Invalid { .. }
+            | ParamError::Implausible { .. }
     )
 }
 
@@ -51,10 +54,13 @@ proptest! {
         s.baselines.tdpa.min_velocity = floor;
         s.baselines.tdpa.max_admittance = Some(admittance);
         s.baselines.tdpa.min_force = force_floor;
-        let ok = |x: f64| x.is_finite() && x >= 0.0;
-        let pos = |x: f64| x.is_finite() && x > 0.0;
-        let valid = ok(estimate) && pos(impedance) && ok(drift) && ok(cutoff) && pos(damping)
-            && ok(floor) && pos(admittance) && ok(force_floor);
+        // Valid: non-negative (caps: positive) and finite, and within the plausible range.
+        let ok = |x: f64, r: limits::PlausibleRange| x.is_finite() && x >= 0.0 && r.contains(x);
+        let pos = |x: f64, r: limits::PlausibleRange| ok(x, r) && x > 0.0;
+        let valid = ok(estimate, limits::DELAY) && pos(impedance, limits::IMPEDANCE)
+            && ok(drift, limits::DRIFT_GAIN) && ok(cutoff, limits::FREQUENCY)
+            && pos(damping, limits::DAMPING_CAP) && ok(floor, limits::SPEED)
+            && pos(admittance, limits::ADMITTANCE_CAP) && ok(force_floor, limits::FORCE_FLOOR);
         match s.validate() {
             Ok(()) => prop_assert!(valid),
             Err(e) => { prop_assert!(!valid); prop_assert!(typed(&e), "{}", e); }

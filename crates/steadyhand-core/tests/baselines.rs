@@ -264,11 +264,11 @@ fn tdpa_over_a_bad_network(s: &Scenario) -> TdpaRun {
         let (x_mr, v_mr) = env.reference(forward.channel.receive(k));
         let f_e = ve.step(&x_mr, &v_mr);
         backward.send(k, env.feedback(&f_e));
-        plant.step(&(f_h - cmd.feedback));
+        plant.step(&(f_h - cmd.f_e_recv));
         w_rl = w_rl.min(device.observed_energy());
         w_lr = w_lr.min(env.observed_energy());
         peak = peak.max(f_e.norm());
-        assert!(cmd.feedback.iter().all(|f| f.is_finite()), "step {k}: non-finite force");
+        assert!(cmd.f_e_recv.iter().all(|f| f.is_finite()), "step {k}: non-finite force");
     }
     TdpaRun {
         w_rl,

@@ -8,24 +8,23 @@
 use std::time::Duration;
 
 use pyo3::create_exception;
-use pyo3::exceptions::PyValueError;
+use pyo3::exceptions::{PyOSError, PyValueError};
 use pyo3::prelude::*;
 use pyo3::types::{PyBytes, PyDict};
 use steadyhand_core::compensator::{BoxedDeviceHalf, BoxedEnvironmentHalf};
 use steadyhand_core::{
-    BackwardSample, CompensatorKind, CompensatorParams, DelayProfile, ForwardSample, MAX_DOF,
-    MassDamperParams, Vector, VirtualEnvironment as RsVirtualEnvironment,
+    BackwardSample, CompensatorKind, CompensatorParams, DelayProfile, ForwardSample, Latest,
+    MAX_DOF, MassDamperParams, Vector, VirtualEnvironment as RsVirtualEnvironment,
 };
 use steadyhand_record::SessionInfo;
-use steadyhand_runtime::recording::NodeRecorder;
 use steadyhand_runtime::{
     DeviceNode as RsDeviceNode, DeviceNodeConfig, DeviceSpec, EnvironmentNode as RsEnvironmentNode,
-    EnvironmentNodeConfig, SimulatedDevice, WatchdogConfig, session,
+    EnvironmentNodeConfig, Host, HostError, HostReport, LinkSpec, Node, NodeRecorder,
+    SimulatedDevice, Transport, WatchdogConfig,
 };
 use steadyhand_transport::{
-    Body, DecodeError as RsDecodeError, DeviceState, Emulated, EmulatorConfig, EmulatorStats,
-    Endpoint, EnvironmentForce, Link, Packet as RsPacket, ShmLink, ShmRole, UdpLink, decode,
-    encode_to_vec,
+    Body, DecodeError as RsDecodeError, DeviceState, EmulatorConfig, EnvironmentForce,
+    Packet as RsPacket, ShmRole, decode, encode_to_vec,
 };
 
 use crate::{Error, guarded, param_err, scenario_from_py};
@@ -337,9 +336,9 @@ fn device_step<const N: usize>(
         Some(f) => Some(BackwardSample { f: vector::<N>("f_e", f)?, energy }),
         None => None,
     };
-    let cmd = half.step(&x, &v, received.as_ref());
+    let cmd = half.step(&x, &v, &Latest::from(received));
     Ok((
-        cmd.feedback.as_slice().to_vec(),
+        cmd.f_e_recv.as_slice().to_vec(),
         cmd.sample.x.as_slice().to_vec(),
         cmd.sample.v.as_slice().to_vec(),
         cmd.sample.energy,
@@ -370,9 +369,9 @@ impl DeviceHalf {
         })
     }
 
-    /// One step with the device state (x_m, ẋ_m) and the newest force received (None before
-    /// the first). Returns `(feedback, x_h, v_h, energy)`: the device is pushed with
-    /// `-feedback` (MMSP: α F_e(t − τ2)); send x_h, v_h, energy to the VE.
+    /// One step with the device state (x_m, ẋ_m) and the newest force received so far — held:
+    /// on a tick without a packet pass the last one again; None only before the first. Returns `(f_e_recv, x_h, v_h, energy)`: the device is pushed with
+    /// `-f_e_recv` (MMSP: α F_e(t − τ2)); send x_h, v_h, energy to the VE.
     #[pyo3(signature = (x_m, v_m, f_e=None, energy=0.0))]
     fn step(
         &mut self,
@@ -417,7 +416,7 @@ fn env_reference<const N: usize>(
         (None, None) => None,
         _ => return Err(value_err("give both x_h and v_h, or neither".into())),
     };
-    let (x_mr, v_mr) = half.reference(sample.as_ref());
+    let (x_mr, v_mr) = half.reference(&Latest::from(sample));
     Ok((x_mr.as_slice().to_vec(), v_mr.as_slice().to_vec()))
 }
 
@@ -460,8 +459,8 @@ impl EnvironmentHalf {
         })
     }
 
-    /// The reference `(x_mr, v_mr)` for the VE from the newest device sample (None before the
-    /// first): MMSP x_mr = x_h(t − τ1) − x_s.
+    /// The reference `(x_mr, v_mr)` for the VE from the newest device sample received so far
+    /// (held between packets; None only before the first): MMSP x_mr = x_h(t − τ1) − x_s.
     #[pyo3(signature = (x_h=None, v_h=None, energy=0.0))]
     fn reference(
         &mut self,
@@ -542,46 +541,49 @@ impl VirtualEnvironment {
 }
 
 // ---------------------------------------------------------------------------------------------
-// Runtime nodes over real links
+// Runtime nodes over real links, driven by the runtime's one host
 
-#[allow(clippy::too_many_arguments)]
-/// Builds the link: UDP (`bind`, `peer`) or iceoryx2 (`service`), with what this node sends
-/// delayed by `delay` seconds in the user-space emulator.
-fn endpoint(
+/// The link of a Python node: UDP (`bind`, `peer`) or iceoryx2 (`service`), with what this
+/// node sends delayed by `delay` seconds in the user-space emulator.
+fn link_spec(
     transport: &str,
     role: ShmRole,
     bind: Option<&str>,
     peer: Option<&str>,
     service: &str,
     delay: f64,
-    dof: usize,
-    recorder: Option<&NodeRecorder>,
-) -> PyResult<Endpoint> {
-    let inner: Box<dyn Link> = match transport {
+) -> PyResult<LinkSpec> {
+    let transport = match transport {
         "udp" => {
             let (bind, peer) = match (bind, peer) {
                 (Some(b), Some(p)) => (b, p),
                 _ => return Err(value_err("the udp transport needs bind= and peer=".into())),
             };
-            let peer = peer.parse().map_err(|e| value_err(format!("peer `{peer}`: {e}")))?;
-            Box::new(
-                UdpLink::bind(bind, peer).map_err(|e| value_err(format!("bind `{bind}`: {e}")))?,
-            )
+            let addr = |name: &str, a: &str| {
+                a.parse::<std::net::SocketAddr>()
+                    .map_err(|e| value_err(format!("{name} `{a}` is not an address: {e}")))
+            };
+            Transport::Udp { bind: addr("bind", bind)?, peer: addr("peer", peer)? }
         }
-        "shm" => Box::new(ShmLink::open(role, service).map_err(|e| value_err(e.to_string()))?),
+        "shm" => Transport::Shm { role, service: service.to_owned() },
         other => return Err(value_err(format!("unknown transport `{other}` (udp or shm)"))),
     };
-    let config = EmulatorConfig {
+    let emulator = EmulatorConfig {
         delay: DelayProfile::constant(delay).map_err(param_err)?,
         ..EmulatorConfig::default()
     };
-    let emulated = Emulated::new(inner, config).map_err(|e| value_err(e.to_string()))?;
-    let link: Box<dyn Link> = Box::new(emulated);
-    let link = match recorder {
-        Some(r) => r.tap(link),
-        None => link,
-    };
-    Endpoint::new(link, dof as u8).map_err(|e| value_err(e.to_string()))
+    Ok(LinkSpec { transport, emulator })
+}
+
+/// A host error as a Python exception: opening or using the link is an `OSError`, the
+/// rest `steadyhand.Error`.
+fn host_err(e: HostError) -> PyErr {
+    match e {
+        HostError::Open { .. } | HostError::Send(_) | HostError::Recv(_) => {
+            PyOSError::new_err(e.to_string())
+        }
+        other => value_err(other.to_string()),
+    }
 }
 
 /// The recorder of a node asked to record to `path` (`record=`), if any.
@@ -596,47 +598,31 @@ fn node_recorder(
         SessionInfo::live(role, s, kind, 1.0 / s.dt, None).map_err(|e| value_err(e.to_string()))?;
     NodeRecorder::create(std::path::Path::new(path), &info)
         .map(Some)
-        .map_err(|e| value_err(e.to_string()))
+        .map_err(|e| PyOSError::new_err(e.to_string()))
 }
 
-/// Closes a node's recording; returns `{path, written, dropped}` or None when not recording.
-fn finish_recording<'py>(
+/// A finished host's recording as `{path, written, dropped}`, or None when not recording.
+fn recording_dict<'py>(
     py: Python<'py>,
-    recorder: Option<NodeRecorder>,
+    report: &HostReport,
 ) -> PyResult<Option<Bound<'py, PyDict>>> {
-    let Some(r) = recorder else { return Ok(None) };
-    let report = r.finish().map_err(|e| value_err(e.to_string()))?;
+    let Some(r) = &report.recording else { return Ok(None) };
     let out = PyDict::new(py);
-    out.set_item("path", report.path.display().to_string())?;
-    out.set_item("written", report.written)?;
-    out.set_item("dropped", report.dropped)?;
+    out.set_item("path", r.path.display().to_string())?;
+    out.set_item("written", r.written)?;
+    out.set_item("dropped", r.dropped)?;
     Ok(Some(out))
 }
 
-fn seconds(now: f64) -> PyResult<Duration> {
-    if now.is_finite() && now >= 0.0 {
-        Ok(Duration::from_secs_f64(now))
+fn seconds(name: &str, value: f64) -> PyResult<Duration> {
+    if value.is_finite() && value >= 0.0 {
+        Duration::try_from_secs_f64(value)
+            .map_err(|e| PyValueError::new_err(format!("{name} = {value} s: {e}")))
     } else {
         Err(PyValueError::new_err(format!(
-            "now must be a non-negative number of seconds (got {now})"
+            "{name} must be a non-negative number of seconds (got {value})"
         )))
     }
-}
-
-enum EnvNodeN {
-    D1(RsEnvironmentNode<1>),
-    D2(RsEnvironmentNode<2>),
-    D3(RsEnvironmentNode<3>),
-    D4(RsEnvironmentNode<4>),
-    D5(RsEnvironmentNode<5>),
-    D6(RsEnvironmentNode<6>),
-}
-
-fn make_env_node<const N: usize>(
-    endpoint: Endpoint,
-    config: EnvironmentNodeConfig,
-) -> PyResult<RsEnvironmentNode<N>> {
-    RsEnvironmentNode::new(endpoint, config).map_err(|e| value_err(e.to_string()))
 }
 
 fn stats_dict<'py, T: serde::Serialize>(
@@ -658,13 +644,57 @@ fn stats_dict<'py, T: serde::Serialize>(
     Ok(out)
 }
 
-/// The VE-side runtime node (Rust's `EnvironmentNode`): the compensator's VE half and the
-/// scenario's VE over a real link. Call `step(now)` once per tick from your own loop.
+/// Builds a node's host and starts its recording.
+fn host<Nd: Node>(node: Nd, spec: LinkSpec, recorder: Option<NodeRecorder>) -> PyResult<Host<Nd>> {
+    let mut host = Host::new(node, spec).map_err(host_err)?;
+    if let Some(r) = recorder {
+        host.record(r);
+    }
+    Ok(host)
+}
+
+/// A host that `finish` has consumed is gone: its node ticks no more.
+fn live<H>(host: &mut Option<H>) -> PyResult<&mut H> {
+    host.as_mut().ok_or_else(|| value_err("the node is finished".into()))
+}
+
+enum EnvHostN {
+    D1(Host<RsEnvironmentNode<1>>),
+    D2(Host<RsEnvironmentNode<2>>),
+    D3(Host<RsEnvironmentNode<3>>),
+    D4(Host<RsEnvironmentNode<4>>),
+    D5(Host<RsEnvironmentNode<5>>),
+    D6(Host<RsEnvironmentNode<6>>),
+}
+
+fn make_env_host<const N: usize>(
+    s: &steadyhand_core::Scenario,
+    config: EnvironmentNodeConfig,
+    spec: LinkSpec,
+    recorder: Option<NodeRecorder>,
+) -> PyResult<Host<RsEnvironmentNode<N>>> {
+    let world = RsVirtualEnvironment::<N>::new(&s.environment, s.dt).map_err(param_err)?;
+    let node = RsEnvironmentNode::new(world, config).map_err(|e| value_err(e.to_string()))?;
+    host(node, spec, recorder)
+}
+
+/// The VE-side runtime node (Rust's `EnvironmentNode` driven by the runtime's `Host`): the
+/// compensator's VE half and the scenario's VE over a real link. Call `step(now)` once per
+/// tick from your own loop, `finish(now)` at the end.
 #[pyclass(unsendable, module = "steadyhand._native")]
 pub struct EnvironmentNode {
-    node: EnvNodeN,
-    recorder: Option<NodeRecorder>,
-    delay: f64,
+    host: Option<EnvHostN>,
+    /// The counters at `finish`.
+    final_stats: Option<Py<PyDict>>,
+    /// `peer_left` at `finish`.
+    final_peer_left: bool,
+}
+
+/// Calls `$body` with the live host of a node enum as `$h`.
+macro_rules! with_host {
+    ($enum:ident, $opt:expr, $h:ident => $body:expr) => {
+        per_dof!($enum, live(&mut $opt)?, $h => $body)
+    };
 }
 
 #[pymethods]
@@ -688,47 +718,27 @@ impl EnvironmentNode {
         let s = scenario_from_py(scenario)?;
         guarded(|| {
             let kind: CompensatorKind = compensator.parse().map_err(param_err)?;
+            let spec = link_spec(transport, ShmRole::Environment, bind, peer, service, delay)?;
             let recorder = node_recorder(record, "ve", &s, kind)?;
-            let ep = endpoint(
-                transport,
-                ShmRole::Environment,
-                bind,
-                peer,
-                service,
-                delay,
-                s.dof,
-                recorder.as_ref(),
-            )?;
             let config = EnvironmentNodeConfig {
                 compensator: kind,
-                params: s.compensator_params(),
-                environment: s.environment.clone(),
-                dt: s.dt,
-                rate_hz: 1.0 / s.dt,
-                session_id: session::new_session_id(),
-                max_plausible: 1e3,
-                smooth_playout: true,
+                ..EnvironmentNodeConfig::from_scenario(&s)
             };
             Ok(Self {
-                node: build_dof!(EnvNodeN, s.dof, make_env_node(ep, config)),
-                recorder,
-                delay,
+                host: Some(build_dof!(EnvHostN, s.dof, make_env_host(&s, config, spec, recorder))),
+                final_stats: None,
+                final_peer_left: false,
             })
         })
     }
 
     /// One tick at node time `now` (s, monotonic). Returns a dict: active, x_mr, x_e, f_e.
     fn step<'py>(&mut self, py: Python<'py>, now: f64) -> PyResult<Bound<'py, PyDict>> {
-        let now = seconds(now)?;
+        let now = seconds("now", now)?;
         guarded(|| {
             let out = PyDict::new(py);
-            let Self { node, recorder, delay } = self;
-            let started = recorder.as_mut().map(|r| r.begin_tick(now));
-            per_dof!(EnvNodeN, node, n => {
-                let t = n.step(now).map_err(|e| value_err(e.to_string()))?;
-                if let (Some(r), Some(started)) = (recorder.as_mut(), started) {
-                    r.environment_tick(started, &t, *delay, n, EmulatorStats::default());
-                }
+            with_host!(EnvHostN, self.host, h => {
+                let t = h.step(now).map_err(host_err)?;
                 out.set_item("active", t.active)?;
                 out.set_item("x_mr", t.x_mr.as_slice().to_vec())?;
                 out.set_item("x_e", t.x_e.as_slice().to_vec())?;
@@ -738,55 +748,68 @@ impl EnvironmentNode {
         })
     }
 
-    /// Whether the device ended its session with Bye.
-    fn peer_left(&self) -> bool {
-        per_dof!(EnvNodeN, &self.node, n => n.peer_left())
-    }
-
-    /// Node counters (steps, states received, peak F_e, …).
-    fn stats<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
-        per_dof!(EnvNodeN, &self.node, n => stats_dict(py, &n.stats()))
-    }
-
-    /// Ends the session (sends Bye) and closes the recording; returns
-    /// `{path, written, dropped}` when recording, else None.
-    fn finish<'py>(&mut self, py: Python<'py>, now: f64) -> PyResult<Option<Bound<'py, PyDict>>> {
-        let now = seconds(now)?;
-        if let Some(r) = &self.recorder {
-            r.set_time(now);
+    /// Whether the device ended its session with Bye (after `finish`: whether it had).
+    fn peer_left(&mut self) -> PyResult<bool> {
+        if self.host.is_none() {
+            return Ok(self.final_peer_left);
         }
-        per_dof!(EnvNodeN, &mut self.node, n => n.finish(now).map_err(|e| value_err(e.to_string())))?;
-        finish_recording(py, self.recorder.take())
+        Ok(with_host!(EnvHostN, self.host, h => h.node().peer_left()))
+    }
+
+    /// Node counters (steps, states received, peak F_e, …); after `finish`, the final ones.
+    fn stats<'py>(&mut self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
+        if self.host.is_none()
+            && let Some(s) = &self.final_stats
+        {
+            return Ok(s.bind(py).clone());
+        }
+        with_host!(EnvHostN, self.host, h => stats_dict(py, &h.node().stats()))
+    }
+
+    /// Ends the session: sends Bye, delivers what the emulator still holds (waiting at most
+    /// the emulated delay plus 0.5 s) and closes the recording; returns
+    /// `{path, written, dropped}` when recording, else None. The node ticks no more.
+    fn finish<'py>(&mut self, py: Python<'py>, now: f64) -> PyResult<Option<Bound<'py, PyDict>>> {
+        let now = seconds("now", now)?;
+        let host = self.host.take().ok_or_else(|| value_err("the node is finished".into()))?;
+        per_dof!(EnvHostN, host, h => {
+            self.final_stats = Some(stats_dict(py, &h.node().stats())?.unbind());
+            self.final_peer_left = h.node().peer_left();
+            let report = h.finish(now).map_err(host_err)?;
+            recording_dict(py, &report)
+        })
     }
 }
 
-enum DevNodeN {
-    D1(RsDeviceNode<1, SimulatedDevice<1>>),
-    D2(RsDeviceNode<2, SimulatedDevice<2>>),
-    D3(RsDeviceNode<3, SimulatedDevice<3>>),
-    D4(RsDeviceNode<4, SimulatedDevice<4>>),
-    D5(RsDeviceNode<5, SimulatedDevice<5>>),
-    D6(RsDeviceNode<6, SimulatedDevice<6>>),
+enum DevHostN {
+    D1(Host<RsDeviceNode<1, SimulatedDevice<1>>>),
+    D2(Host<RsDeviceNode<2, SimulatedDevice<2>>>),
+    D3(Host<RsDeviceNode<3, SimulatedDevice<3>>>),
+    D4(Host<RsDeviceNode<4, SimulatedDevice<4>>>),
+    D5(Host<RsDeviceNode<5, SimulatedDevice<5>>>),
+    D6(Host<RsDeviceNode<6, SimulatedDevice<6>>>),
 }
 
-fn make_dev_node<const N: usize>(
+fn make_dev_host<const N: usize>(
     s: &steadyhand_core::Scenario,
-    endpoint: Endpoint,
     config: DeviceNodeConfig,
     spec: DeviceSpec,
-) -> PyResult<RsDeviceNode<N, SimulatedDevice<N>>> {
+    link: LinkSpec,
+    recorder: Option<NodeRecorder>,
+) -> PyResult<Host<RsDeviceNode<N, SimulatedDevice<N>>>> {
     let device = SimulatedDevice::<N>::new(s, spec).map_err(param_err)?;
-    RsDeviceNode::new(device, endpoint, config).map_err(|e| value_err(e.to_string()))
+    let node = RsDeviceNode::new(device, config).map_err(|e| value_err(e.to_string()))?;
+    host(node, link, recorder)
 }
 
-/// The device-side runtime node (Rust's `DeviceNode`) with the scenario's simulated device
-/// (plant + operator), over a real link. `handshake(now)` until it returns True, then
-/// `step(now)` once per tick.
+/// The device-side runtime node (Rust's `DeviceNode` driven by the runtime's `Host`) with the
+/// scenario's simulated device (plant + operator), over a real link. `handshake(now)` until it
+/// returns True, then `step(now)` once per tick, `finish(now)` at the end.
 #[pyclass(unsendable, module = "steadyhand._native")]
 pub struct DeviceNode {
-    node: DevNodeN,
-    recorder: Option<NodeRecorder>,
-    delay: f64,
+    host: Option<DevHostN>,
+    /// The counters at `finish`.
+    final_stats: Option<Py<PyDict>>,
 }
 
 #[pymethods]
@@ -815,84 +838,75 @@ impl DeviceNode {
         let s = scenario_from_py(scenario)?;
         guarded(|| {
             let kind: CompensatorKind = compensator.parse().map_err(param_err)?;
+            let watchdog = WatchdogConfig {
+                timeout: seconds("watchdog_timeout", watchdog_timeout)?,
+                ramp: seconds("watchdog_ramp", watchdog_ramp)?,
+            };
+            let spec = DeviceSpec::new(max_force);
+            spec.validate().map_err(param_err)?;
+            let link = link_spec(transport, ShmRole::Device, bind, peer, service, delay)?;
             let recorder = node_recorder(record, "device", &s, kind)?;
-            let ep = endpoint(
-                transport,
-                ShmRole::Device,
-                bind,
-                peer,
-                service,
-                delay,
-                s.dof,
-                recorder.as_ref(),
-            )?;
             let config = DeviceNodeConfig {
                 compensator: kind,
-                params: s.compensator_params(),
-                dt: s.dt,
-                rate_hz: 1.0 / s.dt,
-                session_id: session::new_session_id(),
-                watchdog: WatchdogConfig {
-                    timeout: seconds(watchdog_timeout)?,
-                    ramp: seconds(watchdog_ramp)?,
-                },
-                max_plausible_force: 100.0 * max_force,
+                watchdog,
+                ..DeviceNodeConfig::from_scenario(&s)
             };
-            let spec = DeviceSpec { max_force, max_stiffness: 1e4, workspace: [0.5; MAX_DOF] };
             Ok(Self {
-                node: build_dof!(DevNodeN, s.dof, make_dev_node(&s, ep, config, spec)),
-                recorder,
-                delay,
+                host: Some(build_dof!(
+                    DevHostN,
+                    s.dof,
+                    make_dev_host(&s, config, spec, link, recorder)
+                )),
+                final_stats: None,
             })
         })
     }
 
     /// Runs the handshake only; True once the VE has answered.
     fn handshake(&mut self, now: f64) -> PyResult<bool> {
-        let now = seconds(now)?;
-        guarded(
-            || per_dof!(DevNodeN, &mut self.node, n => n.handshake(now).map_err(|e| value_err(e.to_string()))),
-        )
+        let now = seconds("now", now)?;
+        guarded(|| Ok(with_host!(DevHostN, self.host, h => h.handshake(now).map_err(host_err)?)))
     }
 
-    /// One tick at node time `now` (s). Returns a dict: x_m, x_h, feedback, force, gain, link.
+    /// One tick at node time `now` (s). Returns a dict: x_m, x_h, f_e_recv (α F_e(t − τ2)),
+    /// force, gain, link.
     fn step<'py>(&mut self, py: Python<'py>, now: f64) -> PyResult<Bound<'py, PyDict>> {
-        let now = seconds(now)?;
+        let now = seconds("now", now)?;
         guarded(|| {
             let out = PyDict::new(py);
-            let Self { node, recorder, delay } = self;
-            let started = recorder.as_mut().map(|r| r.begin_tick(now));
-            per_dof!(DevNodeN, node, n => {
-                let sim_t = n.device().time();
-                let t = n.step(now).map_err(|e| value_err(e.to_string()))?;
-                if let (Some(r), Some(started)) = (recorder.as_mut(), started) {
-                    let f_h = *n.device().operator_force();
-                    r.device_tick(started, sim_t, &t, &f_h, *delay, n, EmulatorStats::default());
-                }
+            with_host!(DevHostN, self.host, h => {
+                let t = h.step(now).map_err(host_err)?;
                 out.set_item("x_m", t.x_m.as_slice().to_vec())?;
                 out.set_item("x_h", t.x_h.as_slice().to_vec())?;
-                out.set_item("feedback", t.feedback.as_slice().to_vec())?;
+                out.set_item("f_e_recv", t.f_e_recv.as_slice().to_vec())?;
                 out.set_item("force", t.force.as_slice().to_vec())?;
                 out.set_item("gain", t.gain)?;
-                out.set_item("link", format!("{:?}", t.link).to_lowercase())?;
+                out.set_item("link", t.link.as_str())?;
             });
             Ok(out)
         })
     }
 
-    /// Node counters.
-    fn stats<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
-        per_dof!(DevNodeN, &self.node, n => stats_dict(py, &n.stats()))
+    /// Node counters; after `finish`, the final ones.
+    fn stats<'py>(&mut self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
+        if self.host.is_none()
+            && let Some(s) = &self.final_stats
+        {
+            return Ok(s.bind(py).clone());
+        }
+        with_host!(DevHostN, self.host, h => stats_dict(py, &h.node().stats()))
     }
 
-    /// Ends the session (sends Bye) and closes the recording; returns
-    /// `{path, written, dropped}` when recording, else None.
+    /// Ends the session: commands zero force, sends Bye, delivers what the emulator still
+    /// holds (waiting at most the emulated delay plus 0.5 s) and closes the recording; returns
+    /// `{path, written, dropped}` when recording, else None. The node ticks no more.
     fn finish<'py>(&mut self, py: Python<'py>, now: f64) -> PyResult<Option<Bound<'py, PyDict>>> {
-        let now = seconds(now)?;
-        if let Some(r) = &self.recorder {
-            r.set_time(now);
-        }
-        per_dof!(DevNodeN, &mut self.node, n => n.finish(now).map_err(|e| value_err(e.to_string())))?;
-        finish_recording(py, self.recorder.take())
+        let now = seconds("now", now)?;
+        let host = self.host.take().ok_or_else(|| value_err("the node is finished".into()))?;
+        per_dof!(DevHostN, host, h => {
+            self.final_stats = Some(stats_dict(py, &h.node().stats())?.unbind());
+            let report = h.finish(now).map_err(host_err)?;
+            recording_dict(py, &report)
+        })
     }
 }

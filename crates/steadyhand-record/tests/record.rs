@@ -7,8 +7,6 @@ use std::sync::{Arc, Condvar, Mutex};
 use std::time::Duration;
 
 use proptest::prelude::*;
-use steadyhand_core::environment::WallParams;
-use steadyhand_core::operator::OperatorConfig;
 use steadyhand_core::{CompensatorKind, Scenario, Trace, simulate};
 use steadyhand_record::{
     self as record, Compression, DelayRecord, DeviceRecord, DofVec, McapSink, Record, RecordError,
@@ -30,21 +28,9 @@ fn scenario(name: &str, duration: f64) -> Scenario {
     s
 }
 
-/// fig4 turned into a 3-DOF contact with a diagonal wall.
+/// fig4 as a 3-DOF contact with a diagonal wall.
 fn three_dof(duration: f64) -> Scenario {
-    let mut s = scenario("fig4", duration);
-    let d = 1.0 / 3f64.sqrt();
-    s.dof = 3;
-    let wall = s.environment.walls[0].clone();
-    s.environment.walls = vec![WallParams {
-        position: vec![0.2 * d; 3],
-        normal: vec![-d; 3],
-        stiffness: wall.stiffness,
-        damping: wall.damping,
-    }];
-    let OperatorConfig::Force { signal, .. } = s.operator.clone() else { unreachable!() };
-    s.operator = OperatorConfig::Force { signal, direction: Some(vec![d; 3]) };
-    s
+    scenario("fig4-3dof", duration)
 }
 
 fn record_simulation(

@@ -2,7 +2,7 @@
 //!
 //! [`HapticDevice`] is shaped like what haptic SDKs (OpenHaptics, CHAI3D, Force Dimension
 //! SDK) offer: read the handle's position and velocity, command a force, and a specification
-//! with the force and stiffness the hardware can render and its workspace. A real device
+//! with the largest force the hardware may render. A real device
 //! adapter implements it over the vendor SDK; [`SimulatedDevice`] implements it with the core
 //! plant (`M ẍ_m + B ẋ_m = F_h + u`, paper eq. 3) pushed by an operator model.
 
@@ -10,26 +10,39 @@ use std::fmt;
 
 use steadyhand_core::{MassDamper, Operator, ParamError, Scenario, Vector};
 
-/// What the hardware can do. A node never commands more than `max_force`.
+/// What the hardware can do. A node never commands more than `max_force`, and drops force
+/// samples above [`DeviceSpec::max_plausible_force`] as implausible.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct DeviceSpec {
     /// Largest force the device may render, per Euclidean norm (N).
     pub max_force: f64,
-    /// Largest stiffness the device renders stably (N/m), for VE designers.
-    pub max_stiffness: f64,
-    /// Half-extent of the workspace around the origin along each axis (m).
-    pub workspace: [f64; steadyhand_core::MAX_DOF],
 }
 
+/// A received force this many times the device's `max_force` is implausible: dropped and
+/// counted, never fed to the compensator (a VE legitimately asks for more than the device
+/// renders — the limiter clamps that — but not for orders of magnitude more).
+pub const PLAUSIBLE_FORCE_FACTOR: f64 = 100.0;
+
 impl DeviceSpec {
-    /// Checks that the limits are positive and finite.
+    /// A device that may render up to `max_force` newtons.
+    pub fn new(max_force: f64) -> Self {
+        Self { max_force }
+    }
+
+    /// Checks that the limit is positive and finite.
     pub fn validate(&self) -> Result<(), ParamError> {
-        for (name, v) in [("max_force", self.max_force), ("max_stiffness", self.max_stiffness)] {
-            if !(v.is_finite() && v > 0.0) {
-                return Err(ParamError::NotPositive { field: format!("device.{name}"), value: v });
-            }
+        if !(self.max_force.is_finite() && self.max_force > 0.0) {
+            return Err(ParamError::NotPositive {
+                field: "device.max_force".into(),
+                value: self.max_force,
+            });
         }
         Ok(())
+    }
+
+    /// The largest ‖F_e‖ a node accepts from the VE (N): [`PLAUSIBLE_FORCE_FACTOR`] × `max_force`.
+    pub fn max_plausible_force(&self) -> f64 {
+        PLAUSIBLE_FORCE_FACTOR * self.max_force
     }
 }
 
@@ -40,6 +53,9 @@ pub struct DeviceReading<const N: usize> {
     pub x: Vector<N>,
     /// Velocity ẋ_m (m/s).
     pub v: Vector<N>,
+    /// The operator's force F_h (N), where the device can tell (a force sensor in the handle,
+    /// or a simulated operator); recorded, never used for control.
+    pub f_h: Option<Vector<N>>,
 }
 
 /// A device failure reported by an adapter.
@@ -57,7 +73,30 @@ impl std::error::Error for DeviceError {}
 /// A force-controlled haptic device with N degrees of freedom.
 ///
 /// Per tick the node calls [`HapticDevice::read`] once, then [`HapticDevice::command_force`]
-/// once with a finite force whose norm is at most `spec().max_force`.
+/// once with a finite force whose norm is at most `spec().max_force`. An adapter over a
+/// vendor SDK:
+///
+/// ```
+/// use steadyhand_core::Vector;
+/// use steadyhand_runtime::{DeviceError, DeviceReading, DeviceSpec, HapticDevice};
+///
+/// struct Falcon { spec: DeviceSpec, commanded: Vector<3> /* , sdk handle … */ }
+///
+/// impl HapticDevice<3> for Falcon {
+///     fn spec(&self) -> &DeviceSpec { &self.spec }
+///     fn read(&mut self) -> Result<DeviceReading<3>, DeviceError> {
+///         // sdk.position(), sdk.velocity(); no force sensor in this handle
+///         Ok(DeviceReading { x: Vector::zeros(), v: Vector::zeros(), f_h: None })
+///     }
+///     fn command_force(&mut self, force: &Vector<3>) -> Result<(), DeviceError> {
+///         self.commanded = *force; // sdk.set_force(force)
+///         Ok(())
+///     }
+/// }
+/// let mut falcon = Falcon { spec: DeviceSpec::new(9.0), commanded: Vector::zeros() };
+/// assert_eq!(falcon.spec().max_plausible_force(), 900.0);
+/// falcon.command_force(&Vector::<3>::new(0.0, 1.0, 0.0)).unwrap();
+/// ```
 pub trait HapticDevice<const N: usize> {
     /// The device's limits.
     fn spec(&self) -> &DeviceSpec;
@@ -116,7 +155,7 @@ impl<const N: usize> HapticDevice<N> for SimulatedDevice<N> {
 
     fn read(&mut self) -> Result<DeviceReading<N>, DeviceError> {
         self.f_h = self.operator.force(self.time(), &self.plant.x, &self.plant.v);
-        Ok(DeviceReading { x: self.plant.x, v: self.plant.v })
+        Ok(DeviceReading { x: self.plant.x, v: self.plant.v, f_h: Some(self.f_h) })
     }
 
     fn command_force(&mut self, force: &Vector<N>) -> Result<(), DeviceError> {

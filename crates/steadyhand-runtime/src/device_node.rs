@@ -1,50 +1,86 @@
-//! The device-side node: a haptic device, the compensator's device half and a link.
+//! The device-side node: a haptic device and the compensator's device half, as a state
+//! machine with no I/O (quinn-proto style: datagrams in, packets out, explicit `now`).
 //!
-//! Per [`DeviceNode::step`] (call it from the device's 1 kHz callback or use
-//! [`crate::pacer::run`]):
-//! 1. drain the link: the newest EnvironmentForce wins; control packets run the
-//!    [`Session`] handshake (a new VE session resets the device half: its model state x_c
-//!    belonged to the old VE);
-//! 2. scale the newest F_e by the watchdog gain and limit it so that `α F_e` stays within the
-//!    device's `max_force`;
-//! 3. read x_m, ẋ_m from the device and step the device half with that force (MMSP: eq. 4,
-//!    x_h = x_m + x_c) — the model must integrate exactly the force the device will feel, or
-//!    x_h would no longer cancel F_e;
-//! 4. command the device half's feedback through a final [`ForceLimiter`] — finite and within
-//!    `max_force`, always, whatever a compensator computes;
-//! 5. send x_h, ẋ_h to the VE.
+//! Per tick, the caller (the [`Host`](crate::host::Host), or an app with its own link):
+//! 1. hands every datagram that arrived to [`DeviceNode::handle_datagram`]: the newest
+//!    EnvironmentForce is held as the latest F_e; control packets run the handshake (a new VE
+//!    session resets what belonged to the old VE — for MMSP nothing, its model x_c is the
+//!    device's own);
+//! 2. calls [`DeviceNode::tick`], which
+//!    - scales the latest F_e by the watchdog gain and limits it so that `α F_e` stays within
+//!      the device's `max_force`;
+//!    - reads x_m, ẋ_m from the device and steps the device half with that force (MMSP: eq. 4,
+//!      x_h = x_m + x_c) — the model must integrate exactly the force the device will feel, or
+//!      x_h would no longer cancel F_e;
+//!    - commands the half's α F_e(t − τ2) through a final [`ForceLimiter`] — finite and within
+//!      `max_force`, always, whatever a compensator computes;
+//!    - queues x_h, ẋ_h for the VE;
+//! 3. sends what [`DeviceNode::poll_transmit`] returns until it returns `None`.
+//!
+//! ```
+//! use std::time::Duration;
+//! use steadyhand_core::Scenario;
+//! use steadyhand_runtime::{DeviceNode, DeviceNodeConfig, DeviceSpec, SimulatedDevice};
+//!
+//! let scenario = Scenario::preset("fig4").unwrap();
+//! let device = SimulatedDevice::<1>::new(&scenario, DeviceSpec::new(20.0)).unwrap();
+//! let mut node = DeviceNode::new(device, DeviceNodeConfig::from_scenario(&scenario)).unwrap();
+//! let now = Duration::ZERO;
+//! let tick = node.tick(now).unwrap(); // no VE yet: no force
+//! assert_eq!(tick.force[0], 0.0);
+//! // A Hello (the VE is not known yet), then the first DeviceState.
+//! let kinds: Vec<_> = std::iter::from_fn(|| node.poll_transmit()).map(|p| p.kind()).collect();
+//! assert_eq!(kinds.len(), 2);
+//! ```
 
 use std::time::Duration;
 
 use hdrhistogram::Histogram;
 use serde::Serialize;
 use steadyhand_core::compensator::BoxedDeviceHalf;
-use steadyhand_core::{BackwardSample, CompensatorKind, CompensatorParams, Vector};
-use steadyhand_transport::{Body, Endpoint, EndpointStats, LinkStats};
+use steadyhand_core::{
+    BackwardSample, CompensatorKind, CompensatorParams, Latest, ParamError, Scenario, Vector,
+};
+use steadyhand_transport::{Body, EndpointStats, Packet};
 
+use crate::connection::{Connection, Received};
 use crate::device::HapticDevice;
 use crate::safety::{ForceLimiter, LinkEvent, LinkState, Watchdog, WatchdogConfig};
-use crate::session::{PeerEvent, Session, send_best_effort};
-use crate::{NodeError, RttSummary, wire};
+use crate::session::{PeerEvent, new_session_id};
+use crate::{NodeError, RttSummary};
 
 /// How the device node is set up.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct DeviceNodeConfig {
-    /// Which compensator's device half to run.
+    /// Which compensator's device half to run (ignored by [`DeviceNode::with_half_factory`]).
     pub compensator: CompensatorKind,
     /// M̂, B̂, α.
     pub params: CompensatorParams,
-    /// Step of the device half's model (s); normally 1 / rate.
-    pub dt: f64,
-    /// Loop rate announced in Hello (Hz).
+    /// Loop rate (Hz): the device half's model steps at dt = 1 / rate, and Hello announces it.
     pub rate_hz: f64,
     /// This node's session id.
     pub session_id: u64,
     /// Link watchdog timing.
     pub watchdog: WatchdogConfig,
-    /// Force samples with ‖F_e‖ above this (N) are implausible: dropped and counted, never
-    /// fed to the compensator. A sensible value is 10–100 × the device's max force.
-    pub max_plausible_force: f64,
+}
+
+impl DeviceNodeConfig {
+    /// MMSP with the scenario's model (M̂, B̂, α) at its rate 1/dt, a fresh session id and the
+    /// default watchdog; change any field afterwards.
+    pub fn from_scenario(scenario: &Scenario) -> Self {
+        Self {
+            compensator: CompensatorKind::Mmsp,
+            params: scenario.compensator_params(),
+            rate_hz: 1.0 / scenario.dt,
+            session_id: new_session_id(),
+            watchdog: WatchdogConfig::default(),
+        }
+    }
+
+    /// The step dt = 1 / rate (s).
+    pub fn dt(&self) -> f64 {
+        1.0 / self.rate_hz
+    }
 }
 
 /// Everything one device tick did.
@@ -52,16 +88,21 @@ pub struct DeviceNodeConfig {
 pub struct DeviceTick<const N: usize> {
     /// Node time of the tick.
     pub now: Duration,
+    /// Ticks before this one (so `tick · dt` is the device's model time).
+    pub tick: u64,
     /// x_m.
     pub x_m: Vector<N>,
     /// ẋ_m.
     pub v_m: Vector<N>,
+    /// F_h, when the device reports it.
+    pub f_h: Option<Vector<N>>,
     /// x_h sent.
     pub x_h: Vector<N>,
     /// ẋ_h sent.
     pub v_h: Vector<N>,
-    /// Feedback from the device half (α F_e(t − τ2), after watchdog gain and limit).
-    pub feedback: Vector<N>,
+    /// α F_e(t − τ2) from the device half (after watchdog gain and input limit), in F_e's
+    /// sign convention: the device is pushed with its negative.
+    pub f_e_recv: Vector<N>,
     /// Force commanded on the device (N).
     pub force: Vector<N>,
     /// Watchdog gain applied.
@@ -73,7 +114,7 @@ pub struct DeviceTick<const N: usize> {
 }
 
 /// Counters of the device node.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize)]
 pub struct DeviceNodeStats {
     /// Ticks run.
     pub steps: u64,
@@ -95,147 +136,176 @@ pub struct DeviceNodeStats {
     pub compensator_resets: u64,
 }
 
-/// The device-side runtime node.
+/// Builds a fresh device half (at start, after a VE restart, after a non-finite state).
+pub type DeviceHalfFactory<const N: usize> =
+    Box<dyn Fn() -> Result<BoxedDeviceHalf<N>, ParamError> + Send>;
+
+/// The device-side runtime node; see the module docs.
 pub struct DeviceNode<const N: usize, D: HapticDevice<N>> {
     device: D,
     config: DeviceNodeConfig,
+    make_half: DeviceHalfFactory<N>,
     half: BoxedDeviceHalf<N>,
-    endpoint: Endpoint,
-    session: Session,
-    received: Option<BackwardSample<N>>,
+    connection: Connection,
+    /// The latest F_e received, held between arrivals (none before the first of a session).
+    latest: Latest<BackwardSample<N>>,
     watchdog: Watchdog,
     /// Limits F_e before the compensator sees it (to max_force / |α|).
     input_limiter: ForceLimiter,
     /// The last guard on what is commanded.
     limiter: ForceLimiter,
+    max_plausible_force: f64,
     rtt: Histogram<u64>,
     stats: DeviceNodeStats,
 }
 
 impl<const N: usize, D: HapticDevice<N>> DeviceNode<N, D> {
-    /// A node driving `device` over `endpoint`.
-    pub fn new(device: D, endpoint: Endpoint, config: DeviceNodeConfig) -> Result<Self, NodeError> {
-        device.spec().validate()?;
-        if usize::from(endpoint.dof()) != N {
-            return Err(NodeError::Config(format!(
-                "endpoint carries {} DOF, device has {N}",
-                endpoint.dof()
-            )));
-        }
-        let half = config.compensator.device_half::<N>(&config.params, config.dt)?;
-        let max_force = device.spec().max_force;
-        let limiter = ForceLimiter::new(max_force);
-        let alpha = config.params.alpha.abs();
-        let input_limiter =
-            ForceLimiter::new(if alpha > 0.0 { max_force / alpha } else { max_force });
-        Ok(Self {
-            input_limiter,
+    /// A node driving `device` with the device half of `config.compensator`.
+    pub fn new(device: D, config: DeviceNodeConfig) -> Result<Self, NodeError> {
+        let (kind, params, dt) = (config.compensator, config.params, config.dt());
+        Self::with_half_factory(
             device,
+            config,
+            Box::new(move || kind.device_half::<N>(&params, dt)),
+        )
+    }
+
+    /// A node running halves built by `make_half` (any [`steadyhand_core::DeviceHalf`]).
+    pub fn with_half_factory(
+        device: D,
+        config: DeviceNodeConfig,
+        make_half: DeviceHalfFactory<N>,
+    ) -> Result<Self, NodeError> {
+        device.spec().validate()?;
+        if !(config.rate_hz.is_finite() && config.rate_hz > 0.0) {
+            return Err(
+                ParamError::NotPositive { field: "rate_hz".into(), value: config.rate_hz }.into()
+            );
+        }
+        let half = make_half()?;
+        let spec = *device.spec();
+        let alpha = config.params.alpha.abs();
+        Ok(Self {
+            input_limiter: ForceLimiter::new(if alpha > 0.0 {
+                spec.max_force / alpha
+            } else {
+                spec.max_force
+            }),
+            limiter: ForceLimiter::new(spec.max_force),
+            max_plausible_force: spec.max_plausible_force(),
+            device,
+            make_half,
             half,
-            session: Session::new(config.session_id, N as u8, config.rate_hz),
-            endpoint,
-            received: None,
+            connection: Connection::new(config.session_id, N, config.rate_hz)?,
+            latest: Latest::none(),
             watchdog: Watchdog::new(config.watchdog),
-            limiter,
             rtt: Histogram::new_with_bounds(1, 600_000_000_000, 3).expect("static bounds"),
-            stats: DeviceNodeStats {
-                steps: 0,
-                forces_received: 0,
-                peer_joins: 0,
-                peer_byes: 0,
-                link_events: 0,
-                forces_clamped: 0,
-                forces_non_finite: 0,
-                forces_rejected: 0,
-                compensator_resets: 0,
-            },
+            stats: DeviceNodeStats::default(),
             config,
         })
     }
 
-    /// Runs only the session handshake (Hello until the VE answers) without touching the
-    /// device; returns whether the VE is known. Lets an app wait for its peer before it
-    /// starts the haptic loop.
-    pub fn handshake(&mut self, now: Duration) -> Result<bool, NodeError> {
-        self.endpoint.poll()?;
-        if let Some(PeerEvent::Joined(_)) = self.session.handle_control(&mut self.endpoint, now)? {
-            self.stats.peer_joins += 1;
-        }
-        Ok(self.session.peer().is_some())
+    /// One datagram that arrived at node time `now`.
+    pub fn handle_datagram(&mut self, now: Duration, frame: &[u8]) -> Result<(), NodeError> {
+        let received = self.connection.handle_datagram(now, frame);
+        self.handle_received(now, received)
     }
 
-    /// One tick at node time `now` (monotonic, from the node's start).
-    pub fn step(&mut self, now: Duration) -> Result<DeviceTick<N>, NodeError> {
-        let newest = self.endpoint.poll()?;
-        match self.session.handle_control(&mut self.endpoint, now)? {
-            Some(PeerEvent::Joined(_)) => {
-                // A new VE: its model copy x_s starts at zero, so must ours (x_c).
-                self.half = self
-                    .config
-                    .compensator
-                    .device_half::<N>(&self.config.params, self.config.dt)?;
-                self.received = None;
+    /// One already decoded packet that arrived at `now` (it goes through the same
+    /// newest-wins and session checks as a datagram).
+    pub fn handle_packet(&mut self, now: Duration, packet: Packet) -> Result<(), NodeError> {
+        let received = self.connection.handle_packet(now, packet);
+        self.handle_received(now, received)
+    }
+
+    fn handle_received(&mut self, now: Duration, received: Received) -> Result<(), NodeError> {
+        match received {
+            Received::State(p) => {
+                if let Body::EnvironmentForce(f) = p.body {
+                    let sample = BackwardSample::<N>::from(&f);
+                    if sample.f.norm() > self.max_plausible_force {
+                        self.stats.forces_rejected += 1;
+                    } else {
+                        self.latest.arrive(sample);
+                        self.stats.forces_received += 1;
+                    }
+                    self.watchdog.heard(now);
+                    let now_ns = u64::try_from(now.as_nanos()).unwrap_or(u64::MAX);
+                    if p.echo_ns > 0 && now_ns > p.echo_ns {
+                        self.rtt.saturating_record(now_ns - p.echo_ns);
+                    }
+                }
+            }
+            Received::Peer(PeerEvent::Joined(_)) => {
+                // A new VE. The old VE's last force is not the new one's.
+                self.latest.clear();
+                if !self.half.survives_peer_restart() {
+                    self.half = (self.make_half)()?;
+                }
                 self.stats.peer_joins += 1;
             }
-            Some(PeerEvent::Left(_)) => {
+            Received::Peer(PeerEvent::Left(_)) => {
                 self.watchdog.peer_left();
                 self.stats.peer_byes += 1;
             }
-            None => {}
+            Received::Nothing => {}
         }
-        if let Some(p) = newest
-            && let Body::EnvironmentForce(f) = p.body
-        {
-            let sample = wire::backward_sample::<N>(&f);
-            if sample.f.norm() > self.config.max_plausible_force {
-                self.stats.forces_rejected += 1;
-            } else {
-                self.received = Some(sample);
-                self.stats.forces_received += 1;
-            }
-            self.watchdog.heard(now);
-            let now_ns = now.as_nanos() as u64;
-            if p.echo_ns > 0 && now_ns > p.echo_ns {
-                self.rtt.saturating_record(now_ns - p.echo_ns);
-            }
-        }
+        Ok(())
+    }
 
+    /// Runs only the handshake timer (Hello until the VE answers) without touching the device;
+    /// returns whether the VE is known. Lets an app wait for its peer before it starts the
+    /// haptic loop.
+    pub fn handshake(&mut self, now: Duration) -> bool {
+        self.connection.poll(now);
+        self.connection.peer().is_some()
+    }
+
+    /// One tick at node time `now` (monotonic, from the node's start).
+    pub fn tick(&mut self, now: Duration) -> Result<DeviceTick<N>, NodeError> {
+        if self.connection.is_closed() {
+            return Err(NodeError::Closed);
+        }
+        self.connection.poll(now);
         let (gain, event) = self.watchdog.update(now);
         if event.is_some() {
             self.stats.link_events += 1;
         }
-        let applied = self.received.map(|s| BackwardSample {
-            f: self.input_limiter.limit(&(s.f * gain)),
-            energy: s.energy,
-        });
+        let applied: Latest<_> = self
+            .latest
+            .get()
+            .map(|s| BackwardSample {
+                f: self.input_limiter.limit(&(s.f * gain)),
+                energy: s.energy,
+            })
+            .into();
         let reading = self.device.read()?;
-        let cmd = self.half.step(&reading.x, &reading.v, applied.as_ref());
-        let force = self.limiter.limit(&(-cmd.feedback));
+        let cmd = self.half.step(&reading.x, &reading.v, &applied);
+        let force = self.limiter.limit(&(-cmd.f_e_recv));
         self.device.command_force(&force)?;
 
         let sample = &cmd.sample;
         if sample.x.iter().chain(sample.v.iter()).all(|c| c.is_finite()) {
-            let echo = self.endpoint.peer_sent_ns().unwrap_or(0);
-            let state =
-                self.session.packet(now, echo, Body::DeviceState(wire::device_state(sample)));
-            send_best_effort(&mut self.endpoint, &state)?;
+            self.connection.send(now, Body::DeviceState(sample.into()));
         } else {
             // The model state overflowed (absurd but plausible forces for a long time): start
             // the model over rather than stop the loop or send garbage.
-            self.half =
-                self.config.compensator.device_half::<N>(&self.config.params, self.config.dt)?;
+            self.half = (self.make_half)()?;
             self.stats.compensator_resets += 1;
         }
+        let tick = self.stats.steps;
         self.stats.steps += 1;
         self.stats.forces_clamped = self.input_limiter.clamped + self.limiter.clamped;
         self.stats.forces_non_finite = self.limiter.non_finite;
         Ok(DeviceTick {
             now,
+            tick,
             x_m: reading.x,
             v_m: reading.v,
+            f_h: reading.f_h,
             x_h: cmd.sample.x,
             v_h: cmd.sample.v,
-            feedback: cmd.feedback,
+            f_e_recv: cmd.f_e_recv,
             force,
             gain,
             link: self.watchdog.state(),
@@ -243,10 +313,21 @@ impl<const N: usize, D: HapticDevice<N>> DeviceNode<N, D> {
         })
     }
 
-    /// Ends the session (sends Bye).
-    pub fn finish(&mut self, now: Duration) -> Result<(), NodeError> {
+    /// The next packet to send, if any.
+    pub fn poll_transmit(&mut self) -> Option<Packet> {
+        self.connection.poll_transmit()
+    }
+
+    /// Ends the session: commands zero force and queues the Byes. Later ticks are refused.
+    pub fn close(&mut self, now: Duration) -> Result<(), NodeError> {
         self.device.command_force(&Vector::zeros())?;
-        Ok(self.session.send_bye(&mut self.endpoint, now)?)
+        self.connection.close(now);
+        Ok(())
+    }
+
+    /// Whether the VE is known (its Hello arrived and it has not said Bye).
+    pub fn peer_known(&self) -> bool {
+        self.connection.peer().is_some()
     }
 
     /// The device.
@@ -254,19 +335,24 @@ impl<const N: usize, D: HapticDevice<N>> DeviceNode<N, D> {
         &self.device
     }
 
+    /// The configuration.
+    pub fn config(&self) -> &DeviceNodeConfig {
+        &self.config
+    }
+
     /// Node counters.
     pub fn stats(&self) -> DeviceNodeStats {
         self.stats
     }
 
-    /// Endpoint counters (packets, decode errors by cause, newest-wins drops).
+    /// Receiving counters (packets, decode errors by cause, newest-wins drops).
     pub fn endpoint_stats(&self) -> EndpointStats {
-        self.endpoint.stats()
+        self.connection.stats()
     }
 
-    /// Link counters (foreign datagrams and the like).
-    pub fn link_stats(&self) -> LinkStats {
-        self.endpoint.link_stats()
+    /// Counts a packet handed to the link (the host calls it for each transmit it sent).
+    pub fn count_sent(&mut self) {
+        self.connection.count_sent();
     }
 
     /// Round trip device → VE → device, from the echoed timestamps.

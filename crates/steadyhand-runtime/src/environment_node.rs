@@ -1,14 +1,27 @@
-//! The VE-side node: the compensator's VE half, the virtual environment and a link.
+//! The VE-side node: the compensator's VE half and a physics [`World`], as a state machine
+//! with no I/O (datagrams in, packets out, explicit `now`).
 //!
-//! Per [`EnvironmentNode::step`] (call it from the physics engine's loop):
-//! 1. drain the link: the newest DeviceState wins; a new device session resets the VE half
-//!    and the VE (their state belongs to the old session);
-//! 2. the VE half turns the newest x_h(t − τ1) into the reference (MMSP: eq. 5,
-//!    x_mr = x_h(t − τ1) − x_s); the VE steps and returns F_e;
-//! 3. the VE half takes F_e and the node sends it back, echoing the device's timestamp.
+//! Per tick, the caller (the [`Host`](crate::host::Host), or an app with its own link):
+//! 1. hands every datagram that arrived to [`EnvironmentNode::handle_datagram`]: the newest
+//!    DeviceState is held as the latest x_h(t − τ1); a new device session resets the VE half
+//!    and the world (their state belongs to the old session);
+//! 2. calls [`EnvironmentNode::tick`]: the VE half turns the latest sample into the reference
+//!    (MMSP: eq. 5, x_mr = x_h(t − τ1) − x_s), the world steps and returns F_e, the VE half
+//!    takes F_e and the node queues it for the device, echoing the device's timestamp;
+//! 3. sends what [`EnvironmentNode::poll_transmit`] returns until it returns `None`.
 //!
-//! Until the first DeviceState of a session arrives the VE idles and sends nothing but
-//! Hellos.
+//! Until the first DeviceState of a session arrives the world idles and the node sends
+//! nothing but Hellos.
+//!
+//! # Starting a session
+//!
+//! At the first sample of a session the probe is placed at the reference (moved out of any
+//! wall it would be inside, its velocity into the wall removed). When it had to be moved, a
+//! VE half that can ([`EnvironmentHalf::offset_reference`], MMSP) shifts its reference onto
+//! the probe, position and velocity, so the coupling starts relaxed and at rest and F_e rises
+//! from zero as the operator pushes: a VE restarted while the user presses on a wall brings
+//! the force back smoothly instead of starting with the coupling stretched across the
+//! penetration.
 //!
 //! # Smooth playout of device samples
 //!
@@ -22,22 +35,36 @@
 //! is pulled toward the newest sample's sequence number s when one arrives
 //! (`p ← p + 1 + g·(s − p − 1)`, g = [`PLAYOUT_GAIN`]), and it feeds the VE half the newest
 //! sample moved along its own velocity to p: `x_h + ẋ_h·(p − s)·dt`, with `p − s` limited to
-//! [−[`MAX_DRAW_BACK_TICKS`], [`MAX_HOLD_TICKS`]]. With one sample per tick, as in the simulator, p = s and the
-//! sample is used unchanged; a late sample is extrapolated, an early one drawn back, and a
-//! silent link is held after [`MAX_HOLD_TICKS`].
+//! [−[`MAX_DRAW_BACK_TICKS`], [`MAX_HOLD_TICKS`]]. With one sample per tick, as in the
+//! simulator, p = s and the sample is used unchanged; a late sample is extrapolated, an early
+//! one drawn back, and a silent link is held after [`MAX_HOLD_TICKS`].
+//!
+//! ```
+//! use std::time::Duration;
+//! use steadyhand_core::{Scenario, VirtualEnvironment};
+//! use steadyhand_runtime::{EnvironmentNode, EnvironmentNodeConfig};
+//!
+//! let scenario = Scenario::preset("fig4").unwrap();
+//! let world = VirtualEnvironment::<1>::new(&scenario.environment, scenario.dt).unwrap();
+//! let mut ve = EnvironmentNode::new(world, EnvironmentNodeConfig::from_scenario(&scenario)).unwrap();
+//! let tick = ve.tick(Duration::ZERO).unwrap();
+//! assert!(!tick.active, "no device yet");
+//! assert!(matches!(ve.poll_transmit().map(|p| p.body), Some(steadyhand_transport::Body::Hello { .. })));
+//! ```
 
 use std::time::Duration;
 
 use serde::Serialize;
 use steadyhand_core::compensator::BoxedEnvironmentHalf;
 use steadyhand_core::{
-    CompensatorKind, CompensatorParams, EnvironmentConfig, ForwardSample, Vector,
-    VirtualEnvironment,
+    CompensatorKind, CompensatorParams, EnvironmentHalf, ForwardSample, Latest, ParamError,
+    Scenario, Vector, VirtualEnvironment, World,
 };
-use steadyhand_transport::{Body, Endpoint, EndpointStats, LinkStats};
+use steadyhand_transport::{Body, EndpointStats, EnvironmentForce, Packet};
 
-use crate::session::{PeerEvent, Session, send_best_effort};
-use crate::{NodeError, wire};
+use crate::NodeError;
+use crate::connection::{Connection, Received};
+use crate::session::{PeerEvent, new_session_id};
 
 /// The longest a received sample is extrapolated (ticks); after that it is held.
 pub const MAX_HOLD_TICKS: f64 = 20.0;
@@ -48,24 +75,44 @@ pub const MAX_DRAW_BACK_TICKS: f64 = 50.0;
 pub const PLAYOUT_GAIN: f64 = 0.1;
 
 /// How the VE node is set up.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq)]
 pub struct EnvironmentNodeConfig {
-    /// Which compensator's VE half to run.
+    /// Which compensator's VE half to run (ignored by
+    /// [`EnvironmentNode::with_half_factory`]).
     pub compensator: CompensatorKind,
     /// M̂, B̂, α.
     pub params: CompensatorParams,
-    /// The virtual environment.
-    pub environment: EnvironmentConfig,
-    /// Step (s).
-    pub dt: f64,
-    /// Loop rate announced in Hello (Hz).
+    /// Loop rate (Hz): the VE half's model steps at dt = 1 / rate, and Hello announces it.
     pub rate_hz: f64,
     /// This node's session id.
     pub session_id: u64,
-    /// DeviceState samples with ‖x‖ or ‖ẋ‖ above this are implausible and dropped (m, m/s).
-    pub max_plausible: f64,
+    /// DeviceState samples with ‖x‖ above this (m) are implausible and dropped.
+    pub max_plausible_position: f64,
+    /// DeviceState samples with ‖ẋ‖ above this (m/s) are implausible and dropped.
+    pub max_plausible_velocity: f64,
     /// Smooth the playout of device samples (see the module docs); off: newest sample as is.
     pub smooth_playout: bool,
+}
+
+impl EnvironmentNodeConfig {
+    /// MMSP with the scenario's model at its rate 1/dt, a fresh session id, plausibility
+    /// limits of 1 km and 1 km/s, smooth playout on; change any field afterwards.
+    pub fn from_scenario(scenario: &Scenario) -> Self {
+        Self {
+            compensator: CompensatorKind::Mmsp,
+            params: scenario.compensator_params(),
+            rate_hz: 1.0 / scenario.dt,
+            session_id: new_session_id(),
+            max_plausible_position: 1e3,
+            max_plausible_velocity: 1e3,
+            smooth_playout: true,
+        }
+    }
+
+    /// The step dt = 1 / rate (s).
+    pub fn dt(&self) -> f64 {
+        1.0 / self.rate_hz
+    }
 }
 
 /// Everything one VE tick did.
@@ -102,7 +149,7 @@ pub struct EnvironmentNodeStats {
     pub peer_byes: u64,
     /// DeviceState samples dropped as implausibly large.
     pub states_rejected: u64,
-    /// Times the VE and its half were reset because their state became non-finite.
+    /// Times the world and the half were reset because their state became non-finite.
     pub resets: u64,
     /// Largest ‖F_e‖ sent (N).
     pub peak_f_e: f64,
@@ -112,141 +159,204 @@ pub struct EnvironmentNodeStats {
     pub all_finite: bool,
 }
 
-/// The VE-side runtime node.
-pub struct EnvironmentNode<const N: usize> {
-    config: EnvironmentNodeConfig,
-    half: BoxedEnvironmentHalf<N>,
-    ve: VirtualEnvironment<N>,
-    endpoint: Endpoint,
-    session: Session,
-    received: Option<ForwardSample<N>>,
-    /// Sequence number of `received`.
-    received_seq: u64,
-    /// Playout index p in device ticks (module docs); `None` before the session's first sample.
+impl Default for EnvironmentNodeStats {
+    fn default() -> Self {
+        Self {
+            steps: 0,
+            active_steps: 0,
+            states_received: 0,
+            peer_joins: 0,
+            peer_byes: 0,
+            states_rejected: 0,
+            resets: 0,
+            peak_f_e: 0.0,
+            peak_x_e: 0.0,
+            all_finite: true,
+        }
+    }
+}
+
+/// Builds a fresh VE half (at start and at every new session).
+pub type EnvironmentHalfFactory<const N: usize> =
+    Box<dyn Fn() -> Result<BoxedEnvironmentHalf<N>, ParamError> + Send>;
+
+/// The held device sample of the current session and where its playout stands.
+#[derive(Debug, Clone, Copy)]
+struct HeldSample<const N: usize> {
+    sample: ForwardSample<N>,
+    /// Sequence number of `sample`.
+    sequence: u64,
+    /// Whether it arrived since the last tick.
+    fresh: bool,
+    /// Playout index p in device ticks (module docs); `None` before the first tick with it.
     playout: Option<f64>,
+}
+
+/// The VE-side runtime node over any [`World`]; see the module docs.
+pub struct EnvironmentNode<const N: usize, W: World<N> = VirtualEnvironment<N>> {
+    config: EnvironmentNodeConfig,
+    make_half: EnvironmentHalfFactory<N>,
+    half: BoxedEnvironmentHalf<N>,
+    world: W,
+    connection: Connection,
+    latest: Option<HeldSample<N>>,
+    /// The first sample of the session waits here for the tick that places the probe.
+    starting: bool,
     last_heard: Option<Duration>,
     stats: EnvironmentNodeStats,
 }
 
-impl<const N: usize> EnvironmentNode<N> {
-    /// A VE node over `endpoint`.
-    pub fn new(endpoint: Endpoint, config: EnvironmentNodeConfig) -> Result<Self, NodeError> {
-        if usize::from(endpoint.dof()) != N {
-            return Err(NodeError::Config(format!(
-                "endpoint carries {} DOF, environment has {N}",
-                endpoint.dof()
-            )));
+impl<const N: usize, W: World<N>> EnvironmentNode<N, W> {
+    /// A VE node stepping `world` with the VE half of `config.compensator`.
+    pub fn new(world: W, config: EnvironmentNodeConfig) -> Result<Self, NodeError> {
+        let (kind, params, dt) = (config.compensator, config.params, config.dt());
+        Self::with_half_factory(
+            world,
+            config,
+            Box::new(move || kind.environment_half::<N>(&params, dt)),
+        )
+    }
+
+    /// A VE node running halves built by `make_half` (any [`EnvironmentHalf`]).
+    pub fn with_half_factory(
+        world: W,
+        config: EnvironmentNodeConfig,
+        make_half: EnvironmentHalfFactory<N>,
+    ) -> Result<Self, NodeError> {
+        for (field, value) in [
+            ("rate_hz", config.rate_hz),
+            ("max_plausible_position", config.max_plausible_position),
+            ("max_plausible_velocity", config.max_plausible_velocity),
+        ] {
+            if !(value.is_finite() && value > 0.0) {
+                return Err(ParamError::NotPositive { field: field.into(), value }.into());
+            }
         }
-        let half = config.compensator.environment_half::<N>(&config.params, config.dt)?;
-        let ve = VirtualEnvironment::new(&config.environment, config.dt)?;
         Ok(Self {
-            half,
-            ve,
-            session: Session::new(config.session_id, N as u8, config.rate_hz),
-            endpoint,
-            received: None,
-            received_seq: 0,
-            playout: None,
+            half: make_half()?,
+            make_half,
+            world,
+            connection: Connection::new(config.session_id, N, config.rate_hz)?,
+            latest: None,
+            starting: false,
             last_heard: None,
-            stats: EnvironmentNodeStats {
-                steps: 0,
-                active_steps: 0,
-                states_received: 0,
-                peer_joins: 0,
-                peer_byes: 0,
-                states_rejected: 0,
-                resets: 0,
-                peak_f_e: 0.0,
-                peak_x_e: 0.0,
-                all_finite: true,
-            },
+            stats: EnvironmentNodeStats::default(),
             config,
         })
     }
 
     fn reset(&mut self) -> Result<(), NodeError> {
-        self.half =
-            self.config.compensator.environment_half::<N>(&self.config.params, self.config.dt)?;
-        self.ve = VirtualEnvironment::new(&self.config.environment, self.config.dt)?;
-        self.received = None;
-        self.playout = None;
+        self.half = (self.make_half)()?;
+        self.world.reset();
+        self.latest = None;
+        self.starting = false;
         Ok(())
     }
 
-    /// One tick at node time `now`.
-    pub fn step(&mut self, now: Duration) -> Result<EnvironmentTick<N>, NodeError> {
-        let newest = self.endpoint.poll()?;
-        let mut arrived = false;
-        let mut ended = false;
-        match self.session.handle_control(&mut self.endpoint, now)? {
-            Some(PeerEvent::Joined(_)) => {
+    /// One datagram that arrived at node time `now`.
+    pub fn handle_datagram(&mut self, now: Duration, frame: &[u8]) -> Result<(), NodeError> {
+        let received = self.connection.handle_datagram(now, frame);
+        self.handle_received(now, received)
+    }
+
+    /// One already decoded packet that arrived at `now` (same checks as a datagram).
+    pub fn handle_packet(&mut self, now: Duration, packet: Packet) -> Result<(), NodeError> {
+        let received = self.connection.handle_packet(now, packet);
+        self.handle_received(now, received)
+    }
+
+    fn handle_received(&mut self, now: Duration, received: Received) -> Result<(), NodeError> {
+        match received {
+            Received::State(p) => {
+                let Body::DeviceState(s) = p.body else { return Ok(()) };
+                if self.peer_left() {
+                    // Late states of a session that said Bye: nothing to start.
+                    return Ok(());
+                }
+                let sample = ForwardSample::<N>::from(&s);
+                self.last_heard = Some(now);
+                if sample.x.norm() > self.config.max_plausible_position
+                    || sample.v.norm() > self.config.max_plausible_velocity
+                {
+                    self.stats.states_rejected += 1;
+                    return Ok(());
+                }
+                self.stats.states_received += 1;
+                if self.latest.is_none() {
+                    self.starting = true;
+                }
+                let playout = self.latest.and_then(|l| l.playout);
+                self.latest =
+                    Some(HeldSample { sample, sequence: p.sequence, fresh: true, playout });
+            }
+            Received::Peer(PeerEvent::Joined(_)) => {
                 self.reset()?;
                 self.stats.peer_joins += 1;
             }
-            Some(PeerEvent::Left(_)) => {
+            Received::Peer(PeerEvent::Left(_)) => {
+                // A state that came just before the Bye belongs to the session that ended.
                 self.reset()?;
                 self.stats.peer_byes += 1;
-                ended = true;
             }
-            None => {}
+            Received::Nothing => {}
         }
-        // A state that came with the Bye belongs to the session that just ended: taking it as
-        // the first sample of a new one would start the VE half from scratch mid-motion.
-        if let Some(p) = newest.filter(|_| !ended)
-            && let Body::DeviceState(s) = p.body
-        {
-            let sample = wire::forward_sample::<N>(&s);
-            self.last_heard = Some(now);
-            if sample.x.norm() > self.config.max_plausible
-                || sample.v.norm() > self.config.max_plausible
-            {
-                self.stats.states_rejected += 1;
-            } else {
-                self.stats.states_received += 1;
-                if self.received.is_none() {
-                    // First sample of a session: start the probe where the device is, so the
-                    // coupling does not begin stretched from the origin.
-                    let (x_mr, v_mr) = self.half.reference(Some(&sample));
-                    self.half = self
-                        .config
-                        .compensator
-                        .environment_half::<N>(&self.config.params, self.config.dt)?;
-                    self.ve.place_probe(&x_mr, &v_mr);
-                }
-                self.received = Some(sample);
-                self.received_seq = p.sequence;
-                arrived = true;
-            }
+        Ok(())
+    }
+
+    /// The sample to feed the VE half this tick (module docs: smooth playout).
+    fn playout(&mut self) -> Option<ForwardSample<N>> {
+        let dt = self.config.dt();
+        let smooth = self.config.smooth_playout;
+        let latest = self.latest.as_mut()?;
+        if !smooth {
+            return Some(latest.sample);
         }
+        let s = latest.sequence as f64;
+        let p = match latest.playout {
+            None => s,
+            Some(p) if latest.fresh => p + 1.0 + PLAYOUT_GAIN * (s - p - 1.0),
+            Some(p) => p + 1.0,
+        };
+        latest.playout = Some(p);
+        latest.fresh = false;
+        let lead = (p - s).clamp(-MAX_DRAW_BACK_TICKS, MAX_HOLD_TICKS);
+        let sample = latest.sample;
+        Some(ForwardSample { x: sample.x + sample.v * (lead * dt), ..sample })
+    }
+
+    /// Runs only the handshake timer; returns whether the device is known.
+    pub fn handshake(&mut self, now: Duration) -> bool {
+        self.connection.poll(now);
+        self.peer_known()
+    }
+
+    /// One tick at node time `now`.
+    pub fn tick(&mut self, now: Duration) -> Result<EnvironmentTick<N>, NodeError> {
+        if self.connection.is_closed() {
+            return Err(NodeError::Closed);
+        }
+        self.connection.poll(now);
         self.stats.steps += 1;
-        let Some(sample) = self.received else {
+        if self.starting {
+            self.starting = false;
+            self.start_session()?;
+        }
+        let Some(sample) = self.playout() else {
+            let (x_e, v_e) = self.world.probe();
             let zero = Vector::zeros();
             return Ok(EnvironmentTick {
                 now,
                 active: false,
                 x_mr: zero,
                 v_mr: zero,
-                x_e: self.ve.x_e,
-                v_e: self.ve.v_e,
+                x_e,
+                v_e,
                 f_e: zero,
             });
         };
-        let sample = if self.config.smooth_playout {
-            let s = self.received_seq as f64;
-            let p = match self.playout {
-                None => s,
-                Some(p) if arrived => p + 1.0 + PLAYOUT_GAIN * (s - p - 1.0),
-                Some(p) => p + 1.0,
-            };
-            self.playout = Some(p);
-            let lead = (p - s).clamp(-MAX_DRAW_BACK_TICKS, MAX_HOLD_TICKS);
-            ForwardSample { x: sample.x + sample.v * (lead * self.config.dt), ..sample }
-        } else {
-            sample
-        };
-        let (x_mr, v_mr) = self.half.reference(Some(&sample));
-        let mut f_e = self.ve.step(&x_mr, &v_mr);
-        if !(f_e.iter().all(|f| f.is_finite()) && self.ve.is_finite()) {
+        let (x_mr, v_mr) = self.half.reference(&Latest::of(sample));
+        let mut f_e = self.world.step(&x_mr, &v_mr);
+        if !(f_e.iter().all(|f| f.is_finite()) && self.world.is_finite()) {
             // Only reachable with absurd (yet finite and plausible) inputs; never send a
             // non-finite force, and start over from a clean state.
             self.stats.all_finite = false;
@@ -255,22 +365,33 @@ impl<const N: usize> EnvironmentNode<N> {
             f_e = Vector::zeros();
         }
         let reply = self.half.feedback(&f_e);
-        let echo = self.endpoint.peer_sent_ns().unwrap_or(0);
-        let packet =
-            self.session.packet(now, echo, Body::EnvironmentForce(wire::environment_force(&reply)));
-        send_best_effort(&mut self.endpoint, &packet)?;
+        self.connection.send(now, Body::EnvironmentForce(EnvironmentForce::from(&reply)));
+        let (x_e, v_e) = self.world.probe();
         self.stats.active_steps += 1;
         self.stats.peak_f_e = self.stats.peak_f_e.max(f_e.norm());
-        self.stats.peak_x_e = self.stats.peak_x_e.max(self.ve.x_e.norm());
-        Ok(EnvironmentTick {
-            now,
-            active: true,
-            x_mr,
-            v_mr,
-            x_e: self.ve.x_e,
-            v_e: self.ve.v_e,
-            f_e,
-        })
+        self.stats.peak_x_e = self.stats.peak_x_e.max(x_e.norm());
+        Ok(EnvironmentTick { now, active: true, x_mr, v_mr, x_e, v_e, f_e })
+    }
+
+    /// First sample of a session: the probe starts where the device is, so the coupling does
+    /// not begin stretched from the origin (module docs: starting a session).
+    fn start_session(&mut self) -> Result<(), NodeError> {
+        let Some(latest) = self.latest else { return Ok(()) };
+        let (x_mr, v_mr) = self.half.reference(&Latest::of(latest.sample));
+        // `reference` may have advanced the half's state: start the session with a fresh one.
+        self.half = (self.make_half)()?;
+        self.world.place_probe(&x_mr, &v_mr);
+        let (x_e, v_e) = self.world.probe();
+        let (dx, dv) = (x_mr - x_e, v_mr - v_e);
+        if dx.iter().chain(dv.iter()).any(|c| *c != 0.0) {
+            self.half.offset_reference(&dx, &dv);
+        }
+        Ok(())
+    }
+
+    /// The next packet to send, if any.
+    pub fn poll_transmit(&mut self) -> Option<Packet> {
+        self.connection.poll_transmit()
     }
 
     /// Time since the last DeviceState, if one ever arrived.
@@ -280,12 +401,32 @@ impl<const N: usize> EnvironmentNode<N> {
 
     /// Whether the device said Bye after having joined.
     pub fn peer_left(&self) -> bool {
-        self.stats.peer_byes > 0 && self.session.peer().is_none()
+        self.stats.peer_byes > 0 && self.connection.peer().is_none()
     }
 
-    /// Ends the session (sends Bye).
-    pub fn finish(&mut self, now: Duration) -> Result<(), NodeError> {
-        Ok(self.session.send_bye(&mut self.endpoint, now)?)
+    /// Whether the device is known (its Hello arrived and it has not said Bye).
+    pub fn peer_known(&self) -> bool {
+        self.connection.peer().is_some()
+    }
+
+    /// Ends the session: queues the Byes.
+    pub fn close(&mut self, now: Duration) {
+        self.connection.close(now);
+    }
+
+    /// The world.
+    pub fn world(&self) -> &W {
+        &self.world
+    }
+
+    /// The world, to change it between ticks (move an object, add one).
+    pub fn world_mut(&mut self) -> &mut W {
+        &mut self.world
+    }
+
+    /// The configuration.
+    pub fn config(&self) -> &EnvironmentNodeConfig {
+        &self.config
     }
 
     /// Node counters.
@@ -293,13 +434,13 @@ impl<const N: usize> EnvironmentNode<N> {
         self.stats
     }
 
-    /// Endpoint counters.
+    /// Receiving counters.
     pub fn endpoint_stats(&self) -> EndpointStats {
-        self.endpoint.stats()
+        self.connection.stats()
     }
 
-    /// Link counters.
-    pub fn link_stats(&self) -> LinkStats {
-        self.endpoint.link_stats()
+    /// Counts a packet handed to the link.
+    pub fn count_sent(&mut self) {
+        self.connection.count_sent();
     }
 }

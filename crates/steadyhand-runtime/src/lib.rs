@@ -1,36 +1,52 @@
-//! The live runtime: device-side and VE-side nodes that run the 1 kHz loop over a real link,
-//! with device-side safety (force limit, link watchdog).
+//! steadyhand runtime: the device and VE nodes as sans-IO state machines, and the host that
+//! drives one over a real link.
 //!
-//! Sans-IO at the bottom, I/O at the edge (design.md §4): the nodes own a compensator half
-//! from the core (the same code the simulator runs), a transport [`Endpoint`] and, on the
-//! device side, a [`HapticDevice`]. An app calls `step(now)` from its own loop, or uses
-//! [`pacer::run`] to get one.
+//! Like quinn-proto beside quinn: a node ([`DeviceNode`], [`EnvironmentNode`]) owns a
+//! compensator half from the core (the same code the simulator runs), its safety (force
+//! limiter, link watchdog on the device; plausibility checks, non-finite guard and smooth
+//! playout on the VE) and the handshake, but no socket and no clock. Datagrams go in with
+//! `handle_datagram(now, bytes)`, a tick runs with `tick(now)`, packets come out of
+//! `poll_transmit()`. Every behaviour is therefore testable on a manual clock, packet by
+//! packet. [`host::Host`] adds the I/O: a link from a [`host::LinkSpec`] (UDP, iceoryx2 with
+//! feature `shm`, or the app's own), the network emulator, pacing ([`Pacer`]), MCAP recording
+//! (feature `record`) and the end-of-session drain.
 //!
-//! [`Endpoint`]: steadyhand_transport::Endpoint
+//! The architecture, with the loop and its invariants, is in the repository's
+//! `docs/ARCHITECTURE.md`.
 
 #![deny(missing_docs)]
 
+pub mod connection;
 pub mod device;
 pub mod device_node;
 pub mod environment_node;
+pub mod host;
 pub mod pacer;
 #[cfg(feature = "record")]
 pub mod recording;
 pub mod safety;
 pub mod session;
-pub mod wire;
 
 use hdrhistogram::Histogram;
 use serde::Serialize;
 use thiserror::Error;
 
-pub use device::{DeviceError, DeviceReading, DeviceSpec, HapticDevice, SimulatedDevice};
-pub use device_node::{DeviceNode, DeviceNodeConfig, DeviceNodeStats, DeviceTick};
-pub use environment_node::{
-    EnvironmentNode, EnvironmentNodeConfig, EnvironmentNodeStats, EnvironmentTick,
+pub use device::{
+    DeviceError, DeviceReading, DeviceSpec, HapticDevice, PLAUSIBLE_FORCE_FACTOR, SimulatedDevice,
 };
-pub use pacer::{LoopSummary, Pacer};
+pub use device_node::{
+    DeviceHalfFactory, DeviceNode, DeviceNodeConfig, DeviceNodeStats, DeviceTick,
+};
+pub use environment_node::{
+    EnvironmentHalfFactory, EnvironmentNode, EnvironmentNodeConfig, EnvironmentNodeStats,
+    EnvironmentTick,
+};
+pub use host::{Host, HostError, HostReport, LinkSpec, Node, Transport};
+pub use pacer::{LoopSummary, Overrun, Pacer};
+#[cfg(feature = "record")]
+pub use recording::{NodeRecorder, RecordingReport};
 pub use safety::{ForceLimiter, LinkEvent, LinkState, Watchdog, WatchdogConfig};
+pub use session::{PeerEvent, Session, new_session_id};
 
 /// Why a node could not be built or could not step.
 #[derive(Debug, Error)]
@@ -47,9 +63,18 @@ pub enum NodeError {
     /// The device failed.
     #[error(transparent)]
     Device(#[from] DeviceError),
+    /// A packet could not be encoded.
+    #[error(transparent)]
+    Encode(#[from] steadyhand_transport::EncodeError),
     /// Inconsistent configuration.
     #[error("{0}")]
     Config(String),
+    /// The node was closed; it ticks no more.
+    #[error("the node is closed")]
+    Closed,
+    /// Recording could not start or finish.
+    #[error("{0}")]
+    Record(String),
 }
 
 /// Percentiles of a latency histogram in milliseconds.

@@ -21,6 +21,13 @@ use std::time::{Duration, Instant};
 
 use hdrhistogram::Histogram;
 use serde::Serialize;
+use steadyhand_core::ParamError;
+
+/// The slowest loop a pacer runs (Hz): one tick a second. Slower "loops" are not haptic, and
+/// a period of hours would make a stop request wait that long.
+pub const MIN_RATE_HZ: f64 = 1.0;
+/// The fastest loop a pacer runs (Hz).
+pub const MAX_RATE_HZ: f64 = 1e6;
 
 /// How long before a tick the pacer stops sleeping and starts spinning.
 pub const SPIN_WINDOW: Duration = Duration::from_micros(200);
@@ -80,16 +87,19 @@ pub struct Pacer {
 }
 
 impl Pacer {
-    /// A pacer at `rate_hz` (must be positive and finite, at most 1 MHz) with the default
+    /// A pacer at `rate_hz` (in [[`MIN_RATE_HZ`], [`MAX_RATE_HZ`]]) with the default
     /// [`Overrun`] policy.
-    pub fn new(rate_hz: f64) -> Result<Self, String> {
+    pub fn new(rate_hz: f64) -> Result<Self, ParamError> {
         Self::with_overrun(rate_hz, Overrun::default())
     }
 
     /// A pacer at `rate_hz` with the given overrun policy.
-    pub fn with_overrun(rate_hz: f64, overrun: Overrun) -> Result<Self, String> {
-        if !(rate_hz.is_finite() && rate_hz > 0.0 && rate_hz <= 1e6) {
-            return Err(format!("rate must be in (0, 1e6] Hz (got {rate_hz})"));
+    pub fn with_overrun(rate_hz: f64, overrun: Overrun) -> Result<Self, ParamError> {
+        if !(rate_hz.is_finite() && (MIN_RATE_HZ..=MAX_RATE_HZ).contains(&rate_hz)) {
+            return Err(ParamError::Invalid {
+                field: "rate".into(),
+                reason: format!("must be in [{MIN_RATE_HZ}, {MAX_RATE_HZ}] Hz (got {rate_hz})"),
+            });
         }
         let now = Instant::now();
         Ok(Self {
@@ -186,8 +196,8 @@ pub fn run(
     duration: Option<Duration>,
     stop: Option<&AtomicBool>,
     tick: impl FnMut(Duration) -> ControlFlow<()>,
-) -> Result<LoopSummary, String> {
-    run_with(Pacer::new(rate_hz)?, duration, stop, tick)
+) -> Result<LoopSummary, ParamError> {
+    Ok(run_with(Pacer::new(rate_hz)?, duration, stop, tick))
 }
 
 /// [`run`] with a pacer of the caller's (e.g. another [`Overrun`] policy).
@@ -196,7 +206,7 @@ pub fn run_with(
     duration: Option<Duration>,
     stop: Option<&AtomicBool>,
     mut tick: impl FnMut(Duration) -> ControlFlow<()>,
-) -> Result<LoopSummary, String> {
+) -> LoopSummary {
     loop {
         let now = pacer.wait();
         if duration.is_some_and(|d| now >= d) || stop.is_some_and(|s| s.load(Ordering::Relaxed)) {
@@ -206,7 +216,7 @@ pub fn run_with(
             break;
         }
     }
-    Ok(pacer.summary())
+    pacer.summary()
 }
 
 #[cfg(test)]
@@ -237,8 +247,7 @@ mod tests {
                 std::thread::sleep(Duration::from_millis(20));
             }
             if seen.len() == 40 { ControlFlow::Break(()) } else { ControlFlow::Continue(()) }
-        })
-        .unwrap();
+        });
         (s, seen)
     }
 
@@ -265,5 +274,6 @@ mod tests {
         assert!(Pacer::new(0.0).is_err());
         assert!(Pacer::new(f64::NAN).is_err());
         assert!(Pacer::new(-5.0).is_err());
+        assert!(Pacer::new(1e-12).is_err(), "a period of days would never see a stop");
     }
 }

@@ -1,28 +1,22 @@
 //! MCAP recording of a live node (`--record FILE.mcap` in the CLI, `record=` in Python): the
-//! recorder, the packet tap and the per-tick records (the same signals as `--trace`, plus loop timing, link counters, watchdog events
+//! recorder the [`Host`](crate::host::Host) feeds with every frame it sends and receives and
+//! every tick (the same signals as `--trace`, plus loop timing, link counters, watchdog events
 //! and the raw packets).
 //!
-//! Packets are recorded by a [`TapLink`] between the endpoint and the emulator, so they are
-//! the frames as the node sent them (before the emulated delay) and as they arrived; they are
-//! stamped with the node time of the tick that sent or received them, which is also what the
-//! packets carry in `sent_ns`.
+//! Frames and records are stamped with the node time of the tick that sent or received them,
+//! which is also what the packets carry in `sent_ns`.
 
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 
 use serde::Serialize;
-use steadyhand_core::Vector;
 use steadyhand_record::{
-    DelayRecord, DeviceRecord, EnvironmentRecord, ForceRecord, LinkRecord, LoopRecord, Record,
-    WatchdogRecord,
+    DelayRecord, DeviceRecord, EnvironmentRecord, ForceRecord, FrameRecord, LinkRecord, LoopRecord,
+    Record, RecordSender, Recorder, RecorderConfig, SessionInfo, WatchdogRecord,
 };
-use steadyhand_record::{RecordSender, Recorder, RecorderConfig, SessionInfo, TapLink};
-use steadyhand_transport::{EmulatorStats, EndpointStats, Link, LinkStats, ManualClock};
+use steadyhand_transport::{Clock, EmulatorStats, EndpointStats, LinkStats, ManualClock};
 
-use crate::{
-    DeviceNode, DeviceTick, EnvironmentNode, EnvironmentTick, HapticDevice, LinkEvent, LinkState,
-    RttSummary,
-};
+use crate::{DeviceTick, EnvironmentTick, LinkEvent, RttSummary};
 
 /// Link counters are recorded every this many ticks.
 pub const LINK_EVERY_TICKS: u64 = 100;
@@ -51,9 +45,10 @@ pub struct NodeRecorder {
 
 impl NodeRecorder {
     /// Creates `path` for a node described by `session`, paced at `rate_hz`.
-    pub fn create(path: &Path, session: &SessionInfo) -> Result<Self, Box<dyn std::error::Error>> {
-        let recorder = Recorder::create(path, session, RecorderConfig::default())
-            .map_err(|e| format!("cannot record to {}: {e}", path.display()))?;
+    pub fn create(path: &Path, session: &SessionInfo) -> Result<Self, crate::NodeError> {
+        let recorder = Recorder::create(path, session, RecorderConfig::default()).map_err(|e| {
+            crate::NodeError::Record(format!("cannot record to {}: {e}", path.display()))
+        })?;
         Ok(Self {
             sender: recorder.sender(),
             recorder,
@@ -65,9 +60,14 @@ impl NodeRecorder {
         })
     }
 
-    /// Wraps `link` so that every frame through it is recorded.
-    pub fn tap(&self, link: Box<dyn Link>) -> Box<dyn Link> {
-        Box::new(TapLink::new(link, self.clock.clone(), self.sender.clone()))
+    /// Records a frame this node sent.
+    pub fn frame_sent(&self, frame: &[u8]) {
+        self.record(Record::PacketSent(FrameRecord::new(frame)));
+    }
+
+    /// Records a frame this node received.
+    pub fn frame_received(&self, frame: &[u8]) {
+        self.record(Record::PacketReceived(FrameRecord::new(frame)));
     }
 
     /// Sets the node time that records and tapped packets are stamped with.
@@ -76,7 +76,6 @@ impl NodeRecorder {
     }
 
     fn now_ns(&self) -> u64 {
-        use steadyhand_transport::Clock;
         u64::try_from(self.clock.now().as_nanos()).unwrap_or(u64::MAX)
     }
 
@@ -138,39 +137,19 @@ impl NodeRecorder {
 
     /// Records a watchdog state change.
     pub fn watchdog(&self, event: &LinkEvent, gain: f64) {
-        let name = |s: LinkState| match s {
-            LinkState::Waiting => "waiting",
-            LinkState::Connected => "connected",
-            LinkState::Lost => "lost",
-        };
-        let code = match event.to {
-            LinkState::Waiting => 0,
-            LinkState::Connected => 1,
-            LinkState::Lost => 2,
-        };
         self.record(Record::Watchdog(WatchdogRecord {
             t: event.at.as_secs_f64(),
-            from: name(event.from),
-            to: name(event.to),
-            state: code,
+            from: event.from.as_str(),
+            to: event.to.as_str(),
+            state: event.to.code(),
             gain,
         }));
     }
 
-    /// Records one device tick begun at `started` (simulated time `t`, operator force `f_h`,
-    /// outgoing delay `tau1`): device state, forces, delay, watchdog change, loop timing and,
-    /// every [`LINK_EVERY_TICKS`], the link counters.
-    #[allow(clippy::too_many_arguments)]
-    pub fn device_tick<const N: usize, D: HapticDevice<N>>(
-        &mut self,
-        started: Instant,
-        t: f64,
-        tick: &DeviceTick<N>,
-        f_h: &Vector<N>,
-        tau1: f64,
-        node: &DeviceNode<N, D>,
-        emulator: EmulatorStats,
-    ) {
+    /// Records one device tick (the device half's model time `tick · dt`, outgoing delay
+    /// `tau1`): device state, forces, delay and the watchdog change, if any.
+    pub fn device_tick<const N: usize>(&self, tick: &DeviceTick<N>, dt: f64, tau1: f64) {
+        let t = tick.tick as f64 * dt;
         self.record(Record::Device(DeviceRecord {
             t,
             x_m: tick.x_m.into(),
@@ -180,9 +159,9 @@ impl NodeRecorder {
         }));
         self.record(Record::Forces(ForceRecord {
             t,
-            f_h: Some((*f_h).into()),
+            f_h: tick.f_h.map(Into::into),
             f_e: None,
-            f_e_recv: Some(tick.feedback.into()),
+            f_e_recv: Some(tick.f_e_recv.into()),
             force: Some(tick.force.into()),
             gain: Some(tick.gain),
         }));
@@ -190,50 +169,37 @@ impl NodeRecorder {
         if let Some(event) = &tick.event {
             self.watchdog(event, tick.gain);
         }
-        if self.end_tick(started) {
-            self.link(node.endpoint_stats(), node.link_stats(), emulator, Some(node.rtt()));
-        }
     }
 
-    /// Records one VE tick begun at `started` (outgoing delay `tau2`): VE state, F_e, delay,
-    /// loop timing and, every [`LINK_EVERY_TICKS`], the link counters.
-    pub fn environment_tick<const N: usize>(
-        &mut self,
-        started: Instant,
-        tick: &EnvironmentTick<N>,
-        tau2: f64,
-        node: &EnvironmentNode<N>,
-        emulator: EmulatorStats,
-    ) {
-        if tick.active {
-            let t = tick.now.as_secs_f64();
-            self.record(Record::Environment(EnvironmentRecord {
-                t,
-                x_mr: tick.x_mr.into(),
-                v_mr: tick.v_mr.into(),
-                x_e: tick.x_e.into(),
-                v_e: tick.v_e.into(),
-            }));
-            self.record(Record::Forces(ForceRecord {
-                t,
-                f_e: Some(tick.f_e.into()),
-                ..Default::default()
-            }));
-            self.record(Record::Delays(DelayRecord { t, tau1: None, tau2: Some(tau2) }));
+    /// Records one VE tick (outgoing delay `tau2`): VE state, F_e and delay, when a device
+    /// session is active.
+    pub fn environment_tick<const N: usize>(&self, tick: &EnvironmentTick<N>, tau2: f64) {
+        if !tick.active {
+            return;
         }
-        if self.end_tick(started) {
-            self.link(node.endpoint_stats(), node.link_stats(), emulator, None);
-        }
+        let t = tick.now.as_secs_f64();
+        self.record(Record::Environment(EnvironmentRecord {
+            t,
+            x_mr: tick.x_mr.into(),
+            v_mr: tick.v_mr.into(),
+            x_e: tick.x_e.into(),
+            v_e: tick.v_e.into(),
+        }));
+        self.record(Record::Forces(ForceRecord {
+            t,
+            f_e: Some(tick.f_e.into()),
+            ..Default::default()
+        }));
+        self.record(Record::Delays(DelayRecord { t, tau1: None, tau2: Some(tau2) }));
     }
 
     /// Finishes the file (blocks until the writer is done).
-    pub fn finish(self) -> Result<RecordingReport, Box<dyn std::error::Error>> {
+    pub fn finish(self) -> Result<RecordingReport, crate::NodeError> {
         let path = self.path;
         drop(self.sender);
-        let stats = self
-            .recorder
-            .finish()
-            .map_err(|e| format!("recording to {} failed: {e}", path.display()))?;
+        let stats = self.recorder.finish().map_err(|e| {
+            crate::NodeError::Record(format!("recording to {} failed: {e}", path.display()))
+        })?;
         Ok(RecordingReport { path, written: stats.written, dropped: stats.dropped })
     }
 }

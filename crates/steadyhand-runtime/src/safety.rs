@@ -77,6 +77,32 @@ pub enum LinkState {
     Lost,
 }
 
+impl LinkState {
+    /// Its name in recordings, reports and Python: `waiting`, `connected`, `lost`.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            LinkState::Waiting => "waiting",
+            LinkState::Connected => "connected",
+            LinkState::Lost => "lost",
+        }
+    }
+
+    /// Its number in recordings and CSV traces: 0 waiting, 1 connected, 2 lost.
+    pub fn code(self) -> u8 {
+        match self {
+            LinkState::Waiting => 0,
+            LinkState::Connected => 1,
+            LinkState::Lost => 2,
+        }
+    }
+}
+
+impl std::fmt::Display for LinkState {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.as_str())
+    }
+}
+
 /// A state change, reported once when it happens.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct LinkEvent {

@@ -1,19 +1,28 @@
-//! The session handshake both nodes share: Hello until the peer is known, a Hello in reply
-//! to every new peer session, Bye at the end.
+//! The session handshake both nodes share (Hello until the peer is known, a Hello in reply
+//! to every new peer session, Bye at the end) and the outgoing packet queue.
 //!
 //! Each node announces itself with a Hello every [`HELLO_INTERVAL`] until it has seen a Hello
 //! from its peer, and answers the first Hello of every new peer session (a restarted peer has
 //! a new session id). That converges whatever order the processes start in, survives lost
-//! Hellos, and tells each side when the other restarted so it can reset its compensator half.
+//! Hellos, and tells each side when the other restarted so it can reset what belonged to the
+//! old peer.
+//!
+//! Sans-IO: [`Session`] never touches a link. What it wants sent goes into an [`Outbox`],
+//! which the node's `poll_transmit` empties (the host sends, a test inspects).
 
+use std::collections::VecDeque;
 use std::time::Duration;
 
-use steadyhand_transport::{Body, Endpoint, EndpointError, Packet};
+use steadyhand_transport::{Body, Packet};
 
 /// Period of unanswered Hellos.
 pub const HELLO_INTERVAL: Duration = Duration::from_millis(100);
 /// How many Byes a node sends when it stops (datagrams may be lost).
 pub const BYE_REPEAT: usize = 3;
+/// Capacity of a node's outgoing queue. A node queues one state packet per tick plus the
+/// occasional Hello or Bye, and the host empties the queue every tick; a caller that stops
+/// polling loses the oldest packets (counted), never memory.
+pub const OUTBOX_CAPACITY: usize = 16;
 
 /// What a received control packet means for the node.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -22,6 +31,46 @@ pub enum PeerEvent {
     Joined(u64),
     /// The peer ended its session.
     Left(u64),
+}
+
+/// The packets a node wants sent, oldest first, in a bounded queue.
+#[derive(Debug, Clone)]
+pub struct Outbox {
+    queue: VecDeque<Packet>,
+    /// Packets dropped because nobody polled the queue for [`OUTBOX_CAPACITY`] packets.
+    pub overflowed: u64,
+}
+
+impl Default for Outbox {
+    fn default() -> Self {
+        Self { queue: VecDeque::with_capacity(OUTBOX_CAPACITY), overflowed: 0 }
+    }
+}
+
+impl Outbox {
+    /// Queues `packet`, dropping the oldest one when full.
+    pub fn push(&mut self, packet: Packet) {
+        if self.queue.len() == OUTBOX_CAPACITY {
+            self.queue.pop_front();
+            self.overflowed += 1;
+        }
+        self.queue.push_back(packet);
+    }
+
+    /// The oldest queued packet.
+    pub fn pop(&mut self) -> Option<Packet> {
+        self.queue.pop_front()
+    }
+
+    /// Packets waiting.
+    pub fn len(&self) -> usize {
+        self.queue.len()
+    }
+
+    /// Whether nothing is waiting.
+    pub fn is_empty(&self) -> bool {
+        self.queue.is_empty()
+    }
 }
 
 /// Handshake state and the packet header fields a node stamps on what it sends.
@@ -34,6 +83,7 @@ pub struct Session {
     sequence: u64,
     peer: Option<u64>,
     last_hello: Option<Duration>,
+    closed: bool,
     /// Hellos received (all, including repeats).
     pub hellos_received: u64,
     /// Byes received.
@@ -50,6 +100,7 @@ impl Session {
             sequence: 0,
             peer: None,
             last_hello: None,
+            closed: false,
             hellos_received: 0,
             byes_received: 0,
         }
@@ -60,79 +111,86 @@ impl Session {
         self.peer
     }
 
-    /// A packet with the next sequence number, stamped with `now` and the echo.
+    /// Whether [`Session::close`] was called.
+    pub fn is_closed(&self) -> bool {
+        self.closed
+    }
+
+    /// A packet stamped with `now` and the echo.
+    ///
+    /// Sequence numbers count state packets — one per tick — so a gap between two of them is
+    /// exactly the ticks lost on the way (the VE's playout counts in device ticks). Control
+    /// packets carry the current number without advancing it; they are never filtered by it.
     pub fn packet(&mut self, now: Duration, echo_ns: u64, body: Body) -> Packet {
-        self.sequence += 1;
+        if matches!(body, Body::DeviceState(_) | Body::EnvironmentForce(_)) {
+            self.sequence += 1;
+        }
         Packet {
             dof: self.dof,
             sequence: self.sequence,
-            sent_ns: now.as_nanos() as u64,
+            sent_ns: u64::try_from(now.as_nanos()).unwrap_or(u64::MAX),
             echo_ns,
             body,
         }
     }
 
-    /// Handles every queued control packet; returns the last peer event, if any.
-    pub fn handle_control(
+    /// Handles one received control packet; answers a new peer's Hello into `out`.
+    pub fn handle(
         &mut self,
-        endpoint: &mut Endpoint,
         now: Duration,
-    ) -> Result<Option<PeerEvent>, EndpointError> {
-        let mut event = None;
-        while let Some(p) = endpoint.pop_control() {
-            match p.body {
-                Body::Hello { session_id, .. } => {
-                    self.hellos_received += 1;
-                    if self.peer != Some(session_id) {
-                        self.peer = Some(session_id);
-                        event = Some(PeerEvent::Joined(session_id));
-                        self.send_hello(endpoint, now)?;
+        packet: &Packet,
+        out: &mut Outbox,
+    ) -> Option<PeerEvent> {
+        match packet.body {
+            Body::Hello { session_id, .. } => {
+                self.hellos_received += 1;
+                if self.peer != Some(session_id) {
+                    self.peer = Some(session_id);
+                    if !self.closed {
+                        self.send_hello(now, out);
                     }
+                    return Some(PeerEvent::Joined(session_id));
                 }
-                Body::Bye { session_id } => {
-                    self.byes_received += 1;
-                    if self.peer == Some(session_id) {
-                        self.peer = None;
-                        event = Some(PeerEvent::Left(session_id));
-                    }
-                }
-                _ => {}
+                None
             }
+            Body::Bye { session_id } => {
+                self.byes_received += 1;
+                if self.peer == Some(session_id) {
+                    self.peer = None;
+                    return Some(PeerEvent::Left(session_id));
+                }
+                None
+            }
+            _ => None,
         }
-        if self.peer.is_none()
+    }
+
+    /// The Hello timer: while the peer is unknown, queues a Hello every [`HELLO_INTERVAL`].
+    pub fn poll(&mut self, now: Duration, out: &mut Outbox) {
+        if !self.closed
+            && self.peer.is_none()
             && self.last_hello.is_none_or(|t| now.saturating_sub(t) >= HELLO_INTERVAL)
         {
-            self.send_hello(endpoint, now)?;
+            self.send_hello(now, out);
         }
-        Ok(event)
     }
 
-    fn send_hello(&mut self, endpoint: &mut Endpoint, now: Duration) -> Result<(), EndpointError> {
+    fn send_hello(&mut self, now: Duration, out: &mut Outbox) {
         self.last_hello = Some(now);
         let hello = self.packet(now, 0, Body::Hello { session_id: self.id, rate_hz: self.rate_hz });
-        send_best_effort(endpoint, &hello)
+        out.push(hello);
     }
 
-    /// Sends the Byes that end the session.
-    pub fn send_bye(
-        &mut self,
-        endpoint: &mut Endpoint,
-        now: Duration,
-    ) -> Result<(), EndpointError> {
+    /// Ends the session: queues [`BYE_REPEAT`] Byes (once; later calls queue nothing).
+    pub fn close(&mut self, now: Duration, out: &mut Outbox) {
+        if self.closed {
+            return;
+        }
+        self.closed = true;
         for _ in 0..BYE_REPEAT {
             let bye = self.packet(now, 0, Body::Bye { session_id: self.id });
-            send_best_effort(endpoint, &bye)?;
+            out.push(bye);
         }
-        Ok(())
-    }
-}
-
-/// Sends a packet; a full socket buffer (would-block) loses this one datagram, which the
-/// protocol tolerates, so only other failures are errors.
-pub fn send_best_effort(endpoint: &mut Endpoint, packet: &Packet) -> Result<(), EndpointError> {
-    match endpoint.send_packet(packet) {
-        Err(EndpointError::Link(steadyhand_transport::LinkError::WouldBlock)) => Ok(()),
-        other => other,
     }
 }
 

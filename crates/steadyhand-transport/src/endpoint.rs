@@ -129,44 +129,39 @@ pub enum EndpointError {
     Link(#[from] LinkError),
 }
 
-/// A link speaking steadyhand packets with newest-wins state. See the module docs.
-pub struct Endpoint {
-    link: Box<dyn Link>,
+/// What the receiving policy made of one frame ([`Inbox::handle_frame`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Inbound {
+    /// A state packet (DeviceState, EnvironmentForce) newer than any before it of its kind.
+    State(Packet),
+    /// A control packet (Hello, Bye, Heartbeat), never filtered.
+    Control(Packet),
+    /// Undecodable, stale or duplicate: dropped and counted.
+    Dropped,
+}
+
+/// The receiving policy of the module docs without a link: frames in, verdicts out (sans-IO,
+/// so the runtime nodes own one and the host feeds it whatever its link delivered).
+#[derive(Debug, Clone)]
+pub struct Inbox {
     dof: u8,
-    tx: [u8; MAX_PACKET_LEN],
-    rx: [u8; MAX_FRAME_LEN],
     device_state: NewestWins,
     environment_force: NewestWins,
-    control: VecDeque<Packet>,
     peer_session: Option<u64>,
     peer_sent_ns: Option<u64>,
     stats: EndpointStats,
 }
 
-impl std::fmt::Debug for Endpoint {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.debug_struct("Endpoint")
-            .field("dof", &self.dof)
-            .field("peer_session", &self.peer_session)
-            .field("stats", &self.stats)
-            .finish_non_exhaustive()
-    }
-}
-
-impl Endpoint {
-    /// An endpoint for packets of `dof` degrees of freedom over `link`.
-    pub fn new(link: Box<dyn Link>, dof: u8) -> Result<Self, EndpointError> {
+impl Inbox {
+    /// An inbox for packets of `dof` degrees of freedom.
+    pub fn new(dof: u8) -> Result<Self, EndpointError> {
         if !(1..=MAX_DOF).contains(&usize::from(dof)) {
             return Err(EndpointError::DofOutOfRange(dof));
         }
-        Ok(Endpoint {
-            link,
+        Ok(Inbox {
             dof,
-            tx: [0; MAX_PACKET_LEN],
-            rx: [0; MAX_FRAME_LEN],
             device_state: NewestWins::new(),
             environment_force: NewestWins::new(),
-            control: VecDeque::with_capacity(CONTROL_QUEUE),
             peer_session: None,
             peer_sent_ns: None,
             stats: EndpointStats::default(),
@@ -178,16 +173,143 @@ impl Endpoint {
         self.dof
     }
 
+    /// Decodes one received frame and applies the policy to it.
+    pub fn handle_frame(&mut self, frame: &[u8]) -> Inbound {
+        self.stats.frames_received += 1;
+        match decode_expecting_dof(frame, self.dof) {
+            Ok(p) => self.handle_decoded(p),
+            Err(e) => {
+                self.stats.decode_errors.record(&e);
+                Inbound::Dropped
+            }
+        }
+    }
+
+    /// Applies the policy to an already decoded packet (counted as a received frame).
+    pub fn handle_packet(&mut self, packet: Packet) -> Inbound {
+        self.stats.frames_received += 1;
+        if packet.dof != self.dof {
+            self.stats.decode_errors.dof_mismatch += 1;
+            return Inbound::Dropped;
+        }
+        self.handle_decoded(packet)
+    }
+
+    fn handle_decoded(&mut self, packet: Packet) -> Inbound {
+        let filter = match packet.kind() {
+            PacketKind::DeviceState => &mut self.device_state,
+            PacketKind::EnvironmentForce => &mut self.environment_force,
+            PacketKind::Hello | PacketKind::Bye | PacketKind::Heartbeat => {
+                self.handle_control(&packet);
+                return Inbound::Control(packet);
+            }
+        };
+        match filter.offer(packet.sequence) {
+            Verdict::Accepted => {
+                self.stats.state.accepted += 1;
+                self.peer_sent_ns = Some(self.peer_sent_ns.unwrap_or(0).max(packet.sent_ns));
+                Inbound::State(packet)
+            }
+            Verdict::Stale => {
+                self.stats.state.stale += 1;
+                Inbound::Dropped
+            }
+            Verdict::Duplicate => {
+                self.stats.state.duplicate += 1;
+                Inbound::Dropped
+            }
+        }
+    }
+
+    fn handle_control(&mut self, packet: &Packet) {
+        self.stats.control_received += 1;
+        match packet.body {
+            Body::Hello { session_id, .. } if self.peer_session != Some(session_id) => {
+                self.peer_session = Some(session_id);
+                self.device_state.reset();
+                self.environment_force.reset();
+                self.peer_sent_ns = None;
+                self.stats.session_resets += 1;
+            }
+            Body::Bye { .. } => self.peer_session = None,
+            _ => {}
+        }
+        self.peer_sent_ns = Some(self.peer_sent_ns.unwrap_or(0).max(packet.sent_ns));
+    }
+
+    /// Counts one packet handed to the link (the inbox keeps the endpoint's counters).
+    pub fn count_sent(&mut self) {
+        self.stats.packets_sent += 1;
+    }
+
+    /// Counts a receive error of the link.
+    pub fn count_recv_error(&mut self) {
+        self.stats.link_recv_errors += 1;
+    }
+
+    /// The peer's session id from its last Hello (None before one, or after a Bye).
+    pub fn peer_session(&self) -> Option<u64> {
+        self.peer_session
+    }
+
+    /// The largest `sent_ns` accepted from the current peer session: put it in
+    /// [`Packet::echo_ns`] so the peer can compute the round-trip time.
+    pub fn peer_sent_ns(&self) -> Option<u64> {
+        self.peer_sent_ns
+    }
+
+    /// The counters.
+    pub fn stats(&self) -> EndpointStats {
+        self.stats
+    }
+}
+
+/// A link speaking steadyhand packets with newest-wins state. See the module docs.
+pub struct Endpoint {
+    link: Box<dyn Link>,
+    tx: [u8; MAX_PACKET_LEN],
+    rx: [u8; MAX_FRAME_LEN],
+    inbox: Inbox,
+    control: VecDeque<Packet>,
+}
+
+impl std::fmt::Debug for Endpoint {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Endpoint").field("inbox", &self.inbox).finish_non_exhaustive()
+    }
+}
+
+impl Endpoint {
+    /// An endpoint for packets of `dof` degrees of freedom over `link`.
+    pub fn new(link: Box<dyn Link>, dof: u8) -> Result<Self, EndpointError> {
+        Ok(Endpoint {
+            link,
+            tx: [0; MAX_PACKET_LEN],
+            rx: [0; MAX_FRAME_LEN],
+            inbox: Inbox::new(dof)?,
+            control: VecDeque::with_capacity(CONTROL_QUEUE),
+        })
+    }
+
+    /// The dof packets must have.
+    pub fn dof(&self) -> u8 {
+        self.inbox.dof()
+    }
+
     /// Encodes and sends `packet` (its fields are sent as given).
     pub fn send_packet(&mut self, packet: &Packet) -> Result<(), EndpointError> {
         let n = encode(packet, &mut self.tx)?;
         self.link.send(&self.tx[..n])?;
-        self.stats.packets_sent += 1;
+        self.inbox.count_sent();
         Ok(())
     }
 
     /// Drains the link and returns the newest state packet accepted in this call, if any.
     /// Control packets received meanwhile are queued for [`Endpoint::pop_control`].
+    ///
+    /// This is what *arrived in this call*, not the newest sample held between calls: a
+    /// compensator half wants the latter (keep it in a
+    /// [`Latest`](steadyhand_core::Latest)).
     ///
     /// A link error ends the drain; it is returned only if no state packet was accepted
     /// before it (it is counted either way).
@@ -209,21 +331,30 @@ impl Endpoint {
             };
             match received {
                 Ok(Some(n)) => {
-                    let resets = self.stats.session_resets;
-                    let accepted = self.handle_frame(n);
-                    if self.stats.session_resets != resets {
-                        // A new peer session: its numbering starts over.
-                        newest = None;
-                    }
-                    if let Some(p) = accepted
-                        && newest.is_none_or(|q| p.sequence > q.sequence)
-                    {
-                        newest = Some(p);
+                    let resets = self.inbox.stats.session_resets;
+                    match self.inbox.handle_frame(&self.rx[..n]) {
+                        Inbound::State(p) => {
+                            if newest.is_none_or(|q| p.sequence > q.sequence) {
+                                newest = Some(p);
+                            }
+                        }
+                        Inbound::Control(p) => {
+                            if self.inbox.stats.session_resets != resets {
+                                // A new peer session: its numbering starts over.
+                                newest = None;
+                            }
+                            if self.control.len() == CONTROL_QUEUE {
+                                self.control.pop_front();
+                                self.inbox.stats.control_dropped += 1;
+                            }
+                            self.control.push_back(p);
+                        }
+                        Inbound::Dropped => {}
                     }
                 }
                 Ok(None) => break,
                 Err(e) => {
-                    self.stats.link_recv_errors += 1;
+                    self.inbox.count_recv_error();
                     if newest.is_none() {
                         return Err(e);
                     }
@@ -234,62 +365,6 @@ impl Endpoint {
         Ok(newest)
     }
 
-    /// Decodes the frame in `rx[..n]`; returns it if it is an accepted state packet.
-    fn handle_frame(&mut self, n: usize) -> Option<Packet> {
-        self.stats.frames_received += 1;
-        let packet = match decode_expecting_dof(&self.rx[..n], self.dof) {
-            Ok(p) => p,
-            Err(e) => {
-                self.stats.decode_errors.record(&e);
-                return None;
-            }
-        };
-        let filter = match packet.kind() {
-            PacketKind::DeviceState => &mut self.device_state,
-            PacketKind::EnvironmentForce => &mut self.environment_force,
-            PacketKind::Hello | PacketKind::Bye | PacketKind::Heartbeat => {
-                self.handle_control(packet);
-                return None;
-            }
-        };
-        match filter.offer(packet.sequence) {
-            Verdict::Accepted => {
-                self.stats.state.accepted += 1;
-                self.peer_sent_ns = Some(self.peer_sent_ns.unwrap_or(0).max(packet.sent_ns));
-                Some(packet)
-            }
-            Verdict::Stale => {
-                self.stats.state.stale += 1;
-                None
-            }
-            Verdict::Duplicate => {
-                self.stats.state.duplicate += 1;
-                None
-            }
-        }
-    }
-
-    fn handle_control(&mut self, packet: Packet) {
-        self.stats.control_received += 1;
-        match packet.body {
-            Body::Hello { session_id, .. } if self.peer_session != Some(session_id) => {
-                self.peer_session = Some(session_id);
-                self.device_state.reset();
-                self.environment_force.reset();
-                self.peer_sent_ns = None;
-                self.stats.session_resets += 1;
-            }
-            Body::Bye { .. } => self.peer_session = None,
-            _ => {}
-        }
-        self.peer_sent_ns = Some(self.peer_sent_ns.unwrap_or(0).max(packet.sent_ns));
-        if self.control.len() == CONTROL_QUEUE {
-            self.control.pop_front();
-            self.stats.control_dropped += 1;
-        }
-        self.control.push_back(packet);
-    }
-
     /// The oldest queued control packet.
     pub fn pop_control(&mut self) -> Option<Packet> {
         self.control.pop_front()
@@ -297,18 +372,18 @@ impl Endpoint {
 
     /// The peer's session id from its last Hello (None before one, or after a Bye).
     pub fn peer_session(&self) -> Option<u64> {
-        self.peer_session
+        self.inbox.peer_session()
     }
 
     /// The largest `sent_ns` accepted from the current peer session: put it in
     /// [`Packet::echo_ns`] so the peer can compute the round-trip time.
     pub fn peer_sent_ns(&self) -> Option<u64> {
-        self.peer_sent_ns
+        self.inbox.peer_sent_ns()
     }
 
     /// The endpoint's counters.
     pub fn stats(&self) -> EndpointStats {
-        self.stats
+        self.inbox.stats()
     }
 
     /// The link's counters.

@@ -19,6 +19,22 @@
 //! (those are `steadyhand-runtime` and `steadyhand-record`). The iceoryx2 link is behind the
 //! cargo feature `shm` (on by default).
 
+//!
+//! ```
+//! use steadyhand_transport::{Body, DeviceState, Endpoint, InProcessLink, Link, Packet};
+//!
+//! // Two ends of an in-process link; the VE end speaks packets through an Endpoint.
+//! let (mut device, ve) = InProcessLink::pair();
+//! let mut ve = Endpoint::new(Box::new(ve), 1).unwrap();
+//! let mut state = DeviceState::default();
+//! state.x[0] = 0.1; // x_h (m)
+//! let packet = Packet { dof: 1, sequence: 1, sent_ns: 0, echo_ns: 0, body: Body::DeviceState(state) };
+//! device.send(&steadyhand_transport::encode_to_vec(&packet).unwrap()).unwrap();
+//! device.send(b"not a packet").unwrap();
+//! let got = ve.poll().unwrap().expect("the state arrived");
+//! assert_eq!(got, packet);
+//! assert_eq!(ve.stats().decode_errors.total(), 1, "the garbage was dropped and counted");
+//! ```
 #![deny(missing_docs)]
 
 pub mod clock;
@@ -28,13 +44,14 @@ pub mod in_process;
 pub mod link;
 pub mod packet;
 pub mod receiver;
+pub mod samples;
 #[cfg(feature = "shm")]
 pub mod shm;
 pub mod udp;
 
 pub use clock::{Clock, ManualClock, MonotonicClock};
 pub use emulator::{Emulated, EmulatorConfig, EmulatorConfigError, EmulatorStats, Jitter, Loss};
-pub use endpoint::{DecodeErrorCounts, Endpoint, EndpointError, EndpointStats};
+pub use endpoint::{DecodeErrorCounts, Endpoint, EndpointError, EndpointStats, Inbound, Inbox};
 pub use in_process::InProcessLink;
 pub use link::{Link, LinkError, LinkStats, MAX_FRAME_LEN};
 pub use packet::{

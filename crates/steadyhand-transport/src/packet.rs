@@ -50,8 +50,9 @@ use thiserror::Error;
 pub const MAGIC: [u8; 4] = *b"SHND";
 /// The wire-format version this module writes and accepts.
 pub const VERSION: u8 = 1;
-/// The most degrees of freedom a packet carries.
-pub const MAX_DOF: usize = 6;
+/// The most degrees of freedom a packet carries: the core's limit for scenarios and traces,
+/// defined once there.
+pub use steadyhand_core::MAX_DOF;
 /// Size of the fixed header in bytes (everything before the payload).
 pub const HEADER_LEN: usize = 36;
 /// Size of the CRC-32C trailer in bytes.

@@ -97,6 +97,19 @@ fn sizes() {
     assert_eq!(encode_to_vec(&device_state(6, 0)).unwrap().len(), MAX_PACKET_LEN);
 }
 
+#[test]
+fn the_dof_limit_is_the_cores() {
+    // One limit for scenarios and packets: a scenario of the core's largest DOF fits in a
+    // packet, one more does not.
+    let core_max = steadyhand_core::MAX_DOF;
+    assert_eq!(MAX_DOF, core_max);
+    assert_eq!(DeviceState::default().x.len(), core_max);
+    assert_eq!(EnvironmentForce::default().f.len(), core_max);
+    assert!(encode_to_vec(&device_state(core_max as u8, 0)).is_ok());
+    let too_many = Packet { dof: core_max as u8 + 1, ..device_state(1, 0) };
+    assert_eq!(encode_to_vec(&too_many), Err(EncodeError::DofOutOfRange(core_max as u8 + 1)));
+}
+
 fn all_kinds(dof: u8) -> Vec<Packet> {
     let mut f = EnvironmentForce::default();
     for i in 0..usize::from(dof) {

@@ -2,6 +2,7 @@
 
 use crate::compensator::{
     BackwardSample, CompensatorParams, DeviceCommand, DeviceHalf, EnvironmentHalf, ForwardSample,
+    Latest,
 };
 use crate::error::ParamError;
 use crate::model::{MassDamper, Vector};
@@ -10,7 +11,31 @@ use crate::model::{MassDamper, Vector};
 ///
 /// Runs a local model `M̂ ẍ_c + B̂ ẋ_c = α F_e(t − τ2(t))` driven by the force that has
 /// arrived, and sends `x_h = x_m + x_c`, `ẋ_h = ẋ_m + ẋ_c`. With M̂ = M and B̂ = B the
-/// model cancels the fed-back force exactly, so the x_h stream depends on F_h alone.
+/// model cancels the fed-back force exactly, so the x_h stream depends on F_h alone:
+///
+/// ```
+/// use steadyhand_core::{BackwardSample, CompensatorParams, DeviceHalf, Latest, MassDamper,
+///     MassDamperParams, MmspDeviceHalf, Vector};
+///
+/// let model = MassDamperParams::new(0.2, 3.0).unwrap(); // M̂ = M, B̂ = B
+/// let params = CompensatorParams::new(model, 1.0);
+/// let (dt, f_h) = (1e-3, Vector::<1>::new(1.0));
+/// let run = |f_e: f64| {
+///     let mut device = MassDamper::<1>::new(model, dt).unwrap();
+///     let mut half = MmspDeviceHalf::<1>::new(&params, dt).unwrap();
+///     let force = Latest::of(BackwardSample { f: Vector::<1>::new(f_e), energy: 0.0 });
+///     let mut x_h = 0.0;
+///     for _ in 0..1000 {
+///         let cmd = half.step(&device.x, &device.v, &force);
+///         device.step(&(f_h - cmd.f_e_recv)); // the device is pushed with −α F_e(t − τ2)
+///         x_h = cmd.sample.x[0];
+///     }
+///     (x_h, device.x[0])
+/// };
+/// let (free, pushed) = (run(0.0), run(5.0));
+/// assert!((free.0 - pushed.0).abs() < 1e-12, "x_h does not see F_e");
+/// assert!(pushed.1 < free.1, "the device itself does");
+/// ```
 #[derive(Debug, Clone)]
 pub struct MmspDeviceHalf<const N: usize> {
     /// The model copy; its state is x_c, ẋ_c.
@@ -38,13 +63,19 @@ impl<const N: usize> DeviceHalf<N> for MmspDeviceHalf<N> {
         &mut self,
         x_m: &Vector<N>,
         v_m: &Vector<N>,
-        received: Option<&BackwardSample<N>>,
+        received: &Latest<BackwardSample<N>>,
     ) -> DeviceCommand<N> {
+        let received = received.get();
         let f_e = received.map_or_else(Vector::zeros, |s| s.f);
         let sample = ForwardSample { x: x_m + self.model.x, v: v_m + self.model.v, energy: 0.0 };
-        let feedback = f_e * self.alpha;
-        self.model.step(&feedback);
-        DeviceCommand { feedback, sample }
+        let f_e_recv = f_e * self.alpha;
+        self.model.step(&f_e_recv);
+        DeviceCommand { f_e_recv, sample }
+    }
+
+    /// x_c is the device's own model state: a new VE rebases its copy x_s to it.
+    fn survives_peer_restart(&self) -> bool {
+        true
     }
 }
 
@@ -71,7 +102,8 @@ impl<const N: usize> MmspEnvironmentHalf<N> {
 
 impl<const N: usize> EnvironmentHalf<N> for MmspEnvironmentHalf<N> {
     /// x_mr = x_h(t − τ1) − x_s, ẋ_mr = ẋ_h(t − τ1) − ẋ_s.
-    fn reference(&mut self, received: Option<&ForwardSample<N>>) -> (Vector<N>, Vector<N>) {
+    fn reference(&mut self, received: &Latest<ForwardSample<N>>) -> (Vector<N>, Vector<N>) {
+        let received = received.get();
         match received {
             Some(s) => (s.x - self.model.x, s.v - self.model.v),
             None => (-self.model.x, -self.model.v),
@@ -83,5 +115,13 @@ impl<const N: usize> EnvironmentHalf<N> for MmspEnvironmentHalf<N> {
     fn feedback(&mut self, f_e: &Vector<N>) -> BackwardSample<N> {
         self.model.step(&(f_e * self.alpha));
         BackwardSample { f: *f_e, energy: 0.0 }
+    }
+
+    /// x_s ← x_s + dx, ẋ_s ← ẋ_s + dv, so x_mr = x_h(t − τ1) − x_s moves by −dx (and ẋ_mr by
+    /// −dv) from now on; the model copy then runs on from that state under α F_e as before.
+    fn offset_reference(&mut self, dx: &Vector<N>, dv: &Vector<N>) -> bool {
+        self.model.x += dx;
+        self.model.v += dv;
+        true
     }
 }

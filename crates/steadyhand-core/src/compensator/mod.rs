@@ -1,7 +1,7 @@
 //! Delay compensators, each split into a device half and a VE half.
 //!
 //! A compensator is two plain values with a `step`, one on each side of the network
-//! (sans-IO, design.md §4). The simulator, the live runtime nodes and the Python bindings all
+//! (sans-IO: docs/ARCHITECTURE.md, "Crate map"). The simulator, the live runtime nodes and the Python bindings all
 //! drive them through the same two traits, so a new scheme plugs in by implementing
 //! [`DeviceHalf`] and [`EnvironmentHalf`] and adding a [`CompensatorKind`] arm.
 //!
@@ -12,7 +12,9 @@
 //!   VE; the VE computes F_e\[k\]; then `EnvironmentHalf::feedback(F_e[k])` returns the
 //!   [`BackwardSample`] to send. Exactly one `reference` then one `feedback` per step.
 //!
-//! `None` as the received sample means nothing has arrived yet: halves treat it as zero.
+//! The received sample is a [`Latest`]: the newest sample that has arrived so far, held
+//! between arrivals (not what arrived in this step — a step without an arrival keeps the last
+//! one). [`Latest::none`], before anything arrives, is treated as zero.
 //!
 //! # The compensators and the papers they follow
 //!
@@ -59,6 +61,64 @@ pub use wave::{WaveDeviceHalf, WaveEnvironmentHalf, WaveParams};
 use crate::error::{ParamError, finite};
 use crate::model::{MassDamperParams, Vector};
 
+/// The newest sample received so far, held between arrivals: what a half is given every step.
+///
+/// An arrival replaces it ([`Latest::arrive`]); a step without one keeps it. Halves take
+/// `&Latest<…>` rather than an `Option` so that "what arrived in this call" (a transport
+/// poll result, `None` on most ticks of a slower peer) cannot be passed by mistake: under
+/// MMSP that would make x_mr = x_h − x_s jump to −x_s on every tick without a packet.
+///
+/// ```
+/// use steadyhand_core::{BackwardSample, Latest, Vector};
+/// let mut latest = Latest::none();
+/// assert!(latest.get().is_none());
+/// latest.arrive(BackwardSample { f: Vector::<1>::new(2.0), energy: 0.0 });
+/// // A tick without a packet: nothing to do, the sample is still there.
+/// assert_eq!(latest.get().map(|s| s.f[0]), Some(2.0));
+/// ```
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Latest<T>(Option<T>);
+
+impl<T> Default for Latest<T> {
+    fn default() -> Self {
+        Self(None)
+    }
+}
+
+impl<T> Latest<T> {
+    /// Nothing received yet.
+    pub const fn none() -> Self {
+        Self(None)
+    }
+
+    /// Holding `sample`.
+    pub const fn of(sample: T) -> Self {
+        Self(Some(sample))
+    }
+
+    /// A new sample arrived: it replaces the held one.
+    pub fn arrive(&mut self, sample: T) {
+        self.0 = Some(sample);
+    }
+
+    /// The held sample, if any has arrived.
+    pub fn get(&self) -> Option<&T> {
+        self.0.as_ref()
+    }
+
+    /// Forgets the held sample (a new session starts).
+    pub fn clear(&mut self) {
+        self.0 = None;
+    }
+}
+
+impl<T> From<Option<T>> for Latest<T> {
+    /// `Some(s)`: holding s; `None`: nothing received yet.
+    fn from(sample: Option<T>) -> Self {
+        Self(sample)
+    }
+}
+
 /// What the device half sends to the VE each step (device → VE, delayed by τ1).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct ForwardSample<const N: usize> {
@@ -82,9 +142,10 @@ pub struct BackwardSample<const N: usize> {
 /// The device half's output for one step.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct DeviceCommand<const N: usize> {
-    /// Feedback force to render on the device during this step, in F_e's sign convention:
-    /// the device is pushed with `−feedback` (for MMSP and none: `α F_e(t − τ2)`).
-    pub feedback: Vector<N>,
+    /// The fed-back force to render on the device during this step, in F_e's sign
+    /// convention: the device is pushed with `−f_e_recv` (for MMSP and none: `α F_e(t − τ2)`;
+    /// the same name as in traces, recordings and the runtime's `DeviceTick`).
+    pub f_e_recv: Vector<N>,
     /// Sample to send to the VE.
     pub sample: ForwardSample<N>,
 }
@@ -97,18 +158,43 @@ pub trait DeviceHalf<const N: usize> {
         &mut self,
         x_m: &Vector<N>,
         v_m: &Vector<N>,
-        received: Option<&BackwardSample<N>>,
+        received: &Latest<BackwardSample<N>>,
     ) -> DeviceCommand<N>;
+
+    /// Whether this half's state stays valid when the VE restarts (a new VE session).
+    /// `false` (the default): the node builds a fresh half. MMSP says `true`: its model x_c
+    /// is the device's own, and resetting it would make x_h = x_m + x_c jump under the new VE
+    /// (which rebases its copy instead, [`EnvironmentHalf::offset_reference`]).
+    fn survives_peer_restart(&self) -> bool {
+        false
+    }
 }
 
 /// The VE-side half of a compensator.
 pub trait EnvironmentHalf<const N: usize> {
     /// The reference (x_mr, ẋ_mr) the VE's coupling follows this step, from the newest
     /// sample received from the device.
-    fn reference(&mut self, received: Option<&ForwardSample<N>>) -> (Vector<N>, Vector<N>);
+    fn reference(&mut self, received: &Latest<ForwardSample<N>>) -> (Vector<N>, Vector<N>);
 
     /// Takes the force F_e the VE computed against that reference; returns what to send back.
+    ///
+    /// Sign convention: F_e is the force with which the coupling pulls the VE's probe toward
+    /// the reference (x_mr, ẋ_mr), `F_e = K_c (x_mr − x_e) + B_c (ẋ_mr − ẋ_e)`; pressing into a
+    /// wall gives an F_e pointing into it. The device renders `−α F_e(t − τ2)`: it is pushed
+    /// back out ([`DeviceCommand::f_e_recv`]).
     fn feedback(&mut self, f_e: &Vector<N>) -> BackwardSample<N>;
+
+    /// Shifts every later reference by `−dx`, `−dv` (x_mr ← x_mr − dx, ẋ_mr ← ẋ_mr − dv), if
+    /// the half can: returns whether it did. A VE node uses it at the first sample of a
+    /// session whose probe had to be placed away from the reference (out of a wall, its
+    /// velocity into the wall removed), so the coupling starts relaxed and at rest instead of
+    /// stretched — a restarted VE then brings the force back smoothly. MMSP does it by
+    /// offsetting its model copy (x_s, ẋ_s), harmless since x_s only ever enters as x_h − x_s;
+    /// the default, for halves with no such freedom, does nothing.
+    fn offset_reference(&mut self, dx: &Vector<N>, dv: &Vector<N>) -> bool {
+        let _ = (dx, dv);
+        false
+    }
 }
 
 impl<const N: usize, T: DeviceHalf<N> + ?Sized> DeviceHalf<N> for Box<T> {
@@ -116,19 +202,27 @@ impl<const N: usize, T: DeviceHalf<N> + ?Sized> DeviceHalf<N> for Box<T> {
         &mut self,
         x_m: &Vector<N>,
         v_m: &Vector<N>,
-        received: Option<&BackwardSample<N>>,
+        received: &Latest<BackwardSample<N>>,
     ) -> DeviceCommand<N> {
         (**self).step(x_m, v_m, received)
+    }
+
+    fn survives_peer_restart(&self) -> bool {
+        (**self).survives_peer_restart()
     }
 }
 
 impl<const N: usize, T: EnvironmentHalf<N> + ?Sized> EnvironmentHalf<N> for Box<T> {
-    fn reference(&mut self, received: Option<&ForwardSample<N>>) -> (Vector<N>, Vector<N>) {
+    fn reference(&mut self, received: &Latest<ForwardSample<N>>) -> (Vector<N>, Vector<N>) {
         (**self).reference(received)
     }
 
     fn feedback(&mut self, f_e: &Vector<N>) -> BackwardSample<N> {
         (**self).feedback(f_e)
+    }
+
+    fn offset_reference(&mut self, dx: &Vector<N>, dv: &Vector<N>) -> bool {
+        (**self).offset_reference(dx, dv)
     }
 }
 

@@ -1,7 +1,7 @@
 //! No compensation: the loop of paper eq. (1), delays in the characteristic equation.
 
 use crate::compensator::{
-    BackwardSample, DeviceCommand, DeviceHalf, EnvironmentHalf, ForwardSample,
+    BackwardSample, DeviceCommand, DeviceHalf, EnvironmentHalf, ForwardSample, Latest,
 };
 use crate::model::Vector;
 
@@ -23,11 +23,12 @@ impl<const N: usize> DeviceHalf<N> for UncompensatedDeviceHalf {
         &mut self,
         x_m: &Vector<N>,
         v_m: &Vector<N>,
-        received: Option<&BackwardSample<N>>,
+        received: &Latest<BackwardSample<N>>,
     ) -> DeviceCommand<N> {
+        let received = received.get();
         let f_e = received.map_or_else(Vector::zeros, |s| s.f);
         DeviceCommand {
-            feedback: f_e * self.alpha,
+            f_e_recv: f_e * self.alpha,
             sample: ForwardSample { x: *x_m, v: *v_m, energy: 0.0 },
         }
     }
@@ -45,7 +46,8 @@ impl UncompensatedEnvironmentHalf {
 }
 
 impl<const N: usize> EnvironmentHalf<N> for UncompensatedEnvironmentHalf {
-    fn reference(&mut self, received: Option<&ForwardSample<N>>) -> (Vector<N>, Vector<N>) {
+    fn reference(&mut self, received: &Latest<ForwardSample<N>>) -> (Vector<N>, Vector<N>) {
+        let received = received.get();
         received.map_or_else(|| (Vector::zeros(), Vector::zeros()), |s| (s.x, s.v))
     }
 

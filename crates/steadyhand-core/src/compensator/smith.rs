@@ -32,7 +32,9 @@
 use serde::{Deserialize, Serialize};
 
 use crate::channel::delay_steps;
-use crate::compensator::{BackwardSample, CompensatorParams, EnvironmentHalf, ForwardSample};
+use crate::compensator::{
+    BackwardSample, CompensatorParams, EnvironmentHalf, ForwardSample, Latest,
+};
 use crate::error::{ParamError, non_negative};
 use crate::model::{MassDamper, Vector};
 
@@ -103,7 +105,8 @@ impl<const N: usize> SmithEnvironmentHalf<N> {
 
 impl<const N: usize> EnvironmentHalf<N> for SmithEnvironmentHalf<N> {
     /// x_mr\[k\] = x_m\[k − d1\] + x_s\[k − D̂\] − x_s\[k\] (velocity likewise).
-    fn reference(&mut self, received: Option<&ForwardSample<N>>) -> (Vector<N>, Vector<N>) {
+    fn reference(&mut self, received: &Latest<ForwardSample<N>>) -> (Vector<N>, Vector<N>) {
+        let received = received.get();
         let len = self.history.len();
         self.history[self.k % len] = (self.model.x, self.model.v);
         // Written D̂ steps ago (or still the initial rest state while k < D̂).

@@ -68,6 +68,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::compensator::{
     BackwardSample, CompensatorParams, DeviceCommand, DeviceHalf, EnvironmentHalf, ForwardSample,
+    Latest,
 };
 use crate::error::{ParamError, non_negative, positive};
 use crate::model::Vector;
@@ -199,8 +200,9 @@ impl<const N: usize> DeviceHalf<N> for TdpaDeviceHalf<N> {
         &mut self,
         x_m: &Vector<N>,
         v_m: &Vector<N>,
-        received: Option<&BackwardSample<N>>,
+        received: &Latest<BackwardSample<N>>,
     ) -> DeviceCommand<N> {
+        let received = received.get();
         let dt = self.dt;
         let f_e = received.map_or_else(Vector::zeros, |s| s.f);
         if let Some(s) = received {
@@ -229,7 +231,7 @@ impl<const N: usize> DeviceHalf<N> for TdpaDeviceHalf<N> {
         }
         book(feedback.dot(v_m), dt, &mut self.energy_in, &mut self.energy_out);
         DeviceCommand {
-            feedback,
+            f_e_recv: feedback,
             sample: ForwardSample { x: *x_m, v: *v_m, energy: self.energy_in },
         }
     }
@@ -307,7 +309,8 @@ impl<const N: usize> TdpaEnvironmentHalf<N> {
 
 impl<const N: usize> EnvironmentHalf<N> for TdpaEnvironmentHalf<N> {
     /// ẋ_sd = ẋ_m(t − τ1) − γ F_e\[k−1\], x_sd += ẋ_sd·dt; books P_s = F_e\[k−1\]·ẋ_sd.
-    fn reference(&mut self, received: Option<&ForwardSample<N>>) -> (Vector<N>, Vector<N>) {
+    fn reference(&mut self, received: &Latest<ForwardSample<N>>) -> (Vector<N>, Vector<N>) {
+        let received = received.get();
         let dt = self.dt;
         let (x_md, mut v) = match received {
             Some(s) => {

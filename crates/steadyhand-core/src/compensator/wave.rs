@@ -71,6 +71,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::compensator::{
     BackwardSample, CompensatorParams, DeviceCommand, DeviceHalf, EnvironmentHalf, ForwardSample,
+    Latest,
 };
 use crate::error::{ParamError, non_negative, positive};
 use crate::model::Vector;
@@ -179,8 +180,9 @@ impl<const N: usize> DeviceHalf<N> for WaveDeviceHalf<N> {
         &mut self,
         x_m: &Vector<N>,
         v_m: &Vector<N>,
-        received: Option<&BackwardSample<N>>,
+        received: &Latest<BackwardSample<N>>,
     ) -> DeviceCommand<N> {
+        let received = received.get();
         let Wave { b, sqrt_2b, dt } = self.wave;
         // The f slot carries v_s·√(b/2) = v_s·b/√(2b).
         let wave_raw = received.map_or_else(Vector::zeros, |s| s.f * (sqrt_2b / b));
@@ -188,7 +190,10 @@ impl<const N: usize> DeviceHalf<N> for WaveDeviceHalf<N> {
         let feedback = v_m * b - wave * sqrt_2b;
         let u_m = v_m * sqrt_2b - wave;
         self.energy_in += 0.5 * (u_m.norm_squared() - wave_raw.norm_squared()) * dt;
-        DeviceCommand { feedback, sample: ForwardSample { x: *x_m, v: u_m / sqrt_2b, energy: 0.0 } }
+        DeviceCommand {
+            f_e_recv: feedback,
+            sample: ForwardSample { x: *x_m, v: u_m / sqrt_2b, energy: 0.0 },
+        }
     }
 }
 
@@ -238,7 +243,8 @@ impl<const N: usize> WaveEnvironmentHalf<N> {
 impl<const N: usize> EnvironmentHalf<N> for WaveEnvironmentHalf<N> {
     /// ẋ_sd = (√(2b) u_s − F_e\[k−1\])/b (u_s filtered and drift-corrected when configured),
     /// x_sd += ẋ_sd·dt.
-    fn reference(&mut self, received: Option<&ForwardSample<N>>) -> (Vector<N>, Vector<N>) {
+    fn reference(&mut self, received: &Latest<ForwardSample<N>>) -> (Vector<N>, Vector<N>) {
+        let received = received.get();
         let Wave { b, sqrt_2b, dt } = self.wave;
         self.u_raw = received.map_or_else(Vector::zeros, |s| s.v * sqrt_2b);
         let mut u = self.filter.apply(&self.u_raw);

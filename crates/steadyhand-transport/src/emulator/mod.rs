@@ -72,6 +72,8 @@ pub struct Emulated<L: Link, C: Clock = MonotonicClock> {
     /// Highest send index delivered so far plus one (0: none yet).
     delivered_up_to: u64,
     stats: EmulatorStats,
+    /// The last error of the wrapped link other than would-block, until taken.
+    inner_error: Option<LinkError>,
 }
 
 impl<L: Link, C: Clock> std::fmt::Debug for Emulated<L, C> {
@@ -116,6 +118,7 @@ impl<L: Link, C: Clock> Emulated<L, C> {
             next_index: 0,
             delivered_up_to: 0,
             stats: EmulatorStats::default(),
+            inner_error: None,
         })
     }
 
@@ -149,7 +152,14 @@ impl<L: Link, C: Clock> Emulated<L, C> {
         self.inner
     }
 
-    /// Frames held right now.
+    /// The last error of the wrapped link other than would-block since the previous call (a
+    /// held frame that fell due and could not be sent: e.g. an unreachable peer address).
+    /// Frames are sent late, so this is how the sender learns of it.
+    pub fn take_inner_error(&mut self) -> Option<LinkError> {
+        self.inner_error.take()
+    }
+
+    /// Frames held right now (not yet due).
     pub fn held(&self) -> usize {
         self.queue.len()
     }
@@ -178,7 +188,12 @@ impl<L: Link, C: Clock> Emulated<L, C> {
                     }
                     self.delivered_up_to = self.delivered_up_to.max(s.index + 1);
                 }
-                Err(_) => self.stats.inner_send_errors += 1,
+                Err(e) => {
+                    self.stats.inner_send_errors += 1;
+                    if !matches!(e, LinkError::WouldBlock) {
+                        self.inner_error = Some(e);
+                    }
+                }
             }
             self.free.push(slot);
         }

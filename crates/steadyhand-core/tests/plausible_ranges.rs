@@ -1,0 +1,143 @@
+//! Scenario values outside their plausible physical range are rejected with one line naming
+//! the field and the range; every preset stays valid.
+
+use steadyhand_core::delay::DelayProfile;
+use steadyhand_core::operator::{OperatorConfig, Signal};
+use steadyhand_core::{ParamError, Scenario, limits, presets};
+
+fn fig4() -> Scenario {
+    Scenario::preset("fig4").unwrap()
+}
+
+fn message(s: &Scenario) -> String {
+    let e = s.validate().unwrap_err().to_string();
+    assert!(!e.contains('\n'), "one line: {e}");
+    e
+}
+
+#[test]
+fn every_preset_validates() {
+    assert!(presets::NAMES.contains(&"fig4-3dof"));
+    for s in presets::all() {
+        s.validate().unwrap_or_else(|e| panic!("{}: {e}", s.name));
+        let back = Scenario::from_toml_str(&s.to_toml_string().unwrap()).unwrap();
+        assert_eq!(back, s);
+    }
+}
+
+#[test]
+fn an_absurd_force_amplitude_names_the_field_and_the_range() {
+    let mut s = fig4();
+    s.operator = OperatorConfig::Force {
+        signal: Signal::Sinusoid { amplitude: 1e308, frequency: 0.25, phase: 0.0, offset: 0.5 },
+        direction: None,
+    };
+    assert_eq!(
+        message(&s),
+        "operator.signal.amplitude = 1e308 N is outside the plausible range [-1e4, 1e4] N"
+    );
+    let err = s.validate().unwrap_err();
+    assert!(
+        matches!(err, ParamError::Implausible { ref field, value, range }
+            if field == "operator.signal.amplitude" && value == 1e308 && range == limits::FORCE),
+        "{err:?}"
+    );
+    // The same from a scenario file.
+    let text = fig4().to_toml_string().unwrap().replace("amplitude = 1.0", "amplitude = 1e308");
+    assert_eq!(
+        Scenario::from_toml_str(&text).unwrap_err().to_string(),
+        "operator.signal.amplitude = 1e308 N is outside the plausible range [-1e4, 1e4] N"
+    );
+}
+
+#[test]
+fn masses_must_be_positive_and_plausible() {
+    let mut s = fig4();
+    s.device.mass = -0.2;
+    assert_eq!(message(&s), "device.mass must be positive and finite (got -0.2)");
+    s.device.mass = 5e3;
+    assert_eq!(message(&s), "device.mass = 5e3 kg is outside the plausible range (0, 1e3] kg");
+    s.device.mass = 1e3;
+    s.model.mass = 1e3;
+    s.validate().expect("the upper end is included");
+    let mut s = fig4();
+    s.environment.probe.mass = 1e9;
+    assert!(message(&s).starts_with("environment.probe.mass = 1e9 kg is outside"));
+}
+
+#[test]
+fn nan_is_rejected_with_the_field_named() {
+    let mut s = fig4();
+    s.environment.walls[0].stiffness = f64::NAN;
+    assert!(message(&s).starts_with("environment.walls[0].stiffness"), "{}", message(&s));
+    let mut s = fig4();
+    s.alpha = f64::NAN;
+    assert_eq!(message(&s), "alpha must be finite (got NaN)");
+}
+
+#[test]
+fn other_kinds_of_value_have_their_own_range() {
+    let mut s = fig4();
+    s.environment.walls[0].stiffness = 1e8;
+    assert_eq!(
+        message(&s),
+        "environment.walls[0].stiffness = 1e8 N/m is outside the plausible range [0, 1e7] N/m"
+    );
+    let mut s = fig4();
+    s.delays.tau2 = DelayProfile::Constant { delay: 500.0 };
+    assert_eq!(message(&s), "delays.tau2.delay = 500 s is outside the plausible range [0, 60] s");
+    let mut s = fig4();
+    s.environment.walls[0].position = vec![1e6];
+    assert_eq!(
+        message(&s),
+        "environment.walls[0].position[0] = 1e6 m is outside the plausible range [-100, 100] m"
+    );
+    let mut s = fig4();
+    s.alpha = 100.5;
+    assert_eq!(message(&s), "alpha = 100.5 is outside the plausible range [0, 100]");
+    s.alpha = -1.0;
+    assert!(message(&s).starts_with("alpha = -1 is outside"));
+    let mut s = fig4();
+    s.dt = 2.0;
+    assert_eq!(message(&s), "dt = 2 s is outside the plausible range [1e-6, 1] s");
+    let mut s = fig4();
+    s.baselines.tdpa.max_damping = Some(1e12);
+    s.validate().expect("a huge TDPA cap means no cap");
+    s.baselines.tdpa.max_damping = Some(1e300);
+    assert!(message(&s).starts_with("baselines.tdpa.max_damping = 1e300 N·s/m is outside"));
+}
+
+#[test]
+fn a_delay_too_long_for_the_step_is_rejected() {
+    let mut s = fig4();
+    s.dt = 1e-6;
+    s.duration = 1.0;
+    s.delays.tau1 = DelayProfile::Constant { delay: 1.0 };
+    s.validate().expect("1e6 steps of delay is the limit");
+    s.delays.tau1 = DelayProfile::Constant { delay: 2.0 };
+    assert_eq!(
+        message(&s),
+        "delays.tau1: its largest delay spans 2000000 steps of dt, more than 1000000"
+    );
+}
+
+#[test]
+fn fig4_3dof_is_fig4_turned_onto_the_diagonal() {
+    let (one, three) = (fig4(), Scenario::preset("fig4-3dof").unwrap());
+    let d = 1.0 / 3f64.sqrt();
+    assert_eq!((three.name.as_str(), three.dof), ("fig4-3dof", 3));
+    assert_eq!(three.environment.walls.len(), 1);
+    assert_eq!(three.environment.walls[0].position, vec![0.2 * d; 3]);
+    assert_eq!(three.environment.walls[0].normal, vec![-d; 3]);
+    let OperatorConfig::Force { signal, direction } = &three.operator else { panic!() };
+    let OperatorConfig::Force { signal: signal_1, .. } = &one.operator else { panic!() };
+    assert_eq!((signal, direction.as_deref()), (signal_1, Some(&[d; 3][..])));
+    // Everything else is fig4's.
+    let mut back = three.clone();
+    back.name = one.name.clone();
+    back.description = one.description.clone();
+    back.dof = 1;
+    back.operator = one.operator.clone();
+    back.environment.walls = one.environment.walls.clone();
+    assert_eq!(back, one);
+}

@@ -1,0 +1,111 @@
+//! What both nodes do with packets, without I/O: the receiving policy ([`Inbox`]: decode,
+//! newest-wins per kind, peer-session tracking), the handshake ([`Session`]) and the outgoing
+//! queue ([`Outbox`]).
+
+use std::time::Duration;
+
+use steadyhand_transport::{Body, EndpointStats, Inbound, Inbox, Packet};
+
+use crate::NodeError;
+use crate::session::{Outbox, PeerEvent, Session};
+
+/// What one received datagram meant for the node.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Received {
+    /// A state packet newer than any before it.
+    State(Packet),
+    /// A peer session started or ended.
+    Peer(PeerEvent),
+    /// Nothing for the node (dropped, or a control packet without news).
+    Nothing,
+}
+
+/// Inbox, handshake and outbox of one node.
+#[derive(Debug, Clone)]
+pub struct Connection {
+    inbox: Inbox,
+    session: Session,
+    outbox: Outbox,
+}
+
+impl Connection {
+    /// A connection for packets of `dof` DOF, announcing `session_id` at `rate_hz`.
+    pub fn new(session_id: u64, dof: usize, rate_hz: f64) -> Result<Self, NodeError> {
+        let dof8 = u8::try_from(dof).map_err(|_| NodeError::Config(format!("dof {dof}")))?;
+        Ok(Self {
+            inbox: Inbox::new(dof8)?,
+            session: Session::new(session_id, dof8, rate_hz),
+            outbox: Outbox::default(),
+        })
+    }
+
+    /// One received frame.
+    pub fn handle_datagram(&mut self, now: Duration, frame: &[u8]) -> Received {
+        let inbound = self.inbox.handle_frame(frame);
+        self.handle_inbound(now, inbound)
+    }
+
+    /// One already decoded packet.
+    pub fn handle_packet(&mut self, now: Duration, packet: Packet) -> Received {
+        let inbound = self.inbox.handle_packet(packet);
+        self.handle_inbound(now, inbound)
+    }
+
+    fn handle_inbound(&mut self, now: Duration, inbound: Inbound) -> Received {
+        match inbound {
+            Inbound::State(p) => Received::State(p),
+            Inbound::Control(p) => match self.session.handle(now, &p, &mut self.outbox) {
+                Some(event) => Received::Peer(event),
+                None => Received::Nothing,
+            },
+            Inbound::Dropped => Received::Nothing,
+        }
+    }
+
+    /// The Hello timer (call once per tick).
+    pub fn poll(&mut self, now: Duration) {
+        self.session.poll(now, &mut self.outbox);
+    }
+
+    /// Queues a state packet stamped with `now` and the echo of the peer's newest timestamp.
+    pub fn send(&mut self, now: Duration, body: Body) {
+        let echo = self.inbox.peer_sent_ns().unwrap_or(0);
+        let packet = self.session.packet(now, echo, body);
+        self.outbox.push(packet);
+    }
+
+    /// Queues the Byes (once).
+    pub fn close(&mut self, now: Duration) {
+        self.session.close(now, &mut self.outbox);
+    }
+
+    /// Whether the connection was closed.
+    pub fn is_closed(&self) -> bool {
+        self.session.is_closed()
+    }
+
+    /// The next packet to send.
+    pub fn poll_transmit(&mut self) -> Option<Packet> {
+        self.outbox.pop()
+    }
+
+    /// The peer's session id, once its Hello arrived (None again after its Bye).
+    pub fn peer(&self) -> Option<u64> {
+        self.session.peer()
+    }
+
+    /// Receiving counters (packets sent are counted by [`Connection::count_sent`]).
+    pub fn stats(&self) -> EndpointStats {
+        self.inbox.stats()
+    }
+
+    /// Counts a packet the host handed to the link.
+    pub fn count_sent(&mut self) {
+        self.inbox.count_sent();
+    }
+
+    /// Packets dropped because nobody polled the outbox.
+    pub fn outbox_overflowed(&self) -> u64 {
+        self.outbox.overflowed
+    }
+}

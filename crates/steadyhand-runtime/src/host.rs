@@ -1,0 +1,564 @@
+//! The one host driver: builds the link stack from a [`LinkSpec`] (transport → emulator →
+//! packet tap → node), feeds the sans-IO node what arrives, sends what it transmits, paces it,
+//! records it, drains the emulator at the end and reports.
+//!
+//! The `serve`, `device` and `demo` commands, the Python nodes and the benches all run their
+//! nodes through [`Host`]; an app with its own loop and link can skip it and call the node's
+//! `handle_datagram` / `tick` / `poll_transmit` itself.
+//!
+//! Per [`Host::step`] at node time `now`:
+//! 1. every frame waiting on the link (at most [`MAX_DRAIN`]) is recorded on `/packets/rx`
+//!    and handed to the node;
+//! 2. the node ticks;
+//! 3. everything the node transmits is encoded, recorded on `/packets/tx` and sent through
+//!    the emulator (which delays what this node sends);
+//! 4. the tick, its loop timing and, every [`LINK_EVERY_TICKS`](crate::recording::LINK_EVERY_TICKS)
+//!    ticks, the link counters are recorded.
+//!
+//! ```
+//! use std::time::Duration;
+//! use steadyhand_core::{Scenario, VirtualEnvironment};
+//! use steadyhand_runtime::host::{Host, LinkSpec};
+//! use steadyhand_runtime::{DeviceNode, DeviceNodeConfig, DeviceSpec, EnvironmentNode,
+//!     EnvironmentNodeConfig, SimulatedDevice};
+//! use steadyhand_transport::InProcessLink;
+//!
+//! let s = Scenario::preset("fig4").unwrap();
+//! let (a, b) = InProcessLink::pair();
+//! let device = SimulatedDevice::<1>::new(&s, DeviceSpec::new(20.0)).unwrap();
+//! let mut dev = Host::new(
+//!     DeviceNode::new(device, DeviceNodeConfig::from_scenario(&s)).unwrap(),
+//!     LinkSpec::custom(Box::new(a)),
+//! ).unwrap();
+//! let world = VirtualEnvironment::<1>::new(&s.environment, s.dt).unwrap();
+//! let mut ve = Host::new(
+//!     EnvironmentNode::new(world, EnvironmentNodeConfig::from_scenario(&s)).unwrap(),
+//!     LinkSpec::custom(Box::new(b)),
+//! ).unwrap();
+//! for k in 0..100 {
+//!     let now = Duration::from_millis(k);
+//!     dev.step(now).unwrap();
+//!     ve.step(now).unwrap();
+//! }
+//! assert!(dev.node().peer_known() && ve.node().peer_known());
+//! let report = dev.finish(Duration::from_millis(100)).unwrap();
+//! assert!(report.endpoint.frames_received > 90);
+//! ```
+
+use std::net::{SocketAddr, UdpSocket};
+use std::ops::ControlFlow;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::{Duration, Instant};
+
+use steadyhand_core::World;
+use steadyhand_transport::{
+    Clock, Emulated, EmulatorConfig, EmulatorConfigError, EmulatorStats, EndpointStats, Link,
+    LinkError, LinkStats, MAX_FRAME_LEN, MAX_PACKET_LEN, Packet, UdpLink, encode,
+};
+use thiserror::Error;
+
+use crate::device::HapticDevice;
+use crate::pacer::{LoopSummary, Pacer};
+#[cfg(feature = "record")]
+use crate::recording::{NodeRecorder, RecordingReport};
+use crate::{DeviceNode, DeviceTick, EnvironmentNode, EnvironmentTick, NodeError, RttSummary};
+
+/// Most frames one [`Host::step`] takes from the link, so a flood cannot stall the loop.
+pub const MAX_DRAIN: usize = 4096;
+/// How long [`Host::finish`] waits, beyond the largest emulated delay, for held frames (the
+/// Byes) to go out.
+pub const DRAIN_MARGIN: Duration = Duration::from_millis(500);
+
+/// Why the host failed.
+#[derive(Debug, Error)]
+pub enum HostError {
+    /// The node refused.
+    #[error(transparent)]
+    Node(#[from] NodeError),
+    /// The emulator settings are invalid.
+    #[error(transparent)]
+    Emulator(#[from] EmulatorConfigError),
+    /// The link could not be opened.
+    #[error("{what}: {source}")]
+    Open {
+        /// What was being opened (e.g. "cannot bind UDP 127.0.0.1:7700").
+        what: String,
+        /// The cause.
+        source: LinkError,
+    },
+    /// Sending failed for another reason than a full buffer (an unreachable or forbidden
+    /// peer address, a closed link): the session cannot work.
+    #[error("sending to the peer failed: {0}")]
+    Send(LinkError),
+    /// The link failed while receiving.
+    #[error("receiving failed: {0}")]
+    Recv(LinkError),
+    /// No peer answered in time.
+    #[error("no peer answered within {:.1} s", .0.as_secs_f64())]
+    NoPeer(Duration),
+    /// Stopped (the stop flag was set) before the peer answered.
+    #[error("interrupted while waiting for the peer")]
+    Interrupted,
+    /// Recording failed to start or finish.
+    #[error("{0}")]
+    Record(String),
+}
+
+/// Which transport carries the frames.
+pub enum Transport {
+    /// UDP datagrams to `peer` from a socket bound to `bind`.
+    Udp {
+        /// Local address.
+        bind: SocketAddr,
+        /// The peer; datagrams from any other source are dropped and counted.
+        peer: SocketAddr,
+    },
+    /// UDP datagrams to `peer` over a socket the caller already bound (e.g. to learn its
+    /// port before starting the peer).
+    UdpSocket {
+        /// The bound socket.
+        socket: UdpSocket,
+        /// The peer.
+        peer: SocketAddr,
+    },
+    /// iceoryx2 shared memory on this machine (feature `shm`).
+    #[cfg(feature = "shm")]
+    Shm {
+        /// Which end.
+        role: steadyhand_transport::ShmRole,
+        /// Service name prefix both ends agree on.
+        service: String,
+    },
+    /// Any link the app built (an in-process pair, a transport of its own).
+    Custom(Box<dyn Link + Send>),
+}
+
+impl std::fmt::Debug for Transport {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Transport::Udp { bind, peer } => write!(f, "Udp {{ bind: {bind}, peer: {peer} }}"),
+            Transport::UdpSocket { peer, .. } => write!(f, "UdpSocket {{ peer: {peer} }}"),
+            #[cfg(feature = "shm")]
+            Transport::Shm { role, service } => write!(f, "Shm {{ {role:?}, {service} }}"),
+            Transport::Custom(_) => f.write_str("Custom"),
+        }
+    }
+}
+
+impl Transport {
+    /// Its name in reports and recordings.
+    pub fn name(&self) -> &'static str {
+        match self {
+            Transport::Udp { .. } | Transport::UdpSocket { .. } => "udp",
+            #[cfg(feature = "shm")]
+            Transport::Shm { .. } => "shm",
+            Transport::Custom(_) => "custom",
+        }
+    }
+}
+
+/// A transport and the network emulation applied to what this node sends over it.
+#[derive(Debug)]
+pub struct LinkSpec {
+    /// The transport.
+    pub transport: Transport,
+    /// Delay, jitter, loss and duplication of outgoing frames (default: none).
+    pub emulator: EmulatorConfig,
+}
+
+impl LinkSpec {
+    /// UDP from `bind` to `peer`, no emulation.
+    pub fn udp(bind: SocketAddr, peer: SocketAddr) -> Self {
+        Self { transport: Transport::Udp { bind, peer }, emulator: EmulatorConfig::default() }
+    }
+
+    /// An app's own link, no emulation.
+    pub fn custom(link: Box<dyn Link + Send>) -> Self {
+        Self { transport: Transport::Custom(link), emulator: EmulatorConfig::default() }
+    }
+
+    /// The same transport with `emulator` applied to outgoing frames.
+    pub fn with_emulator(mut self, emulator: EmulatorConfig) -> Self {
+        self.emulator = emulator;
+        self
+    }
+
+    /// Opens the transport and wraps it in the emulator.
+    pub fn open(self) -> Result<Emulated<Box<dyn Link + Send>>, HostError> {
+        let inner: Box<dyn Link + Send> = match self.transport {
+            Transport::Udp { bind, peer } => Box::new(UdpLink::bind(bind, peer).map_err(|e| {
+                HostError::Open { what: format!("cannot bind UDP {bind} (peer {peer})"), source: e }
+            })?),
+            Transport::UdpSocket { socket, peer } => {
+                Box::new(UdpLink::from_socket(socket, peer).map_err(|e| HostError::Open {
+                    what: format!("cannot use the UDP socket (peer {peer})"),
+                    source: e,
+                })?)
+            }
+            #[cfg(feature = "shm")]
+            Transport::Shm { role, service } => Box::new(
+                steadyhand_transport::ShmLinkThreadsafe::with_config(
+                    role,
+                    &steadyhand_transport::ShmConfig::new(&service),
+                )
+                .map_err(|e| HostError::Open {
+                    what: format!("cannot open iceoryx2 service {service}"),
+                    source: e,
+                })?,
+            ),
+            Transport::Custom(link) => link,
+        };
+        Ok(Emulated::new(inner, self.emulator)?)
+    }
+}
+
+/// A sans-IO node the host can drive: the device and VE nodes implement it.
+pub trait Node {
+    /// What one tick returns.
+    type Tick;
+    /// One received datagram.
+    fn handle_datagram(&mut self, now: Duration, frame: &[u8]) -> Result<(), NodeError>;
+    /// The Hello timer alone; whether the peer is known.
+    fn handshake(&mut self, now: Duration) -> bool;
+    /// One tick.
+    fn tick(&mut self, now: Duration) -> Result<Self::Tick, NodeError>;
+    /// The next packet to send.
+    fn poll_transmit(&mut self) -> Option<Packet>;
+    /// Counts a packet that went to the link.
+    fn count_sent(&mut self);
+    /// Ends the session (queues the Byes).
+    fn close(&mut self, now: Duration) -> Result<(), NodeError>;
+    /// Receiving counters.
+    fn endpoint_stats(&self) -> EndpointStats;
+    /// The round trip, where the node measures it.
+    fn rtt(&self) -> Option<RttSummary> {
+        None
+    }
+    /// Records one tick (`delay`: the emulator's current outgoing delay, s).
+    #[cfg(feature = "record")]
+    fn record_tick(&self, tick: &Self::Tick, recorder: &NodeRecorder, delay: f64);
+}
+
+impl<const N: usize, D: HapticDevice<N>> Node for DeviceNode<N, D> {
+    type Tick = DeviceTick<N>;
+    fn handle_datagram(&mut self, now: Duration, frame: &[u8]) -> Result<(), NodeError> {
+        DeviceNode::handle_datagram(self, now, frame)
+    }
+    fn handshake(&mut self, now: Duration) -> bool {
+        DeviceNode::handshake(self, now)
+    }
+    fn tick(&mut self, now: Duration) -> Result<DeviceTick<N>, NodeError> {
+        DeviceNode::tick(self, now)
+    }
+    fn poll_transmit(&mut self) -> Option<Packet> {
+        DeviceNode::poll_transmit(self)
+    }
+    fn count_sent(&mut self) {
+        DeviceNode::count_sent(self)
+    }
+    fn close(&mut self, now: Duration) -> Result<(), NodeError> {
+        DeviceNode::close(self, now)
+    }
+    fn endpoint_stats(&self) -> EndpointStats {
+        DeviceNode::endpoint_stats(self)
+    }
+    fn rtt(&self) -> Option<RttSummary> {
+        Some(DeviceNode::rtt(self))
+    }
+    #[cfg(feature = "record")]
+    fn record_tick(&self, tick: &DeviceTick<N>, recorder: &NodeRecorder, delay: f64) {
+        recorder.device_tick(tick, self.config().dt(), delay);
+    }
+}
+
+impl<const N: usize, W: World<N>> Node for EnvironmentNode<N, W> {
+    type Tick = EnvironmentTick<N>;
+    fn handle_datagram(&mut self, now: Duration, frame: &[u8]) -> Result<(), NodeError> {
+        EnvironmentNode::handle_datagram(self, now, frame)
+    }
+    fn handshake(&mut self, now: Duration) -> bool {
+        EnvironmentNode::handshake(self, now)
+    }
+    fn tick(&mut self, now: Duration) -> Result<EnvironmentTick<N>, NodeError> {
+        EnvironmentNode::tick(self, now)
+    }
+    fn poll_transmit(&mut self) -> Option<Packet> {
+        EnvironmentNode::poll_transmit(self)
+    }
+    fn count_sent(&mut self) {
+        EnvironmentNode::count_sent(self)
+    }
+    fn close(&mut self, now: Duration) -> Result<(), NodeError> {
+        EnvironmentNode::close(self, now);
+        Ok(())
+    }
+    fn endpoint_stats(&self) -> EndpointStats {
+        EnvironmentNode::endpoint_stats(self)
+    }
+    #[cfg(feature = "record")]
+    fn record_tick(&self, tick: &EnvironmentTick<N>, recorder: &NodeRecorder, delay: f64) {
+        recorder.environment_tick(tick, delay);
+    }
+}
+
+/// What a finished host reports.
+#[derive(Debug, Clone)]
+pub struct HostReport {
+    /// Receiving counters of the node (and packets sent).
+    pub endpoint: EndpointStats,
+    /// The transport's counters (foreign and oversize datagrams dropped, send errors).
+    pub link: LinkStats,
+    /// What the emulator did (sent, lost, reordered, still held after the drain).
+    pub emulator: EmulatorStats,
+    /// Send attempts that would have blocked (the frame was dropped).
+    pub sends_dropped: u64,
+    /// The recording, if there was one.
+    #[cfg(feature = "record")]
+    pub recording: Option<RecordingReport>,
+}
+
+/// Drives one sans-IO node over a link; see the module docs.
+pub struct Host<Nd: Node> {
+    node: Nd,
+    link: Emulated<Box<dyn Link + Send>>,
+    transport: &'static str,
+    origin: Instant,
+    rx: [u8; MAX_FRAME_LEN],
+    tx: [u8; MAX_PACKET_LEN],
+    sends_dropped: u64,
+    #[cfg(feature = "record")]
+    recorder: Option<NodeRecorder>,
+}
+
+impl<Nd: Node> Host<Nd> {
+    /// Opens `spec` for `node`. Node time starts now ([`Host::elapsed`]).
+    pub fn new(node: Nd, spec: LinkSpec) -> Result<Self, HostError> {
+        let transport = spec.transport.name();
+        let link = spec.open()?;
+        Ok(Self {
+            node,
+            link,
+            transport,
+            origin: Instant::now(),
+            rx: [0; MAX_FRAME_LEN],
+            tx: [0; MAX_PACKET_LEN],
+            sends_dropped: 0,
+            #[cfg(feature = "record")]
+            recorder: None,
+        })
+    }
+
+    /// Records the session to `recorder` from now on.
+    #[cfg(feature = "record")]
+    pub fn record(&mut self, recorder: NodeRecorder) {
+        self.recorder = Some(recorder);
+    }
+
+    /// Time since the host was built: the node time to pass to [`Host::step`].
+    pub fn elapsed(&self) -> Duration {
+        self.origin.elapsed()
+    }
+
+    /// The transport's name ("udp", "shm", "custom").
+    pub fn transport(&self) -> &'static str {
+        self.transport
+    }
+
+    /// The node.
+    pub fn node(&self) -> &Nd {
+        &self.node
+    }
+
+    /// The node, to change it between ticks.
+    pub fn node_mut(&mut self) -> &mut Nd {
+        &mut self.node
+    }
+
+    /// The transport's counters.
+    pub fn link_stats(&self) -> LinkStats {
+        self.link.stats()
+    }
+
+    /// The emulator's counters.
+    pub fn emulator_stats(&self) -> EmulatorStats {
+        self.link.emulator_stats()
+    }
+
+    /// The emulator's base delay τ(t) (s) for a frame sent now (without jitter).
+    pub fn delay_now(&self) -> f64 {
+        self.link.config().delay.at(self.link.clock().now().as_secs_f64())
+    }
+
+    /// Hands every waiting frame to the node.
+    fn receive(&mut self, now: Duration) -> Result<(), HostError> {
+        for _ in 0..MAX_DRAIN {
+            let n = match self.link.try_recv(&mut self.rx) {
+                Ok(Some(n)) => n,
+                Ok(None) => break,
+                Err(LinkError::BufferTooSmall { .. }) => continue,
+                Err(e) => return Err(HostError::Recv(e)),
+            };
+            #[cfg(feature = "record")]
+            if let Some(r) = &self.recorder {
+                r.frame_received(&self.rx[..n]);
+            }
+            self.node.handle_datagram(now, &self.rx[..n])?;
+        }
+        Ok(())
+    }
+
+    /// Sends everything the node transmits.
+    fn transmit(&mut self) -> Result<(), HostError> {
+        while let Some(packet) = self.node.poll_transmit() {
+            let n = encode(&packet, &mut self.tx).map_err(NodeError::from)?;
+            match self.link.send(&self.tx[..n]) {
+                Ok(()) => {
+                    self.node.count_sent();
+                    #[cfg(feature = "record")]
+                    if let Some(r) = &self.recorder {
+                        r.frame_sent(&self.tx[..n]);
+                    }
+                }
+                // A full buffer loses this one datagram, which the protocol tolerates.
+                Err(LinkError::WouldBlock) => self.sends_dropped += 1,
+                Err(e) => return Err(HostError::Send(e)),
+            }
+        }
+        // Frames held by the emulator go out later; an error then is just as fatal.
+        match self.link.take_inner_error() {
+            Some(e) => Err(HostError::Send(e)),
+            None => Ok(()),
+        }
+    }
+
+    /// One tick at node time `now`: receive, tick, transmit, record (module docs).
+    pub fn step(&mut self, now: Duration) -> Result<Nd::Tick, HostError> {
+        #[cfg(feature = "record")]
+        let started = self.recorder.as_mut().map(|r| r.begin_tick(now));
+        self.receive(now)?;
+        let tick = self.node.tick(now)?;
+        self.transmit()?;
+        #[cfg(feature = "record")]
+        if let (Some(r), Some(started)) = (self.recorder.as_mut(), started) {
+            let delay = self.link.config().delay.at(self.link.clock().now().as_secs_f64());
+            self.node.record_tick(&tick, r, delay);
+            if r.end_tick(started) {
+                r.link(
+                    self.node.endpoint_stats(),
+                    self.link.stats(),
+                    self.link.emulator_stats(),
+                    self.node.rtt(),
+                );
+            }
+        }
+        Ok(tick)
+    }
+
+    /// Runs the handshake alone (receive, Hello timer, transmit) at `now`; whether the peer is
+    /// known.
+    pub fn handshake(&mut self, now: Duration) -> Result<bool, HostError> {
+        #[cfg(feature = "record")]
+        if let Some(r) = &self.recorder {
+            r.set_time(now);
+        }
+        self.receive(now)?;
+        let known = self.node.handshake(now);
+        self.transmit()?;
+        Ok(known)
+    }
+
+    /// Hellos until the peer answers, polling every millisecond, for at most `timeout`; fails
+    /// with [`HostError::NoPeer`] then, or [`HostError::Interrupted`] when `stop` is set.
+    pub fn wait_for_peer(
+        &mut self,
+        timeout: Duration,
+        stop: Option<&AtomicBool>,
+    ) -> Result<(), HostError> {
+        let start = Instant::now();
+        loop {
+            if self.handshake(self.elapsed())? {
+                return Ok(());
+            }
+            if start.elapsed() > timeout {
+                return Err(HostError::NoPeer(timeout));
+            }
+            if stop.is_some_and(|s| s.load(Ordering::Relaxed)) {
+                return Err(HostError::Interrupted);
+            }
+            std::thread::sleep(Duration::from_millis(1));
+        }
+    }
+
+    /// Runs [`Host::step`] paced by `pacer` until `duration` (of this loop) has passed, `stop`
+    /// is set, or `on_tick` breaks. Node time continues from [`Host::elapsed`] at the start.
+    /// A failing step ends the loop with its error.
+    pub fn run(
+        &mut self,
+        mut pacer: Pacer,
+        duration: Option<Duration>,
+        stop: Option<&AtomicBool>,
+        mut on_tick: impl FnMut(&Nd, &Nd::Tick) -> ControlFlow<()>,
+    ) -> Result<LoopSummary, HostError> {
+        let offset = self.elapsed();
+        loop {
+            let scheduled = pacer.wait();
+            if duration.is_some_and(|d| scheduled >= d)
+                || stop.is_some_and(|s| s.load(Ordering::Relaxed))
+            {
+                break;
+            }
+            let tick = self.step(offset + scheduled)?;
+            if on_tick(&self.node, &tick).is_break() {
+                break;
+            }
+        }
+        Ok(pacer.summary())
+    }
+
+    /// Ends the session at `now`: the node says Bye, the emulator's held frames (the Byes
+    /// among them) are delivered — waiting at most the largest emulated delay plus
+    /// [`DRAIN_MARGIN`] — and the recording is closed.
+    pub fn finish(mut self, now: Duration) -> Result<HostReport, HostError> {
+        #[cfg(feature = "record")]
+        if let Some(r) = &self.recorder {
+            r.set_time(now);
+        }
+        self.node.close(now)?;
+        let sent = self.transmit();
+        self.drain();
+        #[cfg(feature = "record")]
+        let recording = match self.recorder.take() {
+            Some(r) => {
+                r.link(
+                    self.node.endpoint_stats(),
+                    self.link.stats(),
+                    self.link.emulator_stats(),
+                    self.node.rtt(),
+                );
+                Some(r.finish().map_err(|e| HostError::Record(e.to_string()))?)
+            }
+            None => None,
+        };
+        sent?;
+        Ok(HostReport {
+            endpoint: self.node.endpoint_stats(),
+            link: self.link.stats(),
+            emulator: self.link.emulator_stats(),
+            sends_dropped: self.sends_dropped,
+            #[cfg(feature = "record")]
+            recording,
+        })
+    }
+
+    /// Delivers the frames the emulator still holds (bounded wait).
+    fn drain(&mut self) {
+        let longest = Duration::try_from_secs_f64(self.link.config().delay.max_delay())
+            .unwrap_or(Duration::MAX);
+        let limit = longest.saturating_add(DRAIN_MARGIN);
+        let start = Instant::now();
+        while self.link.held() > 0 && start.elapsed() < limit {
+            self.link.poll();
+            std::thread::sleep(Duration::from_millis(1));
+        }
+    }
+}

@@ -1,0 +1,143 @@
+//! An application with its own device driver and its own physics, on steadyhand's runtime.
+//!
+//! - The device: `Knob`, a stand-in for a vendor SDK (here a 1-DOF mass-damper the "hand"
+//!   pushes with 1 N), implementing [`HapticDevice`].
+//! - The physics: `SpringWall`, the app's own 1-DOF world — a probe on a virtual coupling and
+//!   a wall at 0.1 m — implementing [`World`]. The VE node gives it the session handling,
+//!   plausibility checks, non-finite guard, timestamp echo and smooth playout.
+//! - The network: real UDP on 127.0.0.1 with 50 ms of emulated delay each way; each node runs
+//!   on its own thread, driven by the runtime's [`Host`] (built on the main thread, then moved:
+//!   nodes and hosts are `Send`).
+//!
+//! Run: `cargo run --release --example own_physics`
+
+use std::ops::ControlFlow;
+use std::time::Duration;
+
+use steadyhand::runtime::{
+    DeviceError, DeviceNode, DeviceNodeConfig, DeviceReading, DeviceSpec, EnvironmentNode,
+    EnvironmentNodeConfig, HapticDevice, Host, LinkSpec, Pacer,
+};
+use steadyhand::transport::EmulatorConfig;
+use steadyhand::{DelayProfile, MassDamper, MassDamperParams, Scenario, Vector, World};
+
+const DT: f64 = 0.001;
+
+/// The app's device driver.
+struct Knob {
+    spec: DeviceSpec,
+    plant: MassDamper<1>,
+}
+
+impl HapticDevice<1> for Knob {
+    fn spec(&self) -> &DeviceSpec {
+        &self.spec
+    }
+
+    fn read(&mut self) -> Result<DeviceReading<1>, DeviceError> {
+        Ok(DeviceReading { x: self.plant.x, v: self.plant.v, f_h: Some(Vector::<1>::new(1.0)) })
+    }
+
+    fn command_force(&mut self, force: &Vector<1>) -> Result<(), DeviceError> {
+        // The hand pushes with 1 N; the actuator adds what the node commands.
+        self.plant.step(&(Vector::<1>::new(1.0) + force));
+        Ok(())
+    }
+}
+
+/// The app's physics: a probe (mass m) on a spring-damper coupling to x_mr, and a wall.
+struct SpringWall {
+    x: f64,
+    v: f64,
+}
+
+impl SpringWall {
+    const WALL: f64 = 0.1;
+    const K_WALL: f64 = 2000.0;
+    const K_C: f64 = 800.0;
+    const B_C: f64 = 8.0;
+    const MASS: f64 = 0.02;
+}
+
+impl World<1> for SpringWall {
+    fn step(&mut self, x_mr: &Vector<1>, v_mr: &Vector<1>) -> Vector<1> {
+        // Semi-implicit Euler; F_e is the coupling's pull on the probe toward x_mr.
+        let f_e = Self::K_C * (x_mr[0] - self.x) + Self::B_C * (v_mr[0] - self.v);
+        let wall = if self.x > Self::WALL { -Self::K_WALL * (self.x - Self::WALL) } else { 0.0 };
+        self.v += (f_e + wall) / Self::MASS * DT;
+        self.x += self.v * DT;
+        Vector::<1>::new(f_e)
+    }
+
+    fn place_probe(&mut self, x: &Vector<1>, v: &Vector<1>) {
+        self.x = x[0].min(Self::WALL);
+        self.v = if x[0] > Self::WALL { v[0].min(0.0) } else { v[0] };
+    }
+
+    fn reset(&mut self) {
+        (self.x, self.v) = (0.0, 0.0);
+    }
+
+    fn probe(&self) -> (Vector<1>, Vector<1>) {
+        (Vector::<1>::new(self.x), Vector::<1>::new(self.v))
+    }
+}
+
+fn main() -> Result<(), Box<dyn std::error::Error>> {
+    // The scenario supplies the model (M̂, B̂, α) both halves use; the plant matches it.
+    let scenario = Scenario::preset("fig4")?;
+    let delayed = |s: f64| EmulatorConfig {
+        delay: DelayProfile::constant(s).expect("a valid delay"),
+        ..EmulatorConfig::default()
+    };
+    let (ve_addr, device_addr) = ("127.0.0.1:7810".parse()?, "127.0.0.1:7811".parse()?);
+
+    let ve_node = EnvironmentNode::new(
+        SpringWall { x: 0.0, v: 0.0 },
+        EnvironmentNodeConfig::from_scenario(&scenario),
+    )?;
+    let mut ve =
+        Host::new(ve_node, LinkSpec::udp(ve_addr, device_addr).with_emulator(delayed(0.05)))?;
+
+    let knob = Knob {
+        spec: DeviceSpec::new(10.0),
+        plant: MassDamper::new(MassDamperParams::new(0.2, 3.0)?, DT)?,
+    };
+    let device_node = DeviceNode::new(knob, DeviceNodeConfig::from_scenario(&scenario))?;
+    let mut device =
+        Host::new(device_node, LinkSpec::udp(device_addr, ve_addr).with_emulator(delayed(0.05)))?;
+
+    let ve_thread = std::thread::spawn(move || -> Result<f64, String> {
+        let mut peak = 0.0f64;
+        ve.run(
+            Pacer::new(1000.0).map_err(|e| e.to_string())?,
+            Some(Duration::from_secs(8)),
+            None,
+            |node, tick| {
+                peak = peak.max(tick.f_e[0].abs());
+                if node.peer_left() { ControlFlow::Break(()) } else { ControlFlow::Continue(()) }
+            },
+        )
+        .map_err(|e| e.to_string())?;
+        let end = ve.elapsed();
+        ve.finish(end).map_err(|e| e.to_string())?;
+        Ok(peak)
+    });
+
+    device.wait_for_peer(Duration::from_secs(5), None)?;
+    let mut last = None;
+    device.run(Pacer::new(1000.0)?, Some(Duration::from_secs(3)), None, |_, tick| {
+        last = Some(*tick);
+        ControlFlow::Continue(())
+    })?;
+    let end = device.elapsed();
+    let report = device.finish(end)?;
+    let ve_peak = ve_thread.join().map_err(|_| "the VE thread panicked")??;
+    let last = last.ok_or("no tick ran")?;
+    println!(
+        "device at x_m = {:.4} m pressing the app's wall at 0.1 m with {:.3} N (hand: 1 N); \
+         VE peak F_e {ve_peak:.3} N; {} packets sent, {} received",
+        last.x_m[0], -last.force[0], report.endpoint.packets_sent, report.endpoint.frames_received
+    );
+    Ok(())
+}

@@ -1,0 +1,76 @@
+"""The Python nodes run on the runtime's one host: the emulator's real counters reach the
+recording, `finish()` delivers the Byes the emulator still holds, and a finished node ticks
+no more. Real UDP sockets on 127.0.0.1, every wait bounded."""
+
+from __future__ import annotations
+
+import json
+import socket
+import time
+from pathlib import Path
+
+import pytest
+
+import steadyhand as sh
+
+
+def _free_port() -> int:
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+def _pair(delay: float, record: Path | None) -> tuple[sh.DeviceNode, sh.EnvironmentNode]:
+    ve_port, dev_port = _free_port(), _free_port()
+    ve = sh.EnvironmentNode("fig4", bind=f"127.0.0.1:{ve_port}", peer=f"127.0.0.1:{dev_port}")
+    dev = sh.DeviceNode(
+        "fig4", bind=f"127.0.0.1:{dev_port}", peer=f"127.0.0.1:{ve_port}", delay=delay,
+        record=record,
+    )
+    return dev, ve
+
+
+def test_finish_delivers_the_held_bye_and_the_recording_has_the_emulator_counters(
+    tmp_path: Path,
+) -> None:
+    record = tmp_path / "device.mcap"
+    # What the device sends is held 0.2 s by its emulator.
+    dev, ve = _pair(0.2, record)
+    start = time.monotonic()
+    now = 0.0
+    while not dev.handshake(now):
+        ve.step(now)
+        time.sleep(0.001)
+        now = time.monotonic() - start
+        assert now < 5.0, "the VE never answered"
+    for _ in range(600):
+        now = time.monotonic() - start
+        dev.step(now)
+        ve.step(now)
+        time.sleep(0.001)
+    # The device stops; its Byes sit in the emulator for 0.2 s. finish() must still send them
+    # (nobody steps the device after this).
+    recording = dev.finish(time.monotonic() - start)
+    assert recording is not None and recording["dropped"] == 0
+    deadline = time.monotonic() + 3.0
+    while not ve.peer_left() and time.monotonic() < deadline:
+        ve.step(time.monotonic() - start)
+        time.sleep(0.001)
+    assert ve.peer_left(), "the delayed Bye reached the VE"
+
+    # /link carries the emulator's real counters: 0.2 s of 1 kHz packets held in flight.
+    from mcap.reader import make_reader
+
+    held = []
+    with open(record, "rb") as f:
+        for _schema, channel, message in make_reader(f).iter_messages(topics=["/link"]):
+            held.append(json.loads(message.data)["emulator_held"])
+    assert len(held) >= 4, held
+    assert max(held) > 100, f"the emulator held nothing? {held}"
+    assert held[-1] == 0, "the final /link record comes after the drain"
+
+    # A finished node refuses to tick, and keeps its final counters.
+    with pytest.raises(sh.Error, match="finished"):
+        dev.step(now + 1.0)
+    assert dev.stats()["steps"] >= 600
+    ve.finish(time.monotonic() - start)

@@ -1,0 +1,254 @@
+//! Whole sessions of the sans-IO nodes on a manual clock: a device node and a VE node joined
+//! by a deterministic wire that delivers each frame a whole number of ticks later. No sockets
+//! and no threads, so what the two-process tests can only bound is checked exactly here.
+
+use std::collections::VecDeque;
+use std::time::Duration;
+
+use steadyhand::runtime::{
+    DeviceNode, DeviceNodeConfig, DeviceSpec, DeviceTick, EnvironmentNode, EnvironmentNodeConfig,
+    EnvironmentTick, SimulatedDevice, WatchdogConfig,
+};
+use steadyhand::transport::{Body, EnvironmentForce, Packet, encode_to_vec};
+use steadyhand::{CompensatorKind, MAX_DOF, Scenario, VirtualEnvironment, simulate};
+
+const MAX_FORCE: f64 = 20.0;
+
+/// One direction of the network: frames due at a tick.
+#[derive(Default)]
+struct Wire {
+    queue: VecDeque<(u64, Vec<u8>)>,
+}
+
+impl Wire {
+    fn send(&mut self, due: u64, packet: &Packet) {
+        self.queue.push_back((due, encode_to_vec(packet).unwrap()));
+    }
+
+    /// The frames due by tick `k`, in send order (constant delays never reorder).
+    fn due(&mut self, k: u64) -> Vec<Vec<u8>> {
+        let mut out = Vec::new();
+        while self.queue.front().is_some_and(|(due, _)| *due <= k) {
+            out.push(self.queue.pop_front().unwrap().1);
+        }
+        out
+    }
+}
+
+fn ms(k: u64) -> Duration {
+    Duration::from_millis(k)
+}
+
+fn device(s: &Scenario, watchdog: WatchdogConfig) -> DeviceNode<1, SimulatedDevice<1>> {
+    let dev = SimulatedDevice::<1>::new(s, DeviceSpec::new(MAX_FORCE)).unwrap();
+    let config = DeviceNodeConfig { session_id: 1, watchdog, ..DeviceNodeConfig::from_scenario(s) };
+    DeviceNode::new(dev, config).unwrap()
+}
+
+fn ve(s: &Scenario, session_id: u64) -> EnvironmentNode<1> {
+    let world = VirtualEnvironment::new(&s.environment, s.dt).unwrap();
+    let config = EnvironmentNodeConfig { session_id, ..EnvironmentNodeConfig::from_scenario(s) };
+    EnvironmentNode::new(world, config).unwrap()
+}
+
+/// Device and VE over a wire with `d1` / `d2` ticks of delay; `ve_at(k)` says which VE
+/// (by session id) runs at tick k, if any (a VE that stops loses what was in flight to it).
+struct Session {
+    device: DeviceNode<1, SimulatedDevice<1>>,
+    ve: Option<(u64, EnvironmentNode<1>)>,
+    forward: Wire,
+    backward: Wire,
+    d1: u64,
+    d2: u64,
+}
+
+impl Session {
+    fn new(s: &Scenario, d1: u64, d2: u64, watchdog: WatchdogConfig) -> Self {
+        Self {
+            device: device(s, watchdog),
+            ve: None,
+            forward: Wire::default(),
+            backward: Wire::default(),
+            d1,
+            d2,
+        }
+    }
+
+    fn tick(
+        &mut self,
+        s: &Scenario,
+        k: u64,
+        ve_id: Option<u64>,
+    ) -> (DeviceTick<1>, Option<EnvironmentTick<1>>) {
+        for frame in self.backward.due(k) {
+            self.device.handle_datagram(ms(k), &frame).unwrap();
+        }
+        let dev = self.device.tick(ms(k)).unwrap();
+        while let Some(p) = self.device.poll_transmit() {
+            self.forward.send(k + self.d1, &p);
+        }
+        if self.ve.as_ref().map(|(id, _)| *id) != ve_id {
+            self.ve = ve_id.map(|id| (id, ve(s, id)));
+        }
+        let arrived = self.forward.due(k);
+        let Some((_, node)) = self.ve.as_mut() else { return (dev, None) };
+        for frame in arrived {
+            node.handle_datagram(ms(k), &frame).unwrap();
+        }
+        let env = node.tick(ms(k)).unwrap();
+        while let Some(p) = node.poll_transmit() {
+            self.backward.send(k + self.d2, &p);
+        }
+        (dev, Some(env))
+    }
+}
+
+#[test]
+fn a_fig4_session_of_the_nodes_is_the_simulation_exactly() {
+    // The nodes run the simulator's halves in the simulator's order; with the delays as
+    // whole ticks, one sample per tick and no watchdog ramp, every signal matches.
+    let mut s = Scenario::preset("fig4").unwrap();
+    s.duration = 8.0;
+    let trace = simulate(&s, CompensatorKind::Mmsp).unwrap();
+    let no_ramp = WatchdogConfig { timeout: Duration::from_secs(10), ramp: Duration::ZERO };
+    let mut session = Session::new(&s, 1000, 500, no_ramp);
+    let (mut worst_x_h, mut worst_f_e, mut active) = (0.0f64, 0.0f64, 0);
+    for k in 0..s.steps() as u64 {
+        let (dev, env) = session.tick(&s, k, Some(7));
+        let i = k as usize;
+        worst_x_h = worst_x_h.max((dev.x_h[0] - trace.x_h[i]).abs());
+        assert!((dev.x_m[0] - trace.x_m[i]).abs() < 1e-9, "x_m at tick {k}");
+        assert!((dev.f_e_recv[0] - trace.f_e_recv[i]).abs() < 1e-9, "α F_e(t − τ2) at tick {k}");
+        if let Some(env) = env.filter(|e| e.active) {
+            active += 1;
+            worst_f_e = worst_f_e.max((env.f_e[0] - trace.f_e[i]).abs());
+            assert!((env.x_e[0] - trace.x_e[i]).abs() < 1e-9, "x_e at tick {k}");
+        }
+    }
+    assert!(worst_x_h < 1e-12, "x_h differs by {worst_x_h}");
+    assert!(worst_f_e < 1e-9, "F_e differs by {worst_f_e}");
+    assert_eq!(active, s.steps() - 1000, "the VE is active from the first sample on");
+    assert!(trace.f_e.iter().any(|f| *f > 1.0), "the session really touched the wall");
+}
+
+/// Peaks of a fig4 session with 50 ms each way in which the VE with session id 7 dies at
+/// `kill` (what was in flight to it is lost) and a new VE process (id 8) starts at `restart`
+/// (with `restart` ≤ `kill` the first VE runs on: the same session without a restart).
+struct RestartRun {
+    /// Ticks at the device's force clamp.
+    clamped: usize,
+    /// Largest ‖F_h‖.
+    peak_f_h: f64,
+    /// Largest ‖F_e‖ of the VE running from `restart` on: in its first second, and overall.
+    peak_resumed: f64,
+    peak_after: f64,
+    /// Ticks of the first VE in contact (F_e > 0.5 N).
+    contact_before: usize,
+    /// VE joins the device saw.
+    joins: u64,
+}
+
+fn restart_run(kill: u64, restart: u64) -> RestartRun {
+    let mut s = Scenario::preset("fig4").unwrap();
+    s.duration = 14.0;
+    let mut session = Session::new(&s, 50, 50, WatchdogConfig::default());
+    let mut run = RestartRun {
+        clamped: 0,
+        peak_f_h: 0.0,
+        peak_resumed: 0.0,
+        peak_after: 0.0,
+        contact_before: 0,
+        joins: 0,
+    };
+    for k in 0..s.steps() as u64 {
+        let ve_id = if k < kill {
+            Some(7)
+        } else if k < restart {
+            None
+        } else {
+            Some(8)
+        };
+        let (dev, env) = session.tick(&s, k, ve_id);
+        run.peak_f_h = run.peak_f_h.max(dev.f_h.unwrap().norm());
+        if dev.force.norm() >= MAX_FORCE - 1e-9 {
+            run.clamped += 1;
+        }
+        let Some(env) = env else { continue };
+        if k < kill.min(restart) && env.f_e[0] > 0.5 {
+            run.contact_before += 1;
+        }
+        if k >= restart {
+            run.peak_after = run.peak_after.max(env.f_e.norm());
+            if k < restart + 1000 {
+                run.peak_resumed = run.peak_resumed.max(env.f_e.norm());
+            }
+        }
+    }
+    run.joins = session.device.stats().peer_joins;
+    run
+}
+
+#[test]
+fn a_ve_restarted_during_contact_brings_the_force_back_smoothly() {
+    // The operator pushes hardest at 5 s (F_h = 0.5 + sin(π t / 2) N); the VE dies at 4.5 s
+    // and a new one starts at 4.8 s, while the device presses on the wall.
+    let restarted = restart_run(4500, 4800);
+    // The same session without a restart, for what the scenario itself produces from 4.8 s.
+    let steady = restart_run(u64::MAX, 4800);
+    assert!(restarted.contact_before > 1000, "the VE was restarted during contact");
+    assert_eq!(restarted.joins, 2, "the device saw the new VE join");
+    assert_eq!(restarted.clamped, 0, "no tick at the force clamp");
+    assert!(
+        restarted.peak_resumed <= 2.0 * restarted.peak_f_h,
+        "the new VE's first second peaks at {} N, more than twice the operator's {} N",
+        restarted.peak_resumed,
+        restarted.peak_f_h
+    );
+    assert!(restarted.peak_resumed > 0.5, "and the wall is felt again");
+    assert!(
+        restarted.peak_after <= 1.05 * steady.peak_after,
+        "after the restart F_e peaks at {} N; without one, at {} N",
+        restarted.peak_after,
+        steady.peak_after
+    );
+}
+
+fn force_frame(seq: u64, f: f64) -> Vec<u8> {
+    let mut force = [0.0; MAX_DOF];
+    force[0] = f;
+    encode_to_vec(&Packet {
+        dof: 1,
+        sequence: seq,
+        sent_ns: seq,
+        echo_ns: 0,
+        body: Body::EnvironmentForce(EnvironmentForce { f: force, energy: 0.0 }),
+    })
+    .unwrap()
+}
+
+#[test]
+fn a_silent_ve_fades_the_force_out_along_the_watchdog_ramp() {
+    // 5 N from the VE every tick for 0.5 s, then silence: the force holds for the timeout,
+    // then falls linearly to zero over the ramp — never a step — and rises the same way when
+    // the VE is heard again.
+    let s = Scenario::preset("fig4").unwrap();
+    let watchdog = WatchdogConfig { timeout: ms(100), ramp: ms(200) };
+    let mut node = device(&s, watchdog);
+    let mut forces = Vec::new();
+    for k in 0..1500u64 {
+        if !(500..1200).contains(&k) {
+            node.handle_datagram(ms(k), &force_frame(k + 1, 5.0)).unwrap();
+        }
+        forces.push(node.tick(ms(k)).unwrap().force[0]);
+    }
+    let per_tick = 5.0 / 200.0;
+    for (k, w) in forces.windows(2).enumerate() {
+        assert!((w[1] - w[0]).abs() <= per_tick + 1e-12, "a step of {} N at tick {k}", w[1] - w[0]);
+    }
+    assert!((forces[300] + 5.0).abs() < 1e-12, "full force while packets arrive");
+    assert!((forces[599] + 5.0).abs() < 1e-12, "held through the timeout");
+    assert!((forces[700] - (-5.0 + 5.0 * 100.0 / 200.0)).abs() < 0.03, "halfway down");
+    assert!(forces[800..1200].iter().all(|f| *f == 0.0), "zero once the ramp is over");
+    assert!(forces[1250] < -1.0 && forces[1250] > -1.4, "ramping up again: {}", forces[1250]);
+    assert_eq!(node.stats().link_events, 3, "waiting → connected → lost → connected");
+}
