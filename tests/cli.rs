@@ -83,8 +83,8 @@ fn bad_input_is_a_clear_error_not_a_panic() {
     for (args, needle) in [
         (&["sim", "fig99"][..], "unknown preset `fig99`"),
         (&["sim", "fig4", "--compensator", "magic"][..], "unknown compensator"),
-        (&["sim", "fig4", "--duration=-1"][..], "duration must be positive"),
-        (&["sim", "fig4", "--duration", "NaN"][..], "duration must be positive"),
+        (&["sim", "fig4", "--duration=-1"][..], "'--duration <S>': must be in (0, 3600] s"),
+        (&["sim", "fig4", "--duration", "NaN"][..], "'--duration <S>': must be in (0, 3600] s"),
         (&["sim", "/nonexistent/x.toml"][..], "cannot read scenario file"),
         (&["presets", "--toml", "nope"][..], "unknown preset"),
     ] {

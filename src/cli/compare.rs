@@ -14,11 +14,11 @@ pub struct CompareArgs {
     #[arg(long, value_delimiter = ',', value_parser = parse_compensator)]
     compensators: Vec<CompensatorKind>,
     /// Simulated time in seconds (default: the scenario's own).
-    #[arg(long, value_name = "S")]
+    #[arg(long, value_name = "S", value_parser = super::args::sim_duration)]
     duration: Option<f64>,
     /// The classic Smith predictor's estimate of τ1 + τ2 in seconds (default: the scenario's,
     /// or τ1(0) + τ2(0)).
-    #[arg(long, value_name = "S")]
+    #[arg(long, value_name = "S", value_parser = super::args::round_trip)]
     delay_estimate: Option<f64>,
     /// Print the comparison as one JSON object instead of a table.
     #[arg(long)]

@@ -14,6 +14,7 @@ use indicatif::{ProgressBar, ProgressStyle};
 use serde_json::{Value, json};
 use steadyhand::{BoundednessRule, CompensatorKind};
 
+use super::args;
 use super::device::{DeviceArgs, run_session};
 use super::live::{LiveArgs, Transport};
 use super::sim::parse_compensator;
@@ -30,25 +31,25 @@ pub struct DemoArgs {
     #[arg(long, default_value = "fig5-both")]
     profile: String,
     /// Constant delay in both directions instead of the profile (s).
-    #[arg(long, value_name = "S")]
+    #[arg(long, value_name = "S", value_parser = args::one_way_delay)]
     delay: Option<f64>,
     /// Session length (s).
-    #[arg(long, default_value_t = 10.0)]
+    #[arg(long, value_name = "S", default_value_t = 10.0, value_parser = args::demo_duration)]
     duration: f64,
     /// Compensator: none | smith | wave | tdpa | mmsp.
     #[arg(long, default_value = "mmsp", value_parser = parse_compensator)]
     compensator: CompensatorKind,
     /// Loop rate of both nodes (Hz).
-    #[arg(long, default_value_t = 1000.0)]
+    #[arg(long, default_value_t = 1000.0, value_parser = args::rate)]
     rate: f64,
     /// Loss probability in each direction.
-    #[arg(long, default_value_t = 0.0)]
+    #[arg(long, default_value_t = 0.0, value_parser = args::loss)]
     loss: f64,
     /// Jitter: extra delay uniform in [0, J] s in each direction.
-    #[arg(long, value_name = "J", default_value_t = 0.0)]
+    #[arg(long, value_name = "J", default_value_t = 0.0, value_parser = args::jitter)]
     jitter: f64,
     /// Emulator seed.
-    #[arg(long, default_value_t = 1)]
+    #[arg(long, default_value_t = 1, value_parser = args::seed)]
     seed: u64,
     /// Print the final table as one JSON object.
     #[arg(long)]
@@ -101,7 +102,7 @@ fn serve_command(args: &DemoArgs, live: &LiveArgs) -> Result<Command, Box<dyn st
         .args(["--seed", &(live.seed + 1).to_string()])
         // Outlive the device by a margin; --until-bye ends it as soon as the device is done.
         .args(["--duration", &(args.duration + 30.0).to_string()])
-        .args(["--until-bye", "--json"]);
+        .args(["--until-bye", "--json", "--exit-on-stdin-eof"]);
     if let Some(bind) = live.bind {
         cmd.args(["--bind", &bind.to_string()]);
     }
@@ -116,7 +117,28 @@ fn serve_command(args: &DemoArgs, live: &LiveArgs) -> Result<Command, Box<dyn st
         (None, Some(p)) => cmd.args(["--profile", p]),
         (None, None) => &mut cmd,
     };
-    cmd.stdin(Stdio::null()).stdout(Stdio::piped()).stderr(Stdio::piped());
+    // The child's stdin is a pipe only this process holds: it reaches EOF when the demo ends,
+    // however it ends, and the child then stops (`--exit-on-stdin-eof`). On Linux the kernel
+    // also sends it SIGTERM when the demo dies.
+    cmd.stdin(Stdio::piped()).stdout(Stdio::piped()).stderr(Stdio::piped());
+    #[cfg(target_os = "linux")]
+    {
+        use std::os::unix::process::CommandExt;
+        let parent = std::process::id() as libc::pid_t;
+        // SAFETY: prctl and getppid are async-signal-safe; nothing here allocates.
+        unsafe {
+            cmd.pre_exec(move || {
+                if libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGTERM) != 0 {
+                    return Err(std::io::Error::last_os_error());
+                }
+                // The demo died before prctl took effect: do not start an orphan.
+                if libc::getppid() != parent {
+                    return Err(std::io::Error::other("the demo exited"));
+                }
+                Ok(())
+            });
+        }
+    }
     Ok(cmd)
 }
 
@@ -159,7 +181,7 @@ pub fn run(args: DemoArgs, stop: &AtomicBool) -> Result<(), Box<dyn std::error::
     let serve_live = args.live(device_addr, serve_addr, &service);
     let mut device_live = args.live(serve_addr, device_addr, &service);
     device_live.record = args.record.clone();
-    let child = serve_command(&args, &serve_live)?.spawn()?;
+    let mut child = serve_command(&args, &serve_live)?.spawn()?;
 
     let bar = ProgressBar::new((args.duration * 1000.0) as u64);
     bar.set_style(
@@ -177,6 +199,10 @@ pub fn run(args: DemoArgs, stop: &AtomicBool) -> Result<(), Box<dyn std::error::
     };
     let device = run_session(&device_args, device_socket, Some(&bar), stop);
     bar.finish_and_clear();
+    if device.is_err() || stop.load(std::sync::atomic::Ordering::Relaxed) {
+        // Interrupted or failed: the VE need not wait for a Bye; closing its stdin stops it.
+        drop(child.stdin.take());
+    }
     let (ok, out, err) = collect(child, Duration::from_secs(10));
     let device = device.map_err(|e| format!("device session failed: {e}\nVE output: {err}"))?;
     let ve: Value = serde_json::from_str(out.trim())

@@ -15,7 +15,9 @@ use steadyhand::runtime::{
 };
 use steadyhand::{BoundednessRule, MAX_DOF, Scenario};
 
-use super::live::{LiveArgs, PacketReport, Recording, Role, columns, print_table, seconds};
+use super::args;
+use super::live::{LiveArgs, PacketReport, Role, columns, print_table, seconds};
+use super::trace::TraceWriter;
 use steadyhand::runtime::recording::{NodeRecorder, RecordingReport};
 
 #[derive(Debug, Clone, Args)]
@@ -23,16 +25,16 @@ pub struct DeviceArgs {
     #[command(flatten)]
     pub live: LiveArgs,
     /// Largest force the device may render (N); every command is clamped to it.
-    #[arg(long, default_value_t = 20.0)]
+    #[arg(long, default_value_t = 20.0, value_parser = args::max_force)]
     pub max_force: f64,
     /// Link watchdog: silence (ms) after which the force fades out.
-    #[arg(long, default_value_t = 100)]
+    #[arg(long, default_value_t = 100, value_parser = args::watchdog_timeout_ms)]
     pub watchdog_timeout_ms: u64,
     /// Link watchdog: fade time (ms) from full force to zero (and back on recovery).
-    #[arg(long, default_value_t = 200)]
+    #[arg(long, default_value_t = 200, value_parser = args::watchdog_ramp_ms)]
     pub watchdog_ramp_ms: u64,
     /// How long to wait for the VE to answer before giving up (s).
-    #[arg(long, default_value_t = 10.0)]
+    #[arg(long, default_value_t = 10.0, value_parser = args::wait_for_peer)]
     pub wait_for_peer: f64,
 }
 
@@ -132,6 +134,12 @@ fn session<const N: usize>(
         max_plausible_force: 100.0 * args.max_force,
     };
     let mut node = DeviceNode::new(device, endpoint, config)?;
+    let header = columns(&["t", "wall"], 1)
+        .into_iter()
+        .chain(columns(&["f_h", "x_m", "v_m", "x_h", "v_h", "f_e_recv", "force"], N))
+        .chain(columns(&["gain", "link"], 1))
+        .collect();
+    let mut rec = TraceWriter::create_if(args.live.trace.as_deref(), header)?;
 
     // Hello until the VE answers, so the operator does not start pushing into nothing.
     let clock = Instant::now();
@@ -152,14 +160,6 @@ fn session<const N: usize>(
         std::thread::sleep(Duration::from_millis(1));
     }
     let offset = clock.elapsed();
-
-    let header = columns(&["t", "wall"], 1)
-        .into_iter()
-        .chain(columns(&["f_h", "x_m", "v_m", "x_h", "v_h", "f_e_recv", "force"], N))
-        .chain(columns(&["gain", "link"], 1))
-        .collect();
-    let expected_rows = duration.map_or(0, |d| (d.as_secs_f64() * args.live.rate) as usize + 16);
-    let mut rec = args.live.trace.as_ref().map(|_| Recording::new(header, expected_rows));
     let (mut peak_recv, mut peak_force, mut peak_f_h, mut peak_x) =
         (0.0f64, 0.0f64, 0.0f64, 0.0f64);
     let mut all_finite = true;
@@ -231,7 +231,7 @@ fn session<const N: usize>(
     if let Some(e) = failure {
         return Err(e.into());
     }
-    Recording::write_if(&rec, &args.live.trace)?;
+    TraceWriter::finish_if(rec)?;
     let stats = node.stats();
     let rule = BoundednessRule::default();
     Ok(DeviceReport {

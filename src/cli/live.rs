@@ -16,6 +16,7 @@ use steadyhand::transport::{
 };
 use steadyhand::{CompensatorKind, DelayProfile, Scenario};
 
+use super::args;
 use super::sim::parse_compensator;
 
 /// Which transport carries the packets.
@@ -44,29 +45,29 @@ pub struct LiveArgs {
     #[arg(long, default_value = "steadyhand")]
     pub service: String,
     /// Loop rate (Hz).
-    #[arg(long, default_value_t = 1000.0)]
+    #[arg(long, default_value_t = 1000.0, value_parser = args::rate)]
     pub rate: f64,
     /// Scenario (preset or TOML file): device, model, operator, VE and default delays.
     #[arg(long, default_value = "fig4")]
     pub scenario: String,
     /// Constant emulated delay of what this node sends (s); overrides the scenario's.
-    #[arg(long, value_name = "S", conflicts_with = "profile")]
+    #[arg(long, value_name = "S", conflicts_with = "profile", value_parser = args::one_way_delay)]
     pub delay: Option<f64>,
     /// Take this node's outgoing delay profile from another scenario (preset or TOML file):
     /// τ1 on the device, τ2 on the VE.
     #[arg(long, value_name = "SCENARIO")]
     pub profile: Option<String>,
     /// Probability that an outgoing packet is lost (Bernoulli).
-    #[arg(long, default_value_t = 0.0)]
+    #[arg(long, default_value_t = 0.0, value_parser = args::loss)]
     pub loss: f64,
     /// Random extra delay, uniform in [0, J] seconds (may reorder packets).
-    #[arg(long, value_name = "J", default_value_t = 0.0)]
+    #[arg(long, value_name = "J", default_value_t = 0.0, value_parser = args::jitter)]
     pub jitter: f64,
     /// Seed of the emulator's random generator.
-    #[arg(long, default_value_t = 1)]
+    #[arg(long, default_value_t = 1, value_parser = args::seed)]
     pub seed: u64,
     /// Stop after this many seconds (default: run until interrupted).
-    #[arg(long, value_name = "S")]
+    #[arg(long, value_name = "S", value_parser = args::live_duration)]
     pub duration: Option<f64>,
     /// Compensator: none | smith | wave | tdpa | mmsp.
     #[arg(long, default_value = "mmsp", value_parser = parse_compensator)]
@@ -96,9 +97,6 @@ impl LiveArgs {
     /// The scenario, with `--rate` setting its step.
     pub fn scenario(&self) -> Result<Scenario, Box<dyn std::error::Error>> {
         let mut s = super::load_scenario(&self.scenario)?;
-        if !(self.rate.is_finite() && self.rate > 0.0) {
-            return Err(format!("--rate must be positive (got {})", self.rate).into());
-        }
         s.dt = 1.0 / self.rate;
         Ok(s)
     }
@@ -190,8 +188,10 @@ impl LiveArgs {
                     None => {
                         let bind =
                             self.bind.unwrap_or_else(|| default_bind.parse().expect("literal"));
-                        UdpLink::bind(bind, peer)
-                            .map_err(|e| format!("cannot bind UDP {bind}: {e}"))?
+                        UdpLink::bind(bind, peer).map_err(|e| match e {
+                            LinkError::InvalidPeer { .. } => e.to_string(),
+                            e => format!("cannot bind UDP {bind}: {e}"),
+                        })?
                     }
                 };
                 Box::new(link)
@@ -350,49 +350,6 @@ pub fn seconds(name: &str, s: Option<f64>) -> Result<Option<Duration>, String> {
         None => Ok(None),
         Some(v) if v.is_finite() && v >= 0.0 => Ok(Some(Duration::from_secs_f64(v))),
         Some(v) => Err(format!("--{name} must be a non-negative number of seconds (got {v})")),
-    }
-}
-
-/// Rows of numbers recorded during a run, stored flat so recording a tick does not allocate
-/// once the capacity is reserved.
-#[derive(Debug, Default)]
-pub struct Recording {
-    header: Vec<String>,
-    values: Vec<f64>,
-}
-
-impl Recording {
-    /// A recording with these columns and room for `rows` rows.
-    pub fn new(header: Vec<String>, rows: usize) -> Self {
-        let values = Vec::with_capacity(header.len() * rows);
-        Self { header, values }
-    }
-
-    /// Appends one row (its values in column order).
-    pub fn push(&mut self, row: impl IntoIterator<Item = f64>) {
-        self.values.extend(row);
-    }
-
-    /// Writes the CSV file to `path`, if both a recording and a path were asked for.
-    pub fn write_if(rec: &Option<Self>, path: &Option<PathBuf>) -> Result<(), String> {
-        match (rec, path) {
-            (Some(rec), Some(path)) => {
-                rec.write(path).map_err(|e| format!("cannot write {}: {e}", path.display()))
-            }
-            _ => Ok(()),
-        }
-    }
-
-    /// Writes the CSV file.
-    pub fn write(&self, path: &PathBuf) -> std::io::Result<()> {
-        use std::io::Write;
-        let mut w = std::io::BufWriter::new(std::fs::File::create(path)?);
-        writeln!(w, "{}", self.header.join(","))?;
-        for row in self.values.chunks(self.header.len().max(1)) {
-            let line: Vec<String> = row.iter().map(|v| v.to_string()).collect();
-            writeln!(w, "{}", line.join(","))?;
-        }
-        w.flush()
     }
 }
 

@@ -3,10 +3,9 @@
 
 use clap::Args;
 use steadyhand::CompensatorKind;
-use steadyhand::analysis::{
-    DelayApproximation, HandImpedance, LinearLoop, StabilityMap, log_space,
-};
+use steadyhand::analysis::{DelayApproximation, HandImpedance, LinearLoop, StabilityMap};
 
+use super::args;
 use super::sim::parse_compensator;
 
 #[derive(Debug, Args)]
@@ -18,13 +17,13 @@ pub struct MarginsArgs {
     #[arg(long, default_value = "mmsp", value_parser = parse_compensator)]
     compensator: CompensatorKind,
     /// Round-trip delay τ1 + τ2 in seconds (default: the scenario's at t = 0).
-    #[arg(long, value_name = "S")]
+    #[arg(long, value_name = "S", value_parser = args::round_trip)]
     delay: Option<f64>,
     /// The classic Smith predictor's delay estimate (s), for `--compensator smith`.
-    #[arg(long, value_name = "S")]
+    #[arg(long, value_name = "S", value_parser = args::round_trip)]
     delay_estimate: Option<f64>,
     /// Order of the delay approximation (the paper: 4).
-    #[arg(long, default_value_t = 4)]
+    #[arg(long, default_value_t = 4, value_parser = args::order)]
     order: usize,
     /// Use the paper's formula ((1 − sτ/2n)/(1 + sτ/2n))ⁿ instead of the (n, n) Padé approximant.
     #[arg(long)]
@@ -37,10 +36,10 @@ pub struct MarginsArgs {
     friction_ratios: Ratios,
     /// Operator hand stiffness K_h (N/m): analyse with an impedance hand instead of a pure
     /// force input (overrides the scenario's operator).
-    #[arg(long, value_name = "N/M")]
+    #[arg(long, value_name = "N/M", value_parser = args::hand_stiffness)]
     hand_stiffness: Option<f64>,
     /// Operator hand damping B_h (N·s/m), with `--hand-stiffness` (default 0).
-    #[arg(long, value_name = "NS/M")]
+    #[arg(long, value_name = "NS/M", value_parser = args::hand_damping)]
     hand_damping: Option<f64>,
     /// Analyse the paper's pure force input even if the scenario's operator is a hand.
     #[arg(long, conflicts_with_all = ["hand_stiffness", "hand_damping"])]
@@ -55,14 +54,7 @@ pub struct MarginsArgs {
 struct Ratios(Vec<f64>);
 
 fn parse_range(s: &str) -> Result<Ratios, String> {
-    let parts: Vec<&str> = s.split(':').collect();
-    let [lo, hi, n] = parts.as_slice() else {
-        return Err(format!("expected LOW:HIGH:COUNT (got `{s}`)"));
-    };
-    let lo: f64 = lo.parse().map_err(|e| format!("LOW: {e}"))?;
-    let hi: f64 = hi.parse().map_err(|e| format!("HIGH: {e}"))?;
-    let n: usize = n.parse().map_err(|e| format!("COUNT: {e}"))?;
-    log_space(lo, hi, n).map(Ratios).map_err(|e| e.to_string())
+    args::model_ratios(s).map(Ratios)
 }
 
 pub fn run(args: MarginsArgs) -> Result<(), Box<dyn std::error::Error>> {

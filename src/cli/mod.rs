@@ -1,5 +1,6 @@
 //! Subcommands of the `steadyhand` program.
 
+mod args;
 mod compare;
 mod demo;
 mod device;
@@ -9,6 +10,7 @@ mod margins;
 mod presets;
 mod serve;
 mod sim;
+mod trace;
 
 use std::sync::atomic::{AtomicBool, Ordering};
 
@@ -58,6 +60,15 @@ pub fn run(cli: Cli) -> Result<(), Box<dyn std::error::Error>> {
                 std::process::exit(130);
             }
         })?;
+    }
+    if let Command::Serve(args) = &cli.command
+        && args.exit_on_stdin_eof
+    {
+        // Whoever started this node holds the other end of stdin: its end is our end.
+        std::thread::spawn(|| {
+            let _ = std::io::copy(&mut std::io::stdin().lock(), &mut std::io::sink());
+            STOP.store(true, Ordering::Relaxed);
+        });
     }
     match cli.command {
         Command::Sim(args) => sim::run(args),

@@ -10,7 +10,8 @@ use serde::Serialize;
 use steadyhand::runtime::{EnvironmentNode, EnvironmentNodeConfig, LoopSummary, pacer, session};
 use steadyhand::{BoundednessRule, Scenario};
 
-use super::live::{LiveArgs, PacketReport, Recording, Role, columns, print_table, seconds};
+use super::live::{LiveArgs, PacketReport, Role, columns, print_table, seconds};
+use super::trace::TraceWriter;
 use steadyhand::runtime::recording::{NodeRecorder, RecordingReport};
 
 #[derive(Debug, Clone, Args)]
@@ -23,6 +24,10 @@ pub struct ServeArgs {
     /// Use the newest device sample as it is, without smooth playout between arrivals.
     #[arg(long)]
     pub no_smoothing: bool,
+    /// Stop (as on SIGTERM) when stdin reaches end of file: the demo holds the other end of
+    /// the pipe, so its VE child ends with it however it ends.
+    #[arg(long, hide = true)]
+    pub exit_on_stdin_eof: bool,
 }
 
 /// The VE node's final report.
@@ -102,8 +107,7 @@ fn serve<const N: usize>(
         .into_iter()
         .chain(columns(&["x_mr", "v_mr", "x_e", "v_e", "f_e"], N))
         .collect();
-    let expected_rows = duration.map_or(0, |d| (d.as_secs_f64() * args.live.rate) as usize + 16);
-    let mut rec = args.live.trace.as_ref().map(|_| Recording::new(header, expected_rows));
+    let mut rec = TraceWriter::create_if(args.live.trace.as_deref(), header)?;
     let mut failure = None;
     let mut last_now = Duration::ZERO;
     let summary = pacer::run(args.live.rate, duration, Some(stop), |now| {
@@ -152,7 +156,7 @@ fn serve<const N: usize>(
     if let Some(e) = failure {
         return Err(e.into());
     }
-    Recording::write_if(&rec, &args.live.trace)?;
+    TraceWriter::finish_if(rec)?;
     let stats = node.stats();
     let rule = BoundednessRule::default();
     Ok(ServeReport {

@@ -17,11 +17,11 @@ pub struct SimArgs {
     #[arg(long, default_value = "mmsp", value_parser = parse_compensator)]
     compensator: CompensatorKind,
     /// Simulated time in seconds (default: the scenario's own).
-    #[arg(long, value_name = "S")]
+    #[arg(long, value_name = "S", value_parser = super::args::sim_duration)]
     duration: Option<f64>,
     /// The classic Smith predictor's estimate of τ1 + τ2 in seconds (default: the scenario's,
     /// or τ1(0) + τ2(0)).
-    #[arg(long, value_name = "S")]
+    #[arg(long, value_name = "S", value_parser = super::args::round_trip)]
     delay_estimate: Option<f64>,
     /// Write the whole trace as CSV to this file.
     #[arg(long, value_name = "FILE")]

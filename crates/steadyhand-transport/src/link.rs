@@ -44,9 +44,51 @@ pub enum LinkError {
     /// An operating-system error from a socket.
     #[error("link I/O: {0}")]
     Io(#[from] std::io::Error),
+    /// The peer address cannot be used with this socket (port 0, an unspecified, broadcast
+    /// or multicast address, another address family, or a remote peer for a loopback socket).
+    #[error("bad peer address {peer}: {reason}")]
+    InvalidPeer {
+        /// The rejected address.
+        peer: std::net::SocketAddr,
+        /// Why it was rejected.
+        reason: String,
+    },
+    /// The operating system refused to send a datagram to the peer (other than would-block),
+    /// e.g. permission denied for a broadcast address or an address not available.
+    #[error("cannot send to {peer}: {source}")]
+    Send {
+        /// The peer the datagram was for.
+        peer: std::net::SocketAddr,
+        /// The socket error.
+        source: std::io::Error,
+    },
     /// An error reported by iceoryx2 (node, service or port).
     #[error("iceoryx2: {0}")]
     Shm(String),
+}
+
+impl LinkError {
+    /// Whether the error only cost this one frame and sending may work again later: a full
+    /// queue (would-block), or a network that is unreachable or refusing for now. Everything
+    /// else (a bad address, permission denied, a vanished peer end) will not go away by
+    /// itself.
+    pub fn is_transient(&self) -> bool {
+        use std::io::ErrorKind as K;
+        let kind = match self {
+            LinkError::WouldBlock => return true,
+            LinkError::Io(e) | LinkError::Send { source: e, .. } => e.kind(),
+            _ => return false,
+        };
+        matches!(
+            kind,
+            K::WouldBlock
+                | K::Interrupted
+                | K::ConnectionRefused
+                | K::NetworkUnreachable
+                | K::HostUnreachable
+                | K::NetworkDown
+        )
+    }
 }
 
 /// Counters a link keeps since it was created. Fields that do not apply to a link stay 0.

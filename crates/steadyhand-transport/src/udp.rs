@@ -6,9 +6,15 @@
 //! visible. Datagrams longer than [`MAX_FRAME_LEN`] are dropped and counted in
 //! [`LinkStats::oversize_dropped`]. [`Link::recv_timeout`] switches the socket to a blocking
 //! read with a timeout for the wait and back to non-blocking afterwards.
+//!
+//! The peer address is checked when the link is made ([`LinkError::InvalidPeer`]): port 0,
+//! an unspecified, broadcast or multicast address, an address of the other family than the
+//! bound socket's, or a non-loopback peer for a socket bound to loopback can never carry a
+//! session. A send the operating system refuses (other than would-block) is returned as
+//! [`LinkError::Send`] naming the peer.
 
 use std::io::ErrorKind;
-use std::net::{SocketAddr, ToSocketAddrs, UdpSocket};
+use std::net::{IpAddr, SocketAddr, ToSocketAddrs, UdpSocket};
 use std::time::{Duration, Instant};
 
 use crate::link::{Link, LinkError, LinkStats, MAX_FRAME_LEN};
@@ -23,13 +29,16 @@ pub struct UdpLink {
 }
 
 impl UdpLink {
-    /// Binds a socket to `local` and talks to `peer`.
+    /// Binds a socket to `local` and talks to `peer`; fails with [`LinkError::InvalidPeer`]
+    /// if `peer` cannot be reached from it (see the module docs).
     pub fn bind(local: impl ToSocketAddrs, peer: SocketAddr) -> Result<Self, LinkError> {
         Self::from_socket(UdpSocket::bind(local)?, peer)
     }
 
-    /// Wraps an already bound socket (it is switched to non-blocking mode).
+    /// Wraps an already bound socket (it is switched to non-blocking mode); fails with
+    /// [`LinkError::InvalidPeer`] if `peer` cannot be reached from it.
     pub fn from_socket(socket: UdpSocket, peer: SocketAddr) -> Result<Self, LinkError> {
+        check_peer(socket.local_addr()?, peer)?;
         socket.set_nonblocking(true)?;
         Ok(UdpLink { socket, peer, scratch: [0; MAX_FRAME_LEN + 1], stats: LinkStats::default() })
     }
@@ -97,6 +106,35 @@ impl UdpLink {
     }
 }
 
+/// Rejects a peer address that a socket bound to `local` can never exchange datagrams with.
+pub fn check_peer(local: SocketAddr, peer: SocketAddr) -> Result<(), LinkError> {
+    let ip = peer.ip();
+    let reason = if peer.port() == 0 {
+        Some("port 0 is not a destination".to_owned())
+    } else if ip.is_unspecified() {
+        Some("an unspecified address is not a destination".to_owned())
+    } else if ip.is_multicast() {
+        Some("a multicast address is not a peer".to_owned())
+    } else if matches!(ip, IpAddr::V4(v4) if v4.is_broadcast()) {
+        Some("the broadcast address is not a peer".to_owned())
+    } else if local.is_ipv4() != peer.is_ipv4() {
+        let family = |a: SocketAddr| if a.is_ipv4() { "IPv4" } else { "IPv6" };
+        Some(format!(
+            "an {} peer for a socket bound to {} address {local}",
+            family(peer),
+            family(local),
+        ))
+    } else if local.ip().is_loopback() && !ip.is_loopback() {
+        Some(format!("a socket bound to loopback address {local} cannot reach it"))
+    } else {
+        None
+    };
+    match reason {
+        Some(reason) => Err(LinkError::InvalidPeer { peer, reason }),
+        None => Ok(()),
+    }
+}
+
 impl Link for UdpLink {
     fn send(&mut self, frame: &[u8]) -> Result<(), LinkError> {
         if frame.len() > MAX_FRAME_LEN {
@@ -113,7 +151,7 @@ impl Link for UdpLink {
                 if e.kind() == ErrorKind::WouldBlock {
                     Err(LinkError::WouldBlock)
                 } else {
-                    Err(e.into())
+                    Err(LinkError::Send { peer: self.peer, source: e })
                 }
             }
         }

@@ -385,3 +385,59 @@ fn invalid_configurations_are_rejected() {
         Err(EmulatorConfigError::ZeroCapacity)
     ));
 }
+
+/// A link whose sends fail with the errors it is given, in turn.
+struct Refusing(Vec<steadyhand_transport::LinkError>);
+
+impl Link for Refusing {
+    fn send(&mut self, _frame: &[u8]) -> Result<(), steadyhand_transport::LinkError> {
+        match self.0.pop() {
+            Some(e) => Err(e),
+            None => Ok(()),
+        }
+    }
+    fn try_recv(
+        &mut self,
+        _buf: &mut [u8],
+    ) -> Result<Option<usize>, steadyhand_transport::LinkError> {
+        Ok(None)
+    }
+    fn recv_timeout(
+        &mut self,
+        _buf: &mut [u8],
+        _timeout: Duration,
+    ) -> Result<Option<usize>, steadyhand_transport::LinkError> {
+        Ok(None)
+    }
+    fn stats(&self) -> steadyhand_transport::LinkStats {
+        steadyhand_transport::LinkStats::default()
+    }
+}
+
+#[test]
+fn a_held_frame_the_link_refuses_for_good_fails_the_next_send_and_transient_ones_do_not() {
+    use std::io::{Error, ErrorKind};
+    use steadyhand_transport::LinkError;
+    let clock = ManualClock::new();
+    let config = EmulatorConfig { delay: constant(0.010), ..EmulatorConfig::default() };
+    // Popped from the back: would-block, then connection refused, then permission denied.
+    let errors = vec![
+        LinkError::Io(Error::from(ErrorKind::PermissionDenied)),
+        LinkError::Io(Error::from(ErrorKind::ConnectionRefused)),
+        LinkError::WouldBlock,
+    ];
+    let mut emu = Emulated::with_clock(Refusing(errors), config, clock.clone()).unwrap();
+    emu.send(b"one").unwrap();
+    emu.send(b"two").unwrap();
+    emu.send(b"three").unwrap();
+    // All three fall due together: would-block and refused are only counted, the permission
+    // error comes back from the next send (once), which still takes its frame in.
+    clock.set(Duration::from_millis(10));
+    let err = emu.send(b"four").unwrap_err();
+    assert!(matches!(&err, LinkError::Io(e) if e.kind() == ErrorKind::PermissionDenied), "{err:?}");
+    assert_eq!(emu.emulator_stats().inner_send_errors, 3);
+    assert_eq!(emu.held(), 1);
+    clock.set(Duration::from_millis(20));
+    emu.send(b"five").unwrap();
+    assert_eq!(emu.emulator_stats().delivered, 1);
+}

@@ -4,6 +4,7 @@ use std::net::{SocketAddr, UdpSocket};
 use std::time::{Duration, Instant};
 
 use steadyhand_transport::packet::{Body, EnvironmentForce, Packet, encode_to_vec};
+use steadyhand_transport::udp::check_peer;
 use steadyhand_transport::{Endpoint, Link, LinkError, MAX_FRAME_LEN, UdpLink};
 
 const WAIT: Duration = Duration::from_secs(2);
@@ -167,4 +168,75 @@ fn malformed_datagrams_from_the_real_peer_are_counted_by_the_endpoint() {
     assert_eq!(e.malformed(), 3);
     assert_eq!(e.total(), 6);
     assert_eq!(ep.link_stats().foreign_dropped, 0);
+}
+
+#[test]
+fn unusable_peer_addresses_are_refused_when_the_link_is_made() {
+    let cases = [
+        ("127.0.0.1:0", "port 0"),
+        ("0.0.0.0:7700", "unspecified"),
+        ("[::]:7700", "unspecified"),
+        ("255.255.255.255:7700", "broadcast"),
+        ("224.0.0.1:7700", "multicast"),
+        ("[ff02::1]:7700", "multicast"),
+        ("[::1]:7700", "IPv6 peer for a socket bound to IPv4"),
+        ("10.1.2.3:7700", "loopback"),
+    ];
+    for (peer, why) in cases {
+        let peer: SocketAddr = peer.parse().unwrap();
+        for err in [
+            UdpLink::bind("127.0.0.1:0", peer).unwrap_err(),
+            UdpLink::from_socket(socket().0, peer).unwrap_err(),
+        ] {
+            let text = err.to_string();
+            assert!(matches!(err, LinkError::InvalidPeer { peer: p, .. } if p == peer), "{text}");
+            assert!(text.contains(&peer.to_string()) && text.contains(why), "{peer}: {text}");
+            assert_eq!(text.lines().count(), 1, "{text}");
+        }
+    }
+    // Usable: a loopback peer (nobody need listen), a remote peer of a wildcard socket.
+    UdpLink::bind("127.0.0.1:0", "127.0.0.1:9".parse().unwrap()).unwrap();
+    UdpLink::bind("0.0.0.0:0", "10.1.2.3:9".parse().unwrap()).unwrap();
+}
+
+#[test]
+fn address_family_must_match_the_bound_socket() {
+    let v6: SocketAddr = "[::1]:7700".parse().unwrap();
+    let v4: SocketAddr = "127.0.0.1:7701".parse().unwrap();
+    let wild6: SocketAddr = "[::]:7700".parse().unwrap();
+    for (local, peer) in [(v6, v4), (wild6, v4), (v4, v6)] {
+        let err = check_peer(local, peer).unwrap_err();
+        assert!(err.to_string().contains("IPv"), "{local} → {peer}: {err}");
+    }
+    check_peer(v6, "[::1]:7701".parse().unwrap()).unwrap();
+    check_peer(wild6, "[2001:db8::1]:7701".parse().unwrap()).unwrap();
+    check_peer(v4, "127.0.0.2:7700".parse().unwrap()).unwrap();
+}
+
+/// 127.255.255.255 is the broadcast address of the loopback network (Linux puts it in the
+/// local routing table), which the peer check cannot know: sending there without
+/// SO_BROADCAST is refused with EACCES, and that must come back as an error naming the peer.
+#[cfg(target_os = "linux")]
+#[test]
+fn a_refused_send_is_an_error_naming_the_peer_even_through_the_emulator() {
+    use steadyhand_transport::{Emulated, EmulatorConfig};
+    let peer: SocketAddr = "127.255.255.255:7700".parse().unwrap();
+    let mut link = UdpLink::bind("127.0.0.1:0", peer).unwrap();
+    let err = link.send(b"hello").unwrap_err();
+    assert!(!err.is_transient(), "{err}");
+    match &err {
+        LinkError::Send { peer: p, source } => {
+            assert_eq!(*p, peer);
+            assert_eq!(source.kind(), std::io::ErrorKind::PermissionDenied, "{err}");
+        }
+        other => panic!("expected LinkError::Send, got {other:?}"),
+    }
+    assert!(err.to_string().contains("127.255.255.255:7700"), "{err}");
+    assert_eq!(link.stats().send_errors, 1);
+
+    // Through the emulator with no delay the frame is due at once: the same send fails.
+    let mut emu = Emulated::new(link, EmulatorConfig::default()).unwrap();
+    let err = emu.send(b"hello").unwrap_err();
+    assert!(matches!(err, LinkError::Send { .. }), "{err}");
+    assert_eq!(emu.emulator_stats().inner_send_errors, 1);
 }

@@ -14,6 +14,12 @@
 //! one direction). Held frames live in a fixed number of slots ([`EmulatorConfig::capacity`])
 //! ordered by a binary heap allocated once; a frame that finds every slot taken is dropped and
 //! counted in [`EmulatorStats::overflow_dropped`]. The per-frame path does not allocate.
+//!
+//! A due frame the wrapped link refuses is gone and counted in
+//! [`EmulatorStats::inner_send_errors`]. If the refusal is not transient
+//! ([`LinkError::is_transient`]: e.g. permission denied for a broadcast address, an address
+//! not available), the error is also returned by the next [`Link::send`], so a link that can
+//! never deliver is reported instead of looking like a silent peer.
 
 mod config;
 mod model;
@@ -43,7 +49,8 @@ pub struct EmulatorStats {
     pub reordered: u64,
     /// Frames (copies included) dropped because every slot was taken.
     pub overflow_dropped: u64,
-    /// Due frames the wrapped link refused (e.g. would block); they are gone.
+    /// Due frames the wrapped link refused (e.g. would block); they are gone. A refusal
+    /// that is not transient is also returned by the next [`Link::send`].
     pub inner_send_errors: u64,
     /// Frames held right now.
     pub held: u64,
@@ -72,6 +79,8 @@ pub struct Emulated<L: Link, C: Clock = MonotonicClock> {
     /// Highest send index delivered so far plus one (0: none yet).
     delivered_up_to: u64,
     stats: EmulatorStats,
+    /// The first non-transient error of the wrapped link not yet returned by `send`.
+    inner_error: Option<LinkError>,
 }
 
 impl<L: Link, C: Clock> std::fmt::Debug for Emulated<L, C> {
@@ -116,6 +125,7 @@ impl<L: Link, C: Clock> Emulated<L, C> {
             next_index: 0,
             delivered_up_to: 0,
             stats: EmulatorStats::default(),
+            inner_error: None,
         })
     }
 
@@ -178,7 +188,12 @@ impl<L: Link, C: Clock> Emulated<L, C> {
                     }
                     self.delivered_up_to = self.delivered_up_to.max(s.index + 1);
                 }
-                Err(_) => self.stats.inner_send_errors += 1,
+                Err(e) => {
+                    self.stats.inner_send_errors += 1;
+                    if !e.is_transient() && self.inner_error.is_none() {
+                        self.inner_error = Some(e);
+                    }
+                }
             }
             self.free.push(slot);
         }
@@ -207,7 +222,9 @@ impl<L: Link, C: Clock> Emulated<L, C> {
 
 impl<L: Link, C: Clock> Link for Emulated<L, C> {
     /// Emulates the network for `frame` (never fails for a lost or overflowing frame, like a
-    /// real network), then delivers whatever is due.
+    /// real network), then delivers whatever is due. Fails with the wrapped link's error if
+    /// delivering a frame (this one or an earlier one) met a non-transient error since the
+    /// last call; `frame` itself was still taken in.
     fn send(&mut self, frame: &[u8]) -> Result<(), LinkError> {
         if frame.len() > MAX_FRAME_LEN {
             return Err(LinkError::FrameTooLarge { len: frame.len(), max: MAX_FRAME_LEN });
@@ -229,7 +246,10 @@ impl<L: Link, C: Clock> Link for Emulated<L, C> {
             }
         }
         self.poll();
-        Ok(())
+        match self.inner_error.take() {
+            Some(e) => Err(e),
+            None => Ok(()),
+        }
     }
 
     fn try_recv(&mut self, buf: &mut [u8]) -> Result<Option<usize>, LinkError> {
