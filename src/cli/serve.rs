@@ -11,7 +11,8 @@ use steadyhand::runtime::{
 };
 use steadyhand::{BoundednessRule, Scenario, VirtualEnvironment};
 
-use super::live::{LiveArgs, PacketReport, Recording, Role, columns, print_table, seconds};
+use super::live::{LiveArgs, PacketReport, Role, columns, print_table, seconds};
+use super::trace::TraceWriter;
 
 #[derive(Debug, Clone, Args)]
 pub struct ServeArgs {
@@ -23,6 +24,10 @@ pub struct ServeArgs {
     /// Use the newest device sample as it is, without smooth playout between arrivals.
     #[arg(long)]
     pub no_smoothing: bool,
+    /// Stop (as on SIGTERM) when stdin reaches end of file: the demo holds the other end of
+    /// the pipe, so its VE child ends with it however it ends.
+    #[arg(long, hide = true)]
+    pub exit_on_stdin_eof: bool,
 }
 
 /// The VE node's final report.
@@ -97,8 +102,7 @@ fn serve<const N: usize>(
         .into_iter()
         .chain(columns(&["x_mr", "v_mr", "x_e", "v_e", "f_e"], N))
         .collect();
-    let expected_rows = duration.map_or(0, |d| (d.as_secs_f64() * args.live.rate) as usize + 16);
-    let mut rec = args.live.trace.as_ref().map(|_| Recording::new(header, expected_rows));
+    let mut rec = TraceWriter::create_if(args.live.trace.as_deref(), header)?;
     let run = host.run(Pacer::new(args.live.rate)?, duration, Some(stop), |node, tick| {
         if tick.active
             && let Some(rec) = rec.as_mut()
@@ -124,7 +128,7 @@ fn serve<const N: usize>(
     let finished = host.finish(end);
     let summary = run?;
     let finished = finished?;
-    Recording::write_if(&rec, &args.live.trace)?;
+    TraceWriter::finish_if(rec)?;
     let rule = BoundednessRule::default();
     Ok(ServeReport {
         role: "ve",

@@ -579,7 +579,7 @@ fn link_spec(
 /// rest `steadyhand.Error`.
 fn host_err(e: HostError) -> PyErr {
     match e {
-        HostError::Open { .. } | HostError::Send(_) | HostError::Recv(_) => {
+        HostError::Open { .. } | HostError::Link(_) | HostError::Send(_) | HostError::Recv(_) => {
             PyOSError::new_err(e.to_string())
         }
         other => value_err(other.to_string()),

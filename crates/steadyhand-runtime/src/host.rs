@@ -86,6 +86,9 @@ pub enum HostError {
         /// The cause.
         source: LinkError,
     },
+    /// The link refused its configuration (e.g. a peer address no datagram can reach).
+    #[error(transparent)]
+    Link(LinkError),
     /// Sending failed for another reason than a full buffer (an unreachable or forbidden
     /// peer address, a closed link): the session cannot work.
     #[error("sending to the peer failed: {0}")]
@@ -186,13 +189,17 @@ impl LinkSpec {
     /// Opens the transport and wraps it in the emulator.
     pub fn open(self) -> Result<Emulated<Box<dyn Link + Send>>, HostError> {
         let inner: Box<dyn Link + Send> = match self.transport {
-            Transport::Udp { bind, peer } => Box::new(UdpLink::bind(bind, peer).map_err(|e| {
-                HostError::Open { what: format!("cannot bind UDP {bind} (peer {peer})"), source: e }
-            })?),
+            Transport::Udp { bind, peer } => {
+                Box::new(UdpLink::bind(bind, peer).map_err(|e| match e {
+                    // Names the address and what is wrong with it already.
+                    LinkError::InvalidPeer { .. } => HostError::Link(e),
+                    e => HostError::Open { what: format!("cannot bind UDP {bind}"), source: e },
+                })?)
+            }
             Transport::UdpSocket { socket, peer } => {
-                Box::new(UdpLink::from_socket(socket, peer).map_err(|e| HostError::Open {
-                    what: format!("cannot use the UDP socket (peer {peer})"),
-                    source: e,
+                Box::new(UdpLink::from_socket(socket, peer).map_err(|e| match e {
+                    LinkError::InvalidPeer { .. } => HostError::Link(e),
+                    e => HostError::Open { what: "cannot use the UDP socket".into(), source: e },
                 })?)
             }
             #[cfg(feature = "shm")]
@@ -419,16 +426,15 @@ impl<Nd: Node> Host<Nd> {
                         r.frame_sent(&self.tx[..n]);
                     }
                 }
-                // A full buffer loses this one datagram, which the protocol tolerates.
-                Err(LinkError::WouldBlock) => self.sends_dropped += 1,
+                // A full buffer (or a transient network error) loses this one datagram, which
+                // the protocol tolerates.
+                Err(e) if e.is_transient() => self.sends_dropped += 1,
                 Err(e) => return Err(HostError::Send(e)),
             }
         }
-        // Frames held by the emulator go out later; an error then is just as fatal.
-        match self.link.take_inner_error() {
-            Some(e) => Err(HostError::Send(e)),
-            None => Ok(()),
-        }
+        // (Frames the emulator holds go out later; a permanent error then comes back from a
+        // later `send`, just as fatal.)
+        Ok(())
     }
 
     /// One tick at node time `now`: receive, tick, transmit, record (module docs).
