@@ -1,10 +1,13 @@
 //! Round trip device → VE → device carrying real packets, through our stack and through the
 //! bare transport doing the same exchange with the same payload sizes, in the same run.
 //!
-//! - **ours**: the device encodes a 1-DOF DeviceState (64 bytes) and sends it through an
-//!   [`Endpoint`]; the VE side receives it through its own [`Endpoint`] (decode, newest
-//!   wins), runs the MMSP VE half and the fig4 VE for one step, and sends the EnvironmentForce
-//!   (56 bytes) back; the device waits for it in `Endpoint::poll_timeout`.
+//! - **ours**: the runtime's nodes on its `Host`, as the CLI runs them. One exchange is one
+//!   device tick — the `DeviceNode` steps the simulated fig4 device and the MMSP device half
+//!   and sends x_h as a 1-DOF DeviceState (64 bytes) — and the wait for the answer: the VE
+//!   side's `Host` waits for the datagram (`Host::wait_datagram`), ticks its `EnvironmentNode`
+//!   (decode, newest wins, playout, MMSP VE half, one fig4 VE step) and sends the
+//!   EnvironmentForce (56 bytes) back; the device's host waits for it the same way. Over
+//!   iceoryx2 ours uses the thread-safe `ipc_threadsafe` service (the host's links are `Send`).
 //! - **bare**: the same two messages (64 bytes there, 56 back) through the plain transport —
 //!   `std::sync::mpsc` between threads, `std::net::UdpSocket` blocking send/recv, iceoryx2
 //!   publish/subscribe of `[u8; 64]` / `[u8; 56]` busy-polled with `yield_now` between polls
@@ -33,11 +36,12 @@ use hdrhistogram::Histogram;
 use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::*;
-use steadyhand::transport::{
-    Body, DeviceState, Endpoint, EnvironmentForce, InProcessLink, Link, Packet, ShmLink, ShmRole,
-    UdpLink,
+use steadyhand::runtime::{
+    DeviceNode, DeviceNodeConfig, DeviceSpec, EnvironmentNode, EnvironmentNodeConfig, Host,
+    LinkSpec, SimulatedDevice,
 };
-use steadyhand::{CompensatorKind, ForwardSample, Scenario, Vector, VirtualEnvironment};
+use steadyhand::transport::{InProcessLink, Link, ShmConfig, ShmLinkThreadsafe, ShmRole, UdpLink};
+use steadyhand::{Scenario, VirtualEnvironment};
 
 const REQUEST_LEN: usize = 64;
 const REPLY_LEN: usize = 56;
@@ -52,51 +56,33 @@ trait Exchange {
 
 // ---------------------------------------------------------------- the VE side ("ours")
 
-/// The VE end of our stack: endpoint + MMSP VE half + VE, answering every DeviceState with an
-/// EnvironmentForce. Returns when it receives a Bye (or hears nothing for 10 s).
-fn serve_ours(link: Box<dyn Link>) {
+/// The VE end of our stack: the runtime's `EnvironmentNode` (inbox, handshake, playout, MMSP
+/// VE half, fig4 VE) on its `Host`, clocked by the device's packets: every datagram that
+/// arrives is followed by one tick, which answers a DeviceState with an EnvironmentForce.
+/// Returns when the device says Bye (or nothing is heard for 10 s).
+fn serve_ours(link: Box<dyn Link + Send>) {
     let s = Scenario::preset("fig4").expect("preset");
-    let mut half = CompensatorKind::Mmsp
-        .environment_half::<1>(&s.compensator_params(), s.dt)
-        .expect("VE half");
-    let mut ve = VirtualEnvironment::<1>::new(&s.environment, s.dt).expect("VE");
-    let mut endpoint = Endpoint::new(link, 1).expect("endpoint");
-    let mut seq = 0u64;
+    let world = VirtualEnvironment::<1>::new(&s.environment, s.dt).expect("VE");
+    let config =
+        EnvironmentNodeConfig { session_id: 2, ..EnvironmentNodeConfig::from_scenario(&s) };
+    let node = EnvironmentNode::new(world, config).expect("VE node");
+    let mut host = Host::new(node, LinkSpec::custom(link)).expect("VE host");
     let mut idle = Instant::now();
-    while idle.elapsed() < Duration::from_secs(10) {
-        let packet = endpoint.poll_timeout(Duration::from_millis(100)).expect("poll");
-        if endpoint.pop_control().is_some_and(|p| matches!(p.body, Body::Bye { .. })) {
-            return;
+    while idle.elapsed() < Duration::from_secs(10) && !host.node().peer_left() {
+        if host.wait_datagram(host.elapsed(), Duration::from_millis(100)).expect("receive") {
+            host.step(host.elapsed()).expect("VE tick");
+            idle = Instant::now();
         }
-        let Some(p) = packet else { continue };
-        idle = Instant::now();
-        let Body::DeviceState(state) = p.body else { continue };
-        let sample = ForwardSample {
-            x: Vector::<1>::new(state.x[0]),
-            v: Vector::<1>::new(state.v[0]),
-            energy: state.energy,
-        };
-        let (x_mr, v_mr) = half.reference(&steadyhand::Latest::of(sample));
-        let f_e = ve.step(&x_mr, &v_mr);
-        let reply = half.feedback(&f_e);
-        let mut force = EnvironmentForce::default();
-        force.f[0] = reply.f[0];
-        seq += 1;
-        let out = Packet {
-            dof: 1,
-            sequence: seq,
-            sent_ns: seq,
-            echo_ns: p.sent_ns,
-            body: Body::EnvironmentForce(force),
-        };
-        endpoint.send_packet(&out).expect("send");
     }
+    let end = host.elapsed();
+    let _ = host.finish(end);
 }
 
-/// The device end of our stack.
+/// The device end of our stack: the runtime's `DeviceNode` (simulated fig4 device, MMSP device
+/// half, watchdog, force limiter) on its `Host`. One exchange is one device tick (which sends
+/// x_h) and the wait for the EnvironmentForce it causes.
 struct Ours {
-    endpoint: Endpoint,
-    seq: u64,
+    host: Host<DeviceNode<1, SimulatedDevice<1>>>,
     peer: Option<Peer>,
 }
 
@@ -106,48 +92,37 @@ enum Peer {
 }
 
 impl Ours {
-    fn new(link: Box<dyn Link>, peer: Peer) -> Self {
-        Self { endpoint: Endpoint::new(link, 1).expect("endpoint"), seq: 0, peer: Some(peer) }
+    fn new(link: Box<dyn Link + Send>, peer: Peer) -> Self {
+        let s = Scenario::preset("fig4").expect("preset");
+        let device = SimulatedDevice::<1>::new(&s, DeviceSpec::new(20.0)).expect("device");
+        let config = DeviceNodeConfig { session_id: 1, ..DeviceNodeConfig::from_scenario(&s) };
+        let node = DeviceNode::new(device, config).expect("device node");
+        let host = Host::new(node, LinkSpec::custom(link)).expect("device host");
+        Self { host, peer: Some(peer) }
     }
 }
 
 impl Exchange for Ours {
     fn once(&mut self) -> Duration {
-        self.seq += 1;
-        let mut state = DeviceState::default();
-        state.x[0] = 0.1 + (self.seq % 100) as f64 * 1e-3;
-        state.v[0] = 0.05;
-        let packet = Packet {
-            dof: 1,
-            sequence: self.seq,
-            sent_ns: self.seq,
-            echo_ns: 0,
-            body: Body::DeviceState(state),
-        };
+        let before = self.host.node().stats().forces_received;
         let start = Instant::now();
-        self.endpoint.send_packet(&packet).expect("send");
+        self.host.step(self.host.elapsed()).expect("device tick");
         loop {
-            match self.endpoint.poll_timeout(WAIT).expect("poll") {
-                Some(p) if p.echo_ns == self.seq => return start.elapsed(),
-                Some(_) => {}
-                None => panic!("no reply from the VE within {WAIT:?}"),
+            let now = self.host.elapsed();
+            if !self.host.wait_datagram(now, WAIT).expect("receive") {
+                panic!("no reply from the VE within {WAIT:?}");
+            }
+            if self.host.node().stats().forces_received > before {
+                return start.elapsed();
             }
         }
     }
 
-    fn finish(mut self: Box<Self>) {
-        self.seq += 1;
-        let bye = Packet {
-            dof: 1,
-            sequence: self.seq,
-            sent_ns: 0,
-            echo_ns: 0,
-            body: Body::Bye { session_id: 1 },
-        };
-        for _ in 0..3 {
-            let _ = self.endpoint.send_packet(&bye);
-        }
-        match self.peer.take() {
+    fn finish(self: Box<Self>) {
+        let Self { host, mut peer } = *self;
+        let end = host.elapsed();
+        host.finish(end).expect("bye");
+        match peer.take() {
             Some(Peer::Thread(t)) => t.join().expect("VE thread"),
             Some(Peer::Process(mut c)) => {
                 let _ = c.wait();
@@ -386,7 +361,8 @@ fn run_child() -> bool {
         }
         "shm-bare" => bare_shm_echo(&arg),
         "shm-ours" => {
-            let link = ShmLink::open(ShmRole::Environment, &arg).expect("shm link");
+            let link = ShmLinkThreadsafe::with_config(ShmRole::Environment, &ShmConfig::new(&arg))
+                .expect("shm link");
             println!("ready");
             serve_ours(Box::new(link));
         }
@@ -434,7 +410,8 @@ fn shm() -> Pair {
     let bare = BareShm { ports, child: bare_child, n: 0 };
 
     let our_prefix = format!("{prefix}/ours");
-    let link = ShmLink::open(ShmRole::Device, &our_prefix).expect("shm link");
+    let link = ShmLinkThreadsafe::with_config(ShmRole::Device, &ShmConfig::new(&our_prefix))
+        .expect("shm link");
     let (our_child, _) = spawn_child("shm-ours", &our_prefix);
     (Box::new(bare), Box::new(Ours::new(Box::new(link), Peer::Process(our_child))))
 }

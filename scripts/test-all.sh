@@ -11,6 +11,12 @@ cargo fmt --all -- --check
 echo "== cargo clippy (all targets, warnings are errors)"
 cargo clippy --workspace --all-targets --locked -- -D warnings
 
+echo "== cargo clippy without default features (what an embedding app compiles)"
+# steadyhand with default-features = false: core, transport and the sans-IO runtime only —
+# no CLI (clap, indicatif, ctrlc), no iceoryx2, no MCAP.
+cargo clippy -p steadyhand --no-default-features --lib --locked -- -D warnings
+cargo clippy -p steadyhand-runtime --no-default-features --lib --locked -- -D warnings
+
 echo "== cargo test (workspace)"
 cargo test --workspace --locked
 

@@ -13,15 +13,23 @@ use steadyhand::{CompensatorKind, MAX_DOF, Scenario};
 const MAX_FORCE: f64 = 10.0;
 
 fn node(kind: CompensatorKind) -> DeviceNode<1, SimulatedDevice<1>> {
+    node_with(kind, WatchdogConfig { timeout: Duration::from_millis(50), ramp: Duration::ZERO })
+}
+
+fn node_with(kind: CompensatorKind, watchdog: WatchdogConfig) -> DeviceNode<1, SimulatedDevice<1>> {
     let scenario = Scenario::preset("fig4").unwrap();
     let device = SimulatedDevice::<1>::new(&scenario, DeviceSpec::new(MAX_FORCE)).unwrap();
     let config = DeviceNodeConfig {
         compensator: kind,
         session_id: 7,
-        watchdog: WatchdogConfig { timeout: Duration::from_millis(50), ramp: Duration::ZERO },
+        watchdog,
         ..DeviceNodeConfig::from_scenario(&scenario)
     };
     DeviceNode::new(device, config).unwrap()
+}
+
+fn ms(k: u64) -> Duration {
+    Duration::from_millis(k)
 }
 
 fn force_frame(seq: u64, f: f64) -> Vec<u8> {
@@ -105,4 +113,30 @@ fn the_mmsp_model_integrates_exactly_the_force_the_device_felt() {
             assert!((a.x_m[0] - b.x_m[0]).abs() > 0.0, "the push moved the device");
         }
     }
+}
+
+#[test]
+fn a_silent_ve_fades_the_force_out_along_the_watchdog_ramp() {
+    // 5 N from the VE every tick for 0.5 s, then silence: the force holds for the timeout,
+    // then falls linearly to zero over the ramp — never a step — and rises the same way when
+    // the VE is heard again.
+    let watchdog = WatchdogConfig { timeout: ms(100), ramp: ms(200) };
+    let mut node = node_with(CompensatorKind::Mmsp, watchdog);
+    let mut forces = Vec::new();
+    for k in 0..1500u64 {
+        if !(500..1200).contains(&k) {
+            node.handle_datagram(ms(k), &force_frame(k + 1, 5.0)).unwrap();
+        }
+        forces.push(node.tick(ms(k)).unwrap().force[0]);
+    }
+    let per_tick = 5.0 / 200.0;
+    for (k, w) in forces.windows(2).enumerate() {
+        assert!((w[1] - w[0]).abs() <= per_tick + 1e-12, "a step of {} N at tick {k}", w[1] - w[0]);
+    }
+    assert!((forces[300] + 5.0).abs() < 1e-12, "full force while packets arrive");
+    assert!((forces[599] + 5.0).abs() < 1e-12, "held through the timeout");
+    assert!((forces[700] - (-5.0 + 5.0 * 100.0 / 200.0)).abs() < 0.03, "halfway down");
+    assert!(forces[800..1200].iter().all(|f| *f == 0.0), "zero once the ramp is over");
+    assert!(forces[1250] < -1.0 && forces[1250] > -1.4, "ramping up again: {}", forces[1250]);
+    assert_eq!(node.stats().link_events, 3, "waiting → connected → lost → connected");
 }

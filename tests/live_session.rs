@@ -337,7 +337,7 @@ fn watchdog_fades_the_force_when_the_ve_dies_and_a_new_ve_resumes() {
         "--delay",
         "0.02",
         "--duration",
-        "7",
+        "8",
         "--watchdog-timeout-ms",
         "100",
         "--watchdog-ramp-ms",
@@ -347,11 +347,13 @@ fn watchdog_fades_the_force_when_the_ve_dies_and_a_new_ve_resumes() {
     ]);
     device_args.push(csv.display().to_string());
     let device = spawn(&device_args);
-    std::thread::sleep(Duration::from_millis(2500));
+    // Killed during contact (F_h = 0.5 + sin(π t / 2) N presses the device on the wall from
+    // about t = 5 s), and restarted 0.6 s later.
+    std::thread::sleep(Duration::from_millis(5500));
     let mut first_ve = first_ve;
     first_ve.kill().unwrap(); // SIGKILL: no Bye, no goodbye
     first_ve.wait().unwrap();
-    std::thread::sleep(Duration::from_millis(1200));
+    std::thread::sleep(Duration::from_millis(600));
     let second_ve = spawn(&serve_args);
     let (ok, out, err) = finish(device, Duration::from_secs(30));
     let dev = report(ok, &out, &err);
@@ -375,7 +377,12 @@ fn watchdog_fades_the_force_when_the_ve_dies_and_a_new_ve_resumes() {
     let ramp_end = lost + 200;
     let back =
         lost + link[lost..].iter().position(|l| *l == 1.0).expect("a new VE resumes the session");
-    assert!(back > ramp_end, "the second VE started 1.2 s after the kill");
+    assert!(back > ramp_end, "the second VE started 0.6 s after the kill");
+    assert!(
+        t["f_e_recv"][lost - 300..lost].iter().all(|f| *f > 0.2),
+        "the first VE died during contact: {:?}",
+        &t["f_e_recv"][lost - 300..lost].iter().step_by(20).collect::<Vec<_>>()
+    );
     for k in ramp_end..back {
         assert_eq!(force[k], 0.0, "force must be zero at tick {k} ({} ms after Lost)", k - lost);
         assert_eq!(gain[k], 0.0);
@@ -383,6 +390,13 @@ fn watchdog_fades_the_force_when_the_ve_dies_and_a_new_ve_resumes() {
     assert!(gain[lost - 1] > 0.99, "full force before the VE died");
     assert!(gain[back..].contains(&1.0), "full force again after recovery");
     assert!(force[back..].iter().any(|f| f.abs() > 0.05), "the new VE pushes back");
+    // The device pressed on in the dark; the new VE brings the force back smoothly: never at
+    // the clamp, and no more than twice what the operator pushes with.
+    let clamped = force[back..].iter().filter(|f| f.abs() >= max_force - 1e-9).count();
+    assert_eq!(clamped, 0, "ticks at the force clamp after the restart");
+    let peak_f_h = dev["peak_f_h"].as_f64().unwrap();
+    let ve2_peak = ve2["peak_f_e"].as_f64().unwrap();
+    assert!(ve2_peak <= 2.0 * peak_f_h, "the new VE's peak F_e {ve2_peak} N vs F_h {peak_f_h} N");
     assert!(dev["peer_joins"].as_u64().unwrap() >= 2, "{dev}");
     assert!(dev["link_events"].as_u64().unwrap() >= 3, "Waiting→Connected→Lost→Connected: {dev}");
     assert_eq!(ve2["peer_joins"], 1, "{ve2}");

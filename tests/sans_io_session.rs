@@ -9,8 +9,8 @@ use steadyhand::runtime::{
     DeviceNode, DeviceNodeConfig, DeviceSpec, DeviceTick, EnvironmentNode, EnvironmentNodeConfig,
     EnvironmentTick, SimulatedDevice, WatchdogConfig,
 };
-use steadyhand::transport::{Body, EnvironmentForce, Packet, encode_to_vec};
-use steadyhand::{CompensatorKind, MAX_DOF, Scenario, VirtualEnvironment, simulate};
+use steadyhand::transport::{Packet, encode_to_vec};
+use steadyhand::{CompensatorKind, Scenario, VirtualEnvironment, simulate};
 
 const MAX_FORCE: f64 = 20.0;
 
@@ -211,44 +211,4 @@ fn a_ve_restarted_during_contact_brings_the_force_back_smoothly() {
         restarted.peak_after,
         steady.peak_after
     );
-}
-
-fn force_frame(seq: u64, f: f64) -> Vec<u8> {
-    let mut force = [0.0; MAX_DOF];
-    force[0] = f;
-    encode_to_vec(&Packet {
-        dof: 1,
-        sequence: seq,
-        sent_ns: seq,
-        echo_ns: 0,
-        body: Body::EnvironmentForce(EnvironmentForce { f: force, energy: 0.0 }),
-    })
-    .unwrap()
-}
-
-#[test]
-fn a_silent_ve_fades_the_force_out_along_the_watchdog_ramp() {
-    // 5 N from the VE every tick for 0.5 s, then silence: the force holds for the timeout,
-    // then falls linearly to zero over the ramp — never a step — and rises the same way when
-    // the VE is heard again.
-    let s = Scenario::preset("fig4").unwrap();
-    let watchdog = WatchdogConfig { timeout: ms(100), ramp: ms(200) };
-    let mut node = device(&s, watchdog);
-    let mut forces = Vec::new();
-    for k in 0..1500u64 {
-        if !(500..1200).contains(&k) {
-            node.handle_datagram(ms(k), &force_frame(k + 1, 5.0)).unwrap();
-        }
-        forces.push(node.tick(ms(k)).unwrap().force[0]);
-    }
-    let per_tick = 5.0 / 200.0;
-    for (k, w) in forces.windows(2).enumerate() {
-        assert!((w[1] - w[0]).abs() <= per_tick + 1e-12, "a step of {} N at tick {k}", w[1] - w[0]);
-    }
-    assert!((forces[300] + 5.0).abs() < 1e-12, "full force while packets arrive");
-    assert!((forces[599] + 5.0).abs() < 1e-12, "held through the timeout");
-    assert!((forces[700] - (-5.0 + 5.0 * 100.0 / 200.0)).abs() < 0.03, "halfway down");
-    assert!(forces[800..1200].iter().all(|f| *f == 0.0), "zero once the ramp is over");
-    assert!(forces[1250] < -1.0 && forces[1250] > -1.4, "ramping up again: {}", forces[1250]);
-    assert_eq!(node.stats().link_events, 3, "waiting → connected → lost → connected");
 }

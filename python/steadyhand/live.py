@@ -149,8 +149,9 @@ class VirtualEnvironment:
 
 
 class EnvironmentNode:
-    """The Rust VE node (VE half + VE + link + session handshake); call :meth:`step` once per
-    tick from your own loop with a monotonic time in seconds."""
+    """The Rust VE node (VE half + VE + session handshake, driven over its link by the
+    runtime's host); call :meth:`step` once per tick from your own loop with a monotonic time
+    in seconds."""
 
     def __init__(
         self,
@@ -188,8 +189,10 @@ class EnvironmentNode:
         return self._node.stats()
 
     def finish(self, now: float) -> dict[str, Any] | None:
-        """Ends the session (sends Bye) and closes the MCAP recording (``record=``); returns
-        ``{"path", "written", "dropped"}`` when recording, else None."""
+        """Ends the session: sends Bye, delivers what the emulated delay still holds (waiting
+        at most that delay plus 0.5 s) and closes the MCAP recording (``record=``); returns
+        ``{"path", "written", "dropped"}`` when recording, else None. Afterwards the node
+        refuses to step; :meth:`stats` gives the final counters."""
         return self._node.finish(now)
 
 
@@ -241,6 +244,8 @@ class DeviceNode:
         return self._node.stats()
 
     def finish(self, now: float) -> dict[str, Any] | None:
-        """Ends the session (sends Bye) and closes the MCAP recording (``record=``); returns
-        ``{"path", "written", "dropped"}`` when recording, else None."""
+        """Ends the session: sends Bye, delivers what the emulated delay still holds (waiting
+        at most that delay plus 0.5 s) and closes the MCAP recording (``record=``); returns
+        ``{"path", "written", "dropped"}`` when recording, else None. Afterwards the node
+        refuses to step; :meth:`stats` gives the final counters."""
         return self._node.finish(now)

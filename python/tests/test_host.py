@@ -74,3 +74,16 @@ def test_finish_delivers_the_held_bye_and_the_recording_has_the_emulator_counter
         dev.step(now + 1.0)
     assert dev.stats()["steps"] >= 600
     ve.finish(time.monotonic() - start)
+
+
+def test_a_port_already_taken_or_a_bad_peer_is_an_os_error() -> None:
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as taken:
+        taken.bind(("127.0.0.1", 0))
+        port = taken.getsockname()[1]
+        with pytest.raises(OSError, match=f"cannot bind UDP 127.0.0.1:{port}"):
+            sh.EnvironmentNode("fig4", bind=f"127.0.0.1:{port}", peer="127.0.0.1:9")
+    with pytest.raises(OSError, match="0.0.0.0:7700"):
+        sh.DeviceNode("fig4", bind="127.0.0.1:0", peer="0.0.0.0:7700")
+    # Not an address at all is a value error, named.
+    with pytest.raises(sh.Error, match="peer `nowhere`"):
+        sh.DeviceNode("fig4", bind="127.0.0.1:0", peer="nowhere")

@@ -31,7 +31,9 @@ pub struct Connection {
 impl Connection {
     /// A connection for packets of `dof` DOF, announcing `session_id` at `rate_hz`.
     pub fn new(session_id: u64, dof: usize, rate_hz: f64) -> Result<Self, NodeError> {
-        let dof8 = u8::try_from(dof).map_err(|_| NodeError::Config(format!("dof {dof}")))?;
+        let dof8 = u8::try_from(dof).map_err(|_| {
+            NodeError::Config(format!("dof {dof} out of range 1..={}", steadyhand_core::MAX_DOF))
+        })?;
         Ok(Self {
             inbox: Inbox::new(dof8)?,
             session: Session::new(session_id, dof8, rate_hz),

@@ -401,7 +401,9 @@ impl<Nd: Node> Host<Nd> {
         for _ in 0..MAX_DRAIN {
             let n = match self.link.try_recv(&mut self.rx) {
                 Ok(Some(n)) => n,
-                Ok(None) => break,
+                // Nothing more; or an in-process peer that is gone: its last frames (the Byes)
+                // came before this, and silence is what the node's watchdog is for.
+                Ok(None) | Err(LinkError::Disconnected) => break,
                 Err(LinkError::BufferTooSmall { .. }) => continue,
                 Err(e) => return Err(HostError::Recv(e)),
             };
@@ -426,9 +428,12 @@ impl<Nd: Node> Host<Nd> {
                         r.frame_sent(&self.tx[..n]);
                     }
                 }
-                // A full buffer (or a transient network error) loses this one datagram, which
-                // the protocol tolerates.
-                Err(e) if e.is_transient() => self.sends_dropped += 1,
+                // A full buffer or a transient network error loses this one datagram, which the
+                // protocol tolerates; so does a peer end that is gone (as a datagram to a host
+                // that left is lost).
+                Err(e) if e.is_transient() || matches!(e, LinkError::Disconnected) => {
+                    self.sends_dropped += 1
+                }
                 Err(e) => return Err(HostError::Send(e)),
             }
         }
@@ -458,6 +463,25 @@ impl<Nd: Node> Host<Nd> {
             }
         }
         Ok(tick)
+    }
+
+    /// Waits up to `timeout` for one datagram and hands it to the node (recorded like every
+    /// received frame, stamped `now`); returns whether one came. For a loop clocked by the
+    /// peer's packets rather than a pacer: wait, then [`Host::step`].
+    pub fn wait_datagram(&mut self, now: Duration, timeout: Duration) -> Result<bool, HostError> {
+        let n = match self.link.recv_timeout(&mut self.rx, timeout) {
+            Ok(Some(n)) => n,
+            Ok(None) | Err(LinkError::Disconnected) => return Ok(false),
+            Err(LinkError::BufferTooSmall { .. }) => return Ok(false),
+            Err(e) => return Err(HostError::Recv(e)),
+        };
+        #[cfg(feature = "record")]
+        if let Some(r) = &self.recorder {
+            r.set_time(now);
+            r.frame_received(&self.rx[..n]);
+        }
+        self.node.handle_datagram(now, &self.rx[..n])?;
+        Ok(true)
     }
 
     /// Runs the handshake alone (receive, Hello timer, transmit) at `now`; whether the peer is

@@ -15,7 +15,7 @@
 //! |      5 |    1 | kind ([`PacketKind`]: 1 Hello, 2 Bye, 3 Heartbeat, 4 DeviceState, 5 EnvironmentForce) |
 //! |      6 |    1 | dof, degrees of freedom, `1..=`[`MAX_DOF`]                     |
 //! |      7 |    1 | flags, must be 0                                               |
-//! |      8 |    8 | sequence number (u64), per sender, increasing                  |
+//! |      8 |    8 | sequence number (u64), per sender; counts its state packets (one per tick), control packets repeat the current one |
 //! |     16 |    8 | sender's monotonic timestamp in ns (u64)                       |
 //! |     24 |    8 | echo of the peer's last timestamp in ns (u64), 0 if none yet   |
 //! |     32 |    2 | payload length `n` in bytes (u16)                              |

@@ -1,0 +1,89 @@
+//! The runtime's host: what it does at the edges of a session, over real links (in-process
+//! pairs and UDP on 127.0.0.1), with the emulator in between.
+
+use std::time::Duration;
+
+use steadyhand::runtime::{
+    DeviceNode, DeviceNodeConfig, DeviceSpec, EnvironmentNode, EnvironmentNodeConfig, Host,
+    HostError, LinkSpec, SimulatedDevice,
+};
+use steadyhand::transport::{EmulatorConfig, InProcessLink};
+use steadyhand::{DelayProfile, Scenario, VirtualEnvironment};
+
+type DeviceHost = Host<DeviceNode<1, SimulatedDevice<1>>>;
+type VeHost = Host<EnvironmentNode<1>>;
+
+fn delayed(seconds: f64) -> EmulatorConfig {
+    EmulatorConfig { delay: DelayProfile::constant(seconds).unwrap(), ..EmulatorConfig::default() }
+}
+
+fn pair(device_delay: f64) -> (DeviceHost, VeHost) {
+    let s = Scenario::preset("fig4").unwrap();
+    let (a, b) = InProcessLink::pair();
+    let device = SimulatedDevice::<1>::new(&s, DeviceSpec::new(20.0)).unwrap();
+    let node = DeviceNode::new(device, DeviceNodeConfig::from_scenario(&s)).unwrap();
+    let dev = Host::new(node, LinkSpec::custom(Box::new(a)).with_emulator(delayed(device_delay)));
+    let world = VirtualEnvironment::new(&s.environment, s.dt).unwrap();
+    let node = EnvironmentNode::new(world, EnvironmentNodeConfig::from_scenario(&s)).unwrap();
+    let ve = Host::new(node, LinkSpec::custom(Box::new(b)));
+    (dev.unwrap(), ve.unwrap())
+}
+
+fn ms(k: u64) -> Duration {
+    Duration::from_millis(k)
+}
+
+#[test]
+fn finish_delivers_the_byes_the_emulator_still_holds() {
+    // Everything the device sends is held 150 ms; nobody steps the device after finish().
+    let (mut dev, mut ve) = pair(0.15);
+    for k in 0..400 {
+        dev.step(ms(k)).unwrap();
+        ve.step(ms(k)).unwrap();
+        std::thread::sleep(Duration::from_micros(500));
+    }
+    assert!(dev.emulator_stats().held > 0, "frames in flight before the end");
+    let report = dev.finish(ms(400)).unwrap();
+    assert_eq!(report.emulator.held, 0, "finish() waited for the held frames");
+    assert_eq!(report.emulator.delivered, report.emulator.sent, "{:?}", report.emulator);
+    // The device end is gone now; its Byes are in the VE's queue.
+    let tick = ve.step(ms(401)).expect("a peer that left is silence, not an error");
+    assert!(!tick.active);
+    assert!(ve.node().peer_left(), "the VE saw the Bye");
+    assert_eq!(ve.node().stats().peer_byes, 1);
+    // And the VE goes on ticking (its Hellos are lost, as datagrams to a host that left).
+    for k in 402..600 {
+        ve.step(ms(k)).unwrap();
+    }
+    let end = ve.elapsed();
+    let report = ve.finish(end).unwrap();
+    assert!(report.sends_dropped > 0, "what went to the vanished peer is counted");
+}
+
+#[test]
+fn a_peer_no_datagram_can_reach_is_an_error_at_the_first_send() {
+    // 127.255.255.255 passes the address checks (it is not the limited broadcast address) but
+    // the kernel refuses to send to it: the host reports that instead of waiting for a peer
+    // that can never answer.
+    let s = Scenario::preset("fig4").unwrap();
+    let device = SimulatedDevice::<1>::new(&s, DeviceSpec::new(20.0)).unwrap();
+    let node = DeviceNode::new(device, DeviceNodeConfig::from_scenario(&s)).unwrap();
+    let spec =
+        LinkSpec::udp("127.0.0.1:0".parse().unwrap(), "127.255.255.255:7700".parse().unwrap());
+    let mut host = Host::new(node, spec).unwrap();
+    let err = host.wait_for_peer(Duration::from_secs(2), None).unwrap_err();
+    assert!(matches!(err, HostError::Send(_)), "{err}");
+    assert!(err.to_string().contains("127.255.255.255"), "{err}");
+}
+
+#[test]
+fn a_port_in_use_is_an_open_error_naming_it() {
+    let taken = std::net::UdpSocket::bind("127.0.0.1:0").unwrap();
+    let addr = taken.local_addr().unwrap();
+    let s = Scenario::preset("fig4").unwrap();
+    let world = VirtualEnvironment::<1>::new(&s.environment, s.dt).unwrap();
+    let node = EnvironmentNode::new(world, EnvironmentNodeConfig::from_scenario(&s)).unwrap();
+    let err = Host::new(node, LinkSpec::udp(addr, "127.0.0.1:9".parse().unwrap())).err().unwrap();
+    assert!(matches!(err, HostError::Open { .. }), "{err}");
+    assert!(err.to_string().contains(&addr.to_string()), "{err}");
+}
