@@ -140,3 +140,34 @@ fn a_silent_ve_fades_the_force_out_along_the_watchdog_ramp() {
     assert!(forces[1250] < -1.0 && forces[1250] > -1.4, "ramping up again: {}", forces[1250]);
     assert_eq!(node.stats().link_events, 3, "waiting → connected → lost → connected");
 }
+
+fn control(body: Body) -> Vec<u8> {
+    encode_to_vec(&Packet { dof: 1, sequence: 0, sent_ns: 0, echo_ns: 0, body }).unwrap()
+}
+
+#[test]
+fn a_force_that_arrives_after_the_ves_bye_does_not_revive_the_link() {
+    // With jitter, the VE's Byes can overtake its last EnvironmentForce.
+    let mut node =
+        node_with(CompensatorKind::Mmsp, WatchdogConfig { timeout: ms(100), ramp: ms(200) });
+    node.handle_datagram(ms(0), &control(Body::Hello { session_id: 5, rate_hz: 1000.0 })).unwrap();
+    for k in 0..400u64 {
+        node.handle_datagram(ms(k), &force_frame(k + 1, 3.0)).unwrap();
+        node.tick(ms(k)).unwrap();
+    }
+    node.handle_datagram(ms(400), &control(Body::Bye { session_id: 5 })).unwrap();
+    assert!(node.peer_left());
+    let received = node.stats().forces_received;
+    for k in 400..800u64 {
+        if k < 420 {
+            // Stragglers of the closed session.
+            node.handle_datagram(ms(k), &force_frame(k + 1, 3.0)).unwrap();
+        }
+        let tick = node.tick(ms(k)).unwrap();
+        if k >= 600 {
+            assert_eq!(tick.force[0], 0.0, "tick {k}: the closed session still pushes");
+            assert_eq!(tick.link, steadyhand::runtime::LinkState::Lost);
+        }
+    }
+    assert_eq!(node.stats().forces_received, received, "stragglers were not taken");
+}

@@ -178,10 +178,13 @@ fn a_device_restart_resets_the_session() {
     for k in 0..500u64 {
         ve.handle_datagram(ms(k), &state(k + 2, 0.25, 0.0)).unwrap();
         ve.tick(ms(k)).unwrap();
+        while ve.poll_transmit().is_some() {}
     }
     assert!(ve.world().x_e[0] > 0.19, "in contact");
     // The device restarts: a new session id, sequence numbers from 1 again, in free space.
     ve.handle_datagram(ms(500), &hello(1, 22)).unwrap();
+    // The new device is answered at once, before anything else is sent.
+    assert!(matches!(ve.poll_transmit().map(|p| p.body), Some(Body::Hello { session_id: 11, .. })));
     ve.handle_datagram(ms(500), &state(2, 0.05, 0.0)).unwrap();
     let tick = ve.tick(ms(500)).unwrap();
     assert!(tick.active && (tick.x_e[0] - 0.05).abs() < 1e-3, "fresh probe at {}", tick.x_e[0]);
@@ -189,9 +192,7 @@ fn a_device_restart_resets_the_session() {
     let stats = ve.stats();
     assert_eq!(stats.peer_joins, 2);
     assert_eq!(ve.endpoint_stats().state.stale, 0, "the new numbering was not judged stale");
-    // Hellos answered: one per join.
-    let hellos = std::iter::from_fn(|| ve.poll_transmit())
-        .filter(|p| matches!(p.body, Body::Hello { .. }))
-        .count();
-    assert!(hellos >= 1);
+    // The tick's reply is a force, echoing the new device's timestamp.
+    let reply = ve.poll_transmit().expect("a reply");
+    assert!(matches!(reply.body, Body::EnvironmentForce(_)) && reply.echo_ns == 2);
 }

@@ -146,6 +146,8 @@ struct RestartRun {
     contact_before: usize,
     /// VE joins the device saw.
     joins: u64,
+    /// The probe position x_e of whichever VE runs, per tick (NaN while none does).
+    x_e: Vec<f64>,
 }
 
 fn restart_run(kill: u64, restart: u64) -> RestartRun {
@@ -159,6 +161,7 @@ fn restart_run(kill: u64, restart: u64) -> RestartRun {
         peak_after: 0.0,
         contact_before: 0,
         joins: 0,
+        x_e: Vec::new(),
     };
     for k in 0..s.steps() as u64 {
         let ve_id = if k < kill {
@@ -173,7 +176,11 @@ fn restart_run(kill: u64, restart: u64) -> RestartRun {
         if dev.force.norm() >= MAX_FORCE - 1e-9 {
             run.clamped += 1;
         }
-        let Some(env) = env else { continue };
+        let Some(env) = env else {
+            run.x_e.push(f64::NAN);
+            continue;
+        };
+        run.x_e.push(env.x_e[0]);
         if k < kill.min(restart) && env.f_e[0] > 0.5 {
             run.contact_before += 1;
         }
@@ -211,4 +218,19 @@ fn a_ve_restarted_during_contact_brings_the_force_back_smoothly() {
         restarted.peak_after,
         steady.peak_after
     );
+}
+
+#[test]
+fn a_ve_restarted_in_free_space_after_contact_keeps_the_world_where_it_was() {
+    // The operator pulls back from the wall between 2.3 s and 3.7 s; the VE dies at 2.9 s,
+    // after more than a second of contact, and a new one starts at 3.1 s. The device's model
+    // x_c carries that contact's history; the new VE must not inherit it as an offset: its
+    // probe follows the device just as the uninterrupted VE's does.
+    let restarted = restart_run(2900, 3100);
+    let steady = restart_run(u64::MAX, 3100);
+    assert!(restarted.contact_before > 1000, "there was contact before the restart");
+    assert_eq!(restarted.clamped, 0);
+    let worst =
+        (3400..3700).map(|k| (restarted.x_e[k] - steady.x_e[k]).abs()).fold(0.0f64, f64::max);
+    assert!(worst < 0.005, "the new VE's probe is {worst} m from where the old one would be");
 }

@@ -93,9 +93,10 @@ class DeviceHalf(_Half):
         f_e: Sequence[float] | None = None,
         energy: float = 0.0,
     ) -> tuple[list[float], list[float], list[float], float]:
-        """One step with the device state and the newest force received (None before the
-        first). Returns ``(f_e_recv, x_h, v_h, energy)``: push the device with ``-f_e_recv``
-        (MMSP: α F_e(t − τ2)) and send x_h, v_h, energy to the VE."""
+        """One step with the device state and the force that arrived this tick (``f_e``, or
+        None when nothing arrived: the newest force received so far is used again, zero before
+        the first). Returns ``(f_e_recv, x_h, v_h, energy)``: push the device with
+        ``-f_e_recv`` (MMSP: α F_e(t − τ2)) and send x_h, v_h, energy to the VE."""
         return self._half.step(x_m, v_m, f_e, energy)
 
 
@@ -113,8 +114,9 @@ class EnvironmentHalf(_Half):
         v_h: Sequence[float] | None = None,
         energy: float = 0.0,
     ) -> tuple[list[float], list[float]]:
-        """The reference ``(x_mr, v_mr)`` for the VE from the newest device sample (None
-        before the first): MMSP x_mr = x_h(t − τ1) − x_s."""
+        """The reference ``(x_mr, v_mr)`` for the VE from the device sample that arrived this
+        tick (or None when nothing arrived: the newest sample received so far is used again,
+        zero before the first): MMSP x_mr = x_h(t − τ1) − x_s."""
         return self._half.reference(x_h, v_h, energy)
 
     def feedback(self, f_e: Sequence[float]) -> tuple[list[float], float]:

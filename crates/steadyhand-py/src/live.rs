@@ -319,6 +319,8 @@ fn make_device_half<const N: usize>(
 #[pyclass(unsendable, module = "steadyhand._native")]
 pub struct DeviceHalf {
     half: DeviceHalfN,
+    /// The newest force received so far and its energy (held between calls).
+    held: Option<(Vec<f64>, f64)>,
 }
 
 type DeviceStepOut = (Vec<f64>, Vec<f64>, Vec<f64>, f64);
@@ -336,7 +338,11 @@ fn device_step<const N: usize>(
         Some(f) => Some(BackwardSample { f: vector::<N>("f_e", f)?, energy }),
         None => None,
     };
-    let cmd = half.step(&x, &v, &Latest::from(received));
+    let received = match received {
+        Some(s) => Latest::of(s),
+        None => Latest::none(),
+    };
+    let cmd = half.step(&x, &v, &received);
     Ok((
         cmd.f_e_recv.as_slice().to_vec(),
         cmd.sample.x.as_slice().to_vec(),
@@ -365,12 +371,16 @@ impl DeviceHalf {
         guarded(|| {
             let (kind, params, dof, dt) =
                 half_setup(compensator, mass, friction, alpha, dof, dt, scenario.as_ref())?;
-            Ok(Self { half: build_dof!(DeviceHalfN, dof, make_device_half(kind, &params, dt)) })
+            Ok(Self {
+                half: build_dof!(DeviceHalfN, dof, make_device_half(kind, &params, dt)),
+                held: None,
+            })
         })
     }
 
-    /// One step with the device state (x_m, ẋ_m) and the newest force received so far — held:
-    /// on a tick without a packet pass the last one again; None only before the first. Returns `(f_e_recv, x_h, v_h, energy)`: the device is pushed with
+    /// One step with the device state (x_m, ẋ_m) and the force that arrived (`f_e`, with its
+    /// `energy`), or None when nothing arrived this tick: the half then uses the newest force
+    /// received so far (held; zero before the first). Returns `(f_e_recv, x_h, v_h, energy)`: the device is pushed with
     /// `-f_e_recv` (MMSP: α F_e(t − τ2)); send x_h, v_h, energy to the VE.
     #[pyo3(signature = (x_m, v_m, f_e=None, energy=0.0))]
     fn step(
@@ -380,9 +390,16 @@ impl DeviceHalf {
         f_e: Option<Vec<f64>>,
         energy: f64,
     ) -> PyResult<DeviceStepOut> {
-        guarded(
-            || per_dof!(DeviceHalfN, &mut self.half, h => device_step(h, &x_m, &v_m, f_e.as_deref(), energy)),
-        )
+        let Self { half, held } = self;
+        let (f, e) = match (&f_e, &*held) {
+            (None, Some((f, e))) => (Some(f.as_slice()), *e),
+            _ => (f_e.as_deref(), energy),
+        };
+        let out = guarded(|| per_dof!(DeviceHalfN, half, h => device_step(h, &x_m, &v_m, f, e)))?;
+        if let Some(f) = f_e {
+            *held = Some((f, energy));
+        }
+        Ok(out)
     }
 }
 
@@ -416,7 +433,11 @@ fn env_reference<const N: usize>(
         (None, None) => None,
         _ => return Err(value_err("give both x_h and v_h, or neither".into())),
     };
-    let (x_mr, v_mr) = half.reference(&Latest::from(sample));
+    let sample = match sample {
+        Some(s) => Latest::of(s),
+        None => Latest::none(),
+    };
+    let (x_mr, v_mr) = half.reference(&sample);
     Ok((x_mr.as_slice().to_vec(), v_mr.as_slice().to_vec()))
 }
 
@@ -433,6 +454,8 @@ fn env_feedback<const N: usize>(
 #[pyclass(unsendable, module = "steadyhand._native")]
 pub struct EnvironmentHalf {
     half: EnvironmentHalfN,
+    /// The newest device sample received so far (x, v, energy), held between calls.
+    held: Option<(Vec<f64>, Vec<f64>, f64)>,
 }
 
 #[pymethods]
@@ -455,12 +478,14 @@ impl EnvironmentHalf {
                 half_setup(compensator, mass, friction, alpha, dof, dt, scenario.as_ref())?;
             Ok(Self {
                 half: build_dof!(EnvironmentHalfN, dof, make_environment_half(kind, &params, dt)),
+                held: None,
             })
         })
     }
 
-    /// The reference `(x_mr, v_mr)` for the VE from the newest device sample received so far
-    /// (held between packets; None only before the first): MMSP x_mr = x_h(t − τ1) − x_s.
+    /// The reference `(x_mr, v_mr)` for the VE from the device sample that arrived (`x_h`,
+    /// `v_h`, `energy`), or None when nothing arrived this tick: the half then uses the newest
+    /// sample received so far (held; zero before the first). MMSP: x_mr = x_h(t − τ1) − x_s.
     #[pyo3(signature = (x_h=None, v_h=None, energy=0.0))]
     fn reference(
         &mut self,
@@ -468,9 +493,16 @@ impl EnvironmentHalf {
         v_h: Option<Vec<f64>>,
         energy: f64,
     ) -> PyResult<(Vec<f64>, Vec<f64>)> {
-        guarded(
-            || per_dof!(EnvironmentHalfN, &mut self.half, h => env_reference(h, x_h.as_deref(), v_h.as_deref(), energy)),
-        )
+        let Self { half, held } = self;
+        let (x, v, e) = match (&x_h, &v_h, &*held) {
+            (None, None, Some((x, v, e))) => (Some(x.as_slice()), Some(v.as_slice()), *e),
+            _ => (x_h.as_deref(), v_h.as_deref(), energy),
+        };
+        let out = guarded(|| per_dof!(EnvironmentHalfN, half, h => env_reference(h, x, v, e)))?;
+        if let (Some(x), Some(v)) = (x_h, v_h) {
+            *held = Some((x, v, energy));
+        }
+        Ok(out)
     }
 
     /// Takes the F_e the VE computed; returns `(f, energy)` to send back to the device.

@@ -105,9 +105,4 @@ impl Connection {
     pub fn count_sent(&mut self) {
         self.inbox.count_sent();
     }
-
-    /// Packets dropped because nobody polled the outbox.
-    pub fn outbox_overflowed(&self) -> u64 {
-        self.outbox.overflowed
-    }
 }

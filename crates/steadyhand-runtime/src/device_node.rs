@@ -4,8 +4,7 @@
 //! Per tick, the caller (the [`Host`](crate::host::Host), or an app with its own link):
 //! 1. hands every datagram that arrived to [`DeviceNode::handle_datagram`]: the newest
 //!    EnvironmentForce is held as the latest F_e; control packets run the handshake (a new VE
-//!    session resets what belonged to the old VE — for MMSP nothing, its model x_c is the
-//!    device's own);
+//!    session resets the device half: its model state x_c belonged to the old VE);
 //! 2. calls [`DeviceNode::tick`], which
 //!    - scales the latest F_e by the watchdog gain and limits it so that `α F_e` stays within
 //!      the device's `max_force`;
@@ -222,8 +221,13 @@ impl<const N: usize, D: HapticDevice<N>> DeviceNode<N, D> {
         match received {
             Received::State(p) => {
                 if let Body::EnvironmentForce(f) = p.body {
+                    if self.peer_left() {
+                        // A late force of a VE that said Bye: it must not revive the link.
+                        return Ok(());
+                    }
                     let sample = BackwardSample::<N>::from(&f);
-                    if sample.f.norm() > self.max_plausible_force {
+                    // `!(… <= …)`: a NaN (possible through `handle_packet`) is implausible too.
+                    if !(sample.f.norm() <= self.max_plausible_force && sample.energy.is_finite()) {
                         self.stats.forces_rejected += 1;
                     } else {
                         self.latest.arrive(sample);
@@ -237,11 +241,12 @@ impl<const N: usize, D: HapticDevice<N>> DeviceNode<N, D> {
                 }
             }
             Received::Peer(PeerEvent::Joined(_)) => {
-                // A new VE. The old VE's last force is not the new one's.
+                // A new VE: its model copy x_s starts over, so must ours (x_c), or x_h = x_m + x_c
+                // would carry the old VE's history and shift the new VE's world by x_c. The
+                // new VE starts its session at our first sample sent after this reset (it resets
+                // on our answering Hello) and rebases x_s so that the coupling starts relaxed.
                 self.latest.clear();
-                if !self.half.survives_peer_restart() {
-                    self.half = (self.make_half)()?;
-                }
+                self.half = (self.make_half)()?;
                 self.stats.peer_joins += 1;
             }
             Received::Peer(PeerEvent::Left(_)) => {
@@ -271,21 +276,22 @@ impl<const N: usize, D: HapticDevice<N>> DeviceNode<N, D> {
         if event.is_some() {
             self.stats.link_events += 1;
         }
-        let applied: Latest<_> = self
-            .latest
-            .get()
-            .map(|s| BackwardSample {
+        let applied = match self.latest.get() {
+            Some(s) => Latest::of(BackwardSample {
                 f: self.input_limiter.limit(&(s.f * gain)),
                 energy: s.energy,
-            })
-            .into();
+            }),
+            None => Latest::none(),
+        };
         let reading = self.device.read()?;
         let cmd = self.half.step(&reading.x, &reading.v, &applied);
         let force = self.limiter.limit(&(-cmd.f_e_recv));
         self.device.command_force(&force)?;
 
         let sample = &cmd.sample;
-        if sample.x.iter().chain(sample.v.iter()).all(|c| c.is_finite()) {
+        if sample.x.iter().chain(sample.v.iter()).all(|c| c.is_finite())
+            && sample.energy.is_finite()
+        {
             self.connection.send(now, Body::DeviceState(sample.into()));
         } else {
             // The model state overflowed (absurd but plausible forces for a long time): start
@@ -318,16 +324,22 @@ impl<const N: usize, D: HapticDevice<N>> DeviceNode<N, D> {
         self.connection.poll_transmit()
     }
 
-    /// Ends the session: commands zero force and queues the Byes. Later ticks are refused.
+    /// Ends the session: queues the Byes and commands zero force (the Byes are queued even if
+    /// the device fails). Later ticks are refused.
     pub fn close(&mut self, now: Duration) -> Result<(), NodeError> {
-        self.device.command_force(&Vector::zeros())?;
         self.connection.close(now);
+        self.device.command_force(&Vector::zeros())?;
         Ok(())
     }
 
     /// Whether the VE is known (its Hello arrived and it has not said Bye).
     pub fn peer_known(&self) -> bool {
         self.connection.peer().is_some()
+    }
+
+    /// Whether the VE said Bye after having joined (and no VE has joined since).
+    pub fn peer_left(&self) -> bool {
+        self.stats.peer_byes > 0 && self.connection.peer().is_none()
     }
 
     /// The device.

@@ -57,8 +57,8 @@ use std::time::Duration;
 use serde::Serialize;
 use steadyhand_core::compensator::BoxedEnvironmentHalf;
 use steadyhand_core::{
-    CompensatorKind, CompensatorParams, EnvironmentHalf, ForwardSample, Latest, ParamError,
-    Scenario, Vector, VirtualEnvironment, World,
+    BackwardSample, CompensatorKind, CompensatorParams, EnvironmentHalf, ForwardSample, Latest,
+    ParamError, Scenario, Vector, VirtualEnvironment, World,
 };
 use steadyhand_transport::{Body, EndpointStats, EnvironmentForce, Packet};
 
@@ -275,8 +275,10 @@ impl<const N: usize, W: World<N>> EnvironmentNode<N, W> {
                 }
                 let sample = ForwardSample::<N>::from(&s);
                 self.last_heard = Some(now);
-                if sample.x.norm() > self.config.max_plausible_position
-                    || sample.v.norm() > self.config.max_plausible_velocity
+                // `!(… <= …)`: a NaN (possible through `handle_packet`) is implausible too.
+                if !(sample.x.norm() <= self.config.max_plausible_position
+                    && sample.v.norm() <= self.config.max_plausible_velocity
+                    && sample.energy.is_finite())
                 {
                     self.stats.states_rejected += 1;
                     return Ok(());
@@ -364,7 +366,16 @@ impl<const N: usize, W: World<N>> EnvironmentNode<N, W> {
             self.reset()?;
             f_e = Vector::zeros();
         }
-        let reply = self.half.feedback(&f_e);
+        let mut reply = self.half.feedback(&f_e);
+        if !(reply.f.iter().all(|c| c.is_finite()) && reply.energy.is_finite()) {
+            // A half whose state overflowed (a passivity observer's energy, say): never send
+            // it, start over.
+            self.stats.all_finite = false;
+            self.stats.resets += 1;
+            self.reset()?;
+            f_e = Vector::zeros();
+            reply = BackwardSample { f: f_e, energy: 0.0 };
+        }
         self.connection.send(now, Body::EnvironmentForce(EnvironmentForce::from(&reply)));
         let (x_e, v_e) = self.world.probe();
         self.stats.active_steps += 1;

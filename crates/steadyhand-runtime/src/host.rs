@@ -51,6 +51,9 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
 use steadyhand_core::World;
+/// Most frames one [`Host::step`] takes from the link (the same limit as the transport's
+/// `Endpoint`), so a flood cannot stall the loop.
+pub use steadyhand_transport::endpoint::MAX_DRAIN;
 use steadyhand_transport::{
     Clock, Emulated, EmulatorConfig, EmulatorConfigError, EmulatorStats, EndpointStats, Link,
     LinkError, LinkStats, MAX_FRAME_LEN, MAX_PACKET_LEN, Packet, UdpLink, encode,
@@ -63,10 +66,8 @@ use crate::pacer::{LoopSummary, Pacer};
 use crate::recording::{NodeRecorder, RecordingReport};
 use crate::{DeviceNode, DeviceTick, EnvironmentNode, EnvironmentTick, NodeError, RttSummary};
 
-/// Most frames one [`Host::step`] takes from the link, so a flood cannot stall the loop.
-pub const MAX_DRAIN: usize = 4096;
-/// How long [`Host::finish`] waits, beyond the largest emulated delay, for held frames (the
-/// Byes) to go out.
+/// How long [`Host::finish`] waits, beyond the longest emulated delay and jitter, for held
+/// frames (the Byes) to go out.
 pub const DRAIN_MARGIN: Duration = Duration::from_millis(500);
 
 /// Why the host failed.
@@ -450,8 +451,9 @@ impl<Nd: Node> Host<Nd> {
         let tick = self.node.tick(now)?;
         self.transmit()?;
         #[cfg(feature = "record")]
-        if let (Some(r), Some(started)) = (self.recorder.as_mut(), started) {
-            let delay = self.link.config().delay.at(self.link.clock().now().as_secs_f64());
+        if let Some(started) = started {
+            let delay = self.delay_now();
+            let r = self.recorder.as_mut().expect("started only when recording");
             self.node.record_tick(&tick, r, delay);
             if r.end_tick(started) {
                 r.link(
@@ -553,7 +555,9 @@ impl<Nd: Node> Host<Nd> {
         if let Some(r) = &self.recorder {
             r.set_time(now);
         }
-        self.node.close(now)?;
+        // Whatever fails here, the Byes still go out, the emulator is drained and the recording
+        // is closed; the first error is returned afterwards.
+        let closed = self.node.close(now).map_err(HostError::from);
         let sent = self.transmit();
         self.drain();
         #[cfg(feature = "record")]
@@ -569,6 +573,7 @@ impl<Nd: Node> Host<Nd> {
             }
             None => None,
         };
+        closed?;
         sent?;
         Ok(HostReport {
             endpoint: self.node.endpoint_stats(),
@@ -582,8 +587,8 @@ impl<Nd: Node> Host<Nd> {
 
     /// Delivers the frames the emulator still holds (bounded wait).
     fn drain(&mut self) {
-        let longest = Duration::try_from_secs_f64(self.link.config().delay.max_delay())
-            .unwrap_or(Duration::MAX);
+        let longest =
+            Duration::try_from_secs_f64(self.link.config().max_hold()).unwrap_or(Duration::MAX);
         let limit = longest.saturating_add(DRAIN_MARGIN);
         let start = Instant::now();
         while self.link.held() > 0 && start.elapsed() < limit {

@@ -46,6 +46,15 @@ pub struct NodeRecorder {
 impl NodeRecorder {
     /// Creates `path` for a node described by `session`, paced at `rate_hz`.
     pub fn create(path: &Path, session: &SessionInfo) -> Result<Self, crate::NodeError> {
+        let period = Duration::try_from_secs_f64(1.0 / session.rate_hz)
+            .ok()
+            .filter(|p| !p.is_zero())
+            .ok_or_else(|| {
+                crate::NodeError::Record(format!(
+                    "cannot record a loop at {} Hz: the rate must be positive and finite",
+                    session.rate_hz
+                ))
+            })?;
         let recorder = Recorder::create(path, session, RecorderConfig::default()).map_err(|e| {
             crate::NodeError::Record(format!("cannot record to {}: {e}", path.display()))
         })?;
@@ -54,7 +63,7 @@ impl NodeRecorder {
             recorder,
             clock: ManualClock::new(),
             path: path.to_owned(),
-            period: Duration::from_secs_f64(1.0 / session.rate_hz),
+            period,
             tick: 0,
             last_start: None,
         })
@@ -135,10 +144,11 @@ impl NodeRecorder {
         }));
     }
 
-    /// Records a watchdog state change.
-    pub fn watchdog(&self, event: &LinkEvent, gain: f64) {
+    /// Records a watchdog state change at time `t` (the same time base as the tick's other
+    /// records).
+    pub fn watchdog(&self, t: f64, event: &LinkEvent, gain: f64) {
         self.record(Record::Watchdog(WatchdogRecord {
-            t: event.at.as_secs_f64(),
+            t,
             from: event.from.as_str(),
             to: event.to.as_str(),
             state: event.to.code(),
@@ -146,8 +156,10 @@ impl NodeRecorder {
         }));
     }
 
-    /// Records one device tick (the device half's model time `tick · dt`, outgoing delay
-    /// `tau1`): device state, forces, delay and the watchdog change, if any.
+    /// Records one device tick (outgoing delay `tau1`): device state, forces, delay and the
+    /// watchdog change, if any. Their `t` is the device's model time `tick · dt` (the
+    /// simulator's time base, so `inspect` compares a live trace with a simulation); the
+    /// records' log time is node time, like every record's.
     pub fn device_tick<const N: usize>(&self, tick: &DeviceTick<N>, dt: f64, tau1: f64) {
         let t = tick.tick as f64 * dt;
         self.record(Record::Device(DeviceRecord {
@@ -167,7 +179,7 @@ impl NodeRecorder {
         }));
         self.record(Record::Delays(DelayRecord { t, tau1: Some(tau1), tau2: None }));
         if let Some(event) = &tick.event {
-            self.watchdog(event, tick.gain);
+            self.watchdog(t, event, tick.gain);
         }
     }
 

@@ -2,10 +2,11 @@
 //! to every new peer session, Bye at the end) and the outgoing packet queue.
 //!
 //! Each node announces itself with a Hello every [`HELLO_INTERVAL`] until it has seen a Hello
-//! from its peer, and answers the first Hello of every new peer session (a restarted peer has
-//! a new session id). That converges whatever order the processes start in, survives lost
-//! Hellos, and tells each side when the other restarted so it can reset what belonged to the
-//! old peer.
+//! from its peer, and answers every Hello it receives (at most one answer per
+//! [`HELLO_INTERVAL`]): a peer that still sends Hellos has not heard us, whether our first
+//! answer was lost or not. That converges whatever order the processes start in, survives lost
+//! Hellos in either direction, and tells each side when the other restarted (a new session id)
+//! so it can reset what belonged to the old peer.
 //!
 //! Sans-IO: [`Session`] never touches a link. What it wants sent goes into an [`Outbox`],
 //! which the node's `poll_transmit` empties (the host sends, a test inspects).
@@ -61,16 +62,6 @@ impl Outbox {
     pub fn pop(&mut self) -> Option<Packet> {
         self.queue.pop_front()
     }
-
-    /// Packets waiting.
-    pub fn len(&self) -> usize {
-        self.queue.len()
-    }
-
-    /// Whether nothing is waiting.
-    pub fn is_empty(&self) -> bool {
-        self.queue.is_empty()
-    }
 }
 
 /// Handshake state and the packet header fields a node stamps on what it sends.
@@ -84,26 +75,12 @@ pub struct Session {
     peer: Option<u64>,
     last_hello: Option<Duration>,
     closed: bool,
-    /// Hellos received (all, including repeats).
-    pub hellos_received: u64,
-    /// Byes received.
-    pub byes_received: u64,
 }
 
 impl Session {
     /// A session `id` for packets of `dof` DOF at `rate_hz`.
     pub fn new(id: u64, dof: u8, rate_hz: f64) -> Self {
-        Self {
-            id,
-            dof,
-            rate_hz,
-            sequence: 0,
-            peer: None,
-            last_hello: None,
-            closed: false,
-            hellos_received: 0,
-            byes_received: 0,
-        }
+        Self { id, dof, rate_hz, sequence: 0, peer: None, last_hello: None, closed: false }
     }
 
     /// The peer's session id, once known.
@@ -143,18 +120,17 @@ impl Session {
     ) -> Option<PeerEvent> {
         match packet.body {
             Body::Hello { session_id, .. } => {
-                self.hellos_received += 1;
-                if self.peer != Some(session_id) {
-                    self.peer = Some(session_id);
-                    if !self.closed {
-                        self.send_hello(now, out);
-                    }
-                    return Some(PeerEvent::Joined(session_id));
+                let joined = self.peer != Some(session_id);
+                self.peer = Some(session_id);
+                // A new peer is answered at once; a known one that still says Hello has not
+                // heard our answer: answer again, at the Hello rate at most.
+                let due = self.last_hello.is_none_or(|t| now.saturating_sub(t) >= HELLO_INTERVAL);
+                if !self.closed && (joined || due) {
+                    self.send_hello(now, out);
                 }
-                None
+                joined.then_some(PeerEvent::Joined(session_id))
             }
             Body::Bye { session_id } => {
-                self.byes_received += 1;
                 if self.peer == Some(session_id) {
                     self.peer = None;
                     return Some(PeerEvent::Left(session_id));
@@ -205,4 +181,72 @@ pub fn new_session_id() -> u64 {
     z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
     z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
     z ^ (z >> 31)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn ms(k: u64) -> Duration {
+        Duration::from_millis(k)
+    }
+
+    fn hellos(out: &mut Outbox) -> Vec<Packet> {
+        std::iter::from_fn(|| out.pop()).filter(|p| matches!(p.body, Body::Hello { .. })).collect()
+    }
+
+    #[test]
+    fn the_handshake_converges_when_an_answer_is_lost() {
+        let (mut a, mut b) = (Session::new(1, 1, 1000.0), Session::new(2, 1, 1000.0));
+        let (mut out_a, mut out_b) = (Outbox::default(), Outbox::default());
+        a.poll(ms(0), &mut out_a);
+        let hello_a = hellos(&mut out_a).pop().expect("A announces itself");
+        assert_eq!(b.handle(ms(1), &hello_a, &mut out_b), Some(PeerEvent::Joined(1)));
+        assert_eq!(hellos(&mut out_b).len(), 1, "B answers…");
+        // …but the answer is lost. A, still not knowing B, says Hello again 100 ms later.
+        a.poll(ms(100), &mut out_a);
+        let again = hellos(&mut out_a).pop().expect("A repeats its Hello");
+        assert_eq!(b.handle(ms(101), &again, &mut out_b), None, "no new session for B");
+        let answer = hellos(&mut out_b).pop().expect("B answers the repeat");
+        assert_eq!(a.handle(ms(102), &answer, &mut out_a), Some(PeerEvent::Joined(2)));
+        assert_eq!((a.peer(), b.peer()), (Some(2), Some(1)));
+        // A greets its new peer once; B, which knows A and answered just now, stays quiet.
+        for p in hellos(&mut out_a) {
+            assert_eq!(b.handle(ms(103), &p, &mut out_b), None);
+        }
+        assert!(out_b.pop().is_none());
+        // Converged: nobody says Hello any more.
+        a.poll(ms(500), &mut out_a);
+        b.poll(ms(500), &mut out_b);
+        assert!(out_a.pop().is_none() && out_b.pop().is_none());
+    }
+
+    #[test]
+    fn repeated_hellos_are_answered_at_the_hello_rate_at_most() {
+        let mut b = Session::new(2, 1, 1000.0);
+        let mut out = Outbox::default();
+        let hello = Packet {
+            dof: 1,
+            sequence: 0,
+            sent_ns: 0,
+            echo_ns: 0,
+            body: Body::Hello { session_id: 1, rate_hz: 1000.0 },
+        };
+        for k in 0..50 {
+            b.handle(ms(k), &hello, &mut out);
+        }
+        assert_eq!(hellos(&mut out).len(), 1, "a flood of Hellos in 50 ms gets one answer");
+        b.handle(ms(150), &hello, &mut out);
+        assert_eq!(hellos(&mut out).len(), 1, "and another one after the interval");
+    }
+
+    #[test]
+    fn sequence_numbers_count_state_packets_only() {
+        let mut s = Session::new(1, 1, 1000.0);
+        let state = Body::DeviceState(Default::default());
+        let a = s.packet(ms(0), 0, state);
+        let hello = s.packet(ms(0), 0, Body::Hello { session_id: 1, rate_hz: 1000.0 });
+        let b = s.packet(ms(1), 0, state);
+        assert_eq!((a.sequence, hello.sequence, b.sequence), (1, 1, 2));
+    }
 }

@@ -20,12 +20,13 @@
 use std::collections::VecDeque;
 use std::time::Duration;
 
+use steadyhand_core::{BackwardSample, ForwardSample, Latest};
 use thiserror::Error;
 
 use crate::link::{Link, LinkError, LinkStats, MAX_FRAME_LEN};
 use crate::packet::{
-    Body, DecodeError, EncodeError, MAX_DOF, MAX_PACKET_LEN, Packet, PacketKind,
-    decode_expecting_dof, encode,
+    Body, DecodeError, DeviceState, EncodeError, EnvironmentForce, MAX_DOF, MAX_PACKET_LEN, Packet,
+    PacketKind, decode_expecting_dof, encode,
 };
 use crate::receiver::{NewestWins, NewestWinsStats, Verdict};
 
@@ -231,7 +232,9 @@ impl Inbox {
                 self.peer_sent_ns = None;
                 self.stats.session_resets += 1;
             }
-            Body::Bye { .. } => self.peer_session = None,
+            Body::Bye { session_id } if self.peer_session == Some(session_id) => {
+                self.peer_session = None
+            }
             _ => {}
         }
         self.peer_sent_ns = Some(self.peer_sent_ns.unwrap_or(0).max(packet.sent_ns));
@@ -271,6 +274,9 @@ pub struct Endpoint {
     rx: [u8; MAX_FRAME_LEN],
     inbox: Inbox,
     control: VecDeque<Packet>,
+    /// The newest accepted DeviceState / EnvironmentForce of the current peer session.
+    latest_state: Option<DeviceState>,
+    latest_force: Option<EnvironmentForce>,
 }
 
 impl std::fmt::Debug for Endpoint {
@@ -288,6 +294,8 @@ impl Endpoint {
             rx: [0; MAX_FRAME_LEN],
             inbox: Inbox::new(dof)?,
             control: VecDeque::with_capacity(CONTROL_QUEUE),
+            latest_state: None,
+            latest_force: None,
         })
     }
 
@@ -307,9 +315,9 @@ impl Endpoint {
     /// Drains the link and returns the newest state packet accepted in this call, if any.
     /// Control packets received meanwhile are queued for [`Endpoint::pop_control`].
     ///
-    /// This is what *arrived in this call*, not the newest sample held between calls: a
-    /// compensator half wants the latter (keep it in a
-    /// [`Latest`](steadyhand_core::Latest)).
+    /// This is what *arrived in this call* (None on a call without an arrival), not the
+    /// newest sample held between calls that a compensator half wants: that is
+    /// [`Endpoint::latest_device_state`] / [`Endpoint::latest_environment_force`].
     ///
     /// A link error ends the drain; it is returned only if no state packet was accepted
     /// before it (it is counted either way).
@@ -334,14 +342,22 @@ impl Endpoint {
                     let resets = self.inbox.stats.session_resets;
                     match self.inbox.handle_frame(&self.rx[..n]) {
                         Inbound::State(p) => {
+                            match p.body {
+                                Body::DeviceState(s) => self.latest_state = Some(s),
+                                Body::EnvironmentForce(f) => self.latest_force = Some(f),
+                                _ => {}
+                            }
                             if newest.is_none_or(|q| p.sequence > q.sequence) {
                                 newest = Some(p);
                             }
                         }
                         Inbound::Control(p) => {
                             if self.inbox.stats.session_resets != resets {
-                                // A new peer session: its numbering starts over.
+                                // A new peer session: its numbering starts over, and what the
+                                // old one sent is not its state.
                                 newest = None;
+                                self.latest_state = None;
+                                self.latest_force = None;
                             }
                             if self.control.len() == CONTROL_QUEUE {
                                 self.control.pop_front();
@@ -368,6 +384,20 @@ impl Endpoint {
     /// The oldest queued control packet.
     pub fn pop_control(&mut self) -> Option<Packet> {
         self.control.pop_front()
+    }
+
+    /// The newest DeviceState of the current peer session received so far (held between
+    /// polls) as the VE half's input, x_h(t − τ1): what
+    /// [`EnvironmentHalf::reference`](steadyhand_core::EnvironmentHalf::reference) takes.
+    pub fn latest_device_state<const N: usize>(&self) -> Latest<ForwardSample<N>> {
+        self.latest_state.map_or(Latest::none(), |s| Latest::of(ForwardSample::from(&s)))
+    }
+
+    /// The newest EnvironmentForce of the current peer session received so far (held between
+    /// polls) as the device half's input, F_e(t − τ2): what
+    /// [`DeviceHalf::step`](steadyhand_core::DeviceHalf::step) takes.
+    pub fn latest_environment_force<const N: usize>(&self) -> Latest<BackwardSample<N>> {
+        self.latest_force.map_or(Latest::none(), |f| Latest::of(BackwardSample::from(&f)))
     }
 
     /// The peer's session id from its last Hello (None before one, or after a Bye).

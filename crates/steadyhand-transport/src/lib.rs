@@ -24,6 +24,7 @@
 //! use steadyhand_transport::{Body, DeviceState, Endpoint, InProcessLink, Link, Packet};
 //!
 //! // Two ends of an in-process link; the VE end speaks packets through an Endpoint.
+//! use steadyhand_core::ForwardSample;
 //! let (mut device, ve) = InProcessLink::pair();
 //! let mut ve = Endpoint::new(Box::new(ve), 1).unwrap();
 //! let mut state = DeviceState::default();
@@ -34,6 +35,10 @@
 //! let got = ve.poll().unwrap().expect("the state arrived");
 //! assert_eq!(got, packet);
 //! assert_eq!(ve.stats().decode_errors.total(), 1, "the garbage was dropped and counted");
+//! // The next poll finds nothing new; the sample a VE half takes is still held.
+//! assert!(ve.poll().unwrap().is_none());
+//! let x_h: Option<ForwardSample<1>> = ve.latest_device_state::<1>().get().copied();
+//! assert_eq!(x_h.map(|s| s.x[0]), Some(0.1));
 //! ```
 #![deny(missing_docs)]
 

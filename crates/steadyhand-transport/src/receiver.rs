@@ -1,7 +1,8 @@
 //! The receiving policy for loop state: newest wins.
 //!
-//! The design (§2) has the receiver use the newest sample that has arrived, so a sequence
-//! number is accepted only if it is strictly greater than the last accepted one. An equal
+//! A receiver uses the newest sample that has arrived (docs/ARCHITECTURE.md, "Discrete time:
+//! rules and invariants"), so a sequence number is accepted only if it is strictly greater
+//! than the last accepted one. An equal
 //! number is a duplicate; a smaller one is stale (a late, reordered arrival, or a duplicate of
 //! an older frame, which cannot be told apart without keeping history). Both are dropped and
 //! counted separately.

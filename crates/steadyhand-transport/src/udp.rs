@@ -171,7 +171,10 @@ impl Link for UdpLink {
         buf: &mut [u8],
         timeout: Duration,
     ) -> Result<Option<usize>, LinkError> {
-        let deadline = Instant::now() + timeout;
+        // A timeout beyond what an Instant can hold (Duration::MAX) waits a year instead.
+        let deadline = Instant::now()
+            .checked_add(timeout)
+            .unwrap_or_else(|| Instant::now() + Duration::from_secs(365 * 86_400));
         loop {
             if let Some(len) = self.try_recv(buf)? {
                 return Ok(Some(len));

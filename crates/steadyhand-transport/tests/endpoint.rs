@@ -200,3 +200,16 @@ fn endpoint_works_through_a_trait_object_of_any_link() {
     assert_eq!(eps[1].poll_timeout(Duration::from_secs(1)).unwrap(), Some(state(1)));
     assert_eq!(eps[1].link_stats().received, 1);
 }
+
+#[test]
+fn a_bye_of_another_session_does_not_forget_the_peer() {
+    use steadyhand_transport::{Inbound, Inbox};
+    let packet = |body| Packet { dof: 1, sequence: 0, sent_ns: 0, echo_ns: 0, body };
+    let mut inbox = Inbox::new(1).unwrap();
+    let hello = inbox.handle_packet(packet(Body::Hello { session_id: 1, rate_hz: 1000.0 }));
+    assert!(matches!(hello, Inbound::Control(_)));
+    inbox.handle_packet(packet(Body::Bye { session_id: 2 }));
+    assert_eq!(inbox.peer_session(), Some(1), "a stranger's Bye");
+    inbox.handle_packet(packet(Body::Bye { session_id: 1 }));
+    assert_eq!(inbox.peer_session(), None);
+}

@@ -72,11 +72,6 @@ impl<const N: usize> DeviceHalf<N> for MmspDeviceHalf<N> {
         self.model.step(&f_e_recv);
         DeviceCommand { f_e_recv, sample }
     }
-
-    /// x_c is the device's own model state: a new VE rebases its copy x_s to it.
-    fn survives_peer_restart(&self) -> bool {
-        true
-    }
 }
 
 /// MMSP VE half (paper eq. 5).

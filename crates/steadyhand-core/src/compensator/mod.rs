@@ -112,13 +112,6 @@ impl<T> Latest<T> {
     }
 }
 
-impl<T> From<Option<T>> for Latest<T> {
-    /// `Some(s)`: holding s; `None`: nothing received yet.
-    fn from(sample: Option<T>) -> Self {
-        Self(sample)
-    }
-}
-
 /// What the device half sends to the VE each step (device → VE, delayed by τ1).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct ForwardSample<const N: usize> {
@@ -160,14 +153,6 @@ pub trait DeviceHalf<const N: usize> {
         v_m: &Vector<N>,
         received: &Latest<BackwardSample<N>>,
     ) -> DeviceCommand<N>;
-
-    /// Whether this half's state stays valid when the VE restarts (a new VE session).
-    /// `false` (the default): the node builds a fresh half. MMSP says `true`: its model x_c
-    /// is the device's own, and resetting it would make x_h = x_m + x_c jump under the new VE
-    /// (which rebases its copy instead, [`EnvironmentHalf::offset_reference`]).
-    fn survives_peer_restart(&self) -> bool {
-        false
-    }
 }
 
 /// The VE-side half of a compensator.
@@ -205,10 +190,6 @@ impl<const N: usize, T: DeviceHalf<N> + ?Sized> DeviceHalf<N> for Box<T> {
         received: &Latest<BackwardSample<N>>,
     ) -> DeviceCommand<N> {
         (**self).step(x_m, v_m, received)
-    }
-
-    fn survives_peer_restart(&self) -> bool {
-        (**self).survives_peer_restart()
     }
 }
 

@@ -25,6 +25,18 @@ pub enum Jitter {
     },
 }
 
+impl Jitter {
+    /// The largest extra delay it adds in practice (s): `high` for uniform jitter, the mean
+    /// plus six standard deviations for normal jitter (one frame in 10⁹ goes beyond).
+    pub fn max_extra(&self) -> f64 {
+        match *self {
+            Jitter::None => 0.0,
+            Jitter::Uniform { high, .. } => high.max(0.0),
+            Jitter::Normal { mean, std_dev } => (mean + 6.0 * std_dev).max(0.0),
+        }
+    }
+}
+
 /// Which frames are dropped.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub enum Loss {
@@ -129,6 +141,12 @@ fn jitter_finite(field: &'static str, value: f64) -> Result<(), EmulatorConfigEr
 }
 
 impl EmulatorConfig {
+    /// The longest a frame is held (s): the profile's largest delay plus the jitter's
+    /// [`Jitter::max_extra`].
+    pub fn max_hold(&self) -> f64 {
+        self.delay.max_delay() + self.jitter.max_extra()
+    }
+
     /// Checks every field; see [`EmulatorConfigError`].
     pub fn validate(&self) -> Result<(), EmulatorConfigError> {
         self.delay.validate("delay").map_err(|e| EmulatorConfigError::Delay(e.to_string()))?;
