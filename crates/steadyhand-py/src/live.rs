@@ -8,7 +8,7 @@
 use std::time::Duration;
 
 use pyo3::create_exception;
-use pyo3::exceptions::{PyOSError, PyValueError};
+use pyo3::exceptions::PyOSError;
 use pyo3::prelude::*;
 use pyo3::types::{PyBytes, PyDict};
 use steadyhand_core::compensator::{BoxedDeviceHalf, BoxedEnvironmentHalf};
@@ -649,11 +649,9 @@ fn recording_dict<'py>(
 fn seconds(name: &str, value: f64) -> PyResult<Duration> {
     if value.is_finite() && value >= 0.0 {
         Duration::try_from_secs_f64(value)
-            .map_err(|e| PyValueError::new_err(format!("{name} = {value} s: {e}")))
+            .map_err(|e| value_err(format!("{name} = {value} s: {e}")))
     } else {
-        Err(PyValueError::new_err(format!(
-            "{name} must be a non-negative number of seconds (got {value})"
-        )))
+        Err(value_err(format!("{name} must be a non-negative number of seconds (got {value})")))
     }
 }
 

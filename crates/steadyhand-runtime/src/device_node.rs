@@ -125,7 +125,7 @@ pub struct DeviceNodeStats {
     pub peer_byes: u64,
     /// Watchdog state changes.
     pub link_events: u64,
-    /// Force commands clamped to the device limit.
+    /// Ticks whose force was clamped to the device limit (before the half, after it, or both).
     pub forces_clamped: u64,
     /// Non-finite force requests replaced by zero.
     pub forces_non_finite: u64,
@@ -276,6 +276,7 @@ impl<const N: usize, D: HapticDevice<N>> DeviceNode<N, D> {
         if event.is_some() {
             self.stats.link_events += 1;
         }
+        let clamped_before = self.input_limiter.clamped + self.limiter.clamped;
         let applied = match self.latest.get() {
             Some(s) => Latest::of(BackwardSample {
                 f: self.input_limiter.limit(&(s.f * gain)),
@@ -301,7 +302,9 @@ impl<const N: usize, D: HapticDevice<N>> DeviceNode<N, D> {
         }
         let tick = self.stats.steps;
         self.stats.steps += 1;
-        self.stats.forces_clamped = self.input_limiter.clamped + self.limiter.clamped;
+        if self.input_limiter.clamped + self.limiter.clamped > clamped_before {
+            self.stats.forces_clamped += 1;
+        }
         self.stats.forces_non_finite = self.limiter.non_finite;
         Ok(DeviceTick {
             now,
