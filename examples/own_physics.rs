@@ -59,26 +59,32 @@ impl SpringWall {
     const MASS: f64 = 0.02;
 }
 
+/// One port: the device's probe.
 impl World<1> for SpringWall {
-    fn step(&mut self, x_mr: &Vector<1>, v_mr: &Vector<1>) -> Vector<1> {
-        // Semi-implicit Euler; F_e is the coupling's pull on the probe toward x_mr.
-        let f_e = Self::K_C * (x_mr[0] - self.x) + Self::B_C * (v_mr[0] - self.v);
-        let wall = if self.x > Self::WALL { -Self::K_WALL * (self.x - Self::WALL) } else { 0.0 };
-        self.v += (f_e + wall) / Self::MASS * DT;
-        self.x += self.v * DT;
-        Vector::<1>::new(f_e)
+    fn ports(&self) -> usize {
+        1
     }
 
-    fn place_probe(&mut self, x: &Vector<1>, v: &Vector<1>) {
+    fn step(&mut self, references: &[(Vector<1>, Vector<1>)], f_e: &mut [Vector<1>]) {
+        // Semi-implicit Euler; F_e is the coupling's pull on the probe toward x_mr.
+        let (x_mr, v_mr) = references[0];
+        let f = Self::K_C * (x_mr[0] - self.x) + Self::B_C * (v_mr[0] - self.v);
+        let wall = if self.x > Self::WALL { -Self::K_WALL * (self.x - Self::WALL) } else { 0.0 };
+        self.v += (f + wall) / Self::MASS * DT;
+        self.x += self.v * DT;
+        f_e[0] = Vector::<1>::new(f);
+    }
+
+    fn place_probe(&mut self, _port: usize, x: &Vector<1>, v: &Vector<1>) {
         self.x = x[0].min(Self::WALL);
         self.v = if x[0] > Self::WALL { v[0].min(0.0) } else { v[0] };
     }
 
-    fn reset(&mut self) {
+    fn reset_port(&mut self, _port: usize) {
         (self.x, self.v) = (0.0, 0.0);
     }
 
-    fn probe(&self) -> (Vector<1>, Vector<1>) {
+    fn probe(&self, _port: usize) -> (Vector<1>, Vector<1>) {
         (Vector::<1>::new(self.x), Vector::<1>::new(self.v))
     }
 }

@@ -41,6 +41,7 @@ pub mod model;
 pub mod operator;
 pub mod presets;
 pub mod scenario;
+pub mod shared;
 pub mod sim;
 pub mod trace;
 pub mod world;
@@ -59,9 +60,10 @@ pub use metrics::{BoundednessRule, Metrics};
 pub use model::{MassDamper, MassDamperParams, Vector};
 pub use operator::{Operator, OperatorConfig, Signal};
 pub use scenario::Scenario;
-pub use sim::{Simulator, simulate};
+pub use shared::SharedSimulator;
+pub use sim::{Simulator, UserLoop, simulate};
 pub use trace::Trace;
-pub use world::World;
+pub use world::{ProbeWorld, World};
 
 /// Largest number of degrees of freedom a scenario, trace or packet may have.
 pub const MAX_DOF: usize = 6;

@@ -16,8 +16,8 @@
 
 use crate::channel::DelayChannel;
 use crate::compensator::{
-    BackwardSample, BoxedDeviceHalf, BoxedEnvironmentHalf, CompensatorKind, DeviceHalf,
-    EnvironmentHalf, ForwardSample,
+    BackwardSample, BoxedDeviceHalf, BoxedEnvironmentHalf, CompensatorKind, DeviceCommand,
+    DeviceHalf, EnvironmentHalf, ForwardSample,
 };
 use crate::delay::DelayProfile;
 use crate::environment::VirtualEnvironment;
@@ -60,19 +60,167 @@ pub struct Row<const N: usize> {
     pub tau2: f64,
 }
 
-/// A scenario wired to a compensator, ready to step.
-pub struct Simulator<const N: usize, D = BoxedDeviceHalf<N>, E = BoxedEnvironmentHalf<N>> {
-    scenario: Scenario,
-    k: u64,
+/// One user's side of the loop: device (plant M, B, operator), compensator halves and the two
+/// delay channels τ1, τ2 — everything of a step except the world. [`Simulator`] is one user
+/// and a [`VirtualEnvironment`]; [`crate::shared::SharedSimulator`] is K users and one world.
+pub struct UserLoop<const N: usize, D = BoxedDeviceHalf<N>, E = BoxedEnvironmentHalf<N>> {
+    dt: f64,
     plant: MassDamper<N>,
     operator: Operator<N>,
-    env: VirtualEnvironment<N>,
     device: D,
     environment: E,
     tau1: DelayProfile,
     tau2: DelayProfile,
     forward: DelayChannel<ForwardSample<N>>,
     backward: DelayChannel<BackwardSample<N>>,
+}
+
+/// What a user's side did in the first half of a step, before the world answers.
+#[derive(Debug, Clone, Copy)]
+pub struct UserStep<const N: usize> {
+    t: f64,
+    k: u64,
+    f_h: Vector<N>,
+    x_m: Vector<N>,
+    v_m: Vector<N>,
+    command: DeviceCommand<N>,
+    tau1: f64,
+    /// The reference (x_mr, ẋ_mr) this user's VE half gives the world.
+    pub reference: (Vector<N>, Vector<N>),
+}
+
+impl<const N: usize> UserLoop<N> {
+    /// The user of `scenario` (device, model, α, operator, delays; its VE is not used) with
+    /// compensator `kind`.
+    pub fn with_compensator(
+        scenario: &Scenario,
+        kind: CompensatorKind,
+    ) -> Result<Self, ParamError> {
+        scenario.validate()?;
+        let params = scenario.compensator_params();
+        let device = kind.device_half::<N>(&params, scenario.dt)?;
+        let environment = kind.environment_half::<N>(&params, scenario.dt)?;
+        Self::new(scenario, device, environment)
+    }
+}
+
+impl<const N: usize, D: DeviceHalf<N>, E: EnvironmentHalf<N>> UserLoop<N, D, E> {
+    /// The user of `scenario` with any pair of halves. `scenario.dof` must equal N.
+    pub fn new(scenario: &Scenario, device: D, environment: E) -> Result<Self, ParamError> {
+        scenario.validate()?;
+        if scenario.dof != N {
+            return Err(ParamError::Invalid {
+                field: "dof".into(),
+                reason: format!("scenario has {} DOF, simulator was built for {N}", scenario.dof),
+            });
+        }
+        let dt = scenario.dt;
+        Ok(Self {
+            dt,
+            plant: MassDamper::new(scenario.device, dt)?,
+            operator: Operator::new(&scenario.operator)?,
+            device,
+            environment,
+            tau1: scenario.delays.tau1.clone(),
+            tau2: scenario.delays.tau2.clone(),
+            forward: DelayChannel::new(dt, scenario.delays.tau1.max_delay())?,
+            backward: DelayChannel::new(dt, scenario.delays.tau2.max_delay())?,
+        })
+    }
+
+    /// Steps 1–4a of the module docs at step `k`: the device half, the operator, τ1, and the
+    /// VE half's reference for the world.
+    pub fn begin(&mut self, k: u64) -> UserStep<N> {
+        let t = k as f64 * self.dt;
+        let (x_m, v_m) = (self.plant.x, self.plant.v);
+
+        let received = self.backward.receive(k);
+        let command = self.device.step(&x_m, &v_m, received);
+        let f_h = self.operator.force(t, &x_m, &v_m);
+
+        let tau1 = self.tau1.at(t);
+        self.forward.send(k, tau1, command.sample);
+        let reference = self.environment.reference(self.forward.receive(k));
+        UserStep { t, k, f_h, x_m, v_m, command, tau1, reference }
+    }
+
+    /// Steps 4b–5 with the world's answer F_e and the probe (x_e, ẋ_e): the VE half takes
+    /// F_e, τ2, and the plant advances. Returns the step's signals.
+    pub fn finish(
+        &mut self,
+        step: &UserStep<N>,
+        f_e: Vector<N>,
+        probe: (Vector<N>, Vector<N>),
+    ) -> Row<N> {
+        let reply = self.environment.feedback(&f_e);
+        let tau2 = self.tau2.at(step.t);
+        self.backward.send(step.k, tau2, reply);
+
+        self.plant.step(&(step.f_h - step.command.f_e_recv));
+        let (x_mr, v_mr) = step.reference;
+        Row {
+            t: step.t,
+            f_h: step.f_h,
+            x_m: step.x_m,
+            v_m: step.v_m,
+            x_h: step.command.sample.x,
+            v_h: step.command.sample.v,
+            x_mr,
+            v_mr,
+            x_e: probe.0,
+            v_e: probe.1,
+            f_e,
+            f_e_recv: step.command.f_e_recv,
+            tau1: step.tau1,
+            tau2,
+        }
+    }
+
+    /// The step dt (s).
+    pub fn dt(&self) -> f64 {
+        self.dt
+    }
+
+    /// The device half (e.g. to inspect its model state).
+    pub fn device_half(&self) -> &D {
+        &self.device
+    }
+
+    /// The VE half (e.g. to read its energy observers).
+    pub fn environment_half(&self) -> &E {
+        &self.environment
+    }
+}
+
+impl<const N: usize> Row<N> {
+    /// All zeros (a row to be overwritten).
+    pub fn zero() -> Self {
+        let z = Vector::zeros();
+        Row {
+            t: 0.0,
+            f_h: z,
+            x_m: z,
+            v_m: z,
+            x_h: z,
+            v_h: z,
+            x_mr: z,
+            v_mr: z,
+            x_e: z,
+            v_e: z,
+            f_e: z,
+            f_e_recv: z,
+            tau1: 0.0,
+            tau2: 0.0,
+        }
+    }
+}
+
+/// A scenario wired to a compensator, ready to step: one [`UserLoop`] and the scenario's VE.
+pub struct Simulator<const N: usize, D = BoxedDeviceHalf<N>, E = BoxedEnvironmentHalf<N>> {
+    scenario: Scenario,
+    k: u64,
+    user: UserLoop<N, D, E>,
+    env: VirtualEnvironment<N>,
 }
 
 impl<const N: usize> Simulator<N> {
@@ -92,65 +240,21 @@ impl<const N: usize> Simulator<N> {
 impl<const N: usize, D: DeviceHalf<N>, E: EnvironmentHalf<N>> Simulator<N, D, E> {
     /// The scenario with any pair of compensator halves. `scenario.dof` must equal N.
     pub fn new(scenario: &Scenario, device: D, environment: E) -> Result<Self, ParamError> {
-        scenario.validate()?;
-        if scenario.dof != N {
-            return Err(ParamError::Invalid {
-                field: "dof".into(),
-                reason: format!("scenario has {} DOF, simulator was built for {N}", scenario.dof),
-            });
-        }
-        let dt = scenario.dt;
         Ok(Self {
             k: 0,
-            plant: MassDamper::new(scenario.device, dt)?,
-            operator: Operator::new(&scenario.operator)?,
-            env: VirtualEnvironment::new(&scenario.environment, dt)?,
-            device,
-            environment,
-            tau1: scenario.delays.tau1.clone(),
-            tau2: scenario.delays.tau2.clone(),
-            forward: DelayChannel::new(dt, scenario.delays.tau1.max_delay())?,
-            backward: DelayChannel::new(dt, scenario.delays.tau2.max_delay())?,
+            user: UserLoop::new(scenario, device, environment)?,
+            env: VirtualEnvironment::new(&scenario.environment, scenario.dt)?,
             scenario: scenario.clone(),
         })
     }
 
     /// Advances one step and returns its signals.
     pub fn step(&mut self) -> Row<N> {
-        let k = self.k;
-        let t = k as f64 * self.scenario.dt;
-        let (x_m, v_m) = (self.plant.x, self.plant.v);
-
-        let received = self.backward.receive(k);
-        let command = self.device.step(&x_m, &v_m, received);
-        let f_h = self.operator.force(t, &x_m, &v_m);
-
-        let tau1 = self.tau1.at(t);
-        self.forward.send(k, tau1, command.sample);
-        let (x_mr, v_mr) = self.environment.reference(self.forward.receive(k));
+        let step = self.user.begin(self.k);
+        let (x_mr, v_mr) = step.reference;
         let f_e = self.env.step(&x_mr, &v_mr);
-        let reply = self.environment.feedback(&f_e);
-        let tau2 = self.tau2.at(t);
-        self.backward.send(k, tau2, reply);
-
-        self.plant.step(&(f_h - command.f_e_recv));
         self.k += 1;
-        Row {
-            t,
-            f_h,
-            x_m,
-            v_m,
-            x_h: command.sample.x,
-            v_h: command.sample.v,
-            x_mr,
-            v_mr,
-            x_e: self.env.x_e,
-            v_e: self.env.v_e,
-            f_e,
-            f_e_recv: command.f_e_recv,
-            tau1,
-            tau2,
-        }
+        self.user.finish(&step, f_e, (self.env.x_e, self.env.v_e))
     }
 
     /// Runs the scenario's whole duration and returns the trace.
@@ -171,12 +275,12 @@ impl<const N: usize, D: DeviceHalf<N>, E: EnvironmentHalf<N>> Simulator<N, D, E>
 
     /// The device half (e.g. to inspect its model state).
     pub fn device_half(&self) -> &D {
-        &self.device
+        self.user.device_half()
     }
 
     /// The VE half (e.g. to read its energy observers).
     pub fn environment_half(&self) -> &E {
-        &self.environment
+        self.user.environment_half()
     }
 }
 

@@ -1,64 +1,139 @@
-//! The physics behind the VE half: what a VE node steps every tick.
+//! The physics behind the VE halves: what a VE steps every tick, for one user or several.
 //!
-//! A [`World`] holds the probe (x_e, ẋ_e) that the virtual coupling C(s) pulls toward the
-//! reference (x_mr, ẋ_mr) the VE half computes (MMSP: x_mr = x_h(t − τ1) − x_s, paper eq. 5),
-//! and returns the coupling force F_e the device will feel. [`VirtualEnvironment`] (probe and
-//! half-space walls) is the built-in one; an app with its own physics implements this trait
-//! and gets the VE node's session handling, plausibility checks, non-finite guard, timestamp
-//! echo and smooth playout for free (`examples/own_physics.rs`).
+//! A [`World`] has K **ports**, one per user. Each port is a probe (x_e, ẋ_e) that the
+//! virtual coupling C(s) pulls toward that user's reference (x_mr, ẋ_mr), which the user's VE
+//! half computes (MMSP: x_mr = x_h(t − τ1) − x_s, paper eq. 5); the world returns every port's
+//! coupling force F_e, the force that user's device will feel. By eq. (8) each user is, at the
+//! VE, a passive mass-damper (M̂ᵢ, B̂ᵢ) driven by F_hᵢ(t − τ1ᵢ): a passive world with passive
+//! ports stays stable whatever each user's delays do.
+//!
+//! [`VirtualEnvironment`] (one probe and half-space walls) is the one-port world;
+//! [`ProbeWorld`] is K such probes among the same walls. An app with its own physics
+//! implements this trait and gets the VE node's session handling, plausibility checks,
+//! non-finite guard, timestamp echo and smooth playout for free (`examples/own_physics.rs`).
 
-use crate::environment::VirtualEnvironment;
+use crate::environment::{EnvironmentConfig, VirtualEnvironment};
+use crate::error::ParamError;
 use crate::model::Vector;
 
-/// One port of a physics world, stepped at the haptic rate.
+/// A physics world with [`World::ports`] coupling ports, stepped at the haptic rate.
 ///
 /// Sign convention (the core's, see [`crate::EnvironmentHalf::feedback`]): F_e is the force
-/// with which the coupling pulls the probe toward the reference,
+/// with which a port's coupling pulls its probe toward the reference,
 /// `F_e = K_c (x_mr − x_e) + B_c (ẋ_mr − ẋ_e)` for the built-in coupling, so pressing into a
 /// wall (x_mr beyond the probe) gives an F_e pointing into the wall; the device is pushed
 /// with −α F_e, out of it.
 pub trait World<const N: usize> {
-    /// One tick: moves the probe under the coupling to (x_mr, ẋ_mr) and everything else in
-    /// the world; returns F_e.
-    fn step(&mut self, x_mr: &Vector<N>, v_mr: &Vector<N>) -> Vector<N>;
+    /// How many ports (users) the world has.
+    fn ports(&self) -> usize;
 
-    /// Puts the probe at (x, ẋ) at the start of a session, moved out of any solid it would be
-    /// inside (a probe never starts buried, where contact would fling it out).
-    fn place_probe(&mut self, x: &Vector<N>, v: &Vector<N>);
+    /// One tick: moves every probe under its coupling to `references[i]` = (x_mr, ẋ_mr) of port
+    /// i, and everything else in the world, and writes each port's F_e into `f_e[i]`. Both
+    /// slices have [`World::ports`] entries.
+    fn step(&mut self, references: &[(Vector<N>, Vector<N>)], f_e: &mut [Vector<N>]);
 
-    /// Back to the initial state (a new device session starts from scratch).
-    fn reset(&mut self);
+    /// Puts port `port`'s probe at (x, ẋ) at the start of its user's session, moved out of
+    /// any solid it would be inside (a probe never starts buried, where contact would fling it
+    /// out).
+    fn place_probe(&mut self, port: usize, x: &Vector<N>, v: &Vector<N>);
 
-    /// Probe position x_e and velocity ẋ_e.
-    fn probe(&self) -> (Vector<N>, Vector<N>);
+    /// Port `port`'s probe back to its initial state (its user's session starts over); the
+    /// rest of the world is left as it is.
+    fn reset_port(&mut self, port: usize);
 
-    /// Whether the world's state is finite (a node resets a world that is not).
+    /// Port `port`'s probe position x_e and velocity ẋ_e.
+    fn probe(&self, port: usize) -> (Vector<N>, Vector<N>);
+
+    /// Whether the world's state is finite (a node resets a port whose world is not).
     fn is_finite(&self) -> bool {
-        let (x, v) = self.probe();
-        x.iter().chain(v.iter()).all(|c| c.is_finite())
+        (0..self.ports()).all(|i| {
+            let (x, v) = self.probe(i);
+            x.iter().chain(v.iter()).all(|c| c.is_finite())
+        })
     }
 }
 
+/// The probe-and-walls VE as a one-port world.
 impl<const N: usize> World<N> for VirtualEnvironment<N> {
-    fn step(&mut self, x_mr: &Vector<N>, v_mr: &Vector<N>) -> Vector<N> {
-        VirtualEnvironment::step(self, x_mr, v_mr)
+    fn ports(&self) -> usize {
+        1
     }
 
-    fn place_probe(&mut self, x: &Vector<N>, v: &Vector<N>) {
+    fn step(&mut self, references: &[(Vector<N>, Vector<N>)], f_e: &mut [Vector<N>]) {
+        let (x_mr, v_mr) = &references[0];
+        f_e[0] = VirtualEnvironment::step(self, x_mr, v_mr);
+    }
+
+    fn place_probe(&mut self, _port: usize, x: &Vector<N>, v: &Vector<N>) {
         VirtualEnvironment::place_probe(self, x, v)
     }
 
-    fn reset(&mut self) {
+    fn reset_port(&mut self, _port: usize) {
         self.x_e = Vector::zeros();
         self.v_e = Vector::zeros();
         self.wall_force = Vector::zeros();
     }
 
-    fn probe(&self) -> (Vector<N>, Vector<N>) {
+    fn probe(&self, _port: usize) -> (Vector<N>, Vector<N>) {
         (self.x_e, self.v_e)
     }
 
     fn is_finite(&self) -> bool {
         VirtualEnvironment::is_finite(self)
+    }
+}
+
+/// K probes among the same half-space walls, one per user: the built-in shared world. The
+/// probes do not touch each other; each is exactly the single-user [`VirtualEnvironment`], so
+/// with K = 1 a shared simulation is the single-user one bit for bit.
+#[derive(Debug, Clone)]
+pub struct ProbeWorld<const N: usize> {
+    probes: Vec<VirtualEnvironment<N>>,
+}
+
+impl<const N: usize> ProbeWorld<N> {
+    /// `ports` probes in the VE of `config`, stepping at `dt`.
+    pub fn new(config: &EnvironmentConfig, dt: f64, ports: usize) -> Result<Self, ParamError> {
+        if ports == 0 {
+            return Err(ParamError::Invalid {
+                field: "users".into(),
+                reason: "a world needs at least one port".into(),
+            });
+        }
+        let probe = VirtualEnvironment::new(config, dt)?;
+        Ok(Self { probes: vec![probe; ports] })
+    }
+
+    /// Port `port`'s VE (its probe and the walls).
+    pub fn port(&self, port: usize) -> &VirtualEnvironment<N> {
+        &self.probes[port]
+    }
+}
+
+impl<const N: usize> World<N> for ProbeWorld<N> {
+    fn ports(&self) -> usize {
+        self.probes.len()
+    }
+
+    fn step(&mut self, references: &[(Vector<N>, Vector<N>)], f_e: &mut [Vector<N>]) {
+        for ((probe, (x_mr, v_mr)), f) in self.probes.iter_mut().zip(references).zip(f_e) {
+            *f = probe.step(x_mr, v_mr);
+        }
+    }
+
+    fn place_probe(&mut self, port: usize, x: &Vector<N>, v: &Vector<N>) {
+        self.probes[port].place_probe(x, v);
+    }
+
+    fn reset_port(&mut self, port: usize) {
+        World::reset_port(&mut self.probes[port], 0);
+    }
+
+    fn probe(&self, port: usize) -> (Vector<N>, Vector<N>) {
+        (self.probes[port].x_e, self.probes[port].v_e)
+    }
+
+    fn is_finite(&self) -> bool {
+        self.probes.iter().all(VirtualEnvironment::is_finite)
     }
 }

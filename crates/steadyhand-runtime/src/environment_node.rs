@@ -74,6 +74,9 @@ pub const MAX_DRAW_BACK_TICKS: f64 = 50.0;
 /// How strongly the playout index follows the arriving sequence numbers (per arrival).
 pub const PLAYOUT_GAIN: f64 = 0.1;
 
+/// The world port this node's device drives (a node serves one device: one-port worlds).
+const PORT: usize = 0;
+
 /// How the VE node is set up.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct EnvironmentNodeConfig {
@@ -223,6 +226,12 @@ impl<const N: usize, W: World<N>> EnvironmentNode<N, W> {
         config: EnvironmentNodeConfig,
         make_half: EnvironmentHalfFactory<N>,
     ) -> Result<Self, NodeError> {
+        if world.ports() != 1 {
+            return Err(NodeError::Config(format!(
+                "an EnvironmentNode serves one device, but the world has {} ports",
+                world.ports()
+            )));
+        }
         for (field, value) in [
             ("rate_hz", config.rate_hz),
             ("max_plausible_position", config.max_plausible_position),
@@ -247,7 +256,7 @@ impl<const N: usize, W: World<N>> EnvironmentNode<N, W> {
 
     fn reset(&mut self) -> Result<(), NodeError> {
         self.half = (self.make_half)()?;
-        self.world.reset();
+        self.world.reset_port(PORT);
         self.latest = None;
         self.starting = false;
         Ok(())
@@ -344,7 +353,7 @@ impl<const N: usize, W: World<N>> EnvironmentNode<N, W> {
             self.start_session()?;
         }
         let Some(sample) = self.playout() else {
-            let (x_e, v_e) = self.world.probe();
+            let (x_e, v_e) = self.world.probe(PORT);
             let zero = Vector::zeros();
             return Ok(EnvironmentTick {
                 now,
@@ -357,7 +366,9 @@ impl<const N: usize, W: World<N>> EnvironmentNode<N, W> {
             });
         };
         let (x_mr, v_mr) = self.half.reference(&Latest::of(sample));
-        let mut f_e = self.world.step(&x_mr, &v_mr);
+        let mut forces = [Vector::zeros()];
+        self.world.step(&[(x_mr, v_mr)], &mut forces);
+        let mut f_e = forces[0];
         if !(f_e.iter().all(|f| f.is_finite()) && self.world.is_finite()) {
             // Only reachable with absurd (yet finite and plausible) inputs; never send a
             // non-finite force, and start over from a clean state.
@@ -377,7 +388,7 @@ impl<const N: usize, W: World<N>> EnvironmentNode<N, W> {
             reply = BackwardSample { f: f_e, energy: 0.0 };
         }
         self.connection.send(now, Body::EnvironmentForce(EnvironmentForce::from(&reply)));
-        let (x_e, v_e) = self.world.probe();
+        let (x_e, v_e) = self.world.probe(PORT);
         self.stats.active_steps += 1;
         self.stats.peak_f_e = self.stats.peak_f_e.max(f_e.norm());
         self.stats.peak_x_e = self.stats.peak_x_e.max(x_e.norm());
@@ -391,8 +402,8 @@ impl<const N: usize, W: World<N>> EnvironmentNode<N, W> {
         let (x_mr, v_mr) = self.half.reference(&Latest::of(latest.sample));
         // `reference` may have advanced the half's state: start the session with a fresh one.
         self.half = (self.make_half)()?;
-        self.world.place_probe(&x_mr, &v_mr);
-        let (x_e, v_e) = self.world.probe();
+        self.world.place_probe(PORT, &x_mr, &v_mr);
+        let (x_e, v_e) = self.world.probe(PORT);
         let (dx, dv) = (x_mr - x_e, v_mr - v_e);
         if dx.iter().chain(dv.iter()).any(|c| *c != 0.0) {
             self.half.offset_reference(&dx, &dv);
