@@ -158,12 +158,15 @@ fn a_force_that_arrives_after_the_ves_bye_does_not_revive_the_link() {
     node.handle_datagram(ms(400), &control(Body::Bye { session_id: 5 })).unwrap();
     assert!(node.peer_left());
     let received = node.stats().forces_received;
-    for k in 400..800u64 {
+    let mut last = node.tick(ms(400)).unwrap().force[0];
+    for k in 401..800u64 {
         if k < 420 {
             // Stragglers of the closed session.
             node.handle_datagram(ms(k), &force_frame(k + 1, 3.0)).unwrap();
         }
         let tick = node.tick(ms(k)).unwrap();
+        assert!((tick.force[0] - last).abs() <= 3.0 / 200.0 + 1e-9, "tick {k}: a step, not a fade");
+        last = tick.force[0];
         if k >= 600 {
             assert_eq!(tick.force[0], 0.0, "tick {k}: the closed session still pushes");
             assert_eq!(tick.link, steadyhand::runtime::LinkState::Lost);

@@ -60,6 +60,8 @@ struct Session {
     backward: Wire,
     d1: u64,
     d2: u64,
+    /// Whether a VE that stops says Bye first (a graceful restart) instead of vanishing.
+    graceful: bool,
 }
 
 impl Session {
@@ -71,6 +73,7 @@ impl Session {
             backward: Wire::default(),
             d1,
             d2,
+            graceful: false,
         }
     }
 
@@ -88,6 +91,12 @@ impl Session {
             self.forward.send(k + self.d1, &p);
         }
         if self.ve.as_ref().map(|(id, _)| *id) != ve_id {
+            if let (true, Some((_, old))) = (self.graceful, self.ve.as_mut()) {
+                old.close(ms(k));
+                while let Some(p) = old.poll_transmit() {
+                    self.backward.send(k + self.d2, &p);
+                }
+            }
             self.ve = ve_id.map(|id| (id, ve(s, id)));
         }
         let arrived = self.forward.due(k);
@@ -151,9 +160,15 @@ struct RestartRun {
 }
 
 fn restart_run(kill: u64, restart: u64) -> RestartRun {
+    restart_run_with(kill, restart, false)
+}
+
+/// [`restart_run`], the first VE saying Bye before it stops if `graceful`.
+fn restart_run_with(kill: u64, restart: u64, graceful: bool) -> RestartRun {
     let mut s = Scenario::preset("fig4").unwrap();
     s.duration = 14.0;
     let mut session = Session::new(&s, 50, 50, WatchdogConfig::default());
+    session.graceful = graceful;
     let mut run = RestartRun {
         clamped: 0,
         peak_f_h: 0.0,
@@ -233,4 +248,23 @@ fn a_ve_restarted_in_free_space_after_contact_keeps_the_world_where_it_was() {
     let worst =
         (3400..3700).map(|k| (restarted.x_e[k] - steady.x_e[k]).abs()).fold(0.0f64, f64::max);
     assert!(worst < 0.005, "the new VE's probe is {worst} m from where the old one would be");
+}
+
+#[test]
+fn a_ve_that_says_bye_and_is_replaced_during_contact_brings_the_force_back_smoothly() {
+    // The same as a crash, but the old VE ends its session with Bye: the device then knows it
+    // has no VE, greets the next one itself, and must not carry the old session's x_c into it.
+    let restarted = restart_run_with(4500, 4800, true);
+    let steady = restart_run(u64::MAX, 4800);
+    assert_eq!(restarted.joins, 2);
+    assert_eq!(restarted.clamped, 0, "no tick at the force clamp");
+    assert!(
+        restarted.peak_resumed <= 2.0 * restarted.peak_f_h,
+        "first second after the restart peaks at {} N",
+        restarted.peak_resumed
+    );
+    assert!(restarted.peak_after <= 1.05 * steady.peak_after);
+    let worst =
+        (5400..5600).map(|k| (restarted.x_e[k] - steady.x_e[k]).abs()).fold(0.0f64, f64::max);
+    assert!(worst < 0.01, "the new VE's probe is {worst} m off");
 }

@@ -229,20 +229,21 @@ impl<const N: usize> Simulator<N> {
         scenario: &Scenario,
         kind: CompensatorKind,
     ) -> Result<Self, ParamError> {
-        scenario.validate()?;
-        let params = scenario.compensator_params();
-        let device = kind.device_half::<N>(&params, scenario.dt)?;
-        let environment = kind.environment_half::<N>(&params, scenario.dt)?;
-        Self::new(scenario, device, environment)
+        Self::around(scenario, UserLoop::with_compensator(scenario, kind)?)
     }
 }
 
 impl<const N: usize, D: DeviceHalf<N>, E: EnvironmentHalf<N>> Simulator<N, D, E> {
     /// The scenario with any pair of compensator halves. `scenario.dof` must equal N.
     pub fn new(scenario: &Scenario, device: D, environment: E) -> Result<Self, ParamError> {
+        Self::around(scenario, UserLoop::new(scenario, device, environment)?)
+    }
+
+    /// `user` in the scenario's VE.
+    fn around(scenario: &Scenario, user: UserLoop<N, D, E>) -> Result<Self, ParamError> {
         Ok(Self {
             k: 0,
-            user: UserLoop::new(scenario, device, environment)?,
+            user,
             env: VirtualEnvironment::new(&scenario.environment, scenario.dt)?,
             scenario: scenario.clone(),
         })

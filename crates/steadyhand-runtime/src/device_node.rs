@@ -148,6 +148,8 @@ pub struct DeviceNode<const N: usize, D: HapticDevice<N>> {
     connection: Connection,
     /// The latest F_e received, held between arrivals (none before the first of a session).
     latest: Latest<BackwardSample<N>>,
+    /// The VE said Bye; the half still holds that session's model state x_c.
+    half_outlived_peer: bool,
     watchdog: Watchdog,
     /// Limits F_e before the compensator sees it (to max_force / |α|).
     input_limiter: ForceLimiter,
@@ -197,6 +199,7 @@ impl<const N: usize, D: HapticDevice<N>> DeviceNode<N, D> {
             half,
             connection: Connection::new(config.session_id, N, config.rate_hz)?,
             latest: Latest::none(),
+            half_outlived_peer: false,
             watchdog: Watchdog::new(config.watchdog),
             rtt: Histogram::new_with_bounds(1, 600_000_000_000, 3).expect("static bounds"),
             stats: DeviceNodeStats::default(),
@@ -247,10 +250,14 @@ impl<const N: usize, D: HapticDevice<N>> DeviceNode<N, D> {
                 // on our answering Hello) and rebases x_s so that the coupling starts relaxed.
                 self.latest.clear();
                 self.half = (self.make_half)()?;
+                self.half_outlived_peer = false;
                 self.stats.peer_joins += 1;
             }
             Received::Peer(PeerEvent::Left(_)) => {
+                // The session is over: the force fades out along the watchdog ramp, and once it
+                // is gone the model starts over (see `tick`).
                 self.watchdog.peer_left();
+                self.half_outlived_peer = true;
                 self.stats.peer_byes += 1;
             }
             Received::Nothing => {}
@@ -275,6 +282,14 @@ impl<const N: usize, D: HapticDevice<N>> DeviceNode<N, D> {
         let (gain, event) = self.watchdog.update(now);
         if event.is_some() {
             self.stats.link_events += 1;
+        }
+        if self.half_outlived_peer && gain == 0.0 {
+            // The VE said Bye and its force has faded out: start the model over now, so that
+            // the next VE's first samples already carry x_h = x_m — it may see those before we
+            // see its Hello, and a reset after that would make x_h jump under it.
+            self.half = (self.make_half)()?;
+            self.latest.clear();
+            self.half_outlived_peer = false;
         }
         let clamped_before = self.input_limiter.clamped + self.limiter.clamped;
         let applied = match self.latest.get() {
