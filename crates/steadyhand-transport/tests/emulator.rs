@@ -338,10 +338,22 @@ fn recv_timeout_on_a_stopped_manual_clock_still_returns() {
     let config = EmulatorConfig { delay: constant(10.0), ..EmulatorConfig::default() };
     let mut emu = Emulated::with_clock(a, config, ManualClock::new()).unwrap();
     emu.send(b"held").unwrap();
-    let start = Instant::now();
-    let mut buf = [0u8; 16];
-    assert_eq!(emu.recv_timeout(&mut buf, Duration::from_millis(30)).unwrap(), None);
-    assert!(start.elapsed() < Duration::from_secs(1));
+    // The held frame is never due on a clock that does not move; the wait must still end.
+    let got = returns_within(Duration::from_secs(5), move || {
+        let mut buf = [0u8; 16];
+        emu.recv_timeout(&mut buf, Duration::from_millis(30)).unwrap()
+    });
+    assert_eq!(got, None);
+}
+
+/// Runs `f` on its own thread and returns its result, failing the test if it has not returned
+/// within `limit` (a hang, not a speed: the limit is far above any real duration).
+fn returns_within<T: Send + 'static>(limit: Duration, f: impl FnOnce() -> T + Send + 'static) -> T {
+    let (tx, rx) = std::sync::mpsc::channel();
+    std::thread::spawn(move || {
+        let _ = tx.send(f());
+    });
+    rx.recv_timeout(limit).expect("the call hung")
 }
 
 #[test]

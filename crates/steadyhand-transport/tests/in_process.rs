@@ -1,6 +1,6 @@
 //! The in-process link: delivery, bounded queue, disconnection, waiting across threads.
 
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
 use steadyhand_transport::{InProcessLink, Link, LinkError, MAX_FRAME_LEN};
 
@@ -50,9 +50,17 @@ fn a_dropped_peer_disconnects_after_the_queue_drains() {
 fn recv_timeout_wakes_on_a_frame_from_another_thread_and_times_out_otherwise() {
     let (mut a, mut b) = InProcessLink::pair();
     let mut buf = [0u8; 32];
-    let start = Instant::now();
+    // It waits: a frame sent 20 ms into a 2 s wait is caught (a try_recv would miss it)…
+    let (mut late, mut waiting) = InProcessLink::pair();
+    let sender = std::thread::spawn(move || {
+        std::thread::sleep(Duration::from_millis(20));
+        late.send(b"late").unwrap();
+        late
+    });
+    assert_eq!(waiting.recv_timeout(&mut buf, Duration::from_secs(2)).unwrap(), Some(4));
+    drop(sender.join().unwrap());
+    // …and it ends with None when nothing comes.
     assert_eq!(b.recv_timeout(&mut buf, Duration::from_millis(30)).unwrap(), None);
-    assert!(start.elapsed() >= Duration::from_millis(30));
     let sender = std::thread::spawn(move || {
         std::thread::sleep(Duration::from_millis(10));
         a.send(b"wake").unwrap();

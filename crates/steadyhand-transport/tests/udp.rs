@@ -56,19 +56,40 @@ fn two_sockets_exchange_frames_both_ways() {
 }
 
 #[test]
-fn recv_timeout_waits_about_the_timeout_when_nothing_comes() {
-    let (mut a, _b) = linked_pair();
-    let mut buf = [0u8; 64];
-    let start = Instant::now();
-    assert_eq!(a.recv_timeout(&mut buf, Duration::from_millis(50)).unwrap(), None);
-    let waited = start.elapsed();
-    assert!(waited >= Duration::from_millis(45), "{waited:?}");
-    assert!(waited < Duration::from_secs(1), "{waited:?}");
-    // Still non-blocking afterwards: a blocking socket would wait here instead of returning
-    // (the 1 s bound is "did not hang", not a speed claim).
-    let start = Instant::now();
-    assert_eq!(a.try_recv(&mut buf).unwrap(), None);
-    assert!(start.elapsed() < Duration::from_secs(1));
+fn recv_timeout_waits_for_a_late_datagram_and_ends_when_nothing_comes() {
+    let (mut a, mut b) = linked_pair();
+    // It waits: a datagram sent 20 ms into a 2 s wait is caught.
+    let sender = std::thread::spawn(move || {
+        std::thread::sleep(Duration::from_millis(20));
+        b.send(b"late").unwrap();
+        b
+    });
+    let (a, got) = returns_within(Duration::from_secs(5), move || {
+        let mut buf = [0u8; 64];
+        let got = a.recv_timeout(&mut buf, Duration::from_secs(2)).unwrap();
+        (a, got)
+    });
+    assert_eq!(got, Some(4));
+    drop(sender.join().unwrap());
+    // It ends with None when nothing comes, and the socket is non-blocking again afterwards:
+    // a socket left blocking would hang in try_recv.
+    let got = returns_within(Duration::from_secs(5), move || {
+        let mut a = a;
+        let mut buf = [0u8; 64];
+        let waited = a.recv_timeout(&mut buf, Duration::from_millis(50)).unwrap();
+        (waited, a.try_recv(&mut buf).unwrap())
+    });
+    assert_eq!(got, (None, None));
+}
+
+/// Runs `f` on its own thread and returns its result, failing the test if it has not returned
+/// within `limit` (a hang, not a speed: the limit is far above any real duration).
+fn returns_within<T: Send + 'static>(limit: Duration, f: impl FnOnce() -> T + Send + 'static) -> T {
+    let (tx, rx) = std::sync::mpsc::channel();
+    std::thread::spawn(move || {
+        let _ = tx.send(f());
+    });
+    rx.recv_timeout(limit).expect("the call hung")
 }
 
 #[test]
