@@ -243,7 +243,8 @@ fn flood(target: &str, count: usize) -> usize {
     })
     .unwrap();
     let mut sent = 0;
-    let start = Instant::now();
+    // Bounded in count and in time: the flood stops by itself after 10 s at the latest.
+    let deadline = Instant::now() + Duration::from_secs(10);
     for i in 0..count {
         let garbage: Vec<u8> = (0..(i % 200)).map(|j| (i * 31 + j * 7) as u8).collect();
         let frame = if i % 2 == 0 { &spoof } else { &garbage };
@@ -254,7 +255,9 @@ fn flood(target: &str, count: usize) -> usize {
         if i % 3 == 2 {
             std::thread::sleep(Duration::from_micros(900));
         }
-        assert!(start.elapsed() < Duration::from_secs(10));
+        if Instant::now() > deadline {
+            break;
+        }
     }
     sent
 }

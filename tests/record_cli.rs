@@ -108,7 +108,7 @@ fn a_node_killed_with_sigkill_leaves_every_record_up_to_its_last_flush() {
 
     // Wait until at least two flushes' worth of ticks are on disk (the guard only bounds a
     // broken run; nothing here is timed).
-    let start = Instant::now();
+    let deadline = Instant::now() + Duration::from_secs(90);
     let seen = loop {
         let n = Recording::read(&path)
             .ok()
@@ -117,7 +117,9 @@ fn a_node_killed_with_sigkill_leaves_every_record_up_to_its_last_flush() {
         if n >= 1500 {
             break n;
         }
-        assert!(start.elapsed() < Duration::from_secs(90), "only {n} ticks recorded");
+        if Instant::now() > deadline {
+            panic!("only {n} ticks recorded within 90 s");
+        }
         std::thread::sleep(Duration::from_millis(100));
     };
     child.kill().unwrap(); // SIGKILL on Unix: no destructor, no flush, no summary.
