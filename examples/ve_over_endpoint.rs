@@ -57,7 +57,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let start = Instant::now();
     let ns = |t: Duration| u64::try_from(t.as_nanos()).unwrap_or(u64::MAX);
     // The device node waits for a Hello before it starts its loop.
-    let hello = Body::Hello { session_id: 42, rate_hz: 1000.0 };
+    let hello = Body::hello(42, 1000.0);
     endpoint.send_packet(&Packet { dof: 1, sequence: 0, sent_ns: 0, echo_ns: 0, body: hello })?;
     let (mut sequence, mut peak) = (0u64, 0.0f64);
     while start.elapsed() < Duration::from_secs(8) {

@@ -13,9 +13,10 @@
 //! | [`transport`] | `steadyhand-transport` | wire format, links (UDP, iceoryx2 with `shm`, in-process), emulator |
 //! | [`runtime`] | `steadyhand-runtime` | sans-IO device and VE nodes, and the [`runtime::host::Host`] that drives one over a link |
 //! | [`record`] | `steadyhand-record` | MCAP recording and reading (feature `record`) |
+//! | [`physics`] | `steadyhand-world` | the rigid-body shared world (rapier3d-f64) and shared runs (feature `physics`) |
 //!
-//! Cargo features: `cli` (default: the program, with `shm` and `record`), `shm` (iceoryx2),
-//! `record` (MCAP). An app that embeds the halves over its own link takes
+//! Cargo features: `cli` (default: the program, with `shm`, `record` and `physics`), `shm`
+//! (iceoryx2), `record` (MCAP), `physics` (rapier3d-f64). An app that embeds the halves over its own link takes
 //! `default-features = false`.
 //!
 //! The core's items and modules are re-exported at the root (`steadyhand::MmspDeviceHalf`,
@@ -47,3 +48,5 @@ pub use steadyhand_core::*;
 pub use steadyhand_record as record;
 pub use steadyhand_runtime as runtime;
 pub use steadyhand_transport as transport;
+#[cfg(feature = "physics")]
+pub use steadyhand_world as physics;

@@ -150,7 +150,7 @@ fn a_force_that_arrives_after_the_ves_bye_does_not_revive_the_link() {
     // With jitter, the VE's Byes can overtake its last EnvironmentForce.
     let mut node =
         node_with(CompensatorKind::Mmsp, WatchdogConfig { timeout: ms(100), ramp: ms(200) });
-    node.handle_datagram(ms(0), &control(Body::Hello { session_id: 5, rate_hz: 1000.0 })).unwrap();
+    node.handle_datagram(ms(0), &control(Body::hello(5, 1000.0))).unwrap();
     for k in 0..400u64 {
         node.handle_datagram(ms(k), &force_frame(k + 1, 3.0)).unwrap();
         node.tick(ms(k)).unwrap();

@@ -26,7 +26,7 @@ fn node() -> EnvironmentNode<1> {
 }
 
 fn hello(seq: u64, session_id: u64) -> Vec<u8> {
-    frame(seq, Body::Hello { session_id, rate_hz: 1000.0 })
+    frame(seq, Body::hello(session_id, 1000.0))
 }
 
 fn ms(k: u64) -> Duration {

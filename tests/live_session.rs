@@ -2,86 +2,17 @@
 //! 127.0.0.1 and over iceoryx2 shared memory. Every wait is bounded; tests in this file run
 //! one at a time because each needs both CPU cores for two 1 kHz loops.
 
-use std::collections::HashMap;
+mod common;
+
 use std::net::UdpSocket;
-use std::path::{Path, PathBuf};
-use std::process::{Child, Command, Stdio};
 use std::sync::Mutex;
 use std::time::{Duration, Instant};
+
+use common::{finish, free_port, read_csv, report, scratch, spawn, strings, tube_error};
 
 use steadyhand::{CompensatorKind, Scenario, simulate};
 
 static ONE_AT_A_TIME: Mutex<()> = Mutex::new(());
-
-fn bin() -> &'static str {
-    env!("CARGO_BIN_EXE_steadyhand")
-}
-
-fn scratch(name: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("steadyhand-live-{}-{name}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
-    dir
-}
-
-/// A free UDP port on 127.0.0.1 (bound and released; loopback only).
-fn free_port() -> u16 {
-    UdpSocket::bind("127.0.0.1:0").unwrap().local_addr().unwrap().port()
-}
-
-fn spawn(args: &[String]) -> Child {
-    Command::new(bin())
-        .args(args)
-        .stdin(Stdio::null())
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .expect("spawn steadyhand")
-}
-
-/// Waits for a child at most `limit`, killing it after that; returns (success, stdout, stderr).
-fn finish(mut child: Child, limit: Duration) -> (bool, String, String) {
-    use std::io::Read;
-    let start = Instant::now();
-    let ok = loop {
-        if let Some(status) = child.try_wait().unwrap() {
-            break status.success();
-        }
-        if start.elapsed() > limit {
-            let _ = child.kill();
-            let _ = child.wait();
-            break false;
-        }
-        std::thread::sleep(Duration::from_millis(20));
-    };
-    let (mut out, mut err) = (String::new(), String::new());
-    child.stdout.take().unwrap().read_to_string(&mut out).unwrap();
-    child.stderr.take().unwrap().read_to_string(&mut err).unwrap();
-    (ok, out, err)
-}
-
-fn report(ok: bool, out: &str, err: &str) -> serde_json::Value {
-    assert!(ok, "process failed\nstdout: {out}\nstderr: {err}");
-    serde_json::from_str(out.trim()).unwrap_or_else(|e| panic!("bad JSON ({e}): {out}\n{err}"))
-}
-
-/// A CSV written by `--trace`, column name → values.
-fn read_csv(path: &Path) -> HashMap<String, Vec<f64>> {
-    let text = std::fs::read_to_string(path).unwrap();
-    let mut lines = text.lines();
-    let header: Vec<String> = lines.next().unwrap().split(',').map(str::to_owned).collect();
-    let mut cols: HashMap<String, Vec<f64>> =
-        header.iter().map(|h| (h.clone(), Vec::new())).collect();
-    for line in lines {
-        for (h, v) in header.iter().zip(line.split(',')) {
-            cols.get_mut(h).unwrap().push(v.parse().unwrap());
-        }
-    }
-    cols
-}
-
-fn strings(v: &[&str]) -> Vec<String> {
-    v.iter().map(|s| (*s).to_owned()).collect()
-}
 
 struct Ends {
     serve: Vec<String>,
@@ -116,36 +47,6 @@ fn shm_ends(name: &str) -> Ends {
         serve: strings(&["--transport", "shm", "--service", &service]),
         device: strings(&["--transport", "shm", "--service", &service]),
     }
-}
-
-/// The 95th percentile over k of the distance from `live[k]` to the range the simulated
-/// signal spans within ±`window` steps of k: the two loops run on different clocks, so
-/// samples may arrive a few ticks earlier or later than in the simulation, but the signal
-/// must stay in that tube. A percentile, not the largest distance, so that a loop the OS
-/// stalls for a few ms (its missed ticks then run in a burst) is still checked rather than
-/// excused; the exact, tick-by-tick comparison of the same session is in
-/// `tests/sans_io_session.rs`, on a manual clock.
-fn tube_error(live: &[f64], sim: &[f64], window: usize) -> f64 {
-    let mut errors: Vec<f64> = live
-        .iter()
-        .enumerate()
-        .map(|(k, v)| {
-            let lo = k.saturating_sub(window).min(sim.len() - 1);
-            let hi = (k + window + 1).min(sim.len()).max(lo + 1);
-            let (min, max) = sim[lo..hi]
-                .iter()
-                .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), s| (a.min(*s), b.max(*s)));
-            if *v < min {
-                min - v
-            } else if *v > max {
-                v - max
-            } else {
-                0.0
-            }
-        })
-        .collect();
-    errors.sort_by(f64::total_cmp);
-    errors[(errors.len() * 95 / 100).min(errors.len() - 1)]
 }
 
 /// A fig4 session (τ1 = 1 s, τ2 = 0.5 s, 6 s of device time at 1 kHz) compared with the

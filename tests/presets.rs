@@ -1,4 +1,6 @@
-//! The paper's scenarios: MMSP keeps every one bounded, no compensation does not.
+//! The paper's scenarios: MMSP keeps every one bounded, no compensation does not. (The shared
+//! presets' own claims are checked in crates/steadyhand-core/tests/shared.rs and
+//! crates/steadyhand-world/tests/presets.rs.)
 
 use steadyhand::{CompensatorKind, Metrics, Scenario, presets, simulate};
 
@@ -11,6 +13,19 @@ fn metrics(name: &str, kind: CompensatorKind, duration: f64) -> Metrics {
 #[test]
 fn every_preset_is_bounded_over_60_s_with_mmsp() {
     for name in presets::NAMES {
+        if Scenario::preset(name).unwrap().is_shared() {
+            // Every user of a shared preset, in its world.
+            let mut s = Scenario::preset(name).unwrap();
+            s.duration = 60.0;
+            let run = steadyhand::physics::simulate(&s, &[CompensatorKind::Mmsp]).unwrap();
+            assert!(run.users.len() >= 2, "{name}");
+            for (user, trace) in run.names.iter().zip(&run.users) {
+                let m = Metrics::of(trace);
+                assert!(m.bounded, "{name}/{user}: {m:?}");
+                assert_eq!(m.steps, 60_000);
+            }
+            continue;
+        }
         let m = metrics(name, CompensatorKind::Mmsp, 60.0);
         assert!(m.bounded, "{name}: {m:?}");
         assert_eq!(m.steps, 60_000);

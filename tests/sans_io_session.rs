@@ -2,42 +2,19 @@
 //! by a deterministic wire that delivers each frame a whole number of ticks later. No sockets
 //! and no threads, so what the two-process tests can only bound is checked exactly here.
 
-use std::collections::VecDeque;
+mod common;
+
 use std::time::Duration;
+
+use common::{Wire, ms};
 
 use steadyhand::runtime::{
     DeviceNode, DeviceNodeConfig, DeviceSpec, DeviceTick, EnvironmentNode, EnvironmentNodeConfig,
     EnvironmentTick, SimulatedDevice, WatchdogConfig,
 };
-use steadyhand::transport::{Packet, encode_to_vec};
 use steadyhand::{CompensatorKind, Scenario, VirtualEnvironment, simulate};
 
 const MAX_FORCE: f64 = 20.0;
-
-/// One direction of the network: frames due at a tick.
-#[derive(Default)]
-struct Wire {
-    queue: VecDeque<(u64, Vec<u8>)>,
-}
-
-impl Wire {
-    fn send(&mut self, due: u64, packet: &Packet) {
-        self.queue.push_back((due, encode_to_vec(packet).unwrap()));
-    }
-
-    /// The frames due by tick `k`, in send order (constant delays never reorder).
-    fn due(&mut self, k: u64) -> Vec<Vec<u8>> {
-        let mut out = Vec::new();
-        while self.queue.front().is_some_and(|(due, _)| *due <= k) {
-            out.push(self.queue.pop_front().unwrap().1);
-        }
-        out
-    }
-}
-
-fn ms(k: u64) -> Duration {
-    Duration::from_millis(k)
-}
 
 fn device(s: &Scenario, watchdog: WatchdogConfig) -> DeviceNode<1, SimulatedDevice<1>> {
     let dev = SimulatedDevice::<1>::new(s, DeviceSpec::new(MAX_FORCE)).unwrap();

@@ -57,10 +57,24 @@ from ._scenario import (
     SinusoidSignal,
     StepSignal,
     VectorLike,
+    User,
     Wall,
 )
 from ._analysis import Comparison, StabilityMap, compare, margins
-from ._sim import Metrics, ProgressCallback, SweepResult, Trace, read_mcap, simulate, sweep
+from ._sim import (
+    BodyTrack,
+    Metrics,
+    ProgressCallback,
+    SharedTrace,
+    SweepResult,
+    TargetReport,
+    Trace,
+    WorldEnergy,
+    read_mcap,
+    simulate,
+    simulate_shared,
+    sweep,
+)
 from .live import (
     DecodeError,
     DeviceHalf,
@@ -141,8 +155,13 @@ __all__ = [
     "SinusoidSignal",
     "StepSignal",
     "SweepResult",
+    "BodyTrack",
+    "SharedTrace",
+    "TargetReport",
+    "WorldEnergy",
     "Trace",
     "VectorLike",
+    "User",
     "Wall",
     "__version__",
     "compensators",
@@ -150,5 +169,6 @@ __all__ = [
     "presets",
     "read_mcap",
     "simulate",
+    "simulate_shared",
     "sweep",
 ]

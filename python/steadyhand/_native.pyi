@@ -52,6 +52,11 @@ def simulate(
     """Simulates scenario data; returns ``(columns, metrics, dof, dt)``. With ``record``, also
     writes the trace to that MCAP file."""
 
+def simulate_shared(scenario: Any, compensators: Sequence[str]) -> dict[str, Any]:
+    """Simulates a shared scenario; returns a dict with ``users`` (a list of ``(columns,
+    metrics)``), ``names``, ``bodies`` (name → ``(positions, rotations)``), ``energy`` and
+    ``target`` (dicts or None), ``dof`` and ``dt``."""
+
 def read_mcap(
     path: str,
 ) -> tuple[dict[str, NDArray[np.float64]], dict[str, bool | int | float], int, float, str, str]:
@@ -70,6 +75,9 @@ class Sweep:
     @property
     def shape(self) -> list[int]:
         """Grid shape."""
+    @property
+    def users(self) -> int:
+        """Users of a shared base scenario (a last axis of the results), 0 otherwise."""
     @property
     def paths(self) -> list[str]:
         """The axes' field paths in the core's style."""
@@ -127,6 +135,12 @@ class Packet:
     def session_id(self) -> int | None: ...
     @property
     def rate_hz(self) -> float | None: ...
+    @property
+    def user(self) -> int | None: ...
+    @property
+    def users(self) -> int | None: ...
+    @property
+    def reason(self) -> str | None: ...
 
 def encode_packet(
     kind: str,
@@ -141,8 +155,12 @@ def encode_packet(
     energy: float = 0.0,
     session_id: int = 0,
     rate_hz: float = 1000.0,
+    user: int = 65535,
+    users: int = 0,
+    reason: str | None = None,
 ) -> bytes:
-    """Encodes one packet ("hello", "bye", "heartbeat", "device_state", "environment_force")."""
+    """Encodes one packet ("hello", "bye", "heartbeat", "device_state", "environment_force",
+    "refused")."""
 
 def decode_packet(data: bytes, dof: int | None = None) -> Packet:
     """Decodes one datagram; raises DecodeError naming the cause."""
@@ -237,6 +255,7 @@ class DeviceNode:
         watchdog_timeout: float = 0.1,
         watchdog_ramp: float = 0.2,
         record: str | None = None,
+        user: int | None = None,
     ) -> None: ...
     def handshake(self, now: float) -> bool: ...
     def step(self, now: float) -> dict[str, Any]: ...

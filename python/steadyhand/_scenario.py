@@ -67,6 +67,7 @@ __all__ = [
     "Scenario",
     "Signal",
     "SignalLike",
+    "User",
     "SinusoidDelay",
     "SinusoidSignal",
     "StepSignal",
@@ -155,6 +156,26 @@ def _tagged(label: str, kinds: Mapping[str, type[Any]], data: Mapping[str, Any],
             f"{label}.kind: unknown {what} kind {kind!r} (expected one of: {', '.join(kinds)})"
         )
     return _from_mapping(label, cls, data)
+
+
+def _node_coercer(cls: type[Any]) -> Callable[[str, object], Any]:
+    """The field coercion for a field holding a ``cls``: a ``cls`` as is, or a mapping of its
+    fields."""
+
+    def coerce(label: str, v: object) -> Any:
+        if isinstance(v, cls):
+            return v
+        if isinstance(v, Mapping):
+            return _from_mapping(label, cls, v)
+        article = "an" if cls.__name__[0] in "AEIO" else "a"  # a User, an Environment
+        raise TypeError(f"{label} must be {article} {cls.__name__} (got {type(v).__name__})")
+
+    return coerce
+
+
+def _optional(conv: Callable[[str, Any], Any]) -> Callable[[str, Any], Any]:
+    """``conv``, letting None through (a field that is not set)."""
+    return lambda label, v: None if v is None else conv(label, v)
 
 
 def _plain(v: Any) -> Any:
@@ -296,12 +317,7 @@ class Wall(_Node):
     _COERCE = {"position": _vector, "normal": _vector, "stiffness": _real, "damping": _real}
 
 
-def _wall(label: str, v: object) -> Wall:
-    if isinstance(v, Wall):
-        return v
-    if isinstance(v, Mapping):
-        return _from_mapping(label, Wall, v)  # type: ignore[no-any-return]
-    raise TypeError(f"{label} must be a Wall (got {type(v).__name__})")
+_wall: Callable[[str, object], Wall] = _node_coercer(Wall)
 
 
 def _walls(label: str, v: object) -> list[Wall]:
@@ -310,20 +326,10 @@ def _walls(label: str, v: object) -> list[Wall]:
     return [_wall(f"{label}[{i}]", w) for i, w in enumerate(v)]
 
 
-def _coupling(label: str, v: object) -> Coupling:
-    if isinstance(v, Coupling):
-        return v
-    if isinstance(v, Mapping):
-        return _from_mapping(label, Coupling, v)  # type: ignore[no-any-return]
-    raise TypeError(f"{label} must be a Coupling (got {type(v).__name__})")
+_coupling: Callable[[str, object], Coupling] = _node_coercer(Coupling)
 
 
-def _probe(label: str, v: object) -> Probe:
-    if isinstance(v, Probe):
-        return v
-    if isinstance(v, Mapping):
-        return _from_mapping(label, Probe, v)  # type: ignore[no-any-return]
-    raise TypeError(f"{label} must be a Probe (got {type(v).__name__})")
+_probe: Callable[[str, object], Probe] = _node_coercer(Probe)
 
 
 @dataclass(eq=False, repr=False)
@@ -447,12 +453,7 @@ class Delays(_Node):
         self._tau2 = _delay("Delays.tau2", value)
 
 
-def _delays(label: str, v: object) -> Delays:
-    if isinstance(v, Delays):
-        return v
-    if isinstance(v, Mapping):
-        return _from_mapping(label, Delays, v)  # type: ignore[no-any-return]
-    raise TypeError(f"{label} must be a Delays (got {type(v).__name__})")
+_delays: Callable[[str, object], Delays] = _node_coercer(Delays)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -627,12 +628,7 @@ def _operator(label: str, v: object) -> Operator:
     )
 
 
-def _mass_damper(label: str, v: object) -> MassDamper:
-    if isinstance(v, MassDamper):
-        return v
-    if isinstance(v, Mapping):
-        return _from_mapping(label, MassDamper, v)  # type: ignore[no-any-return]
-    raise TypeError(f"{label} must be a MassDamper (got {type(v).__name__})")
+_mass_damper: Callable[[str, object], MassDamper] = _node_coercer(MassDamper)
 
 
 def _baselines(label: str, v: object) -> dict[str, Any] | None:
@@ -643,12 +639,58 @@ def _baselines(label: str, v: object) -> dict[str, Any] | None:
     return copy.deepcopy(dict(v))
 
 
-def _environment(label: str, v: object) -> Environment:
-    if isinstance(v, Environment):
-        return v
-    if isinstance(v, Mapping):
-        return _from_mapping(label, Environment, v)  # type: ignore[no-any-return]
-    raise TypeError(f"{label} must be an Environment (got {type(v).__name__})")
+_environment: Callable[[str, object], Environment] = _node_coercer(Environment)
+
+
+# ---------------------------------------------------------------------------------------------
+# Users of a shared scenario
+
+
+@dataclass(eq=False, repr=False)
+class User(_Node):
+    """One user of a shared scenario (the ``[[users]]`` table): their own device, model, α,
+    operator and delays τ1ᵢ(t), τ2ᵢ(t). A field left None is the scenario's own, so a shared
+    scenario states once what its users have in common. User i drives port i of the world;
+    ``index`` (default: the place in :attr:`Scenario.users`) says which. ``origin`` (rigid
+    world only) is the world position (m) of the user's probe when the device is at 0."""
+
+    name: str | None = None
+    index: int | None = None
+    dof: int | None = None
+    alpha: float | None = None
+    device: MassDamper | None = None
+    model: MassDamper | None = None
+    operator: Operator | None = None
+    delays: Delays | None = None
+    origin: list[float] | None = None
+    _COERCE = {
+        "name": _optional(_text),
+        "index": _optional(_integer),
+        "dof": _optional(_integer),
+        "alpha": _optional(_real),
+        "device": _optional(_mass_damper),
+        "model": _optional(_mass_damper),
+        "operator": _optional(_operator),
+        "delays": _optional(_delays),
+        "origin": _optional(_vector),
+    }
+
+
+_user: Callable[[str, object], User] = _node_coercer(User)
+
+
+def _users(label: str, v: object) -> list[User]:
+    if isinstance(v, (str, bytes, Mapping)) or not isinstance(v, (Sequence, np.ndarray)):
+        raise TypeError(f"{label} must be a list of User (got {type(v).__name__})")
+    return [_user(f"{label}[{i}]", u) for i, u in enumerate(v)]
+
+
+def _world(label: str, v: object) -> dict[str, Any] | None:
+    if v is None:
+        return None
+    if not isinstance(v, Mapping):
+        raise TypeError(f"{label}: expected a mapping (the [world] table) or None")
+    return copy.deepcopy(dict(v))
 
 
 # ---------------------------------------------------------------------------------------------
@@ -693,8 +735,15 @@ class Scenario(_Node):
     baselines: dict[str, Any] | None
     """Settings of the baseline compensators (the ``[baselines]`` table: ``smith``, ``wave``,
     ``tdpa``), as plain data; None for the defaults."""
+    users: list[User]
+    """The users of a shared scenario (``[[users]]``); empty: one user, the scenario itself."""
+    world: dict[str, Any] | None
+    """The world the users touch (the ``[world]`` table: ``kind = "probes"`` or ``"rigid"``
+    with its bodies), as plain data; None: one probe per user among ``environment.walls``."""
     _COERCE = {
         "baselines": _baselines,
+        "users": _users,
+        "world": _world,
         "name": _text,
         "description": _text,
         "duration": _real,
@@ -725,6 +774,8 @@ class Scenario(_Node):
         environment: Environment | None = None,
         delays: Delays | None = None,
         baselines: Mapping[str, Any] | None = None,
+        users: Sequence[User | Mapping[str, Any]] = (),
+        world: Mapping[str, Any] | None = None,
     ) -> None:
         if operator is not None and force is not None:
             raise Error("operator: give either operator= or force=, not both")
@@ -746,6 +797,8 @@ class Scenario(_Node):
         self.environment = environment if environment is not None else Environment()
         self.delays = delays if delays is not None else Delays()
         self.baselines = baselines
+        self.users = users
+        self.world = world
         self.validate()
 
     # -- construction -------------------------------------------------------------------------
@@ -754,6 +807,8 @@ class Scenario(_Node):
     def _from_data(cls, data: Mapping[str, Any]) -> Scenario:
         s = cls.__new__(cls)
         s.baselines = None
+        s.users = []
+        s.world = None
         for name in cls._fields():
             if name in data:
                 setattr(s, name, data[name])

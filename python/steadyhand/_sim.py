@@ -21,7 +21,18 @@ from ._scenario import FloatArray, Scenario, _data, _delay, _signal
 if TYPE_CHECKING:
     import pandas
 
-__all__ = ["Metrics", "SweepResult", "Trace", "simulate", "sweep"]
+__all__ = [
+    "BodyTrack",
+    "Metrics",
+    "SharedTrace",
+    "SweepResult",
+    "TargetReport",
+    "Trace",
+    "WorldEnergy",
+    "simulate",
+    "simulate_shared",
+    "sweep",
+]
 
 
 @dataclass(frozen=True)
@@ -183,10 +194,148 @@ class Trace:
                     data[f"{name}_{i}"] = arr[:, i]
         return pd.DataFrame(data)
 
+    @property
+    def users(self) -> list[Trace]:
+        """The run's users, one trace each: ``[self]`` for a single-user run (a
+        :class:`SharedTrace` has one per user), so ``trace.users[i].x_m`` reads the same for
+        both."""
+        return [self]
+
     def __repr__(self) -> str:
         return (
             f"Trace(scenario={self.scenario.name!r}, compensator={self.compensator!r}, "
             f"steps={self.steps}, dof={self.dof}, bounded={self.metrics.bounded})"
+        )
+
+
+@dataclass(frozen=True)
+class BodyTrack:
+    """The trajectory of one body of a rigid world: its centre ``position`` (m, shape
+    ``(steps, 3)``) and orientation ``rotation`` (unit quaternion x, y, z, w, shape
+    ``(steps, 4)``) after each step."""
+
+    name: str
+    position: FloatArray
+    rotation: FloatArray
+
+
+@dataclass(frozen=True)
+class WorldEnergy:
+    """The passivity bookkeeping of a rigid world (J): the energy that ``entered`` through each
+    user's coupling (Σ F_e·ẋ_e dt, one entry per user), the world's ``stored`` energy at the end
+    (kinetic + potential, relative to the start), what it ``dissipated`` (entered − stored),
+    ``generated_max``, the largest energy the world held beyond what had entered at any step
+    (≤ 0 for a passive world), and ``burst_max``, the most it produced over any stretch of the
+    run (the contact solver's position correction; µJ to mJ against joules entered)."""
+
+    entered: tuple[float, ...]
+    stored: float
+    dissipated: float
+    generated_max: float
+    burst_max: float
+
+
+@dataclass(frozen=True)
+class TargetReport:
+    """How close the ``[world.target]`` body came to its target: its horizontal (x, y) distance
+    to ``target.position`` at the end and the smallest over the run (m), the tolerance, and
+    whether it ended within it."""
+
+    final_distance: float
+    min_distance: float
+    tolerance: float
+    reached: bool
+
+
+class SharedTrace(Trace):
+    """A run of a shared scenario: one :class:`Trace` per user (``users[i]``, named
+    ``names[i]``), the bodies' trajectories (rigid world) and the world's energy account.
+
+    It has no columns of its own: ``trace.x_m`` on a shared run raises an error pointing at
+    ``trace.users[i].x_m``, since which user's x_m would be a guess."""
+
+    names: list[str]
+    """The users' names, in index order."""
+    bodies: dict[str, BodyTrack]
+    """Body name → its trajectory (empty for a probe world)."""
+    energy: WorldEnergy | None
+    """The rigid world's energy account (None for a probe world)."""
+    target: TargetReport | None
+    """With a ``[world.target]``: how close its body came (None otherwise)."""
+
+    def __init__(
+        self,
+        users: Sequence[Trace],
+        names: Sequence[str],
+        bodies: Mapping[str, BodyTrack],
+        energy: WorldEnergy | None,
+        target: TargetReport | None,
+        scenario: Scenario,
+        compensator: str,
+        dof: int,
+        dt: float,
+    ) -> None:
+        # Deliberately not Trace.__init__: a shared run has no columns of its own.
+        self._users = list(users)
+        self._columns = {}
+        self.names = list(names)
+        self.bodies = dict(bodies)
+        self.energy = energy
+        self.target = target
+        self.scenario = scenario
+        self.compensator = compensator
+        self.dof = dof
+        self.dt = dt
+
+    def __getattr__(self, name: str) -> Any:
+        # Only called for attributes not found: the per-user columns and metrics.
+        if name in Trace.COLUMNS or name == "metrics":
+            raise AttributeError(
+                f"a shared run has one trace per user: use trace.users[i].{name} "
+                f"(users: {', '.join(self.names)})"
+            )
+        raise AttributeError(f"SharedTrace has no attribute {name!r}")
+
+    @property
+    def users(self) -> list[Trace]:
+        """One trace per user, in index order."""
+        return list(self._users)
+
+    def user(self, key: int | str) -> Trace:
+        """User ``key``: an index or a name from :attr:`names`."""
+        if isinstance(key, str):
+            if key not in self.names:
+                raise KeyError(f"no user {key!r} (users: {', '.join(self.names)})")
+            return self._users[self.names.index(key)]
+        return self._users[key]
+
+    @property
+    def bounded(self) -> bool:
+        """Whether every user's run is bounded."""
+        return all(u.metrics.bounded for u in self._users)
+
+    @property
+    def steps(self) -> int:
+        """Number of steps."""
+        return self._users[0].steps if self._users else 0
+
+    def column(self, name: str) -> FloatArray:
+        """Refused: a shared run has one trace per user (see :attr:`users`)."""
+        raise KeyError(f"a shared run has one trace per user: use trace.users[i].column({name!r})")
+
+    def to_dict(self) -> dict[str, FloatArray]:
+        """Refused: a shared run has one trace per user (see :attr:`users`)."""
+        raise Error("a shared run has one trace per user: use trace.users[i].to_dict()")
+
+    def to_pandas(self) -> pandas.DataFrame:
+        """Refused: a shared run has one trace per user (see :attr:`users`)."""
+        raise Error("a shared run has one trace per user: use trace.users[i].to_pandas()")
+
+    def __repr__(self) -> str:
+        return (
+            f"SharedTrace(scenario={self.scenario.name!r}, compensator={self.compensator!r}, "
+            f"users={self.names!r}, steps={self.steps}, bodies={len(self.bodies)}, "
+            f"bounded={self.bounded})"
         )
 
 
@@ -216,9 +365,50 @@ def simulate(
     ``OSError`` if the recording cannot be written.
     """
     scenario = _scenario_arg(scenario)
+    if scenario.users or scenario.world is not None:
+        if record is not None:
+            raise Error("record: recording a shared run is not supported yet")
+        return simulate_shared(scenario, compensator)
     path = None if record is None else os.fspath(record)
     columns, metrics, dof, dt = _native.simulate(scenario._to_data(), compensator, path)
     return Trace(columns, Metrics._from_dict(metrics), scenario.copy(), compensator, dof, dt)
+
+
+def simulate_shared(
+    scenario: Scenario | str, compensator: str | Sequence[str] = "mmsp"
+) -> SharedTrace:
+    """Simulates a shared scenario (``[[users]]`` and/or ``[world]``): every user with their own
+    device, model, operator and delays in one world, in one deterministic run with the GIL
+    released. ``compensator`` is one name for all users or one per user. A single-user scenario
+    runs as a shared one with one user.
+
+    Returns a :class:`SharedTrace`: ``trace.users[i]`` is user i's :class:`Trace`,
+    ``trace.bodies`` the rigid world's body trajectories and ``trace.energy`` its energy
+    account. Raises :class:`steadyhand.Error` for an invalid scenario."""
+    scenario = _scenario_arg(scenario)
+    kinds = [compensator] if isinstance(compensator, str) else list(compensator)
+    out = _native.simulate_shared(scenario._to_data(), kinds)
+    dof, dt = out["dof"], out["dt"]
+    names = out["names"]
+    users = [
+        Trace(columns, Metrics._from_dict(metrics), scenario.copy(), kinds[min(i, len(kinds) - 1)], dof, dt)
+        for i, (columns, metrics) in enumerate(out["users"])
+    ]
+    bodies = {
+        name: BodyTrack(name, position, rotation)
+        for name, (position, rotation) in out["bodies"].items()
+    }
+    energy = None
+    if out["energy"] is not None:
+        e = out["energy"]
+        energy = WorldEnergy(
+            tuple(e["entered"]), e["stored"], e["dissipated"], e["generated_max"], e["burst_max"]
+        )
+    target = None if out["target"] is None else TargetReport(**out["target"])
+    label = compensator if isinstance(compensator, str) else ",".join(kinds)
+    return SharedTrace(
+        users, names, bodies, energy, target, scenario.copy(), label, dof, dt
+    )
 
 
 def read_mcap(path: str | os.PathLike[str]) -> Trace:
@@ -405,6 +595,10 @@ def sweep(
     installed and ``progress`` is true (silently otherwise), or to ``progress(done, total)``
     when it is a callable. Ctrl-C stops the sweep at the next chunk.
 
+    A shared base scenario (``[[users]]``) sweeps user parameters too
+    (``"users[1].delays.tau1.delay"``), and every metric array gains a last axis with one entry
+    per user: ``result.bounded[..., i]`` is user i's verdict.
+
     Raises :class:`steadyhand.Error` for an invalid base scenario, path or value (every axis
     value is checked before anything runs) or an unknown compensator.
     """
@@ -439,7 +633,9 @@ def sweep(
         close()
     elapsed = time.perf_counter() - start_time
     shape = tuple(plan.shape)
-    metrics = {name: np.concatenate(arrs).reshape(shape) for name, arrs in parts.items()}
+    # A shared scenario: one value per user at every point, on a last axis.
+    full = shape + ((plan.users,) if plan.users else ())
+    metrics = {name: np.concatenate(arrs).reshape(full) for name, arrs in parts.items()}
     return SweepResult(
         {p: _axis_array(v) for p, v in named.items()},
         metrics,

@@ -1,9 +1,11 @@
 """Writes the paper's figures as PNG files: ``python -m steadyhand.figures OUTDIR``.
 
 Files: ``fig4.png``, ``fig5-tau1.png``, ``fig5-tau2.png``, ``fig5-both.png``, ``fig6.png``
-(all with the MMSP compensator) and ``compare.png`` (preset fig4 without compensation and with
-MMSP). Uses matplotlib's Agg backend, so no display is needed. At the default 100 dpi the
-single-trace figures are 800 × 600 pixels and ``compare.png`` 1100 × 600.
+(all with the MMSP compensator), ``compare.png`` (preset fig4 without compensation and with
+MMSP) and ``shared-push.png`` (two users pushing one box in a rigid world: a top view of the
+box's path and each user's force). Uses matplotlib's Agg backend, so no display is needed. At
+the default 100 dpi the single-trace figures are 800 × 600 pixels, ``compare.png`` and
+``shared-push.png`` 1100 × 600.
 """
 
 from __future__ import annotations
@@ -30,10 +32,19 @@ def _figures() -> list[tuple[str, Callable[[], Figure]]]:
         ("fig5-both", lambda: plot.figure5("both")),
         ("fig6", plot.figure6),
         ("compare", lambda: plot.compare("fig4", ["none", "mmsp"])),
+        ("shared-push", plot.shared),
     ]
 
 
-FIGURES: tuple[str, ...] = ("fig4", "fig5-tau1", "fig5-tau2", "fig5-both", "fig6", "compare")
+FIGURES: tuple[str, ...] = (
+    "fig4",
+    "fig5-tau1",
+    "fig5-tau2",
+    "fig5-both",
+    "fig6",
+    "compare",
+    "shared-push",
+)
 """The file names (without ``.png``) :func:`write_figures` writes, in order."""
 
 

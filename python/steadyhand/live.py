@@ -201,7 +201,13 @@ class EnvironmentNode:
 class DeviceNode:
     """The Rust device node with the scenario's simulated device (plant + operator): call
     :meth:`handshake` until it returns True, then :meth:`step` once per tick. Every commanded
-    force is finite and at most ``max_force``; a silent VE fades the force out."""
+    force is finite and at most ``max_force``; a silent VE fades the force out.
+
+    ``user`` is the user of a shared VE this device asks to be (None: any free one). With a
+    shared scenario it is required, and the device is that user: their device, model,
+    operator and τ1, and over iceoryx2 the service ``{service}/user{i}``. A VE that cannot
+    seat the device (``server full: 2 users``, a taken or missing user) makes
+    :meth:`handshake` raise ``ConnectionRefusedError`` (an ``OSError``) with its reason."""
 
     def __init__(
         self,
@@ -217,6 +223,7 @@ class DeviceNode:
         watchdog_timeout: float = 0.1,
         watchdog_ramp: float = 0.2,
         record: str | os.PathLike[str] | None = None,
+        user: int | None = None,
     ) -> None:
         self._node = _native.DeviceNode(
             _scenario_data(scenario),
@@ -230,6 +237,7 @@ class DeviceNode:
             watchdog_timeout=watchdog_timeout,
             watchdog_ramp=watchdog_ramp,
             record=None if record is None else os.fspath(record),
+            user=user,
         )
 
     def handshake(self, now: float) -> bool:

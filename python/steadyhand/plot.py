@@ -11,6 +11,8 @@ carries the trace column it draws as its ``gid`` (``"x_m"``, ``"f_e"``, ...; in
   ``fig5-tau2``, ``fig5-both``);
 - :func:`figure6` — figure 6: the model-error case (preset ``fig6``: m̂ = 0.3 kg, b̂ = 5 N·s/m);
 - :func:`compare` — one scenario under several compensators, side by side;
+- :func:`shared` — a shared scene (preset ``shared-push``): a top view of the bodies' paths
+  and each user's probe, and each user's force over time;
 - :func:`plot_trace` — the layout they share, for any trace.
 
 For N-DOF traces the component ``axis`` (default 0) is drawn.
@@ -24,13 +26,13 @@ from typing import TYPE_CHECKING, Any, Literal, cast
 import numpy as np
 
 from ._scenario import Scenario
-from ._sim import Trace, simulate
+from ._sim import SharedTrace, Trace, simulate_shared
 
 if TYPE_CHECKING:
     from matplotlib.axes import Axes
     from matplotlib.figure import Figure
 
-__all__ = ["compare", "figure4", "figure5", "figure6", "plot_trace"]
+__all__ = ["compare", "figure4", "figure5", "figure6", "plot_trace", "shared"]
 
 FIGSIZE = (8.0, 6.0)
 """Size (inches) of the single-trace figures; at the default 100 dpi, 800 × 600 pixels."""
@@ -123,6 +125,8 @@ def plot_trace(
 
 
 def _trace_of(trace: Trace | None, preset: str, compensator: str) -> Trace:
+    from ._sim import simulate
+
     return trace if trace is not None else simulate(Scenario.preset(preset), compensator)
 
 
@@ -181,6 +185,8 @@ def compare(
 
         s = Scenario.preset(scenario) if isinstance(scenario, str) else scenario
         names = list(compensators) if compensators is not None else all_compensators()
+        from ._sim import simulate
+
         traces = [simulate(s, c) for c in names]
     if not traces:
         raise ValueError("compare() needs at least one compensator or trace")
@@ -195,5 +201,61 @@ def compare(
         )
         axes[1, col].set_xlabel("time (s)")
     fig.suptitle(f"{traces[0].scenario.name}: compensators compared")
+    fig.tight_layout()
+    return cast("Figure", fig)
+
+
+def shared(
+    trace: SharedTrace | None = None,
+    *,
+    preset: str = "shared-push",
+    compensator: str = "mmsp",
+    figsize: tuple[float, float] = COMPARE_FIGSIZE,
+) -> Figure:
+    """A shared scene: on the left a top view (x, y) of every moving body's path (a dot where
+    it started, a square where it ended), each user's probe path and the target; on the right
+    each user's felt force ‖α F_e(t − τ2)‖ over time. Simulates ``preset`` (default
+    ``shared-push``) unless ``trace`` is given. Lines carry ``gid``s ``"body:NAME"``,
+    ``"probe:USER"`` and ``"force:USER"``."""
+    plt = _pyplot()
+    tr = trace if trace is not None else simulate_shared(preset, compensator)
+    fig, (top, force) = plt.subplots(1, 2, figsize=figsize)
+    for name, body in tr.bodies.items():
+        p = body.position
+        if np.ptp(p[:, :2], axis=0).max() < 1e-4:
+            continue  # it did not move: the floor, a stop
+        (line,) = top.plot(p[:, 0], p[:, 1], lw=2, label=name, gid=f"body:{name}")
+        top.plot(p[0, 0], p[0, 1], "o", color=line.get_color())
+        top.plot(p[-1, 0], p[-1, 1], "s", color=line.get_color())
+    origins = [u.origin or [0.0, 0.0, 0.0] for u in tr.scenario.users] or [[0.0, 0.0, 0.0]]
+    t = None
+    for i, (name, user) in enumerate(zip(tr.names, tr.users)):
+        x_e = user.x_e if user.x_e.ndim == 2 else user.x_e[:, None]
+        if x_e.shape[1] >= 2:
+            o = origins[i] if i < len(origins) else [0.0, 0.0, 0.0]
+            top.plot(
+                o[0] + x_e[:, 0], o[1] + x_e[:, 1], ":", lw=1, label=f"{name}'s probe",
+                gid=f"probe:{name}",
+            )
+        f = user.f_e_recv if user.f_e_recv.ndim == 1 else np.linalg.norm(user.f_e_recv, axis=1)
+        t = user.t
+        rt = user.tau1[0] + user.tau2[0]
+        force.plot(
+            t, np.abs(f), lw=1, label=f"{name} (round trip {rt * 1000:.0f} ms)", gid=f"force:{name}"
+        )
+    target = (tr.scenario.world or {}).get("target")
+    if target:
+        top.plot(target["position"][0], target["position"][1], "x", ms=12, color="k", label="target")
+    top.set_xlabel("x (m)")
+    top.set_ylabel("y (m)")
+    top.set_title("top view")
+    top.axis("equal")
+    top.legend(fontsize="small")
+    force.set_xlabel("time (s)")
+    force.set_ylabel("felt force (N)")
+    force.set_title("each user's force")
+    force.legend(fontsize="small")
+    verdict = "bounded" if tr.bounded else "NOT bounded"
+    fig.suptitle(f"{tr.scenario.name} · {tr.compensator} · {len(tr.users)} users · {verdict}")
     fig.tight_layout()
     return cast("Figure", fig)

@@ -165,8 +165,14 @@ def test_a_live_demo_recording_validates_and_its_frames_decode_by_the_documented
                 frame = message.data
                 magic, version, kind, dof, flags = struct.unpack_from("<4sBBBB", frame)
                 (n,) = struct.unpack_from("<H", frame, 32)
-                assert (magic, version, dof, flags) == (b"SHND", 1, 1, 0)
+                assert (magic, version, dof, flags) == (b"SHND", 2, 1, 0)
                 assert len(frame) == 36 + n + 4
+                if kind == 1:  # Hello: session id, rate, seat (user, users), 4 zero bytes
+                    assert n == 24
+                    user, users, pad = struct.unpack_from("<HHI", frame, 36 + 16)
+                    assert pad == 0
+                    # The device asks for any user; the single-user VE gives it user 0 of 1.
+                    assert (user, users) == ((0xFFFF, 0) if role == "device" else (0, 1))
                 kinds.add(kind)
         # Hello and Bye, and the state this node sends: DeviceState (4) or EnvironmentForce (5).
         assert {1, 2, 4 if role == "device" else 5} <= kinds

@@ -25,6 +25,7 @@ EXPECTED = {
     "fig5-both.png": (800, 600),
     "fig6.png": (800, 600),
     "compare.png": (1100, 600),
+    "shared-push.png": (1100, 600),
 }
 
 
@@ -133,3 +134,20 @@ def test_missing_matplotlib_gives_a_clear_error() -> None:
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert "steadyhand.plot needs matplotlib" in out.stdout
+
+
+def test_shared_figure_draws_the_box_path_and_each_users_force() -> None:
+    trace = sh.simulate_shared("shared-push")
+    fig = plot.shared(trace)
+    try:
+        lines = _lines(fig)
+        box = lines["body:box"]
+        np.testing.assert_array_equal(box.get_xdata(), trace.bodies["box"].position[:, 0])  # type: ignore[attr-defined]
+        assert "body:floor" not in lines, "bodies that did not move are left out"
+        for name, user in zip(trace.names, trace.users):
+            f = lines[f"force:{name}"]
+            np.testing.assert_allclose(f.get_ydata(), np.linalg.norm(user.f_e_recv, axis=1))  # type: ignore[attr-defined]
+            assert f"probe:{name}" in lines
+        assert "2 users" in fig._suptitle.get_text()  # type: ignore[attr-defined]
+    finally:
+        plt.close(fig)

@@ -23,22 +23,22 @@ use super::sim::parse_compensator;
 pub struct DemoArgs {
     /// Transport: udp (127.0.0.1) | shm (iceoryx2).
     #[arg(long, value_enum, default_value = "udp")]
-    transport: Transport,
+    pub transport: Transport,
     /// Scenario for device, model, operator and VE (preset or TOML file).
     #[arg(long, default_value = "fig4")]
-    scenario: String,
+    pub scenario: String,
     /// Scenario whose delays the emulator applies (τ1 device → VE, τ2 VE → device).
     #[arg(long, default_value = "fig5-both")]
     profile: String,
     /// Constant delay in both directions instead of the profile (s).
     #[arg(long, value_name = "S", value_parser = args::one_way_delay)]
-    delay: Option<f64>,
+    pub delay: Option<f64>,
     /// Session length (s).
     #[arg(long, value_name = "S", default_value_t = 10.0, value_parser = args::demo_duration)]
-    duration: f64,
+    pub duration: f64,
     /// Compensator: none | smith | wave | tdpa | mmsp.
     #[arg(long, default_value = "mmsp", value_parser = parse_compensator)]
-    compensator: CompensatorKind,
+    pub compensator: CompensatorKind,
     /// Loop rate of both nodes (Hz).
     #[arg(long, default_value_t = 1000.0, value_parser = args::rate)]
     rate: f64,
@@ -53,10 +53,14 @@ pub struct DemoArgs {
     seed: u64,
     /// Print the final table as one JSON object.
     #[arg(long)]
-    json: bool,
+    pub json: bool,
     /// Record both nodes to MCAP: the device to FILE.mcap, the VE to FILE.ve.mcap next to it.
     #[arg(long, value_name = "FILE.mcap")]
-    record: Option<PathBuf>,
+    pub record: Option<PathBuf>,
+    /// A shared scenario (e.g. `--scenario shared-push`): run this many of its users, each
+    /// a device with their own delays, against one shared VE.
+    #[arg(long, value_name = "K")]
+    pub users: Option<usize>,
 }
 
 /// Where the VE node's recording goes when the device records to `device`: `run.mcap` →
@@ -67,7 +71,12 @@ pub fn ve_recording_path(device: &Path) -> PathBuf {
 }
 
 impl DemoArgs {
-    fn live(&self, peer: Option<SocketAddr>, bind: Option<SocketAddr>, service: &str) -> LiveArgs {
+    pub fn live(
+        &self,
+        peer: Option<SocketAddr>,
+        bind: Option<SocketAddr>,
+        service: &str,
+    ) -> LiveArgs {
         LiveArgs {
             transport: self.transport,
             bind,
@@ -89,7 +98,10 @@ impl DemoArgs {
     }
 }
 
-fn serve_command(args: &DemoArgs, live: &LiveArgs) -> Result<Command, Box<dyn std::error::Error>> {
+pub fn serve_command(
+    args: &DemoArgs,
+    live: &LiveArgs,
+) -> Result<Command, Box<dyn std::error::Error>> {
     let mut cmd = Command::new(std::env::current_exe()?);
     cmd.arg("serve")
         .args(["--transport", if live.transport == Transport::Udp { "udp" } else { "shm" }])
@@ -143,7 +155,7 @@ fn serve_command(args: &DemoArgs, live: &LiveArgs) -> Result<Command, Box<dyn st
 }
 
 /// Waits for the child up to `timeout`, then kills it; returns its stdout and stderr.
-fn collect(mut child: Child, timeout: Duration) -> (bool, String, String) {
+pub fn collect(mut child: Child, timeout: Duration) -> (bool, String, String) {
     let start = Instant::now();
     let exited = loop {
         match child.try_wait() {
@@ -167,6 +179,9 @@ fn collect(mut child: Child, timeout: Duration) -> (bool, String, String) {
 }
 
 pub fn run(args: DemoArgs, stop: &AtomicBool) -> Result<(), Box<dyn std::error::Error>> {
+    if let Some(users) = args.users {
+        return super::demo_shared::run(&args, users, stop);
+    }
     let service = format!("steadyhand-demo-{}", std::process::id());
     // UDP: bind the device socket first (its address is known), reserve a port for the VE.
     let (device_socket, device_addr, serve_addr) = match args.transport {
@@ -196,6 +211,7 @@ pub fn run(args: DemoArgs, stop: &AtomicBool) -> Result<(), Box<dyn std::error::
         watchdog_timeout_ms: 100,
         watchdog_ramp_ms: 200,
         wait_for_peer: 15.0,
+        user: None,
     };
     let device = run_session(&device_args, device_socket, Some(&bar), stop);
     bar.finish_and_clear();

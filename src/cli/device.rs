@@ -13,6 +13,7 @@ use steadyhand::runtime::{
     DeviceNode, DeviceNodeConfig, DeviceSpec, Host, HostError, LoopSummary, NodeRecorder, Pacer,
     RecordingReport, RttSummary, SimulatedDevice, WatchdogConfig,
 };
+use steadyhand::transport::ANY_USER;
 use steadyhand::{BoundednessRule, Scenario};
 
 use super::args;
@@ -35,6 +36,45 @@ pub struct DeviceArgs {
     /// How long to wait for the VE to answer before giving up (s).
     #[arg(long, default_value_t = 10.0, value_parser = args::wait_for_peer)]
     pub wait_for_peer: f64,
+    /// Which user of a shared scene to be (0..K−1). With a shared scenario this device is
+    /// that user: their device, model, operator and τ1, and over iceoryx2 the service
+    /// `{service}/user{I}`. Without it, a single-user VE takes the device as user 0.
+    #[arg(long, value_name = "I")]
+    pub user: Option<u16>,
+}
+
+impl DeviceArgs {
+    /// The scenario this device runs (a shared scenario's user `--user`), the user it asks
+    /// for, and its link options (the iceoryx2 service of that user).
+    fn own_scenario(&self) -> Result<(Scenario, u16, LiveArgs), Box<dyn std::error::Error>> {
+        let scenario = self.live.load_scenario()?;
+        if !scenario.is_shared() {
+            return Ok((scenario, self.user.unwrap_or(ANY_USER), self.live.clone()));
+        }
+        let users = scenario.user_scenarios()?;
+        let Some(user) = self.user else {
+            return Err(format!(
+                "--user: `{}` is a shared scenario; say which of its {} users this device is \
+                 (--user 0..{})",
+                scenario.name,
+                users.len(),
+                users.len() - 1
+            )
+            .into());
+        };
+        let Some(own) = users.get(usize::from(user)) else {
+            return Err(format!(
+                "--user {user}: `{}` has {} users (0..{})",
+                scenario.name,
+                users.len(),
+                users.len() - 1
+            )
+            .into());
+        };
+        let mut live = self.live.clone();
+        live.service = format!("{}/user{user}", self.live.service);
+        Ok((own.clone(), user, live))
+    }
 }
 
 /// The device node's final report.
@@ -88,7 +128,8 @@ pub fn run_session(
     progress: Option<&ProgressBar>,
     stop: &AtomicBool,
 ) -> Result<DeviceReport, Box<dyn std::error::Error>> {
-    let scenario = args.live.scenario()?;
+    let (scenario, user, live) = args.own_scenario()?;
+    let args = &DeviceArgs { live, user: Some(user), ..args.clone() };
     match scenario.dof {
         1 => session::<1>(args, &scenario, udp, progress, stop),
         2 => session::<2>(args, &scenario, udp, progress, stop),
@@ -117,6 +158,7 @@ fn session<const N: usize>(
             timeout: Duration::from_millis(args.watchdog_timeout_ms),
             ramp: Duration::from_millis(args.watchdog_ramp_ms),
         },
+        user: args.user.unwrap_or(ANY_USER),
         ..DeviceNodeConfig::from_scenario(scenario)
     };
     let node = DeviceNode::new(device, config)?;

@@ -17,7 +17,7 @@ use clap::Args;
 use serde::Serialize;
 use serde_json::{Value, json};
 use steadyhand::record::{Recording, Table, schema};
-use steadyhand::transport::{PacketKind, decode};
+use steadyhand::transport::decode;
 use steadyhand::{BoundednessRule, Metrics};
 
 #[derive(Debug, Args)]
@@ -133,14 +133,7 @@ fn packet_kinds(rec: &Recording) -> Value {
     for (topic, frames) in &rec.frames {
         let mut kinds: BTreeMap<&str, u64> = BTreeMap::new();
         for (_, bytes) in frames.iter() {
-            let name = match decode(bytes).map(|p| p.kind()) {
-                Ok(PacketKind::Hello) => "hello",
-                Ok(PacketKind::Bye) => "bye",
-                Ok(PacketKind::Heartbeat) => "heartbeat",
-                Ok(PacketKind::DeviceState) => "device_state",
-                Ok(PacketKind::EnvironmentForce) => "environment_force",
-                Err(_) => "undecodable",
-            };
+            let name = decode(bytes).map_or("undecodable", |p| p.kind().name());
             *kinds.entry(name).or_default() += 1;
         }
         out.insert(topic.clone(), json!(kinds));

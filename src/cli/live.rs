@@ -93,8 +93,8 @@ pub enum Role {
 }
 
 impl LiveArgs {
-    /// The scenario, with `--rate` setting its step.
-    pub fn scenario(&self) -> Result<Scenario, Box<dyn std::error::Error>> {
+    /// The scenario, with `--rate` setting its step (a shared one too).
+    pub fn load_scenario(&self) -> Result<Scenario, Box<dyn std::error::Error>> {
         let mut s = super::load_scenario(&self.scenario)?;
         s.dt = 1.0 / self.rate;
         Ok(s)

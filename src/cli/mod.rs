@@ -3,12 +3,14 @@
 mod args;
 mod compare;
 mod demo;
+mod demo_shared;
 mod device;
 mod inspect;
 mod live;
 mod margins;
 mod presets;
 mod serve;
+mod serve_shared;
 mod sim;
 mod trace;
 

@@ -18,12 +18,17 @@ use super::trace::TraceWriter;
 pub struct ServeArgs {
     #[command(flatten)]
     pub live: LiveArgs,
-    /// Exit when the device ends its session with Bye.
+    /// Exit when the device ends its session with Bye (a shared VE: when every user who came
+    /// has).
     #[arg(long)]
     pub until_bye: bool,
     /// Use the newest device sample as it is, without smooth playout between arrivals.
     #[arg(long)]
     pub no_smoothing: bool,
+    /// A shared scenario: open one iceoryx2 service per user (`{service}/user{i}`) beside the
+    /// UDP socket, so devices may come over either.
+    #[arg(long)]
+    pub with_shm: bool,
     /// Stop (as on SIGTERM) when stdin reaches end of file: the demo holds the other end of
     /// the pipe, so its VE child ends with it however it ends.
     #[arg(long, hide = true)]
@@ -60,7 +65,10 @@ pub struct ServeReport {
 }
 
 pub fn run(args: ServeArgs, stop: &AtomicBool) -> Result<(), Box<dyn std::error::Error>> {
-    let scenario = args.live.scenario()?;
+    let scenario = args.live.load_scenario()?;
+    if scenario.is_shared() {
+        return super::serve_shared::run(&args, &scenario, stop);
+    }
     let report = match scenario.dof {
         1 => serve::<1>(&args, &scenario, stop),
         2 => serve::<2>(&args, &scenario, stop),

@@ -7,7 +7,7 @@ use std::path::PathBuf;
 use clap::Args;
 use steadyhand::record::SessionInfo;
 use steadyhand::record::{Compression, write_trace};
-use steadyhand::{CompensatorKind, Metrics, simulate};
+use steadyhand::{CompensatorKind, Metrics, Scenario, simulate};
 
 #[derive(Debug, Args)]
 pub struct SimArgs {
@@ -23,7 +23,8 @@ pub struct SimArgs {
     /// or τ1(0) + τ2(0)).
     #[arg(long, value_name = "S", value_parser = super::args::round_trip)]
     delay_estimate: Option<f64>,
-    /// Write the whole trace as CSV to this file.
+    /// Write the whole trace as CSV to this file (a shared scenario: one file per user,
+    /// `FILE.{user}.csv`).
     #[arg(long, value_name = "FILE")]
     csv: Option<PathBuf>,
     /// Print the metrics as one JSON object instead of a table.
@@ -46,6 +47,9 @@ pub fn run(args: SimArgs) -> Result<(), Box<dyn std::error::Error>> {
     }
     if let Some(e) = args.delay_estimate {
         scenario.baselines.smith.delay_estimate = Some(e);
+    }
+    if scenario.is_shared() {
+        return run_shared(&args, &scenario);
     }
     let trace = simulate(&scenario, args.compensator)?;
     if let Some(path) = &args.csv {
@@ -71,4 +75,92 @@ pub fn run(args: SimArgs) -> Result<(), Box<dyn std::error::Error>> {
         }
     }
     Ok(())
+}
+
+/// A shared scenario: every user in one world; one metrics table per user and the world's
+/// line (target, energy books).
+fn run_shared(args: &SimArgs, scenario: &Scenario) -> Result<(), Box<dyn std::error::Error>> {
+    if args.record.is_some() {
+        return Err("--record: recording a shared run is not supported yet".into());
+    }
+    let run = steadyhand::physics::simulate(scenario, &[args.compensator])?;
+    if let Some(path) = &args.csv {
+        for (name, trace) in run.names.iter().zip(&run.users) {
+            let path = user_path(path, name);
+            let file = File::create(&path)
+                .map_err(|e| format!("cannot create {}: {e}", path.display()))?;
+            trace.write_csv(BufWriter::new(file))?;
+        }
+    }
+    let metrics: Vec<Metrics> = run.users.iter().map(Metrics::of).collect();
+    if args.json {
+        let users: Vec<_> = run
+            .names
+            .iter()
+            .zip(&metrics)
+            .map(|(name, m)| serde_json::json!({ "name": name, "metrics": m }))
+            .collect();
+        let energy = run.energy.as_ref().map(|e| {
+            serde_json::json!({
+                "entered": e.entered, "stored": e.stored,
+                "dissipated": e.dissipated, "generated_max": e.generated_max,
+                "burst_max": e.burst_max,
+            })
+        });
+        let target = run.target_distance.map(|t| {
+            serde_json::json!({
+                "final_distance": t.final_distance, "min_distance": t.min_distance,
+                "tolerance": t.tolerance, "reached": t.reached(),
+            })
+        });
+        let out =
+            serde_json::json!({ "users": users, "world": { "energy": energy, "target": target } });
+        println!("{out}");
+        return Ok(());
+    }
+    println!(
+        "scenario {} · compensator {} · {} s · {} users · {} world",
+        scenario.name,
+        args.compensator,
+        scenario.duration,
+        run.users.len(),
+        scenario.world.as_ref().map_or("probes", |w| w.kind())
+    );
+    for (name, m) in run.names.iter().zip(&metrics) {
+        println!("  {name}");
+        for (metric, value, unit) in m.table() {
+            println!("    {metric:<24} {value:>14} {unit}");
+        }
+    }
+    if let Some(t) = run.target_distance {
+        println!(
+            "  target: {:.3} m from it at the end (closest {:.3} m, tolerance {} m): {}",
+            t.final_distance,
+            t.min_distance,
+            t.tolerance,
+            if t.reached() { "reached" } else { "not reached" }
+        );
+    }
+    if let Some(e) = &run.energy {
+        println!(
+            "  energy: {:.4} J entered, {:.4} J stored, {:.4} J dissipated; generated beyond \
+             what entered {:.2e} J, largest burst {:.2e} J",
+            e.entered.iter().sum::<f64>(),
+            e.stored,
+            e.dissipated,
+            e.generated_max,
+            e.burst_max
+        );
+    }
+    Ok(())
+}
+
+/// `trace.csv` → `trace.near.csv`: one file per user.
+fn user_path(path: &std::path::Path, user: &str) -> PathBuf {
+    let stem = path.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default();
+    let name = match path.extension() {
+        Some(ext) => format!("{stem}.{user}.{}", ext.to_string_lossy()),
+        None => format!("{stem}.{user}"),
+    };
+    path.with_file_name(name)
 }

@@ -77,6 +77,35 @@ pub enum ParamError {
     Toml(TomlError),
 }
 
+impl ParamError {
+    /// The same error with its field moved under `prefix` (`device.mass` becomes
+    /// `users[1].device.mass`): for checks run on a part of a larger document.
+    pub fn within(self, prefix: &str) -> Self {
+        let put = |field: String| format!("{prefix}.{field}");
+        match self {
+            ParamError::NotPositive { field, value } => {
+                ParamError::NotPositive { field: put(field), value }
+            }
+            ParamError::Negative { field, value } => {
+                ParamError::Negative { field: put(field), value }
+            }
+            ParamError::NotFinite { field, value } => {
+                ParamError::NotFinite { field: put(field), value }
+            }
+            ParamError::WrongLength { field, expected, got } => {
+                ParamError::WrongLength { field: put(field), expected, got }
+            }
+            ParamError::Invalid { field, reason } => {
+                ParamError::Invalid { field: put(field), reason }
+            }
+            ParamError::Implausible { field, value, range } => {
+                ParamError::Implausible { field: put(field), value, range }
+            }
+            other @ (ParamError::UnknownPreset(_) | ParamError::Toml(_)) => other,
+        }
+    }
+}
+
 /// A TOML syntax or type error, as one line: ``line 12, key `device.mass`: invalid type: string
 /// "a", expected f64``. The line or the key is left out where the parser does not know it.
 #[derive(Debug, Clone, PartialEq, Eq)]

@@ -44,7 +44,9 @@ pub mod scenario;
 pub mod shared;
 pub mod sim;
 pub mod trace;
+pub mod users;
 pub mod world;
+pub mod world_config;
 
 pub use compensator::{
     BackwardSample, BaselineParams, CompensatorKind, CompensatorParams, DeviceCommand, DeviceHalf,
@@ -63,7 +65,9 @@ pub use scenario::Scenario;
 pub use shared::SharedSimulator;
 pub use sim::{Simulator, UserLoop, simulate};
 pub use trace::Trace;
+pub use users::UserConfig;
 pub use world::{ProbeWorld, World};
+pub use world_config::WorldConfig;
 
 /// Largest number of degrees of freedom a scenario, trace or packet may have.
 pub const MAX_DOF: usize = 6;

@@ -97,6 +97,11 @@ impl PlausibleRange {
         }
     }
 
+    /// [`PlausibleRange::check`] on every component of `values`, named `field[i]`.
+    pub fn check_all(&self, field: &str, values: &[f64]) -> Result<(), ParamError> {
+        values.iter().enumerate().try_for_each(|(i, x)| self.check(&format!("{field}[{i}]"), *x))
+    }
+
     /// `value` with this range's unit, formatted as in messages (`1e308 N`).
     pub fn quantity(&self, value: f64) -> String {
         with_unit(number(value), self.unit)
@@ -173,6 +178,15 @@ pub const ADMITTANCE_CAP: PlausibleRange = PlausibleRange::above(0.0, 1e12, "m/(
 /// TDPA's force floor.
 pub const FORCE_FLOOR: PlausibleRange = PlausibleRange::closed(0.0, 1e4, "N");
 
+/// Sizes of bodies and probes in a rigid world, tolerances (a workspace is well under 1 m).
+pub const LENGTH: PlausibleRange = PlausibleRange::above(0.0, 100.0, "m");
+/// Gravity and other accelerations (Earth: 9.81 m/s²).
+pub const ACCELERATION: PlausibleRange = PlausibleRange::closed(-1e3, 1e3, "m/s²");
+/// Coulomb friction coefficients (rubber on rubber ≈ 1–2).
+pub const FRICTION: PlausibleRange = PlausibleRange::closed(0.0, 100.0, "");
+/// Dimensionless ratios such as a damping ratio.
+pub const RATIO: PlausibleRange = PlausibleRange::closed(0.0, 1e3, "");
+
 /// Most steps of `dt` the largest delay of a channel may span (1000 s at 1 kHz): the
 /// simulator allocates a buffer of that many samples up front.
 pub const MAX_DELAY_STEPS: u64 = 1_000_000;
@@ -204,10 +218,6 @@ pub(crate) fn check_scenario(s: &Scenario) -> Result<(), ParamError> {
     baselines(&s.baselines)
 }
 
-fn components(field: &str, v: &[f64], range: &PlausibleRange) -> Result<(), ParamError> {
-    v.iter().enumerate().try_for_each(|(i, x)| range.check(&format!("{field}[{i}]"), *x))
-}
-
 /// A signal whose values are in `value` units and whose slopes are in `rate` units.
 fn signal(
     field: &str,
@@ -235,7 +245,7 @@ fn signal(
         }
         Signal::Sampled { dt, values } => {
             SPACING.check(&f("dt"), *dt)?;
-            components(&f("values"), values, value)
+            value.check_all(&f("values"), values)
         }
     }
 }
@@ -244,14 +254,14 @@ fn operator(op: &OperatorConfig) -> Result<(), ParamError> {
     match op {
         OperatorConfig::Force { signal: s, direction } => {
             signal("operator.signal", s, &FORCE, &FORCE_RATE)?;
-            components("operator.direction", direction.as_deref().unwrap_or_default(), &DIRECTION)
+            DIRECTION.check_all("operator.direction", direction.as_deref().unwrap_or_default())
         }
         OperatorConfig::Impedance { stiffness, damping, target, direction, origin } => {
             STIFFNESS.check("operator.stiffness", *stiffness)?;
             DAMPING.check("operator.damping", *damping)?;
             signal("operator.target", target, &POSITION, &SPEED)?;
-            components("operator.direction", direction.as_deref().unwrap_or_default(), &DIRECTION)?;
-            components("operator.origin", origin.as_deref().unwrap_or_default(), &POSITION)
+            DIRECTION.check_all("operator.direction", direction.as_deref().unwrap_or_default())?;
+            POSITION.check_all("operator.origin", origin.as_deref().unwrap_or_default())
         }
     }
 }
@@ -263,8 +273,8 @@ fn environment(env: &EnvironmentConfig) -> Result<(), ParamError> {
     DAMPING.check("environment.probe.damping", env.probe.damping)?;
     for (i, w) in env.walls.iter().enumerate() {
         let f = |name: &str| format!("environment.walls[{i}].{name}");
-        components(&f("position"), &w.position, &POSITION)?;
-        components(&f("normal"), &w.normal, &DIRECTION)?;
+        POSITION.check_all(&f("position"), &w.position)?;
+        DIRECTION.check_all(&f("normal"), &w.normal)?;
         STIFFNESS.check(&f("stiffness"), w.stiffness)?;
         DAMPING.check(&f("damping"), w.damping)?;
     }
@@ -289,7 +299,7 @@ fn delay(field: &str, d: &DelayProfile) -> Result<(), ParamError> {
         }
         DelayProfile::PerStep { dt, values } => {
             SPACING.check(&f("dt"), *dt)?;
-            components(&f("values"), values, &DELAY)
+            DELAY.check_all(&f("values"), values)
         }
     }
 }

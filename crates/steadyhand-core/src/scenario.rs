@@ -33,6 +33,8 @@ use crate::environment::EnvironmentConfig;
 use crate::error::{ParamError, TomlError, finite, positive};
 use crate::model::MassDamperParams;
 use crate::operator::OperatorConfig;
+use crate::users::UserConfig;
+use crate::world_config::WorldConfig;
 
 /// Largest number of steps a scenario may ask for (≈ 11.6 days at 1 kHz): a guard against a
 /// typo allocating all memory for the trace.
@@ -81,6 +83,13 @@ pub struct Scenario {
     /// Settings of the classic Smith predictor, wave variables and TDPA (optional table).
     #[serde(default, skip_serializing_if = "BaselineParams::is_default")]
     pub baselines: BaselineParams,
+    /// The users of a shared scenario ([`crate::users`]); empty: one user, the top level.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub users: Vec<UserConfig>,
+    /// The world the users touch ([`crate::world_config`]); none: one probe per user among
+    /// `environment.walls`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub world: Option<WorldConfig>,
 }
 
 fn default_dt() -> f64 {
@@ -124,7 +133,8 @@ impl Scenario {
         self.delays.tau1.validate("delays.tau1")?;
         self.delays.tau2.validate("delays.tau2")?;
         self.baselines.validate("baselines")?;
-        crate::limits::check_scenario(self)
+        crate::limits::check_scenario(self)?;
+        self.validate_shared()
     }
 
     /// Number of steps the simulation runs: `round(duration / dt)`.

@@ -314,9 +314,14 @@ fn simulate_n<const N: usize>(
     Ok(Simulator::<N>::with_compensator(scenario, kind)?.run())
 }
 
-/// Simulates `scenario` with compensator `kind` for its whole duration, whatever its DOF.
+/// Simulates the single-user `scenario` with compensator `kind` for its whole duration,
+/// whatever its DOF. A shared scenario (`[[users]]` or `[world]`) is an error: its users are
+/// simulated together by `steadyhand_world::simulate` (or a [`crate::SharedSimulator`]).
 pub fn simulate(scenario: &Scenario, kind: CompensatorKind) -> Result<Trace, ParamError> {
     scenario.validate()?;
+    scenario.require_single_user(
+        "the single-user simulator (shared scenarios run in steadyhand_world::simulate)",
+    )?;
     match scenario.dof {
         1 => simulate_n::<1>(scenario, kind),
         2 => simulate_n::<2>(scenario, kind),

@@ -34,12 +34,20 @@ pub trait World<const N: usize> {
 
     /// Puts port `port`'s probe at (x, ẋ) at the start of its user's session, moved out of
     /// any solid it would be inside (a probe never starts buried, where contact would fling it
-    /// out).
+    /// out); a parked probe ([`World::park_port`]) is back in the world after it.
     fn place_probe(&mut self, port: usize, x: &Vector<N>, v: &Vector<N>);
 
     /// Port `port`'s probe back to its initial state (its user's session starts over); the
     /// rest of the world is left as it is.
     fn reset_port(&mut self, port: usize);
+
+    /// Takes port `port`'s probe out of the world because its user left (Bye, or silence): it
+    /// stops touching anything and the world ignores its reference until
+    /// [`World::place_probe`] puts it back for the user's next session. The default is
+    /// [`World::reset_port`], right for a world whose probes never touch anything shared.
+    fn park_port(&mut self, port: usize) {
+        self.reset_port(port);
+    }
 
     /// Port `port`'s probe position x_e and velocity ẋ_e.
     fn probe(&self, port: usize) -> (Vector<N>, Vector<N>);

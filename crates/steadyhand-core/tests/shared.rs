@@ -126,3 +126,32 @@ fn resetting_one_port_leaves_the_others_alone() {
     assert_eq!(world.probe(1).0, x1, "port 1 untouched");
     assert!(x1[0] > 0.19, "port 1 was pressed on the wall: {}", x1[0]);
 }
+
+#[test]
+fn shared_walls_keeps_three_users_with_varying_delays_bounded_for_60_s_and_none_does_not() {
+    let s = Scenario::preset("shared-walls").unwrap();
+    assert_eq!(s.duration, 60.0);
+    let users = s.user_scenarios().unwrap();
+    assert_eq!(users.len(), 3);
+    // Every user's delays vary over time, and no two users share them.
+    for (i, u) in users.iter().enumerate() {
+        let varies = |d: &DelayProfile| (0..600).any(|k| d.at(k as f64 * 0.1) != d.at(0.0));
+        assert!(varies(&u.delays.tau1), "user {i}: tau1 varies");
+        assert!(u.delays.tau1.is_causal() && u.delays.tau2.is_causal(), "user {i}: causal");
+        for other in &users[..i] {
+            assert_ne!(u.delays, other.delays);
+        }
+    }
+    let mmsp = run(&users, &[CompensatorKind::Mmsp; 3]);
+    for (i, trace) in mmsp.iter().enumerate() {
+        let m = Metrics::of(trace);
+        assert!(m.bounded, "user {i} with MMSP: {m:?}");
+        assert!(m.contact_fraction > 0.2, "user {i} presses on the wall: {m:?}");
+        assert_eq!(m.steps, 60_000);
+    }
+    let none = run(&users, &[CompensatorKind::None; 3]);
+    for (i, trace) in none.iter().enumerate() {
+        let m = Metrics::of(trace);
+        assert!(!m.bounded, "user {i} without compensation: {m:?}");
+    }
+}

@@ -332,6 +332,16 @@ fn simulate_impl<'py>(
     if let Some(path) = record {
         py.detach(|| record::record_trace(path, &scenario, kind, &trace))?;
     }
+    let columns = trace_columns(py, &trace)?;
+    Ok((columns, metrics_dict(py, &metrics)?, trace.dof, trace.dt))
+}
+
+/// A trace's columns as numpy arrays: shape (steps,) for 1-DOF and for t/tau1/tau2,
+/// (steps, dof) otherwise.
+fn trace_columns<'py>(
+    py: Python<'py>,
+    trace: &steadyhand_core::Trace,
+) -> PyResult<Bound<'py, PyDict>> {
     let (steps, dof) = (trace.len(), trace.dof);
     let columns = PyDict::new(py);
     for name in COLUMNS {
@@ -343,11 +353,95 @@ fn simulate_impl<'py>(
             columns.set_item(name, arr)?;
         }
     }
+    Ok(columns)
+}
+
+fn metrics_dict<'py>(py: Python<'py>, metrics: &Metrics) -> PyResult<Bound<'py, PyDict>> {
     let out = PyDict::new(py);
-    for (name, v) in data::metric_fields(&metrics) {
+    for (name, v) in data::metric_fields(metrics) {
         out.set_item(name, metric_to_py(py, v)?)?;
     }
-    Ok((columns, out, dof, trace.dt))
+    Ok(out)
+}
+
+/// Simulates a shared scenario (every user in one world) with one compensator per user (or
+/// one for all), with the GIL released.
+///
+/// Returns a dict: `users` (a list of `(columns, metrics)` as [`simulate`] returns them),
+/// `names`, `bodies` (name → `(positions (steps, 3), rotations (steps, 4))`), `energy` (a dict
+/// or None), `target` (a dict or None), `dof`, `dt`.
+#[pyfunction]
+fn simulate_shared<'py>(
+    py: Python<'py>,
+    scenario: &Bound<'py, PyAny>,
+    compensators: Vec<String>,
+) -> PyResult<Bound<'py, PyDict>> {
+    guarded(|| {
+        let kinds = compensators
+            .iter()
+            .map(|c| c.parse::<CompensatorKind>().map_err(param_err))
+            .collect::<PyResult<Vec<_>>>()?;
+        let scenario = scenario_from_py(scenario)?;
+        check_trace_size(&scenario)?;
+        let bytes = trace_bytes(&scenario).saturating_mul(scenario.user_count() as u64);
+        if bytes > MAX_TRACE_BYTES {
+            return Err(param_err(ParamError::Invalid {
+                field: "users".into(),
+                reason: format!(
+                    "{} traces of {} steps are too large",
+                    scenario.user_count(),
+                    scenario.steps()
+                ),
+            }));
+        }
+        let run = py.detach(|| {
+            guarded(|| steadyhand_world::simulate(&scenario, &kinds).map_err(param_err))
+        })?;
+        let out = PyDict::new(py);
+        let users = PyList::empty(py);
+        for trace in &run.users {
+            let metrics = Metrics::of(trace);
+            users.append((trace_columns(py, trace)?, metrics_dict(py, &metrics)?))?;
+        }
+        out.set_item("users", users)?;
+        out.set_item("names", run.names.clone())?;
+        let bodies = PyDict::new(py);
+        for body in &run.bodies {
+            let steps = body.positions.len();
+            let flat = |rows: &[[f64; 3]]| rows.iter().flatten().copied().collect::<Vec<f64>>();
+            let positions = PyArray1::from_vec(py, flat(&body.positions)).reshape([steps, 3])?;
+            let rotations: Vec<f64> = body.rotations.iter().flatten().copied().collect();
+            let rotations = PyArray1::from_vec(py, rotations).reshape([steps, 4])?;
+            bodies.set_item(&body.name, (positions, rotations))?;
+        }
+        out.set_item("bodies", bodies)?;
+        match &run.energy {
+            Some(e) => {
+                let d = PyDict::new(py);
+                d.set_item("entered", e.entered.clone())?;
+                d.set_item("stored", e.stored)?;
+                d.set_item("dissipated", e.dissipated)?;
+                d.set_item("generated_max", e.generated_max)?;
+                d.set_item("burst_max", e.burst_max)?;
+                out.set_item("energy", d)?;
+            }
+            None => out.set_item("energy", py.None())?,
+        }
+        match &run.target_distance {
+            Some(t) => {
+                let d = PyDict::new(py);
+                d.set_item("final_distance", t.final_distance)?;
+                d.set_item("min_distance", t.min_distance)?;
+                d.set_item("tolerance", t.tolerance)?;
+                d.set_item("reached", t.reached())?;
+                out.set_item("target", d)?;
+            }
+            None => out.set_item("target", py.None())?,
+        }
+        out.set_item("dof", scenario.dof)?;
+        out.set_item("dt", scenario.dt)?;
+        Ok(out)
+    })
 }
 
 struct Axis {
@@ -367,6 +461,8 @@ struct Sweep {
     axes: Vec<Axis>,
     shape: Vec<usize>,
     size: usize,
+    /// Users of a shared base scenario, 0 for a single-user one.
+    users: usize,
 }
 
 impl Sweep {
@@ -394,7 +490,8 @@ impl Sweep {
             .join(", ")
     }
 
-    fn run_point(&self, index: usize) -> PyResult<Metrics> {
+    /// The metrics of point `index`: one per user (one for a single-user scenario).
+    fn run_point(&self, index: usize) -> PyResult<Vec<Metrics>> {
         let (value, idx) = self.point(index);
         let fail =
             |e: String| Error::new_err(format!("sweep point ({}): {e}", self.describe(&idx)));
@@ -402,8 +499,13 @@ impl Sweep {
         if trace_bytes(&s) > MAX_TRACE_BYTES {
             return Err(fail(format!("a trace of {} steps is too large", s.steps())));
         }
+        if s.is_shared() {
+            let run =
+                steadyhand_world::simulate(&s, &[self.kind]).map_err(|e| fail(e.to_string()))?;
+            return Ok(run.users.iter().map(Metrics::of).collect());
+        }
         let trace = steadyhand_core::simulate(&s, self.kind).map_err(|e| fail(e.to_string()))?;
-        Ok(Metrics::of(&trace))
+        Ok(vec![Metrics::of(&trace)])
     }
 
     fn prepare(
@@ -414,7 +516,7 @@ impl Sweep {
         let kind: CompensatorKind = compensator.parse().map_err(param_err)?;
         let base = scenario_value(scenario)?;
         let checked = base.clone();
-        guarded(|| data::scenario_from_value(checked).map_err(param_err))?;
+        let checked_base = guarded(|| data::scenario_from_value(checked).map_err(param_err))?;
         let mut parsed = Vec::with_capacity(axes.len());
         for (name, raw) in axes {
             let path = data::parse_path(&name).map_err(param_err)?;
@@ -445,7 +547,8 @@ impl Sweep {
             .iter()
             .try_fold(1usize, |acc, &n| acc.checked_mul(n))
             .ok_or_else(|| param_err(data_err("sweep".into(), "the grid has too many points")))?;
-        Ok(Self { base, kind, axes: parsed, shape, size })
+        let users = if checked_base.is_shared() { checked_base.user_count() } else { 0 };
+        Ok(Self { base, kind, axes: parsed, shape, size, users })
     }
 
     fn run_impl<'py>(
@@ -456,9 +559,11 @@ impl Sweep {
     ) -> PyResult<Bound<'py, PyDict>> {
         let stop = stop.min(self.size);
         let start = start.min(stop);
-        let runs: Vec<Metrics> = py.detach(|| {
+        let runs: Vec<Vec<Metrics>> = py.detach(|| {
             guarded(|| (start..stop).into_par_iter().map(|i| self.run_point(i)).collect())
         })?;
+        // Point-major, then user: a shared sweep's arrays reshape to grid + (users,).
+        let runs: Vec<Metrics> = runs.into_iter().flatten().collect();
         let out = PyDict::new(py);
         for (name, col) in data::metric_columns(&runs) {
             match col {
@@ -489,6 +594,13 @@ impl Sweep {
     #[getter]
     fn size(&self) -> usize {
         self.size
+    }
+
+    /// Users of a shared base scenario (the result arrays gain a last axis of this length),
+    /// 0 for a single-user one.
+    #[getter]
+    fn users(&self) -> usize {
+        self.users
     }
 
     /// Grid shape, one entry per axis.
@@ -525,7 +637,7 @@ mod native {
     #[pymodule_export]
     use super::{
         Error, Sweep, compensator_names, delay_steps, from_toml, normalize, preset, preset_names,
-        simulate, step_count, to_toml, validate,
+        simulate, simulate_shared, step_count, to_toml, validate,
     };
 
     use pyo3::prelude::*;

@@ -19,12 +19,12 @@ use steadyhand_core::{
 use steadyhand_record::SessionInfo;
 use steadyhand_runtime::{
     DeviceNode as RsDeviceNode, DeviceNodeConfig, DeviceSpec, EnvironmentNode as RsEnvironmentNode,
-    EnvironmentNodeConfig, Host, HostError, HostReport, LinkSpec, Node, NodeRecorder,
+    EnvironmentNodeConfig, Host, HostError, HostReport, LinkSpec, Node, NodeError, NodeRecorder,
     SimulatedDevice, Transport, WatchdogConfig,
 };
 use steadyhand_transport::{
-    Body, DecodeError as RsDecodeError, DeviceState, EmulatorConfig, EnvironmentForce,
-    Packet as RsPacket, ShmRole, decode, encode_to_vec,
+    ANY_USER, Body, DecodeError as RsDecodeError, DeviceState, EmulatorConfig, EnvironmentForce,
+    Packet as RsPacket, Refusal, ShmRole, decode, encode_to_vec,
 };
 
 use crate::{Error, guarded, param_err, scenario_from_py};
@@ -108,7 +108,7 @@ macro_rules! build_dof {
 /// `steadyhand_transport::packet`). Payload fields that the kind does not carry are None.
 #[pyclass(frozen, module = "steadyhand._native", get_all)]
 pub struct Packet {
-    /// "hello", "bye", "heartbeat", "device_state" or "environment_force".
+    /// "hello", "bye", "heartbeat", "device_state", "environment_force" or "refused".
     kind: &'static str,
     /// Degrees of freedom.
     dof: usize,
@@ -130,6 +130,12 @@ pub struct Packet {
     session_id: Option<u64>,
     /// Step rate (hello).
     rate_hz: Option<f64>,
+    /// The user of a shared VE (hello: asked for or given, 65535 = any; refused: asked for).
+    user: Option<u16>,
+    /// How many users the VE serves (hello: 0 from a device; refused).
+    users: Option<u16>,
+    /// Why a session was refused: "full", "taken" or "no_such_user" (refused).
+    reason: Option<&'static str>,
 }
 
 #[pymethods]
@@ -142,20 +148,13 @@ impl Packet {
     }
 }
 
-fn kind_name(body: &Body) -> &'static str {
-    match body {
-        Body::Hello { .. } => "hello",
-        Body::Bye { .. } => "bye",
-        Body::Heartbeat => "heartbeat",
-        Body::DeviceState(_) => "device_state",
-        Body::EnvironmentForce(_) => "environment_force",
-    }
-}
+const REFUSALS: [(Refusal, &str); 3] =
+    [(Refusal::Full, "full"), (Refusal::Taken, "taken"), (Refusal::NoSuchUser, "no_such_user")];
 
 fn packet_to_py(p: &RsPacket) -> Packet {
     let d = usize::from(p.dof);
     let mut out = Packet {
-        kind: kind_name(&p.body),
+        kind: p.kind().name(),
         dof: d,
         sequence: p.sequence,
         sent_ns: p.sent_ns,
@@ -166,11 +165,22 @@ fn packet_to_py(p: &RsPacket) -> Packet {
         energy: None,
         session_id: None,
         rate_hz: None,
+        user: None,
+        users: None,
+        reason: None,
     };
     match p.body {
-        Body::Hello { session_id, rate_hz } => {
+        Body::Hello { session_id, rate_hz, user, users } => {
             out.session_id = Some(session_id);
             out.rate_hz = Some(rate_hz);
+            out.user = Some(user);
+            out.users = Some(users);
+        }
+        Body::Refused { session_id, user, users, reason } => {
+            out.session_id = Some(session_id);
+            out.user = Some(user);
+            out.users = Some(users);
+            out.reason = REFUSALS.iter().find(|(r, _)| *r == reason).map(|(_, n)| *n);
         }
         Body::Bye { session_id } => out.session_id = Some(session_id),
         Body::Heartbeat => {}
@@ -188,11 +198,13 @@ fn packet_to_py(p: &RsPacket) -> Packet {
 }
 
 /// Encodes one packet. `kind` is "hello", "bye", "heartbeat", "device_state" (needs `x`,
-/// `v`) or "environment_force" (needs `f`); vectors have `dof` components. Raises Error for
-/// an unknown kind, a wrong length or a non-finite value.
+/// `v`), "environment_force" (needs `f`) or "refused" (needs `reason`); vectors have `dof`
+/// components. Raises Error for an unknown kind or reason, a wrong length or a non-finite
+/// value.
 #[pyfunction]
 #[pyo3(signature = (kind, dof, sequence, sent_ns, echo_ns=0, *, x=None, v=None, f=None,
-                    energy=0.0, session_id=0, rate_hz=1000.0))]
+                    energy=0.0, session_id=0, rate_hz=1000.0, user=ANY_USER, users=0,
+                    reason=None))]
 #[allow(clippy::too_many_arguments)]
 pub fn encode_packet<'py>(
     py: Python<'py>,
@@ -207,6 +219,9 @@ pub fn encode_packet<'py>(
     energy: f64,
     session_id: u64,
     rate_hz: f64,
+    user: u16,
+    users: u16,
+    reason: Option<&str>,
 ) -> PyResult<Bound<'py, PyBytes>> {
     guarded(|| {
         check_dof(dof)?;
@@ -218,7 +233,20 @@ pub fn encode_packet<'py>(
             }
         };
         let body = match kind {
-            "hello" => Body::Hello { session_id, rate_hz },
+            "hello" => Body::Hello { session_id, rate_hz, user, users },
+            "refused" => {
+                let reason =
+                    reason.ok_or_else(|| value_err("a refused packet needs `reason`".into()))?;
+                let reason =
+                    REFUSALS.iter().find(|(_, n)| *n == reason).map(|(r, _)| *r).ok_or_else(
+                        || {
+                            value_err(format!(
+                                "unknown refusal `{reason}` (expected full, taken or no_such_user)"
+                            ))
+                        },
+                    )?;
+                Body::Refused { session_id, user, users, reason }
+            }
             "bye" => Body::Bye { session_id },
             "heartbeat" => Body::Heartbeat,
             "device_state" => {
@@ -607,12 +635,15 @@ fn link_spec(
     Ok(LinkSpec { transport, emulator })
 }
 
-/// A host error as a Python exception: opening or using the link is an `OSError`, the
-/// rest `steadyhand.Error`.
+/// A host error as a Python exception: opening or using the link is an `OSError`, a VE
+/// that refused the device a seat `ConnectionRefusedError`, the rest `steadyhand.Error`.
 fn host_err(e: HostError) -> PyErr {
     match e {
         HostError::Open { .. } | HostError::Link(_) | HostError::Send(_) | HostError::Recv(_) => {
             PyOSError::new_err(e.to_string())
+        }
+        HostError::Node(NodeError::Refused(_)) => {
+            pyo3::exceptions::PyConnectionRefusedError::new_err(e.to_string())
         }
         other => value_err(other.to_string()),
     }
@@ -746,6 +777,7 @@ impl EnvironmentNode {
         record: Option<&str>,
     ) -> PyResult<Self> {
         let s = scenario_from_py(scenario)?;
+        s.require_single_user("a live node").map_err(param_err)?;
         guarded(|| {
             let kind: CompensatorKind = compensator.parse().map_err(param_err)?;
             let spec = link_spec(transport, ShmRole::Environment, bind, peer, service, delay)?;
@@ -850,7 +882,7 @@ impl DeviceNode {
     #[new]
     #[pyo3(signature = (scenario, compensator="mmsp", *, transport="udp", bind=None, peer=None,
                         service="steadyhand", delay=0.0, max_force=20.0, watchdog_timeout=0.1,
-                        watchdog_ramp=0.2, record=None))]
+                        watchdog_ramp=0.2, record=None, user=None))]
     #[allow(clippy::too_many_arguments)]
     fn new(
         scenario: &Bound<'_, PyAny>,
@@ -864,8 +896,33 @@ impl DeviceNode {
         watchdog_timeout: f64,
         watchdog_ramp: f64,
         record: Option<&str>,
+        user: Option<u16>,
     ) -> PyResult<Self> {
-        let s = scenario_from_py(scenario)?;
+        let shared = scenario_from_py(scenario)?;
+        // A shared scenario's device is one of its users: theirs are the device, model,
+        // operator and τ1, and over iceoryx2 the service `{service}/user{i}`.
+        let (s, service) = if shared.is_shared() {
+            let Some(i) = user else {
+                return Err(Error::new_err(format!(
+                    "user: `{}` is a shared scenario; say which of its {} users this device is",
+                    shared.name,
+                    shared.user_count()
+                )));
+            };
+            let users = shared.user_scenarios().map_err(param_err)?;
+            let own = users.get(usize::from(i)).cloned().ok_or_else(|| {
+                Error::new_err(format!(
+                    "user {i}: `{}` has {} users (0..{})",
+                    shared.name,
+                    users.len(),
+                    users.len() - 1
+                ))
+            })?;
+            (own, format!("{service}/user{i}"))
+        } else {
+            (shared, service.to_owned())
+        };
+        let service = service.as_str();
         guarded(|| {
             let kind: CompensatorKind = compensator.parse().map_err(param_err)?;
             let watchdog = WatchdogConfig {
@@ -879,6 +936,7 @@ impl DeviceNode {
             let config = DeviceNodeConfig {
                 compensator: kind,
                 watchdog,
+                user: user.unwrap_or(ANY_USER),
                 ..DeviceNodeConfig::from_scenario(&s)
             };
             Ok(Self {

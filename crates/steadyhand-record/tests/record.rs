@@ -134,7 +134,7 @@ fn session_metadata_names_scenario_compensator_versions_and_seed() {
     assert_eq!(session["seed"], "none");
     assert_eq!(session["log_time"], "sim");
     assert_eq!(session["steadyhand_version"], env!("CARGO_PKG_VERSION"));
-    assert_eq!(session["wire_version"], "1");
+    assert_eq!(session["wire_version"], "2", "wire format 2: seats and Refused");
     assert_eq!(rec.scenario().unwrap().unwrap(), s);
 
     let live = SessionInfo::live("device", &s, CompensatorKind::Mmsp, 1000.0, Some(42)).unwrap();

@@ -4,7 +4,7 @@
 
 use std::time::Duration;
 
-use steadyhand_transport::{Body, EndpointStats, Inbound, Inbox, Packet};
+use steadyhand_transport::{ANY_USER, Body, EndpointStats, Inbound, Inbox, Packet, Refusal};
 
 use crate::NodeError;
 use crate::session::{Outbox, PeerEvent, Session};
@@ -56,12 +56,27 @@ impl Connection {
     fn handle_inbound(&mut self, now: Duration, inbound: Inbound) -> Received {
         match inbound {
             Inbound::State(p) => Received::State(p),
+            Inbound::Control(p) if self.refuse_seat(now, &p) => Received::Nothing,
             Inbound::Control(p) => match self.session.handle(now, &p, &mut self.outbox) {
                 Some(event) => Received::Peer(event),
                 None => Received::Nothing,
             },
             Inbound::Dropped => Received::Nothing,
         }
+    }
+
+    /// A VE's check of a device's Hello (a device's own seat announces 0 users and checks
+    /// nothing): one asking for another user than ours, or for one the VE does not have, is
+    /// answered with Refused and goes no further. Returns whether it was refused.
+    fn refuse_seat(&mut self, now: Duration, packet: &Packet) -> bool {
+        let Body::Hello { session_id, user, .. } = packet.body else { return false };
+        let (ours, users) = self.session.seat();
+        if users == 0 || user == ANY_USER || user == ours {
+            return false;
+        }
+        let reason = if user >= users { Refusal::NoSuchUser } else { Refusal::Taken };
+        self.refuse(now, session_id, user, users, reason);
+        true
     }
 
     /// The Hello timer (call once per tick).
@@ -73,6 +88,29 @@ impl Connection {
     pub fn send(&mut self, now: Duration, body: Body) {
         let echo = self.inbox.peer_sent_ns().unwrap_or(0);
         let packet = self.session.packet(now, echo, body);
+        self.outbox.push(packet);
+    }
+
+    /// Sets the seat our Hellos carry ([`Session::set_seat`]).
+    pub fn set_seat(&mut self, user: u16, users: u16) {
+        self.session.set_seat(user, users);
+    }
+
+    /// The seat of the peer's last Hello ([`Session::peer_seat`]).
+    pub fn peer_seat(&self) -> Option<(u16, u16)> {
+        self.session.peer_seat()
+    }
+
+    /// Queues a Refused for the device session `session_id`, which asked for `user`.
+    pub fn refuse(
+        &mut self,
+        now: Duration,
+        session_id: u64,
+        user: u16,
+        users: u16,
+        reason: Refusal,
+    ) {
+        let packet = self.session.packet(now, 0, Body::Refused { session_id, user, users, reason });
         self.outbox.push(packet);
     }
 

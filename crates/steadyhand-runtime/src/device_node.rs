@@ -40,7 +40,7 @@ use steadyhand_core::compensator::BoxedDeviceHalf;
 use steadyhand_core::{
     BackwardSample, CompensatorKind, CompensatorParams, Latest, ParamError, Scenario, Vector,
 };
-use steadyhand_transport::{Body, EndpointStats, Packet};
+use steadyhand_transport::{ANY_USER, Body, EndpointStats, Packet};
 
 use crate::connection::{Connection, Received};
 use crate::device::HapticDevice;
@@ -61,6 +61,9 @@ pub struct DeviceNodeConfig {
     pub session_id: u64,
     /// Link watchdog timing.
     pub watchdog: WatchdogConfig,
+    /// The user of a shared VE this device asks to be ([`ANY_USER`]: the next free one; a
+    /// single-user VE is user 0).
+    pub user: u16,
 }
 
 impl DeviceNodeConfig {
@@ -73,6 +76,7 @@ impl DeviceNodeConfig {
             rate_hz: 1.0 / scenario.dt,
             session_id: new_session_id(),
             watchdog: WatchdogConfig::default(),
+            user: ANY_USER,
         }
     }
 
@@ -197,7 +201,11 @@ impl<const N: usize, D: HapticDevice<N>> DeviceNode<N, D> {
             device,
             make_half,
             half,
-            connection: Connection::new(config.session_id, N, config.rate_hz)?,
+            connection: {
+                let mut c = Connection::new(config.session_id, N, config.rate_hz)?;
+                c.set_seat(config.user, 0);
+                c
+            },
             latest: Latest::none(),
             half_outlived_peer: false,
             watchdog: Watchdog::new(config.watchdog),
@@ -259,6 +267,11 @@ impl<const N: usize, D: HapticDevice<N>> DeviceNode<N, D> {
                 self.watchdog.peer_left();
                 self.half_outlived_peer = true;
                 self.stats.peer_byes += 1;
+            }
+            Received::Peer(PeerEvent::Refused { user, users, reason }) => {
+                // Never seated: nothing was rendered, so there is nothing to fade; the
+                // session cannot go on.
+                return Err(NodeError::Refused(reason.describe(user, users)));
             }
             Received::Nothing => {}
         }
@@ -353,6 +366,12 @@ impl<const N: usize, D: HapticDevice<N>> DeviceNode<N, D> {
     /// Whether the VE is known (its Hello arrived and it has not said Bye).
     pub fn peer_known(&self) -> bool {
         self.connection.peer().is_some()
+    }
+
+    /// The user the VE gave this device and how many users it serves, once its Hello arrived
+    /// (a single-user VE: user 0 of 1).
+    pub fn seat(&self) -> Option<(u16, u16)> {
+        self.connection.peer_seat()
     }
 
     /// Whether the VE said Bye after having joined (and no VE has joined since).

@@ -17,7 +17,7 @@
 //!
 //! At the first sample of a session the probe is placed at the reference (moved out of any
 //! wall it would be inside, its velocity into the wall removed). When it had to be moved, a
-//! VE half that can ([`EnvironmentHalf::offset_reference`], MMSP) shifts its reference onto
+//! VE half that can ([`EnvironmentHalf::offset_reference`](steadyhand_core::EnvironmentHalf::offset_reference), MMSP) shifts its reference onto
 //! the probe, position and velocity, so the coupling starts relaxed and at rest and F_e rises
 //! from zero as the operator pushes: a VE restarted while the user presses on a wall brings
 //! the force back smoothly instead of starting with the coupling stretched across the
@@ -57,14 +57,13 @@ use std::time::Duration;
 use serde::Serialize;
 use steadyhand_core::compensator::BoxedEnvironmentHalf;
 use steadyhand_core::{
-    BackwardSample, CompensatorKind, CompensatorParams, EnvironmentHalf, ForwardSample, Latest,
-    ParamError, Scenario, Vector, VirtualEnvironment, World,
+    CompensatorKind, CompensatorParams, ParamError, Scenario, Vector, VirtualEnvironment, World,
 };
-use steadyhand_transport::{Body, EndpointStats, EnvironmentForce, Packet};
+use steadyhand_transport::{EndpointStats, Packet};
 
 use crate::NodeError;
-use crate::connection::{Connection, Received};
-use crate::session::{PeerEvent, new_session_id};
+use crate::port::DevicePort;
+use crate::session::new_session_id;
 
 /// The longest a received sample is extrapolated (ticks); after that it is held.
 pub const MAX_HOLD_TICKS: f64 = 20.0;
@@ -115,6 +114,26 @@ impl EnvironmentNodeConfig {
     /// The step dt = 1 / rate (s).
     pub fn dt(&self) -> f64 {
         1.0 / self.rate_hz
+    }
+
+    /// Checks the rate and the plausibility limits.
+    pub fn validate(&self) -> Result<(), ParamError> {
+        for (field, value) in [
+            ("rate_hz", self.rate_hz),
+            ("max_plausible_position", self.max_plausible_position),
+            ("max_plausible_velocity", self.max_plausible_velocity),
+        ] {
+            if !(value.is_finite() && value > 0.0) {
+                return Err(ParamError::NotPositive { field: field.into(), value });
+            }
+        }
+        Ok(())
+    }
+
+    /// A factory of the VE halves of `compensator` with `params` at dt.
+    pub fn half_factory<const N: usize>(&self) -> EnvironmentHalfFactory<N> {
+        let (kind, params, dt) = (self.compensator, self.params, self.dt());
+        Box::new(move || kind.environment_half::<N>(&params, dt))
     }
 }
 
@@ -183,44 +202,22 @@ impl Default for EnvironmentNodeStats {
 pub type EnvironmentHalfFactory<const N: usize> =
     Box<dyn Fn() -> Result<BoxedEnvironmentHalf<N>, ParamError> + Send>;
 
-/// The held device sample of the current session and where its playout stands.
-#[derive(Debug, Clone, Copy)]
-struct HeldSample<const N: usize> {
-    sample: ForwardSample<N>,
-    /// Sequence number of `sample`.
-    sequence: u64,
-    /// Whether it arrived since the last tick.
-    fresh: bool,
-    /// Playout index p in device ticks (module docs); `None` before the first tick with it.
-    playout: Option<f64>,
-}
-
-/// The VE-side runtime node over any [`World`]; see the module docs.
+/// The VE-side runtime node over any one-port [`World`]; see the module docs.
 pub struct EnvironmentNode<const N: usize, W: World<N> = VirtualEnvironment<N>> {
     config: EnvironmentNodeConfig,
     make_half: EnvironmentHalfFactory<N>,
-    half: BoxedEnvironmentHalf<N>,
     world: W,
-    connection: Connection,
-    latest: Option<HeldSample<N>>,
-    /// The first sample of the session waits here for the tick that places the probe.
-    starting: bool,
-    last_heard: Option<Duration>,
-    stats: EnvironmentNodeStats,
+    port: DevicePort<N>,
 }
 
 impl<const N: usize, W: World<N>> EnvironmentNode<N, W> {
     /// A VE node stepping `world` with the VE half of `config.compensator`.
     pub fn new(world: W, config: EnvironmentNodeConfig) -> Result<Self, NodeError> {
-        let (kind, params, dt) = (config.compensator, config.params, config.dt());
-        Self::with_half_factory(
-            world,
-            config,
-            Box::new(move || kind.environment_half::<N>(&params, dt)),
-        )
+        Self::with_half_factory(world, config, config.half_factory())
     }
 
-    /// A VE node running halves built by `make_half` (any [`EnvironmentHalf`]).
+    /// A VE node running halves built by `make_half` (any
+    /// [`EnvironmentHalf`](steadyhand_core::EnvironmentHalf)).
     pub fn with_half_factory(
         world: W,
         config: EnvironmentNodeConfig,
@@ -228,212 +225,68 @@ impl<const N: usize, W: World<N>> EnvironmentNode<N, W> {
     ) -> Result<Self, NodeError> {
         if world.ports() != 1 {
             return Err(NodeError::Config(format!(
-                "an EnvironmentNode serves one device, but the world has {} ports",
+                "an EnvironmentNode serves one device, but the world has {} ports \
+                 (a SharedEnvironmentNode serves several)",
                 world.ports()
             )));
         }
-        for (field, value) in [
-            ("rate_hz", config.rate_hz),
-            ("max_plausible_position", config.max_plausible_position),
-            ("max_plausible_velocity", config.max_plausible_velocity),
-        ] {
-            if !(value.is_finite() && value > 0.0) {
-                return Err(ParamError::NotPositive { field: field.into(), value }.into());
-            }
-        }
-        Ok(Self {
-            half: make_half()?,
-            make_half,
-            world,
-            connection: Connection::new(config.session_id, N, config.rate_hz)?,
-            latest: None,
-            starting: false,
-            last_heard: None,
-            stats: EnvironmentNodeStats::default(),
-            config,
-        })
-    }
-
-    fn reset(&mut self) -> Result<(), NodeError> {
-        self.half = (self.make_half)()?;
-        self.world.reset_port(PORT);
-        self.latest = None;
-        self.starting = false;
-        Ok(())
+        config.validate()?;
+        Ok(Self { port: DevicePort::new(PORT, 1, &config, &make_half)?, make_half, world, config })
     }
 
     /// One datagram that arrived at node time `now`.
     pub fn handle_datagram(&mut self, now: Duration, frame: &[u8]) -> Result<(), NodeError> {
-        let received = self.connection.handle_datagram(now, frame);
-        self.handle_received(now, received)
+        let Self { config, make_half, world, port } = self;
+        port.handle_datagram(now, frame, config, make_half, world).map(drop)
     }
 
     /// One already decoded packet that arrived at `now` (same checks as a datagram).
     pub fn handle_packet(&mut self, now: Duration, packet: Packet) -> Result<(), NodeError> {
-        let received = self.connection.handle_packet(now, packet);
-        self.handle_received(now, received)
-    }
-
-    fn handle_received(&mut self, now: Duration, received: Received) -> Result<(), NodeError> {
-        match received {
-            Received::State(p) => {
-                let Body::DeviceState(s) = p.body else { return Ok(()) };
-                if self.peer_left() {
-                    // Late states of a session that said Bye: nothing to start.
-                    return Ok(());
-                }
-                let sample = ForwardSample::<N>::from(&s);
-                self.last_heard = Some(now);
-                // `!(… <= …)`: a NaN (possible through `handle_packet`) is implausible too.
-                if !(sample.x.norm() <= self.config.max_plausible_position
-                    && sample.v.norm() <= self.config.max_plausible_velocity
-                    && sample.energy.is_finite())
-                {
-                    self.stats.states_rejected += 1;
-                    return Ok(());
-                }
-                self.stats.states_received += 1;
-                if self.latest.is_none() {
-                    self.starting = true;
-                }
-                let playout = self.latest.and_then(|l| l.playout);
-                self.latest =
-                    Some(HeldSample { sample, sequence: p.sequence, fresh: true, playout });
-            }
-            Received::Peer(PeerEvent::Joined(_)) => {
-                self.reset()?;
-                self.stats.peer_joins += 1;
-            }
-            Received::Peer(PeerEvent::Left(_)) => {
-                // A state that came just before the Bye belongs to the session that ended.
-                self.reset()?;
-                self.stats.peer_byes += 1;
-            }
-            Received::Nothing => {}
-        }
-        Ok(())
-    }
-
-    /// The sample to feed the VE half this tick (module docs: smooth playout).
-    fn playout(&mut self) -> Option<ForwardSample<N>> {
-        let dt = self.config.dt();
-        let smooth = self.config.smooth_playout;
-        let latest = self.latest.as_mut()?;
-        if !smooth {
-            return Some(latest.sample);
-        }
-        let s = latest.sequence as f64;
-        let p = match latest.playout {
-            None => s,
-            Some(p) if latest.fresh => p + 1.0 + PLAYOUT_GAIN * (s - p - 1.0),
-            Some(p) => p + 1.0,
-        };
-        latest.playout = Some(p);
-        latest.fresh = false;
-        let lead = (p - s).clamp(-MAX_DRAW_BACK_TICKS, MAX_HOLD_TICKS);
-        let sample = latest.sample;
-        Some(ForwardSample { x: sample.x + sample.v * (lead * dt), ..sample })
+        let Self { config, make_half, world, port } = self;
+        port.handle_packet(now, packet, config, make_half, world).map(drop)
     }
 
     /// Runs only the handshake timer; returns whether the device is known.
     pub fn handshake(&mut self, now: Duration) -> bool {
-        self.connection.poll(now);
+        self.port.poll(now);
         self.peer_known()
     }
 
     /// One tick at node time `now`.
     pub fn tick(&mut self, now: Duration) -> Result<EnvironmentTick<N>, NodeError> {
-        if self.connection.is_closed() {
-            return Err(NodeError::Closed);
-        }
-        self.connection.poll(now);
-        self.stats.steps += 1;
-        if self.starting {
-            self.starting = false;
-            self.start_session()?;
-        }
-        let Some(sample) = self.playout() else {
-            let (x_e, v_e) = self.world.probe(PORT);
-            let zero = Vector::zeros();
-            return Ok(EnvironmentTick {
-                now,
-                active: false,
-                x_mr: zero,
-                v_mr: zero,
-                x_e,
-                v_e,
-                f_e: zero,
-            });
+        let Self { config, make_half, world, port } = self;
+        let Some(reference) = port.begin(now, config, make_half, world)? else {
+            return Ok(port.idle(now, world));
         };
-        let (x_mr, v_mr) = self.half.reference(&Latest::of(sample));
         let mut forces = [Vector::zeros()];
-        self.world.step(&[(x_mr, v_mr)], &mut forces);
-        let mut f_e = forces[0];
-        if !(f_e.iter().all(|f| f.is_finite()) && self.world.is_finite()) {
-            // Only reachable with absurd (yet finite and plausible) inputs; never send a
-            // non-finite force, and start over from a clean state.
-            self.stats.all_finite = false;
-            self.stats.resets += 1;
-            self.reset()?;
-            f_e = Vector::zeros();
-        }
-        let mut reply = self.half.feedback(&f_e);
-        if !(reply.f.iter().all(|c| c.is_finite()) && reply.energy.is_finite()) {
-            // A half whose state overflowed (a passivity observer's energy, say): never send
-            // it, start over.
-            self.stats.all_finite = false;
-            self.stats.resets += 1;
-            self.reset()?;
-            f_e = Vector::zeros();
-            reply = BackwardSample { f: f_e, energy: 0.0 };
-        }
-        self.connection.send(now, Body::EnvironmentForce(EnvironmentForce::from(&reply)));
-        let (x_e, v_e) = self.world.probe(PORT);
-        self.stats.active_steps += 1;
-        self.stats.peak_f_e = self.stats.peak_f_e.max(f_e.norm());
-        self.stats.peak_x_e = self.stats.peak_x_e.max(x_e.norm());
-        Ok(EnvironmentTick { now, active: true, x_mr, v_mr, x_e, v_e, f_e })
-    }
-
-    /// First sample of a session: the probe starts where the device is, so the coupling does
-    /// not begin stretched from the origin (module docs: starting a session).
-    fn start_session(&mut self) -> Result<(), NodeError> {
-        let Some(latest) = self.latest else { return Ok(()) };
-        let (x_mr, v_mr) = self.half.reference(&Latest::of(latest.sample));
-        // `reference` may have advanced the half's state: start the session with a fresh one.
-        self.half = (self.make_half)()?;
-        self.world.place_probe(PORT, &x_mr, &v_mr);
-        let (x_e, v_e) = self.world.probe(PORT);
-        let (dx, dv) = (x_mr - x_e, v_mr - v_e);
-        if dx.iter().chain(dv.iter()).any(|c| *c != 0.0) {
-            self.half.offset_reference(&dx, &dv);
-        }
-        Ok(())
+        world.step(std::slice::from_ref(&reference), &mut forces);
+        let finite = world.is_finite();
+        port.finish(now, reference, forces[0], finite, make_half, world)
     }
 
     /// The next packet to send, if any.
     pub fn poll_transmit(&mut self) -> Option<Packet> {
-        self.connection.poll_transmit()
+        self.port.poll_transmit()
     }
 
     /// Time since the last DeviceState, if one ever arrived.
     pub fn silence(&self, now: Duration) -> Option<Duration> {
-        self.last_heard.map(|t| now.saturating_sub(t))
+        self.port.silence(now)
     }
 
     /// Whether the device said Bye after having joined.
     pub fn peer_left(&self) -> bool {
-        self.stats.peer_byes > 0 && self.connection.peer().is_none()
+        self.port.peer_left()
     }
 
     /// Whether the device is known (its Hello arrived and it has not said Bye).
     pub fn peer_known(&self) -> bool {
-        self.connection.peer().is_some()
+        self.port.peer().is_some()
     }
 
     /// Ends the session: queues the Byes.
     pub fn close(&mut self, now: Duration) {
-        self.connection.close(now);
+        self.port.close(now);
     }
 
     /// The world.
@@ -453,16 +306,16 @@ impl<const N: usize, W: World<N>> EnvironmentNode<N, W> {
 
     /// Node counters.
     pub fn stats(&self) -> EnvironmentNodeStats {
-        self.stats
+        self.port.stats()
     }
 
     /// Receiving counters.
     pub fn endpoint_stats(&self) -> EndpointStats {
-        self.connection.stats()
+        self.port.endpoint_stats()
     }
 
     /// Counts a packet handed to the link.
     pub fn count_sent(&mut self) {
-        self.connection.count_sent();
+        self.port.count_sent();
     }
 }

@@ -22,10 +22,13 @@ pub mod device_node;
 pub mod environment_node;
 pub mod host;
 pub mod pacer;
+mod port;
 #[cfg(feature = "record")]
 pub mod recording;
 pub mod safety;
 pub mod session;
+pub mod shared_host;
+pub mod shared_node;
 
 use hdrhistogram::Histogram;
 use serde::Serialize;
@@ -47,6 +50,10 @@ pub use pacer::{LoopSummary, Overrun, Pacer};
 pub use recording::{NodeRecorder, RecordingReport};
 pub use safety::{ForceLimiter, LinkEvent, LinkState, Watchdog, WatchdogConfig};
 pub use session::{PeerEvent, Session, new_session_id};
+pub use shared_host::{SharedHost, SharedHostReport, SharedLinks};
+pub use shared_node::{
+    Destination, PeerId, SharedEnvironmentNode, SharedEnvironmentNodeConfig, SharedUserStats,
+};
 
 /// Why a node could not be built or could not step.
 #[derive(Debug, Error)]
@@ -69,6 +76,17 @@ pub enum NodeError {
     /// Inconsistent configuration.
     #[error("{0}")]
     Config(String),
+    /// A datagram for a user the shared world has no port for.
+    #[error("no user {user}: the world serves {users} users (0..{users})")]
+    UnknownUser {
+        /// The user index asked for.
+        user: usize,
+        /// How many users the world has.
+        users: usize,
+    },
+    /// The VE refused this device a seat (`server full: 2 users`, …).
+    #[error("{0}")]
+    Refused(String),
     /// The node was closed; it ticks no more.
     #[error("the node is closed")]
     Closed,

@@ -14,7 +14,7 @@
 use std::collections::VecDeque;
 use std::time::Duration;
 
-use steadyhand_transport::{Body, Packet};
+use steadyhand_transport::{ANY_USER, Body, Packet, Refusal};
 
 /// Period of unanswered Hellos.
 pub const HELLO_INTERVAL: Duration = Duration::from_millis(100);
@@ -32,6 +32,15 @@ pub enum PeerEvent {
     Joined(u64),
     /// The peer ended its session.
     Left(u64),
+    /// The VE refused this session a seat (a device's event).
+    Refused {
+        /// The user asked for.
+        user: u16,
+        /// How many users the VE serves.
+        users: u16,
+        /// Why.
+        reason: Refusal,
+    },
 }
 
 /// The packets a node wants sent, oldest first, in a bounded queue.
@@ -73,6 +82,11 @@ pub struct Session {
     rate_hz: f64,
     sequence: u64,
     peer: Option<u64>,
+    /// The seat our Hellos carry: the user asked for (device) or given (VE), and how many
+    /// users the VE serves (a device: 0).
+    seat: (u16, u16),
+    /// The seat of the peer's last Hello.
+    peer_seat: Option<(u16, u16)>,
     last_hello: Option<Duration>,
     closed: bool,
 }
@@ -80,7 +94,33 @@ pub struct Session {
 impl Session {
     /// A session `id` for packets of `dof` DOF at `rate_hz`.
     pub fn new(id: u64, dof: u8, rate_hz: f64) -> Self {
-        Self { id, dof, rate_hz, sequence: 0, peer: None, last_hello: None, closed: false }
+        Self {
+            id,
+            dof,
+            rate_hz,
+            sequence: 0,
+            peer: None,
+            seat: (ANY_USER, 0),
+            peer_seat: None,
+            last_hello: None,
+            closed: false,
+        }
+    }
+
+    /// Sets the seat our Hellos carry: a device's `(user asked for, 0)`, a VE's `(user given,
+    /// users served)`.
+    pub fn set_seat(&mut self, user: u16, users: u16) {
+        self.seat = (user, users);
+    }
+
+    /// The seat our Hellos carry.
+    pub fn seat(&self) -> (u16, u16) {
+        self.seat
+    }
+
+    /// The `(user, users)` of the peer's last Hello: for a device, the user the VE gave it.
+    pub fn peer_seat(&self) -> Option<(u16, u16)> {
+        self.peer_seat
     }
 
     /// The peer's session id, once known.
@@ -119,9 +159,10 @@ impl Session {
         out: &mut Outbox,
     ) -> Option<PeerEvent> {
         match packet.body {
-            Body::Hello { session_id, .. } => {
+            Body::Hello { session_id, user, users, .. } => {
                 let joined = self.peer != Some(session_id);
                 self.peer = Some(session_id);
+                self.peer_seat = Some((user, users));
                 // A new peer is answered at once; a known one that still says Hello has not
                 // heard our answer: answer again, at the Hello rate at most.
                 let due = self.last_hello.is_none_or(|t| now.saturating_sub(t) >= HELLO_INTERVAL);
@@ -136,6 +177,10 @@ impl Session {
                     return Some(PeerEvent::Left(session_id));
                 }
                 None
+            }
+            // Only a refusal of this very session counts (not another device's).
+            Body::Refused { session_id, user, users, reason } if session_id == self.id => {
+                Some(PeerEvent::Refused { user, users, reason })
             }
             _ => None,
         }
@@ -153,7 +198,12 @@ impl Session {
 
     fn send_hello(&mut self, now: Duration, out: &mut Outbox) {
         self.last_hello = Some(now);
-        let hello = self.packet(now, 0, Body::Hello { session_id: self.id, rate_hz: self.rate_hz });
+        let (user, users) = self.seat;
+        let hello = self.packet(
+            now,
+            0,
+            Body::Hello { session_id: self.id, rate_hz: self.rate_hz, user, users },
+        );
         out.push(hello);
     }
 
@@ -225,13 +275,8 @@ mod tests {
     fn repeated_hellos_are_answered_at_the_hello_rate_at_most() {
         let mut b = Session::new(2, 1, 1000.0);
         let mut out = Outbox::default();
-        let hello = Packet {
-            dof: 1,
-            sequence: 0,
-            sent_ns: 0,
-            echo_ns: 0,
-            body: Body::Hello { session_id: 1, rate_hz: 1000.0 },
-        };
+        let hello =
+            Packet { dof: 1, sequence: 0, sent_ns: 0, echo_ns: 0, body: Body::hello(1, 1000.0) };
         for k in 0..50 {
             b.handle(ms(k), &hello, &mut out);
         }
@@ -245,7 +290,7 @@ mod tests {
         let mut s = Session::new(1, 1, 1000.0);
         let state = Body::DeviceState(Default::default());
         let a = s.packet(ms(0), 0, state);
-        let hello = s.packet(ms(0), 0, Body::Hello { session_id: 1, rate_hz: 1000.0 });
+        let hello = s.packet(ms(0), 0, Body::hello(1, 1000.0));
         let b = s.packet(ms(1), 0, state);
         assert_eq!((a.sequence, hello.sequence, b.sequence), (1, 1, 2));
     }

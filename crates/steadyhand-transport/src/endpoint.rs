@@ -49,7 +49,7 @@ pub struct DecodeErrorCounts {
     /// [`DecodeError::DofOutOfRange`], [`DecodeError::PayloadLength`],
     /// [`DecodeError::TrailingBytes`].
     pub bad_length: u64,
-    /// [`DecodeError::ReservedNotZero`].
+    /// [`DecodeError::ReservedNotZero`], [`DecodeError::BadSeat`].
     pub reserved_not_zero: u64,
     /// [`DecodeError::BadChecksum`].
     pub bad_checksum: u64,
@@ -70,7 +70,9 @@ impl DecodeErrorCounts {
             DecodeError::DofOutOfRange(_)
             | DecodeError::PayloadLength { .. }
             | DecodeError::TrailingBytes { .. } => &mut self.bad_length,
-            DecodeError::ReservedNotZero { .. } => &mut self.reserved_not_zero,
+            DecodeError::ReservedNotZero { .. } | DecodeError::BadSeat(_) => {
+                &mut self.reserved_not_zero
+            }
             DecodeError::BadChecksum { .. } => &mut self.bad_checksum,
             DecodeError::NonFinite { .. } => &mut self.non_finite,
             DecodeError::DofMismatch { .. } => &mut self.dof_mismatch,
@@ -200,7 +202,7 @@ impl Inbox {
         let filter = match packet.kind() {
             PacketKind::DeviceState => &mut self.device_state,
             PacketKind::EnvironmentForce => &mut self.environment_force,
-            PacketKind::Hello | PacketKind::Bye | PacketKind::Heartbeat => {
+            PacketKind::Hello | PacketKind::Bye | PacketKind::Heartbeat | PacketKind::Refused => {
                 self.handle_control(&packet);
                 return Inbound::Control(packet);
             }

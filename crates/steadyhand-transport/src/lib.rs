@@ -53,6 +53,7 @@ pub mod samples;
 #[cfg(feature = "shm")]
 pub mod shm;
 pub mod udp;
+pub mod udp_server;
 
 pub use clock::{Clock, ManualClock, MonotonicClock};
 pub use emulator::{Emulated, EmulatorConfig, EmulatorConfigError, EmulatorStats, Jitter, Loss};
@@ -60,10 +61,12 @@ pub use endpoint::{DecodeErrorCounts, Endpoint, EndpointError, EndpointStats, In
 pub use in_process::InProcessLink;
 pub use link::{Link, LinkError, LinkStats, MAX_FRAME_LEN};
 pub use packet::{
-    Body, DecodeError, DeviceState, EncodeError, EnvironmentForce, MAX_DOF, MAX_PACKET_LEN, Packet,
-    PacketKind, decode, decode_expecting_dof, encode, encode_to_vec,
+    ANY_USER, Body, DecodeError, DeviceState, EncodeError, EnvironmentForce, MAX_DOF,
+    MAX_PACKET_LEN, Packet, PacketKind, Refusal, decode, decode_expecting_dof, encode,
+    encode_to_vec,
 };
 pub use receiver::{NewestWins, NewestWinsStats, Verdict};
 #[cfg(feature = "shm")]
 pub use shm::{ShmConfig, ShmLink, ShmLinkThreadsafe, ShmRole, WireFrame};
 pub use udp::UdpLink;
+pub use udp_server::{UdpPeerLink, UdpServer};

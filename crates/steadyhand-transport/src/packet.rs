@@ -11,8 +11,8 @@
 //! | offset | size | field                                                          |
 //! |-------:|-----:|----------------------------------------------------------------|
 //! |      0 |    4 | magic, the ASCII bytes `SHND`                                  |
-//! |      4 |    1 | version, [`VERSION`] (= 1)                                     |
-//! |      5 |    1 | kind ([`PacketKind`]: 1 Hello, 2 Bye, 3 Heartbeat, 4 DeviceState, 5 EnvironmentForce) |
+//! |      4 |    1 | version, [`VERSION`] (= 2)                                     |
+//! |      5 |    1 | kind ([`PacketKind`]: 1 Hello, 2 Bye, 3 Heartbeat, 4 DeviceState, 5 EnvironmentForce, 6 Refused) |
 //! |      6 |    1 | dof, degrees of freedom, `1..=`[`MAX_DOF`]                     |
 //! |      7 |    1 | flags, must be 0                                               |
 //! |      8 |    8 | sequence number (u64), per sender; counts its state packets (one per tick), control packets repeat the current one |
@@ -27,11 +27,17 @@
 //!
 //! | kind             | payload                                               | length        |
 //! |------------------|-------------------------------------------------------|---------------|
-//! | Hello            | `session_id: u64`, `rate_hz: f64`                     | 16            |
+//! | Hello            | `session_id: u64`, `rate_hz: f64`, seat word: `user: u16`, `users: u16`, 4 zero bytes | 24 |
 //! | Bye              | `session_id: u64`                                     | 8             |
 //! | Heartbeat        | (empty)                                               | 0             |
 //! | DeviceState      | `x[0..d]: f64`, `v[0..d]: f64`, `energy: f64`         | `8 (2d + 1)`  |
 //! | EnvironmentForce | `f[0..d]: f64`, `energy: f64`                         | `8 (d + 1)`   |
+//! | Refused          | `session_id: u64` (the refused one), word: `user: u16`, `users: u16`, `reason: u8` ([`Refusal`]), 3 zero bytes | 16 |
+//!
+//! A Hello's seat says which user of a shared VE the session is: a device asks for `user`
+//! ([`ANY_USER`] = the next free one) with `users` = 0; a VE answers with the user it gave
+//! the device and how many it serves (a single-user VE: user 0 of 1). A VE that cannot seat
+//! a device answers with Refused instead (server full, user taken, no such user).
 //!
 //! The largest frame (a 6-DOF DeviceState) is [`MAX_PACKET_LEN`] = 144 bytes.
 //!
@@ -39,7 +45,8 @@
 //!
 //! [`decode`] never panics. It checks, in this order: length, magic, version, kind, dof,
 //! payload length for the kind and dof, total length (truncated / trailing bytes), checksum,
-//! flags and reserved bytes, and finally that every float is finite; each failure has its own
+//! flags and reserved bytes, that every float is finite, and that a seat word's padding is
+//! zero and a refusal's reason known; each failure has its own
 //! [`DecodeError`] variant. [`encode`] refuses non-finite values and a dof out of range, so an
 //! encoder and decoder of this module always agree. Vector components beyond `dof` are not
 //! sent; decoding fills them with zeros.
@@ -49,7 +56,9 @@ use thiserror::Error;
 /// The four magic bytes every frame starts with.
 pub const MAGIC: [u8; 4] = *b"SHND";
 /// The wire-format version this module writes and accepts.
-pub const VERSION: u8 = 1;
+pub const VERSION: u8 = 2;
+/// A Hello's `user` asking for the next free user of a shared VE.
+pub const ANY_USER: u16 = u16::MAX;
 /// The most degrees of freedom a packet carries: the core's limit for scenarios and traces,
 /// defined once there.
 pub use steadyhand_core::MAX_DOF;
@@ -78,6 +87,8 @@ pub enum PacketKind {
     DeviceState = 4,
     /// VE → device: the environment force `F_e` (and an energy value).
     EnvironmentForce = 5,
+    /// VE → device: the device's session cannot be seated ([`Refusal`]).
+    Refused = 6,
 }
 
 impl PacketKind {
@@ -89,14 +100,29 @@ impl PacketKind {
             3 => Some(Self::Heartbeat),
             4 => Some(Self::DeviceState),
             5 => Some(Self::EnvironmentForce),
+            6 => Some(Self::Refused),
             _ => None,
+        }
+    }
+
+    /// The kind's name in reports and the Python API: `hello`, `bye`, `heartbeat`,
+    /// `device_state`, `environment_force`, `refused`.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Hello => "hello",
+            Self::Bye => "bye",
+            Self::Heartbeat => "heartbeat",
+            Self::DeviceState => "device_state",
+            Self::EnvironmentForce => "environment_force",
+            Self::Refused => "refused",
         }
     }
 
     /// Payload length in bytes for this kind at `dof` degrees of freedom.
     pub fn payload_len(self, dof: usize) -> usize {
         match self {
-            Self::Hello => 16,
+            Self::Hello => 24,
+            Self::Refused => 16,
             Self::Bye => 8,
             Self::Heartbeat => 0,
             Self::DeviceState => 8 * (2 * dof + 1),
@@ -105,7 +131,7 @@ impl PacketKind {
     }
 
     /// Whether packets of this kind carry loop state (DeviceState, EnvironmentForce) rather
-    /// than session control (Hello, Bye, Heartbeat).
+    /// than session control (Hello, Bye, Heartbeat, Refused).
     pub fn is_state(self) -> bool {
         matches!(self, Self::DeviceState | Self::EnvironmentForce)
     }
@@ -140,6 +166,11 @@ pub enum Body {
         session_id: u64,
         /// The sender's step rate in Hz.
         rate_hz: f64,
+        /// The user of a shared VE: asked for by a device ([`ANY_USER`]: any free one), given
+        /// by a VE.
+        user: u16,
+        /// How many users the VE serves (a device sends 0).
+        users: u16,
     },
     /// Session end.
     Bye {
@@ -152,9 +183,60 @@ pub enum Body {
     DeviceState(DeviceState),
     /// VE → device force.
     EnvironmentForce(EnvironmentForce),
+    /// VE → device: the session `session_id` asked for `user` and cannot be seated.
+    Refused {
+        /// The refused device session.
+        session_id: u64,
+        /// The user it asked for ([`ANY_USER`]: any).
+        user: u16,
+        /// How many users the VE serves.
+        users: u16,
+        /// Why.
+        reason: Refusal,
+    },
+}
+
+/// Why a VE refused a device session.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+#[repr(u8)]
+pub enum Refusal {
+    /// Every user of the VE is taken.
+    Full = 1,
+    /// The user asked for is another device's.
+    Taken = 2,
+    /// The VE has no such user.
+    NoSuchUser = 3,
+}
+
+impl Refusal {
+    /// The refusal for a wire byte, if it names one.
+    pub fn from_byte(byte: u8) -> Option<Self> {
+        match byte {
+            1 => Some(Self::Full),
+            2 => Some(Self::Taken),
+            3 => Some(Self::NoSuchUser),
+            _ => None,
+        }
+    }
+
+    /// The refusal in words, as a device reports it: `server full: 2 users`.
+    pub fn describe(self, user: u16, users: u16) -> String {
+        match self {
+            Refusal::Full => format!("server full: {users} users"),
+            Refusal::Taken => format!("user {user} is taken by another device"),
+            Refusal::NoSuchUser => {
+                format!("no user {user}: the server has {users} users (0..{users})")
+            }
+        }
+    }
 }
 
 impl Body {
+    /// A device's Hello asking for any free user.
+    pub fn hello(session_id: u64, rate_hz: f64) -> Self {
+        Body::Hello { session_id, rate_hz, user: ANY_USER, users: 0 }
+    }
+
     /// The wire kind of this body.
     pub fn kind(&self) -> PacketKind {
         match self {
@@ -163,6 +245,7 @@ impl Body {
             Body::Heartbeat => PacketKind::Heartbeat,
             Body::DeviceState(_) => PacketKind::DeviceState,
             Body::EnvironmentForce(_) => PacketKind::EnvironmentForce,
+            Body::Refused { .. } => PacketKind::Refused,
         }
     }
 }
@@ -281,6 +364,10 @@ pub enum DecodeError {
         /// Index of the offending 8-byte payload word.
         index: usize,
     },
+    /// A Hello's seat word or a Refused's reason word has non-zero padding or an unknown
+    /// reason.
+    #[error("bad seat word {0:#018x}")]
+    BadSeat(u64),
     /// A well-formed packet with a different dof than the receiver expects.
     #[error("packet has dof {got}, receiver expects {expected}")]
     DofMismatch {
@@ -347,9 +434,14 @@ pub fn encode(packet: &Packet, out: &mut [u8]) -> Result<usize, EncodeError> {
     w.bytes(&(payload_len as u16).to_le_bytes());
     w.bytes(&[0, 0]);
     match &packet.body {
-        Body::Hello { session_id, rate_hz } => {
+        Body::Hello { session_id, rate_hz, user, users } => {
             w.u64(*session_id);
             w.f64(*rate_hz)?;
+            w.u64(u64::from(*user) | u64::from(*users) << 16);
+        }
+        Body::Refused { session_id, user, users, reason } => {
+            w.u64(*session_id);
+            w.u64(u64::from(*user) | u64::from(*users) << 16 | u64::from(*reason as u8) << 32);
         }
         Body::Bye { session_id } => w.u64(*session_id),
         Body::Heartbeat => {}
@@ -459,7 +551,20 @@ pub fn decode(bytes: &[u8]) -> Result<Packet, DecodeError> {
     let body = match kind {
         PacketKind::Hello => {
             let session_id = r.u64();
-            Body::Hello { session_id, rate_hz: r.f64()? }
+            let rate_hz = r.f64()?;
+            let seat = r.u64();
+            if seat >> 32 != 0 {
+                return Err(DecodeError::BadSeat(seat));
+            }
+            Body::Hello { session_id, rate_hz, user: seat as u16, users: (seat >> 16) as u16 }
+        }
+        PacketKind::Refused => {
+            let session_id = r.u64();
+            let word = r.u64();
+            let reason = Refusal::from_byte((word >> 32) as u8)
+                .filter(|_| word >> 40 == 0)
+                .ok_or(DecodeError::BadSeat(word))?;
+            Body::Refused { session_id, user: word as u16, users: (word >> 16) as u16, reason }
         }
         PacketKind::Bye => Body::Bye { session_id: r.u64() },
         PacketKind::Heartbeat => Body::Heartbeat,

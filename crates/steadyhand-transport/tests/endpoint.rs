@@ -47,7 +47,7 @@ fn endpoints() -> (Endpoint, Endpoint) {
 fn endpoint_returns_the_newest_state_and_keeps_every_control_packet() {
     let (mut tx, mut rx) = endpoints();
     assert_eq!(rx.poll().unwrap(), None);
-    tx.send_packet(&control(1, Body::Hello { session_id: 9, rate_hz: 1000.0 })).unwrap();
+    tx.send_packet(&control(1, Body::hello(9, 1000.0))).unwrap();
     for seq in [3, 2, 5, 4, 5] {
         tx.send_packet(&state(seq)).unwrap();
     }
@@ -88,25 +88,25 @@ fn newest_wins_is_per_kind() {
 #[test]
 fn a_new_peer_session_restarts_the_numbering() {
     let (mut tx, mut rx) = endpoints();
-    tx.send_packet(&control(0, Body::Hello { session_id: 1, rate_hz: 1000.0 })).unwrap();
+    tx.send_packet(&control(0, Body::hello(1, 1000.0))).unwrap();
     tx.send_packet(&state(100)).unwrap();
     assert_eq!(rx.poll().unwrap(), Some(state(100)));
     // The peer restarts: new session, numbers from 0 again. In the same drain, the old
     // session's newer-numbered state must not win.
     tx.send_packet(&state(101)).unwrap();
-    tx.send_packet(&control(0, Body::Hello { session_id: 2, rate_hz: 1000.0 })).unwrap();
+    tx.send_packet(&control(0, Body::hello(2, 1000.0))).unwrap();
     tx.send_packet(&state(1)).unwrap();
     assert_eq!(rx.poll().unwrap(), Some(state(1)));
     assert_eq!(rx.stats().session_resets, 2);
     // The same Hello again (a duplicate) does not reset.
-    tx.send_packet(&control(2, Body::Hello { session_id: 2, rate_hz: 1000.0 })).unwrap();
+    tx.send_packet(&control(2, Body::hello(2, 1000.0))).unwrap();
     tx.send_packet(&state(1)).unwrap();
     assert_eq!(rx.poll().unwrap(), None);
     assert_eq!(rx.stats().session_resets, 2);
     assert_eq!(rx.stats().state.duplicate, 1);
     // After a Bye, a Hello with the same id is a new start.
     tx.send_packet(&control(3, Body::Bye { session_id: 2 })).unwrap();
-    tx.send_packet(&control(0, Body::Hello { session_id: 2, rate_hz: 1000.0 })).unwrap();
+    tx.send_packet(&control(0, Body::hello(2, 1000.0))).unwrap();
     tx.send_packet(&state(0)).unwrap();
     assert_eq!(rx.poll().unwrap(), Some(state(0)));
     assert_eq!(rx.peer_session(), Some(2));
@@ -206,7 +206,7 @@ fn a_bye_of_another_session_does_not_forget_the_peer() {
     use steadyhand_transport::{Inbound, Inbox};
     let packet = |body| Packet { dof: 1, sequence: 0, sent_ns: 0, echo_ns: 0, body };
     let mut inbox = Inbox::new(1).unwrap();
-    let hello = inbox.handle_packet(packet(Body::Hello { session_id: 1, rate_hz: 1000.0 }));
+    let hello = inbox.handle_packet(packet(Body::hello(1, 1000.0)));
     assert!(matches!(hello, Inbound::Control(_)));
     inbox.handle_packet(packet(Body::Bye { session_id: 2 }));
     assert_eq!(inbox.peer_session(), Some(1), "a stranger's Bye");

@@ -3,9 +3,9 @@
 
 use proptest::prelude::*;
 use steadyhand_transport::packet::{
-    Body, DecodeError, DeviceState, EncodeError, EnvironmentForce, HEADER_LEN, MAX_DOF,
-    MAX_PACKET_LEN, MIN_PACKET_LEN, Packet, PacketKind, decode, decode_expecting_dof, encode,
-    encode_to_vec,
+    ANY_USER, Body, DecodeError, DeviceState, EncodeError, EnvironmentForce, HEADER_LEN, MAX_DOF,
+    MAX_PACKET_LEN, MIN_PACKET_LEN, Packet, PacketKind, Refusal, decode, decode_expecting_dof,
+    encode, encode_to_vec,
 };
 
 fn with_crc(mut bytes: Vec<u8>) -> Vec<u8> {
@@ -48,7 +48,7 @@ fn golden_bytes_one_dof_device_state() {
     #[rustfmt::skip]
     let expected = with_crc(vec![
         b'S', b'H', b'N', b'D',                         // 0: magic
-        0x01,                                           // 4: version
+        0x02,                                           // 4: version
         0x04,                                           // 5: kind = DeviceState
         0x01,                                           // 6: dof
         0x00,                                           // 7: flags
@@ -73,20 +73,64 @@ fn golden_bytes_hello() {
         sequence: 0x0102,
         sent_ns: 0,
         echo_ns: 0x0A0B,
-        body: Body::Hello { session_id: 0x1122_3344_5566_7788, rate_hz: 1000.0 },
+        body: Body::Hello { session_id: 0x1122_3344_5566_7788, rate_hz: 1000.0, user: 2, users: 5 },
     };
     #[rustfmt::skip]
     let expected = with_crc(vec![
-        b'S', b'H', b'N', b'D', 0x01, 0x01, 0x03, 0x00, // magic, version, kind = Hello, dof 3
+        b'S', b'H', b'N', b'D', 0x02, 0x01, 0x03, 0x00, // magic, version 2, kind = Hello, dof 3
         0x02, 0x01, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, // sequence = 0x0102
         0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, // sent_ns = 0
         0x0B, 0x0A, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, // echo_ns = 0x0A0B
-        0x10, 0x00, 0x00, 0x00,                         // payload length 16, reserved
+        0x18, 0x00, 0x00, 0x00,                         // payload length 24, reserved
         0x88, 0x77, 0x66, 0x55, 0x44, 0x33, 0x22, 0x11, // session_id
         0x00, 0x00, 0x00, 0x00, 0x00, 0x40, 0x8F, 0x40, // rate_hz = 1000.0
+        0x02, 0x00, 0x05, 0x00, 0x00, 0x00, 0x00, 0x00, // seat: user 2 of 5
     ]);
     assert_eq!(encode_to_vec(&packet).unwrap(), expected);
     assert_eq!(decode(&expected).unwrap(), packet);
+    // A device asking for any user sends 0xFFFF of 0.
+    let any = encode_to_vec(&Packet { body: Body::hello(1, 1000.0), ..packet }).unwrap();
+    assert_eq!(&any[52..60], &[0xFF, 0xFF, 0, 0, 0, 0, 0, 0]);
+    // Padding of the seat word must be zero.
+    let mut bad = expected.clone();
+    bad[56] = 1;
+    let n = bad.len();
+    let crc = crc32c::crc32c(&bad[..n - 4]).to_le_bytes();
+    bad[n - 4..].copy_from_slice(&crc);
+    assert!(matches!(decode(&bad), Err(DecodeError::BadSeat(_))), "{:?}", decode(&bad));
+}
+
+#[test]
+fn golden_bytes_refused() {
+    let packet = Packet {
+        dof: 1,
+        sequence: 0,
+        sent_ns: 0,
+        echo_ns: 0,
+        body: Body::Refused { session_id: 7, user: ANY_USER, users: 2, reason: Refusal::Full },
+    };
+    #[rustfmt::skip]
+    let expected = with_crc(vec![
+        b'S', b'H', b'N', b'D', 0x02, 0x06, 0x01, 0x00, // magic, version 2, kind = Refused, dof 1
+        0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, // sequence
+        0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, // sent_ns
+        0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, // echo_ns
+        0x10, 0x00, 0x00, 0x00,                         // payload length 16, reserved
+        0x07, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, // the refused session
+        0xFF, 0xFF, 0x02, 0x00, 0x01, 0x00, 0x00, 0x00, // any user, 2 users, reason 1 = full
+    ]);
+    assert_eq!(encode_to_vec(&packet).unwrap(), expected);
+    assert_eq!(decode(&expected).unwrap(), packet);
+    assert_eq!(Refusal::Full.describe(ANY_USER, 2), "server full: 2 users");
+    // An unknown reason is refused by the decoder.
+    for (at, byte) in [(48, 9), (49, 1)] {
+        let mut bad = expected.clone();
+        bad[at] = byte;
+        let n = bad.len();
+        let crc = crc32c::crc32c(&bad[..n - 4]).to_le_bytes();
+        bad[n - 4..].copy_from_slice(&crc);
+        assert!(matches!(decode(&bad), Err(DecodeError::BadSeat(_))), "{:?}", decode(&bad));
+    }
 }
 
 #[test]
@@ -118,7 +162,7 @@ fn all_kinds(dof: u8) -> Vec<Packet> {
     f.energy = -0.75;
     let base = Packet { dof, sequence: 42, sent_ns: u64::MAX, echo_ns: 99, body: Body::Heartbeat };
     vec![
-        Packet { body: Body::Hello { session_id: 5, rate_hz: 1000.0 }, ..base },
+        Packet { body: Body::hello(5, 1000.0), ..base },
         Packet { body: Body::Bye { session_id: u64::MAX }, ..base },
         base,
         device_state(dof, 43),
@@ -166,10 +210,7 @@ fn encode_errors() {
         s.v[1] = f64::NAN; // payload word 3 + 1
     }
     assert_eq!(encode(&p, &mut buf), Err(EncodeError::NonFinite { index: 4 }));
-    let hello = Packet {
-        body: Body::Hello { session_id: 1, rate_hz: f64::INFINITY },
-        ..device_state(1, 1)
-    };
+    let hello = Packet { body: Body::hello(1, f64::INFINITY), ..device_state(1, 1) };
     assert_eq!(encode(&hello, &mut buf), Err(EncodeError::NonFinite { index: 1 }));
     let p = device_state(6, 1);
     assert_eq!(
@@ -202,15 +243,18 @@ fn decode_error_bad_magic() {
 
 #[test]
 fn decode_error_version() {
-    let mut v = valid();
-    v[4] = 2;
-    fix_crc(&mut v);
-    assert_eq!(decode(&v), Err(DecodeError::UnsupportedVersion(2)));
+    // Version 1 (before seats and Refused) and anything newer are refused.
+    for version in [1u8, 3] {
+        let mut v = valid();
+        v[4] = version;
+        fix_crc(&mut v);
+        assert_eq!(decode(&v), Err(DecodeError::UnsupportedVersion(version)));
+    }
 }
 
 #[test]
 fn decode_error_unknown_kind() {
-    for kind in [0u8, 6, 255] {
+    for kind in [0u8, 7, 255] {
         let mut v = valid();
         v[5] = kind;
         fix_crc(&mut v);
@@ -293,7 +337,7 @@ fn decode_error_non_finite_anywhere() {
             assert_eq!(decode(&v), Err(DecodeError::NonFinite { index }));
         }
     }
-    let hello = Packet { body: Body::Hello { session_id: 1, rate_hz: 1.0 }, ..device_state(1, 1) };
+    let hello = Packet { body: Body::hello(1, 1.0), ..device_state(1, 1) };
     let mut v = encode_to_vec(&hello).unwrap();
     v[HEADER_LEN + 8..HEADER_LEN + 16].copy_from_slice(&f64::NAN.to_le_bytes());
     fix_crc(&mut v);
@@ -321,15 +365,16 @@ fn finite() -> impl Strategy<Value = f64> {
 fn arb_packet() -> impl Strategy<Value = Packet> {
     let dof = 1..=MAX_DOF as u8;
     let vec6 = || prop::array::uniform6(finite());
-    let body = (0u8..5, any::<u64>(), finite(), vec6(), vec6(), finite());
+    let body = (0u8..6, any::<u64>(), finite(), vec6(), vec6(), finite(), any::<(u16, u16)>());
     (dof, any::<u64>(), any::<u64>(), any::<u64>(), body).prop_map(
-        |(dof, sequence, sent_ns, echo_ns, (k, id, r, mut a, mut b, e))| {
+        |(dof, sequence, sent_ns, echo_ns, (k, id, r, mut a, mut b, e, (user, users)))| {
             for i in usize::from(dof)..MAX_DOF {
                 a[i] = 0.0;
                 b[i] = 0.0;
             }
             let body = match k {
-                0 => Body::Hello { session_id: id, rate_hz: r },
+                0 => Body::Hello { session_id: id, rate_hz: r, user, users },
+                5 => Body::Refused { session_id: id, user, users, reason: Refusal::Taken },
                 1 => Body::Bye { session_id: id },
                 2 => Body::Heartbeat,
                 3 => Body::DeviceState(DeviceState { x: a, v: b, energy: e }),

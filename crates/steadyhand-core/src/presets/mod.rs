@@ -26,8 +26,23 @@ use crate::model::MassDamperParams;
 use crate::operator::{OperatorConfig, Signal};
 use crate::scenario::{Delays, Scenario};
 
+mod shared;
+pub use shared::shared_walls;
+pub mod rigid;
+pub use rigid::{shared_push, shared_squeeze};
+
 /// Names of all presets, in the order `steadyhand presets` lists them.
-pub const NAMES: [&str; 6] = ["fig4", "fig5-tau1", "fig5-tau2", "fig5-both", "fig6", "fig4-3dof"];
+pub const NAMES: [&str; 9] = [
+    "fig4",
+    "fig5-tau1",
+    "fig5-tau2",
+    "fig5-both",
+    "fig6",
+    "fig4-3dof",
+    "shared-walls",
+    "shared-push",
+    "shared-squeeze",
+];
 
 /// The preset called `name`.
 pub fn by_name(name: &str) -> Result<Scenario, ParamError> {
@@ -38,6 +53,9 @@ pub fn by_name(name: &str) -> Result<Scenario, ParamError> {
         "fig5-both" => Ok(fig5_both()),
         "fig6" => Ok(fig6()),
         "fig4-3dof" => Ok(fig4_3dof()),
+        "shared-walls" => Ok(shared::shared_walls()),
+        "shared-push" => Ok(rigid::shared_push()),
+        "shared-squeeze" => Ok(rigid::shared_squeeze()),
         other => Err(ParamError::UnknownPreset(other.to_owned())),
     }
 }
@@ -80,6 +98,8 @@ pub fn fig4() -> Scenario {
             tau2: DelayProfile::Constant { delay: 0.5 },
         },
         baselines: Default::default(),
+        users: Vec::new(),
+        world: None,
     }
 }
 

@@ -1,0 +1,338 @@
+//! One device's side of a VE: the session, the held sample and its playout, and the
+//! compensator's VE half, for world port `index`. The [`EnvironmentNode`] is one such port
+//! over a one-port world; the [`SharedEnvironmentNode`] is K of them over one world.
+//!
+//! A port's tick is split in two around the world's step, so that K ports can share one:
+//! [`DevicePort::begin`] turns the newest device sample x_h(t − τ1) into the reference
+//! (MMSP: eq. 5, x_mr = x_h(t − τ1) − x_s), the world steps with every port's reference, and
+//! [`DevicePort::finish`] hands the port's F_e to the half and queues it for the device.
+//!
+//! [`EnvironmentNode`]: crate::EnvironmentNode
+//! [`SharedEnvironmentNode`]: crate::SharedEnvironmentNode
+
+use std::time::Duration;
+
+use steadyhand_core::compensator::BoxedEnvironmentHalf;
+use steadyhand_core::{BackwardSample, EnvironmentHalf, ForwardSample, Latest, Vector, World};
+use steadyhand_transport::{ANY_USER, Body, EndpointStats, EnvironmentForce, Packet};
+
+use crate::NodeError;
+use crate::connection::{Connection, Received};
+use crate::environment_node::{
+    EnvironmentHalfFactory, EnvironmentNodeConfig, EnvironmentNodeStats, EnvironmentTick,
+    MAX_DRAW_BACK_TICKS, MAX_HOLD_TICKS, PLAYOUT_GAIN,
+};
+use crate::session::PeerEvent;
+
+/// The held device sample of the current session and where its playout stands.
+#[derive(Debug, Clone, Copy)]
+struct HeldSample<const N: usize> {
+    sample: ForwardSample<N>,
+    /// Sequence number of `sample`.
+    sequence: u64,
+    /// Whether it arrived since the last tick.
+    fresh: bool,
+    /// Playout index p in device ticks (see `environment_node`'s docs); `None` before the
+    /// first tick with it.
+    playout: Option<f64>,
+}
+
+/// What a received datagram did to the port's session.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(crate) enum PortEvent {
+    /// Nothing changed but perhaps the held sample.
+    None,
+    /// A device session started (its probe was reset).
+    Joined,
+    /// The device said Bye (its probe was reset).
+    Left,
+}
+
+/// One device's session and VE half at world port `index`.
+pub(crate) struct DevicePort<const N: usize> {
+    index: usize,
+    half: BoxedEnvironmentHalf<N>,
+    connection: Connection,
+    latest: Option<HeldSample<N>>,
+    /// The first sample of the session waits here for the tick that places the probe.
+    starting: bool,
+    last_heard: Option<Duration>,
+    stats: EnvironmentNodeStats,
+}
+
+impl<const N: usize> DevicePort<N> {
+    /// Port `index` of `users` announcing `config.session_id`, with a half from `make_half`.
+    pub(crate) fn new(
+        index: usize,
+        users: usize,
+        config: &EnvironmentNodeConfig,
+        make_half: &EnvironmentHalfFactory<N>,
+    ) -> Result<Self, NodeError> {
+        let seat = |n: usize| {
+            u16::try_from(n).ok().filter(|&u| u != ANY_USER).ok_or_else(|| {
+                NodeError::Config(format!("at most {} users (got {n})", ANY_USER - 1))
+            })
+        };
+        let mut connection = Connection::new(config.session_id, N, config.rate_hz)?;
+        connection.set_seat(seat(index)?, seat(users)?);
+        Ok(Self {
+            index,
+            half: make_half()?,
+            connection,
+            latest: None,
+            starting: false,
+            last_heard: None,
+            stats: EnvironmentNodeStats::default(),
+        })
+    }
+
+    /// A fresh half, the probe back to its start, no sample: what belonged to a session is
+    /// gone.
+    pub(crate) fn reset<W: World<N>>(
+        &mut self,
+        make_half: &EnvironmentHalfFactory<N>,
+        world: &mut W,
+    ) -> Result<(), NodeError> {
+        self.half = make_half()?;
+        world.reset_port(self.index);
+        self.latest = None;
+        self.starting = false;
+        Ok(())
+    }
+
+    /// One datagram that arrived at `now`.
+    pub(crate) fn handle_datagram<W: World<N>>(
+        &mut self,
+        now: Duration,
+        frame: &[u8],
+        config: &EnvironmentNodeConfig,
+        make_half: &EnvironmentHalfFactory<N>,
+        world: &mut W,
+    ) -> Result<PortEvent, NodeError> {
+        let received = self.connection.handle_datagram(now, frame);
+        self.handle_received(now, received, config, make_half, world)
+    }
+
+    /// One decoded packet that arrived at `now`.
+    pub(crate) fn handle_packet<W: World<N>>(
+        &mut self,
+        now: Duration,
+        packet: Packet,
+        config: &EnvironmentNodeConfig,
+        make_half: &EnvironmentHalfFactory<N>,
+        world: &mut W,
+    ) -> Result<PortEvent, NodeError> {
+        let received = self.connection.handle_packet(now, packet);
+        self.handle_received(now, received, config, make_half, world)
+    }
+
+    fn handle_received<W: World<N>>(
+        &mut self,
+        now: Duration,
+        received: Received,
+        config: &EnvironmentNodeConfig,
+        make_half: &EnvironmentHalfFactory<N>,
+        world: &mut W,
+    ) -> Result<PortEvent, NodeError> {
+        match received {
+            Received::State(p) => {
+                let Body::DeviceState(s) = p.body else { return Ok(PortEvent::None) };
+                if self.peer_left() {
+                    // Late states of a session that said Bye: nothing to start.
+                    return Ok(PortEvent::None);
+                }
+                let sample = ForwardSample::<N>::from(&s);
+                self.last_heard = Some(now);
+                // `!(… <= …)`: a NaN (possible through `handle_packet`) is implausible too.
+                if !(sample.x.norm() <= config.max_plausible_position
+                    && sample.v.norm() <= config.max_plausible_velocity
+                    && sample.energy.is_finite())
+                {
+                    self.stats.states_rejected += 1;
+                    return Ok(PortEvent::None);
+                }
+                self.stats.states_received += 1;
+                if self.latest.is_none() {
+                    self.starting = true;
+                }
+                let playout = self.latest.and_then(|l| l.playout);
+                self.latest =
+                    Some(HeldSample { sample, sequence: p.sequence, fresh: true, playout });
+                Ok(PortEvent::None)
+            }
+            Received::Peer(PeerEvent::Joined(_)) => {
+                self.reset(make_half, world)?;
+                self.stats.peer_joins += 1;
+                Ok(PortEvent::Joined)
+            }
+            Received::Peer(PeerEvent::Left(_)) => {
+                // A state that came just before the Bye belongs to the session that ended.
+                self.reset(make_half, world)?;
+                self.stats.peer_byes += 1;
+                Ok(PortEvent::Left)
+            }
+            // (A VE is never refused: only its devices are.)
+            Received::Peer(PeerEvent::Refused { .. }) | Received::Nothing => Ok(PortEvent::None),
+        }
+    }
+
+    /// The sample to feed the VE half this tick (smooth playout, see `environment_node`).
+    fn playout(&mut self, config: &EnvironmentNodeConfig) -> Option<ForwardSample<N>> {
+        let dt = config.dt();
+        let latest = self.latest.as_mut()?;
+        if !config.smooth_playout {
+            return Some(latest.sample);
+        }
+        let s = latest.sequence as f64;
+        let p = match latest.playout {
+            None => s,
+            Some(p) if latest.fresh => p + 1.0 + PLAYOUT_GAIN * (s - p - 1.0),
+            Some(p) => p + 1.0,
+        };
+        latest.playout = Some(p);
+        latest.fresh = false;
+        let lead = (p - s).clamp(-MAX_DRAW_BACK_TICKS, MAX_HOLD_TICKS);
+        let sample = latest.sample;
+        Some(ForwardSample { x: sample.x + sample.v * (lead * dt), ..sample })
+    }
+
+    /// Runs the handshake timer.
+    pub(crate) fn poll(&mut self, now: Duration) {
+        self.connection.poll(now);
+    }
+
+    /// First half of a tick: the handshake timer, the session start (probe placed where the
+    /// device is) and the reference (x_mr, ẋ_mr) for the world, or `None` while no device
+    /// sample has arrived.
+    pub(crate) fn begin<W: World<N>>(
+        &mut self,
+        now: Duration,
+        config: &EnvironmentNodeConfig,
+        make_half: &EnvironmentHalfFactory<N>,
+        world: &mut W,
+    ) -> Result<Option<(Vector<N>, Vector<N>)>, NodeError> {
+        if self.connection.is_closed() {
+            return Err(NodeError::Closed);
+        }
+        self.connection.poll(now);
+        self.stats.steps += 1;
+        if self.starting {
+            self.starting = false;
+            self.start_session(make_half, world)?;
+        }
+        let Some(sample) = self.playout(config) else { return Ok(None) };
+        Ok(Some(self.half.reference(&Latest::of(sample))))
+    }
+
+    /// Second half of an active tick: the world's F_e for this port (`world_finite`: whether
+    /// the world's state is finite) to the half, and the half's reply queued for the device.
+    /// A non-finite F_e, world or reply is never sent: the port starts over and sends zero.
+    pub(crate) fn finish<W: World<N>>(
+        &mut self,
+        now: Duration,
+        reference: (Vector<N>, Vector<N>),
+        mut f_e: Vector<N>,
+        world_finite: bool,
+        make_half: &EnvironmentHalfFactory<N>,
+        world: &mut W,
+    ) -> Result<EnvironmentTick<N>, NodeError> {
+        if !(f_e.iter().all(|f| f.is_finite()) && world_finite) {
+            // Only reachable with absurd (yet finite and plausible) inputs; never send a
+            // non-finite force, and start over from a clean state.
+            self.stats.all_finite = false;
+            self.stats.resets += 1;
+            self.reset(make_half, world)?;
+            f_e = Vector::zeros();
+        }
+        let mut reply = self.half.feedback(&f_e);
+        if !(reply.f.iter().all(|c| c.is_finite()) && reply.energy.is_finite()) {
+            // A half whose state overflowed (a passivity observer's energy, say): never send
+            // it, start over.
+            self.stats.all_finite = false;
+            self.stats.resets += 1;
+            self.reset(make_half, world)?;
+            f_e = Vector::zeros();
+            reply = BackwardSample { f: f_e, energy: 0.0 };
+        }
+        self.connection.send(now, Body::EnvironmentForce(EnvironmentForce::from(&reply)));
+        let (x_e, v_e) = world.probe(self.index);
+        self.stats.active_steps += 1;
+        self.stats.peak_f_e = self.stats.peak_f_e.max(f_e.norm());
+        self.stats.peak_x_e = self.stats.peak_x_e.max(x_e.norm());
+        let (x_mr, v_mr) = reference;
+        Ok(EnvironmentTick { now, active: true, x_mr, v_mr, x_e, v_e, f_e })
+    }
+
+    /// The tick of a port without a device sample: the probe as it is, no force.
+    pub(crate) fn idle<W: World<N>>(&self, now: Duration, world: &W) -> EnvironmentTick<N> {
+        let (x_e, v_e) = world.probe(self.index);
+        let zero = Vector::zeros();
+        EnvironmentTick { now, active: false, x_mr: zero, v_mr: zero, x_e, v_e, f_e: zero }
+    }
+
+    /// First sample of a session: the probe starts where the device is, so the coupling does
+    /// not begin stretched from the origin (see `environment_node`: starting a session).
+    fn start_session<W: World<N>>(
+        &mut self,
+        make_half: &EnvironmentHalfFactory<N>,
+        world: &mut W,
+    ) -> Result<(), NodeError> {
+        let Some(latest) = self.latest else { return Ok(()) };
+        let (x_mr, v_mr) = self.half.reference(&Latest::of(latest.sample));
+        // `reference` may have advanced the half's state: start the session with a fresh one.
+        self.half = make_half()?;
+        world.place_probe(self.index, &x_mr, &v_mr);
+        let (x_e, v_e) = world.probe(self.index);
+        let (dx, dv) = (x_mr - x_e, v_mr - v_e);
+        if dx.iter().chain(dv.iter()).any(|c| *c != 0.0) {
+            self.half.offset_reference(&dx, &dv);
+        }
+        Ok(())
+    }
+
+    /// The next packet to send, if any.
+    pub(crate) fn poll_transmit(&mut self) -> Option<Packet> {
+        self.connection.poll_transmit()
+    }
+
+    /// Time since the last DeviceState, if one arrived in this session.
+    pub(crate) fn silence(&self, now: Duration) -> Option<Duration> {
+        self.last_heard.map(|t| now.saturating_sub(t))
+    }
+
+    /// Whether the device said Bye after having joined.
+    pub(crate) fn peer_left(&self) -> bool {
+        self.stats.peer_byes > 0 && self.connection.peer().is_none()
+    }
+
+    /// The device's session id, once its Hello arrived (None again after its Bye).
+    pub(crate) fn peer(&self) -> Option<u64> {
+        self.connection.peer()
+    }
+
+    /// Whether a device sample of the current session is held (the port takes part in the
+    /// world).
+    pub(crate) fn is_active(&self) -> bool {
+        self.latest.is_some()
+    }
+
+    /// Ends the session: queues the Byes.
+    pub(crate) fn close(&mut self, now: Duration) {
+        self.connection.close(now);
+    }
+
+    /// Counters.
+    pub(crate) fn stats(&self) -> EnvironmentNodeStats {
+        self.stats
+    }
+
+    /// Receiving counters.
+    pub(crate) fn endpoint_stats(&self) -> EndpointStats {
+        self.connection.stats()
+    }
+
+    /// Counts a packet handed to the link.
+    pub(crate) fn count_sent(&mut self) {
+        self.connection.count_sent();
+    }
+}

@@ -1,0 +1,371 @@
+//! The host of a shared VE: a [`SharedEnvironmentNode`] driven over one UDP socket for every
+//! user ([`UdpServer`], peers seated by source address) and/or one iceoryx2 link per user
+//! (service `{prefix}/user{i}`, feature `shm`), with each user's outgoing frames emulated on
+//! their own link (τ2ᵢ) — per-peer delay emulation stays on each side's own link, as for one
+//! user.
+//!
+//! Per [`SharedHost::step`] at node time `now`:
+//! 1. every waiting frame (at most [`MAX_DRAIN`] per link, and per user on the UDP socket) is
+//!    handed to the node with the peer it came from;
+//! 2. the node ticks every user and the world once;
+//! 3. everything the node transmits goes to the peer seated as its user (through that user's
+//!    emulator) or, for a refusal, straight to the peer that asked; packets for a free seat
+//!    are for nobody and dropped.
+
+use std::net::UdpSocket;
+use std::ops::ControlFlow;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::{Duration, Instant};
+
+use steadyhand_core::World;
+use steadyhand_transport::{
+    Emulated, EmulatorConfig, EmulatorStats, EndpointStats, Link, LinkError, LinkStats,
+    MAX_FRAME_LEN, MAX_PACKET_LEN, UdpServer, encode,
+};
+
+use crate::NodeError;
+use crate::environment_node::EnvironmentTick;
+use crate::host::{DRAIN_MARGIN, HostError, MAX_DRAIN};
+use crate::pacer::{LoopSummary, Pacer};
+use crate::shared_node::{Destination, PeerId, SharedEnvironmentNode};
+
+/// Peer ids from this one on name the iceoryx2 links (user i's link is `SHM_PEER + i`); those
+/// below name UDP source addresses.
+const SHM_PEER: u64 = 1 << 32;
+
+/// How a shared VE reaches its users.
+#[derive(Debug, Default)]
+pub struct SharedLinks {
+    /// One UDP socket for every user (seated by source address), bound by the caller.
+    pub udp: Option<UdpSocket>,
+    /// iceoryx2: user i's device talks on service `{prefix}/user{i}` (feature `shm`).
+    pub shm: Option<String>,
+    /// Emulation of what the VE sends to user i (τ2ᵢ, loss, jitter): one per user, or empty
+    /// for none.
+    pub emulators: Vec<EmulatorConfig>,
+}
+
+/// What a finished shared host reports, per user.
+#[derive(Debug, Clone)]
+pub struct SharedHostReport {
+    /// Each user's receiving counters (and packets sent).
+    pub endpoint: Vec<EndpointStats>,
+    /// Each user's outgoing emulator: what it sent, lost, still held after the drain (the
+    /// emulators of every peer the user's seat had, added up).
+    pub emulator: Vec<EmulatorStats>,
+    /// The UDP socket's own counters (foreign and oversize datagrams, refusals sent).
+    pub udp: Option<LinkStats>,
+    /// Send attempts that would have blocked (the frame was dropped).
+    pub sends_dropped: u64,
+}
+
+/// One user's emulated link to the UDP peer seated there.
+struct UdpOut {
+    peer: PeerId,
+    link: Emulated<Box<dyn Link + Send>>,
+}
+
+/// Drives a [`SharedEnvironmentNode`] over its users' links; see the module docs.
+pub struct SharedHost<const N: usize, W: World<N>> {
+    node: SharedEnvironmentNode<N, W>,
+    udp: Option<UdpServer>,
+    udp_out: Vec<Option<UdpOut>>,
+    /// Emulator counters of UDP out-links replaced by a new peer's (per user).
+    udp_retired: Vec<EmulatorStats>,
+    shm: Vec<Emulated<Box<dyn Link + Send>>>,
+    emulators: Vec<EmulatorConfig>,
+    origin: Instant,
+    rx: [u8; MAX_FRAME_LEN],
+    tx: [u8; MAX_PACKET_LEN],
+    sends_dropped: u64,
+}
+
+impl<const N: usize, W: World<N>> SharedHost<N, W> {
+    /// Opens `links` for `node`'s users.
+    pub fn new(node: SharedEnvironmentNode<N, W>, links: SharedLinks) -> Result<Self, HostError> {
+        let k = node.users();
+        let emulators = match links.emulators.len() {
+            0 => vec![EmulatorConfig::default(); k],
+            n if n == k => links.emulators,
+            n => {
+                return Err(HostError::Node(NodeError::Config(format!(
+                    "{n} emulators for {k} users"
+                ))));
+            }
+        };
+        if links.udp.is_none() && links.shm.is_none() {
+            return Err(HostError::Node(NodeError::Config(
+                "a shared VE needs a UDP socket or an iceoryx2 service".into(),
+            )));
+        }
+        let udp = match links.udp {
+            Some(socket) => Some(UdpServer::from_socket(socket, 64 * k.max(1)).map_err(|e| {
+                HostError::Open { what: "cannot use the UDP socket".into(), source: e }
+            })?),
+            None => None,
+        };
+        let shm = match &links.shm {
+            Some(prefix) => open_shm(prefix, &emulators)?,
+            None => Vec::new(),
+        };
+        Ok(Self {
+            node,
+            udp,
+            udp_out: (0..k).map(|_| None).collect(),
+            udp_retired: vec![EmulatorStats::default(); k],
+            shm,
+            emulators,
+            origin: Instant::now(),
+            rx: [0; MAX_FRAME_LEN],
+            tx: [0; MAX_PACKET_LEN],
+            sends_dropped: 0,
+        })
+    }
+
+    /// Time since the host was made (the node's clock).
+    pub fn elapsed(&self) -> Duration {
+        self.origin.elapsed()
+    }
+
+    /// The node.
+    pub fn node(&self) -> &SharedEnvironmentNode<N, W> {
+        &self.node
+    }
+
+    /// The node, to change its world between steps.
+    pub fn node_mut(&mut self) -> &mut SharedEnvironmentNode<N, W> {
+        &mut self.node
+    }
+
+    /// The UDP socket's local address, if there is one.
+    pub fn udp_addr(&self) -> Option<std::net::SocketAddr> {
+        self.udp.as_ref().and_then(|u| u.local_addr().ok())
+    }
+
+    fn receive(&mut self, now: Duration) -> Result<(), HostError> {
+        if let Some(udp) = &mut self.udp {
+            for _ in 0..MAX_DRAIN * self.node.users() {
+                let Some((peer, n)) = udp.try_recv_from(&mut self.rx).map_err(HostError::Recv)?
+                else {
+                    break;
+                };
+                self.node.handle_datagram_from(now, PeerId(peer as u64), &self.rx[..n])?;
+            }
+        }
+        for (i, link) in self.shm.iter_mut().enumerate() {
+            for _ in 0..MAX_DRAIN {
+                let n = match link.try_recv(&mut self.rx) {
+                    Ok(Some(n)) => n,
+                    Ok(None) | Err(LinkError::Disconnected) => break,
+                    Err(LinkError::BufferTooSmall { .. }) => continue,
+                    Err(e) => return Err(HostError::Recv(e)),
+                };
+                self.node.handle_datagram_from(now, PeerId(SHM_PEER + i as u64), &self.rx[..n])?;
+            }
+        }
+        Ok(())
+    }
+
+    fn transmit(&mut self) -> Result<(), HostError> {
+        while let Some((to, packet)) = self.node.poll_transmit() {
+            let n = encode(&packet, &mut self.tx).map_err(NodeError::from)?;
+            let frame = &self.tx[..n];
+            let sent = match to {
+                Destination::User(user) => match self.node.seat(user) {
+                    // A free seat's Hellos are for nobody.
+                    None => continue,
+                    Some(PeerId(p)) if p >= SHM_PEER => {
+                        let i = (p - SHM_PEER) as usize;
+                        let r = self.shm[i].send(frame);
+                        if r.is_ok() {
+                            self.node.count_sent(user);
+                        }
+                        r
+                    }
+                    Some(peer) => {
+                        let link = udp_link(
+                            &mut self.udp_out[user],
+                            &mut self.udp_retired[user],
+                            self.udp.as_ref(),
+                            peer,
+                            &self.emulators[user],
+                        )?;
+                        let r = link.send(frame);
+                        if r.is_ok() {
+                            self.node.count_sent(user);
+                        }
+                        r
+                    }
+                },
+                Destination::Peer(PeerId(p)) if p >= SHM_PEER => {
+                    self.shm[(p - SHM_PEER) as usize].send(frame)
+                }
+                Destination::Peer(PeerId(p)) => match &mut self.udp {
+                    Some(udp) => udp.send_to(p as usize, frame),
+                    None => Ok(()),
+                },
+            };
+            match sent {
+                Ok(()) => {}
+                Err(e) if e.is_transient() || matches!(e, LinkError::Disconnected) => {
+                    self.sends_dropped += 1
+                }
+                Err(e) => return Err(HostError::Send(e)),
+            }
+        }
+        // Frames the UDP out-links hold fall due between sends.
+        for out in self.udp_out.iter_mut().flatten() {
+            out.link.poll();
+        }
+        Ok(())
+    }
+
+    /// One tick at node time `now`: receive, tick every user and the world, transmit (module
+    /// docs). Returns each user's tick.
+    pub fn step(&mut self, now: Duration) -> Result<&[EnvironmentTick<N>], HostError> {
+        self.receive(now)?;
+        self.node.tick(now)?;
+        self.transmit()?;
+        Ok(self.node.last_ticks())
+    }
+
+    /// Runs [`SharedHost::step`] paced by `pacer` until `duration` has passed, `stop` is set,
+    /// or `on_tick` breaks.
+    pub fn run(
+        &mut self,
+        mut pacer: Pacer,
+        duration: Option<Duration>,
+        stop: Option<&AtomicBool>,
+        mut on_tick: impl FnMut(&SharedEnvironmentNode<N, W>, &[EnvironmentTick<N>]) -> ControlFlow<()>,
+    ) -> Result<LoopSummary, HostError> {
+        let offset = self.elapsed();
+        loop {
+            let scheduled = pacer.wait();
+            if duration.is_some_and(|d| scheduled >= d)
+                || stop.is_some_and(|s| s.load(Ordering::Relaxed))
+            {
+                break;
+            }
+            self.step(offset + scheduled)?;
+            if on_tick(&self.node, self.node.last_ticks()).is_break() {
+                break;
+            }
+        }
+        Ok(pacer.summary())
+    }
+
+    /// Ends every user's session at `now`: the Byes go out, the emulators' held frames are
+    /// delivered (waiting at most the largest emulated delay plus [`DRAIN_MARGIN`]).
+    pub fn finish(mut self, now: Duration) -> Result<SharedHostReport, HostError> {
+        self.node.close(now);
+        let sent = self.transmit();
+        let longest = self.emulators.iter().map(EmulatorConfig::max_hold).fold(0.0, f64::max);
+        let limit = Duration::try_from_secs_f64(longest)
+            .unwrap_or(Duration::MAX)
+            .saturating_add(DRAIN_MARGIN);
+        let start = Instant::now();
+        let held = |h: &Self| {
+            h.shm.iter().map(Emulated::held).sum::<usize>()
+                + h.udp_out.iter().flatten().map(|o| o.link.held()).sum::<usize>()
+        };
+        while held(&self) > 0 && start.elapsed() < limit {
+            self.shm.iter_mut().for_each(|l| {
+                l.poll();
+            });
+            self.udp_out.iter_mut().flatten().for_each(|o| {
+                o.link.poll();
+            });
+            std::thread::sleep(Duration::from_millis(1));
+        }
+        sent?;
+        let k = self.node.users();
+        let emulator = (0..k)
+            .map(|i| {
+                let mut e = self.udp_retired[i];
+                if let Some(out) = &self.udp_out[i] {
+                    e = add_stats(e, out.link.emulator_stats());
+                }
+                if let Some(link) = self.shm.get(i) {
+                    e = add_stats(e, link.emulator_stats());
+                }
+                e
+            })
+            .collect();
+        Ok(SharedHostReport {
+            endpoint: (0..k).map(|i| self.node.endpoint_stats(i).unwrap_or_default()).collect(),
+            emulator,
+            udp: self.udp.as_ref().map(UdpServer::stats),
+            sends_dropped: self.sends_dropped,
+        })
+    }
+}
+
+/// User `user`'s emulated link to UDP peer `peer`: the one it has, or a new one when the seat
+/// changed hands (the old link's counters are kept in `retired`).
+fn udp_link<'a>(
+    out: &'a mut Option<UdpOut>,
+    retired: &mut EmulatorStats,
+    udp: Option<&UdpServer>,
+    peer: PeerId,
+    emulator: &EmulatorConfig,
+) -> Result<&'a mut Emulated<Box<dyn Link + Send>>, HostError> {
+    if out.as_ref().is_none_or(|o| o.peer != peer) {
+        if let Some(old) = out.take() {
+            *retired = add_stats(*retired, old.link.emulator_stats());
+        }
+        let link = udp
+            .and_then(|u| u.link_to(peer.0 as usize))
+            .ok_or(HostError::Send(LinkError::Disconnected))?;
+        let link: Box<dyn Link + Send> = Box::new(link);
+        *out = Some(UdpOut { peer, link: Emulated::new(link, emulator.clone())? });
+    }
+    Ok(&mut out.as_mut().expect("set above").link)
+}
+
+fn add_stats(a: EmulatorStats, b: EmulatorStats) -> EmulatorStats {
+    EmulatorStats {
+        sent: a.sent + b.sent,
+        lost: a.lost + b.lost,
+        duplicated: a.duplicated + b.duplicated,
+        delivered: a.delivered + b.delivered,
+        reordered: a.reordered + b.reordered,
+        overflow_dropped: a.overflow_dropped + b.overflow_dropped,
+        inner_send_errors: a.inner_send_errors + b.inner_send_errors,
+        held: a.held + b.held,
+        max_held: a.max_held.max(b.max_held),
+    }
+}
+
+#[cfg(feature = "shm")]
+fn open_shm(
+    prefix: &str,
+    emulators: &[EmulatorConfig],
+) -> Result<Vec<Emulated<Box<dyn Link + Send>>>, HostError> {
+    emulators
+        .iter()
+        .enumerate()
+        .map(|(i, emulator)| {
+            let service = format!("{prefix}/user{i}");
+            let link = steadyhand_transport::ShmLinkThreadsafe::with_config(
+                steadyhand_transport::ShmRole::Environment,
+                &steadyhand_transport::ShmConfig::new(&service),
+            )
+            .map_err(|e| HostError::Open {
+                what: format!("cannot open iceoryx2 service {service}"),
+                source: e,
+            })?;
+            let link: Box<dyn Link + Send> = Box::new(link);
+            Ok(Emulated::new(link, emulator.clone())?)
+        })
+        .collect()
+}
+
+#[cfg(not(feature = "shm"))]
+fn open_shm(
+    _prefix: &str,
+    _emulators: &[EmulatorConfig],
+) -> Result<Vec<Emulated<Box<dyn Link + Send>>>, HostError> {
+    Err(HostError::Node(NodeError::Config(
+        "iceoryx2 needs the `shm` feature of steadyhand-runtime".into(),
+    )))
+}

@@ -1,0 +1,221 @@
+//! `steadyhand serve` with a shared scenario (`[[users]]` / `[world]`): one VE for K users in
+//! one world, over one UDP socket (devices seated by source address, `device --user I`) and,
+//! with `--with-shm`, one iceoryx2 service per user as well. Each user's outgoing frames are
+//! emulated with that user's τ2ᵢ (or `--delay`).
+
+use std::net::UdpSocket;
+use std::ops::ControlFlow;
+use std::sync::atomic::AtomicBool;
+
+use serde::Serialize;
+use serde_json::{Value, json};
+use steadyhand::runtime::{
+    EnvironmentNodeConfig, LoopSummary, Pacer, SharedEnvironmentNode, SharedEnvironmentNodeConfig,
+    SharedHost, SharedLinks,
+};
+use steadyhand::transport::EmulatorConfig;
+use steadyhand::world_config::WorldConfig;
+use steadyhand::{BoundednessRule, ProbeWorld, Scenario, World};
+
+use super::live::{PacketReport, Role, Transport, print_table, seconds};
+use super::serve::ServeArgs;
+
+/// One user's part of the shared VE's report.
+#[derive(Debug, Clone, Serialize)]
+pub struct UserReport {
+    pub user: usize,
+    pub name: String,
+    pub steps: u64,
+    pub active_steps: u64,
+    pub peer_joins: u64,
+    pub peer_byes: u64,
+    /// Times the user's probe was parked (Bye or silence), and of those for silence.
+    pub parked: u64,
+    pub parked_silent: u64,
+    pub states_rejected: u64,
+    pub resets: u64,
+    pub peak_f_e: f64,
+    pub peak_x_e: f64,
+    pub all_finite: bool,
+    pub packets: PacketReport,
+}
+
+/// The shared VE's final report.
+#[derive(Debug, Clone, Serialize)]
+pub struct SharedServeReport {
+    pub role: &'static str,
+    pub compensator: String,
+    pub scenario: String,
+    pub world: &'static str,
+    #[serde(rename = "loop")]
+    pub loop_timing: LoopSummary,
+    pub users: Vec<UserReport>,
+    /// Datagrams from addresses beyond the socket's peer table or not a Hello from an
+    /// unseated peer.
+    pub dropped_unseated: u64,
+    /// What the world holds at the end (bodies, target, energy books of a rigid world).
+    pub bodies: Value,
+    pub bounded: bool,
+}
+
+pub fn run(
+    args: &ServeArgs,
+    scenario: &Scenario,
+    stop: &AtomicBool,
+) -> Result<(), Box<dyn std::error::Error>> {
+    if args.live.record.is_some() || args.live.trace.is_some() {
+        return Err("--record/--trace: a shared VE does not record yet".into());
+    }
+    let report = match (&scenario.world, scenario.dof) {
+        (Some(WorldConfig::Rigid(_)), _) => {
+            let world = steadyhand::physics::RigidWorld::from_scenario(scenario)?;
+            serve::<3, _>(args, scenario, world, stop, rigid_summary)?
+        }
+        (_, 1) => serve::<1, _>(args, scenario, probes::<1>(scenario)?, stop, no_bodies)?,
+        (_, 2) => serve::<2, _>(args, scenario, probes::<2>(scenario)?, stop, no_bodies)?,
+        (_, 3) => serve::<3, _>(args, scenario, probes::<3>(scenario)?, stop, no_bodies)?,
+        (_, 4) => serve::<4, _>(args, scenario, probes::<4>(scenario)?, stop, no_bodies)?,
+        (_, 5) => serve::<5, _>(args, scenario, probes::<5>(scenario)?, stop, no_bodies)?,
+        (_, 6) => serve::<6, _>(args, scenario, probes::<6>(scenario)?, stop, no_bodies)?,
+        (_, n) => return Err(format!("unsupported DOF {n}").into()),
+    };
+    if args.live.json {
+        println!("{}", serde_json::to_string(&report)?);
+    } else {
+        print_table("shared VE node", &serde_json::to_value(&report)?);
+    }
+    Ok(())
+}
+
+fn probes<const N: usize>(
+    scenario: &Scenario,
+) -> Result<ProbeWorld<N>, Box<dyn std::error::Error>> {
+    Ok(ProbeWorld::<N>::new(&scenario.environment, scenario.dt, scenario.user_count())?)
+}
+
+fn no_bodies<W>(_: &W) -> Value {
+    Value::Null
+}
+
+fn rigid_summary(world: &steadyhand::physics::RigidWorld) -> Value {
+    let bodies: Vec<Value> =
+        world.bodies().map(|b| json!({ "name": b.name, "position": b.position })).collect();
+    let e = world.energy();
+    json!({
+        "bodies": bodies,
+        "target_distance": world.target_distance(),
+        "energy_entered": e.total_entered(),
+        "energy_stored": e.stored(),
+        "energy_generated_max": e.generated_max(),
+        "energy_burst_max": e.burst_max(),
+    })
+}
+
+fn serve<const N: usize, W: World<N>>(
+    args: &ServeArgs,
+    scenario: &Scenario,
+    world: W,
+    stop: &AtomicBool,
+    summary: fn(&W) -> Value,
+) -> Result<SharedServeReport, Box<dyn std::error::Error>> {
+    let duration = seconds("duration", args.live.duration)?;
+    let port = EnvironmentNodeConfig {
+        compensator: args.live.compensator,
+        rate_hz: args.live.rate,
+        smooth_playout: !args.no_smoothing,
+        ..EnvironmentNodeConfig::from_scenario(scenario)
+    };
+    let config = SharedEnvironmentNodeConfig::from_scenario(scenario, port)?;
+    let node = SharedEnvironmentNode::new(world, config)?;
+    let users = scenario.user_scenarios()?;
+    let emulators = users
+        .iter()
+        .map(|u| args.live.emulator(Role::Environment, u))
+        .collect::<Result<Vec<EmulatorConfig>, _>>()?;
+    let bind = args.live.bind.unwrap_or_else(|| "127.0.0.1:7700".parse().expect("literal"));
+    let udp = match args.live.transport {
+        Transport::Udp => {
+            Some(UdpSocket::bind(bind).map_err(|e| format!("cannot bind UDP {bind}: {e}"))?)
+        }
+        Transport::Shm => None,
+    };
+    let shm =
+        (args.live.transport == Transport::Shm || args.with_shm).then(|| args.live.service.clone());
+    let mut host = SharedHost::new(node, SharedLinks { udp, shm, emulators })?;
+    eprintln!(
+        "steadyhand serve: shared VE up for {} users ({}), waiting for devices",
+        users.len(),
+        match (host.udp_addr(), args.with_shm || args.live.transport == Transport::Shm) {
+            (Some(a), true) => format!("UDP {a} and iceoryx2 {}/user{{i}}", args.live.service),
+            (Some(a), false) => format!("UDP {a}"),
+            (None, _) => format!("iceoryx2 {}/user{{i}}", args.live.service),
+        }
+    );
+    let run = host.run(Pacer::new(args.live.rate)?, duration, Some(stop), |node, _| {
+        // With --until-bye: stop once every user who came has said Bye.
+        let came = (0..node.users()).filter(|&i| node.stats(i).is_some_and(|s| s.peer_joins > 0));
+        let (mut joined, mut gone) = (0, 0);
+        for i in came {
+            joined += 1;
+            if node.stats(i).is_some_and(|s| s.peer_byes >= s.peer_joins) {
+                gone += 1;
+            }
+        }
+        if args.until_bye && joined > 0 && gone == joined {
+            return ControlFlow::Break(());
+        }
+        ControlFlow::Continue(())
+    });
+    let node_stats: Vec<_> = (0..users.len())
+        .map(|i| {
+            (
+                host.node().stats(i).unwrap_or_default(),
+                host.node().user_stats(i).unwrap_or_default(),
+            )
+        })
+        .collect();
+    let dropped_unseated = host.node().unseated_dropped();
+    let bodies = summary(host.node().world());
+    let end = host.elapsed();
+    let finished = host.finish(end);
+    let loop_timing = run?;
+    let finished = finished?;
+    let rule = BoundednessRule::default();
+    let names = scenario.user_names();
+    let users: Vec<UserReport> = node_stats
+        .iter()
+        .enumerate()
+        .map(|(i, (s, parked))| UserReport {
+            user: i,
+            name: names[i].clone(),
+            steps: s.steps,
+            active_steps: s.active_steps,
+            peer_joins: s.peer_joins,
+            peer_byes: s.peer_byes,
+            parked: parked.parked,
+            parked_silent: parked.silent,
+            states_rejected: s.states_rejected,
+            resets: s.resets,
+            peak_f_e: s.peak_f_e,
+            peak_x_e: s.peak_x_e,
+            all_finite: s.all_finite,
+            packets: PacketReport::new(
+                finished.endpoint[i],
+                finished.udp.unwrap_or_default(),
+                finished.emulator[i],
+            ),
+        })
+        .collect();
+    let bounded = users.iter().all(|u| u.all_finite && u.peak_x_e <= rule.position_limit);
+    Ok(SharedServeReport {
+        role: "ve",
+        compensator: args.live.compensator.to_string(),
+        scenario: scenario.name.clone(),
+        world: scenario.world.as_ref().map_or("probes", |w| w.kind()),
+        loop_timing,
+        users,
+        dropped_unseated,
+        bodies,
+        bounded,
+    })
+}

@@ -1,0 +1,138 @@
+//! What the integration tests share: running the `steadyhand` program as a real process with
+//! bounded waits, a deterministic wire for the sans-IO nodes, and the comparison of a live
+//! signal with the simulator's.
+#![allow(dead_code)] // each test binary uses its own part
+
+use std::collections::{HashMap, VecDeque};
+use std::net::UdpSocket;
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::time::{Duration, Instant};
+
+use steadyhand::transport::{Packet, encode_to_vec};
+
+/// The `steadyhand` program under test.
+pub fn bin() -> &'static str {
+    env!("CARGO_BIN_EXE_steadyhand")
+}
+
+/// A fresh scratch folder for test `name` of this process.
+pub fn scratch(name: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("steadyhand-test-{}-{name}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    dir
+}
+
+/// A free UDP port on 127.0.0.1 (bound and released; loopback only).
+pub fn free_port() -> u16 {
+    UdpSocket::bind("127.0.0.1:0").unwrap().local_addr().unwrap().port()
+}
+
+/// `steadyhand ARGS` with stdout and stderr captured and no stdin.
+pub fn spawn(args: &[String]) -> Child {
+    Command::new(bin())
+        .args(args)
+        .stdin(Stdio::null())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("spawn steadyhand")
+}
+
+/// Waits for a child at most `limit`, killing it after that; returns (success, stdout, stderr).
+pub fn finish(mut child: Child, limit: Duration) -> (bool, String, String) {
+    use std::io::Read;
+    let start = Instant::now();
+    let ok = loop {
+        if let Some(status) = child.try_wait().unwrap() {
+            break status.success();
+        }
+        if start.elapsed() > limit {
+            let _ = child.kill();
+            let _ = child.wait();
+            break false;
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    };
+    let (mut out, mut err) = (String::new(), String::new());
+    child.stdout.take().unwrap().read_to_string(&mut out).unwrap();
+    child.stderr.take().unwrap().read_to_string(&mut err).unwrap();
+    (ok, out, err)
+}
+
+/// The JSON report a successful process printed.
+pub fn report(ok: bool, out: &str, err: &str) -> serde_json::Value {
+    assert!(ok, "process failed\nstdout: {out}\nstderr: {err}");
+    serde_json::from_str(out.trim()).unwrap_or_else(|e| panic!("bad JSON ({e}): {out}\n{err}"))
+}
+
+/// Owned strings of `v`.
+pub fn strings(v: &[&str]) -> Vec<String> {
+    v.iter().map(|s| (*s).to_owned()).collect()
+}
+
+/// A CSV written by `--trace`, column name → values.
+pub fn read_csv(path: &Path) -> HashMap<String, Vec<f64>> {
+    let text = std::fs::read_to_string(path).unwrap();
+    let mut lines = text.lines();
+    let header: Vec<String> = lines.next().unwrap().split(',').map(str::to_owned).collect();
+    let mut cols: HashMap<String, Vec<f64>> =
+        header.iter().map(|h| (h.clone(), Vec::new())).collect();
+    for line in lines {
+        for (h, v) in header.iter().zip(line.split(',')) {
+            cols.get_mut(h).unwrap().push(v.parse().unwrap());
+        }
+    }
+    cols
+}
+
+/// The 95th percentile over k of the distance from `live[k]` to the range the simulated
+/// signal spans within ±`window` steps of k: the two loops run on different clocks, so
+/// samples may arrive a few ticks earlier or later than in the simulation, but the signal
+/// must stay in that tube. A percentile, not the largest distance, so that a loop the OS
+/// stalls for a few ms (its missed ticks then run in a burst) is still checked rather than
+/// excused; the exact, tick-by-tick comparison of the same session is in
+/// `tests/sans_io_session.rs`, on a manual clock.
+pub fn tube_error(live: &[f64], sim: &[f64], window: usize) -> f64 {
+    let mut errors: Vec<f64> = live
+        .iter()
+        .enumerate()
+        .map(|(k, v)| {
+            let lo = k.saturating_sub(window).min(sim.len() - 1);
+            let hi = (k + window + 1).min(sim.len()).max(lo + 1);
+            let (min, max) = sim[lo..hi]
+                .iter()
+                .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), s| (a.min(*s), b.max(*s)));
+            (min - v).max(v - max).max(0.0)
+        })
+        .collect();
+    errors.sort_by(f64::total_cmp);
+    errors[(errors.len() * 95 / 100).min(errors.len() - 1)]
+}
+
+/// One direction of a deterministic network for the sans-IO nodes: frames due at a tick.
+#[derive(Default)]
+pub struct Wire {
+    queue: VecDeque<(u64, Vec<u8>)>,
+}
+
+impl Wire {
+    /// Sends `packet` to arrive at tick `due`.
+    pub fn send(&mut self, due: u64, packet: &Packet) {
+        self.queue.push_back((due, encode_to_vec(packet).unwrap()));
+    }
+
+    /// The frames due by tick `k`, in send order (constant delays never reorder).
+    pub fn due(&mut self, k: u64) -> Vec<Vec<u8>> {
+        let mut out = Vec::new();
+        while self.queue.front().is_some_and(|(due, _)| *due <= k) {
+            out.push(self.queue.pop_front().unwrap().1);
+        }
+        out
+    }
+}
+
+/// Milliseconds as a node time.
+pub fn ms(k: u64) -> Duration {
+    Duration::from_millis(k)
+}
