@@ -176,3 +176,76 @@ fn the_foxglove_layout_plots_only_fields_the_recordings_have() {
     }
     assert!(paths >= 5);
 }
+
+#[test]
+fn a_shared_run_records_each_user_and_the_scene_the_shared_layout_shows() {
+    let dir = std::env::temp_dir().join(format!("steadyhand-shared-rec-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let path = dir.join("push.mcap");
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_steadyhand"))
+        .args(["sim", "shared-push", "--duration", "2", "--record"])
+        .arg(&path)
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let bytes = std::fs::read(&path).unwrap();
+    let mut per_topic: std::collections::BTreeMap<String, Vec<serde_json::Value>> =
+        Default::default();
+    let mut scene_schema = None;
+    for message in mcap::MessageStream::new(&bytes).unwrap() {
+        let m = message.unwrap();
+        if m.channel.topic == "/scene" {
+            scene_schema = m.channel.schema.as_ref().map(|s| s.name.clone());
+        }
+        per_topic
+            .entry(m.channel.topic.clone())
+            .or_default()
+            .push(serde_json::from_slice(&m.data).unwrap());
+    }
+    // Each user's trace, every step, under their own topics.
+    for user in 0..2 {
+        for topic in ["device", "ve", "forces", "delays"] {
+            let n = per_topic.get(&format!("/users/{user}/{topic}")).map_or(0, Vec::len);
+            assert_eq!(n, 2000, "/users/{user}/{topic}");
+        }
+    }
+    assert!(per_topic["/users/1/forces"].iter().any(|m| m["f_e_recv"][0].as_f64().unwrap() > 0.5));
+    // The scene at 50 Hz: the box, the floor and both probes, the box moving along x.
+    assert_eq!(scene_schema.as_deref(), Some("foxglove.SceneUpdate"));
+    let scene = &per_topic["/scene"];
+    assert_eq!(scene.len(), 100);
+    let ids: Vec<&str> = scene[0]["entities"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|e| e["id"].as_str().unwrap())
+        .collect();
+    for id in ["box", "floor", "probe:near", "probe:far"] {
+        assert!(ids.contains(&id), "{id} in {ids:?}");
+    }
+    let box_x = |m: &serde_json::Value| {
+        let e = m["entities"].as_array().unwrap().iter().find(|e| e["id"] == "box").unwrap();
+        e["cubes"][0]["pose"]["position"]["x"].as_f64().unwrap()
+    };
+    assert!(box_x(scene.last().unwrap()) > box_x(&scene[0]) + 0.1, "the box was pushed");
+    // The shared layout shows that scene and plots fields the recording has.
+    let text = std::fs::read_to_string(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/docs/foxglove-shared-layout.json"
+    ))
+    .unwrap();
+    let layout: serde_json::Value = serde_json::from_str(&text).unwrap();
+    assert_eq!(layout["configById"]["3D!scene"]["topics"]["/scene"]["visible"], true);
+    let mut plotted = 0;
+    for panel in layout["configById"].as_object().unwrap().values() {
+        for p in panel["paths"].as_array().into_iter().flatten() {
+            let value = p["value"].as_str().unwrap();
+            let (topic, field) = value.split_once('.').unwrap();
+            let field = field.trim_end_matches("[0]");
+            let first = &per_topic.get(topic).unwrap_or_else(|| panic!("{value}: no {topic}"))[0];
+            assert!(first.get(field).is_some(), "{value}: {topic} has no {field}");
+            plotted += 1;
+        }
+    }
+    assert!(plotted >= 4);
+}

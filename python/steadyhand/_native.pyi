@@ -52,7 +52,9 @@ def simulate(
     """Simulates scenario data; returns ``(columns, metrics, dof, dt)``. With ``record``, also
     writes the trace to that MCAP file."""
 
-def simulate_shared(scenario: Any, compensators: Sequence[str]) -> dict[str, Any]:
+def simulate_shared(
+    scenario: Any, compensators: Sequence[str], record: str | None = None
+) -> dict[str, Any]:
     """Simulates a shared scenario; returns a dict with ``users`` (a list of ``(columns,
     metrics)``), ``names``, ``bodies`` (name → ``(positions, rotations)``), ``energy`` and
     ``target`` (dicts or None), ``dof`` and ``dt``."""

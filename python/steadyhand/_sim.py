@@ -366,16 +366,17 @@ def simulate(
     """
     scenario = _scenario_arg(scenario)
     if scenario.users or scenario.world is not None:
-        if record is not None:
-            raise Error("record: recording a shared run is not supported yet")
-        return simulate_shared(scenario, compensator)
+        return simulate_shared(scenario, compensator, record=record)
     path = None if record is None else os.fspath(record)
     columns, metrics, dof, dt = _native.simulate(scenario._to_data(), compensator, path)
     return Trace(columns, Metrics._from_dict(metrics), scenario.copy(), compensator, dof, dt)
 
 
 def simulate_shared(
-    scenario: Scenario | str, compensator: str | Sequence[str] = "mmsp"
+    scenario: Scenario | str,
+    compensator: str | Sequence[str] = "mmsp",
+    *,
+    record: str | os.PathLike[str] | None = None,
 ) -> SharedTrace:
     """Simulates a shared scenario (``[[users]]`` and/or ``[world]``): every user with their own
     device, model, operator and delays in one world, in one deterministic run with the GIL
@@ -384,10 +385,17 @@ def simulate_shared(
 
     Returns a :class:`SharedTrace`: ``trace.users[i]`` is user i's :class:`Trace`,
     ``trace.bodies`` the rigid world's body trajectories and ``trace.energy`` its energy
-    account. Raises :class:`steadyhand.Error` for an invalid scenario."""
+    account. With ``record``, the run is also written to that MCAP file: each user's
+    ``/device``, ``/ve``, ``/forces`` and ``/delays`` under ``/users/{i}/`` and a rigid world's
+    bodies and probes on ``/scene`` as Foxglove ``SceneUpdate`` messages (Foxglove's 3D panel
+    draws them; ``docs/foxglove-shared-layout.json`` is a layout for it).
+
+    Raises :class:`steadyhand.Error` for an invalid scenario and ``OSError`` if the recording
+    cannot be written."""
     scenario = _scenario_arg(scenario)
     kinds = [compensator] if isinstance(compensator, str) else list(compensator)
-    out = _native.simulate_shared(scenario._to_data(), kinds)
+    path = None if record is None else os.fspath(record)
+    out = _native.simulate_shared(scenario._to_data(), kinds, path)
     dof, dt = out["dof"], out["dt"]
     names = out["names"]
     users = [

@@ -146,3 +146,33 @@ def test_hello_seats_and_refusals_round_trip_through_the_wire() -> None:
         sh.encode_packet("refused", 1, 0, 0, reason="maybe")
     with pytest.raises(ValueError, match="needs `reason`"):
         sh.encode_packet("refused", 1, 0, 0)
+
+
+def test_a_shared_recording_reads_back_with_the_mcap_package(tmp_path) -> None:  # type: ignore[no-untyped-def]
+    import json
+
+    from mcap.reader import make_reader
+
+    s = sh.Scenario.preset("shared-push")
+    s.duration = 1.0
+    path = tmp_path / "push.mcap"
+    run = sh.simulate(s, record=path)
+    counts: dict[str, int] = {}
+    forces_1 = []
+    scenes = []
+    with open(path, "rb") as f:
+        for schema, channel, message in make_reader(f).iter_messages():
+            counts[channel.topic] = counts.get(channel.topic, 0) + 1
+            if channel.topic == "/users/1/forces":
+                forces_1.append(json.loads(message.data)["f_e_recv"])
+            if channel.topic == "/scene":
+                assert schema is not None and schema.name == "foxglove.SceneUpdate"
+                scenes.append(json.loads(message.data))
+    for user in (0, 1):
+        for topic in ("device", "ve", "forces", "delays"):
+            assert counts[f"/users/{user}/{topic}"] == 1000
+    # What the file holds is what simulate returned.
+    np.testing.assert_array_equal(np.array(forces_1), run.users[1].f_e_recv)
+    assert len(scenes) == 50
+    ids = {e["id"] for e in scenes[-1]["entities"]}
+    assert {"box", "floor", "probe:near", "probe:far"} <= ids

@@ -6,7 +6,7 @@ use std::path::PathBuf;
 
 use clap::Args;
 use steadyhand::record::SessionInfo;
-use steadyhand::record::{Compression, write_trace};
+use steadyhand::record::{BodyPath, Compression, write_shared_trace, write_trace};
 use steadyhand::{CompensatorKind, Metrics, Scenario, simulate};
 
 #[derive(Debug, Args)]
@@ -31,7 +31,9 @@ pub struct SimArgs {
     #[arg(long)]
     json: bool,
     /// Record the whole trace to an MCAP file (one message per step on /device, /ve,
-    /// /forces, /delays; log time = simulation time). `steadyhand inspect` reads it back.
+    /// /forces, /delays; log time = simulation time). `steadyhand inspect` reads it back. A
+    /// shared scenario: each user's under /users/{i}/…, and a rigid world's scene on /scene
+    /// (Foxglove SceneUpdate).
     #[arg(long, value_name = "FILE.mcap")]
     record: Option<PathBuf>,
 }
@@ -80,10 +82,17 @@ pub fn run(args: SimArgs) -> Result<(), Box<dyn std::error::Error>> {
 /// A shared scenario: every user in one world; one metrics table per user and the world's
 /// line (target, energy books).
 fn run_shared(args: &SimArgs, scenario: &Scenario) -> Result<(), Box<dyn std::error::Error>> {
-    if args.record.is_some() {
-        return Err("--record: recording a shared run is not supported yet".into());
-    }
     let run = steadyhand::physics::simulate(scenario, &[args.compensator])?;
+    if let Some(path) = &args.record {
+        let session = SessionInfo::simulation(scenario, args.compensator)?;
+        let bodies: Vec<_> = run
+            .bodies
+            .iter()
+            .map(|b| BodyPath { positions: &b.positions, rotations: &b.rotations })
+            .collect();
+        write_shared_trace(path, scenario, &run.users, &bodies, &session, Compression::default())
+            .map_err(|e| format!("cannot record to {}: {e}", path.display()))?;
+    }
     if let Some(path) = &args.csv {
         for (name, trace) in run.names.iter().zip(&run.users) {
             let path = user_path(path, name);

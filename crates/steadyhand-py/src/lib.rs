@@ -332,49 +332,25 @@ fn simulate_impl<'py>(
     if let Some(path) = record {
         py.detach(|| record::record_trace(path, &scenario, kind, &trace))?;
     }
-    let columns = trace_columns(py, &trace)?;
-    Ok((columns, metrics_dict(py, &metrics)?, trace.dof, trace.dt))
-}
-
-/// A trace's columns as numpy arrays: shape (steps,) for 1-DOF and for t/tau1/tau2,
-/// (steps, dof) otherwise.
-fn trace_columns<'py>(
-    py: Python<'py>,
-    trace: &steadyhand_core::Trace,
-) -> PyResult<Bound<'py, PyDict>> {
-    let (steps, dof) = (trace.len(), trace.dof);
-    let columns = PyDict::new(py);
-    for name in COLUMNS {
-        let col = trace.column(name).unwrap_or_default();
-        let arr = PyArray1::from_slice(py, col);
-        if dof > 1 && col.len() == steps * dof {
-            columns.set_item(name, arr.reshape([steps, dof])?)?;
-        } else {
-            columns.set_item(name, arr)?;
-        }
-    }
-    Ok(columns)
-}
-
-fn metrics_dict<'py>(py: Python<'py>, metrics: &Metrics) -> PyResult<Bound<'py, PyDict>> {
-    let out = PyDict::new(py);
-    for (name, v) in data::metric_fields(metrics) {
-        out.set_item(name, metric_to_py(py, v)?)?;
-    }
-    Ok(out)
+    let (columns, metrics) = record::trace_to_py(py, &trace, &metrics)?;
+    Ok((columns, metrics, trace.dof, trace.dt))
 }
 
 /// Simulates a shared scenario (every user in one world) with one compensator per user (or
 /// one for all), with the GIL released.
 ///
-/// Returns a dict: `users` (a list of `(columns, metrics)` as [`simulate`] returns them),
+/// With `record`, the run is also written to that MCAP file (each user under `/users/{i}/`,
+/// a rigid world's scene on `/scene`). Returns a dict: `users` (a list of `(columns,
+/// metrics)` as [`simulate`] returns them),
 /// `names`, `bodies` (name → `(positions (steps, 3), rotations (steps, 4))`), `energy` (a dict
 /// or None), `target` (a dict or None), `dof`, `dt`.
 #[pyfunction]
+#[pyo3(signature = (scenario, compensators, record=None))]
 fn simulate_shared<'py>(
     py: Python<'py>,
     scenario: &Bound<'py, PyAny>,
     compensators: Vec<String>,
+    record: Option<std::path::PathBuf>,
 ) -> PyResult<Bound<'py, PyDict>> {
     guarded(|| {
         let kinds = compensators
@@ -397,11 +373,15 @@ fn simulate_shared<'py>(
         let run = py.detach(|| {
             guarded(|| steadyhand_world::simulate(&scenario, &kinds).map_err(param_err))
         })?;
+        if let Some(path) = &record {
+            // One compensator names the session (the first user's when they differ).
+            py.detach(|| record::record_shared(path, &scenario, kinds[0], &run))?;
+        }
         let out = PyDict::new(py);
         let users = PyList::empty(py);
         for trace in &run.users {
             let metrics = Metrics::of(trace);
-            users.append((trace_columns(py, trace)?, metrics_dict(py, &metrics)?))?;
+            users.append(record::trace_to_py(py, trace, &metrics)?)?;
         }
         out.set_item("users", users)?;
         out.set_item("names", run.names.clone())?;

@@ -34,6 +34,31 @@ pub(crate) fn record_trace(
     Ok(())
 }
 
+/// Writes a shared run to `path` (see `steadyhand_record::shared`).
+pub(crate) fn record_shared(
+    path: &Path,
+    scenario: &Scenario,
+    kind: CompensatorKind,
+    run: &steadyhand_world::SharedRun,
+) -> PyResult<()> {
+    let session = SessionInfo::simulation(scenario, kind).map_err(record_err)?;
+    let bodies: Vec<_> = run
+        .bodies
+        .iter()
+        .map(|b| steadyhand_record::BodyPath { positions: &b.positions, rotations: &b.rotations })
+        .collect();
+    steadyhand_record::write_shared_trace(
+        path,
+        scenario,
+        &run.users,
+        &bodies,
+        &session,
+        Compression::default(),
+    )
+    .map_err(record_err)?;
+    Ok(())
+}
+
 /// The trace columns as numpy arrays (shape (steps,) for 1-DOF and t/tau1/tau2, (steps, dof)
 /// otherwise) and the metrics, as `simulate` returns them.
 pub(crate) fn trace_to_py<'py>(

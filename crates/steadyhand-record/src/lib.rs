@@ -24,6 +24,10 @@
 //! | `/recorder` | the recorder, at every flush | `written`, `dropped`, `queue_capacity` |
 //! | `/packets/tx`, `/packets/rx` | live nodes | raw frames |
 //!
+//! A shared run ([`write_shared_trace`]) writes each user's `/device`, `/ve`, `/forces` and
+//! `/delays` under `/users/{i}/` and, for a rigid world, the scene as Foxglove `SceneUpdate`
+//! messages on `/scene` ([`shared`], [`scene`]).
+//!
 //! The packet topics carry each frame's bytes exactly as sent or received (layout in
 //! [`steadyhand_transport::packet`]): message encoding `steadyhand-wire`, schema `steadyhand.WireFrame`
 //! whose data is the layout as text ([`schema::WIRE_SCHEMA_TEXT`]), channel metadata
@@ -55,7 +59,9 @@
 //! writer thread) by default.
 
 pub mod reader;
+pub mod scene;
 pub mod schema;
+pub mod shared;
 mod tap;
 mod writer;
 
@@ -71,6 +77,7 @@ pub use schema::{
     DelayRecord, DeviceRecord, DofVec, EnvironmentRecord, ForceRecord, FrameRecord, LinkRecord,
     LoopRecord, Record, WatchdogRecord,
 };
+pub use shared::{BodyPath, write_shared_trace};
 pub use tap::TapLink;
 pub use writer::{
     McapSink, RECORDER_METADATA, RecordSender, Recorder, RecordingStats, SESSION_METADATA,

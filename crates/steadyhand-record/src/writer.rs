@@ -36,7 +36,7 @@ pub struct RecordingStats {
     pub dropped: u64,
 }
 
-fn mcap_options(compression: Compression) -> mcap::WriteOptions {
+pub(crate) fn mcap_options(compression: Compression) -> mcap::WriteOptions {
     let options = mcap::WriteOptions::new()
         .library(format!("steadyhand {}", env!("CARGO_PKG_VERSION")))
         // Buffer each chunk in memory and write it whole: a crash then leaves whole chunks
@@ -248,47 +248,52 @@ pub fn write_trace_to<W: Write + Seek>(
     sink: &mut McapSink<W>,
     trace: &Trace,
 ) -> Result<(), RecordError> {
-    let short = |name: &str| RecordError::Format(format!("trace column {name} is too short"));
-    let vec = |name: &str, k: usize| -> Result<DofVec, RecordError> {
-        trace.at(name, k).map(DofVec::new).ok_or_else(|| short(name))
-    };
     for k in 0..trace.len() {
-        let t = trace.t[k];
-        let log_time = log_time_of(t);
-        let records = [
-            Record::Device(DeviceRecord {
-                t,
-                x_m: vec("x_m", k)?,
-                v_m: vec("v_m", k)?,
-                x_h: vec("x_h", k)?,
-                v_h: vec("v_h", k)?,
-            }),
-            Record::Environment(EnvironmentRecord {
-                t,
-                x_mr: vec("x_mr", k)?,
-                v_mr: vec("v_mr", k)?,
-                x_e: vec("x_e", k)?,
-                v_e: vec("v_e", k)?,
-            }),
-            Record::Forces(ForceRecord {
-                t,
-                f_h: Some(vec("f_h", k)?),
-                f_e: Some(vec("f_e", k)?),
-                f_e_recv: Some(vec("f_e_recv", k)?),
-                force: None,
-                gain: None,
-            }),
-            Record::Delays(DelayRecord {
-                t,
-                tau1: Some(*trace.tau1.get(k).ok_or_else(|| short("tau1"))?),
-                tau2: Some(*trace.tau2.get(k).ok_or_else(|| short("tau2"))?),
-            }),
-        ];
-        for r in &records {
+        let log_time = log_time_of(trace.t[k]);
+        for r in &step_records(trace, k)? {
             sink.write(log_time, r)?;
         }
     }
     Ok(())
+}
+
+/// The [`schema::DEVICE`], [`schema::ENVIRONMENT`], [`schema::FORCES`] and [`schema::DELAYS`]
+/// records of step `k` of `trace`.
+pub(crate) fn step_records(trace: &Trace, k: usize) -> Result<[Record; 4], RecordError> {
+    let short = |name: &str| RecordError::Format(format!("trace column {name} is too short"));
+    let vec = |name: &str| -> Result<DofVec, RecordError> {
+        trace.at(name, k).map(DofVec::new).ok_or_else(|| short(name))
+    };
+    let t = *trace.t.get(k).ok_or_else(|| short("t"))?;
+    Ok([
+        Record::Device(DeviceRecord {
+            t,
+            x_m: vec("x_m")?,
+            v_m: vec("v_m")?,
+            x_h: vec("x_h")?,
+            v_h: vec("v_h")?,
+        }),
+        Record::Environment(EnvironmentRecord {
+            t,
+            x_mr: vec("x_mr")?,
+            v_mr: vec("v_mr")?,
+            x_e: vec("x_e")?,
+            v_e: vec("v_e")?,
+        }),
+        Record::Forces(ForceRecord {
+            t,
+            f_h: Some(vec("f_h")?),
+            f_e: Some(vec("f_e")?),
+            f_e_recv: Some(vec("f_e_recv")?),
+            force: None,
+            gain: None,
+        }),
+        Record::Delays(DelayRecord {
+            t,
+            tau1: Some(*trace.tau1.get(k).ok_or_else(|| short("tau1"))?),
+            tau2: Some(*trace.tau2.get(k).ok_or_else(|| short("tau2"))?),
+        }),
+    ])
 }
 
 // Records travel by value, so that queueing one never allocates; the size is the point.
