@@ -233,7 +233,7 @@ fn a_datagram_for_a_user_the_world_has_not_is_refused() {
     let hello = encode_to_vec(&dev.poll_transmit().unwrap()).unwrap();
     let err = ve.handle_datagram(ms(0), 2, &hello).unwrap_err();
     assert!(matches!(err, NodeError::UnknownUser { user: 2, users: 2 }), "{err}");
-    assert_eq!(err.to_string(), "no user 2: the world serves 2 users (0..2)");
+    assert_eq!(err.to_string(), "no user 2: the world serves 2 users (0..1)");
     // Nothing happened to the users it has.
     assert!(!ve.peer_known(0) && !ve.peer_known(1));
     ve.handle_datagram(ms(0), 1, &hello).unwrap();
@@ -327,7 +327,7 @@ fn asking_for_a_taken_or_missing_user_is_refused_and_a_bye_frees_the_seat() {
     assert_eq!(ve.seat(1), Some(PeerId(0)));
     assert_eq!(ve.seat(0), None, "nobody asked for user 0");
     assert_eq!(errors[1].as_ref().unwrap().to_string(), "user 1 is taken by another device");
-    assert_eq!(errors[2].as_ref().unwrap().to_string(), "no user 5: the server has 2 users (0..2)");
+    assert_eq!(errors[2].as_ref().unwrap().to_string(), "no user 5: the server has 2 users (0..1)");
     // A seated peer that asks for another user is refused too, and keeps its seat.
     let hello = steadyhand::transport::Packet {
         dof: 1,
@@ -343,7 +343,7 @@ fn asking_for_a_taken_or_missing_user_is_refused_and_a_bye_frees_the_seat() {
     assert_eq!(refusal.0, Destination::User(1));
     assert!(matches!(
         refusal.1.body,
-        Body::Refused { session_id: 10, user: 0, reason: Refusal::Taken, .. }
+        Body::Refused { session_id: 10, user: 0, reason: Refusal::OtherUser, .. }
     ));
     assert_eq!(ve.seat(1), Some(PeerId(0)));
     // What an unseated peer sends besides Hello goes nowhere.
@@ -367,4 +367,134 @@ fn asking_for_a_taken_or_missing_user_is_refused_and_a_bye_frees_the_seat() {
     assert!(errors[0].is_none(), "{errors:?}");
     assert_eq!(ve.seat(1), Some(PeerId(0)), "the newcomer is peer 0 of its own run");
     assert_eq!(newcomer[0].seat(), Some((1, 2)));
+}
+
+/// A DeviceState frame (what a device sends every tick).
+fn state_frame() -> Vec<u8> {
+    let p = steadyhand::transport::Packet {
+        dof: 1,
+        sequence: 1,
+        sent_ns: 0,
+        echo_ns: 0,
+        body: Body::DeviceState(Default::default()),
+    };
+    encode_to_vec(&p).unwrap()
+}
+
+fn hello_frame(session_id: u64, user: u16) -> Vec<u8> {
+    let p = steadyhand::transport::Packet {
+        dof: 1,
+        sequence: 0,
+        sent_ns: 0,
+        echo_ns: 0,
+        body: Body::Hello { session_id, rate_hz: 1000.0, user, users: 0 },
+    };
+    encode_to_vec(&p).unwrap()
+}
+
+/// The refusals queued for `peer`, as (session id, reason).
+fn refusals_for(
+    ve: &mut SharedEnvironmentNode<1, ProbeWorld<1>>,
+    peer: PeerId,
+) -> Vec<(u64, Refusal)> {
+    std::iter::from_fn(|| ve.poll_transmit())
+        .filter_map(|(to, p)| match (to, p.body) {
+            (Destination::Peer(q), Body::Refused { session_id, reason, .. }) if q == peer => {
+                Some((session_id, reason))
+            }
+            _ => None,
+        })
+        .collect()
+}
+
+#[test]
+fn a_seat_whose_peer_only_said_hello_is_free_again_after_the_silence_timeout() {
+    let s = &users(1.0)[0];
+    let mut ve = seating_ve(s, 1);
+    // Peer 0 says Hello for user 0 and then nothing (a script, or a device that died).
+    ve.handle_datagram_from(ms(0), PeerId(0), &hello_frame(10, 0)).unwrap();
+    assert_eq!(ve.seat(0), Some(PeerId(0)));
+    // Within the timeout the seat is still theirs…
+    ve.handle_datagram_from(ms(400), PeerId(1), &hello_frame(20, 0)).unwrap();
+    assert_eq!(refusals_for(&mut ve, PeerId(1)), [(20, Refusal::Taken)]);
+    // …after it, a newcomer gets it, and the old peer is told when it speaks again.
+    ve.handle_datagram_from(ms(600), PeerId(1), &hello_frame(20, 0)).unwrap();
+    assert_eq!(ve.seat(0), Some(PeerId(1)));
+    ve.handle_datagram_from(ms(700), PeerId(0), &state_frame()).unwrap();
+    assert_eq!(refusals_for(&mut ve, PeerId(0)), [(10, Refusal::Taken)]);
+    // Told at most once per Hello interval, however fast it streams.
+    ve.handle_datagram_from(ms(701), PeerId(0), &state_frame()).unwrap();
+    assert!(refusals_for(&mut ve, PeerId(0)).is_empty());
+}
+
+#[test]
+fn a_device_restarted_at_the_same_address_as_another_user_gets_that_user() {
+    let s = &users(1.0)[0];
+    let mut ve = seating_ve(s, 2);
+    ve.handle_datagram_from(ms(0), PeerId(0), &hello_frame(10, 1)).unwrap();
+    assert_eq!((ve.seat(0), ve.seat(1)), (None, Some(PeerId(0))));
+    // The same address, a new session (the device restarted without a Bye), now user 0.
+    ve.handle_datagram_from(ms(50), PeerId(0), &hello_frame(30, 0)).unwrap();
+    assert_eq!((ve.seat(0), ve.seat(1)), (Some(PeerId(0)), None), "the old seat is given up");
+    assert!(refusals_for(&mut ve, PeerId(0)).is_empty());
+    assert_eq!(ve.user_stats(1).unwrap().parked, 1);
+}
+
+#[test]
+fn a_device_whose_seat_went_to_another_while_its_link_was_down_ends_with_the_reason() {
+    let s = &users(3.0)[0];
+    let mut ve = seating_ve(s, 1);
+    let mut a = device_asking(s, 10, 0);
+    let mut b = device_asking(s, 20, 0);
+    let (mut to_a, mut to_b): (Vec<Vec<u8>>, Vec<Vec<u8>>) = (Vec::new(), Vec::new());
+    let mut a_error = None;
+    for k in 0..2500u64 {
+        // A runs throughout; its network is down from 0.5 s to 1.5 s. B arrives at 1.2 s.
+        let a_down = (500..1500).contains(&k);
+        if a_error.is_none() {
+            for frame in to_a.drain(..) {
+                if let Err(e) = a.handle_datagram(ms(k), &frame) {
+                    a_error = Some(e);
+                    break;
+                }
+            }
+            if a_error.is_none() {
+                a.tick(ms(k)).unwrap();
+                while let Some(p) = a.poll_transmit() {
+                    if !a_down {
+                        ve.handle_datagram_from(ms(k), PeerId(0), &encode_to_vec(&p).unwrap())
+                            .unwrap();
+                    }
+                }
+            }
+        }
+        if k >= 1200 {
+            for frame in to_b.drain(..) {
+                b.handle_datagram(ms(k), &frame).unwrap();
+            }
+            b.tick(ms(k)).unwrap();
+            while let Some(p) = b.poll_transmit() {
+                ve.handle_datagram_from(ms(k), PeerId(1), &encode_to_vec(&p).unwrap()).unwrap();
+            }
+        }
+        ve.tick(ms(k)).unwrap();
+        while let Some((to, p)) = ve.poll_transmit() {
+            let peer = match to {
+                Destination::User(u) => match ve.seat(u) {
+                    Some(peer) => peer,
+                    None => continue,
+                },
+                Destination::Peer(peer) => peer,
+            };
+            if peer == PeerId(0) && !a_down {
+                to_a.push(encode_to_vec(&p).unwrap());
+            } else if peer == PeerId(1) {
+                to_b.push(encode_to_vec(&p).unwrap());
+            }
+        }
+    }
+    assert_eq!(ve.seat(0), Some(PeerId(1)), "B holds the seat");
+    assert!(b.peer_known() && ve.is_active(0));
+    let e = a_error.expect("A learns that its seat is gone");
+    assert_eq!(e.to_string(), "user 0 is taken by another device");
 }

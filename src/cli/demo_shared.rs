@@ -188,7 +188,8 @@ fn print_report(args: &DemoArgs, r: &Value) {
                 .flatten()
                 .filter_map(Value::as_f64)
                 .collect();
-            if d.iter().any(|x| x.abs() > 1e-4) {
+            // (A non-finite position reads back as null: nothing to print then.)
+            if d.len() == 3 && d.iter().any(|x| x.abs() > 1e-4) {
                 println!(
                     "  world: {} moved by ({:+.3}, {:+.3}, {:+.3}) m",
                     b["name"].as_str().unwrap_or(""),

@@ -50,9 +50,12 @@ pub struct SharedServeReport {
     #[serde(rename = "loop")]
     pub loop_timing: LoopSummary,
     pub users: Vec<UserReport>,
-    /// Datagrams from addresses beyond the socket's peer table or not a Hello from an
-    /// unseated peer.
+    /// Datagrams of peers without a seat that were not a Hello (dropped by the VE).
     pub dropped_unseated: u64,
+    /// The UDP socket's own counters, for every user together: datagrams from addresses that
+    /// found the peer table full (`dropped_foreign`) or too long (`dropped_oversize`).
+    pub udp_dropped_foreign: u64,
+    pub udp_dropped_oversize: u64,
     /// What the world holds at the end (bodies, target, energy books of a rigid world).
     pub bodies: Value,
     pub bounded: bool,
@@ -128,9 +131,15 @@ fn serve<const N: usize, W: World<N>>(
     let config = SharedEnvironmentNodeConfig::from_scenario(scenario, port)?;
     let node = SharedEnvironmentNode::new(world, config)?;
     let users = scenario.user_scenarios()?;
+    // Each user's own τ2ᵢ, and their own random stream for loss and jitter.
     let emulators = users
         .iter()
-        .map(|u| args.live.emulator(Role::Environment, u))
+        .enumerate()
+        .map(|(i, u)| {
+            args.live
+                .emulator(Role::Environment, u)
+                .map(|e| EmulatorConfig { seed: e.seed.wrapping_add(i as u64), ..e })
+        })
         .collect::<Result<Vec<EmulatorConfig>, _>>()?;
     let bind = args.live.bind.unwrap_or_else(|| "127.0.0.1:7700".parse().expect("literal"));
     let udp = match args.live.transport {
@@ -199,9 +208,10 @@ fn serve<const N: usize, W: World<N>>(
             peak_f_e: s.peak_f_e,
             peak_x_e: s.peak_x_e,
             all_finite: s.all_finite,
+            // The socket is everyone's: its counters are reported once, below.
             packets: PacketReport::new(
                 finished.endpoint[i],
-                finished.udp.unwrap_or_default(),
+                Default::default(),
                 finished.emulator[i],
             ),
         })
@@ -215,6 +225,8 @@ fn serve<const N: usize, W: World<N>>(
         loop_timing,
         users,
         dropped_unseated,
+        udp_dropped_foreign: finished.udp.map_or(0, |u| u.foreign_dropped),
+        udp_dropped_oversize: finished.udp.map_or(0, |u| u.oversize_dropped),
         bodies,
         bounded,
     })

@@ -183,6 +183,28 @@ impl Scenario {
             });
         }
         self.user_order()?;
+        for (j, u) in self.users.iter().enumerate() {
+            let Some(name) = &u.name else { continue };
+            // Names become file names (`sim --csv`), topic parts and entity ids.
+            let valid = !name.is_empty()
+                && name.len() <= 64
+                && name.chars().all(|c| c.is_ascii_alphanumeric() || "_-.".contains(c));
+            if !valid {
+                return Err(ParamError::Invalid {
+                    field: format!("users[{j}].name"),
+                    reason: format!("`{name}`: 1 to 64 letters, digits, `_`, `-` or `.`"),
+                });
+            }
+        }
+        let names = self.user_names();
+        for (i, name) in names.iter().enumerate() {
+            if let Some(j) = names[..i].iter().position(|n| n == name) {
+                return Err(ParamError::Invalid {
+                    field: "users".into(),
+                    reason: format!("users {j} and {i} are both called `{name}`"),
+                });
+            }
+        }
         let rigid = matches!(self.world, Some(crate::world_config::WorldConfig::Rigid(_)));
         for (j, u) in self.users.iter().enumerate() {
             if let Some(dof) = u.dof

@@ -85,6 +85,19 @@ alpha = 0.5
 }
 
 #[test]
+fn user_names_are_unique_and_safe_for_files_and_topics() {
+    let e = error("[[users]]\nname = \"a\"\n[[users]]\nname = \"a\"\n");
+    assert_eq!(e, "users: users 0 and 1 are both called `a`");
+    // A default name counts too.
+    let e = error("[[users]]\n[[users]]\nname = \"user0\"\n");
+    assert_eq!(e, "users: users 0 and 1 are both called `user0`");
+    for bad in ["../x", "a b", "", "é"] {
+        let e = error(&format!("[[users]]\nname = \"{bad}\"\n"));
+        assert!(e.starts_with("users[0].name: "), "{bad}: {e}");
+    }
+}
+
+#[test]
 fn explicit_indices_order_the_users() {
     let s =
         with("[[users]]\nindex = 1\nname = \"b\"\n[[users]]\nindex = 0\nname = \"a\"\n").unwrap();

@@ -479,7 +479,19 @@ impl Sweep {
         if trace_bytes(&s) > MAX_TRACE_BYTES {
             return Err(fail(format!("a trace of {} steps is too large", s.steps())));
         }
+        if s.is_shared() != (self.users > 0) {
+            return Err(fail(
+                "a sweep cannot turn a single-user scenario into a shared one".into(),
+            ));
+        }
         if s.is_shared() {
+            if s.user_count() != self.users {
+                return Err(fail(format!(
+                    "{} users, but the base scenario has {} (a sweep cannot change how many)",
+                    s.user_count(),
+                    self.users
+                )));
+            }
             let run =
                 steadyhand_world::simulate(&s, &[self.kind]).map_err(|e| fail(e.to_string()))?;
             return Ok(run.users.iter().map(Metrics::of).collect());

@@ -74,7 +74,7 @@ impl Connection {
         if users == 0 || user == ANY_USER || user == ours {
             return false;
         }
-        let reason = if user >= users { Refusal::NoSuchUser } else { Refusal::Taken };
+        let reason = if user >= users { Refusal::NoSuchUser } else { Refusal::OtherUser };
         self.refuse(now, session_id, user, users, reason);
         true
     }

@@ -269,8 +269,13 @@ impl<const N: usize, D: HapticDevice<N>> DeviceNode<N, D> {
                 self.stats.peer_byes += 1;
             }
             Received::Peer(PeerEvent::Refused { user, users, reason }) => {
-                // Never seated: nothing was rendered, so there is nothing to fade; the
-                // session cannot go on.
+                // A device still rendering the VE's force (its seat was given away while its
+                // link was down, say) first fades the force out; the VE repeats the refusal,
+                // and once nothing is rendered the session ends with it.
+                if self.connection.peer().is_some() && self.watchdog.gain() > 0.0 {
+                    self.watchdog.peer_left();
+                    return Ok(());
+                }
                 return Err(NodeError::Refused(reason.describe(user, users)));
             }
             Received::Nothing => {}

@@ -77,7 +77,7 @@ pub enum NodeError {
     #[error("{0}")]
     Config(String),
     /// A datagram for a user the shared world has no port for.
-    #[error("no user {user}: the world serves {users} users (0..{users})")]
+    #[error("no user {user}: the world serves {users} users (0..{})", .users.saturating_sub(1))]
     UnknownUser {
         /// The user index asked for.
         user: usize,

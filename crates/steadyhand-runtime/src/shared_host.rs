@@ -30,8 +30,8 @@ use crate::pacer::{LoopSummary, Pacer};
 use crate::shared_node::{Destination, PeerId, SharedEnvironmentNode};
 
 /// Peer ids from this one on name the iceoryx2 links (user i's link is `SHM_PEER + i`); those
-/// below name UDP source addresses.
-const SHM_PEER: u64 = 1 << 32;
+/// below name UDP source addresses (the socket counts them up from 0, never near this).
+const SHM_PEER: u64 = 1 << 63;
 
 /// How a shared VE reaches its users.
 #[derive(Debug, Default)]
@@ -108,6 +108,11 @@ impl<const N: usize, W: World<N>> SharedHost<N, W> {
             Some(prefix) => open_shm(prefix, &emulators)?,
             None => Vec::new(),
         };
+        let mut node = node;
+        for i in 0..shm.len() {
+            // User i's service carries user i only (its emulator is user i's τ2).
+            node.bind_peer(PeerId(SHM_PEER + i as u64), i);
+        }
         Ok(Self {
             node,
             udp,
@@ -149,7 +154,7 @@ impl<const N: usize, W: World<N>> SharedHost<N, W> {
                 else {
                     break;
                 };
-                self.node.handle_datagram_from(now, PeerId(peer as u64), &self.rx[..n])?;
+                self.node.handle_datagram_from(now, PeerId(peer), &self.rx[..n])?;
             }
         }
         for (i, link) in self.shm.iter_mut().enumerate() {
@@ -201,7 +206,7 @@ impl<const N: usize, W: World<N>> SharedHost<N, W> {
                     self.shm[(p - SHM_PEER) as usize].send(frame)
                 }
                 Destination::Peer(PeerId(p)) => match &mut self.udp {
-                    Some(udp) => udp.send_to(p as usize, frame),
+                    Some(udp) => udp.send_to(p, frame),
                     None => Ok(()),
                 },
             };
@@ -313,9 +318,8 @@ fn udp_link<'a>(
         if let Some(old) = out.take() {
             *retired = add_stats(*retired, old.link.emulator_stats());
         }
-        let link = udp
-            .and_then(|u| u.link_to(peer.0 as usize))
-            .ok_or(HostError::Send(LinkError::Disconnected))?;
+        let link =
+            udp.and_then(|u| u.link_to(peer.0)).ok_or(HostError::Send(LinkError::Disconnected))?;
         let link: Box<dyn Link + Send> = Box::new(link);
         *out = Some(UdpOut { peer, link: Emulated::new(link, emulator.clone())? });
     }

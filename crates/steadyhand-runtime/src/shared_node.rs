@@ -12,7 +12,8 @@
 //!    user's device is), a user silent for [`SharedEnvironmentNodeConfig::silence_timeout`]
 //!    is parked ([`World::park_port`]: their probe leaves the world, the others go on), and
 //!    the VE half's reference (x_mr, ẋ_mr)ᵢ from the newest sample x_hᵢ(t − τ1ᵢ);
-//! 2. the world steps once with every reference (an idle user's reference holds their probe);
+//! 2. the world steps once with every reference (a user without a session is parked: their
+//!    probe is out of the world from the start until their first sample places it);
 //! 3. every active user's F_eᵢ goes to their half and is queued for their device.
 //!
 //! A user who says Bye is parked at once; a rejoin (a new Hello, or samples after silence)
@@ -26,10 +27,16 @@
 //! - by the node, with [`SharedEnvironmentNode::handle_datagram_from`] (one socket for
 //!   everyone, each peer named by the host with a [`PeerId`], e.g. per source address): a
 //!   peer's Hello asks for a user (or any, [`ANY_USER`]) and gets that **seat** if it is
-//!   free — never taken, its device said Bye, or it has been silent past the timeout — and a
-//!   Refused otherwise (`server full: K users`, user taken, no such user). A seated peer
-//!   asking for another user is refused the same way; what an unseated peer sends besides
-//!   Hello is dropped (counted in [`SharedEnvironmentNode::unseated_dropped`]).
+//!   free — never given, its device said Bye, or no sample (nor, before the first sample, the
+//!   Hello) came for the silence timeout — and a Refused otherwise (`server full: K users`,
+//!   user taken, no such user). A seated peer's Hello of a *new* session (its device
+//!   restarted at the same address) gives up its old seat and asks afresh; one of the same
+//!   session for another user is refused (`OtherUser`). A peer bound to a user
+//!   ([`SharedEnvironmentNode::bind_peer`], user i's iceoryx2 service) can only be that
+//!   user. What an unseated peer sends besides Hello is dropped (counted in
+//!   [`SharedEnvironmentNode::unseated_dropped`]); if its seat was given to another while it
+//!   was silent, it is told so with a Refused (`Taken`, at most once per Hello interval), and
+//!   its device fades its force out and ends.
 //!
 //! [`SharedEnvironmentNode::poll_transmit`] names where each packet goes: a user
 //! ([`Destination::User`], resolved by [`SharedEnvironmentNode::seat`] where seats are used)
@@ -41,7 +48,9 @@ use std::collections::VecDeque;
 use std::time::Duration;
 
 use steadyhand_core::{CompensatorParams, Scenario, Vector, World};
-use steadyhand_transport::{ANY_USER, Body, EndpointStats, Packet, Refusal, decode_expecting_dof};
+use steadyhand_transport::{
+    ANY_USER, Body, EndpointStats, Packet, PacketKind, Refusal, decode_expecting_dof,
+};
 
 use crate::NodeError;
 use crate::environment_node::{
@@ -120,6 +129,14 @@ pub struct SharedEnvironmentNode<const N: usize, W: World<N>> {
     next_user: usize,
     /// The peer seated as each user ([`SharedEnvironmentNode::handle_datagram_from`]).
     seats: Vec<Option<PeerId>>,
+    /// When each seat was last given (a peer that never sends a sample frees it after the
+    /// silence timeout too).
+    seated_at: Vec<Duration>,
+    /// Peers that may only ever be one user (user i's iceoryx2 link).
+    bound: Vec<(PeerId, usize)>,
+    /// Peers whose seat was given to another while they were silent: what they send next is
+    /// answered with Refused (their session id, the user they had, when last told).
+    evicted: VecDeque<(PeerId, u64, u16, Option<Duration>)>,
     refusals: VecDeque<(PeerId, Packet)>,
     unseated_dropped: u64,
 }
@@ -187,8 +204,19 @@ impl<const N: usize, W: World<N>> SharedEnvironmentNode<N, W> {
             ticks: vec![idle; k],
             next_user: 0,
             seats: vec![None; k],
+            seated_at: vec![Duration::ZERO; k],
+            bound: Vec::new(),
+            evicted: VecDeque::with_capacity(REFUSAL_QUEUE),
             refusals: VecDeque::with_capacity(REFUSAL_QUEUE),
             unseated_dropped: 0,
+        })
+        .map(|mut node| {
+            // Nobody has joined yet: no user's probe is in the world (a free probe would be
+            // a ghost the others bump into); a session start places it.
+            for i in 0..k {
+                node.world.park_port(i);
+            }
+            node
         })
     }
 
@@ -236,11 +264,41 @@ impl<const N: usize, W: World<N>> SharedEnvironmentNode<N, W> {
     }
 
     fn after(&mut self, user: usize, event: PortEvent) {
-        if event == PortEvent::Left {
-            self.world.park_port(user);
-            self.user_stats[user].parked += 1;
-            self.seats[user] = None;
+        match event {
+            PortEvent::Left => {
+                self.world.park_port(user);
+                self.user_stats[user].parked += 1;
+                self.seats[user] = None;
+            }
+            // A new session: out of the world until its first sample places the probe.
+            PortEvent::Joined => self.world.park_port(user),
+            PortEvent::None => {}
         }
+    }
+
+    /// Lets `peer` only ever be user `user` (a link that is that user's, like user i's
+    /// iceoryx2 service): its Hello for any user seats it there, one for another user is
+    /// refused.
+    pub fn bind_peer(&mut self, peer: PeerId, user: usize) {
+        self.bound.retain(|(p, _)| *p != peer);
+        self.bound.push((peer, user));
+    }
+
+    /// Gives up user `user`'s seat: their probe leaves the world and their port starts over.
+    fn release(&mut self, user: usize) -> Result<(), NodeError> {
+        let Self { make_half, world, ports, .. } = self;
+        ports[user].reset(&make_half[user], world)?;
+        world.park_port(user);
+        self.user_stats[user].parked += 1;
+        self.seats[user] = None;
+        Ok(())
+    }
+
+    /// How long seat `user` has gone without a sample: since the last one, or since it was
+    /// given when none came.
+    fn seat_idle(&self, now: Duration, user: usize) -> Duration {
+        let since_seated = now.saturating_sub(self.seated_at[user]);
+        self.ports[user].silence(now).map_or(since_seated, |s| s.min(since_seated))
     }
 
     /// One datagram from peer `peer` (named by the host) that arrived at `now`: routed to
@@ -252,7 +310,18 @@ impl<const N: usize, W: World<N>> SharedEnvironmentNode<N, W> {
         frame: &[u8],
     ) -> Result<(), NodeError> {
         if let Some(user) = self.seats.iter().position(|s| *s == Some(peer)) {
-            return self.handle_datagram(now, user, frame);
+            // A Hello of a new session from a seated peer: its device restarted (same
+            // address), perhaps as another user. Its old seat is given up and the Hello asks
+            // afresh; anything else goes to its user.
+            let restarted = frame.get(5) == Some(&(PacketKind::Hello as u8))
+                && matches!(
+                    decode_expecting_dof(frame, N as u8).map(|p| p.body),
+                    Ok(Body::Hello { session_id, .. }) if self.ports[user].peer() != Some(session_id)
+                );
+            if !restarted {
+                return self.handle_datagram(now, user, frame);
+            }
+            self.release(user)?;
         }
         let Ok(packet) = decode_expecting_dof(frame, N as u8) else {
             self.unseated_dropped += 1;
@@ -260,39 +329,78 @@ impl<const N: usize, W: World<N>> SharedEnvironmentNode<N, W> {
         };
         let Body::Hello { session_id, user, .. } = packet.body else {
             self.unseated_dropped += 1;
+            self.tell_evicted(now, peer);
             return Ok(());
         };
-        match self.free_seat(now, user) {
+        match self.free_seat(now, peer, user) {
             Ok(seat) => {
+                if let Some(old) = self.seats[seat]
+                    && let Some(old_session) = self.ports[seat].peer()
+                {
+                    // Given away while its holder was silent: tell the holder if it returns.
+                    if self.evicted.len() == REFUSAL_QUEUE {
+                        self.evicted.pop_front();
+                    }
+                    self.evicted.retain(|(p, ..)| *p != old && *p != peer);
+                    self.evicted.push_back((old, old_session, seat as u16, None));
+                }
+                self.evicted.retain(|(p, ..)| *p != peer);
                 self.seats[seat] = Some(peer);
+                self.seated_at[seat] = now;
                 self.handle_packet(now, seat, packet)
             }
             Err(reason) => {
-                let users = self.ports.len() as u16;
-                let refused = Body::Refused { session_id, user, users, reason };
-                let packet =
-                    Packet { dof: N as u8, sequence: 0, sent_ns: 0, echo_ns: 0, body: refused };
-                if self.refusals.len() == REFUSAL_QUEUE {
-                    self.refusals.pop_front();
-                }
-                self.refusals.push_back((peer, packet));
+                self.refuse(peer, session_id, user, reason);
                 Ok(())
             }
         }
     }
 
-    /// The seat for a Hello asking for `user`, or why there is none.
-    fn free_seat(&self, now: Duration, user: u16) -> Result<usize, Refusal> {
+    /// Queues a Refused for `peer`'s session `session_id`, which asked for `user`.
+    fn refuse(&mut self, peer: PeerId, session_id: u64, user: u16, reason: Refusal) {
+        let users = self.ports.len() as u16;
+        let refused = Body::Refused { session_id, user, users, reason };
+        let packet = Packet { dof: N as u8, sequence: 0, sent_ns: 0, echo_ns: 0, body: refused };
+        if self.refusals.len() == REFUSAL_QUEUE {
+            self.refusals.pop_front();
+        }
+        self.refusals.push_back((peer, packet));
+    }
+
+    /// An evicted peer sent something: tell it its seat is gone (at most once per Hello
+    /// interval, so a peer streaming samples gets a refusal, not a flood of them).
+    fn tell_evicted(&mut self, now: Duration, peer: PeerId) {
+        let Some(i) = self.evicted.iter().position(|(p, ..)| *p == peer) else { return };
+        let (_, session_id, user, told) = self.evicted[i];
+        if told.is_some_and(|t| now.saturating_sub(t) < crate::session::HELLO_INTERVAL) {
+            return;
+        }
+        self.evicted[i].3 = Some(now);
+        self.refuse(peer, session_id, user, Refusal::Taken);
+    }
+
+    /// The seat for `peer`'s Hello asking for `user`, or why there is none.
+    fn free_seat(&self, now: Duration, peer: PeerId, user: u16) -> Result<usize, Refusal> {
+        let k = self.ports.len();
         let free = |i: usize| {
             self.seats[i].is_none()
                 || self.ports[i].peer().is_none()
-                || self.ports[i].silence(now).is_some_and(|s| s > self.config.silence_timeout)
+                || self.seat_idle(now, i) > self.config.silence_timeout
         };
-        if user == ANY_USER {
-            return (0..self.ports.len()).find(|&i| free(i)).ok_or(Refusal::Full);
-        }
-        let i = usize::from(user);
-        if i >= self.ports.len() {
+        let bound = self.bound.iter().find(|(p, _)| *p == peer).map(|(_, u)| *u);
+        let i = match (bound, user) {
+            (None, ANY_USER) => return (0..k).find(|&i| free(i)).ok_or(Refusal::Full),
+            (Some(b), ANY_USER) => b,
+            (Some(b), u) if usize::from(u) != b => {
+                return Err(if usize::from(u) < k {
+                    Refusal::OtherUser
+                } else {
+                    Refusal::NoSuchUser
+                });
+            }
+            (_, u) => usize::from(u),
+        };
+        if i >= k {
             Err(Refusal::NoSuchUser)
         } else if free(i) {
             Ok(i)
@@ -319,6 +427,8 @@ impl<const N: usize, W: World<N>> SharedEnvironmentNode<N, W> {
         for (i, port) in ports.iter_mut().enumerate() {
             let silent = port.silence(now).is_some_and(|s| s > config.silence_timeout);
             if silent && port.is_active() {
+                // (The seat stays the peer's until another asks for it: a peer back from a
+                // short outage goes on; one that lost its seat meanwhile is told.)
                 // Keep the others' world undisturbed: this user's probe leaves it, and a
                 // return starts over from where their device then is.
                 port.reset(&make_half[i], world)?;

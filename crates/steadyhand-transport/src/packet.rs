@@ -32,7 +32,7 @@
 //! | Heartbeat        | (empty)                                               | 0             |
 //! | DeviceState      | `x[0..d]: f64`, `v[0..d]: f64`, `energy: f64`         | `8 (2d + 1)`  |
 //! | EnvironmentForce | `f[0..d]: f64`, `energy: f64`                         | `8 (d + 1)`   |
-//! | Refused          | `session_id: u64` (the refused one), word: `user: u16`, `users: u16`, `reason: u8` ([`Refusal`]), 3 zero bytes | 16 |
+//! | Refused          | `session_id: u64` (the refused one), word: `user: u16`, `users: u16`, `reason: u8` ([`Refusal`]: 1 full, 2 taken, 3 no such user, 4 another user's), 3 zero bytes | 16 |
 //!
 //! A Hello's seat says which user of a shared VE the session is: a device asks for `user`
 //! ([`ANY_USER`] = the next free one) with `users` = 0; a VE answers with the user it gave
@@ -206,6 +206,8 @@ pub enum Refusal {
     Taken = 2,
     /// The VE has no such user.
     NoSuchUser = 3,
+    /// This device (its address, or its link) is another user of the VE.
+    OtherUser = 4,
 }
 
 impl Refusal {
@@ -215,6 +217,7 @@ impl Refusal {
             1 => Some(Self::Full),
             2 => Some(Self::Taken),
             3 => Some(Self::NoSuchUser),
+            4 => Some(Self::OtherUser),
             _ => None,
         }
     }
@@ -224,8 +227,12 @@ impl Refusal {
         match self {
             Refusal::Full => format!("server full: {users} users"),
             Refusal::Taken => format!("user {user} is taken by another device"),
+            Refusal::NoSuchUser if users == 0 => format!("no user {user}: the server has none"),
             Refusal::NoSuchUser => {
-                format!("no user {user}: the server has {users} users (0..{users})")
+                format!("no user {user}: the server has {users} users (0..{})", users - 1)
+            }
+            Refusal::OtherUser => {
+                format!("not user {user}: this device's address or link is another user's")
             }
         }
     }

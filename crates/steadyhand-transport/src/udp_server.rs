@@ -1,28 +1,45 @@
 //! [`UdpServer`]: one UDP socket for a VE that serves several devices (a shared scene): it
-//! receives from any source address, names each new one with a peer index the first time it
-//! is heard from, and sends to a peer by index — directly, or through a [`UdpPeerLink`] (a
-//! [`Link`] to one peer over the shared socket, so that each peer's outgoing frames can go
-//! through their own emulator).
+//! receives from any source address, names each new one with a peer id the first time it is
+//! heard from (ids are never reused, so a new address can never inherit what an old one
+//! held), and sends to a peer by id — directly, or through a [`UdpPeerLink`] (a [`Link`] to
+//! one peer over the shared socket, so that each peer's outgoing frames can go through their
+//! own emulator).
 //!
 //! Like [`crate::UdpLink`] the socket is non-blocking and not `connect`ed; datagrams longer
-//! than [`MAX_FRAME_LEN`] are dropped and counted. At most `max_peers` addresses are named;
-//! datagrams from further addresses are dropped and counted in
-//! [`LinkStats::foreign_dropped`] (a flood of spoofed sources cannot grow the table). Which
-//! peer may do what is the VE's business (its seats), not the socket's.
+//! than [`MAX_FRAME_LEN`] are dropped and counted. The table holds at most `max_peers`
+//! addresses: when it is full, a new address takes the place of the one heard from longest
+//! ago if that one has been silent for [`FORGET_AFTER`], and is dropped and counted in
+//! [`LinkStats::foreign_dropped`] otherwise. A flood of spoofed sources therefore neither
+//! grows the table nor holds it for longer than that, and never pushes out a peer that is
+//! talking. Which peer may do what is the VE's business (its seats), not the socket's.
 
 use std::io::ErrorKind;
 use std::net::{SocketAddr, ToSocketAddrs, UdpSocket};
 use std::sync::Arc;
-use std::time::Duration;
+use std::time::{Duration, Instant};
 
 use crate::link::{Link, LinkError, LinkStats, MAX_FRAME_LEN};
 use crate::udp::check_peer;
+
+/// How long an address must have been silent before a new one may take its place in a full
+/// table.
+pub const FORGET_AFTER: Duration = Duration::from_secs(2);
+
+/// One named address.
+#[derive(Debug, Clone, Copy)]
+struct Peer {
+    addr: SocketAddr,
+    id: u64,
+    last_heard: Instant,
+}
 
 /// A UDP socket serving many peers; see the module docs.
 #[derive(Debug)]
 pub struct UdpServer {
     socket: Arc<UdpSocket>,
-    peers: Vec<SocketAddr>,
+    local: SocketAddr,
+    peers: Vec<Peer>,
+    next_id: u64,
     max_peers: usize,
     scratch: [u8; MAX_FRAME_LEN + 1],
     stats: LinkStats,
@@ -38,8 +55,10 @@ impl UdpServer {
     pub fn from_socket(socket: UdpSocket, max_peers: usize) -> Result<Self, LinkError> {
         socket.set_nonblocking(true)?;
         Ok(Self {
+            local: socket.local_addr()?,
             socket: Arc::new(socket),
             peers: Vec::new(),
+            next_id: 0,
             max_peers,
             scratch: [0; MAX_FRAME_LEN + 1],
             stats: LinkStats::default(),
@@ -51,14 +70,14 @@ impl UdpServer {
         Ok(self.socket.local_addr()?)
     }
 
-    /// The address of peer `index`.
-    pub fn peer_addr(&self, index: usize) -> Option<SocketAddr> {
-        self.peers.get(index).copied()
+    /// The address of peer `id`, while it is in the table.
+    pub fn peer_addr(&self, id: u64) -> Option<SocketAddr> {
+        self.peers.iter().find(|p| p.id == id).map(|p| p.addr)
     }
 
-    /// Copies the next waiting datagram into `buf`: `Some((peer index, length))`, or `None`
+    /// Copies the next waiting datagram into `buf`: `Some((peer id, length))`, or `None`
     /// when nothing is waiting. Never blocks.
-    pub fn try_recv_from(&mut self, buf: &mut [u8]) -> Result<Option<(usize, usize)>, LinkError> {
+    pub fn try_recv_from(&mut self, buf: &mut [u8]) -> Result<Option<(u64, usize)>, LinkError> {
         loop {
             let (n, from) = match self.socket.recv_from(&mut self.scratch) {
                 Ok(v) => v,
@@ -76,32 +95,43 @@ impl UdpServer {
                 self.stats.oversize_dropped += 1;
                 continue;
             }
-            let Some(index) = self.index_of(from) else {
+            let Some(id) = self.id_of(from) else {
                 self.stats.foreign_dropped += 1;
                 continue;
             };
             buf[..n].copy_from_slice(&self.scratch[..n]);
             self.stats.received += 1;
-            return Ok(Some((index, n)));
+            return Ok(Some((id, n)));
         }
     }
 
-    /// The index of `from`, named now if it is new and there is room.
-    fn index_of(&mut self, from: SocketAddr) -> Option<usize> {
-        if let Some(i) = self.peers.iter().position(|p| *p == from) {
-            return Some(i);
+    /// The id of `from`, named now if it is new and there is room (module docs).
+    fn id_of(&mut self, from: SocketAddr) -> Option<u64> {
+        let now = Instant::now();
+        if let Some(p) = self.peers.iter_mut().find(|p| p.addr == from) {
+            p.last_heard = now;
+            return Some(p.id);
         }
-        let local = self.socket.local_addr().ok()?;
-        if self.peers.len() >= self.max_peers || check_peer(local, from).is_err() {
+        if check_peer(self.local, from).is_err() {
             return None;
         }
-        self.peers.push(from);
-        Some(self.peers.len() - 1)
+        let peer = Peer { addr: from, id: self.next_id, last_heard: now };
+        if self.peers.len() < self.max_peers {
+            self.peers.push(peer);
+        } else {
+            let (oldest, p) = self.peers.iter().enumerate().min_by_key(|(_, p)| p.last_heard)?;
+            if now.duration_since(p.last_heard) < FORGET_AFTER {
+                return None;
+            }
+            self.peers[oldest] = peer;
+        }
+        self.next_id += 1;
+        Some(peer.id)
     }
 
-    /// Sends `frame` to peer `index`.
-    pub fn send_to(&mut self, index: usize, frame: &[u8]) -> Result<(), LinkError> {
-        let peer = self.peers.get(index).copied().ok_or(LinkError::Disconnected)?;
+    /// Sends `frame` to peer `id` (an error if it has left the table).
+    pub fn send_to(&mut self, id: u64, frame: &[u8]) -> Result<(), LinkError> {
+        let peer = self.peer_addr(id).ok_or(LinkError::Disconnected)?;
         let r = send(&self.socket, peer, frame);
         match r {
             Ok(()) => self.stats.sent += 1,
@@ -110,10 +140,10 @@ impl UdpServer {
         r
     }
 
-    /// A [`Link`] to peer `index` over this socket: it sends to that peer and receives
+    /// A [`Link`] to peer `id` over this socket: it sends to that peer and receives
     /// nothing (the server reads for everyone with [`UdpServer::try_recv_from`]).
-    pub fn link_to(&self, index: usize) -> Option<UdpPeerLink> {
-        let peer = self.peer_addr(index)?;
+    pub fn link_to(&self, id: u64) -> Option<UdpPeerLink> {
+        let peer = self.peer_addr(id)?;
         Some(UdpPeerLink { socket: Arc::clone(&self.socket), peer, stats: LinkStats::default() })
     }
 

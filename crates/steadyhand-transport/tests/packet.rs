@@ -122,6 +122,17 @@ fn golden_bytes_refused() {
     assert_eq!(encode_to_vec(&packet).unwrap(), expected);
     assert_eq!(decode(&expected).unwrap(), packet);
     assert_eq!(Refusal::Full.describe(ANY_USER, 2), "server full: 2 users");
+    assert_eq!(Refusal::NoSuchUser.describe(5, 2), "no user 5: the server has 2 users (0..1)");
+    // Reason 4: the device's address or link is another user's.
+    let mut other = expected.clone();
+    other[48] = 4;
+    let n = other.len();
+    let crc = crc32c::crc32c(&other[..n - 4]).to_le_bytes();
+    other[n - 4..].copy_from_slice(&crc);
+    assert!(matches!(
+        decode(&other).unwrap().body,
+        Body::Refused { reason: Refusal::OtherUser, .. }
+    ));
     // An unknown reason is refused by the decoder.
     for (at, byte) in [(48, 9), (49, 1)] {
         let mut bad = expected.clone();
