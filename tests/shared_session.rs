@@ -278,14 +278,8 @@ fn seat_devices(
         }
         ve.tick(ms(k)).unwrap();
         while let Some((to, p)) = ve.poll_transmit() {
-            let peer = match to {
-                // A free seat's Hellos are for nobody.
-                Destination::User(u) => match ve.seat(u) {
-                    Some(peer) => peer,
-                    None => continue,
-                },
-                Destination::Peer(peer) => peer,
-            };
+            // A free seat's Hellos are for nobody.
+            let Some(peer) = ve.peer_for(to) else { continue };
             to_device[peer.0 as usize].push(encode_to_vec(&p).unwrap());
         }
     }
@@ -479,13 +473,8 @@ fn a_device_whose_seat_went_to_another_while_its_link_was_down_ends_with_the_rea
         }
         ve.tick(ms(k)).unwrap();
         while let Some((to, p)) = ve.poll_transmit() {
-            let peer = match to {
-                Destination::User(u) => match ve.seat(u) {
-                    Some(peer) => peer,
-                    None => continue,
-                },
-                Destination::Peer(peer) => peer,
-            };
+            // A free seat's Hellos are for nobody.
+            let Some(peer) = ve.peer_for(to) else { continue };
             if peer == PeerId(0) && !a_down {
                 to_a.push(encode_to_vec(&p).unwrap());
             } else if peer == PeerId(1) {

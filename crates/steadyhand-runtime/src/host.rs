@@ -526,25 +526,23 @@ impl<Nd: Node> Host<Nd> {
     /// A failing step ends the loop with its error.
     pub fn run(
         &mut self,
-        mut pacer: Pacer,
+        pacer: Pacer,
         duration: Option<Duration>,
         stop: Option<&AtomicBool>,
         mut on_tick: impl FnMut(&Nd, &Nd::Tick) -> ControlFlow<()>,
     ) -> Result<LoopSummary, HostError> {
         let offset = self.elapsed();
-        loop {
-            let scheduled = pacer.wait();
-            if duration.is_some_and(|d| scheduled >= d)
-                || stop.is_some_and(|s| s.load(Ordering::Relaxed))
-            {
-                break;
+        let mut failed = None;
+        let summary = crate::pacer::run_with(pacer, duration, stop, |scheduled| {
+            match self.step(offset + scheduled) {
+                Ok(tick) => on_tick(&self.node, &tick),
+                Err(e) => {
+                    failed = Some(e);
+                    ControlFlow::Break(())
+                }
             }
-            let tick = self.step(offset + scheduled)?;
-            if on_tick(&self.node, &tick).is_break() {
-                break;
-            }
-        }
-        Ok(pacer.summary())
+        });
+        failed.map_or(Ok(summary), Err)
     }
 
     /// Ends the session at `now`: the node says Bye, the emulator's held frames (the Byes

@@ -14,7 +14,7 @@
 
 use std::net::UdpSocket;
 use std::ops::ControlFlow;
-use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::atomic::AtomicBool;
 use std::time::{Duration, Instant};
 
 use steadyhand_core::World;
@@ -238,25 +238,23 @@ impl<const N: usize, W: World<N>> SharedHost<N, W> {
     /// or `on_tick` breaks.
     pub fn run(
         &mut self,
-        mut pacer: Pacer,
+        pacer: Pacer,
         duration: Option<Duration>,
         stop: Option<&AtomicBool>,
         mut on_tick: impl FnMut(&SharedEnvironmentNode<N, W>, &[EnvironmentTick<N>]) -> ControlFlow<()>,
     ) -> Result<LoopSummary, HostError> {
         let offset = self.elapsed();
-        loop {
-            let scheduled = pacer.wait();
-            if duration.is_some_and(|d| scheduled >= d)
-                || stop.is_some_and(|s| s.load(Ordering::Relaxed))
-            {
-                break;
+        let mut failed = None;
+        let summary = crate::pacer::run_with(pacer, duration, stop, |scheduled| {
+            match self.step(offset + scheduled) {
+                Ok(_) => on_tick(&self.node, self.node.last_ticks()),
+                Err(e) => {
+                    failed = Some(e);
+                    ControlFlow::Break(())
+                }
             }
-            self.step(offset + scheduled)?;
-            if on_tick(&self.node, self.node.last_ticks()).is_break() {
-                break;
-            }
-        }
-        Ok(pacer.summary())
+        });
+        failed.map_or(Ok(summary), Err)
     }
 
     /// Ends every user's session at `now`: the Byes go out, the emulators' held frames are

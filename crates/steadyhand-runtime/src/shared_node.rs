@@ -409,6 +409,15 @@ impl<const N: usize, W: World<N>> SharedEnvironmentNode<N, W> {
         }
     }
 
+    /// The peer a packet for `to` goes to: the one seated as that user, or the refused peer;
+    /// `None` for a free seat (its Hellos are for nobody).
+    pub fn peer_for(&self, to: Destination) -> Option<PeerId> {
+        match to {
+            Destination::User(user) => self.seat(user),
+            Destination::Peer(peer) => Some(peer),
+        }
+    }
+
     /// The peer seated as user `user`, if any.
     pub fn seat(&self, user: usize) -> Option<PeerId> {
         self.seats.get(user).copied().flatten()
