@@ -487,3 +487,25 @@ fn a_device_whose_seat_went_to_another_while_its_link_was_down_ends_with_the_rea
     let e = a_error.expect("A learns that its seat is gone");
     assert_eq!(e.to_string(), "user 0 is taken by another device");
 }
+
+#[test]
+fn a_device_of_another_dof_is_told_why_in_its_own_dof() {
+    let s = &users(1.0)[0];
+    let mut ve = seating_ve(s, 2);
+    let mut s3 = Scenario::preset("fig4-3dof").unwrap();
+    s3.duration = 1.0;
+    let dev = SimulatedDevice::<3>::new(&s3, DeviceSpec::new(20.0)).unwrap();
+    let mut dev = DeviceNode::new(
+        dev,
+        DeviceNodeConfig { session_id: 9, ..DeviceNodeConfig::from_scenario(&s3) },
+    )
+    .unwrap();
+    dev.tick(ms(0)).unwrap();
+    let hello = encode_to_vec(&dev.poll_transmit().unwrap()).unwrap();
+    ve.handle_datagram_from(ms(0), PeerId(3), &hello).unwrap();
+    assert_eq!((ve.seat(0), ve.seat(1)), (None, None));
+    let (to, refusal) = ve.poll_transmit().expect("a refusal");
+    assert_eq!(to, Destination::Peer(PeerId(3)));
+    let err = dev.handle_datagram(ms(1), &encode_to_vec(&refusal).unwrap()).unwrap_err();
+    assert!(err.to_string().contains("another number of degrees of freedom"), "{err}");
+}

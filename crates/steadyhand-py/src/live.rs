@@ -134,7 +134,8 @@ pub struct Packet {
     user: Option<u16>,
     /// How many users the VE serves (hello: 0 from a device; refused).
     users: Option<u16>,
-    /// Why a session was refused: "full", "taken", "no_such_user" or "other_user" (refused).
+    /// Why a session was refused: "full", "taken", "no_such_user", "other_user" or "other_dof"
+    /// (refused).
     reason: Option<&'static str>,
 }
 
@@ -148,11 +149,12 @@ impl Packet {
     }
 }
 
-const REFUSALS: [(Refusal, &str); 4] = [
+const REFUSALS: [(Refusal, &str); 5] = [
     (Refusal::Full, "full"),
     (Refusal::Taken, "taken"),
     (Refusal::NoSuchUser, "no_such_user"),
     (Refusal::OtherUser, "other_user"),
+    (Refusal::OtherDof, "other_dof"),
 ];
 
 fn packet_to_py(p: &RsPacket) -> Packet {
@@ -245,7 +247,7 @@ pub fn encode_packet<'py>(
                     REFUSALS.iter().find(|(_, n)| *n == reason).map(|(r, _)| *r).ok_or_else(
                         || {
                             value_err(format!(
-                                "unknown refusal `{reason}` (expected full, taken, no_such_user or other_user)"
+                                "unknown refusal `{reason}` (expected full, taken, no_such_user, other_user or other_dof)"
                             ))
                         },
                     )?;

@@ -36,7 +36,8 @@
 //!   user. What an unseated peer sends besides Hello is dropped (counted in
 //!   [`SharedEnvironmentNode::unseated_dropped`]); if its seat was given to another while it
 //!   was silent, it is told so with a Refused (`Taken`, at most once per Hello interval), and
-//!   its device fades its force out and ends.
+//!   its device fades its force out and ends. A device of another DOF is refused too
+//!   (`OtherDof`, in a packet of its own DOF so that it can read it).
 //!
 //! [`SharedEnvironmentNode::poll_transmit`] names where each packet goes: a user
 //! ([`Destination::User`], resolved by [`SharedEnvironmentNode::seat`] where seats are used)
@@ -323,9 +324,18 @@ impl<const N: usize, W: World<N>> SharedEnvironmentNode<N, W> {
             }
             self.release(user)?;
         }
-        let Ok(packet) = decode_expecting_dof(frame, N as u8) else {
-            self.unseated_dropped += 1;
-            return Ok(());
+        let packet = match decode_expecting_dof(frame, N as u8) {
+            Ok(packet) => packet,
+            Err(_) => {
+                self.unseated_dropped += 1;
+                // A device of another DOF is told why it gets no seat, in its own DOF.
+                if let Ok(p) = steadyhand_transport::decode(frame)
+                    && let Body::Hello { session_id, user, .. } = p.body
+                {
+                    self.refuse_in(peer, p.dof, session_id, user, Refusal::OtherDof);
+                }
+                return Ok(());
+            }
         };
         let Body::Hello { session_id, user, .. } = packet.body else {
             self.unseated_dropped += 1;
@@ -358,9 +368,14 @@ impl<const N: usize, W: World<N>> SharedEnvironmentNode<N, W> {
 
     /// Queues a Refused for `peer`'s session `session_id`, which asked for `user`.
     fn refuse(&mut self, peer: PeerId, session_id: u64, user: u16, reason: Refusal) {
+        self.refuse_in(peer, N as u8, session_id, user, reason);
+    }
+
+    /// [`Self::refuse`] in a packet of `dof` DOF (the refused device's).
+    fn refuse_in(&mut self, peer: PeerId, dof: u8, session_id: u64, user: u16, reason: Refusal) {
         let users = self.ports.len() as u16;
         let refused = Body::Refused { session_id, user, users, reason };
-        let packet = Packet { dof: N as u8, sequence: 0, sent_ns: 0, echo_ns: 0, body: refused };
+        let packet = Packet { dof, sequence: 0, sent_ns: 0, echo_ns: 0, body: refused };
         if self.refusals.len() == REFUSAL_QUEUE {
             self.refusals.pop_front();
         }

@@ -32,7 +32,7 @@
 //! | Heartbeat        | (empty)                                               | 0             |
 //! | DeviceState      | `x[0..d]: f64`, `v[0..d]: f64`, `energy: f64`         | `8 (2d + 1)`  |
 //! | EnvironmentForce | `f[0..d]: f64`, `energy: f64`                         | `8 (d + 1)`   |
-//! | Refused          | `session_id: u64` (the refused one), word: `user: u16`, `users: u16`, `reason: u8` ([`Refusal`]: 1 full, 2 taken, 3 no such user, 4 another user's), 3 zero bytes | 16 |
+//! | Refused          | `session_id: u64` (the refused one), word: `user: u16`, `users: u16`, `reason: u8` ([`Refusal`]: 1 full, 2 taken, 3 no such user, 4 another user's, 5 another DOF), 3 zero bytes | 16 |
 //!
 //! A Hello's seat says which user of a shared VE the session is: a device asks for `user`
 //! ([`ANY_USER`] = the next free one) with `users` = 0; a VE answers with the user it gave
@@ -208,6 +208,9 @@ pub enum Refusal {
     NoSuchUser = 3,
     /// This device (its address, or its link) is another user of the VE.
     OtherUser = 4,
+    /// The device has another number of degrees of freedom than the VE's users (the
+    /// Refused carries the device's DOF in its header, so that the device can read it).
+    OtherDof = 5,
 }
 
 impl Refusal {
@@ -218,6 +221,7 @@ impl Refusal {
             2 => Some(Self::Taken),
             3 => Some(Self::NoSuchUser),
             4 => Some(Self::OtherUser),
+            5 => Some(Self::OtherDof),
             _ => None,
         }
     }
@@ -233,6 +237,10 @@ impl Refusal {
             }
             Refusal::OtherUser => {
                 format!("not user {user}: this device's address or link is another user's")
+            }
+            Refusal::OtherDof => {
+                "the server's users have another number of degrees of freedom than this device"
+                    .to_owned()
             }
         }
     }
