@@ -1,5 +1,6 @@
-//! The live shared VE over the rigid world: a user who has not joined, or who left, has no
-//! probe in the world for the others to bump into.
+//! The live shared VE over the rigid world, on a manual clock: a user who has not joined, or
+//! who left, has no probe in the world for the others to bump into, and one leaving the box
+//! both push gives the other no jolt.
 
 use std::time::Duration;
 
@@ -53,4 +54,81 @@ fn only_the_users_who_are_there_have_a_probe_in_the_rigid_world() {
     }
     assert!(ve.world().is_parked(0));
     assert_eq!(ve.seat(0), None);
+}
+
+/// Runs shared-push's two users through the live shared VE with no delay for `steps` ticks;
+/// user 1 says Bye at `leave` (if any). Returns user 0's felt force α F_e(t − τ2) along x per
+/// tick.
+fn push_through_the_node(steps: u64, leave: Option<u64>) -> Vec<f64> {
+    let shared = Scenario::preset("shared-push").unwrap();
+    let world = RigidWorld::from_scenario(&shared).unwrap();
+    let port = EnvironmentNodeConfig::from_scenario(&shared);
+    let config = SharedEnvironmentNodeConfig::from_scenario(&shared, port).unwrap();
+    let mut ve = SharedEnvironmentNode::new(world, config).unwrap();
+    let users = shared.user_scenarios().unwrap();
+    let mut devices: Vec<_> = users
+        .iter()
+        .enumerate()
+        .map(|(i, u)| {
+            let dev = SimulatedDevice::<3>::new(u, DeviceSpec::new(20.0)).unwrap();
+            let config = DeviceNodeConfig {
+                session_id: 10 + i as u64,
+                user: i as u16,
+                ..DeviceNodeConfig::from_scenario(u)
+            };
+            Some(DeviceNode::new(dev, config).unwrap())
+        })
+        .collect();
+    let mut inbox: Vec<Vec<Vec<u8>>> = vec![Vec::new(), Vec::new()];
+    let mut felt = Vec::new();
+    for k in 0..steps {
+        for (i, slot) in devices.iter_mut().enumerate() {
+            if leave == Some(k) && i == 1 {
+                let mut dev = slot.take().unwrap();
+                dev.close(ms(k)).unwrap();
+                while let Some(p) = dev.poll_transmit() {
+                    ve.handle_datagram_from(ms(k), PeerId(1), &encode_to_vec(&p).unwrap()).unwrap();
+                }
+            }
+            let Some(dev) = slot.as_mut() else { continue };
+            for frame in inbox[i].drain(..) {
+                dev.handle_datagram(ms(k), &frame).unwrap();
+            }
+            let tick = dev.tick(ms(k)).unwrap();
+            if i == 0 {
+                felt.push(tick.f_e_recv[0]);
+            }
+            while let Some(p) = dev.poll_transmit() {
+                ve.handle_datagram_from(ms(k), PeerId(i as u64), &encode_to_vec(&p).unwrap())
+                    .unwrap();
+            }
+        }
+        ve.tick(ms(k)).unwrap();
+        while let Some((to, p)) = ve.poll_transmit() {
+            if let Some(PeerId(i)) = ve.peer_for(to) {
+                inbox[i as usize].push(encode_to_vec(&p).unwrap());
+            }
+        }
+    }
+    felt
+}
+
+#[test]
+fn a_user_leaving_the_shared_box_gives_the_other_no_jolt() {
+    // Both push the box (it reaches the stop in about 2 s); user 1 leaves at 3 s, in contact.
+    let leave = 3000usize;
+    let felt = push_through_the_node(5000, Some(leave as u64));
+    let stayed = push_through_the_node(5000, None);
+    let largest_step = |f: &[f64]| f.windows(2).map(|w| (w[1] - w[0]).abs()).fold(0.0, f64::max);
+    // User 0's force from tick to tick in the half second after the leave, against the same
+    // half second when user 1 stays: their probe leaves the world, it is not yanked out of
+    // the box, so user 0 feels no step beyond what pushing gives anyway.
+    let window = leave - 5..leave + 500;
+    let (left, both) = (largest_step(&felt[window.clone()]), largest_step(&stayed[window]));
+    assert!(left <= both + 0.01, "largest step {left} N after the leave, {both} N without it");
+    assert!(felt[leave..].iter().all(|f| f.is_finite() && f.abs() < 10.0));
+    // Before the leave the two runs are the same run.
+    assert_eq!(felt[..leave], stayed[..leave]);
+    // And user 0 is still pushing the box afterwards.
+    assert!(felt[4000..].iter().any(|f| f.abs() > 0.5), "user 0 still presses on the box");
 }
