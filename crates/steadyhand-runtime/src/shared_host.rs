@@ -175,41 +175,31 @@ impl<const N: usize, W: World<N>> SharedHost<N, W> {
         while let Some((to, packet)) = self.node.poll_transmit() {
             let n = encode(&packet, &mut self.tx).map_err(NodeError::from)?;
             let frame = &self.tx[..n];
-            let sent = match to {
-                Destination::User(user) => match self.node.seat(user) {
-                    // A free seat's Hellos are for nobody.
-                    None => continue,
-                    Some(PeerId(p)) if p >= SHM_PEER => {
-                        let i = (p - SHM_PEER) as usize;
-                        let r = self.shm[i].send(frame);
-                        if r.is_ok() {
-                            self.node.count_sent(user);
-                        }
-                        r
-                    }
-                    Some(peer) => {
-                        let link = udp_link(
-                            &mut self.udp_out[user],
-                            &mut self.udp_retired[user],
-                            self.udp.as_ref(),
-                            peer,
-                            &self.emulators[user],
-                        )?;
-                        let r = link.send(frame);
-                        if r.is_ok() {
-                            self.node.count_sent(user);
-                        }
-                        r
-                    }
-                },
-                Destination::Peer(PeerId(p)) if p >= SHM_PEER => {
-                    self.shm[(p - SHM_PEER) as usize].send(frame)
-                }
-                Destination::Peer(PeerId(p)) => match &mut self.udp {
+            // A free seat's Hellos are for nobody.
+            let Some(peer) = self.node.peer_for(to) else { continue };
+            let user = match to {
+                Destination::User(user) => Some(user),
+                Destination::Peer(_) => None,
+            };
+            let sent = match (peer, user) {
+                (PeerId(p), _) if p >= SHM_PEER => self.shm[(p - SHM_PEER) as usize].send(frame),
+                // A user's frames go through that user's emulator (τ2ᵢ); a refusal straight.
+                (peer, Some(user)) => udp_link(
+                    &mut self.udp_out[user],
+                    &mut self.udp_retired[user],
+                    self.udp.as_ref(),
+                    peer,
+                    &self.emulators[user],
+                )?
+                .send(frame),
+                (PeerId(p), None) => match &mut self.udp {
                     Some(udp) => udp.send_to(p, frame),
                     None => Ok(()),
                 },
             };
+            if let (Ok(()), Some(user)) = (&sent, user) {
+                self.node.count_sent(user);
+            }
             match sent {
                 Ok(()) => {}
                 Err(e) if e.is_transient() || matches!(e, LinkError::Disconnected) => {
