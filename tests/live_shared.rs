@@ -1,6 +1,8 @@
 //! A shared VE in real processes: one `steadyhand serve` for three users, two devices over
 //! UDP on 127.0.0.1 and one over iceoryx2, a user who leaves and comes back while the others
-//! keep pushing, and a fourth device that asks for a taken seat. Every wait is bounded.
+//! keep pushing, and a fourth device that asks for a taken seat; the shared VE's recording
+//! and traces read back per user; `demo --users 2` on the rigid world, recorded. Every wait is
+//! bounded.
 
 mod common;
 
@@ -8,6 +10,9 @@ use std::path::Path;
 use std::time::Duration;
 
 use common::{finish, free_port, read_csv, report, scratch, spawn, strings, tube_error};
+
+use steadyhand::record::Recording;
+use steadyhand::record::shared::USERS_METADATA;
 
 use steadyhand::delay::DelayProfile;
 use steadyhand::scenario::Delays;
@@ -40,6 +45,8 @@ fn three_users_over_udp_and_iceoryx2_one_leaves_and_rejoins_the_others_undisturb
     let ve = format!("127.0.0.1:{}", free_port());
     let service = format!("steadyhand-test-{}-shared", std::process::id());
     let csv0 = dir.join("user0.csv");
+    let ve_trace = dir.join("ve.csv");
+    let ve_record = dir.join("ve.mcap");
     let serve = spawn(&strings(&[
         "serve",
         "--scenario",
@@ -53,6 +60,10 @@ fn three_users_over_udp_and_iceoryx2_one_leaves_and_rejoins_the_others_undisturb
         "30",
         "--until-bye",
         "--json",
+        "--trace",
+        &ve_trace.display().to_string(),
+        "--record",
+        &ve_record.display().to_string(),
     ]));
     let device = |user: &str, transport: &str, seconds: &str, trace: Option<&Path>| {
         let mut args = strings(&[
@@ -127,4 +138,93 @@ fn three_users_over_udp_and_iceoryx2_one_leaves_and_rejoins_the_others_undisturb
     let sim = simulate(&alone, CompensatorKind::Mmsp).unwrap();
     let err = tube_error(f, &sim.f_e_recv, 50);
     assert!(err < 0.5, "user 0's force leaves their own simulation's tube by {err} N");
+
+    // The VE's trace is one CSV per user and its recording one set of topics per user: each
+    // holds that user's active ticks, and the peak F_e the node reported.
+    let rec = Recording::read(&ve_record).unwrap();
+    assert!(rec.complete, "{:?}", rec.stopped_at);
+    assert_eq!(rec.dropped(), Some(0));
+    assert_eq!(rec.metadata[USERS_METADATA]["users"], "3");
+    for (i, user) in users.iter().enumerate() {
+        let csv = read_csv(&dir.join(format!("ve.user{i}.csv")));
+        let active = user["active_steps"].as_u64().unwrap() as usize;
+        assert_eq!(csv["f_e"].len(), active, "user {i}'s trace rows");
+        let ve = &rec.tables[&format!("/users/{i}/ve")];
+        assert_eq!(ve.len(), active, "user {i}'s /ve messages");
+        let forces = &rec.tables[&format!("/users/{i}/forces")];
+        let peak = forces.column("f_e_0").unwrap().iter().fold(0.0f64, |m, f| m.max(f.abs()));
+        assert_eq!(peak, user["peak_f_e"].as_f64().unwrap(), "user {i}'s peak F_e");
+        assert_eq!(csv["f_e"], forces.column("f_e_0").unwrap(), "user {i}: CSV = recording");
+        assert!(rec.tables[&format!("/users/{i}/link")].len() > 10, "user {i}'s counters");
+    }
+    // User 1 came twice: the ticks of both sessions, with the gap between them.
+    let t1 = rec.tables["/users/1/ve"].column("t").unwrap();
+    let gap = t1.windows(2).map(|w| w[1] - w[0]).fold(0.0, f64::max);
+    assert!(gap > 0.5, "user 1's two sessions: largest gap {gap} s");
+    assert!(!rec.tables.contains_key("/scene"), "a probe world has no scene");
+    assert!(rec.tables["/loop"].len() >= users[0]["steps"].as_u64().unwrap() as usize);
+}
+
+#[test]
+fn a_recorded_shared_demo_holds_each_users_signals_and_the_scene_of_the_pushed_box() {
+    let dir = scratch("demo-record");
+    let record = dir.join("push.mcap");
+    let out = std::process::Command::new(common::bin())
+        .args(["demo", "--users", "2", "--scenario", "shared-push", "--duration", "3"])
+        .args(["--json", "--record"])
+        .arg(&record)
+        .output()
+        .unwrap();
+    let (ok, out, err) = (
+        out.status.success(),
+        String::from_utf8_lossy(&out.stdout).into_owned(),
+        String::from_utf8_lossy(&out.stderr).into_owned(),
+    );
+    let demo = report(ok, &out, &err);
+    assert_eq!(demo["bounded"], true, "{demo}");
+    let ve = Recording::read(dir.join("push.ve.mcap")).unwrap();
+    assert!(ve.complete && ve.dropped() == Some(0), "{:?}", ve.stopped_at);
+    for (i, name) in ["near", "far"].into_iter().enumerate() {
+        // The device's own recording, named after its user.
+        let device = Recording::read(dir.join(format!("push.{name}.mcap"))).unwrap();
+        let steps = demo["users"][i]["steps"].as_u64().unwrap() as usize;
+        assert_eq!(device.tables["/device"].len(), steps, "{name}'s device recording");
+        let f_e = peak_norm(&ve.tables[&format!("/users/{i}/forces")], "f_e");
+        assert_eq!(f_e, demo["users"][i]["peak_f_e"].as_f64().unwrap(), "user {i}'s peak F_e");
+    }
+    // The scene: every 20 ticks, the box and both probes; the last one shows the box where
+    // the VE's report left it.
+    let scenes = &ve.tables["/scene"];
+    let ticks = ve.tables["/loop"].len();
+    assert!(scenes.len() >= ticks / 20 && scenes.len() <= ticks / 20 + 1, "{}", scenes.len());
+    let end = demo["bodies"]["bodies"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|b| b["name"] == "box")
+        .unwrap()["position"][0]
+        .as_f64()
+        .unwrap();
+    let box_x = scenes.column(&box_x_column()).unwrap();
+    let (start, last) = (box_x[0], box_x[box_x.len() - 1]);
+    assert!(end - start > 0.1, "the box was pushed: {start} → {end}");
+    assert!((last - end).abs() < 0.005, "the last scene has the box at {last}, the VE {end}");
+}
+
+/// The peak Euclidean norm of 3-vector field `name` of `table`.
+fn peak_norm(table: &steadyhand::record::Table, name: &str) -> f64 {
+    let c: Vec<&[f64]> = (0..3).map(|j| table.column(&format!("{name}_{j}")).unwrap()).collect();
+    (0..table.len())
+        .map(|k| (0..3).map(|j| c[j][k] * c[j][k]).sum::<f64>().sqrt())
+        .fold(0.0, f64::max)
+}
+
+/// The column of the box's x position in a flattened `/scene` table: entities are the bodies
+/// in the scenario's order, then the probes.
+fn box_x_column() -> String {
+    let Some(WorldConfig::Rigid(world)) = Scenario::preset("shared-push").unwrap().world else {
+        panic!("shared-push has a rigid world")
+    };
+    let i = world.bodies.iter().position(|b| b.name == "box").unwrap();
+    format!("entities_{i}.cubes_0.pose.position.x")
 }

@@ -54,7 +54,8 @@ pub struct DemoArgs {
     /// Print the final table as one JSON object.
     #[arg(long)]
     pub json: bool,
-    /// Record both nodes to MCAP: the device to FILE.mcap, the VE to FILE.ve.mcap next to it.
+    /// Record both nodes to MCAP: the device to FILE.mcap, the VE to FILE.ve.mcap next to it
+    /// (with --users, user i's device to FILE.{name}.mcap).
     #[arg(long, value_name = "FILE.mcap")]
     pub record: Option<PathBuf>,
     /// A shared scenario (e.g. `--scenario shared-push`): run this many of its users, each

@@ -1,7 +1,8 @@
 //! `steadyhand demo --users K`: a shared scene on this machine. Starts `steadyhand serve` with
 //! the shared scenario as a child process and runs K simulated devices against it, each in its
 //! own thread on its own UDP socket with that user's own delays, then prints one row per user
-//! and one for the world.
+//! and one for the world. `--record FILE.mcap` records the VE to `FILE.ve.mcap` and user i's
+//! device to `FILE.{name}.mcap`.
 
 use std::net::UdpSocket;
 use std::sync::atomic::AtomicBool;
@@ -14,6 +15,7 @@ use steadyhand::world_config::WorldConfig;
 use super::demo::{DemoArgs, collect, serve_command};
 use super::device::{DeviceArgs, DeviceReport, run_session};
 use super::live::Transport;
+use super::trace::user_path;
 
 pub fn run(
     args: &DemoArgs,
@@ -22,9 +24,6 @@ pub fn run(
 ) -> Result<(), Box<dyn std::error::Error>> {
     if args.transport != Transport::Udp {
         return Err("--users: a shared demo runs over UDP".into());
-    }
-    if args.record.is_some() {
-        return Err("--record: a shared demo does not record yet".into());
     }
     let scenario = super::load_scenario(&args.scenario)?;
     if !scenario.is_shared() {
@@ -44,6 +43,15 @@ pub fn run(
         )
         .into());
     }
+    if let Some(path) = &args.record
+        && names.iter().any(|n| n == "ve")
+    {
+        return Err(format!(
+            "--record: a user named `ve` would write over the VE's recording {}",
+            super::demo::ve_recording_path(path).display()
+        )
+        .into());
+    }
     let service = format!("steadyhand-demo-{}", std::process::id());
     let serve_addr = UdpSocket::bind("127.0.0.1:0")?.local_addr()?;
     let mut serve_live = args.live(None, Some(serve_addr), &service);
@@ -59,6 +67,7 @@ pub fn run(
             .map(|(i, socket)| {
                 let mut live = args.live(Some(serve_addr), socket.local_addr().ok(), &service);
                 live.profile = None;
+                live.record = args.record.as_deref().map(|p| user_path(p, &names[i]));
                 let device_args = DeviceArgs {
                     live,
                     max_force: 20.0,
@@ -110,7 +119,7 @@ pub fn run(
         .collect();
     let world = world_row(&scenario, &ve["bodies"]);
     let bounded = rows.iter().all(|r| r["bounded"] == true) && ve["bounded"] == true;
-    let report = json!({
+    let mut report = json!({
         "scenario": scenario.name,
         "compensator": args.compensator.name(),
         "world": scenario.world.as_ref().map_or("probes", |w| w.kind()),
@@ -119,6 +128,10 @@ pub fn run(
         "ve_loop": ve["loop"],
         "bounded": bounded,
     });
+    if args.record.is_some() {
+        let devices: Vec<Value> = devices.iter().map(|d| json!(d.recording)).collect();
+        report["recordings"] = json!({ "ve": ve["recording"], "devices": devices });
+    }
     if args.json {
         println!("{report}");
     } else {
@@ -210,6 +223,18 @@ fn print_report(args: &DemoArgs, r: &Value) {
             n(&w["energy_generated_max"]),
             n(&w["energy_burst_max"])
         );
+    }
+    let recordings = &r["recordings"];
+    for rec in std::iter::once(&recordings["ve"])
+        .chain(recordings["devices"].as_array().into_iter().flatten())
+    {
+        if let Some(path) = rec["path"].as_str() {
+            println!(
+                "  recorded {path} ({} records, {} dropped)",
+                rec["written"].as_u64().unwrap_or_default(),
+                rec["dropped"].as_u64().unwrap_or_default()
+            );
+        }
     }
     println!("  bounded                  {}", r["bounded"]);
 }

@@ -16,6 +16,7 @@ use std::path::PathBuf;
 use clap::Args;
 use serde::Serialize;
 use serde_json::{Value, json};
+use steadyhand::record::shared::USERS_METADATA;
 use steadyhand::record::{Recording, Table, schema};
 use steadyhand::transport::decode;
 use steadyhand::{BoundednessRule, Metrics};
@@ -76,10 +77,11 @@ fn peak_norm(table: Option<&Table>, name: &str, dof: usize) -> Option<(f64, bool
     Some((peak, finite))
 }
 
-/// What a live node's recording says about the session.
-fn live_summary(rec: &Recording) -> Value {
+/// What a live node's recording says about the session: of the node (`prefix` empty) or of
+/// one user of a shared recording (`prefix` `/users/{i}`, whose topics are under it).
+fn live_summary(rec: &Recording, prefix: &str) -> Value {
     let dof = rec.dof().unwrap_or(1);
-    let tables = |t: &str| rec.tables.get(t);
+    let tables = |t: &str| rec.tables.get(&format!("{prefix}{t}"));
     let mut peaks = serde_json::Map::new();
     let mut all_finite = true;
     let mut peak = |key: &str, topic: &str, field: &str| {
@@ -169,7 +171,20 @@ fn report(args: &InspectArgs, rec: &Recording) -> Value {
     });
     match rec.trace() {
         Ok(trace) => out["metrics"] = json!(Metrics::of(&trace)),
-        Err(_) => out["live"] = live_summary(rec),
+        Err(_) => out["live"] = live_summary(rec, ""),
+    }
+    // A shared recording: each user's signals are under /users/{i}/.
+    if let Some(users) = rec.metadata.get(USERS_METADATA) {
+        let k: usize = users.get("users").and_then(|n| n.parse().ok()).unwrap_or(0);
+        let rows: Vec<Value> = (0..k)
+            .map(|i| {
+                let mut row = live_summary(rec, &format!("/users/{i}"));
+                row["user"] = json!(i);
+                row["name"] = json!(users.get(&format!("user.{i}")));
+                row
+            })
+            .collect();
+        out["users"] = json!(rows);
     }
     out
 }
@@ -197,13 +212,13 @@ fn print_report(r: &Value, metrics: Option<&Metrics>) {
         );
     }
     println!(
-        "  {:<14} {:<16} {:<28} {:>9} {:>11} {:>11}",
+        "  {:<18} {:<16} {:<28} {:>9} {:>11} {:>11}",
         "channel", "encoding", "schema", "messages", "first (s)", "last (s)"
     );
     for c in r["channels"].as_array().into_iter().flatten() {
         let t = |k: &str| c[k].as_f64().map_or("-".to_owned(), |v| format!("{v:.3}"));
         println!(
-            "  {:<14} {:<16} {:<28} {:>9} {:>11} {:>11}",
+            "  {:<18} {:<16} {:<28} {:>9} {:>11} {:>11}",
             c["topic"].as_str().unwrap_or(""),
             c["message_encoding"].as_str().unwrap_or(""),
             c["schema"].as_str().unwrap_or(""),
@@ -231,14 +246,25 @@ fn print_report(r: &Value, metrics: Option<&Metrics>) {
     }
     if let Some(l) = r["live"].as_object() {
         println!("  this node's half of the loop (recomputed from the recording)");
-        for (k, v) in l {
-            if let Some(inner) = v.as_object() {
-                for (k2, v2) in inner {
-                    println!("    {:<34} {:>14}", format!("{k}.{k2}"), number(v2));
-                }
-            } else {
-                println!("    {k:<34} {:>14}", number(v));
+        print_summary(l);
+    }
+    for u in r["users"].as_array().into_iter().flatten() {
+        let name = u["name"].as_str().unwrap_or("?");
+        println!("  user {} ({name}), under /users/{}/", u["user"], u["user"]);
+        if let Some(u) = u.as_object() {
+            print_summary(u);
+        }
+    }
+}
+
+fn print_summary(summary: &serde_json::Map<String, Value>) {
+    for (k, v) in summary {
+        if let Some(inner) = v.as_object() {
+            for (k2, v2) in inner {
+                println!("    {:<34} {:>14}", format!("{k}.{k2}"), number(v2));
             }
+        } else if k != "user" && k != "name" {
+            println!("    {k:<34} {:>14}", number(v));
         }
     }
 }

@@ -7,7 +7,8 @@ use std::sync::atomic::AtomicBool;
 use clap::Args;
 use serde::Serialize;
 use steadyhand::runtime::{
-    EnvironmentNode, EnvironmentNodeConfig, Host, LoopSummary, NodeRecorder, Pacer, RecordingReport,
+    EnvironmentNode, EnvironmentNodeConfig, EnvironmentTick, Host, LoopSummary, NodeRecorder,
+    Pacer, RecordingReport,
 };
 use steadyhand::{BoundednessRule, Scenario, VirtualEnvironment};
 
@@ -106,24 +107,10 @@ fn serve<const N: usize>(
     }
     eprintln!("steadyhand serve: VE node up ({:?}), waiting for a device", args.live.transport);
 
-    let header = columns(&["wall"], 1)
-        .into_iter()
-        .chain(columns(&["x_mr", "v_mr", "x_e", "v_e", "f_e"], N))
-        .collect();
-    let mut rec = TraceWriter::create_if(args.live.trace.as_deref(), header)?;
+    let mut rec = TraceWriter::create_if(args.live.trace.as_deref(), trace_header(N))?;
     let run = host.run(Pacer::new(args.live.rate)?, duration, Some(stop), |node, tick| {
-        if tick.active
-            && let Some(rec) = rec.as_mut()
-        {
-            rec.push(
-                [tick.now.as_secs_f64()]
-                    .into_iter()
-                    .chain(tick.x_mr.iter().copied())
-                    .chain(tick.v_mr.iter().copied())
-                    .chain(tick.x_e.iter().copied())
-                    .chain(tick.v_e.iter().copied())
-                    .chain(tick.f_e.iter().copied()),
-            );
+        if let Some(rec) = rec.as_mut() {
+            trace_tick(rec, tick);
         }
         if args.until_bye && node.peer_left() {
             return ControlFlow::Break(());
@@ -157,4 +144,28 @@ fn serve<const N: usize>(
         bounded: stats.all_finite && stats.peak_x_e <= rule.position_limit,
         recording: finished.recording,
     })
+}
+
+/// The columns of a VE's `--trace`: node time, then x_mr, ẋ_mr, x_e, ẋ_e and F_e.
+pub fn trace_header(dof: usize) -> Vec<String> {
+    columns(&["wall"], 1)
+        .into_iter()
+        .chain(columns(&["x_mr", "v_mr", "x_e", "v_e", "f_e"], dof))
+        .collect()
+}
+
+/// One row of a VE's `--trace`, for a tick with an active device session.
+pub fn trace_tick<const N: usize>(rec: &mut TraceWriter, tick: &EnvironmentTick<N>) {
+    if !tick.active {
+        return;
+    }
+    rec.push(
+        [tick.now.as_secs_f64()]
+            .into_iter()
+            .chain(tick.x_mr.iter().copied())
+            .chain(tick.v_mr.iter().copied())
+            .chain(tick.x_e.iter().copied())
+            .chain(tick.v_e.iter().copied())
+            .chain(tick.f_e.iter().copied()),
+    );
 }

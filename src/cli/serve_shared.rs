@@ -1,24 +1,29 @@
 //! `steadyhand serve` with a shared scenario (`[[users]]` / `[world]`): one VE for K users in
 //! one world, over one UDP socket (devices seated by source address, `device --user I`) and,
 //! with `--with-shm`, one iceoryx2 service per user as well. Each user's outgoing frames are
-//! emulated with that user's τ2ᵢ (or `--delay`).
+//! emulated with that user's τ2ᵢ (or `--delay`). `--record` writes each user's signals under
+//! `/users/{i}/` and a rigid world's scene on `/scene`; `--trace FILE.csv` one CSV per user,
+//! `FILE.{name}.csv`.
 
 use std::net::UdpSocket;
 use std::ops::ControlFlow;
+use std::path::PathBuf;
 use std::sync::atomic::AtomicBool;
 
 use serde::Serialize;
 use serde_json::{Value, json};
+use steadyhand::record::SharedLayout;
 use steadyhand::runtime::{
-    EnvironmentNodeConfig, LoopSummary, Pacer, SharedEnvironmentNode, SharedEnvironmentNodeConfig,
-    SharedHost, SharedLinks,
+    EnvironmentNodeConfig, LoopSummary, NodeRecorder, Pacer, RecordingReport,
+    SharedEnvironmentNode, SharedEnvironmentNodeConfig, SharedHost, SharedLinks,
 };
 use steadyhand::transport::EmulatorConfig;
 use steadyhand::world_config::WorldConfig;
 use steadyhand::{BoundednessRule, ProbeWorld, Scenario, World};
 
 use super::live::{PacketReport, Role, Transport, print_table, seconds};
-use super::serve::ServeArgs;
+use super::serve::{ServeArgs, trace_header, trace_tick};
+use super::trace::{TraceWriter, user_path};
 
 /// One user's part of the shared VE's report.
 #[derive(Debug, Clone, Serialize)]
@@ -59,6 +64,12 @@ pub struct SharedServeReport {
     /// What the world holds at the end (bodies, target, energy books of a rigid world).
     pub bodies: Value,
     pub bounded: bool,
+    /// The MCAP recording, with `--record`.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub recording: Option<RecordingReport>,
+    /// The CSV traces, one per user, with `--trace`.
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub traces: Vec<PathBuf>,
 }
 
 pub fn run(
@@ -66,9 +77,6 @@ pub fn run(
     scenario: &Scenario,
     stop: &AtomicBool,
 ) -> Result<(), Box<dyn std::error::Error>> {
-    if args.live.record.is_some() || args.live.trace.is_some() {
-        return Err("--record/--trace: a shared VE does not record yet".into());
-    }
     let report = match (&scenario.world, scenario.dof) {
         (Some(WorldConfig::Rigid(_)), _) => {
             let world = steadyhand::physics::RigidWorld::from_scenario(scenario)?;
@@ -151,6 +159,22 @@ fn serve<const N: usize, W: World<N>>(
     let shm =
         (args.live.transport == Transport::Shm || args.with_shm).then(|| args.live.service.clone());
     let mut host = SharedHost::new(node, SharedLinks { udp, shm, emulators })?;
+    if let Some(path) = &args.live.record {
+        let session = args.live.session_info("ve", scenario)?;
+        let layout = SharedLayout::of(scenario);
+        let rigid = layout.rigid.is_some();
+        host.record(NodeRecorder::create_shared(path, &session, &layout)?, rigid);
+    }
+    // One CSV per user (`FILE.{name}.csv`), created before the loop so a bad path fails first.
+    let names = scenario.user_names();
+    let trace_paths: Vec<PathBuf> = match &args.live.trace {
+        Some(path) => names.iter().map(|name| user_path(path, name)).collect(),
+        None => Vec::new(),
+    };
+    let mut traces = trace_paths
+        .iter()
+        .map(|p| TraceWriter::create(p, trace_header(N)))
+        .collect::<Result<Vec<_>, _>>()?;
     eprintln!(
         "steadyhand serve: shared VE up for {} users ({}), waiting for devices",
         users.len(),
@@ -160,7 +184,10 @@ fn serve<const N: usize, W: World<N>>(
             (None, _) => format!("iceoryx2 {}/user{{i}}", args.live.service),
         }
     );
-    let run = host.run(Pacer::new(args.live.rate)?, duration, Some(stop), |node, _| {
+    let run = host.run(Pacer::new(args.live.rate)?, duration, Some(stop), |node, ticks| {
+        for (rec, tick) in traces.iter_mut().zip(ticks) {
+            trace_tick(rec, tick);
+        }
         // With --until-bye: stop once every user who came has said Bye.
         let came = (0..node.users()).filter(|&i| node.stats(i).is_some_and(|s| s.peer_joins > 0));
         let (mut joined, mut gone) = (0, 0);
@@ -189,8 +216,10 @@ fn serve<const N: usize, W: World<N>>(
     let finished = host.finish(end);
     let loop_timing = run?;
     let finished = finished?;
+    for rec in traces {
+        rec.finish()?;
+    }
     let rule = BoundednessRule::default();
-    let names = scenario.user_names();
     let users: Vec<UserReport> = node_stats
         .iter()
         .enumerate()
@@ -229,5 +258,7 @@ fn serve<const N: usize, W: World<N>>(
         udp_dropped_oversize: finished.udp.map_or(0, |u| u.oversize_dropped),
         bodies,
         bounded,
+        recording: finished.recording,
+        traces: trace_paths,
     })
 }

@@ -95,7 +95,7 @@ fn run_shared(args: &SimArgs, scenario: &Scenario) -> Result<(), Box<dyn std::er
     }
     if let Some(path) = &args.csv {
         for (name, trace) in run.names.iter().zip(&run.users) {
-            let path = user_path(path, name);
+            let path = super::trace::user_path(path, name);
             let file = File::create(&path)
                 .map_err(|e| format!("cannot create {}: {e}", path.display()))?;
             trace.write_csv(BufWriter::new(file))?;
@@ -162,14 +162,4 @@ fn run_shared(args: &SimArgs, scenario: &Scenario) -> Result<(), Box<dyn std::er
         );
     }
     Ok(())
-}
-
-/// `trace.csv` → `trace.near.csv`: one file per user.
-fn user_path(path: &std::path::Path, user: &str) -> PathBuf {
-    let stem = path.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default();
-    let name = match path.extension() {
-        Some(ext) => format!("{stem}.{user}.{}", ext.to_string_lossy()),
-        None => format!("{stem}.{user}"),
-    };
-    path.with_file_name(name)
 }

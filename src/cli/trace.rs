@@ -71,6 +71,16 @@ impl TraceWriter {
     }
 }
 
+/// `trace.csv` → `trace.near.csv`: one file per user.
+pub fn user_path(path: &Path, user: &str) -> PathBuf {
+    let stem = path.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default();
+    let name = match path.extension() {
+        Some(ext) => format!("{stem}.{user}.{}", ext.to_string_lossy()),
+        None => format!("{stem}.{user}"),
+    };
+    path.with_file_name(name)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

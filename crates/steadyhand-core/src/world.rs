@@ -52,6 +52,14 @@ pub trait World<const N: usize> {
     /// Port `port`'s probe position x_e and velocity ẋ_e.
     fn probe(&self, port: usize) -> (Vector<N>, Vector<N>);
 
+    /// The world's own bodies (besides the probes), for drawing its scene: calls
+    /// `pose(i, position, rotation)` with body i's centre (m) and orientation `[x, y, z, w]`,
+    /// in the scenario's body order (a shared VE's recording draws them on `/scene`). The
+    /// default, right for the probe worlds, has none.
+    fn body_poses(&self, pose: &mut dyn FnMut(usize, [f64; 3], [f64; 4])) {
+        let _ = pose;
+    }
+
     /// Whether the world's state is finite (a node resets a port whose world is not).
     fn is_finite(&self) -> bool {
         (0..self.ports()).all(|i| {

@@ -77,7 +77,7 @@ pub use schema::{
     DelayRecord, DeviceRecord, DofVec, EnvironmentRecord, ForceRecord, FrameRecord, LinkRecord,
     LoopRecord, Record, WatchdogRecord,
 };
-pub use shared::{BodyPath, write_shared_trace};
+pub use shared::{BodyPath, ScenePart, SharedLayout, write_shared_trace};
 pub use tap::TapLink;
 pub use writer::{
     McapSink, RECORDER_METADATA, RecordSender, Recorder, RecordingStats, SESSION_METADATA,

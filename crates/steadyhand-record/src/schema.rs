@@ -122,6 +122,9 @@ pub struct Topic {
     pub description: &'static str,
     /// The fields.
     pub fields: &'static [Field],
+    /// Whether a shared recording keeps one channel per user (`/users/{i}{name}`, see
+    /// [`crate::shared`]) instead of one for the node.
+    pub per_user: bool,
 }
 
 const T_SIM: Field = f("t", Number, "s", true, "time of the step: simulation or device time");
@@ -140,6 +143,7 @@ pub const TOPICS: [Topic; 8] = [
             f("x_h", Vec_, "m", true, "position sent to the VE (x_h = x_m + x_c for MMSP)"),
             f("v_h", Vec_, "m/s", true, "its velocity"),
         ],
+        per_user: true,
     },
     Topic {
         name: ENVIRONMENT,
@@ -152,6 +156,7 @@ pub const TOPICS: [Topic; 8] = [
             f("x_e", Vec_, "m", true, "probe position"),
             f("v_e", Vec_, "m/s", true, "probe velocity"),
         ],
+        per_user: true,
     },
     Topic {
         name: FORCES,
@@ -165,6 +170,7 @@ pub const TOPICS: [Topic; 8] = [
             f("force", Vec_, "N", false, "force commanded on the device (after the limiter)"),
             f("gain", Number, "", false, "watchdog gain on the feedback"),
         ],
+        per_user: true,
     },
     Topic {
         name: DELAYS,
@@ -175,6 +181,7 @@ pub const TOPICS: [Topic; 8] = [
             f("tau1", Number, "s", false, "device -> VE delay"),
             f("tau2", Number, "s", false, "VE -> device delay"),
         ],
+        per_user: true,
     },
     Topic {
         name: LOOP,
@@ -187,6 +194,7 @@ pub const TOPICS: [Topic; 8] = [
             f("period_error_us", Number, "us", true, "|period - nominal period|"),
             f("compute_us", Number, "us", true, "time the tick's work took"),
         ],
+        per_user: false,
     },
     Topic {
         name: LINK,
@@ -207,6 +215,7 @@ pub const TOPICS: [Topic; 8] = [
             f("rtt_p50_ms", Number, "ms", false, "median round trip device -> VE -> device"),
             f("rtt_p99_ms", Number, "ms", false, "99th percentile round trip"),
         ],
+        per_user: true,
     },
     Topic {
         name: WATCHDOG,
@@ -225,6 +234,7 @@ pub const TOPICS: [Topic; 8] = [
             ),
             f("gain", Number, "", true, "watchdog gain at the change"),
         ],
+        per_user: true,
     },
     Topic {
         name: RECORDER,
@@ -236,6 +246,7 @@ pub const TOPICS: [Topic; 8] = [
             f("dropped", Integer, "", true, "records dropped so far because the queue was full"),
             f("queue_capacity", Integer, "", true, "capacity of the recorder's queue"),
         ],
+        per_user: false,
     },
 ];
 

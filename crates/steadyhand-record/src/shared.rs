@@ -1,26 +1,27 @@
-//! Recording a shared run: every user's trace under `/users/{i}/…` and, for a rigid world,
-//! the scene as Foxglove `SceneUpdate` messages on [`SCENE`].
+//! Recording a shared run, simulated ([`write_shared_trace`]) or live (a shared VE node's
+//! [`crate::Recorder::create_shared`]): every user's signals under `/users/{i}/…` and, for a
+//! rigid world, the scene as Foxglove `SceneUpdate` messages on [`SCENE`].
 //!
 //! | topic | fields |
 //! |---|---|
 //! | `/users/{i}/device`, `/users/{i}/ve`, `/users/{i}/forces`, `/users/{i}/delays` | user i's trace, as `/device`, `/ve`, `/forces`, `/delays` of a single-user simulation (same schemas) |
+//! | `/users/{i}/link`, `/users/{i}/watchdog` | a live VE's counters of user i's link (as `/link`) |
+//! | `/loop`, `/recorder`, `/packets/tx`, `/packets/rx` | the node's, once (every user's packets) |
 //! | `/scene` | the bodies and probes every [`SCENE_EVERY`] steps ([`crate::scene`]) |
 //!
 //! The metadata record [`USERS_METADATA`] names the users (`user.{i}` → name, `users` → K).
 
 use std::collections::BTreeMap;
-use std::fs::File;
-use std::io::BufWriter;
 use std::path::Path;
 
-use mcap::records::{MessageHeader, Metadata};
-use steadyhand_core::world_config::WorldConfig;
+use mcap::records::Metadata;
+use serde_json::Value;
+use steadyhand_core::world_config::{RigidWorldConfig, WorldConfig};
 use steadyhand_core::{Scenario, Trace};
 
 use crate::scene::{SCENE, SCENE_SCHEMA_NAME, ScenePose, scene_schema, scene_update};
-use crate::schema::{self, TOPICS};
-use crate::writer::{RECORDER_METADATA, RecordingStats, SESSION_METADATA, log_time_of};
-use crate::writer::{mcap_options, step_records};
+use crate::schema;
+use crate::writer::{McapSink, RecordingStats, log_time_of, step_records};
 use crate::{Compression, RecordError, SessionInfo};
 
 /// The metadata record naming a shared recording's users.
@@ -31,6 +32,122 @@ pub const SCENE_EVERY: usize = 20;
 /// The topic of user `user`'s copy of a single-user topic (`/forces` → `/users/1/forces`).
 pub fn user_topic(user: usize, topic: &str) -> String {
     format!("/users/{user}{topic}")
+}
+
+/// Who and what a shared recording holds: the users' names, where their probes' origins
+/// are in the world, and the rigid world whose scene it draws (none for a probe world).
+#[derive(Debug, Clone, PartialEq)]
+pub struct SharedLayout {
+    /// User i's name.
+    pub names: Vec<String>,
+    /// User i's origin in the world (m): their probe is drawn at `origin + x_e`.
+    pub origins: Vec<[f64; 3]>,
+    /// The rigid world, if the scenario has one.
+    pub rigid: Option<RigidWorldConfig>,
+}
+
+impl SharedLayout {
+    /// The layout of `scenario`'s users and world.
+    pub fn of(scenario: &Scenario) -> Self {
+        Self {
+            names: scenario.user_names(),
+            origins: scenario.user_origins(),
+            rigid: match &scenario.world {
+                Some(WorldConfig::Rigid(rigid)) => Some(rigid.clone()),
+                _ => None,
+            },
+        }
+    }
+
+    /// The [`USERS_METADATA`] record (`user.{i}` → name, `users` → K).
+    pub(crate) fn metadata(&self) -> Metadata {
+        let mut who = BTreeMap::from([("users".to_owned(), self.names.len().to_string())]);
+        for (i, name) in self.names.iter().enumerate() {
+            who.insert(format!("user.{i}"), name.clone());
+        }
+        Metadata { name: USERS_METADATA.to_owned(), metadata: who }
+    }
+}
+
+/// One part of a scene on its way to the writer: fixed-size, so that a live loop queues a
+/// scene without allocating (each body, then each probe, then [`ScenePart::End`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum ScenePart {
+    /// Body `index` (in `world.bodies` order) is at `position` (m) with orientation
+    /// `rotation` `[x, y, z, w]`.
+    Body { index: u16, position: [f64; 3], rotation: [f64; 4] },
+    /// User `user`'s probe is at `x_e` (m) from that user's origin.
+    Probe { user: u16, x_e: [f64; 3] },
+    /// The scene is complete: write it.
+    End,
+}
+
+/// The scene being assembled from [`ScenePart`]s: the newest pose of every body and probe.
+pub(crate) struct SceneBuilder {
+    pub(crate) channel: u16,
+    world: RigidWorldConfig,
+    names: Vec<String>,
+    origins: Vec<[f64; 3]>,
+    positions: Vec<[f64; 3]>,
+    rotations: Vec<[f64; 4]>,
+    probes: Vec<[f64; 3]>,
+}
+
+impl SceneBuilder {
+    /// Adds the scene's schema and channel to `writer`, for a layout with a rigid world.
+    pub(crate) fn open<W: std::io::Write + std::io::Seek>(
+        writer: &mut mcap::Writer<W>,
+        layout: &SharedLayout,
+    ) -> Result<Option<Self>, RecordError> {
+        let Some(world) = &layout.rigid else { return Ok(None) };
+        let schema = serde_json::to_vec(&scene_schema())
+            .map_err(|e| RecordError::Format(format!("scene schema: {e}")))?;
+        let id = writer.add_schema(SCENE_SCHEMA_NAME, schema::JSON_SCHEMA_ENCODING, &schema)?;
+        let channel = writer.add_channel(id, SCENE, schema::JSON_ENCODING, &BTreeMap::new())?;
+        let n = world.bodies.len();
+        Ok(Some(Self {
+            channel,
+            world: world.clone(),
+            names: layout.names.clone(),
+            origins: layout.origins.clone(),
+            positions: vec![[0.0; 3]; n],
+            rotations: vec![[0.0, 0.0, 0.0, 1.0]; n],
+            probes: layout.origins.clone(),
+        }))
+    }
+
+    /// Takes one part; whether the scene is complete (a part for a body or user the world
+    /// does not have is ignored).
+    pub(crate) fn add(&mut self, part: ScenePart) -> bool {
+        match part {
+            ScenePart::Body { index, position, rotation } => {
+                let i = usize::from(index);
+                if i < self.positions.len() {
+                    self.positions[i] = position;
+                    self.rotations[i] = rotation;
+                }
+                false
+            }
+            ScenePart::Probe { user, x_e } => {
+                let i = usize::from(user);
+                if let (Some(p), Some(o)) = (self.probes.get_mut(i), self.origins.get(i)) {
+                    *p = [o[0] + x_e[0], o[1] + x_e[1], o[2] + x_e[2]];
+                }
+                false
+            }
+            ScenePart::End => true,
+        }
+    }
+
+    /// The `SceneUpdate` message of the scene as it is now.
+    pub(crate) fn message(&self, log_time: u64) -> Value {
+        let pose = ScenePose {
+            body_positions: &self.positions,
+            body_rotations: &self.rotations,
+            probes: &self.probes,
+        };
+        scene_update(&self.world, &self.names, pose, log_time)
+    }
 }
 
 /// One body's path through a run, in the order of `world.bodies`.
@@ -60,105 +177,33 @@ pub fn write_shared_trace(
     if bodies.iter().any(|b| b.positions.len() < steps || b.rotations.len() < steps) {
         return Err(RecordError::Format("a body path is shorter than the traces".into()));
     }
-    let file =
-        File::create(path).map_err(|source| RecordError::Io { path: path.to_owned(), source })?;
-    let mut writer = mcap_options(compression).create(BufWriter::new(file))?;
-    writer.write_metadata(&Metadata {
-        name: SESSION_METADATA.to_owned(),
-        metadata: session.to_metadata(),
-    })?;
-    let names = scenario.user_names();
-    let mut who = BTreeMap::from([("users".to_owned(), users.len().to_string())]);
-    for (i, name) in names.iter().enumerate() {
-        who.insert(format!("user.{i}"), name.clone());
+    let layout = SharedLayout::of(scenario);
+    if layout.names.len() != users.len() {
+        return Err(RecordError::Format(format!(
+            "{} traces for the scenario's {} users",
+            users.len(),
+            layout.names.len()
+        )));
     }
-    writer.write_metadata(&Metadata { name: USERS_METADATA.to_owned(), metadata: who })?;
-
-    // One schema per single-user topic, one channel per user and topic.
-    let per_step = &TOPICS[..4];
-    let dof = usize::from(session.dof);
-    let mut channels = vec![[0u16; 4]; users.len()];
-    for (j, topic) in per_step.iter().enumerate() {
-        let schema = serde_json::to_vec(&topic.json_schema(dof))
-            .map_err(|e| RecordError::Format(format!("schema of {}: {e}", topic.name)))?;
-        let schema_id =
-            writer.add_schema(topic.schema_name, schema::JSON_SCHEMA_ENCODING, &schema)?;
-        for (i, c) in channels.iter_mut().enumerate() {
-            c[j] = writer.add_channel(
-                schema_id,
-                &user_topic(i, topic.name),
-                schema::JSON_ENCODING,
-                &BTreeMap::new(),
-            )?;
-        }
-    }
-    let rigid = match &scenario.world {
-        Some(WorldConfig::Rigid(rigid)) => Some(rigid),
-        _ => None,
-    };
-    let scene_channel = match rigid {
-        Some(_) => {
-            let schema = serde_json::to_vec(&scene_schema())
-                .map_err(|e| RecordError::Format(format!("scene schema: {e}")))?;
-            let id = writer.add_schema(SCENE_SCHEMA_NAME, schema::JSON_SCHEMA_ENCODING, &schema)?;
-            Some(writer.add_channel(id, SCENE, schema::JSON_ENCODING, &BTreeMap::new())?)
-        }
-        None => None,
-    };
-
-    let origins = scenario.user_origins();
-    let mut buf = Vec::with_capacity(1024);
-    let mut sequence = 0u32;
-    let mut written = 0u64;
-    let mut write = |writer: &mut mcap::Writer<_>, channel_id, log_time, buf: &[u8]| {
-        sequence = sequence.wrapping_add(1);
-        let header = MessageHeader { channel_id, sequence, log_time, publish_time: log_time };
-        written += 1;
-        writer.write_to_known_channel(&header, buf)
-    };
-    let (mut positions, mut rotations, mut probes) = (Vec::new(), Vec::new(), Vec::new());
+    let mut sink = McapSink::create_shared(path, session, &layout, compression)?;
     for k in 0..steps {
         let log_time = log_time_of(users[0].t[k]);
         for (i, trace) in users.iter().enumerate() {
-            for (j, record) in step_records(trace, k)?.iter().enumerate() {
-                buf.clear();
-                record.encode(&mut buf).map_err(|e| {
-                    RecordError::Format(format!("encoding a {} record: {e}", record.topic()))
-                })?;
-                write(&mut writer, channels[i][j], log_time, &buf)?;
+            for record in &step_records(trace, k)? {
+                sink.write_user(i, log_time, record)?;
             }
         }
-        if let (Some(world), Some(channel)) = (rigid, scene_channel)
-            && k % SCENE_EVERY == 0
-        {
-            positions.clear();
-            rotations.clear();
-            probes.clear();
-            positions.extend(bodies.iter().map(|b| b.positions[k]));
-            rotations.extend(bodies.iter().map(|b| b.rotations[k]));
-            for (i, trace) in users.iter().enumerate() {
-                let x_e = trace.at("x_e", k).unwrap_or(&[0.0; 3]);
-                let o = origins.get(i).copied().unwrap_or_default();
-                probes.push([o[0] + x_e[0], o[1] + x_e[1], o[2] + x_e[2]]);
+        if layout.rigid.is_some() && k % SCENE_EVERY == 0 {
+            for (index, b) in (0u16..).zip(bodies) {
+                let (position, rotation) = (b.positions[k], b.rotations[k]);
+                sink.write_scene(log_time, ScenePart::Body { index, position, rotation })?;
             }
-            let pose = ScenePose {
-                body_positions: &positions,
-                body_rotations: &rotations,
-                probes: &probes,
-            };
-            buf.clear();
-            serde_json::to_writer(&mut buf, &scene_update(world, &names, pose, log_time))
-                .map_err(|e| RecordError::Format(format!("encoding the scene: {e}")))?;
-            write(&mut writer, channel, log_time, &buf)?;
+            for (user, trace) in (0u16..).zip(users) {
+                let x_e = trace.at("x_e", k).and_then(|x| x.try_into().ok()).unwrap_or([0.0; 3]);
+                sink.write_scene(log_time, ScenePart::Probe { user, x_e })?;
+            }
+            sink.write_scene(log_time, ScenePart::End)?;
         }
     }
-    writer.write_metadata(&Metadata {
-        name: RECORDER_METADATA.to_owned(),
-        metadata: BTreeMap::from([
-            ("written".to_owned(), written.to_string()),
-            ("dropped".to_owned(), "0".to_owned()),
-        ]),
-    })?;
-    writer.finish()?;
-    Ok(RecordingStats { written, dropped: 0 })
+    sink.finish(0, 0)
 }

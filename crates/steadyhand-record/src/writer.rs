@@ -19,6 +19,7 @@ use super::schema::{
     self, DelayRecord, DeviceRecord, DofVec, EnvironmentRecord, ForceRecord, Record,
     RecorderRecord, TOPICS,
 };
+use super::shared::{SceneBuilder, ScenePart, SharedLayout, user_topic};
 use super::{Compression, RecordError, RecorderConfig, SessionInfo};
 
 /// Name of the metadata record with the session (scenario, compensator, versions, seed).
@@ -54,12 +55,19 @@ pub(crate) fn mcap_options(compression: Compression) -> mcap::WriteOptions {
 /// One MCAP file with every steadyhand channel, written in the caller's thread.
 ///
 /// Creating it writes the header, the session metadata, every schema and channel, and
-/// flushes, so even a file whose writer dies at once names its session.
+/// flushes, so even a file whose writer dies at once names its session. A shared recording
+/// ([`McapSink::new_shared`]) has one channel per user for each per-user topic and, for a
+/// rigid world, the scene ([`crate::shared`]).
 pub struct McapSink<W: Write + Seek> {
     writer: mcap::Writer<W>,
-    /// Channel id per topic: `TOPICS` in order, then packets tx, packets rx.
-    channels: [u16; TOPICS.len() + 2],
-    sequence: [u32; TOPICS.len() + 2],
+    /// Channel id per node topic: `TOPICS` in order, then packets tx, packets rx; `None` for
+    /// a per-user topic of a shared recording.
+    channels: [Option<u16>; TOPICS.len() + 2],
+    /// A shared recording's channel ids, per user and per topic of `TOPICS`.
+    user_channels: Vec<[Option<u16>; TOPICS.len()]>,
+    /// Message sequence number per channel id.
+    sequence: Vec<u32>,
+    scene: Option<SceneBuilder>,
     buf: Vec<u8>,
     written: u64,
     last_log_time: u64,
@@ -86,10 +94,24 @@ impl McapSink<BufWriter<File>> {
         session: &SessionInfo,
         compression: Compression,
     ) -> Result<Self, RecordError> {
-        let file = File::create(path)
-            .map_err(|source| RecordError::Io { path: path.to_owned(), source })?;
-        Self::new(BufWriter::new(file), session, compression)
+        Self::new(create_file(path)?, session, compression)
     }
+
+    /// Creates (truncates) the file at `path` for a shared recording of `layout`'s users.
+    pub fn create_shared(
+        path: &Path,
+        session: &SessionInfo,
+        layout: &SharedLayout,
+        compression: Compression,
+    ) -> Result<Self, RecordError> {
+        Self::new_shared(create_file(path)?, session, layout, compression)
+    }
+}
+
+fn create_file(path: &Path) -> Result<BufWriter<File>, RecordError> {
+    let file =
+        File::create(path).map_err(|source| RecordError::Io { path: path.to_owned(), source })?;
+    Ok(BufWriter::new(file))
 }
 
 impl<W: Write + Seek> McapSink<W> {
@@ -99,24 +121,62 @@ impl<W: Write + Seek> McapSink<W> {
         session: &SessionInfo,
         compression: Compression,
     ) -> Result<Self, RecordError> {
+        Self::open(out, session, None, compression)
+    }
+
+    /// Starts a shared recording of `layout`'s users on `out`: the per-user topics under
+    /// `/users/{i}/`, the others (loop timing, recorder counters, packets) once, the scene
+    /// for a rigid world, and the [`crate::shared::USERS_METADATA`] record naming the users.
+    pub fn new_shared(
+        out: W,
+        session: &SessionInfo,
+        layout: &SharedLayout,
+        compression: Compression,
+    ) -> Result<Self, RecordError> {
+        Self::open(out, session, Some(layout), compression)
+    }
+
+    fn open(
+        out: W,
+        session: &SessionInfo,
+        shared: Option<&SharedLayout>,
+        compression: Compression,
+    ) -> Result<Self, RecordError> {
         let mut writer = mcap_options(compression).create(out)?;
         writer.write_metadata(&Metadata {
             name: SESSION_METADATA.to_owned(),
             metadata: session.to_metadata(),
         })?;
+        if let Some(layout) = shared {
+            writer.write_metadata(&layout.metadata())?;
+        }
         let dof = usize::from(session.dof);
-        let mut channels = [0u16; TOPICS.len() + 2];
+        let users = shared.map_or(0, |l| l.names.len());
+        let mut channels = [None; TOPICS.len() + 2];
+        let mut user_channels = vec![[None; TOPICS.len()]; users];
+        let no_metadata = BTreeMap::new();
         for (i, topic) in TOPICS.iter().enumerate() {
             let schema = serde_json::to_vec(&topic.json_schema(dof))
                 .map_err(|e| RecordError::Format(format!("schema of {}: {e}", topic.name)))?;
             let schema_id =
                 writer.add_schema(topic.schema_name, schema::JSON_SCHEMA_ENCODING, &schema)?;
-            channels[i] = writer.add_channel(
-                schema_id,
-                topic.name,
-                schema::JSON_ENCODING,
-                &BTreeMap::new(),
-            )?;
+            if shared.is_some() && topic.per_user {
+                for (user, c) in user_channels.iter_mut().enumerate() {
+                    c[i] = Some(writer.add_channel(
+                        schema_id,
+                        &user_topic(user, topic.name),
+                        schema::JSON_ENCODING,
+                        &no_metadata,
+                    )?);
+                }
+            } else {
+                channels[i] = Some(writer.add_channel(
+                    schema_id,
+                    topic.name,
+                    schema::JSON_ENCODING,
+                    &no_metadata,
+                )?);
+            }
         }
         let wire = writer.add_schema(
             schema::WIRE_SCHEMA_NAME,
@@ -131,13 +191,19 @@ impl<W: Write + Seek> McapSink<W> {
                 ("wire_version".to_owned(), steadyhand_transport::packet::VERSION.to_string()),
             ]);
             channels[TOPICS.len() + i] =
-                writer.add_channel(wire, topic, schema::WIRE_ENCODING, &metadata)?;
+                Some(writer.add_channel(wire, topic, schema::WIRE_ENCODING, &metadata)?);
         }
+        let scene = match shared {
+            Some(layout) => SceneBuilder::open(&mut writer, layout)?,
+            None => None,
+        };
         writer.flush()?;
         Ok(Self {
             writer,
             channels,
-            sequence: [0; TOPICS.len() + 2],
+            user_channels,
+            sequence: Vec::new(),
+            scene,
             buf: Vec::with_capacity(1024),
             written: 0,
             last_log_time: 0,
@@ -149,11 +215,14 @@ impl<W: Write + Seek> McapSink<W> {
         self.written
     }
 
-    fn write_bytes(&mut self, topic: &str, log_time: u64) -> Result<(), RecordError> {
-        let i = channel_index(topic);
+    fn write_bytes(&mut self, channel_id: u16, log_time: u64) -> Result<(), RecordError> {
+        let i = usize::from(channel_id);
+        if self.sequence.len() <= i {
+            self.sequence.resize(i + 1, 0);
+        }
         self.sequence[i] = self.sequence[i].wrapping_add(1);
         let header = MessageHeader {
-            channel_id: self.channels[i],
+            channel_id,
             sequence: self.sequence[i],
             log_time,
             publish_time: log_time,
@@ -163,13 +232,66 @@ impl<W: Write + Seek> McapSink<W> {
         Ok(())
     }
 
-    /// Writes one record with `log_time` (ns).
-    pub fn write(&mut self, log_time: u64, record: &Record) -> Result<(), RecordError> {
+    fn encode(&mut self, record: &Record) -> Result<(), RecordError> {
         self.buf.clear();
-        record.encode(&mut self.buf).map_err(|e| {
-            RecordError::Format(format!("encoding a {} record: {e}", record.topic()))
-        })?;
-        self.write_bytes(record.topic(), log_time)?;
+        record
+            .encode(&mut self.buf)
+            .map_err(|e| RecordError::Format(format!("encoding a {} record: {e}", record.topic())))
+    }
+
+    /// Writes one record of the node with `log_time` (ns). In a shared recording a per-user
+    /// topic's record needs its user ([`McapSink::write_user`]).
+    pub fn write(&mut self, log_time: u64, record: &Record) -> Result<(), RecordError> {
+        let Some(channel) = self.channels[channel_index(record.topic())] else {
+            return Err(RecordError::Format(format!(
+                "{} is per user in a shared recording: record it for a user",
+                record.topic()
+            )));
+        };
+        self.encode(record)?;
+        self.write_bytes(channel, log_time)?;
+        self.written += 1;
+        Ok(())
+    }
+
+    /// Writes one record of user `user` of a shared recording with `log_time` (ns), on that
+    /// user's channel of the record's topic.
+    pub fn write_user(
+        &mut self,
+        user: usize,
+        log_time: u64,
+        record: &Record,
+    ) -> Result<(), RecordError> {
+        let channel = self
+            .user_channels
+            .get(user)
+            .and_then(|c| c.get(channel_index(record.topic())).copied().flatten())
+            .ok_or_else(|| {
+                RecordError::Format(format!(
+                    "no channel for user {user}'s {} (the recording has {} users)",
+                    record.topic(),
+                    self.user_channels.len()
+                ))
+            })?;
+        self.encode(record)?;
+        self.write_bytes(channel, log_time)?;
+        self.written += 1;
+        Ok(())
+    }
+
+    /// Adds one part of a scene to a shared recording of a rigid world; the scene's
+    /// [`ScenePart::End`] writes it on [`crate::scene::SCENE`] with `log_time` (ns). A
+    /// recording without a scene ignores the parts.
+    pub fn write_scene(&mut self, log_time: u64, part: ScenePart) -> Result<(), RecordError> {
+        let Some(scene) = self.scene.as_mut() else { return Ok(()) };
+        if !scene.add(part) {
+            return Ok(());
+        }
+        self.buf.clear();
+        serde_json::to_writer(&mut self.buf, &scene.message(log_time))
+            .map_err(|e| RecordError::Format(format!("encoding the scene: {e}")))?;
+        let channel = scene.channel;
+        self.write_bytes(channel, log_time)?;
         self.written += 1;
         Ok(())
     }
@@ -186,7 +308,8 @@ impl<W: Write + Seek> McapSink<W> {
         self.buf.clear();
         serde_json::to_writer(&mut self.buf, &stats)
             .map_err(|e| RecordError::Format(format!("encoding recorder stats: {e}")))?;
-        self.write_bytes(schema::RECORDER, self.last_log_time)
+        let channel = self.channels[channel_index(schema::RECORDER)].expect("never per user");
+        self.write_bytes(channel, self.last_log_time)
     }
 
     /// Ends the open chunk and flushes it to the file: every message so far is on disk and
@@ -300,6 +423,9 @@ pub(crate) fn step_records(trace: &Trace, k: usize) -> Result<[Record; 4], Recor
 #[allow(clippy::large_enum_variant)]
 enum Message {
     Record(u64, Record),
+    /// A record of one user of a shared recording.
+    User(u64, u16, Record),
+    Scene(u64, ScenePart),
     Finish,
 }
 
@@ -315,6 +441,8 @@ impl std::fmt::Debug for Message {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         match self {
             Message::Record(t, r) => write!(f, "Record({t}, {})", r.topic()),
+            Message::User(t, user, r) => write!(f, "User({t}, {user}, {})", r.topic()),
+            Message::Scene(t, _) => write!(f, "Scene({t})"),
             Message::Finish => f.write_str("Finish"),
         }
     }
@@ -325,7 +453,23 @@ impl RecordSender {
     /// it was queued. Never blocks and never allocates: when the queue is full (the writer
     /// fell behind) or the writer has stopped, the record is dropped and counted.
     pub fn try_record(&self, log_time: u64, record: Record) -> bool {
-        match self.tx.try_send(Message::Record(log_time, record)) {
+        self.try_send(Message::Record(log_time, record))
+    }
+
+    /// [`RecordSender::try_record`] for user `user` of a shared recording (on that user's
+    /// channel of the record's topic).
+    pub fn try_record_user(&self, user: u16, log_time: u64, record: Record) -> bool {
+        self.try_send(Message::User(log_time, user, record))
+    }
+
+    /// Queues one part of a scene (see [`McapSink::write_scene`]) like
+    /// [`RecordSender::try_record`]: never blocks, never allocates.
+    pub fn try_scene(&self, log_time: u64, part: ScenePart) -> bool {
+        self.try_send(Message::Scene(log_time, part))
+    }
+
+    fn try_send(&self, message: Message) -> bool {
+        match self.tx.try_send(message) {
             Ok(()) => true,
             Err(TrySendError::Full(_) | TrySendError::Disconnected(_)) => {
                 self.dropped.fetch_add(1, Ordering::Relaxed);
@@ -369,6 +513,22 @@ impl Recorder {
         let path = path.as_ref();
         config.validate()?;
         let sink = McapSink::create(path, session, config.compression)?;
+        let mut recorder = Self::start(sink, config)?;
+        recorder.path = Some(path.to_owned());
+        Ok(recorder)
+    }
+
+    /// [`Recorder::create`] for a shared recording of `layout`'s users
+    /// ([`McapSink::new_shared`]).
+    pub fn create_shared(
+        path: impl AsRef<Path>,
+        session: &SessionInfo,
+        layout: &SharedLayout,
+        config: RecorderConfig,
+    ) -> Result<Self, RecordError> {
+        let path = path.as_ref();
+        config.validate()?;
+        let sink = McapSink::create_shared(path, session, layout, config.compression)?;
         let mut recorder = Self::start(sink, config)?;
         recorder.path = Some(path.to_owned());
         Ok(recorder)
@@ -447,11 +607,11 @@ fn write_loop<W: Write + Seek>(
     loop {
         let wait = next_flush.saturating_duration_since(Instant::now());
         match rx.recv_timeout(wait.max(Duration::from_micros(1))) {
-            Ok(Message::Record(log_time, record)) => {
-                sink.write(log_time, &record)?;
+            Ok(Message::Finish) | Err(RecvTimeoutError::Disconnected) => break,
+            Ok(message) => {
+                write_message(&mut sink, message)?;
                 dirty = true;
             }
-            Ok(Message::Finish) | Err(RecvTimeoutError::Disconnected) => break,
             Err(RecvTimeoutError::Timeout) => {}
         }
         if Instant::now() >= next_flush {
@@ -467,10 +627,22 @@ fn write_loop<W: Write + Seek>(
     // Write what other senders queued meanwhile, then drop the receiver: records offered
     // from now on fail to queue and count as dropped.
     while let Ok(message) = rx.try_recv() {
-        if let Message::Record(log_time, record) = message {
-            sink.write(log_time, &record)?;
-        }
+        write_message(&mut sink, message)?;
     }
     drop(rx);
     sink.finish(dropped.load(Ordering::Relaxed), capacity)
+}
+
+fn write_message<W: Write + Seek>(
+    sink: &mut McapSink<W>,
+    message: Message,
+) -> Result<(), RecordError> {
+    match message {
+        Message::Record(log_time, record) => sink.write(log_time, &record),
+        Message::User(log_time, user, record) => {
+            sink.write_user(usize::from(user), log_time, &record)
+        }
+        Message::Scene(log_time, part) => sink.write_scene(log_time, part),
+        Message::Finish => Ok(()),
+    }
 }

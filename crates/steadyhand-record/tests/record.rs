@@ -440,3 +440,60 @@ proptest! {
         let _ = Recording::from_bytes(&bytes);
     }
 }
+
+#[test]
+fn a_shared_sink_writes_per_user_topics_only_for_a_user_it_has() {
+    let s = scenario("shared-walls", 1.0);
+    let session = SessionInfo::live("ve", &s, CompensatorKind::Mmsp, 1e3, None).unwrap();
+    let layout = record::SharedLayout::of(&s);
+    assert_eq!(layout.names.len(), 3);
+    assert!(layout.rigid.is_none(), "shared-walls is a probe world");
+    let mut sink =
+        McapSink::new_shared(Cursor::new(Vec::new()), &session, &layout, Compression::None)
+            .unwrap();
+    sink.write_user(2, 1, &device_record(0.001)).unwrap();
+    // A node-wide record of a per-user topic, or a user the layout has not: one-line errors.
+    let e = sink.write(1, &device_record(0.001)).unwrap_err().to_string();
+    assert!(e.contains("/device is per user in a shared recording"), "{e}");
+    let e = sink.write_user(3, 1, &device_record(0.001)).unwrap_err().to_string();
+    assert!(e.contains("no channel for user 3's /device (the recording has 3 users)"), "{e}");
+    // Scene parts of a world without a scene are ignored, not an error.
+    sink.write_scene(1, record::ScenePart::End).unwrap();
+    assert_eq!(sink.written(), 1);
+}
+
+#[test]
+fn scene_parts_queued_by_a_live_loop_become_one_scene_update_per_end() {
+    let s = scenario("shared-push", 1.0);
+    let session = SessionInfo::live("ve", &s, CompensatorKind::Mmsp, 1e3, None).unwrap();
+    let layout = record::SharedLayout::of(&s);
+    let path = temp_path("scene-parts.mcap");
+    let recorder =
+        Recorder::create_shared(&path, &session, &layout, RecorderConfig::default()).unwrap();
+    let sender = recorder.sender();
+    let world = layout.rigid.clone().unwrap();
+    let box_index = world.bodies.iter().position(|b| b.name == "box").unwrap() as u16;
+    for k in 0..3u64 {
+        let x = 0.1 * k as f64;
+        let part = record::ScenePart::Body {
+            index: box_index,
+            position: [x, 0.0, 0.1],
+            rotation: [0.0, 0.0, 0.0, 1.0],
+        };
+        assert!(sender.try_scene(k, part));
+        assert!(sender.try_scene(k, record::ScenePart::Probe { user: 1, x_e: [0.01, 0.0, 0.0] }));
+        // Parts for a body or user the world does not have are ignored.
+        assert!(sender.try_scene(k, record::ScenePart::Probe { user: 9, x_e: [1.0; 3] }));
+        assert!(sender.try_scene(k, record::ScenePart::End));
+    }
+    recorder.finish().unwrap();
+    let rec = Recording::read(&path).unwrap();
+    let scenes = &rec.tables["/scene"];
+    assert_eq!(scenes.len(), 3);
+    let x = scenes.column(&format!("entities_{box_index}.cubes_0.pose.position.x")).unwrap();
+    assert_eq!(x, [0.0, 0.1, 0.2]);
+    // User 1's probe is drawn at their origin plus x_e (entities: bodies, then probes).
+    let probe = world.bodies.len() + 1;
+    let px = scenes.column(&format!("entities_{probe}.spheres_0.pose.position.x")).unwrap();
+    assert!((px[0] - (layout.origins[1][0] + 0.01)).abs() < 1e-12, "{px:?}");
+}

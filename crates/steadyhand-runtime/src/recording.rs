@@ -12,7 +12,8 @@ use std::time::{Duration, Instant};
 use serde::Serialize;
 use steadyhand_record::{
     DelayRecord, DeviceRecord, EnvironmentRecord, ForceRecord, FrameRecord, LinkRecord, LoopRecord,
-    Record, RecordSender, Recorder, RecorderConfig, SessionInfo, WatchdogRecord,
+    Record, RecordSender, Recorder, RecorderConfig, ScenePart, SessionInfo, SharedLayout,
+    WatchdogRecord,
 };
 use steadyhand_transport::{Clock, EmulatorStats, EndpointStats, LinkStats, ManualClock};
 
@@ -46,6 +47,24 @@ pub struct NodeRecorder {
 impl NodeRecorder {
     /// Creates `path` for a node described by `session`, paced at `rate_hz`.
     pub fn create(path: &Path, session: &SessionInfo) -> Result<Self, crate::NodeError> {
+        Self::open(path, session, None)
+    }
+
+    /// Creates `path` for a shared VE node of `layout`'s users (per-user topics under
+    /// `/users/{i}/`, and the scene of a rigid world; see `steadyhand_record::shared`).
+    pub fn create_shared(
+        path: &Path,
+        session: &SessionInfo,
+        layout: &SharedLayout,
+    ) -> Result<Self, crate::NodeError> {
+        Self::open(path, session, Some(layout))
+    }
+
+    fn open(
+        path: &Path,
+        session: &SessionInfo,
+        layout: Option<&SharedLayout>,
+    ) -> Result<Self, crate::NodeError> {
         let period = Duration::try_from_secs_f64(1.0 / session.rate_hz)
             .ok()
             .filter(|p| !p.is_zero())
@@ -55,7 +74,12 @@ impl NodeRecorder {
                     session.rate_hz
                 ))
             })?;
-        let recorder = Recorder::create(path, session, RecorderConfig::default()).map_err(|e| {
+        let config = RecorderConfig::default();
+        let recorder = match layout {
+            Some(layout) => Recorder::create_shared(path, session, layout, config),
+            None => Recorder::create(path, session, config),
+        }
+        .map_err(|e| {
             crate::NodeError::Record(format!("cannot record to {}: {e}", path.display()))
         })?;
         Ok(Self {
@@ -93,6 +117,19 @@ impl NodeRecorder {
         self.sender.try_record(self.now_ns(), record);
     }
 
+    /// Queues a record of the node (`None`) or of one user of a shared VE.
+    fn record_for(&self, user: Option<u16>, record: Record) {
+        match user {
+            Some(user) => self.sender.try_record_user(user, self.now_ns(), record),
+            None => self.sender.try_record(self.now_ns(), record),
+        };
+    }
+
+    /// Queues one part of a shared rigid world's scene (never blocks, never allocates).
+    pub fn scene(&self, part: ScenePart) {
+        self.sender.try_scene(self.now_ns(), part);
+    }
+
     /// Starts a tick at node time `now`: returns when its work started.
     pub fn begin_tick(&mut self, now: Duration) -> Instant {
         self.set_time(now);
@@ -126,22 +163,47 @@ impl NodeRecorder {
         emulator: EmulatorStats,
         rtt: Option<RttSummary>,
     ) {
+        self.link_for(None, endpoint, link, emulator, rtt);
+    }
+
+    /// [`NodeRecorder::link`] of user `user` of a shared VE.
+    pub fn user_link(
+        &self,
+        user: u16,
+        endpoint: EndpointStats,
+        link: LinkStats,
+        emulator: EmulatorStats,
+    ) {
+        self.link_for(Some(user), endpoint, link, emulator, None);
+    }
+
+    fn link_for(
+        &self,
+        user: Option<u16>,
+        endpoint: EndpointStats,
+        link: LinkStats,
+        emulator: EmulatorStats,
+        rtt: Option<RttSummary>,
+    ) {
         let rtt = rtt.filter(|r| r.count > 0);
-        self.record(Record::Link(LinkRecord {
-            t: self.now_ns() as f64 / 1e9,
-            packets_sent: endpoint.packets_sent,
-            frames_received: endpoint.frames_received,
-            state_accepted: endpoint.state.accepted,
-            stale: endpoint.state.stale,
-            duplicate: endpoint.state.duplicate,
-            decode_errors: endpoint.decode_errors.total(),
-            foreign_dropped: link.foreign_dropped,
-            emulated_lost: emulator.lost,
-            emulated_reordered: emulator.reordered,
-            emulator_held: emulator.held,
-            rtt_p50_ms: rtt.map(|r| r.p50_ms),
-            rtt_p99_ms: rtt.map(|r| r.p99_ms),
-        }));
+        self.record_for(
+            user,
+            Record::Link(LinkRecord {
+                t: self.now_ns() as f64 / 1e9,
+                packets_sent: endpoint.packets_sent,
+                frames_received: endpoint.frames_received,
+                state_accepted: endpoint.state.accepted,
+                stale: endpoint.state.stale,
+                duplicate: endpoint.state.duplicate,
+                decode_errors: endpoint.decode_errors.total(),
+                foreign_dropped: link.foreign_dropped,
+                emulated_lost: emulator.lost,
+                emulated_reordered: emulator.reordered,
+                emulator_held: emulator.held,
+                rtt_p50_ms: rtt.map(|r| r.p50_ms),
+                rtt_p99_ms: rtt.map(|r| r.p99_ms),
+            }),
+        );
     }
 
     /// Records a watchdog state change at time `t` (the same time base as the tick's other
@@ -186,23 +248,44 @@ impl NodeRecorder {
     /// Records one VE tick (outgoing delay `tau2`): VE state, F_e and delay, when a device
     /// session is active.
     pub fn environment_tick<const N: usize>(&self, tick: &EnvironmentTick<N>, tau2: f64) {
+        self.environment_tick_for(None, tick, tau2);
+    }
+
+    /// [`NodeRecorder::environment_tick`] of user `user` of a shared VE.
+    pub fn user_environment_tick<const N: usize>(
+        &self,
+        user: u16,
+        tick: &EnvironmentTick<N>,
+        tau2: f64,
+    ) {
+        self.environment_tick_for(Some(user), tick, tau2);
+    }
+
+    fn environment_tick_for<const N: usize>(
+        &self,
+        user: Option<u16>,
+        tick: &EnvironmentTick<N>,
+        tau2: f64,
+    ) {
         if !tick.active {
             return;
         }
         let t = tick.now.as_secs_f64();
-        self.record(Record::Environment(EnvironmentRecord {
-            t,
-            x_mr: tick.x_mr.into(),
-            v_mr: tick.v_mr.into(),
-            x_e: tick.x_e.into(),
-            v_e: tick.v_e.into(),
-        }));
-        self.record(Record::Forces(ForceRecord {
-            t,
-            f_e: Some(tick.f_e.into()),
-            ..Default::default()
-        }));
-        self.record(Record::Delays(DelayRecord { t, tau1: None, tau2: Some(tau2) }));
+        self.record_for(
+            user,
+            Record::Environment(EnvironmentRecord {
+                t,
+                x_mr: tick.x_mr.into(),
+                v_mr: tick.v_mr.into(),
+                x_e: tick.x_e.into(),
+                v_e: tick.v_e.into(),
+            }),
+        );
+        self.record_for(
+            user,
+            Record::Forces(ForceRecord { t, f_e: Some(tick.f_e.into()), ..Default::default() }),
+        );
+        self.record_for(user, Record::Delays(DelayRecord { t, tau1: None, tau2: Some(tau2) }));
     }
 
     /// Finishes the file (blocks until the writer is done).

@@ -10,7 +10,12 @@
 //! 2. the node ticks every user and the world once;
 //! 3. everything the node transmits goes to the peer seated as its user (through that user's
 //!    emulator) or, for a refusal, straight to the peer that asked; packets for a free seat
-//!    are for nobody and dropped.
+//!    are for nobody and dropped;
+//! 4. with a recording ([`SharedHost::record`]): every frame received and sent (on
+//!    `/packets/rx`, `/packets/tx`), each active user's tick under `/users/{i}/`, the loop
+//!    timing, every [`LINK_EVERY_TICKS`](crate::recording::LINK_EVERY_TICKS) ticks each user's
+//!    counters, and every [`SCENE_EVERY`](steadyhand_record::shared::SCENE_EVERY) ticks the
+//!    world's scene (its bodies, then every probe).
 
 use std::net::UdpSocket;
 use std::ops::ControlFlow;
@@ -27,6 +32,8 @@ use crate::NodeError;
 use crate::environment_node::EnvironmentTick;
 use crate::host::{DRAIN_MARGIN, HostError, MAX_DRAIN};
 use crate::pacer::{LoopSummary, Pacer};
+#[cfg(feature = "record")]
+use crate::recording::{NodeRecorder, RecordingReport};
 use crate::shared_node::{Destination, PeerId, SharedEnvironmentNode};
 
 /// Peer ids from this one on name the iceoryx2 links (user i's link is `SHM_PEER + i`); those
@@ -57,6 +64,9 @@ pub struct SharedHostReport {
     pub udp: Option<LinkStats>,
     /// Send attempts that would have blocked (the frame was dropped).
     pub sends_dropped: u64,
+    /// The recording, if there was one.
+    #[cfg(feature = "record")]
+    pub recording: Option<RecordingReport>,
 }
 
 /// One user's emulated link to the UDP peer seated there.
@@ -78,6 +88,16 @@ pub struct SharedHost<const N: usize, W: World<N>> {
     rx: [u8; MAX_FRAME_LEN],
     tx: [u8; MAX_PACKET_LEN],
     sends_dropped: u64,
+    #[cfg(feature = "record")]
+    recorder: Option<SharedRecording>,
+}
+
+/// A shared host's recording and whether it draws a scene.
+#[cfg(feature = "record")]
+struct SharedRecording {
+    recorder: NodeRecorder,
+    scene: bool,
+    ticks: u64,
 }
 
 impl<const N: usize, W: World<N>> SharedHost<N, W> {
@@ -124,7 +144,35 @@ impl<const N: usize, W: World<N>> SharedHost<N, W> {
             rx: [0; MAX_FRAME_LEN],
             tx: [0; MAX_PACKET_LEN],
             sends_dropped: 0,
+            #[cfg(feature = "record")]
+            recorder: None,
         })
+    }
+
+    /// Records the session to `recorder` from now on (made with
+    /// [`NodeRecorder::create_shared`] for this node's users); `scene` says whether to draw
+    /// the world's bodies and probes on `/scene` (a rigid world).
+    #[cfg(feature = "record")]
+    pub fn record(&mut self, recorder: NodeRecorder, scene: bool) {
+        self.recorder = Some(SharedRecording { recorder, scene, ticks: 0 });
+    }
+
+    /// The base delay τ2ᵢ(t) (s) of what goes to user `user` now (without jitter): the
+    /// emulator of their current link, else of their configuration at its start.
+    #[cfg(feature = "record")]
+    fn delay_now(&self, user: usize) -> f64 {
+        let link = match (self.udp_out[user].as_ref(), self.shm.get(user)) {
+            (Some(out), _) => Some(&out.link),
+            (None, Some(link)) => Some(link),
+            (None, None) => None,
+        };
+        match link {
+            Some(l) => {
+                use steadyhand_transport::Clock;
+                l.config().delay.at(l.clock().now().as_secs_f64())
+            }
+            None => self.emulators[user].delay.at(0.0),
+        }
     }
 
     /// Time since the host was made (the node's clock).
@@ -154,6 +202,10 @@ impl<const N: usize, W: World<N>> SharedHost<N, W> {
                 else {
                     break;
                 };
+                #[cfg(feature = "record")]
+                if let Some(r) = &self.recorder {
+                    r.recorder.frame_received(&self.rx[..n]);
+                }
                 self.node.handle_datagram_from(now, PeerId(peer), &self.rx[..n])?;
             }
         }
@@ -165,6 +217,10 @@ impl<const N: usize, W: World<N>> SharedHost<N, W> {
                     Err(LinkError::BufferTooSmall { .. }) => continue,
                     Err(e) => return Err(HostError::Recv(e)),
                 };
+                #[cfg(feature = "record")]
+                if let Some(r) = &self.recorder {
+                    r.recorder.frame_received(&self.rx[..n]);
+                }
                 self.node.handle_datagram_from(now, PeerId(SHM_PEER + i as u64), &self.rx[..n])?;
             }
         }
@@ -200,6 +256,10 @@ impl<const N: usize, W: World<N>> SharedHost<N, W> {
             if let (Ok(()), Some(user)) = (&sent, user) {
                 self.node.count_sent(user);
             }
+            #[cfg(feature = "record")]
+            if let (Ok(()), Some(r)) = (&sent, &self.recorder) {
+                r.recorder.frame_sent(frame);
+            }
             match sent {
                 Ok(()) => {}
                 Err(e) if e.is_transient() || matches!(e, LinkError::Disconnected) => {
@@ -218,10 +278,72 @@ impl<const N: usize, W: World<N>> SharedHost<N, W> {
     /// One tick at node time `now`: receive, tick every user and the world, transmit (module
     /// docs). Returns each user's tick.
     pub fn step(&mut self, now: Duration) -> Result<&[EnvironmentTick<N>], HostError> {
+        #[cfg(feature = "record")]
+        let started = self.recorder.as_mut().map(|r| r.recorder.begin_tick(now));
         self.receive(now)?;
         self.node.tick(now)?;
         self.transmit()?;
+        #[cfg(feature = "record")]
+        if let Some(started) = started {
+            self.record_tick(started);
+        }
         Ok(self.node.last_ticks())
+    }
+
+    /// Step 4 of the module docs.
+    #[cfg(feature = "record")]
+    fn record_tick(&mut self, started: Instant) {
+        let users = self.node.users();
+        for user in 0..users {
+            let tau2 = self.delay_now(user);
+            let (Some(r), Some(tick)) = (&self.recorder, self.node.last_ticks().get(user)) else {
+                continue;
+            };
+            r.recorder.user_environment_tick(user as u16, tick, tau2);
+        }
+        let Some(r) = self.recorder.as_mut() else { return };
+        if r.scene && r.ticks % steadyhand_record::shared::SCENE_EVERY as u64 == 0 {
+            let recorder = &r.recorder;
+            self.node.world().body_poses(&mut |i, position, rotation| {
+                let index = u16::try_from(i).unwrap_or(u16::MAX);
+                recorder.scene(steadyhand_record::ScenePart::Body { index, position, rotation });
+            });
+            for user in 0..users {
+                let (x_e, _) = self.node.world().probe(user);
+                let x_e = [0, 1, 2].map(|j| x_e.get(j).copied().unwrap_or(0.0));
+                recorder.scene(steadyhand_record::ScenePart::Probe { user: user as u16, x_e });
+            }
+            recorder.scene(steadyhand_record::ScenePart::End);
+        }
+        r.ticks += 1;
+        if r.recorder.end_tick(started)
+            && let Some(r) = &self.recorder
+        {
+            self.record_links(&r.recorder);
+        }
+    }
+
+    /// Each user's link counters, on `/users/{i}/link` (the UDP socket's are everyone's).
+    #[cfg(feature = "record")]
+    fn record_links(&self, recorder: &NodeRecorder) {
+        let link = self.udp.as_ref().map(UdpServer::stats).unwrap_or_default();
+        for user in 0..self.node.users() {
+            let (endpoint, emulator) = self.user_counters(user);
+            recorder.user_link(user as u16, endpoint, link, emulator);
+        }
+    }
+
+    /// User `user`'s receiving counters and the emulator counters of every link their seat
+    /// had.
+    fn user_counters(&self, user: usize) -> (EndpointStats, EmulatorStats) {
+        let mut e = self.udp_retired[user];
+        if let Some(out) = &self.udp_out[user] {
+            e = add_stats(e, out.link.emulator_stats());
+        }
+        if let Some(link) = self.shm.get(user) {
+            e = add_stats(e, link.emulator_stats());
+        }
+        (self.node.endpoint_stats(user).unwrap_or_default(), e)
     }
 
     /// Runs [`SharedHost::step`] paced by `pacer` until `duration` has passed, `stop` is set,
@@ -248,8 +370,13 @@ impl<const N: usize, W: World<N>> SharedHost<N, W> {
     }
 
     /// Ends every user's session at `now`: the Byes go out, the emulators' held frames are
-    /// delivered (waiting at most the largest emulated delay plus [`DRAIN_MARGIN`]).
+    /// delivered (waiting at most the largest emulated delay plus [`DRAIN_MARGIN`]) and the
+    /// recording is closed.
     pub fn finish(mut self, now: Duration) -> Result<SharedHostReport, HostError> {
+        #[cfg(feature = "record")]
+        if let Some(r) = &self.recorder {
+            r.recorder.set_time(now);
+        }
         self.node.close(now);
         let sent = self.transmit();
         let longest = self.emulators.iter().map(EmulatorConfig::max_hold).fold(0.0, f64::max);
@@ -270,25 +397,23 @@ impl<const N: usize, W: World<N>> SharedHost<N, W> {
             });
             std::thread::sleep(Duration::from_millis(1));
         }
+        #[cfg(feature = "record")]
+        let recording = match self.recorder.take() {
+            Some(r) => {
+                self.record_links(&r.recorder);
+                Some(r.recorder.finish().map_err(|e| HostError::Record(e.to_string()))?)
+            }
+            None => None,
+        };
         sent?;
-        let k = self.node.users();
-        let emulator = (0..k)
-            .map(|i| {
-                let mut e = self.udp_retired[i];
-                if let Some(out) = &self.udp_out[i] {
-                    e = add_stats(e, out.link.emulator_stats());
-                }
-                if let Some(link) = self.shm.get(i) {
-                    e = add_stats(e, link.emulator_stats());
-                }
-                e
-            })
-            .collect();
+        let (endpoint, emulator) = (0..self.node.users()).map(|i| self.user_counters(i)).unzip();
         Ok(SharedHostReport {
-            endpoint: (0..k).map(|i| self.node.endpoint_stats(i).unwrap_or_default()).collect(),
+            endpoint,
             emulator,
             udp: self.udp.as_ref().map(UdpServer::stats),
             sends_dropped: self.sends_dropped,
+            #[cfg(feature = "record")]
+            recording,
         })
     }
 }

@@ -393,6 +393,14 @@ impl World<3> for RigidWorld {
         self.ports.len()
     }
 
+    fn body_poses(&self, pose: &mut dyn FnMut(usize, [f64; 3], [f64; 4])) {
+        for i in 0..self.bodies.len() {
+            if let Some(body) = self.body(i) {
+                pose(i, body.position, body.rotation);
+            }
+        }
+    }
+
     fn step(&mut self, references: &[(CoreVector<3>, CoreVector<3>)], f_e: &mut [CoreVector<3>]) {
         let CouplingParams { stiffness: kc, damping: bc } = self.coupling;
         let be = self.probe.damping;
