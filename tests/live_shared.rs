@@ -228,3 +228,78 @@ fn box_x_column() -> String {
     let i = world.bodies.iter().position(|b| b.name == "box").unwrap();
     format!("entities_{i}.cubes_0.pose.position.x")
 }
+
+#[test]
+fn devices_that_name_no_user_take_the_free_seats_in_turn_and_run_as_those_users() {
+    let dir = scratch("free-seats");
+    let scenario_file = dir.join("three.toml");
+    std::fs::write(&scenario_file, three_users().to_toml_string().unwrap()).unwrap();
+    let file = scenario_file.display().to_string();
+    let ve = format!("127.0.0.1:{}", free_port());
+    let serve = spawn(&strings(&[
+        "serve",
+        "--scenario",
+        &file,
+        "--bind",
+        &ve,
+        "--duration",
+        "30",
+        "--until-bye",
+        "--json",
+    ]));
+    let device = |seconds: &str| {
+        spawn(&strings(&[
+            "device",
+            "--scenario",
+            &file,
+            "--duration",
+            seconds,
+            "--json",
+            "--bind",
+            &format!("127.0.0.1:{}", free_port()),
+            "--peer",
+            &ve,
+        ]))
+    };
+    let mut seated = Vec::new();
+    for _ in 0..3 {
+        seated.push(device("3"));
+        std::thread::sleep(Duration::from_millis(300));
+    }
+    let fourth = device("2");
+    let (ok, _, err) = finish(fourth, Duration::from_secs(20));
+    assert!(!ok, "a fourth device finds no seat");
+    assert!(err.contains("server full: 3 users"), "{err}");
+    let reports: Vec<serde_json::Value> = seated
+        .into_iter()
+        .map(|child| {
+            let (ok, out, err) = finish(child, Duration::from_secs(30));
+            report(ok, &out, &err)
+        })
+        .collect();
+    let (ok, out, err) = finish(serve, Duration::from_secs(20));
+    let ve_report = report(ok, &out, &err);
+
+    // Seats in turn; each device ran as its user: the round trip it measured is that user's
+    // τ1ᵢ (emulated by the device) plus τ2ᵢ (by the VE): 40, 70 and 20 ms.
+    for (i, (r, round_trip_ms)) in reports.iter().zip([40.0, 70.0, 20.0]).enumerate() {
+        assert_eq!(r["user"], i, "{r}");
+        assert_eq!(r["bounded"], true, "{r}");
+        let p50 = r["rtt"]["p50_ms"].as_f64().unwrap();
+        assert!((p50 - round_trip_ms).abs() < 5.0, "user {i}: RTT p50 {p50} ms");
+        // Asking for the seat and running in it were one session at the VE.
+        assert_eq!(ve_report["users"][i]["peer_joins"], 1, "{ve_report}");
+    }
+
+    // Over iceoryx2 each user has their own service: the device must say which.
+    let out = std::process::Command::new(common::bin())
+        .args(["device", "--scenario", &file, "--transport", "shm", "--duration", "1"])
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success());
+    assert!(
+        err.contains("over iceoryx2 each user of `three-on-fig4` has their own service"),
+        "{err}"
+    );
+}

@@ -213,6 +213,7 @@ pub fn run(args: DemoArgs, stop: &AtomicBool) -> Result<(), Box<dyn std::error::
         watchdog_ramp_ms: 200,
         wait_for_peer: 15.0,
         user: None,
+        session_id: None,
     };
     let device = run_session(&device_args, device_socket, Some(&bar), stop);
     bar.finish_and_clear();

@@ -75,6 +75,7 @@ pub fn run(
                     watchdog_ramp_ms: 200,
                     wait_for_peer: 15.0,
                     user: Some(i as u16),
+                    session_id: None,
                 };
                 scope.spawn(move || {
                     run_session(&device_args, Some(socket), None, stop).map_err(|e| e.to_string())

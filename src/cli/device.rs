@@ -11,13 +11,13 @@ use indicatif::ProgressBar;
 use serde::Serialize;
 use steadyhand::runtime::{
     DeviceNode, DeviceNodeConfig, DeviceSpec, Host, HostError, LoopSummary, NodeRecorder, Pacer,
-    RecordingReport, RttSummary, SimulatedDevice, WatchdogConfig,
+    RecordingReport, RttSummary, SimulatedDevice, WatchdogConfig, ask_for_seat, new_session_id,
 };
 use steadyhand::transport::ANY_USER;
 use steadyhand::{BoundednessRule, Scenario};
 
 use super::args;
-use super::live::{LiveArgs, PacketReport, Role, columns, print_table, seconds};
+use super::live::{LiveArgs, PacketReport, Role, Transport, columns, print_table, seconds};
 use super::trace::TraceWriter;
 
 #[derive(Debug, Clone, Args)]
@@ -38,9 +38,13 @@ pub struct DeviceArgs {
     pub wait_for_peer: f64,
     /// Which user of a shared scene to be (0..K−1). With a shared scenario this device is
     /// that user: their device, model, operator and τ1, and over iceoryx2 the service
-    /// `{service}/user{I}`. Without it, a single-user VE takes the device as user 0.
+    /// `{service}/user{I}`. Without it, over UDP the VE gives the device the next free user;
+    /// a single-user VE takes the device as user 0.
     #[arg(long, value_name = "I")]
     pub user: Option<u16>,
+    /// The session id to use (one a seat was asked for with, see `take_free_seat`).
+    #[arg(skip)]
+    pub session_id: Option<u64>,
 }
 
 impl DeviceArgs {
@@ -54,8 +58,8 @@ impl DeviceArgs {
         let users = scenario.user_scenarios()?;
         let Some(user) = self.user else {
             return Err(format!(
-                "--user: `{}` is a shared scenario; say which of its {} users this device is \
-                 (--user 0..{})",
+                "--user: over iceoryx2 each user of `{}` has their own service; say which of \
+                 its {} users this device is (--user 0..{})",
                 scenario.name,
                 users.len(),
                 users.len() - 1
@@ -77,10 +81,53 @@ impl DeviceArgs {
     }
 }
 
+/// A shared scene's device started without `--user` over UDP: asks the VE for the next free
+/// user on the device's own socket, then is that user with the same session id, so the VE
+/// keeps the seat (`steadyhand::runtime::seat`). Anything else is returned as it is.
+fn take_free_seat(
+    args: &DeviceArgs,
+    udp: Option<UdpSocket>,
+    stop: &AtomicBool,
+) -> Result<(DeviceArgs, Option<UdpSocket>), Box<dyn std::error::Error>> {
+    let scenario = args.live.load_scenario()?;
+    if !scenario.is_shared() || args.user.is_some() || args.live.transport != Transport::Udp {
+        return Ok((args.clone(), udp));
+    }
+    let (bind, peer) = args.live.udp_addresses(Role::Device);
+    let socket = match udp {
+        Some(socket) => socket,
+        None => UdpSocket::bind(bind).map_err(|e| format!("cannot bind UDP {bind}: {e}"))?,
+    };
+    let session_id = new_session_id();
+    let wait = seconds("wait-for-peer", Some(args.wait_for_peer))?.unwrap_or_default();
+    let dof = u8::try_from(scenario.dof).map_err(|_| "the scenario's DOF does not fit a packet")?;
+    let seat = ask_for_seat(&socket, peer, dof, args.live.rate, session_id, wait, Some(stop))
+        .map_err(|e| match e {
+            HostError::NoPeer(_) => {
+                format!("no VE answered within {:.1} s", wait.as_secs_f64())
+            }
+            other => other.to_string(),
+        })?;
+    let users = scenario.user_count();
+    if usize::from(seat.users) != users {
+        return Err(format!(
+            "the VE serves {} users, `{}` has {users}: both sides need the same scenario",
+            seat.users, scenario.name
+        )
+        .into());
+    }
+    eprintln!("steadyhand device: the VE gave this device user {} of {}", seat.user, seat.users);
+    let seated = DeviceArgs { user: Some(seat.user), session_id: Some(session_id), ..args.clone() };
+    Ok((seated, Some(socket)))
+}
+
 /// The device node's final report.
 #[derive(Debug, Clone, Serialize)]
 pub struct DeviceReport {
     pub role: &'static str,
+    /// The user of a shared scene this device was (none for a single-user VE).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub user: Option<u16>,
     pub transport: super::live::Transport,
     pub compensator: String,
     pub scenario: String,
@@ -128,8 +175,9 @@ pub fn run_session(
     progress: Option<&ProgressBar>,
     stop: &AtomicBool,
 ) -> Result<DeviceReport, Box<dyn std::error::Error>> {
-    let (scenario, user, live) = args.own_scenario()?;
-    let args = &DeviceArgs { live, user: Some(user), ..args.clone() };
+    let (seated, udp) = take_free_seat(args, udp, stop)?;
+    let (scenario, user, live) = seated.own_scenario()?;
+    let args = &DeviceArgs { live, user: Some(user), ..seated };
     match scenario.dof {
         1 => session::<1>(args, &scenario, udp, progress, stop),
         2 => session::<2>(args, &scenario, udp, progress, stop),
@@ -161,6 +209,8 @@ fn session<const N: usize>(
         user: args.user.unwrap_or(ANY_USER),
         ..DeviceNodeConfig::from_scenario(scenario)
     };
+    let config =
+        DeviceNodeConfig { session_id: args.session_id.unwrap_or(config.session_id), ..config };
     let node = DeviceNode::new(device, config)?;
     // The trace file is created first, so a bad path fails before the wait for the VE.
     let header = columns(&["t", "wall"], 1)
@@ -227,6 +277,7 @@ fn session<const N: usize>(
     });
     let stats = host.node().stats();
     let rtt = host.node().rtt();
+    let seat = host.node().seat();
     let end = host.elapsed();
     // Say Bye, deliver what the emulator holds and close the recording even after a failure.
     let finished = host.finish(end);
@@ -236,6 +287,7 @@ fn session<const N: usize>(
     let rule = BoundednessRule::default();
     Ok(DeviceReport {
         role: "device",
+        user: seat.map(|(user, _)| user),
         transport: args.live.transport,
         compensator: args.live.compensator.to_string(),
         scenario: scenario.name.clone(),

@@ -167,6 +167,19 @@ impl LiveArgs {
 
     /// The link of `role`: the transport (UDP on `udp` if given, else bound to `--bind`, or
     /// iceoryx2) and the emulator on what this node sends.
+    /// The UDP address `role` binds and its peer's: `--bind` and `--peer`, or the defaults
+    /// (VE 127.0.0.1:7700, device 127.0.0.1:7701).
+    pub fn udp_addresses(&self, role: Role) -> (SocketAddr, SocketAddr) {
+        let (default_bind, default_peer) = match role {
+            Role::Environment => ("127.0.0.1:7700", "127.0.0.1:7701"),
+            Role::Device => ("127.0.0.1:7701", "127.0.0.1:7700"),
+        };
+        (
+            self.bind.unwrap_or_else(|| default_bind.parse().expect("literal")),
+            self.peer.unwrap_or_else(|| default_peer.parse().expect("literal")),
+        )
+    }
+
     pub fn link_spec(
         &self,
         role: Role,
@@ -174,19 +187,12 @@ impl LiveArgs {
         udp: Option<std::net::UdpSocket>,
     ) -> Result<LinkSpec, Box<dyn std::error::Error>> {
         let emulator = self.emulator(role, scenario)?;
-        let (default_bind, default_peer) = match role {
-            Role::Environment => ("127.0.0.1:7700", "127.0.0.1:7701"),
-            Role::Device => ("127.0.0.1:7701", "127.0.0.1:7700"),
-        };
         let transport = match self.transport {
             Transport::Udp => {
-                let peer = self.peer.unwrap_or_else(|| default_peer.parse().expect("literal"));
+                let (bind, peer) = self.udp_addresses(role);
                 match udp {
                     Some(socket) => HostTransport::UdpSocket { socket, peer },
-                    None => HostTransport::Udp {
-                        bind: self.bind.unwrap_or_else(|| default_bind.parse().expect("literal")),
-                        peer,
-                    },
+                    None => HostTransport::Udp { bind, peer },
                 }
             }
             Transport::Shm => HostTransport::Shm {

@@ -26,6 +26,7 @@ mod port;
 #[cfg(feature = "record")]
 pub mod recording;
 pub mod safety;
+pub mod seat;
 pub mod session;
 pub mod shared_host;
 pub mod shared_node;
@@ -49,6 +50,7 @@ pub use pacer::{LoopSummary, Overrun, Pacer};
 #[cfg(feature = "record")]
 pub use recording::{NodeRecorder, RecordingReport};
 pub use safety::{ForceLimiter, LinkEvent, LinkState, Watchdog, WatchdogConfig};
+pub use seat::{Seat, ask_for_seat};
 pub use session::{PeerEvent, Session, new_session_id};
 pub use shared_host::{SharedHost, SharedHostReport, SharedLinks};
 pub use shared_node::{
