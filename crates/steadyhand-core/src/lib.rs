@@ -66,7 +66,7 @@ pub use shared::SharedSimulator;
 pub use sim::{Simulator, UserLoop, simulate};
 pub use trace::Trace;
 pub use users::UserConfig;
-pub use world::{ProbeWorld, World};
+pub use world::{ProbeContact, ProbeWorld, World};
 pub use world_config::WorldConfig;
 
 /// Largest number of degrees of freedom a scenario, trace or packet may have.

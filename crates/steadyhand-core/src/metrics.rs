@@ -33,6 +33,11 @@
 //! - `contact_discrepancy_rms` / `_max`: ‖x_m − x_e‖ over contact steps (the paper's "position
 //!   discrepancy when the contact is made").
 //! - `force_error_rms`: ‖F_h(t − τ1) − F_e(t)‖ over contact steps.
+//!
+//! Contact (and `peak_penetration`) is the probe inside a wall, or, in a world that finds its
+//! own contacts (the rigid world of a shared scene), the penetration it measured at each step
+//! ([`Trace::contacts`]). `felt_stiffness` needs walls: it is 0 in a rigid world, whose
+//! bodies have no K_e of their own.
 
 use serde::{Deserialize, Serialize};
 
@@ -192,12 +197,18 @@ impl Metrics {
                 - dot(&trace.f_e_recv[s.clone()], &trace.v_m[s.clone()]))
                 * trace.dt;
             let x_e = &trace.x_e[s.clone()];
-            let pen = trace.walls.iter().map(|w| w.penetration(x_e)).fold(0.0, f64::max);
+            let (touching, pen) = match trace.contacts.get(k) {
+                Some(c) => (c.touching, c.depth),
+                None => {
+                    let pen = trace.walls.iter().map(|w| w.penetration(x_e)).fold(0.0, f64::max);
+                    (pen > 0.0, pen)
+                }
+            };
             peak_pen = peak_pen.max(pen);
             let f_felt = &trace.f_e_recv[s.clone()];
-            free.add(k, pen > 0.0, delay_steps(trace.tau2[k], trace.dt) as usize, norm(f_felt));
+            free.add(k, touching, delay_steps(trace.tau2[k], trace.dt) as usize, norm(f_felt));
             felt.add(&trace.walls, &trace.x_m[s.clone()], f_felt);
-            if pen > 0.0 {
+            if touching {
                 contact += 1;
                 let d = distance(&trace.x_m[s.clone()], x_e);
                 disc_sq += d * d;

@@ -102,7 +102,8 @@ impl<const N: usize, W: World<N>> SharedSimulator<N, W> {
         self.k += 1;
     }
 
-    /// Runs `steps` steps; returns one trace per user (with `walls` for the metrics).
+    /// Runs `steps` steps; returns one trace per user (with `walls` for the metrics, or the
+    /// probe's contact at every step from a world that finds it itself).
     pub fn run(mut self, steps: usize, walls: &[crate::environment::WallParams]) -> Vec<Trace> {
         let mut traces: Vec<Trace> = (0..self.users.len())
             .map(|_| Trace::with_capacity(N, self.dt, walls.to_vec(), steps))
@@ -110,11 +111,20 @@ impl<const N: usize, W: World<N>> SharedSimulator<N, W> {
         let mut rows = vec![Row::zero(); self.users.len()];
         for _ in 0..steps {
             self.step(&mut rows);
-            for (trace, row) in traces.iter_mut().zip(&rows) {
-                push_row(trace, row);
-            }
+            self.push_rows(&mut traces, &rows);
         }
         traces
+    }
+
+    /// Appends the step just taken to each user's trace: `rows[i]` (from [`Self::step`]) and
+    /// the probe's contact, from a world that finds it itself.
+    pub fn push_rows(&self, traces: &mut [Trace], rows: &[Row<N>]) {
+        for (i, (trace, row)) in traces.iter_mut().zip(rows).enumerate() {
+            push_row(trace, row);
+            if let Some(contact) = self.world.probe_contact(i) {
+                trace.contacts.push(contact);
+            }
+        }
     }
 
     /// The world.

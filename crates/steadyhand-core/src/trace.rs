@@ -8,6 +8,7 @@ use std::io::{self, BufRead, Write};
 
 use crate::environment::WallParams;
 use crate::error::ParamError;
+use crate::world::ProbeContact;
 
 /// Column names of a trace, in CSV order. `tau1`/`tau2` are the delays (s) in force for the
 /// samples sent at that step; `f_e_recv` is the feedback rendered at the device in F_e's sign
@@ -60,6 +61,10 @@ pub struct Trace {
     pub tau1: Vec<f64>,
     /// τ2 (s) for the sample sent at this step.
     pub tau2: Vec<f64>,
+    /// The probe's contact at each step as its world found it (see
+    /// [`crate::World::probe_contact`]); empty when the metrics find contact from `walls`
+    /// instead. Not a CSV column.
+    pub contacts: Vec<ProbeContact>,
 }
 
 impl Trace {
@@ -85,6 +90,7 @@ impl Trace {
             f_e_recv: v(),
             tau1: s(),
             tau2: s(),
+            contacts: Vec::new(),
         }
     }
 

@@ -16,6 +16,16 @@ use crate::environment::{EnvironmentConfig, VirtualEnvironment};
 use crate::error::ParamError;
 use crate::model::Vector;
 
+/// A probe's contact after a step, as a world that finds its own contacts reports it
+/// ([`World::probe_contact`]).
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct ProbeContact {
+    /// The probe pushes on something (the contact carries force).
+    pub touching: bool,
+    /// How deep it is in what it touches (m, ≥ 0; a touching probe may be at 0).
+    pub depth: f64,
+}
+
 /// A physics world with [`World::ports`] coupling ports, stepped at the haptic rate.
 ///
 /// Sign convention (the core's, see [`crate::EnvironmentHalf::feedback`]): F_e is the force
@@ -58,6 +68,15 @@ pub trait World<const N: usize> {
     /// default, right for the probe worlds, has none.
     fn body_poses(&self, pose: &mut dyn FnMut(usize, [f64; 3], [f64; 4])) {
         let _ = pose;
+    }
+
+    /// Whether port `port`'s probe touches something after the last step, and how deep, for
+    /// a world that finds its own contacts (the rigid world, from its contact solver): the
+    /// metrics' contact and penetration then come from it. `None`, the default, for a world
+    /// whose contacts the metrics find from the VE's walls.
+    fn probe_contact(&self, port: usize) -> Option<ProbeContact> {
+        let _ = port;
+        None
     }
 
     /// Whether the world's state is finite (a node resets a port whose world is not).

@@ -6,7 +6,7 @@ use rapier3d_f64::prelude::{
 };
 use steadyhand_core::environment::{CouplingParams, ProbeParams};
 use steadyhand_core::world_config::{RigidWorldConfig, ShapeConfig, SolverParams, WorldConfig};
-use steadyhand_core::{ParamError, Scenario, Vector as CoreVector, World};
+use steadyhand_core::{ParamError, ProbeContact, Scenario, Vector as CoreVector, World};
 
 use crate::convert::{to_array, to_core, to_rapier, vec3};
 use crate::energy::EnergyAccount;
@@ -391,6 +391,23 @@ impl RigidWorld {
 impl World<3> for RigidWorld {
     fn ports(&self) -> usize {
         self.ports.len()
+    }
+
+    /// Touching: some contact point of the probe's ball took a normal impulse in the last
+    /// step (rapier's contact solver pushed on it); depth: the deepest of those points.
+    fn probe_contact(&self, port: usize) -> Option<ProbeContact> {
+        let p = self.ports.get(port)?;
+        let mut contact = ProbeContact::default();
+        if p.parked {
+            return Some(contact);
+        }
+        let pairs = self.physics.narrow_phase.contact_pairs_with(p.collider);
+        let points = pairs.flat_map(|pair| pair.manifolds().iter().flat_map(|m| m.points.iter()));
+        for point in points.filter(|point| point.data.impulse > 0.0) {
+            contact.touching = true;
+            contact.depth = contact.depth.max(-point.dist);
+        }
+        Some(contact)
     }
 
     fn body_poses(&self, pose: &mut dyn FnMut(usize, [f64; 3], [f64; 4])) {

@@ -1,6 +1,6 @@
 //! Shared scenarios end to end: every user of a scenario in its world, for its duration.
 
-use steadyhand_core::sim::{Row, push_row};
+use steadyhand_core::sim::Row;
 use steadyhand_core::world_config::WorldConfig;
 use steadyhand_core::{CompensatorKind, ParamError, ProbeWorld, Scenario, SharedSimulator, Trace};
 
@@ -143,9 +143,7 @@ fn rigid(
     let mut min_distance = f64::INFINITY;
     for _ in 0..steps {
         sim.step(&mut rows);
-        for (trace, row) in traces.iter_mut().zip(&rows) {
-            push_row(trace, row);
-        }
+        sim.push_rows(&mut traces, &rows);
         for (track, body) in bodies.iter_mut().zip(sim.world().bodies()) {
             track.positions.push(body.position);
             track.rotations.push(body.rotation);

@@ -60,6 +60,12 @@ fn shared_push_with_mmsp_is_bounded_and_brings_the_box_to_the_target() {
     for (name, trace) in run.names.iter().zip(&run.users) {
         let k = trace.t.len() - 1;
         assert!(trace.f_e[3 * k] > 1.0, "{name} presses at the end: {} N", trace.f_e[3 * k]);
+        // The metrics see the contact the rigid world found: on the box nearly all the run,
+        // never sunk in by more than a millimetre.
+        let m = Metrics::of(trace);
+        assert!(m.contact_fraction > 0.9, "{name}: in contact {} of the run", m.contact_fraction);
+        assert!(m.peak_penetration < 1e-3, "{name}: sank {} m into the box", m.peak_penetration);
+        assert!(trace.contacts[k].touching, "{name} touches the box at the end");
     }
 }
 
@@ -88,6 +94,8 @@ fn shared_squeeze_with_mmsp_lifts_and_holds_the_box_until_the_release() {
         let (l, r) = (probe_x(&s, left, 0, k), probe_x(&s, right, 1, k));
         assert!(l < x - 0.03 && x + 0.03 < r, "step {k}: box at {x} not between {l} and {r}");
         assert!(r - l < 0.06 + 2.0 * 0.015 + 0.002, "step {k}: the probes let go ({l}, {r})");
+        // The world's own contact solver says the same: both probes push on the box.
+        assert!(left.contacts[k].touching && right.contacts[k].touching, "step {k}: contact");
     }
     // The scripted release (50–52 s) puts it back down.
     assert!((z(59_999) - z0).abs() < 0.002, "after the release: z = {}", z(59_999));
