@@ -79,6 +79,12 @@ pub trait World<const N: usize> {
         None
     }
 
+    /// Brings a world whose state went non-finite ([`World::is_finite`]) back to a finite one.
+    /// A VE node calls it after such a tick, once every active port has started over, so one
+    /// blown-up body does not keep every user's force at zero. The default does nothing: a
+    /// probe world's state is its probes', which the ports' resets already restore.
+    fn recover(&mut self) {}
+
     /// Whether the world's state is finite (a node resets a port whose world is not).
     fn is_finite(&self) -> bool {
         (0..self.ports()).all(|i| {

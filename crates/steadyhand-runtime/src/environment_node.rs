@@ -261,7 +261,11 @@ impl<const N: usize, W: World<N>> EnvironmentNode<N, W> {
         let mut forces = [Vector::zeros()];
         world.step(std::slice::from_ref(&reference), &mut forces);
         let finite = world.is_finite();
-        port.finish(now, reference, forces[0], finite, make_half, world)
+        let tick = port.finish(now, reference, forces[0], finite, make_half, world);
+        if !finite {
+            world.recover();
+        }
+        tick
     }
 
     /// The next packet to send, if any.

@@ -481,6 +481,9 @@ impl<const N: usize, W: World<N>> SharedEnvironmentNode<N, W> {
                 port.idle(now, world)
             };
         }
+        if !finite {
+            world.recover();
+        }
         Ok(ticks)
     }
 

@@ -58,6 +58,13 @@ impl EnergyAccount {
         self.burst_max = self.burst_max.max(g - self.generated_min);
     }
 
+    /// The world was brought back from a non-finite state and now stores `stored` J: the books
+    /// start over from it, keeping the largest `generated` and burst seen before.
+    pub(crate) fn restart(&mut self, stored: f64) {
+        let (generated_max, burst_max) = (self.generated_max, self.burst_max);
+        *self = Self { generated_max, burst_max, ..Self::new(self.entered.len(), stored) };
+    }
+
     /// The stored energy went from `before` to `after` J by hand (placing a probe).
     pub(crate) fn place(&mut self, before: f64, after: f64) {
         self.placed += after - before;

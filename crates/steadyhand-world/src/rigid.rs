@@ -2,7 +2,7 @@
 
 use rapier3d_f64::dynamics::SpringCoefficients;
 use rapier3d_f64::prelude::{
-    ColliderHandle, IntegrationParameters, PhysicsWorld, RigidBodyHandle, Vector,
+    ColliderHandle, IntegrationParameters, PhysicsWorld, Pose, RigidBody, RigidBodyHandle, Vector,
 };
 use steadyhand_core::environment::{CouplingParams, ProbeParams};
 use steadyhand_core::world_config::{RigidWorldConfig, ShapeConfig, SolverParams, WorldConfig};
@@ -19,6 +19,9 @@ struct Body {
     name: String,
     shape: ShapeConfig,
     handle: RigidBodyHandle,
+    /// Its pose after the last step that left it finite (at first where the scenario put
+    /// it): what [`World::recover`] puts it back to.
+    last_finite: Pose,
 }
 
 /// One user's port: the probe and where it sits when that user's device is at x = 0.
@@ -188,7 +191,9 @@ impl RigidWorld {
             .iter()
             .map(|b| {
                 let (handle, _) = physics.insert(shapes::rigid_body(b, ccd), shapes::collider(b));
-                Body { name: b.name.clone(), shape: b.shape.clone(), handle }
+                let last_finite =
+                    physics.bodies.get(handle).map(|rb| *rb.position()).unwrap_or_default();
+                Body { name: b.name.clone(), shape: b.shape.clone(), handle, last_finite }
             })
             .collect();
         let radius = config.probe.radius;
@@ -386,6 +391,19 @@ impl RigidWorld {
     pub fn energy(&self) -> &EnergyAccount {
         &self.energy
     }
+
+    /// rapier's world itself, to read what this API does not say.
+    pub fn physics(&self) -> &PhysicsWorld {
+        &self.physics
+    }
+
+    /// rapier's world, for an app that changes it between ticks (an impulse on a body, a
+    /// body of its own). What it does there is the world's state like any other: a state
+    /// made non-finite is caught by the VE node's guard and undone by [`World::recover`];
+    /// energy it adds by hand shows in the books as generated.
+    pub fn physics_mut(&mut self) -> &mut PhysicsWorld {
+        &mut self.physics
+    }
 }
 
 impl World<3> for RigidWorld {
@@ -454,6 +472,13 @@ impl World<3> for RigidWorld {
                 self.energy.enter(i, port.force.dot(mean) * self.dt);
             }
         }
+        for body in &mut self.bodies {
+            if let Some(rb) = self.physics.bodies.get(body.handle)
+                && is_finite_body(rb)
+            {
+                body.last_finite = *rb.position();
+            }
+        }
         let stored = self.stored_energy();
         self.energy.settle(stored);
     }
@@ -487,8 +512,34 @@ impl World<3> for RigidWorld {
     }
 
     fn is_finite(&self) -> bool {
-        self.physics.bodies.iter().all(|(_, b)| {
-            b.translation().is_finite() && b.linvel().is_finite() && b.angvel().is_finite()
-        })
+        self.physics.bodies.iter().all(|(_, b)| is_finite_body(b))
     }
+
+    /// Every body whose state is not finite goes back to its pose after the last step that
+    /// left it finite, at rest; every such probe back to its origin; the energy books start
+    /// over (keeping their maxima). The rest of the world is left as it is.
+    fn recover(&mut self) {
+        for body in &self.bodies {
+            if let Some(rb) = self.physics.bodies.get_mut(body.handle)
+                && !is_finite_body(rb)
+            {
+                rb.set_position(body.last_finite, true);
+                rb.set_linvel(Vector::ZERO, true);
+                rb.set_angvel(Vector::ZERO, true);
+                rb.reset_forces(true);
+            }
+        }
+        for port in 0..self.ports.len() {
+            let p = &self.ports[port];
+            if self.physics.bodies.get(p.body).is_some_and(|rb| !is_finite_body(rb)) {
+                let origin = p.origin;
+                self.move_probe(port, origin, Vector::ZERO);
+            }
+        }
+        self.energy.restart(self.stored_energy());
+    }
+}
+
+fn is_finite_body(b: &RigidBody) -> bool {
+    b.translation().is_finite() && b.linvel().is_finite() && b.angvel().is_finite()
 }

@@ -210,3 +210,50 @@ fn a_contact_rich_random_world_generates_no_energy_beyond_what_entered() {
         );
     }
 }
+
+#[test]
+fn a_world_whose_box_went_non_finite_recovers_it_and_goes_on() {
+    // A box on the ground between two probes pressing on it; the app's own code (or a solver
+    // blow-up) leaves the box at a NaN position.
+    let mut w = world(
+        vec![
+            ground(),
+            body(
+                "box",
+                ShapeConfig::Box { half_extents: vec![0.05; 3] },
+                Some(1.0),
+                [0.0, 0.0, 0.05],
+            ),
+        ],
+        &[[-0.07, 0.0, 0.05], [0.07, 0.0, 0.05]],
+        SOLVER,
+    );
+    let mut f = vec![Vector::zeros(); 2];
+    let press = [(v3(0.02, 0.0, 0.0), Vector::zeros()), (v3(-0.02, 0.0, 0.0), Vector::zeros())];
+    for _ in 0..300 {
+        w.step(&press, &mut f);
+    }
+    let at = w.body(1).unwrap().position;
+    let pose = w.body(1).unwrap().rotation;
+    let (handle, _) = w
+        .physics()
+        .bodies
+        .iter()
+        .find(|(_, b)| b.translation().to_array() == at)
+        .expect("the box's rapier body");
+    w.physics_mut().bodies[handle].set_translation(rapier3d_f64::prelude::Vector::NAN, true);
+    assert!(!w.is_finite(), "the box is not finite");
+    w.recover();
+    assert!(w.is_finite(), "recovered");
+    let back = w.body(1).unwrap();
+    assert_eq!((back.position, back.rotation), (at, pose), "the box is back where it last was");
+    assert_eq!(back.linear_velocity, [0.0; 3], "at rest");
+    // It goes on: the probes press again with finite forces, the books are finite again.
+    for _ in 0..500 {
+        w.step(&press, &mut f);
+        assert!(f.iter().all(|f| f.iter().all(|c| c.is_finite())), "{f:?}");
+    }
+    assert!(w.is_finite());
+    assert!(f[0][0] > 1.0 && f[1][0] < -1.0, "both press on the box again: {f:?}");
+    assert!(w.energy().total_entered().is_finite() && w.energy().generated_max() <= 1e-9);
+}

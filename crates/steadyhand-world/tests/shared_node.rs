@@ -57,9 +57,14 @@ fn only_the_users_who_are_there_have_a_probe_in_the_rigid_world() {
 }
 
 /// Runs shared-push's two users through the live shared VE with no delay for `steps` ticks;
-/// user 1 says Bye at `leave` (if any). Returns user 0's felt force α F_e(t − τ2) along x per
-/// tick.
-fn push_through_the_node(steps: u64, leave: Option<u64>) -> Vec<f64> {
+/// user 1 says Bye at `leave` (if any); at `poison` (if any) the app puts the box at a NaN
+/// position before the VE's tick. Returns user 0's felt force α F_e(t − τ2) along x per tick
+/// and each user's port resets.
+fn push_through_the_node(
+    steps: u64,
+    leave: Option<u64>,
+    poison: Option<u64>,
+) -> (Vec<f64>, Vec<u64>) {
     let shared = Scenario::preset("shared-push").unwrap();
     let world = RigidWorld::from_scenario(&shared).unwrap();
     let port = EnvironmentNodeConfig::from_scenario(&shared);
@@ -103,6 +108,14 @@ fn push_through_the_node(steps: u64, leave: Option<u64>) -> Vec<f64> {
                     .unwrap();
             }
         }
+        if poison == Some(k) {
+            let box_index = ve.world().body_index("box").unwrap();
+            let at = ve.world().body(box_index).unwrap().position;
+            let physics = ve.world_mut().physics_mut();
+            let (_, body) =
+                physics.bodies.iter_mut().find(|(_, b)| b.translation().to_array() == at).unwrap();
+            body.set_translation(rapier3d_f64::prelude::Vector::NAN, true);
+        }
         ve.tick(ms(k)).unwrap();
         while let Some((to, p)) = ve.poll_transmit() {
             if let Some(PeerId(i)) = ve.peer_for(to) {
@@ -110,15 +123,16 @@ fn push_through_the_node(steps: u64, leave: Option<u64>) -> Vec<f64> {
             }
         }
     }
-    felt
+    let resets = (0..2).map(|i| ve.stats(i).unwrap().resets).collect();
+    (felt, resets)
 }
 
 #[test]
 fn a_user_leaving_the_shared_box_gives_the_other_no_jolt() {
     // Both push the box (it reaches the stop in about 2 s); user 1 leaves at 3 s, in contact.
     let leave = 3000usize;
-    let felt = push_through_the_node(5000, Some(leave as u64));
-    let stayed = push_through_the_node(5000, None);
+    let (felt, _) = push_through_the_node(5000, Some(leave as u64), None);
+    let (stayed, _) = push_through_the_node(5000, None, None);
     let largest_step = |f: &[f64]| f.windows(2).map(|w| (w[1] - w[0]).abs()).fold(0.0, f64::max);
     // User 0's force from tick to tick in the half second after the leave, against the same
     // half second when user 1 stays: their probe leaves the world, it is not yanked out of
@@ -131,4 +145,16 @@ fn a_user_leaving_the_shared_box_gives_the_other_no_jolt() {
     assert_eq!(felt[..leave], stayed[..leave]);
     // And user 0 is still pushing the box afterwards.
     assert!(felt[4000..].iter().any(|f| f.abs() > 0.5), "user 0 still presses on the box");
+}
+
+#[test]
+fn a_box_gone_non_finite_resets_every_port_once_and_the_world_goes_on() {
+    // At 3 s, pressed on the stop, the app leaves the box at a NaN position: no non-finite
+    // force reaches anyone, each port starts over once, the world puts the box back, and the
+    // users press on it again instead of feeling nothing for the rest of the session.
+    let (felt, resets) = push_through_the_node(6000, None, Some(3000));
+    assert!(felt.iter().all(|f| f.is_finite() && f.abs() < 20.0), "finite, within the limit");
+    assert_eq!(resets, [1, 1], "each port started over once");
+    // (A port that starts over has a fresh VE half: the force builds up again from there.)
+    assert!(felt[5000..].iter().all(|f| f.abs() > 0.2), "user 0 presses on the box again");
 }
