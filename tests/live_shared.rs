@@ -9,7 +9,7 @@ mod common;
 use std::path::Path;
 use std::time::Duration;
 
-use common::{finish, free_port, read_csv, report, scratch, spawn, strings, tube_error};
+use common::{finish, free_port, read_csv, report, reports, scratch, spawn, strings, tube_error};
 
 use steadyhand::record::Recording;
 use steadyhand::record::shared::USERS_METADATA;
@@ -35,36 +35,45 @@ fn three_users() -> Scenario {
     s
 }
 
+/// [`three_users`] written to `dir/three.toml`: the scenario and the file's path.
+fn three_users_in(dir: &Path) -> (Scenario, String) {
+    let file = dir.join("three.toml");
+    let scenario = three_users();
+    std::fs::write(&file, scenario.to_toml_string().unwrap()).unwrap();
+    (scenario, file.display().to_string())
+}
+
+/// `steadyhand serve` of scenario `file` on UDP `ve` for at most 30 s, until every user who
+/// came said Bye, with a JSON report and `extra` options.
+fn serve(file: &str, ve: &str, extra: &[&str]) -> std::process::Child {
+    let mut args = strings(&["serve", "--scenario", file, "--bind", ve, "--duration", "30"]);
+    args.extend(strings(&["--until-bye", "--json"]));
+    args.extend(strings(extra));
+    spawn(&args)
+}
+
 #[test]
 fn three_users_over_udp_and_iceoryx2_one_leaves_and_rejoins_the_others_undisturbed() {
     let dir = scratch("three");
-    let scenario_file = dir.join("three.toml");
-    let scenario = three_users();
-    std::fs::write(&scenario_file, scenario.to_toml_string().unwrap()).unwrap();
-    let file = scenario_file.display().to_string();
+    let (scenario, file) = three_users_in(&dir);
     let ve = format!("127.0.0.1:{}", free_port());
     let service = format!("steadyhand-test-{}-shared", std::process::id());
     let csv0 = dir.join("user0.csv");
     let ve_trace = dir.join("ve.csv");
     let ve_record = dir.join("ve.mcap");
-    let serve = spawn(&strings(&[
-        "serve",
-        "--scenario",
+    let serve = serve(
         &file,
-        "--bind",
         &ve,
-        "--with-shm",
-        "--service",
-        &service,
-        "--duration",
-        "30",
-        "--until-bye",
-        "--json",
-        "--trace",
-        &ve_trace.display().to_string(),
-        "--record",
-        &ve_record.display().to_string(),
-    ]));
+        &[
+            "--with-shm",
+            "--service",
+            &service,
+            "--trace",
+            &ve_trace.display().to_string(),
+            "--record",
+            &ve_record.display().to_string(),
+        ],
+    );
     let device = |user: &str, transport: &str, seconds: &str, trace: Option<&Path>| {
         let mut args = strings(&[
             "device",
@@ -107,15 +116,8 @@ fn three_users_over_udp_and_iceoryx2_one_leaves_and_rejoins_the_others_undisturb
     std::thread::sleep(Duration::from_millis(700));
     let user1_again = device("1", "udp", "3", None);
 
-    let reports: Vec<serde_json::Value> = [user0, user2, user1_again]
-        .into_iter()
-        .map(|child| {
-            let (ok, out, err) = finish(child, Duration::from_secs(40));
-            report(ok, &out, &err)
-        })
-        .collect();
-    let (ok, out, err) = finish(serve, Duration::from_secs(20));
-    let ve_report = report(ok, &out, &err);
+    let reports = reports([user0, user2, user1_again], Duration::from_secs(40));
+    let ve_report = ve_report_of(serve);
 
     for r in reports.iter().chain([&first]) {
         assert_eq!(r["bounded"], true, "{r}");
@@ -211,6 +213,11 @@ fn a_recorded_shared_demo_holds_each_users_signals_and_the_scene_of_the_pushed_b
     assert!((last - end).abs() < 0.005, "the last scene has the box at {last}, the VE {end}");
 }
 
+/// The report of a VE that ends once its users have (waited for at most 20 s).
+fn ve_report_of(serve: std::process::Child) -> serde_json::Value {
+    reports([serve], Duration::from_secs(20)).remove(0)
+}
+
 /// The peak Euclidean norm of 3-vector field `name` of `table`.
 fn peak_norm(table: &steadyhand::record::Table, name: &str) -> f64 {
     let c: Vec<&[f64]> = (0..3).map(|j| table.column(&format!("{name}_{j}")).unwrap()).collect();
@@ -232,21 +239,9 @@ fn box_x_column() -> String {
 #[test]
 fn devices_that_name_no_user_take_the_free_seats_in_turn_and_run_as_those_users() {
     let dir = scratch("free-seats");
-    let scenario_file = dir.join("three.toml");
-    std::fs::write(&scenario_file, three_users().to_toml_string().unwrap()).unwrap();
-    let file = scenario_file.display().to_string();
+    let (_, file) = three_users_in(&dir);
     let ve = format!("127.0.0.1:{}", free_port());
-    let serve = spawn(&strings(&[
-        "serve",
-        "--scenario",
-        &file,
-        "--bind",
-        &ve,
-        "--duration",
-        "30",
-        "--until-bye",
-        "--json",
-    ]));
+    let serve = serve(&file, &ve, &[]);
     let device = |seconds: &str| {
         spawn(&strings(&[
             "device",
@@ -270,15 +265,8 @@ fn devices_that_name_no_user_take_the_free_seats_in_turn_and_run_as_those_users(
     let (ok, _, err) = finish(fourth, Duration::from_secs(20));
     assert!(!ok, "a fourth device finds no seat");
     assert!(err.contains("server full: 3 users"), "{err}");
-    let reports: Vec<serde_json::Value> = seated
-        .into_iter()
-        .map(|child| {
-            let (ok, out, err) = finish(child, Duration::from_secs(30));
-            report(ok, &out, &err)
-        })
-        .collect();
-    let (ok, out, err) = finish(serve, Duration::from_secs(20));
-    let ve_report = report(ok, &out, &err);
+    let reports = reports(seated, Duration::from_secs(30));
+    let ve_report = ve_report_of(serve);
 
     // Seats in turn; each device ran as its user: the round trip it measured is that user's
     // τ1ᵢ (emulated by the device) plus τ2ᵢ (by the VE): 40, 70 and 20 ms.

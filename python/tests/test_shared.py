@@ -176,3 +176,48 @@ def test_a_shared_recording_reads_back_with_the_mcap_package(tmp_path) -> None: 
     assert len(scenes) == 50
     ids = {e["id"] for e in scenes[-1]["entities"]}
     assert {"box", "floor", "probe:near", "probe:far"} <= ids
+
+
+def test_a_live_shared_ves_recording_reads_back_with_the_mcap_package(tmp_path, steadyhand_bin) -> None:  # type: ignore[no-untyped-def]
+    import json
+    import subprocess
+
+    from mcap.reader import make_reader
+
+    out = subprocess.run(
+        [str(steadyhand_bin), "demo", "--users", "2", "--scenario", "shared-push"]
+        + ["--duration", "1.5", "--json", "--record", str(tmp_path / "push.mcap")],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert out.returncode == 0, out.stderr
+    demo = json.loads(out.stdout)
+    counts: dict[str, int] = {}
+    peak_f_e = [0.0, 0.0]
+    drawn: set[str] = set()
+    last_scene = None
+    with open(tmp_path / "push.ve.mcap", "rb") as f:
+        for schema, channel, message in make_reader(f).iter_messages():
+            counts[channel.topic] = counts.get(channel.topic, 0) + 1
+            for user in (0, 1):
+                if channel.topic == f"/users/{user}/forces":
+                    f_e = json.loads(message.data)["f_e"]
+                    peak_f_e[user] = max(peak_f_e[user], float(np.linalg.norm(f_e)))
+            if channel.topic == "/scene":
+                assert schema is not None and schema.name == "foxglove.SceneUpdate"
+                last_scene = json.loads(message.data)
+                drawn |= {e["id"] for e in last_scene["entities"]}
+    for user in (0, 1):
+        assert counts[f"/users/{user}/ve"] > 1000
+        assert counts[f"/users/{user}/link"] > 10
+        # The recording holds the force the VE reported for that user.
+        assert peak_f_e[user] == pytest.approx(demo["users"][user]["peak_f_e"], rel=1e-12)
+    assert "/forces" not in counts, "per-user topics live under /users/{i}/ only"
+    # Both probes were drawn while their users were there; the bodies are in every scene.
+    assert {"probe:near", "probe:far"} <= drawn
+    assert last_scene is not None
+    assert {"box", "floor"} <= {e["id"] for e in last_scene["entities"]}
+    # Each device recorded itself, named after its user.
+    for name in ("near", "far"):
+        assert (tmp_path / f"push.{name}.mcap").stat().st_size > 0

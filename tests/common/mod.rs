@@ -66,6 +66,20 @@ pub fn report(ok: bool, out: &str, err: &str) -> serde_json::Value {
     serde_json::from_str(out.trim()).unwrap_or_else(|e| panic!("bad JSON ({e}): {out}\n{err}"))
 }
 
+/// The JSON reports of `children`, each waited for at most `limit` (each must succeed).
+pub fn reports(
+    children: impl IntoIterator<Item = Child>,
+    limit: Duration,
+) -> Vec<serde_json::Value> {
+    children
+        .into_iter()
+        .map(|child| {
+            let (ok, out, err) = finish(child, limit);
+            report(ok, &out, &err)
+        })
+        .collect()
+}
+
 /// Owned strings of `v`.
 pub fn strings(v: &[&str]) -> Vec<String> {
     v.iter().map(|s| (*s).to_owned()).collect()

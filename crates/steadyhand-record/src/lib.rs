@@ -24,9 +24,11 @@
 //! | `/recorder` | the recorder, at every flush | `written`, `dropped`, `queue_capacity` |
 //! | `/packets/tx`, `/packets/rx` | live nodes | raw frames |
 //!
-//! A shared run ([`write_shared_trace`]) writes each user's `/device`, `/ve`, `/forces` and
-//! `/delays` under `/users/{i}/` and, for a rigid world, the scene as Foxglove `SceneUpdate`
-//! messages on `/scene` ([`shared`], [`scene`]).
+//! A shared recording — a simulated shared run ([`write_shared_trace`]) or a live shared VE
+//! ([`Recorder::create_shared`]) — has each per-user topic ([`schema::Topic::per_user`]:
+//! `/device`, `/ve`, `/forces`, `/delays`, `/link`, `/watchdog`) once per user under
+//! `/users/{i}/`, the node's `/loop`, `/recorder` and packets once, and, for a rigid world, the
+//! scene as Foxglove `SceneUpdate` messages on `/scene` ([`shared`], [`scene`]).
 //!
 //! The packet topics carry each frame's bytes exactly as sent or received (layout in
 //! [`steadyhand_transport::packet`]): message encoding `steadyhand-wire`, schema `steadyhand.WireFrame`

@@ -68,8 +68,9 @@ pub struct ScenePose<'a> {
     pub body_positions: &'a [[f64; 3]],
     /// Body i's orientation `[x, y, z, w]`.
     pub body_rotations: &'a [[f64; 4]],
-    /// User i's probe centre in the world (m).
-    pub probes: &'a [[f64; 3]],
+    /// User i's probe centre in the world (m); `None` for a user who is not there (not
+    /// joined yet, or left), whose probe is not drawn.
+    pub probes: &'a [Option<[f64; 3]>],
 }
 
 fn xyz(p: &[f64; 3]) -> Value {
@@ -140,6 +141,7 @@ pub fn scene_update(
     }
     let d = 2.0 * world.probe.radius;
     for (i, p) in pose.probes.iter().enumerate() {
+        let Some(p) = p else { continue };
         let name = user_names.get(i).map_or_else(|| format!("user{i}"), Clone::clone);
         let primitive = json!({
             "pose": {"position": xyz(p), "orientation": quaternion(&[0.0, 0.0, 0.0, 1.0])},

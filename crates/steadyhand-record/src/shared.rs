@@ -76,8 +76,9 @@ pub enum ScenePart {
     /// Body `index` (in `world.bodies` order) is at `position` (m) with orientation
     /// `rotation` `[x, y, z, w]`.
     Body { index: u16, position: [f64; 3], rotation: [f64; 4] },
-    /// User `user`'s probe is at `x_e` (m) from that user's origin.
-    Probe { user: u16, x_e: [f64; 3] },
+    /// User `user`'s probe is at `x_e` (m) from that user's origin, or, `present` false, not
+    /// in the world (the user has not joined, or left): not drawn.
+    Probe { user: u16, x_e: [f64; 3], present: bool },
     /// The scene is complete: write it.
     End,
 }
@@ -90,7 +91,7 @@ pub(crate) struct SceneBuilder {
     origins: Vec<[f64; 3]>,
     positions: Vec<[f64; 3]>,
     rotations: Vec<[f64; 4]>,
-    probes: Vec<[f64; 3]>,
+    probes: Vec<Option<[f64; 3]>>,
 }
 
 impl SceneBuilder {
@@ -112,7 +113,7 @@ impl SceneBuilder {
             origins: layout.origins.clone(),
             positions: vec![[0.0; 3]; n],
             rotations: vec![[0.0, 0.0, 0.0, 1.0]; n],
-            probes: layout.origins.clone(),
+            probes: vec![None; layout.origins.len()],
         }))
     }
 
@@ -128,10 +129,10 @@ impl SceneBuilder {
                 }
                 false
             }
-            ScenePart::Probe { user, x_e } => {
+            ScenePart::Probe { user, x_e, present } => {
                 let i = usize::from(user);
                 if let (Some(p), Some(o)) = (self.probes.get_mut(i), self.origins.get(i)) {
-                    *p = [o[0] + x_e[0], o[1] + x_e[1], o[2] + x_e[2]];
+                    *p = present.then(|| [o[0] + x_e[0], o[1] + x_e[1], o[2] + x_e[2]]);
                 }
                 false
             }
@@ -200,7 +201,8 @@ pub fn write_shared_trace(
             }
             for (user, trace) in (0u16..).zip(users) {
                 let x_e = trace.at("x_e", k).and_then(|x| x.try_into().ok()).unwrap_or([0.0; 3]);
-                sink.write_scene(log_time, ScenePart::Probe { user, x_e })?;
+                let part = ScenePart::Probe { user, x_e, present: true };
+                sink.write_scene(log_time, part)?;
             }
             sink.write_scene(log_time, ScenePart::End)?;
         }

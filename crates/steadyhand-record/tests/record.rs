@@ -481,9 +481,12 @@ fn scene_parts_queued_by_a_live_loop_become_one_scene_update_per_end() {
             rotation: [0.0, 0.0, 0.0, 1.0],
         };
         assert!(sender.try_scene(k, part));
-        assert!(sender.try_scene(k, record::ScenePart::Probe { user: 1, x_e: [0.01, 0.0, 0.0] }));
-        // Parts for a body or user the world does not have are ignored.
-        assert!(sender.try_scene(k, record::ScenePart::Probe { user: 9, x_e: [1.0; 3] }));
+        let probe = |user, x_e, present| record::ScenePart::Probe { user, x_e, present };
+        assert!(sender.try_scene(k, probe(1, [0.01, 0.0, 0.0], true)));
+        // User 0 is not there (their probe is not drawn); parts for a body or user the world
+        // does not have are ignored.
+        assert!(sender.try_scene(k, probe(0, [0.0; 3], false)));
+        assert!(sender.try_scene(k, probe(9, [1.0; 3], true)));
         assert!(sender.try_scene(k, record::ScenePart::End));
     }
     recorder.finish().unwrap();
@@ -492,8 +495,10 @@ fn scene_parts_queued_by_a_live_loop_become_one_scene_update_per_end() {
     assert_eq!(scenes.len(), 3);
     let x = scenes.column(&format!("entities_{box_index}.cubes_0.pose.position.x")).unwrap();
     assert_eq!(x, [0.0, 0.1, 0.2]);
-    // User 1's probe is drawn at their origin plus x_e (entities: bodies, then probes).
-    let probe = world.bodies.len() + 1;
+    // User 1's probe is drawn at their origin plus x_e (entities: bodies, then the probes of
+    // the users who are there: user 1's alone).
+    let probe = world.bodies.len();
+    assert!(scenes.column(&format!("entities_{}.spheres_0.pose.position.x", probe + 1)).is_none());
     let px = scenes.column(&format!("entities_{probe}.spheres_0.pose.position.x")).unwrap();
     assert!((px[0] - (layout.origins[1][0] + 0.01)).abs() < 1e-12, "{px:?}");
 }

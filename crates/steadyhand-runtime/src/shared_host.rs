@@ -308,10 +308,12 @@ impl<const N: usize, W: World<N>> SharedHost<N, W> {
                 let index = u16::try_from(i).unwrap_or(u16::MAX);
                 recorder.scene(steadyhand_record::ScenePart::Body { index, position, rotation });
             });
-            for user in 0..users {
+            for (user, tick) in self.node.last_ticks().iter().enumerate() {
                 let (x_e, _) = self.node.world().probe(user);
                 let x_e = [0, 1, 2].map(|j| x_e.get(j).copied().unwrap_or(0.0));
-                recorder.scene(steadyhand_record::ScenePart::Probe { user: user as u16, x_e });
+                let present = tick.active;
+                let part = steadyhand_record::ScenePart::Probe { user: user as u16, x_e, present };
+                recorder.scene(part);
             }
             recorder.scene(steadyhand_record::ScenePart::End);
         }
