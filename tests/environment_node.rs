@@ -181,12 +181,18 @@ fn a_device_restart_resets_the_session() {
         while ve.poll_transmit().is_some() {}
     }
     assert!(ve.world().x_e[0] > 0.19, "in contact");
-    // The device restarts: a new session id, sequence numbers from 1 again, in free space.
+    // A Hello of another session while the device still speaks is a stray: ignored.
     ve.handle_datagram(ms(500), &hello(1, 22)).unwrap();
+    assert!(ve.poll_transmit().is_none(), "no answer to a stray Hello");
+    assert_eq!(ve.stats().peer_joins, 1);
+    // The device restarts: silent for the takeover time, then a new session id, sequence
+    // numbers from 1 again, in free space.
+    let back = 499 + steadyhand::runtime::connection::TAKEOVER_SILENCE.as_millis() as u64;
+    ve.handle_datagram(ms(back), &hello(1, 22)).unwrap();
     // The new device is answered at once, before anything else is sent.
     assert!(matches!(ve.poll_transmit().map(|p| p.body), Some(Body::Hello { session_id: 11, .. })));
-    ve.handle_datagram(ms(500), &state(2, 0.05, 0.0)).unwrap();
-    let tick = ve.tick(ms(500)).unwrap();
+    ve.handle_datagram(ms(back), &state(2, 0.05, 0.0)).unwrap();
+    let tick = ve.tick(ms(back)).unwrap();
     assert!(tick.active && (tick.x_e[0] - 0.05).abs() < 1e-3, "fresh probe at {}", tick.x_e[0]);
     assert!(tick.f_e[0].abs() < 1e-6, "the old contact is gone: {}", tick.f_e[0]);
     let stats = ve.stats();

@@ -51,7 +51,12 @@ fn shm_ends(name: &str) -> Ends {
 
 /// A fig4 session (τ1 = 1 s, τ2 = 0.5 s, 6 s of device time at 1 kHz) compared with the
 /// simulator.
-fn fig4_session_matches_the_simulator(ends: Ends, name: &str) {
+/// Runs fig4 over `ends` and checks it against the simulator; returns the device's and the
+/// VE's reports.
+fn fig4_session_matches_the_simulator(
+    ends: Ends,
+    name: &str,
+) -> (serde_json::Value, serde_json::Value) {
     let dir = scratch(name);
     let (ve_csv, dev_csv) = (dir.join("ve.csv"), dir.join("device.csv"));
     let mut serve = strings(&[
@@ -116,12 +121,82 @@ fn fig4_session_matches_the_simulator(ends: Ends, name: &str) {
     let xmr_err =
         tube_error(&ve_live["x_mr"][..n.min(ve_live["x_mr"].len()) - 1000], &sim.x_mr[1000..], 60);
     assert!(xmr_err < 0.005, "x_mr leaves the simulation's tube by {xmr_err} m\n{timing}");
+    (dev_report, ve_report)
 }
 
 #[test]
 fn udp_two_processes_fig4_bounded_and_matching_the_simulator() {
     let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|p| p.into_inner());
-    fig4_session_matches_the_simulator(udp_ends(), "udp");
+    let (dev, ve) = fig4_session_matches_the_simulator(udp_ends(), "udp");
+    assert_eq!(dev["packets"]["authenticated"], false, "no keys: clear text, and it says so");
+    assert_eq!(ve["packets"]["authenticated"], false);
+}
+
+/// `steadyhand keygen --out dir/name`: the private key's path.
+fn keygen(dir: &std::path::Path, name: &str) -> String {
+    let path = dir.join(name);
+    let (ok, out, err) = finish(
+        spawn(&strings(&["keygen", "--out", &path.display().to_string()])),
+        Duration::from_secs(10),
+    );
+    assert!(ok, "{out}{err}");
+    path.display().to_string()
+}
+
+#[test]
+fn udp_two_processes_with_keys_are_authenticated_and_still_match_the_simulator() {
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|p| p.into_inner());
+    let dir = scratch("keys");
+    let (ve_key, dev_key) = (keygen(&dir, "ve"), keygen(&dir, "device"));
+    let mut ends = udp_ends();
+    ends.serve.extend(strings(&["--key", &ve_key, "--peer-key", &format!("{dev_key}.pub")]));
+    ends.device.extend(strings(&["--key", &dev_key, "--peer-key", &format!("{ve_key}.pub")]));
+    let (dev, ve) = fig4_session_matches_the_simulator(ends, "udp-keys");
+    for r in [&dev, &ve] {
+        assert_eq!(r["packets"]["authenticated"], true, "{r}");
+        // (With 0.5 s each way the device hears nothing for 1 s at the start and handshakes
+        // again after 0.5 s of it; nothing in flight is lost to that.)
+        assert!(r["packets"]["handshakes"].as_u64().unwrap() >= 1, "{r}");
+        assert_eq!(r["packets"]["dropped_unauthenticated"], 0, "{r}");
+    }
+}
+
+#[test]
+fn a_device_whose_key_the_ve_does_not_know_is_told_so_at_once() {
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|p| p.into_inner());
+    let dir = scratch("wrong-key");
+    let (ve_key, dev_key, stranger) =
+        (keygen(&dir, "ve"), keygen(&dir, "device"), keygen(&dir, "stranger"));
+    let ends = udp_ends();
+    let mut serve = strings(&["serve", "--duration", "6", "--json", "--key", &ve_key]);
+    serve.extend(strings(&["--peer-key", &format!("{dev_key}.pub")]));
+    serve.extend(ends.serve);
+    let ve = spawn(&serve);
+    let mut device = strings(&["device", "--duration", "3", "--json", "--key", &stranger]);
+    device.extend(strings(&["--peer-key", &format!("{ve_key}.pub")]));
+    device.extend(ends.device);
+    let start = Instant::now();
+    let (ok, _, err) = finish(spawn(&device), Duration::from_secs(20));
+    let took = start.elapsed();
+    assert!(!ok, "the device must fail");
+    assert!(err.contains("handshake failed: peer key not authorised"), "{err}");
+    assert!(took < Duration::from_secs(3), "told within a second of starting, took {took:?}");
+    let (ok, out, err) = finish(ve, Duration::from_secs(20));
+    let ve = report(ok, &out, &err);
+    assert!(ve["packets"]["peers_refused"].as_u64().unwrap() >= 1, "{ve}");
+    assert_eq!(ve["peer_joins"], 0, "{ve}");
+
+    // A private key others can read is refused before anything is sent.
+    #[cfg(unix)]
+    {
+        use std::os::unix::fs::PermissionsExt;
+        std::fs::set_permissions(&stranger, std::fs::Permissions::from_mode(0o644)).unwrap();
+        let mut device = strings(&["device", "--duration", "1", "--key", &stranger]);
+        device.extend(strings(&["--peer-key", &format!("{ve_key}.pub")]));
+        let (ok, _, err) = finish(spawn(&device), Duration::from_secs(10));
+        assert!(!ok);
+        assert!(err.contains("refusing to read private key") && err.contains("mode 0644"), "{err}");
+    }
 }
 
 #[test]

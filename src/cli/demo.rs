@@ -95,6 +95,9 @@ impl DemoArgs {
             json: true,
             trace: None,
             record: None,
+            key: None,
+            peer_key: Vec::new(),
+            psk: None,
         }
     }
 }

@@ -9,9 +9,10 @@ use clap::{Args, ValueEnum};
 use serde::Serialize;
 use steadyhand::record::SessionInfo;
 use steadyhand::runtime::host::{LinkSpec, Transport as HostTransport};
+use steadyhand::transport::keys::{read_private_key, read_psk, read_public_key};
 use steadyhand::transport::{
     DecodeErrorCounts, EmulatorConfig, EmulatorStats, EndpointStats, Jitter, LinkStats, Loss,
-    ShmRole,
+    SecureConfig, SecureRole, ShmRole,
 };
 use steadyhand::{CompensatorKind, DelayProfile, Scenario};
 
@@ -81,6 +82,18 @@ pub struct LiveArgs {
     /// watchdog events and the raw packets (see `steadyhand inspect`).
     #[arg(long, value_name = "FILE.mcap")]
     pub record: Option<PathBuf>,
+    /// This node's private key (`steadyhand keygen --out NAME`): every UDP datagram is then
+    /// sealed and authenticated (Noise IK); needs --peer-key.
+    #[arg(long, value_name = "NAME")]
+    pub key: Option<PathBuf>,
+    /// The peer's public key: a file (`NAME.pub`) or the key in hex. A VE may take several,
+    /// one per device it lets in.
+    #[arg(long, value_name = "PEER.pub")]
+    pub peer_key: Vec<String>,
+    /// A pre-shared key file (64 hex digits, mode 0600) both ends hold, mixed into the
+    /// handshake.
+    #[arg(long, value_name = "FILE")]
+    pub psk: Option<PathBuf>,
 }
 
 /// Which end of the loop a node is.
@@ -167,6 +180,29 @@ impl LiveArgs {
 
     /// The link of `role`: the transport (UDP on `udp` if given, else bound to `--bind`, or
     /// iceoryx2) and the emulator on what this node sends.
+    /// The secure channel of `--key` / `--peer-key` / `--psk`, if asked for: the device
+    /// initiates to its VE's key, the VE answers the devices whose keys it was given.
+    pub fn security(&self, role: Role) -> Result<Option<SecureConfig>, Box<dyn std::error::Error>> {
+        let key = match (&self.key, self.peer_key.is_empty()) {
+            (None, true) => return Ok(None),
+            (None, false) => return Err("--peer-key needs --key (this node's private key)".into()),
+            (Some(_), true) => return Err("--key needs --peer-key (the peer's public key)".into()),
+            (Some(key), false) => key,
+        };
+        let local = read_private_key(key)?;
+        let peers =
+            self.peer_key.iter().map(|k| read_public_key(k)).collect::<Result<Vec<_>, _>>()?;
+        let role = match (role, peers.as_slice()) {
+            (Role::Device, [responder]) => SecureRole::Initiator { responder: *responder },
+            (Role::Device, _) => {
+                return Err("--peer-key: a device has one VE (give it once)".into());
+            }
+            (Role::Environment, _) => SecureRole::Responder { authorized: peers },
+        };
+        let psk = self.psk.as_deref().map(read_psk).transpose()?;
+        Ok(Some(SecureConfig { local, role, psk }))
+    }
+
     /// The UDP address `role` binds and its peer's: `--bind` and `--peer`, or the defaults
     /// (VE 127.0.0.1:7700, device 127.0.0.1:7701).
     pub fn udp_addresses(&self, role: Role) -> (SocketAddr, SocketAddr) {
@@ -203,7 +239,7 @@ impl LiveArgs {
                 service: self.service.clone(),
             },
         };
-        Ok(LinkSpec { transport, emulator })
+        Ok(LinkSpec { transport, emulator, security: self.security(role)? })
     }
 }
 
@@ -236,6 +272,19 @@ pub struct PacketReport {
     pub dropped_stale: u64,
     /// State packets repeating the last one used.
     pub dropped_duplicate: u64,
+    /// State packets more than 2²⁰ ahead of the newest (forged or corrupt).
+    pub dropped_too_far: u64,
+    /// Whether the datagrams were sealed and authenticated (`--key`); without, anyone who
+    /// can send from the peer's address can speak for it.
+    pub authenticated: bool,
+    /// Secure handshakes completed.
+    pub handshakes: u64,
+    /// Datagrams that did not authenticate.
+    pub dropped_unauthenticated: u64,
+    /// Datagrams replayed.
+    pub dropped_replayed: u64,
+    /// Handshakes refused: the peer's key is not authorised.
+    pub peers_refused: u64,
 }
 
 impl PacketReport {
@@ -256,6 +305,12 @@ impl PacketReport {
             dropped_dof_mismatch: d.dof_mismatch,
             dropped_stale: endpoint.state.stale,
             dropped_duplicate: endpoint.state.duplicate,
+            dropped_too_far: endpoint.state.too_far,
+            authenticated: link.authenticated,
+            handshakes: link.handshakes,
+            dropped_unauthenticated: link.dropped_unauthenticated,
+            dropped_replayed: link.dropped_replayed,
+            peers_refused: link.peers_refused,
         }
     }
 }

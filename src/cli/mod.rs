@@ -6,6 +6,7 @@ mod demo;
 mod demo_shared;
 mod device;
 mod inspect;
+mod keygen;
 mod live;
 mod margins;
 mod presets;
@@ -49,6 +50,8 @@ enum Command {
     /// A live networked session on this machine: `serve` as a child process and a simulated
     /// device against it, with emulated delay.
     Demo(demo::DemoArgs),
+    /// Write a static key pair for authenticated sessions (`--key` / `--peer-key`).
+    Keygen(keygen::KeygenArgs),
     /// Read an MCAP recording: channels, message counts, time range and the metrics
     /// recomputed from the recorded trace; `--csv` exports it.
     Inspect(inspect::InspectArgs),
@@ -85,6 +88,7 @@ pub fn run(cli: Cli) -> Result<(), Box<dyn std::error::Error>> {
         Command::Device(args) => device::run(args, &STOP),
         Command::Demo(args) => demo::run(args, &STOP),
         Command::Inspect(args) => inspect::run(args),
+        Command::Keygen(args) => keygen::run(args),
     }
 }
 

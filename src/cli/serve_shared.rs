@@ -77,6 +77,9 @@ pub fn run(
     scenario: &Scenario,
     stop: &AtomicBool,
 ) -> Result<(), Box<dyn std::error::Error>> {
+    if args.live.key.is_some() || !args.live.peer_key.is_empty() {
+        return Err("--key/--peer-key: a shared VE does not authenticate its devices yet".into());
+    }
     let report = match (&scenario.world, scenario.dof) {
         (Some(WorldConfig::Rigid(_)), _) => {
             let world = steadyhand::physics::RigidWorld::from_scenario(scenario)?;

@@ -43,6 +43,7 @@
 //! | [`DAMPING_CAP`] | (0, 1e12] N·s/m | `baselines.tdpa.max_damping` |
 //! | [`ADMITTANCE_CAP`] | (0, 1e12] m/(N·s) | `baselines.tdpa.max_admittance` |
 //! | [`FORCE_FLOOR`] | [0, 1e4] N | `baselines.tdpa.min_force` |
+//! | [`POWER_CAP`] | (0, 1e12] W | `baselines.tdpa.max_power` |
 //!
 //! The TDPA caps go up to 1e12 so that "no cap" can still be written as a huge number.
 //! Beside the per-value ranges, the largest delay of each channel may span at most
@@ -177,6 +178,8 @@ pub const DAMPING_CAP: PlausibleRange = PlausibleRange::above(0.0, 1e12, "N·s/m
 pub const ADMITTANCE_CAP: PlausibleRange = PlausibleRange::above(0.0, 1e12, "m/(N·s)");
 /// TDPA's force floor.
 pub const FORCE_FLOOR: PlausibleRange = PlausibleRange::closed(0.0, 1e4, "N");
+/// TDPA's bound on the power the other end can put into the channel.
+pub const POWER_CAP: PlausibleRange = PlausibleRange::above(0.0, 1e12, "W");
 
 /// Sizes of bodies and probes in a rigid world, tolerances (a workspace is well under 1 m).
 pub const LENGTH: PlausibleRange = PlausibleRange::above(0.0, 100.0, "m");
@@ -320,7 +323,8 @@ fn baselines(b: &BaselineParams) -> Result<(), ParamError> {
     if let Some(c) = b.tdpa.max_admittance {
         ADMITTANCE_CAP.check("baselines.tdpa.max_admittance", c)?;
     }
-    FORCE_FLOOR.check("baselines.tdpa.min_force", b.tdpa.min_force)
+    FORCE_FLOOR.check("baselines.tdpa.min_force", b.tdpa.min_force)?;
+    POWER_CAP.check("baselines.tdpa.max_power", b.tdpa.max_power)
 }
 
 #[cfg(test)]

@@ -22,7 +22,7 @@
 //! [baselines]
 //! smith = { delay_estimate = 1.5 }     # s; default tau1(0) + tau2(0)
 //! wave = { impedance = 22.0, drift_gain = 0.0, filter_cutoff = 0.0 }  # default b = 2 (B_c + K_c dt)
-//! tdpa = { max_damping = 200.0, min_velocity = 1e-4, max_admittance = 0.09, min_force = 1e-4 }
+//! tdpa = { max_damping = 200.0, min_velocity = 1e-4, max_admittance = 0.09, min_force = 1e-4, max_power = 100.0 }
 //! ```
 
 use serde::{Deserialize, Serialize};

@@ -394,3 +394,34 @@ fn baselines_table_round_trips_through_toml() {
     assert_eq!(fig("fig4").compensator_params().baselines.tdpa.max_admittance, Some(1.0 / 11.0));
     assert!(Scenario::from_toml_str(&text.replace("drift_gain", "drift_gian")).is_err());
 }
+
+#[test]
+fn tdpa_does_not_believe_a_received_energy_that_grew_faster_than_the_peer_can_push() {
+    // One forged backward sample claiming 10³⁰⁸ J (or NaN) must not lift the device's
+    // passivity limit for the rest of the session; genuine energies, growing at most
+    // max_power, are still believed after it.
+    let s = fig("fig4");
+    let p = s.compensator_params();
+    let max_power = p.baselines.tdpa.max_power;
+    let mut device = TdpaDeviceHalf::<1>::new(&p, s.dt).unwrap();
+    let (x, v) = (steadyhand_core::Vector::<1>::zeros(), steadyhand_core::Vector::<1>::zeros());
+    let sample = |energy: f64| {
+        steadyhand_core::Latest::of(BackwardSample {
+            f: steadyhand_core::Vector::<1>::zeros(),
+            energy,
+        })
+    };
+    for forged in [1e308, f64::NAN, f64::INFINITY] {
+        device.step(&x, &v, &sample(forged));
+        assert_eq!(device.observed_energy(), 0.0, "{forged} J is not believed");
+    }
+    assert_eq!(device.rejected_energies(), 3);
+    // A genuine peer: 1 W for 100 ms, well under max_power.
+    for k in 1..=100 {
+        device.step(&x, &v, &sample(k as f64 * s.dt));
+    }
+    assert!((device.observed_energy() - 0.1).abs() < 1e-12, "{}", device.observed_energy());
+    // Growth just above what max_power allows since the last believed value is not believed.
+    device.step(&x, &v, &sample(0.1 + 2.0 * max_power * s.dt));
+    assert!((device.observed_energy() - 0.1).abs() < 1e-12, "{}", device.observed_energy());
+}

@@ -638,7 +638,7 @@ fn link_spec(
         delay: DelayProfile::constant(delay).map_err(param_err)?,
         ..EmulatorConfig::default()
     };
-    Ok(LinkSpec { transport, emulator })
+    Ok(LinkSpec { transport, emulator, security: None })
 }
 
 /// A host error as a Python exception: opening or using the link is an `OSError`, a VE

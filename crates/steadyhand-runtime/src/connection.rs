@@ -20,12 +20,22 @@ pub enum Received {
     Nothing,
 }
 
+/// How long a running peer session must have been silent (no state packet accepted) before
+/// a Hello of another session id replaces it. A peer that restarts without a Bye is silent
+/// that long anyway (its new numbering is stale to the old session's filters); a stray or
+/// forged Hello in the middle of a running session is ignored.
+pub const TAKEOVER_SILENCE: Duration = Duration::from_millis(250);
+
 /// Inbox, handshake and outbox of one node.
 #[derive(Debug, Clone)]
 pub struct Connection {
     inbox: Inbox,
     session: Session,
     outbox: Outbox,
+    /// When the last state packet of the running peer session was accepted.
+    last_state: Option<Duration>,
+    /// Hellos of another session ignored while the running one was alive.
+    hellos_ignored: u64,
 }
 
 impl Connection {
@@ -38,6 +48,8 @@ impl Connection {
             inbox: Inbox::new(dof8)?,
             session: Session::new(session_id, dof8, rate_hz),
             outbox: Outbox::default(),
+            last_state: None,
+            hellos_ignored: 0,
         })
     }
 
@@ -55,14 +67,40 @@ impl Connection {
 
     fn handle_inbound(&mut self, now: Duration, inbound: Inbound) -> Received {
         match inbound {
-            Inbound::State(p) => Received::State(p),
+            Inbound::State(p) => {
+                self.last_state = Some(now);
+                Received::State(p)
+            }
             Inbound::Control(p) if self.refuse_seat(now, &p) => Received::Nothing,
-            Inbound::Control(p) => match self.session.handle(now, &p, &mut self.outbox) {
-                Some(event) => Received::Peer(event),
-                None => Received::Nothing,
-            },
+            Inbound::Control(p) => {
+                if let Body::Hello { session_id, .. } = p.body
+                    && self.session.peer() != Some(session_id)
+                {
+                    if self.session_alive(now) {
+                        self.hellos_ignored += 1;
+                        return Received::Nothing;
+                    }
+                    self.inbox.begin_session(&p);
+                    self.last_state = None;
+                }
+                match self.session.handle(now, &p, &mut self.outbox) {
+                    Some(event) => Received::Peer(event),
+                    None => Received::Nothing,
+                }
+            }
             Inbound::Dropped => Received::Nothing,
         }
+    }
+
+    /// Whether a peer session is running and was heard within [`TAKEOVER_SILENCE`].
+    fn session_alive(&self, now: Duration) -> bool {
+        self.session.peer().is_some()
+            && self.last_state.is_some_and(|t| now.saturating_sub(t) < TAKEOVER_SILENCE)
+    }
+
+    /// Hellos of another session ignored because the running one was alive.
+    pub fn hellos_ignored(&self) -> u64 {
+        self.hellos_ignored
     }
 
     /// A VE's check of a device's Hello (a device's own seat announces 0 users and checks

@@ -239,11 +239,13 @@ impl<const N: usize, D: HapticDevice<N>> DeviceNode<N, D> {
                     let sample = BackwardSample::<N>::from(&f);
                     // `!(… <= …)`: a NaN (possible through `handle_packet`) is implausible too.
                     if !(sample.f.norm() <= self.max_plausible_force && sample.energy.is_finite()) {
+                        // Not a sign of a healthy link either: it must not keep the watchdog
+                        // from fading out the force held from before.
                         self.stats.forces_rejected += 1;
-                    } else {
-                        self.latest.arrive(sample);
-                        self.stats.forces_received += 1;
+                        return Ok(());
                     }
+                    self.latest.arrive(sample);
+                    self.stats.forces_received += 1;
                     self.watchdog.heard(now);
                     let now_ns = u64::try_from(now.as_nanos()).unwrap_or(u64::MAX);
                     if p.echo_ns > 0 && now_ns > p.echo_ns {

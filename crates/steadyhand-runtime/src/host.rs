@@ -56,7 +56,8 @@ use steadyhand_core::World;
 pub use steadyhand_transport::endpoint::MAX_DRAIN;
 use steadyhand_transport::{
     Clock, Emulated, EmulatorConfig, EmulatorConfigError, EmulatorStats, EndpointStats, Link,
-    LinkError, LinkStats, MAX_FRAME_LEN, MAX_PACKET_LEN, Packet, UdpLink, encode,
+    LinkError, LinkStats, MAX_FRAME_LEN, MAX_PACKET_LEN, Packet, SecureChannel, SecureConfig,
+    SecureLink, UdpLink, encode,
 };
 use thiserror::Error;
 
@@ -168,17 +169,34 @@ pub struct LinkSpec {
     pub transport: Transport,
     /// Delay, jitter, loss and duplication of outgoing frames (default: none).
     pub emulator: EmulatorConfig,
+    /// Seal every frame with this Noise channel ([`steadyhand_transport::SecureLink`]):
+    /// UDP and custom links; iceoryx2 stays on this machine and is not authenticated.
+    pub security: Option<SecureConfig>,
 }
 
 impl LinkSpec {
     /// UDP from `bind` to `peer`, no emulation.
     pub fn udp(bind: SocketAddr, peer: SocketAddr) -> Self {
-        Self { transport: Transport::Udp { bind, peer }, emulator: EmulatorConfig::default() }
+        Self {
+            transport: Transport::Udp { bind, peer },
+            emulator: EmulatorConfig::default(),
+            security: None,
+        }
     }
 
     /// An app's own link, no emulation.
     pub fn custom(link: Box<dyn Link + Send>) -> Self {
-        Self { transport: Transport::Custom(link), emulator: EmulatorConfig::default() }
+        Self {
+            transport: Transport::Custom(link),
+            emulator: EmulatorConfig::default(),
+            security: None,
+        }
+    }
+
+    /// The same transport with every frame sealed by a channel of `security`.
+    pub fn with_security(mut self, security: SecureConfig) -> Self {
+        self.security = Some(security);
+        self
     }
 
     /// The same transport with `emulator` applied to outgoing frames.
@@ -189,6 +207,7 @@ impl LinkSpec {
 
     /// Opens the transport and wraps it in the emulator.
     pub fn open(self) -> Result<Emulated<Box<dyn Link + Send>>, HostError> {
+        let shm = self.transport.name() == "shm";
         let inner: Box<dyn Link + Send> = match self.transport {
             Transport::Udp { bind, peer } => {
                 Box::new(UdpLink::bind(bind, peer).map_err(|e| match e {
@@ -215,6 +234,21 @@ impl LinkSpec {
                 })?,
             ),
             Transport::Custom(link) => link,
+        };
+        let inner: Box<dyn Link + Send> = match (self.security, shm) {
+            (Some(_), true) => {
+                return Err(HostError::Node(NodeError::Config(
+                    "iceoryx2 stays on this machine and is not authenticated: no keys with \
+                     --transport shm"
+                        .into(),
+                )));
+            }
+            (Some(security), false) => {
+                let channel = SecureChannel::new(security)
+                    .map_err(|e| HostError::Node(NodeError::Config(e.to_string())))?;
+                Box::new(SecureLink::new(inner, channel))
+            }
+            (None, _) => inner,
         };
         Ok(Emulated::new(inner, self.emulator)?)
     }

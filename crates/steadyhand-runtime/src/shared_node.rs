@@ -30,7 +30,8 @@
 //!   free — never given, its device said Bye, or no sample (nor, before the first sample, the
 //!   Hello) came for the silence timeout — and a Refused otherwise (`server full: K users`,
 //!   user taken, no such user). A seated peer's Hello of a *new* session (its device
-//!   restarted at the same address) gives up its old seat and asks afresh; one of the same
+//!   restarted at the same address) gives up its old seat and asks afresh once the old
+//!   session has been silent for [`TAKEOVER_SILENCE`] (a stray Hello ends nothing); one of the same
 //!   session for another user is refused (`OtherUser`). A peer bound to a user
 //!   ([`SharedEnvironmentNode::bind_peer`], user i's iceoryx2 service) can only be that
 //!   user. What an unseated peer sends besides Hello is dropped (counted in
@@ -54,6 +55,7 @@ use steadyhand_transport::{
 };
 
 use crate::NodeError;
+use crate::connection::TAKEOVER_SILENCE;
 use crate::environment_node::{
     EnvironmentHalfFactory, EnvironmentNodeConfig, EnvironmentNodeStats, EnvironmentTick,
 };
@@ -314,11 +316,13 @@ impl<const N: usize, W: World<N>> SharedEnvironmentNode<N, W> {
             // A Hello of a new session from a seated peer: its device restarted (same
             // address), perhaps as another user. Its old seat is given up and the Hello asks
             // afresh; anything else goes to its user.
+            // (Only once the running session went silent: a stray Hello does not end it.)
             let restarted = frame.get(5) == Some(&(PacketKind::Hello as u8))
                 && matches!(
                     decode_expecting_dof(frame, N as u8).map(|p| p.body),
                     Ok(Body::Hello { session_id, .. }) if self.ports[user].peer() != Some(session_id)
-                );
+                )
+                && self.ports[user].silence(now).is_none_or(|s| s >= TAKEOVER_SILENCE);
             if !restarted {
                 return self.handle_datagram(now, user, frame);
             }

@@ -12,8 +12,11 @@
 //!   when full, the oldest is dropped and counted) and read with [`Endpoint::pop_control`].
 //!   Control packets are idempotent, so a duplicate or late one does no harm.
 //! - a Hello whose session id differs from the peer's current one means the peer (re)started
-//!   and its sequence numbers start over: the state filters are reset. A Bye forgets the
-//!   peer's session, so its next Hello resets the filters too.
+//!   and its sequence numbers start over: the endpoint resets the state filters
+//!   ([`Inbox::begin_session`]). A Bye forgets the peer's session, so its next Hello resets the
+//!   filters too. (The [`Inbox`] alone leaves that call to its owner: the runtime's nodes take
+//!   a new session only once the running one has gone silent, so a stray Hello cannot reset a
+//!   running session.)
 //!
 //! The endpoint never allocates after construction.
 
@@ -221,25 +224,37 @@ impl Inbox {
                 self.stats.state.duplicate += 1;
                 Inbound::Dropped
             }
+            Verdict::TooFar => {
+                self.stats.state.too_far += 1;
+                Inbound::Dropped
+            }
         }
     }
 
     fn handle_control(&mut self, packet: &Packet) {
         self.stats.control_received += 1;
         match packet.body {
-            Body::Hello { session_id, .. } if self.peer_session != Some(session_id) => {
-                self.peer_session = Some(session_id);
-                self.device_state.reset();
-                self.environment_force.reset();
-                self.peer_sent_ns = None;
-                self.stats.session_resets += 1;
-            }
+            // Whether a Hello of another session starts a new peer session is the owner's
+            // call ([`Inbox::begin_session`]): a stray one must not reset a running session.
+            Body::Hello { session_id, .. } if self.peer_session != Some(session_id) => return,
             Body::Bye { session_id } if self.peer_session == Some(session_id) => {
                 self.peer_session = None
             }
             _ => {}
         }
         self.peer_sent_ns = Some(self.peer_sent_ns.unwrap_or(0).max(packet.sent_ns));
+    }
+
+    /// The peer session that `hello` announces starts (the owner accepted it as a new
+    /// session): its sequence numbers start over, so the state filters are reset, and its
+    /// timestamps replace the old session's.
+    pub fn begin_session(&mut self, hello: &Packet) {
+        let Body::Hello { session_id, .. } = hello.body else { return };
+        self.peer_session = Some(session_id);
+        self.device_state.reset();
+        self.environment_force.reset();
+        self.peer_sent_ns = Some(hello.sent_ns);
+        self.stats.session_resets += 1;
     }
 
     /// Counts one packet handed to the link (the inbox keeps the endpoint's counters).
@@ -341,7 +356,6 @@ impl Endpoint {
             };
             match received {
                 Ok(Some(n)) => {
-                    let resets = self.inbox.stats.session_resets;
                     match self.inbox.handle_frame(&self.rx[..n]) {
                         Inbound::State(p) => {
                             match p.body {
@@ -354,9 +368,12 @@ impl Endpoint {
                             }
                         }
                         Inbound::Control(p) => {
-                            if self.inbox.stats.session_resets != resets {
+                            if let Body::Hello { session_id, .. } = p.body
+                                && self.inbox.peer_session() != Some(session_id)
+                            {
                                 // A new peer session: its numbering starts over, and what the
                                 // old one sent is not its state.
+                                self.inbox.begin_session(&p);
                                 newest = None;
                                 self.latest_state = None;
                                 self.latest_force = None;

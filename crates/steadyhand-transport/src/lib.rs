@@ -13,6 +13,8 @@
 //!   [`Clock`].
 //! - [`receiver`]: the [`NewestWins`] filter; [`endpoint`]: [`Endpoint`], a boxed link plus
 //!   encode/decode plus newest-wins plus error counters.
+//! - [`secure`]: [`SecureChannel`], a sans-IO Noise IK channel (handshake, sealed datagrams,
+//!   [`ReplayWindow`]); [`secure_link`]: [`SecureLink`], any link through it.
 //!
 //! This crate carries frames and nothing else: it knows the payload types of the MMSP loop
 //! (device state, environment force) but nothing of compensators, scenarios or recordings
@@ -46,10 +48,14 @@ pub mod clock;
 pub mod emulator;
 pub mod endpoint;
 pub mod in_process;
+pub mod keys;
 pub mod link;
 pub mod packet;
 pub mod receiver;
+pub mod replay;
 pub mod samples;
+pub mod secure;
+pub mod secure_link;
 #[cfg(feature = "shm")]
 pub mod shm;
 pub mod udp;
@@ -65,8 +71,14 @@ pub use packet::{
     MAX_PACKET_LEN, Packet, PacketKind, Refusal, decode, decode_expecting_dof, encode,
     encode_to_vec,
 };
-pub use receiver::{NewestWins, NewestWinsStats, Verdict};
+pub use receiver::{MAX_SEQUENCE_JUMP, NewestWins, NewestWinsStats, Verdict};
+pub use replay::ReplayWindow;
+pub use secure::{
+    RejectReason, Role as SecureRole, SecureChannel, SecureConfig, SecureError, SecureStats,
+    StaticKeys,
+};
+pub use secure_link::SecureLink;
 #[cfg(feature = "shm")]
 pub use shm::{ShmConfig, ShmLink, ShmLinkThreadsafe, ShmRole, WireFrame};
-pub use udp::UdpLink;
+pub use udp::{MAX_SKIPPED_PER_RECV, UdpLink};
 pub use udp_server::{UdpPeerLink, UdpServer};

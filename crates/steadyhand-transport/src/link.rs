@@ -65,6 +65,10 @@ pub enum LinkError {
     /// An error reported by iceoryx2 (node, service or port).
     #[error("iceoryx2: {0}")]
     Shm(String),
+    /// The secure channel failed: the peer refused the handshake
+    /// ([`crate::secure::SecureError`]).
+    #[error("{0}")]
+    Secure(#[from] crate::secure::SecureError),
 }
 
 impl LinkError {
@@ -106,6 +110,16 @@ pub struct LinkStats {
     pub send_errors: u64,
     /// Receive calls that failed with an error other than "nothing there".
     pub recv_errors: u64,
+    /// Whether frames are sealed and authenticated ([`crate::SecureLink`]).
+    pub authenticated: bool,
+    /// Secure handshakes completed.
+    pub handshakes: u64,
+    /// Datagrams that did not authenticate, dropped ([`crate::SecureLink`]).
+    pub dropped_unauthenticated: u64,
+    /// Datagrams seen before (replayed), dropped ([`crate::SecureLink`]).
+    pub dropped_replayed: u64,
+    /// Handshakes of peers whose key is not authorised, refused ([`crate::SecureLink`]).
+    pub peers_refused: u64,
 }
 
 /// A bidirectional, unreliable, frame-oriented connection to one peer.

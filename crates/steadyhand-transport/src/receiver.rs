@@ -6,6 +6,16 @@
 //! number is a duplicate; a smaller one is stale (a late, reordered arrival, or a duplicate of
 //! an older frame, which cannot be told apart without keeping history). Both are dropped and
 //! counted separately.
+//!
+//! A number more than [`MAX_SEQUENCE_JUMP`] beyond the newest accepted one (before any, beyond
+//! 0: a session numbers its state packets from 1) is dropped too, as **too far**: no genuine
+//! sender skips a million packets, and taking such a number as the newest would make every
+//! genuine packet after it stale — one forged datagram with sequence 2⁶⁴ − 1 would end the
+//! session's stream.
+
+/// How far beyond the newest accepted sequence number (or 0) a packet may jump: 2²⁰, over 17
+/// minutes of packets lost in a row at 1 kHz, which the link watchdog ends long before.
+pub const MAX_SEQUENCE_JUMP: u64 = 1 << 20;
 
 /// What [`NewestWins::offer`] decided.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -16,6 +26,8 @@ pub enum Verdict {
     Stale,
     /// The same sequence number as the last accepted packet: drop it.
     Duplicate,
+    /// More than [`MAX_SEQUENCE_JUMP`] beyond the newest: forged or corrupt, drop it.
+    TooFar,
 }
 
 /// Counters of a [`NewestWins`] filter.
@@ -27,6 +39,8 @@ pub struct NewestWinsStats {
     pub stale: u64,
     /// Packets dropped as repeats of the last accepted.
     pub duplicate: u64,
+    /// Packets dropped as more than [`MAX_SEQUENCE_JUMP`] beyond the newest.
+    pub too_far: u64,
 }
 
 /// Accepts strictly increasing sequence numbers only.
@@ -52,6 +66,10 @@ impl NewestWins {
             Some(last) if sequence < last => {
                 self.stats.stale += 1;
                 Verdict::Stale
+            }
+            last if sequence - last.unwrap_or(0) > MAX_SEQUENCE_JUMP => {
+                self.stats.too_far += 1;
+                Verdict::TooFar
             }
             _ => {
                 self.last = Some(sequence);

@@ -19,6 +19,10 @@ use std::time::{Duration, Instant};
 
 use crate::link::{Link, LinkError, LinkStats, MAX_FRAME_LEN};
 
+/// Most datagrams one [`UdpLink`] receive reads looking for the peer's, dropping those from
+/// another address (or too long), before it gives up until the next call.
+pub const MAX_SKIPPED_PER_RECV: usize = 64;
+
 /// One end of a UDP link.
 #[derive(Debug)]
 pub struct UdpLink {
@@ -157,8 +161,12 @@ impl Link for UdpLink {
         }
     }
 
+    /// At most [`MAX_SKIPPED_PER_RECV`] datagrams are read per call: a flood from another
+    /// address costs the loop a bounded time per tick (what is left waits in the socket's
+    /// buffer, where the kernel drops what does not fit).
     fn try_recv(&mut self, buf: &mut [u8]) -> Result<Option<usize>, LinkError> {
-        while let Some((n, from)) = self.read_one()? {
+        for _ in 0..MAX_SKIPPED_PER_RECV {
+            let Some((n, from)) = self.read_one()? else { break };
             if let Some(len) = self.accept(n, from, buf)? {
                 return Ok(Some(len));
             }

@@ -207,7 +207,10 @@ fn a_bye_of_another_session_does_not_forget_the_peer() {
     let packet = |body| Packet { dof: 1, sequence: 0, sent_ns: 0, echo_ns: 0, body };
     let mut inbox = Inbox::new(1).unwrap();
     let hello = inbox.handle_packet(packet(Body::hello(1, 1000.0)));
-    assert!(matches!(hello, Inbound::Control(_)));
+    let Inbound::Control(hello) = hello else { panic!("a Hello is a control packet") };
+    // The inbox leaves it to its owner whether a Hello starts a new session.
+    assert_eq!(inbox.peer_session(), None);
+    inbox.begin_session(&hello);
     inbox.handle_packet(packet(Body::Bye { session_id: 2 }));
     assert_eq!(inbox.peer_session(), Some(1), "a stranger's Bye");
     inbox.handle_packet(packet(Body::Bye { session_id: 1 }));

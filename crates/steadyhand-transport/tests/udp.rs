@@ -261,3 +261,34 @@ fn a_refused_send_is_an_error_naming_the_peer_even_through_the_emulator() {
     assert!(matches!(err, LinkError::Send { .. }), "{err}");
     assert_eq!(emu.emulator_stats().inner_send_errors, 1);
 }
+
+#[test]
+fn a_flood_from_another_address_costs_each_receive_a_bounded_number_of_reads() {
+    use steadyhand_transport::MAX_SKIPPED_PER_RECV;
+    let (mut a, mut b) = linked_pair();
+    let (intruder, _) = socket();
+    let target = b.local_addr().unwrap();
+    let flood = 3 * MAX_SKIPPED_PER_RECV;
+    for _ in 0..flood {
+        intruder.send_to(b"flood", target).unwrap();
+    }
+    a.send(b"genuine").unwrap();
+    // Loopback delivers in order: the genuine datagram waits behind the flood.
+    std::thread::sleep(Duration::from_millis(50));
+    let mut buf = [0u8; 64];
+    let mut calls = 0;
+    let got = loop {
+        calls += 1;
+        let before = b.stats().foreign_dropped;
+        let got = b.try_recv(&mut buf).unwrap();
+        let read = b.stats().foreign_dropped - before;
+        assert!(read as usize <= MAX_SKIPPED_PER_RECV, "one receive read {read} foreign datagrams");
+        if let Some(n) = got {
+            break n;
+        }
+        assert!(calls < 10, "the genuine datagram never came");
+    };
+    assert_eq!(&buf[..got], b"genuine");
+    assert_eq!(b.stats().foreign_dropped, flood as u64);
+    assert_eq!(calls, 4, "three bounded receives of the flood, then the genuine one");
+}

@@ -96,6 +96,16 @@ pub struct TdpaParams {
     /// Below this VE force (N) the VE-side controller stays off. Default 1e-4.
     #[serde(default = "default_min_force")]
     pub min_force: f64,
+    /// The largest power (W) the other end can put into the channel: its force limit times
+    /// its speed limit. A received energy that grew faster than this since the last one
+    /// accepted is not believed (forged or corrupt: one 10³⁰⁸ J would lift the passivity
+    /// limit for the rest of the session). Default 100 W (20 N at 5 m/s).
+    #[serde(default = "default_max_power")]
+    pub max_power: f64,
+}
+
+fn default_max_power() -> f64 {
+    100.0
 }
 
 fn default_min_velocity() -> f64 {
@@ -113,6 +123,7 @@ impl Default for TdpaParams {
             min_velocity: default_min_velocity(),
             max_admittance: None,
             min_force: default_min_force(),
+            max_power: default_max_power(),
         }
     }
 }
@@ -128,7 +139,38 @@ impl TdpaParams {
             positive(&format!("{field}.max_admittance"), g)?;
         }
         non_negative(&format!("{field}.min_force"), self.min_force)?;
+        positive(&format!("{field}.max_power"), self.max_power)?;
         Ok(())
+    }
+}
+
+/// The other end's input energy as this end believes it: the largest received value that is
+/// finite and grew no faster than `max_power` allows since the last one believed.
+#[derive(Debug, Clone, Copy, Default)]
+struct RemoteEnergy {
+    /// E^in of the other end (J).
+    value: f64,
+    /// How much it may have grown since `value` was believed (J).
+    allowance: f64,
+    /// Steps at which the newest received energy was not believed.
+    rejected: u64,
+}
+
+impl RemoteEnergy {
+    /// One step of `dt` at most `max_power`, with the energy received this step, if any.
+    fn step(&mut self, received: Option<f64>, max_power: f64, dt: f64) {
+        self.allowance += max_power * dt;
+        let Some(energy) = received else { return };
+        // Cumulative: an older or repeated value never raises what the observer allows.
+        if energy <= self.value {
+            return;
+        }
+        if energy.is_finite() && energy - self.value <= self.allowance {
+            self.value = energy;
+            self.allowance = 0.0;
+        } else {
+            self.rejected += 1;
+        }
     }
 }
 
@@ -150,7 +192,7 @@ pub struct TdpaDeviceHalf<const N: usize> {
     max_damping: f64,
     energy_in: f64,
     energy_out: f64,
-    remote_in: f64,
+    remote_in: RemoteEnergy,
     damping: f64,
     saturated: u64,
 }
@@ -167,7 +209,7 @@ impl<const N: usize> TdpaDeviceHalf<N> {
             max_damping: params.baselines.tdpa.max_damping.unwrap_or(params.model.mass / dt),
             energy_in: 0.0,
             energy_out: 0.0,
-            remote_in: 0.0,
+            remote_in: RemoteEnergy::default(),
             damping: 0.0,
             saturated: 0,
         })
@@ -175,7 +217,13 @@ impl<const N: usize> TdpaDeviceHalf<N> {
 
     /// W_RL = E_s^in(k − d2) − E_m^out(k) after the last step (J).
     pub fn observed_energy(&self) -> f64 {
-        self.remote_in - self.energy_out
+        self.remote_in.value - self.energy_out
+    }
+
+    /// Steps at which the newest received VE energy was not believed: not finite, or grown
+    /// faster than [`TdpaParams::max_power`] allows.
+    pub fn rejected_energies(&self) -> u64 {
+        self.remote_in.rejected
     }
 
     /// E_m^in, E_m^out after the last step (J).
@@ -205,12 +253,9 @@ impl<const N: usize> DeviceHalf<N> for TdpaDeviceHalf<N> {
         let received = received.get();
         let dt = self.dt;
         let f_e = received.map_or_else(Vector::zeros, |s| s.f);
-        if let Some(s) = received {
-            // Cumulative: an older or repeated value never raises what the observer allows.
-            self.remote_in = self.remote_in.max(s.energy);
-        }
+        self.remote_in.step(received.map(|s| s.energy), self.params.max_power, dt);
         let mut feedback = f_e * self.alpha;
-        let available = self.remote_in - self.energy_out;
+        let available = self.remote_in.value - self.energy_out;
         let demand = -feedback.dot(v_m) * dt; // energy the channel would give the device
         self.damping = 0.0;
         // Only what would leave the channel is limited; an earlier debt (available < 0, after
@@ -246,7 +291,7 @@ pub struct TdpaEnvironmentHalf<const N: usize> {
     max_admittance: f64,
     energy_in: f64,
     energy_out: f64,
-    remote_in: f64,
+    remote_in: RemoteEnergy,
     /// x_sd, the integrated reference; `None` before the first sample.
     x_sd: Option<Vector<N>>,
     /// x_sd − x_m(t − τ1) after the last step.
@@ -272,7 +317,7 @@ impl<const N: usize> TdpaEnvironmentHalf<N> {
             max_admittance,
             energy_in: 0.0,
             energy_out: 0.0,
-            remote_in: 0.0,
+            remote_in: RemoteEnergy::default(),
             x_sd: None,
             drift: Vector::zeros(),
             f_prev: Vector::zeros(),
@@ -283,7 +328,13 @@ impl<const N: usize> TdpaEnvironmentHalf<N> {
 
     /// W_LR = E_m^in(k − d1) − E_s^out(k) after the last step (J).
     pub fn observed_energy(&self) -> f64 {
-        self.remote_in - self.energy_out
+        self.remote_in.value - self.energy_out
+    }
+
+    /// Steps at which the newest received device energy was not believed: not finite, or
+    /// grown faster than [`TdpaParams::max_power`] allows.
+    pub fn rejected_energies(&self) -> u64 {
+        self.remote_in.rejected
     }
 
     /// E_s^in, E_s^out after the last step (J).
@@ -312,15 +363,10 @@ impl<const N: usize> EnvironmentHalf<N> for TdpaEnvironmentHalf<N> {
     fn reference(&mut self, received: &Latest<ForwardSample<N>>) -> (Vector<N>, Vector<N>) {
         let received = received.get();
         let dt = self.dt;
-        let (x_md, mut v) = match received {
-            Some(s) => {
-                self.remote_in = self.remote_in.max(s.energy);
-                (s.x, s.v)
-            }
-            None => (Vector::zeros(), Vector::zeros()),
-        };
+        self.remote_in.step(received.map(|s| s.energy), self.params.max_power, dt);
+        let (x_md, mut v) = received.map_or((Vector::zeros(), Vector::zeros()), |s| (s.x, s.v));
         let f = self.f_prev;
-        let available = self.remote_in - self.energy_out;
+        let available = self.remote_in.value - self.energy_out;
         let demand = f.dot(&v) * dt; // energy the channel would give the VE
         let target = available.max(0.0);
         self.admittance = 0.0;

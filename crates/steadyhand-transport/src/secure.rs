@@ -1,0 +1,597 @@
+//! Authenticated, encrypted datagrams: [`SecureChannel`], a sans-IO Noise channel (the `snow`
+//! crate) under the steadyhand frames, so that nobody but the peer whose key this end knows can
+//! push a person's hand.
+//!
+//! # Handshake: Noise IK
+//!
+//! `Noise_IK_25519_ChaChaPoly_BLAKE2s` (`Noise_IKpsk2_…` with a pre-shared key): the device
+//! (**initiator**) knows the VE's static public key; the VE (**responder**) learns the device's
+//! static key from the first message, encrypted, and checks it against its list of authorised
+//! device keys (one for a single-user VE, one per device for a shared VE; KK would need the VE
+//! to know *which* device speaks before reading the first message). Both messages carry fresh
+//! ephemeral keys, so a session's keys die with it (forward secrecy). The first message's
+//! payload is the initiator's clock (ns since the Unix epoch): the responder accepts a first
+//! message only if it is newer than the last it accepted from that key, so a captured
+//! handshake replayed later starts nothing (as in WireGuard). The initiator repeats its first
+//! message every [`HANDSHAKE_RETRY`] until the answer comes (the responder answers a repeat with
+//! its stored answer), and starts a new handshake when it has heard nothing authenticated for
+//! [`REHANDSHAKE_AFTER`] (the VE restarted and lost its keys).
+//!
+//! # Datagrams
+//!
+//! | byte 0 | then | what |
+//! |---|---|---|
+//! | 1 Init | Noise message 1 (e, es, s, ss, timestamp) | initiator → responder |
+//! | 2 Response | Noise message 2 (e, ee, se) | responder → initiator |
+//! | 3 Data | nonce (u64 LE), ChaCha20-Poly1305 ciphertext + 16-byte tag of one frame, with bytes 0..9 as additional data | both ways, after the handshake |
+//! | 4 Reject | reason (1 not authorised, 2 unreadable handshake) | responder → initiator, in clear |
+//!
+//! Data uses snow's stateless transport mode with an explicit nonce (a counter per direction),
+//! so lost and reordered datagrams still open; a [`ReplayWindow`] drops repeats. Anything that
+//! does not authenticate is dropped and counted (`dropped_unauthenticated`), a repeat too
+//! (`dropped_replayed`); neither ever ends or resets a session. A Reject is unauthenticated by
+//! nature (the responder could not or would not talk): the initiator only believes it while
+//! its handshake is pending, where it can end nothing but the attempt, and reports it as
+//! `handshake failed: …`.
+
+use std::collections::VecDeque;
+use std::time::{Duration, SystemTime, UNIX_EPOCH};
+
+use snow::params::NoiseParams;
+use snow::{Builder, HandshakeState, StatelessTransportState};
+use thiserror::Error;
+
+use crate::replay::ReplayWindow;
+
+/// The Noise pattern without a pre-shared key.
+pub const NOISE_PATTERN: &str = "Noise_IK_25519_ChaChaPoly_BLAKE2s";
+/// The Noise pattern with a pre-shared key (mixed in after the second message's DH).
+pub const NOISE_PATTERN_PSK: &str = "Noise_IKpsk2_25519_ChaChaPoly_BLAKE2s";
+/// Length of a static key, public or private, and of a pre-shared key.
+pub const KEY_LEN: usize = 32;
+/// Bytes a sealed frame adds: the kind, the nonce and the tag.
+pub const SEAL_OVERHEAD: usize = 1 + 8 + 16;
+/// How often a pending first message is repeated.
+pub const HANDSHAKE_RETRY: Duration = Duration::from_millis(100);
+/// An initiator that heard nothing authenticated for this long starts a new handshake.
+pub const REHANDSHAKE_AFTER: Duration = Duration::from_millis(500);
+/// Largest handshake message (IK message 1: 32 + 48 + 8 + 16 bytes, plus the kind).
+const MAX_HANDSHAKE_LEN: usize = 128;
+
+const INIT: u8 = 1;
+const RESPONSE: u8 = 2;
+const DATA: u8 = 3;
+const REJECT: u8 = 4;
+
+/// A static key pair (X25519).
+#[derive(Clone, PartialEq, Eq)]
+pub struct StaticKeys {
+    /// The private key: never leaves this machine.
+    pub private: [u8; KEY_LEN],
+    /// The public key: what the peer is told.
+    pub public: [u8; KEY_LEN],
+}
+
+impl std::fmt::Debug for StaticKeys {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "StaticKeys {{ public: {}, private: … }}", to_hex(&self.public))
+    }
+}
+
+impl StaticKeys {
+    /// A fresh key pair from the operating system's random source.
+    pub fn generate() -> Result<Self, SecureError> {
+        let keys = Builder::new(params(false)).generate_keypair().map_err(noise)?;
+        Ok(Self { private: key(&keys.private)?, public: key(&keys.public)? })
+    }
+
+    /// The key pair of a private key (its public key computed from it).
+    pub fn from_private(private: [u8; KEY_LEN]) -> Result<Self, SecureError> {
+        use snow::resolvers::{CryptoResolver, DefaultResolver};
+        let mut dh = DefaultResolver
+            .resolve_dh(&snow::params::DHChoice::Curve25519)
+            .ok_or_else(|| SecureError::Noise("no X25519 implementation".into()))?;
+        dh.set(&private);
+        Ok(Self { private, public: key(dh.pubkey())? })
+    }
+}
+
+/// Which end of the handshake, and whom it trusts.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum Role {
+    /// The device: starts the handshake with the VE whose static public key this is.
+    Initiator {
+        /// The responder's static public key.
+        responder: [u8; KEY_LEN],
+    },
+    /// The VE: answers devices whose static public keys are among these.
+    Responder {
+        /// The authorised initiators' static public keys.
+        authorized: Vec<[u8; KEY_LEN]>,
+    },
+}
+
+/// What a [`SecureChannel`] needs.
+#[derive(Debug, Clone)]
+pub struct SecureConfig {
+    /// This end's static keys.
+    pub local: StaticKeys,
+    /// Its role and the keys it trusts.
+    pub role: Role,
+    /// An optional pre-shared key both ends hold.
+    pub psk: Option<[u8; KEY_LEN]>,
+}
+
+/// Why a secure channel failed.
+#[derive(Debug, Clone, PartialEq, Eq, Error)]
+pub enum SecureError {
+    /// The responder refused the handshake.
+    #[error("handshake failed: {0}")]
+    Rejected(RejectReason),
+    /// A frame was offered for sealing before the handshake finished.
+    #[error("the secure session is not established yet")]
+    NotEstablished,
+    /// A buffer is too small for what goes into it.
+    #[error("buffer of {got} bytes, {needed} needed")]
+    BufferTooSmall {
+        /// Bytes needed.
+        needed: usize,
+        /// Bytes given.
+        got: usize,
+    },
+    /// The Noise library failed (a bad key, the random source).
+    #[error("noise: {0}")]
+    Noise(String),
+}
+
+/// Why a responder refused a handshake (the Reject datagram's reason).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum RejectReason {
+    /// The initiator's key is not among the authorised ones.
+    NotAuthorized,
+    /// The first message did not decrypt: the initiator does not have this responder's
+    /// public key.
+    Unreadable,
+    /// (Found by the initiator itself.) The answer did not authenticate: the pre-shared keys
+    /// differ, or the answer was forged.
+    BadAnswer,
+}
+
+impl std::fmt::Display for RejectReason {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            RejectReason::NotAuthorized => "peer key not authorised",
+            RejectReason::Unreadable => "the peer could not read our handshake (wrong --peer-key?)",
+            RejectReason::BadAnswer => "the peer's answer did not authenticate (another --psk?)",
+        })
+    }
+}
+
+/// Counters of a [`SecureChannel`].
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct SecureStats {
+    /// Handshakes completed.
+    pub handshakes: u64,
+    /// Datagrams that did not authenticate (forged, corrupt, of an old session, or not ours).
+    pub dropped_unauthenticated: u64,
+    /// Datagrams whose nonce (or handshake timestamp) was seen before.
+    pub dropped_replayed: u64,
+    /// Handshakes the responder refused.
+    pub rejected: u64,
+    /// Datagrams sealed.
+    pub sealed: u64,
+    /// Datagrams opened.
+    pub opened: u64,
+}
+
+struct Pending {
+    state: HandshakeState,
+    init: Vec<u8>,
+    sent_at: Duration,
+}
+
+struct Established {
+    state: StatelessTransportState,
+    peer: [u8; KEY_LEN],
+    send_nonce: u64,
+    replay: ReplayWindow,
+    last_heard: Duration,
+    /// Whether the peer is known to hold these keys: always for the initiator (it read the
+    /// answer); for the responder once a datagram opened with them.
+    confirmed: bool,
+}
+
+impl Established {
+    fn new(
+        state: StatelessTransportState,
+        peer: [u8; KEY_LEN],
+        now: Duration,
+        confirmed: bool,
+    ) -> Self {
+        Self { state, peer, send_nonce: 0, replay: ReplayWindow::new(), last_heard: now, confirmed }
+    }
+}
+
+/// What a responder remembers of an initiator it answered: the timestamp of the first
+/// message it accepted and its answer (sent again to a repeat of that message).
+struct Answered {
+    peer: [u8; KEY_LEN],
+    timestamp: u64,
+    init: Vec<u8>,
+    response: Vec<u8>,
+}
+
+/// One end of an authenticated, encrypted channel; see the module docs. Sans-IO: datagrams go
+/// in with [`SecureChannel::handle_datagram`], frames are sealed with [`SecureChannel::seal`],
+/// and handshake datagrams come out of [`SecureChannel::poll_transmit`].
+pub struct SecureChannel {
+    config: SecureConfig,
+    pending: Option<Pending>,
+    established: Option<Established>,
+    /// The session before the newest handshake, kept until the peer shows it has the new
+    /// keys (its first datagram under them): until then a responder still seals with the old
+    /// keys, and both ends open with either, so nothing in flight is lost (as in WireGuard).
+    previous: Option<Established>,
+    answered: Vec<Answered>,
+    outbox: VecDeque<Vec<u8>>,
+    last_reject: Option<Duration>,
+    stats: SecureStats,
+}
+
+impl std::fmt::Debug for SecureChannel {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("SecureChannel")
+            .field("role", &self.config.role)
+            .field("established", &self.established.is_some())
+            .field("stats", &self.stats)
+            .finish_non_exhaustive()
+    }
+}
+
+impl SecureChannel {
+    /// A channel for `config`; an initiator starts its handshake at the first
+    /// [`SecureChannel::poll`].
+    pub fn new(config: SecureConfig) -> Result<Self, SecureError> {
+        // Fail on a bad key now rather than at the first datagram.
+        builder(&config)?;
+        Ok(Self {
+            config,
+            pending: None,
+            established: None,
+            previous: None,
+            answered: Vec::new(),
+            outbox: VecDeque::new(),
+            last_reject: None,
+            stats: SecureStats::default(),
+        })
+    }
+
+    /// Whether data can flow (the handshake finished).
+    pub fn is_established(&self) -> bool {
+        self.established.is_some()
+    }
+
+    /// The static public key of the peer of the established session.
+    pub fn peer_key(&self) -> Option<[u8; KEY_LEN]> {
+        self.established.as_ref().map(|e| e.peer)
+    }
+
+    /// The counters.
+    pub fn stats(&self) -> SecureStats {
+        self.stats
+    }
+
+    /// The timers at node time `now`: an initiator starts its handshake, repeats a pending
+    /// first message every [`HANDSHAKE_RETRY`], and starts over when it has heard nothing
+    /// authenticated for [`REHANDSHAKE_AFTER`].
+    pub fn poll(&mut self, now: Duration) -> Result<(), SecureError> {
+        if !matches!(self.config.role, Role::Initiator { .. }) {
+            return Ok(());
+        }
+        let stale = self
+            .established
+            .as_ref()
+            .is_some_and(|e| now.saturating_sub(e.last_heard) >= REHANDSHAKE_AFTER);
+        match &mut self.pending {
+            Some(p) if now.saturating_sub(p.sent_at) >= HANDSHAKE_RETRY => {
+                p.sent_at = now;
+                self.outbox.push_back(p.init.clone());
+            }
+            Some(_) => {}
+            None if self.established.is_none() || stale => self.start_handshake(now)?,
+            None => {}
+        }
+        Ok(())
+    }
+
+    fn start_handshake(&mut self, now: Duration) -> Result<(), SecureError> {
+        let mut state = builder(&self.config)?.build_initiator().map_err(noise)?;
+        let mut init = vec![0u8; MAX_HANDSHAKE_LEN];
+        init[0] = INIT;
+        let n =
+            state.write_message(&wall_clock_ns().to_le_bytes(), &mut init[1..]).map_err(noise)?;
+        init.truncate(1 + n);
+        self.outbox.push_back(init.clone());
+        self.pending = Some(Pending { state, init, sent_at: now });
+        Ok(())
+    }
+
+    /// The next handshake datagram to send, if any.
+    pub fn poll_transmit(&mut self) -> Option<Vec<u8>> {
+        self.outbox.pop_front()
+    }
+
+    /// Seals `frame` into `out` (`frame.len() + SEAL_OVERHEAD` bytes); returns the length.
+    pub fn seal(&mut self, frame: &[u8], out: &mut [u8]) -> Result<usize, SecureError> {
+        let current = self.established.as_mut().ok_or(SecureError::NotEstablished)?;
+        let e = match self.previous.as_mut() {
+            Some(previous) if !current.confirmed => previous,
+            _ => current,
+        };
+        let needed = frame.len() + SEAL_OVERHEAD;
+        if out.len() < needed {
+            return Err(SecureError::BufferTooSmall { needed, got: out.len() });
+        }
+        let nonce = e.send_nonce;
+        e.send_nonce += 1;
+        out[0] = DATA;
+        out[1..9].copy_from_slice(&nonce.to_le_bytes());
+        let (header, body) = out.split_at_mut(9);
+        let n = e
+            .state
+            .write_message_with_additional_data(nonce, header, frame, body)
+            .map_err(noise)?;
+        self.stats.sealed += 1;
+        Ok(9 + n)
+    }
+
+    /// One datagram that arrived at `now`: `Ok(Some(n))` when it was a data frame that opened
+    /// (the frame is `out[..n]`), `Ok(None)` for a handshake message or anything dropped (and
+    /// counted). Fails only when a pending handshake was refused
+    /// ([`SecureError::Rejected`]).
+    pub fn handle_datagram(
+        &mut self,
+        now: Duration,
+        datagram: &[u8],
+        out: &mut [u8],
+    ) -> Result<Option<usize>, SecureError> {
+        match (datagram.first().copied(), &self.config.role) {
+            (Some(DATA), _) => Ok(self.open(now, datagram, out)),
+            (Some(INIT), Role::Responder { .. }) => {
+                self.answer(now, datagram);
+                Ok(None)
+            }
+            (Some(RESPONSE), Role::Initiator { .. }) => self.finish_handshake(now, datagram),
+            (Some(REJECT), Role::Initiator { .. }) if self.pending.is_some() => {
+                let reason = match datagram.get(1) {
+                    Some(1) => RejectReason::NotAuthorized,
+                    _ => RejectReason::Unreadable,
+                };
+                // Believed only while no session is established: it ends the attempt.
+                if self.established.is_none() {
+                    self.pending = None;
+                    return Err(SecureError::Rejected(reason));
+                }
+                self.stats.dropped_unauthenticated += 1;
+                Ok(None)
+            }
+            _ => {
+                self.stats.dropped_unauthenticated += 1;
+                Ok(None)
+            }
+        }
+    }
+
+    fn open(&mut self, now: Duration, datagram: &[u8], out: &mut [u8]) -> Option<usize> {
+        if self.established.is_none()
+            || datagram.len() < SEAL_OVERHEAD
+            || out.len() + SEAL_OVERHEAD < datagram.len()
+        {
+            self.stats.dropped_unauthenticated += 1;
+            return None;
+        }
+        let nonce = u64::from_le_bytes(datagram[1..9].try_into().expect("8 bytes"));
+        let mut replayed = false;
+        for current in [true, false] {
+            let session = if current { self.established.as_mut() } else { self.previous.as_mut() };
+            let Some(e) = session else { continue };
+            match open_with(e, nonce, datagram, out) {
+                Opened::Frame(n) => {
+                    e.last_heard = now;
+                    if current {
+                        // The peer has the new keys: the old ones can go.
+                        e.confirmed = true;
+                        self.previous = None;
+                    }
+                    self.stats.opened += 1;
+                    return Some(n);
+                }
+                Opened::Replayed => replayed = true,
+                Opened::Unauthenticated => {}
+            }
+        }
+        if replayed {
+            self.stats.dropped_replayed += 1;
+        } else {
+            self.stats.dropped_unauthenticated += 1;
+        }
+        None
+    }
+
+    /// A responder's answer to a first message (module docs).
+    fn answer(&mut self, now: Duration, datagram: &[u8]) {
+        let Role::Responder { authorized } = &self.config.role else { return };
+        // A repeat of the first message we answered last: the same answer again.
+        if let Some(a) = self.answered.iter().find(|a| a.init == datagram) {
+            self.outbox.push_back(a.response.clone());
+            return;
+        }
+        let Ok(mut state) = builder(&self.config).and_then(|b| b.build_responder().map_err(noise))
+        else {
+            return;
+        };
+        let mut payload = [0u8; MAX_HANDSHAKE_LEN];
+        let Ok(n) = state.read_message(&datagram[1..], &mut payload) else {
+            self.stats.dropped_unauthenticated += 1;
+            self.reject(now, RejectReason::Unreadable);
+            return;
+        };
+        let Some(peer) = state.get_remote_static().and_then(|k| key(k).ok()) else {
+            self.stats.dropped_unauthenticated += 1;
+            return;
+        };
+        if !authorized.contains(&peer) {
+            self.stats.rejected += 1;
+            self.reject(now, RejectReason::NotAuthorized);
+            return;
+        }
+        let timestamp = match payload[..n].try_into() {
+            Ok(bytes) => u64::from_le_bytes(bytes),
+            Err(_) => {
+                self.stats.dropped_unauthenticated += 1;
+                return;
+            }
+        };
+        if self.answered.iter().any(|a| a.peer == peer && a.timestamp >= timestamp) {
+            // A captured first message played back: it starts nothing.
+            self.stats.dropped_replayed += 1;
+            return;
+        }
+        let mut response = vec![0u8; MAX_HANDSHAKE_LEN];
+        response[0] = RESPONSE;
+        let Ok(n) = state.write_message(&[], &mut response[1..]) else { return };
+        response.truncate(1 + n);
+        let Ok(transport) = state.into_stateless_transport_mode() else { return };
+        self.answered.retain(|a| a.peer != peer);
+        self.answered.push(Answered {
+            peer,
+            timestamp,
+            init: datagram.to_vec(),
+            response: response.clone(),
+        });
+        self.outbox.push_back(response);
+        let old = self.established.replace(Established::new(transport, peer, now, false));
+        // (A session its initiator never confirmed is not worth keeping.)
+        self.previous = old.filter(|o| o.confirmed && o.peer == peer);
+        self.stats.handshakes += 1;
+    }
+
+    /// Queues a Reject, at most one per [`HANDSHAKE_RETRY`] (a flood of bad first messages
+    /// gets few answers).
+    fn reject(&mut self, now: Duration, reason: RejectReason) {
+        if self.last_reject.is_some_and(|t| now.saturating_sub(t) < HANDSHAKE_RETRY) {
+            return;
+        }
+        self.last_reject = Some(now);
+        let code = match reason {
+            RejectReason::NotAuthorized => 1,
+            RejectReason::Unreadable | RejectReason::BadAnswer => 2,
+        };
+        self.outbox.push_back(vec![REJECT, code]);
+    }
+
+    /// An initiator reads the answer to its pending first message. One that does not
+    /// authenticate ends the attempt with [`RejectReason::BadAnswer`] while no session is
+    /// established (as a Reject would), and is dropped otherwise.
+    fn finish_handshake(
+        &mut self,
+        now: Duration,
+        datagram: &[u8],
+    ) -> Result<Option<usize>, SecureError> {
+        let Some(mut pending) = self.pending.take() else {
+            self.stats.dropped_unauthenticated += 1;
+            return Ok(None);
+        };
+        let mut payload = [0u8; MAX_HANDSHAKE_LEN];
+        if pending.state.read_message(&datagram[1..], &mut payload).is_err() {
+            self.stats.dropped_unauthenticated += 1;
+            if self.established.is_none() {
+                return Err(SecureError::Rejected(RejectReason::BadAnswer));
+            }
+            // (A failed read spends the handshake state: a re-handshake starts over.)
+            self.start_handshake(now)?;
+            return Ok(None);
+        }
+        let Role::Initiator { responder } = self.config.role else { return Ok(None) };
+        let transport = pending.state.into_stateless_transport_mode().map_err(noise)?;
+        let old = self.established.replace(Established::new(transport, responder, now, true));
+        // Kept to open what the responder still seals with it until it hears us on the new.
+        self.previous = old;
+        self.stats.handshakes += 1;
+        Ok(None)
+    }
+}
+
+enum Opened {
+    Frame(usize),
+    Replayed,
+    Unauthenticated,
+}
+
+/// Opens a data datagram with session `e`'s keys (its replay window first).
+fn open_with(e: &mut Established, nonce: u64, datagram: &[u8], out: &mut [u8]) -> Opened {
+    if !e.replay.is_new(nonce) {
+        return Opened::Replayed;
+    }
+    let (header, body) = datagram.split_at(9);
+    match e.state.read_message_with_additional_data(nonce, header, body, out) {
+        Ok(n) => {
+            e.replay.accept(nonce);
+            Opened::Frame(n)
+        }
+        Err(_) => Opened::Unauthenticated,
+    }
+}
+
+fn params(psk: bool) -> NoiseParams {
+    let pattern = if psk { NOISE_PATTERN_PSK } else { NOISE_PATTERN };
+    pattern.parse().expect("a valid Noise pattern")
+}
+
+fn builder(config: &SecureConfig) -> Result<Builder<'_>, SecureError> {
+    let mut b = Builder::new(params(config.psk.is_some()))
+        .local_private_key(&config.local.private)
+        .map_err(noise)?;
+    if let Role::Initiator { responder } = &config.role {
+        b = b.remote_public_key(responder).map_err(noise)?;
+    }
+    if let Some(psk) = &config.psk {
+        b = b.psk(2, psk).map_err(noise)?;
+    }
+    Ok(b)
+}
+
+fn noise(e: snow::Error) -> SecureError {
+    SecureError::Noise(e.to_string())
+}
+
+fn key(bytes: &[u8]) -> Result<[u8; KEY_LEN], SecureError> {
+    bytes.try_into().map_err(|_| SecureError::Noise(format!("a key of {} bytes", bytes.len())))
+}
+
+/// Nanoseconds since the Unix epoch (the first message's timestamp).
+fn wall_clock_ns() -> u64 {
+    SystemTime::now().duration_since(UNIX_EPOCH).map_or(0, |d| d.as_nanos() as u64)
+}
+
+/// `bytes` as lowercase hex.
+pub fn to_hex(bytes: &[u8]) -> String {
+    bytes.iter().map(|b| format!("{b:02x}")).collect()
+}
+
+/// A key from 64 hex digits (surrounding whitespace ignored).
+pub fn key_from_hex(text: &str) -> Result<[u8; KEY_LEN], String> {
+    let text = text.trim();
+    if text.len() != 2 * KEY_LEN || !text.bytes().all(|b| b.is_ascii_hexdigit()) {
+        return Err(format!("a key is {} hex digits, got {:?}", 2 * KEY_LEN, shorten(text)));
+    }
+    let mut out = [0u8; KEY_LEN];
+    for (i, o) in out.iter_mut().enumerate() {
+        *o = u8::from_str_radix(&text[2 * i..2 * i + 2], 16).expect("checked hex");
+    }
+    Ok(out)
+}
+
+fn shorten(text: &str) -> String {
+    text.chars().take(20).collect()
+}

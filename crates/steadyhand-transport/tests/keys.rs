@@ -1,0 +1,62 @@
+//! Key files as `steadyhand keygen` writes them and the nodes read them: private key mode
+//! 0600, public key beside it, a readable-by-others private key refused, nothing overwritten.
+
+use std::path::PathBuf;
+
+use steadyhand_transport::keys::{
+    public_key_path, read_private_key, read_public_key, write_key_pair,
+};
+use steadyhand_transport::secure::to_hex;
+
+fn scratch(name: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("steadyhand-keys-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    dir
+}
+
+#[test]
+fn a_written_key_pair_reads_back_and_the_public_key_follows_from_the_private_one() {
+    let dir = scratch("pair");
+    let path = dir.join("device");
+    let keys = write_key_pair(&path).unwrap();
+    #[cfg(unix)]
+    {
+        use std::os::unix::fs::PermissionsExt;
+        let mode = std::fs::metadata(&path).unwrap().permissions().mode() & 0o777;
+        assert_eq!(mode, 0o600, "the private key is its owner's alone");
+    }
+    let read = read_private_key(&path).unwrap();
+    assert_eq!(read, keys);
+    let pub_path = public_key_path(&path);
+    assert_eq!(pub_path, dir.join("device.pub"));
+    assert_eq!(read_public_key(pub_path.to_str().unwrap()).unwrap(), keys.public);
+    assert_eq!(read_public_key(&to_hex(&keys.public)).unwrap(), keys.public, "or in hex");
+    let e = write_key_pair(&path).unwrap_err();
+    assert!(e.ends_with("exists; remove it first (keys are never overwritten)"), "{e}");
+}
+
+#[cfg(unix)]
+#[test]
+fn a_private_key_others_can_read_is_refused() {
+    use std::os::unix::fs::PermissionsExt;
+    let dir = scratch("mode");
+    let path = dir.join("ve");
+    write_key_pair(&path).unwrap();
+    std::fs::set_permissions(&path, std::fs::Permissions::from_mode(0o644)).unwrap();
+    let e = read_private_key(&path).unwrap_err();
+    assert!(e.starts_with("refusing to read private key"), "{e}");
+    assert!(e.contains("mode 0644 lets others read it (chmod 600"), "{e}");
+}
+
+#[test]
+fn bad_key_text_is_a_one_line_error() {
+    let e = read_public_key("not-a-file-nor-a-key").unwrap_err();
+    assert!(e.contains("no such file, and not a key: a key is 64 hex digits"), "{e}");
+    let dir = scratch("bad");
+    let path = dir.join("short.pub");
+    std::fs::write(&path, "abcd\n").unwrap();
+    let e = read_public_key(path.to_str().unwrap()).unwrap_err();
+    assert!(e.contains("a key is 64 hex digits"), "{e}");
+    assert!(!e.contains('\n'));
+}

@@ -1,0 +1,342 @@
+//! The secure channel: a Noise IK handshake and sealed frames between two ends, over an
+//! in-process link and over UDP on 127.0.0.1; forged, replayed and wrongly keyed datagrams are
+//! dropped and counted, never accepted; a wrong key is a clear error within a second.
+
+use std::time::{Duration, Instant};
+
+use steadyhand_transport::secure::{RejectReason, Role, SecureChannel, SecureConfig, StaticKeys};
+use steadyhand_transport::{InProcessLink, Link, LinkError, SecureLink, UdpLink};
+
+fn keys() -> StaticKeys {
+    StaticKeys::generate().unwrap()
+}
+
+fn ms(k: u64) -> Duration {
+    Duration::from_millis(k)
+}
+
+/// A device (initiator) and VE (responder) channel that trust each other.
+fn pair() -> (SecureChannel, SecureChannel, StaticKeys, StaticKeys) {
+    let (device, ve) = (keys(), keys());
+    let d = SecureChannel::new(SecureConfig {
+        local: device.clone(),
+        role: Role::Initiator { responder: ve.public },
+        psk: None,
+    })
+    .unwrap();
+    let v = SecureChannel::new(SecureConfig {
+        local: ve.clone(),
+        role: Role::Responder { authorized: vec![device.public] },
+        psk: None,
+    })
+    .unwrap();
+    (d, v, device, ve)
+}
+
+/// Moves every handshake datagram queued at `from` into `to` (at time `now`).
+fn deliver(from: &mut SecureChannel, to: &mut SecureChannel, now: Duration) -> Vec<Vec<u8>> {
+    let mut sent = Vec::new();
+    while let Some(d) = from.poll_transmit() {
+        let mut out = [0u8; 256];
+        assert_eq!(to.handle_datagram(now, &d, &mut out).unwrap(), None);
+        sent.push(d);
+    }
+    sent
+}
+
+fn handshake(d: &mut SecureChannel, v: &mut SecureChannel) {
+    d.poll(ms(0)).unwrap();
+    deliver(d, v, ms(1));
+    deliver(v, d, ms(2));
+    assert!(d.is_established() && v.is_established());
+}
+
+fn seal(ch: &mut SecureChannel, frame: &[u8]) -> Vec<u8> {
+    let mut out = [0u8; 256];
+    let n = ch.seal(frame, &mut out).unwrap();
+    out[..n].to_vec()
+}
+
+fn open(ch: &mut SecureChannel, datagram: &[u8]) -> Option<Vec<u8>> {
+    let mut out = [0u8; 256];
+    ch.handle_datagram(ms(3), datagram, &mut out).unwrap().map(|n| out[..n].to_vec())
+}
+
+#[test]
+fn both_ends_agree_and_frames_open_in_any_order_exactly_once() {
+    let (mut d, mut v, device, ve) = pair();
+    handshake(&mut d, &mut v);
+    assert_eq!(v.peer_key(), Some(device.public), "the VE knows whom it talks to");
+    assert_eq!(d.peer_key(), Some(ve.public));
+    let sealed: Vec<Vec<u8>> = (0..5u8).map(|i| seal(&mut d, &[i; 40])).collect();
+    assert!(sealed.iter().all(|s| s[9..].iter().take(40).ne(&[0u8; 40])), "encrypted");
+    // Reordered: each opens, once.
+    for i in [3usize, 0, 4, 1, 2] {
+        assert_eq!(open(&mut v, &sealed[i]), Some(vec![i as u8; 40]));
+    }
+    for s in &sealed {
+        assert_eq!(open(&mut v, s), None, "a replay");
+    }
+    assert_eq!(v.stats().dropped_replayed, 5);
+    // And back.
+    let reply = seal(&mut v, b"force");
+    assert_eq!(open(&mut d, &reply), Some(b"force".to_vec()));
+}
+
+#[test]
+fn forged_and_altered_datagrams_are_dropped_and_counted() {
+    let (mut d, mut v, ..) = pair();
+    handshake(&mut d, &mut v);
+    let good = seal(&mut d, b"x_h = 0.1 m");
+    for i in 0..good.len() {
+        let mut bad = good.clone();
+        bad[i] ^= 0x40;
+        assert_eq!(open(&mut v, &bad), None, "byte {i} altered");
+    }
+    // A frame an attacker sealed with keys of its own (another session).
+    let (mut other_d, mut other_v, ..) = pair();
+    handshake(&mut other_d, &mut other_v);
+    assert_eq!(open(&mut v, &seal(&mut other_d, b"push!")), None);
+    assert_eq!(open(&mut v, b""), None);
+    assert_eq!(open(&mut v, &[3, 0, 0]), None);
+    assert_eq!(v.stats().dropped_unauthenticated as usize, good.len() + 3);
+    // The genuine frame still opens: nothing burned its nonce.
+    assert_eq!(open(&mut v, &good), Some(b"x_h = 0.1 m".to_vec()));
+    assert_eq!(v.stats().handshakes, 1, "nothing reset the session");
+}
+
+#[test]
+fn a_replayed_handshake_starts_nothing_and_a_new_one_replaces_the_session() {
+    let (mut d, mut v, device, ve) = pair();
+    d.poll(ms(0)).unwrap();
+    let init = deliver(&mut d, &mut v, ms(1));
+    deliver(&mut v, &mut d, ms(2));
+    let old = seal(&mut d, b"old");
+    assert_eq!(open(&mut v, &old), Some(b"old".to_vec()));
+    // The device restarts (new channel, same keys) and handshakes again.
+    let mut d2 = SecureChannel::new(SecureConfig {
+        local: device.clone(),
+        role: Role::Initiator { responder: ve.public },
+        psk: None,
+    })
+    .unwrap();
+    std::thread::sleep(Duration::from_millis(2)); // a later clock in its first message
+    handshake(&mut d2, &mut v);
+    assert_eq!(v.stats().handshakes, 2);
+    assert_eq!(open(&mut v, &seal(&mut d2, b"new")), Some(b"new".to_vec()));
+    assert_eq!(open(&mut v, &seal(&mut d, b"stale")), None, "the old session's keys are gone");
+    // The first session's captured handshake, played back: no new session.
+    let mut out = [0u8; 256];
+    assert_eq!(v.handle_datagram(ms(9), &init[0], &mut out).unwrap(), None);
+    assert_eq!(v.stats().handshakes, 2);
+    assert_eq!(v.stats().dropped_replayed, 1);
+    assert_eq!(v.poll_transmit(), None, "and no answer");
+}
+
+#[test]
+fn a_lost_answer_is_repeated_and_the_handshake_completes() {
+    let (mut d, mut v, ..) = pair();
+    d.poll(ms(0)).unwrap();
+    deliver(&mut d, &mut v, ms(1));
+    while v.poll_transmit().is_some() {} // the answer is lost
+    d.poll(ms(50)).unwrap();
+    assert!(d.poll_transmit().is_none(), "not yet due");
+    d.poll(ms(100)).unwrap();
+    deliver(&mut d, &mut v, ms(101)); // the same first message again …
+    deliver(&mut v, &mut d, ms(102)); // … gets the same answer
+    assert!(d.is_established());
+    assert_eq!(v.stats().handshakes, 1, "one session, not two");
+    assert_eq!(open(&mut v, &seal(&mut d, b"hi")), Some(b"hi".to_vec()));
+}
+
+#[test]
+fn a_device_key_the_ve_does_not_know_is_refused_with_the_reason() {
+    let ve = keys();
+    let stranger = keys();
+    let mut d = SecureChannel::new(SecureConfig {
+        local: stranger,
+        role: Role::Initiator { responder: ve.public },
+        psk: None,
+    })
+    .unwrap();
+    let mut v = SecureChannel::new(SecureConfig {
+        local: ve,
+        role: Role::Responder { authorized: vec![keys().public] },
+        psk: None,
+    })
+    .unwrap();
+    d.poll(ms(0)).unwrap();
+    deliver(&mut d, &mut v, ms(1));
+    assert!(!v.is_established());
+    assert_eq!(v.stats().rejected, 1);
+    let reject = v.poll_transmit().expect("a Reject");
+    let mut out = [0u8; 256];
+    let e = d.handle_datagram(ms(2), &reject, &mut out).unwrap_err();
+    assert_eq!(e.to_string(), "handshake failed: peer key not authorised");
+    assert!(matches!(e, steadyhand_transport::SecureError::Rejected(RejectReason::NotAuthorized)));
+}
+
+#[test]
+fn a_wrong_ve_key_or_psk_is_refused_as_unreadable() {
+    let (device, ve) = (keys(), keys());
+    let authorized = vec![device.public];
+    for (responder, psk_d, psk_v) in
+        [(keys().public, None, None), (ve.public, Some([1u8; 32]), Some([2u8; 32]))]
+    {
+        let mut d = SecureChannel::new(SecureConfig {
+            local: device.clone(),
+            role: Role::Initiator { responder },
+            psk: psk_d,
+        })
+        .unwrap();
+        let mut v = SecureChannel::new(SecureConfig {
+            local: ve.clone(),
+            role: Role::Responder { authorized: authorized.clone() },
+            psk: psk_v,
+        })
+        .unwrap();
+        d.poll(ms(0)).unwrap();
+        deliver(&mut d, &mut v, ms(1));
+        // The VE's Reject (it cannot read a message for another key), or its answer, which
+        // the device cannot read with another pre-shared key.
+        let reply = v.poll_transmit().expect("a reply");
+        let mut out = [0u8; 256];
+        let e = d.handle_datagram(ms(2), &reply, &mut out).unwrap_err().to_string();
+        let expected = match psk_d {
+            None => "handshake failed: the peer could not read our handshake (wrong --peer-key?)",
+            Some(_) => "handshake failed: the peer's answer did not authenticate (another --psk?)",
+        };
+        assert_eq!(e, expected);
+        assert!(!d.is_established());
+    }
+}
+
+#[test]
+fn a_reject_cannot_end_an_established_session() {
+    let (mut d, mut v, ..) = pair();
+    handshake(&mut d, &mut v);
+    // The device re-handshakes after silence; a forged Reject arrives meanwhile.
+    d.poll(ms(600)).unwrap();
+    assert!(d.poll_transmit().is_some(), "a new first message after 500 ms of silence");
+    let mut out = [0u8; 256];
+    assert_eq!(d.handle_datagram(ms(601), &[4, 1], &mut out).unwrap(), None);
+    assert!(d.is_established(), "still established");
+}
+
+/// The ends of a secure link pair over `a` and `b`, device first.
+fn links<L: Link>(a: L, b: L) -> (SecureLink<L>, SecureLink<L>) {
+    let (d, v, ..) = pair();
+    (SecureLink::new(a, d), SecureLink::new(b, v))
+}
+
+/// Sends `frame` from `tx` until `rx` gets it (the handshake runs meanwhile), within 2 s.
+fn exchange<L: Link>(tx: &mut SecureLink<L>, rx: &mut SecureLink<L>, frame: &[u8]) -> Vec<u8> {
+    let deadline = Instant::now() + Duration::from_secs(2);
+    let mut buf = [0u8; 256];
+    loop {
+        tx.send(frame).unwrap();
+        let _ = tx.try_recv(&mut buf).unwrap();
+        if let Some(n) = rx.recv_timeout(&mut buf, Duration::from_millis(5)).unwrap() {
+            return buf[..n].to_vec();
+        }
+        assert!(Instant::now() < deadline, "no frame through the secure link within 2 s");
+    }
+}
+
+#[test]
+fn secure_links_carry_frames_over_an_in_process_pair_and_over_udp() {
+    let (a, b) = InProcessLink::pair();
+    let (mut d, mut v) = links(a, b);
+    assert_eq!(exchange(&mut d, &mut v, b"state"), b"state");
+    assert_eq!(exchange(&mut v, &mut d, b"force"), b"force");
+    assert!(d.dropped_before_handshake() >= 1, "the first frame went before the handshake");
+
+    let sa = std::net::UdpSocket::bind("127.0.0.1:0").unwrap();
+    let sb = std::net::UdpSocket::bind("127.0.0.1:0").unwrap();
+    let (aa, ab) = (sa.local_addr().unwrap(), sb.local_addr().unwrap());
+    let (mut d, mut v) =
+        links(UdpLink::from_socket(sa, ab).unwrap(), UdpLink::from_socket(sb, aa).unwrap());
+    assert_eq!(exchange(&mut d, &mut v, b"state"), b"state");
+    assert_eq!(exchange(&mut v, &mut d, b"force"), b"force");
+    assert_eq!(v.secure_stats().handshakes, 1);
+}
+
+#[test]
+fn a_refused_secure_link_fails_within_a_second_with_the_reason() {
+    let (a, b) = InProcessLink::pair();
+    let ve = keys();
+    let d = SecureChannel::new(SecureConfig {
+        local: keys(),
+        role: Role::Initiator { responder: ve.public },
+        psk: None,
+    })
+    .unwrap();
+    let v = SecureChannel::new(SecureConfig {
+        local: ve,
+        role: Role::Responder { authorized: vec![keys().public] },
+        psk: None,
+    })
+    .unwrap();
+    let (mut d, mut v) = (SecureLink::new(a, d), SecureLink::new(b, v));
+    let start = Instant::now();
+    let mut buf = [0u8; 256];
+    let e = loop {
+        d.send(b"state").unwrap();
+        let _ = v.try_recv(&mut buf).unwrap();
+        match d.try_recv(&mut buf) {
+            Err(e) => break e,
+            Ok(_) => assert!(start.elapsed() < Duration::from_secs(1), "no error within 1 s"),
+        }
+    };
+    assert!(matches!(e, LinkError::Secure(_)), "{e:?}");
+    assert_eq!(e.to_string(), "handshake failed: peer key not authorised");
+    assert!(!e.is_transient());
+}
+
+#[test]
+fn after_the_ve_restarts_the_device_handshakes_again_once_it_heard_nothing_for_500_ms() {
+    let (mut d, mut v, device, ve) = pair();
+    handshake(&mut d, &mut v);
+    // The VE process restarts: same keys, no session.
+    let mut v2 = SecureChannel::new(SecureConfig {
+        local: ve,
+        role: Role::Responder { authorized: vec![device.public] },
+        psk: None,
+    })
+    .unwrap();
+    assert_eq!(open(&mut v2, &seal(&mut d, b"old keys")), None, "the old session is gone");
+    d.poll(ms(400)).unwrap();
+    assert!(d.poll_transmit().is_none(), "heard from within 500 ms: no new handshake yet");
+    d.poll(ms(502)).unwrap();
+    deliver(&mut d, &mut v2, ms(503));
+    deliver(&mut v2, &mut d, ms(504));
+    assert_eq!(open(&mut v2, &seal(&mut d, b"new keys")), Some(b"new keys".to_vec()));
+    assert_eq!(d.stats().handshakes, 2);
+}
+
+#[test]
+fn a_re_handshake_loses_nothing_in_flight_either_way() {
+    let (mut d, mut v, ..) = pair();
+    handshake(&mut d, &mut v);
+    assert_eq!(open(&mut v, &seal(&mut d, b"confirm")), Some(b"confirm".to_vec()));
+    // Silence: the device starts a new handshake; the VE answers and switches, but the device
+    // has not read the answer yet: both still seal with the old keys meanwhile.
+    d.poll(ms(600)).unwrap();
+    deliver(&mut d, &mut v, ms(601));
+    let answer: Vec<Vec<u8>> = std::iter::from_fn(|| v.poll_transmit()).collect();
+    let from_device = seal(&mut d, b"old keys, device");
+    let from_ve = seal(&mut v, b"old keys, ve");
+    assert_eq!(open(&mut v, &from_device), Some(b"old keys, device".to_vec()));
+    let mut out = [0u8; 256];
+    for a in &answer {
+        d.handle_datagram(ms(602), a, &mut out).unwrap();
+    }
+    assert_eq!(d.stats().handshakes, 2);
+    assert_eq!(open(&mut d, &from_ve), Some(b"old keys, ve".to_vec()), "sealed before the switch");
+    // The device speaks with the new keys; from then on the old ones are gone on both ends.
+    assert_eq!(open(&mut v, &seal(&mut d, b"new")), Some(b"new".to_vec()));
+    assert_eq!(open(&mut d, &seal(&mut v, b"new too")), Some(b"new too".to_vec()));
+    assert_eq!(open(&mut v, &from_device), None, "its keys are gone");
+    assert_eq!(v.stats().dropped_unauthenticated, 1, "only that late repeat");
+    assert_eq!(d.stats().dropped_unauthenticated, 0);
+}
