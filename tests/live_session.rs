@@ -172,15 +172,14 @@ fn a_device_whose_key_the_ve_does_not_know_is_told_so_at_once() {
     serve.extend(strings(&["--peer-key", &format!("{dev_key}.pub")]));
     serve.extend(ends.serve);
     let ve = spawn(&serve);
+    // It would wait a minute for a VE that says nothing; the refusal ends it long before the
+    // 20 s this test waits (a silent timeout would be killed and give no such message).
     let mut device = strings(&["device", "--duration", "3", "--json", "--key", &stranger]);
-    device.extend(strings(&["--peer-key", &format!("{ve_key}.pub")]));
+    device.extend(strings(&["--peer-key", &format!("{ve_key}.pub"), "--wait-for-peer", "60"]));
     device.extend(ends.device);
-    let start = Instant::now();
     let (ok, _, err) = finish(spawn(&device), Duration::from_secs(20));
-    let took = start.elapsed();
     assert!(!ok, "the device must fail");
     assert!(err.contains("handshake failed: peer key not authorised"), "{err}");
-    assert!(took < Duration::from_secs(3), "told within a second of starting, took {took:?}");
     let (ok, out, err) = finish(ve, Duration::from_secs(20));
     let ve = report(ok, &out, &err);
     assert!(ve["packets"]["peers_refused"].as_u64().unwrap() >= 1, "{ve}");

@@ -309,8 +309,14 @@ fn print_report(args: &DemoArgs, r: &Value) {
         ("  malformed", "dropped_malformed"),
         ("stale (newest wins)", "dropped_stale"),
         ("duplicate", "dropped_duplicate"),
+        ("too far ahead", "dropped_too_far"),
     ] {
         println!("    {label:<22} {:>11} {:>16}", t(&dev[key]), t(&ve[key]));
+    }
+    if dev["authenticated"] == true {
+        println!("  authenticated            yes (Noise IK, sealed datagrams)");
+    } else {
+        println!("  authenticated            no: clear text (serve/device take --key/--peer-key)");
     }
     let rtt = &r["rtt_ms"];
     println!(

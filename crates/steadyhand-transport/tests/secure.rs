@@ -262,7 +262,7 @@ fn secure_links_carry_frames_over_an_in_process_pair_and_over_udp() {
 }
 
 #[test]
-fn a_refused_secure_link_fails_within_a_second_with_the_reason() {
+fn a_refused_secure_link_fails_at_the_first_answer_with_the_reason() {
     let (a, b) = InProcessLink::pair();
     let ve = keys();
     let d = SecureChannel::new(SecureConfig {
@@ -278,16 +278,11 @@ fn a_refused_secure_link_fails_within_a_second_with_the_reason() {
     })
     .unwrap();
     let (mut d, mut v) = (SecureLink::new(a, d), SecureLink::new(b, v));
-    let start = Instant::now();
+    // No waiting for a timeout: the refusal is the answer to the first message itself.
     let mut buf = [0u8; 256];
-    let e = loop {
-        d.send(b"state").unwrap();
-        let _ = v.try_recv(&mut buf).unwrap();
-        match d.try_recv(&mut buf) {
-            Err(e) => break e,
-            Ok(_) => assert!(start.elapsed() < Duration::from_secs(1), "no error within 1 s"),
-        }
-    };
+    d.send(b"state").unwrap(); // sends the first message (the frame waits for the handshake)
+    assert_eq!(v.try_recv(&mut buf).unwrap(), None, "the VE refuses it");
+    let e = d.try_recv(&mut buf).unwrap_err();
     assert!(matches!(e, LinkError::Secure(_)), "{e:?}");
     assert_eq!(e.to_string(), "handshake failed: peer key not authorised");
     assert!(!e.is_transient());
