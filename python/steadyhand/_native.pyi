@@ -236,6 +236,9 @@ class EnvironmentNode:
         service: str = "steadyhand",
         delay: float = 0.0,
         record: str | None = None,
+        key: str | None = None,
+        peer_key: str | Sequence[str] | None = None,
+        psk: str | None = None,
     ) -> None: ...
     def step(self, now: float) -> dict[str, Any]: ...
     def peer_left(self) -> bool: ...
@@ -258,6 +261,9 @@ class DeviceNode:
         watchdog_ramp: float = 0.2,
         record: str | None = None,
         user: int | None = None,
+        key: str | None = None,
+        peer_key: str | None = None,
+        psk: str | None = None,
     ) -> None: ...
     def handshake(self, now: float) -> bool: ...
     def step(self, now: float) -> dict[str, Any]: ...

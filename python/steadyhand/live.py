@@ -150,10 +150,26 @@ class VirtualEnvironment:
         return self._ve.penetration
 
 
+def _path(p: str | os.PathLike[str] | None) -> str | None:
+    return None if p is None else os.fspath(p)
+
+
+def _peer_keys(
+    keys: str | os.PathLike[str] | Sequence[str | os.PathLike[str]] | None,
+) -> str | list[str] | None:
+    if keys is None or isinstance(keys, (str, os.PathLike)):
+        return _path(keys)
+    return [os.fspath(k) for k in keys]
+
+
 class EnvironmentNode:
     """The Rust VE node (VE half + VE + session handshake, driven over its link by the
     runtime's host); call :meth:`step` once per tick from your own loop with a monotonic time
-    in seconds."""
+    in seconds.
+
+    With ``key`` (this node's private key file, from ``steadyhand keygen``) and ``peer_key``
+    (the device's public key: a file or hex, or a list of them, one per device it lets in),
+    every UDP datagram is sealed and authenticated; ``psk`` adds a pre-shared key file."""
 
     def __init__(
         self,
@@ -166,6 +182,9 @@ class EnvironmentNode:
         service: str = "steadyhand",
         delay: float = 0.0,
         record: str | os.PathLike[str] | None = None,
+        key: str | os.PathLike[str] | None = None,
+        peer_key: str | os.PathLike[str] | Sequence[str | os.PathLike[str]] | None = None,
+        psk: str | os.PathLike[str] | None = None,
     ) -> None:
         self._node = _native.EnvironmentNode(
             _scenario_data(scenario),
@@ -176,6 +195,9 @@ class EnvironmentNode:
             service=service,
             delay=delay,
             record=None if record is None else os.fspath(record),
+            key=_path(key),
+            peer_key=_peer_keys(peer_key),
+            psk=_path(psk),
         )
 
     def step(self, now: float) -> dict[str, Any]:
@@ -207,7 +229,11 @@ class DeviceNode:
     shared scenario it is required, and the device is that user: their device, model,
     operator and τ1, and over iceoryx2 the service ``{service}/user{i}``. A VE that cannot
     seat the device (``server full: 2 users``, a taken or missing user) makes
-    :meth:`handshake` raise ``ConnectionRefusedError`` (an ``OSError``) with its reason."""
+    :meth:`handshake` raise ``ConnectionRefusedError`` (an ``OSError``) with its reason.
+
+    ``key`` / ``peer_key`` (the VE's public key) / ``psk`` seal every UDP datagram as for
+    :class:`EnvironmentNode`; a VE that does not know this device's key makes
+    :meth:`handshake` raise ``OSError`` ("handshake failed: peer key not authorised")."""
 
     def __init__(
         self,
@@ -224,6 +250,9 @@ class DeviceNode:
         watchdog_ramp: float = 0.2,
         record: str | os.PathLike[str] | None = None,
         user: int | None = None,
+        key: str | os.PathLike[str] | None = None,
+        peer_key: str | os.PathLike[str] | None = None,
+        psk: str | os.PathLike[str] | None = None,
     ) -> None:
         self._node = _native.DeviceNode(
             _scenario_data(scenario),
@@ -238,6 +267,9 @@ class DeviceNode:
             watchdog_ramp=watchdog_ramp,
             record=None if record is None else os.fspath(record),
             user=user,
+            key=_path(key),
+            peer_key=_path(peer_key),
+            psk=_path(psk),
         )
 
     def handshake(self, now: float) -> bool:

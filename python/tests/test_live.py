@@ -251,3 +251,55 @@ def test_rust_environment_node_from_python_against_a_rust_device(
     assert steadyhand_bin.is_file() and os.access(steadyhand_bin, os.X_OK), (
         f"the device ran from {steadyhand_bin}, which must be an executable file ($STEADYHAND_BIN)"
     )
+
+
+def _keygen(bin_path: Path, out: Path) -> Path:
+    subprocess.run([str(bin_path), "keygen", "--out", str(out)], check=True, capture_output=True)
+    return out
+
+
+def test_python_nodes_with_keys_talk_sealed_and_refuse_a_key_they_do_not_know(
+    steadyhand_bin: Path, tmp_path: Path
+) -> None:
+    ve_key = _keygen(steadyhand_bin, tmp_path / "ve")
+    dev_key = _keygen(steadyhand_bin, tmp_path / "device")
+    stranger = _keygen(steadyhand_bin, tmp_path / "stranger")
+    ve_port, dev_port = _free_port(), _free_port()
+    ve = sh.EnvironmentNode(
+        "fig4", bind=f"127.0.0.1:{ve_port}", peer=f"127.0.0.1:{dev_port}",
+        key=ve_key, peer_key=[tmp_path / "device.pub"],
+    )
+    device = sh.DeviceNode(
+        "fig4", bind=f"127.0.0.1:{dev_port}", peer=f"127.0.0.1:{ve_port}",
+        key=dev_key, peer_key=tmp_path / "ve.pub",
+    )
+    for k in range(2000):
+        now = k * 0.001
+        if k < 1000:
+            device.handshake(now)
+        else:
+            device.step(now)
+        ve.step(now)
+        time.sleep(0.0002)
+    assert ve.stats()["states_received"] > 500, ve.stats()
+    device.finish(2.0)
+    ve.finish(2.0)
+
+    # A device whose key the VE does not know: the handshake itself fails, with the reason.
+    ve_port, dev_port = _free_port(), _free_port()
+    ve = sh.EnvironmentNode(
+        "fig4", bind=f"127.0.0.1:{ve_port}", peer=f"127.0.0.1:{dev_port}",
+        key=ve_key, peer_key=tmp_path / "device.pub",
+    )
+    intruder = sh.DeviceNode(
+        "fig4", bind=f"127.0.0.1:{dev_port}", peer=f"127.0.0.1:{ve_port}",
+        key=stranger, peer_key=tmp_path / "ve.pub",
+    )
+    with pytest.raises(OSError, match="handshake failed: peer key not authorised"):
+        for k in range(2000):
+            intruder.handshake(k * 0.001)
+            ve.step(k * 0.001)
+            time.sleep(0.0002)
+    assert ve.stats()["peer_joins"] == 0
+    with pytest.raises(sh.Error, match="key needs peer_key"):
+        sh.DeviceNode("fig4", bind="127.0.0.1:9", peer="127.0.0.1:8", key=dev_key)

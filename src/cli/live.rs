@@ -9,10 +9,10 @@ use clap::{Args, ValueEnum};
 use serde::Serialize;
 use steadyhand::record::SessionInfo;
 use steadyhand::runtime::host::{LinkSpec, Transport as HostTransport};
-use steadyhand::transport::keys::{read_private_key, read_psk, read_public_key};
+use steadyhand::transport::keys::secure_config;
 use steadyhand::transport::{
     DecodeErrorCounts, EmulatorConfig, EmulatorStats, EndpointStats, Jitter, LinkStats, Loss,
-    SecureConfig, SecureRole, ShmRole,
+    SecureConfig, ShmRole,
 };
 use steadyhand::{CompensatorKind, DelayProfile, Scenario};
 
@@ -182,25 +182,9 @@ impl LiveArgs {
     /// iceoryx2) and the emulator on what this node sends.
     /// The secure channel of `--key` / `--peer-key` / `--psk`, if asked for: the device
     /// initiates to its VE's key, the VE answers the devices whose keys it was given.
-    pub fn security(&self, role: Role) -> Result<Option<SecureConfig>, Box<dyn std::error::Error>> {
-        let key = match (&self.key, self.peer_key.is_empty()) {
-            (None, true) => return Ok(None),
-            (None, false) => return Err("--peer-key needs --key (this node's private key)".into()),
-            (Some(_), true) => return Err("--key needs --peer-key (the peer's public key)".into()),
-            (Some(key), false) => key,
-        };
-        let local = read_private_key(key)?;
-        let peers =
-            self.peer_key.iter().map(|k| read_public_key(k)).collect::<Result<Vec<_>, _>>()?;
-        let role = match (role, peers.as_slice()) {
-            (Role::Device, [responder]) => SecureRole::Initiator { responder: *responder },
-            (Role::Device, _) => {
-                return Err("--peer-key: a device has one VE (give it once)".into());
-            }
-            (Role::Environment, _) => SecureRole::Responder { authorized: peers },
-        };
-        let psk = self.psk.as_deref().map(read_psk).transpose()?;
-        Ok(Some(SecureConfig { local, role, psk }))
+    pub fn security(&self, role: Role) -> Result<Option<SecureConfig>, String> {
+        let initiator = role == Role::Device;
+        secure_config(initiator, self.key.as_deref(), &self.peer_key, self.psk.as_deref())
     }
 
     /// The UDP address `role` binds and its peer's: `--bind` and `--peer`, or the defaults

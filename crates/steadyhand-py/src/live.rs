@@ -609,8 +609,36 @@ impl VirtualEnvironment {
 // ---------------------------------------------------------------------------------------------
 // Runtime nodes over real links, driven by the runtime's one host
 
+/// The keys of a Python node: its private key file `key`, its peer's public keys (`peer_key`,
+/// one or a list, files or hex) and a pre-shared key file `psk`.
+#[derive(Debug, Default)]
+struct Keys {
+    key: Option<String>,
+    peer_keys: Vec<String>,
+    psk: Option<String>,
+}
+
+impl Keys {
+    fn from_py(
+        key: Option<String>,
+        peer_key: Option<&Bound<'_, PyAny>>,
+        psk: Option<String>,
+    ) -> PyResult<Self> {
+        let peer_keys = match peer_key {
+            None => Vec::new(),
+            Some(k) if k.is_instance_of::<pyo3::types::PyString>() => vec![k.extract()?],
+            Some(k) => k.extract::<Vec<String>>().map_err(|_| {
+                value_err("peer_key must be a key file, a key in hex, or a list of them".into())
+            })?,
+        };
+        Ok(Self { key, peer_keys, psk })
+    }
+}
+
 /// The link of a Python node: UDP (`bind`, `peer`) or iceoryx2 (`service`), with what this
-/// node sends delayed by `delay` seconds in the user-space emulator.
+/// node sends delayed by `delay` seconds in the user-space emulator, sealed with `keys` if
+/// given.
+#[allow(clippy::too_many_arguments)]
 fn link_spec(
     transport: &str,
     role: ShmRole,
@@ -618,6 +646,7 @@ fn link_spec(
     peer: Option<&str>,
     service: &str,
     delay: f64,
+    keys: &Keys,
 ) -> PyResult<LinkSpec> {
     let transport = match transport {
         "udp" => {
@@ -638,7 +667,14 @@ fn link_spec(
         delay: DelayProfile::constant(delay).map_err(param_err)?,
         ..EmulatorConfig::default()
     };
-    Ok(LinkSpec { transport, emulator, security: None })
+    let security = steadyhand_transport::keys::secure_config(
+        matches!(role, ShmRole::Device),
+        keys.key.as_deref().map(std::path::Path::new),
+        &keys.peer_keys,
+        keys.psk.as_deref().map(std::path::Path::new),
+    )
+    .map_err(|e| value_err(e.replace("--peer-key", "peer_key").replace("--key", "key")))?;
+    Ok(LinkSpec { transport, emulator, security })
 }
 
 /// A host error as a Python exception: opening or using the link is an `OSError`, a VE
@@ -770,7 +806,8 @@ impl EnvironmentNode {
     /// iceoryx2 `service` prefix), delaying what it sends by `delay` seconds.
     #[new]
     #[pyo3(signature = (scenario, compensator="mmsp", *, transport="udp", bind=None, peer=None,
-                        service="steadyhand", delay=0.0, record=None))]
+                        service="steadyhand", delay=0.0, record=None, key=None, peer_key=None,
+                        psk=None))]
     #[allow(clippy::too_many_arguments)]
     fn new(
         scenario: &Bound<'_, PyAny>,
@@ -781,12 +818,17 @@ impl EnvironmentNode {
         service: &str,
         delay: f64,
         record: Option<&str>,
+        key: Option<String>,
+        peer_key: Option<&Bound<'_, PyAny>>,
+        psk: Option<String>,
     ) -> PyResult<Self> {
         let s = scenario_from_py(scenario)?;
         s.require_single_user("a live node").map_err(param_err)?;
+        let keys = Keys::from_py(key, peer_key, psk)?;
         guarded(|| {
             let kind: CompensatorKind = compensator.parse().map_err(param_err)?;
-            let spec = link_spec(transport, ShmRole::Environment, bind, peer, service, delay)?;
+            let spec =
+                link_spec(transport, ShmRole::Environment, bind, peer, service, delay, &keys)?;
             let recorder = node_recorder(record, "ve", &s, kind)?;
             let config = EnvironmentNodeConfig {
                 compensator: kind,
@@ -888,7 +930,8 @@ impl DeviceNode {
     #[new]
     #[pyo3(signature = (scenario, compensator="mmsp", *, transport="udp", bind=None, peer=None,
                         service="steadyhand", delay=0.0, max_force=20.0, watchdog_timeout=0.1,
-                        watchdog_ramp=0.2, record=None, user=None))]
+                        watchdog_ramp=0.2, record=None, user=None, key=None, peer_key=None,
+                        psk=None))]
     #[allow(clippy::too_many_arguments)]
     fn new(
         scenario: &Bound<'_, PyAny>,
@@ -903,8 +946,12 @@ impl DeviceNode {
         watchdog_ramp: f64,
         record: Option<&str>,
         user: Option<u16>,
+        key: Option<String>,
+        peer_key: Option<&Bound<'_, PyAny>>,
+        psk: Option<String>,
     ) -> PyResult<Self> {
         let shared = scenario_from_py(scenario)?;
+        let keys = Keys::from_py(key, peer_key, psk)?;
         // A shared scenario's device is one of its users: theirs are the device, model,
         // operator and τ1, and over iceoryx2 the service `{service}/user{i}`.
         let (s, service) = if shared.is_shared() {
@@ -937,7 +984,7 @@ impl DeviceNode {
             };
             let spec = DeviceSpec::new(max_force);
             spec.validate().map_err(param_err)?;
-            let link = link_spec(transport, ShmRole::Device, bind, peer, service, delay)?;
+            let link = link_spec(transport, ShmRole::Device, bind, peer, service, delay, &keys)?;
             let recorder = node_recorder(record, "device", &s, kind)?;
             let config = DeviceNodeConfig {
                 compensator: kind,

@@ -10,7 +10,7 @@
 use std::io::Write;
 use std::path::{Path, PathBuf};
 
-use crate::secure::{KEY_LEN, StaticKeys, key_from_hex, to_hex};
+use crate::secure::{KEY_LEN, Role, SecureConfig, StaticKeys, key_from_hex, to_hex};
 
 /// The public key file next to private key file `private` (`NAME` → `NAME.pub`).
 pub fn public_key_path(private: &Path) -> PathBuf {
@@ -94,4 +94,31 @@ pub fn read_public_key(arg: &str) -> Result<[u8; KEY_LEN], String> {
         return key_from_hex(&text).map_err(|e| format!("public key {arg}: {e}"));
     }
     key_from_hex(arg).map_err(|e| format!("--peer-key {arg}: no such file, and not a key: {e}"))
+}
+
+/// The secure channel a node asks for with its own private key file `key`, its peer's public
+/// keys `peer_keys` (files or hex) and an optional pre-shared key file `psk`; `None` when it
+/// gives neither key (clear text). A device (`initiator`) has exactly one peer, its VE; a VE
+/// takes the devices it lets in. The errors name the option (`--key`, `--peer-key`).
+pub fn secure_config(
+    initiator: bool,
+    key: Option<&Path>,
+    peer_keys: &[String],
+    psk: Option<&Path>,
+) -> Result<Option<SecureConfig>, String> {
+    let key = match (key, peer_keys.is_empty()) {
+        (None, true) => return Ok(None),
+        (None, false) => return Err("--peer-key needs --key (this node's private key)".into()),
+        (Some(_), true) => return Err("--key needs --peer-key (the peer's public key)".into()),
+        (Some(key), false) => key,
+    };
+    let local = read_private_key(key)?;
+    let peers = peer_keys.iter().map(|k| read_public_key(k)).collect::<Result<Vec<_>, _>>()?;
+    let role = match (initiator, peers.as_slice()) {
+        (true, [responder]) => Role::Initiator { responder: *responder },
+        (true, _) => return Err("--peer-key: a device has one VE (give one key)".into()),
+        (false, _) => Role::Responder { authorized: peers },
+    };
+    let psk = psk.map(read_psk).transpose()?;
+    Ok(Some(SecureConfig { local, role, psk }))
 }
