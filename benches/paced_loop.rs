@@ -81,8 +81,8 @@ fn in_process(rate: f64, duration: Duration) -> Row {
         let node = EnvironmentNode::new(world, config).expect("VE node");
         let mut host = Host::new(node, LinkSpec::custom(Box::new(ve_link))).expect("VE host");
         let pacer = Pacer::new(rate).expect("pacer");
-        host.run(pacer, Some(duration + Duration::from_secs(5)), None, |node, _| {
-            if node.peer_left() { ControlFlow::Break(()) } else { ControlFlow::Continue(()) }
+        host.run(pacer, Some(duration + Duration::from_secs(5)), None, |host, _| {
+            if host.node().peer_left() { ControlFlow::Break(()) } else { ControlFlow::Continue(()) }
         })
         .expect("VE loop");
         let end = host.elapsed();

@@ -119,9 +119,10 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             Pacer::new(1000.0).map_err(|e| e.to_string())?,
             Some(Duration::from_secs(8)),
             None,
-            |node, tick| {
+            |host, tick| {
                 peak = peak.max(tick.f_e[0].abs());
-                if node.peer_left() { ControlFlow::Break(()) } else { ControlFlow::Continue(()) }
+                let left = host.node().peer_left();
+                if left { ControlFlow::Break(()) } else { ControlFlow::Continue(()) }
             },
         )
         .map_err(|e| e.to_string())?;

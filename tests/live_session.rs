@@ -181,6 +181,7 @@ fn a_device_whose_key_the_ve_does_not_know_is_told_so_at_once() {
     assert!(!ok, "the device must fail");
     assert!(err.contains("handshake failed: peer key not authorised"), "{err}");
     let (ok, out, err) = finish(ve, Duration::from_secs(20));
+    assert!(err.contains("refused a device's handshake: peer key not authorised"), "{err}");
     let ve = report(ok, &out, &err);
     assert!(ve["packets"]["peers_refused"].as_u64().unwrap() >= 1, "{ve}");
     assert_eq!(ve["peer_joins"], 0, "{ve}");

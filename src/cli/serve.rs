@@ -108,9 +108,20 @@ fn serve<const N: usize>(
     eprintln!("steadyhand serve: VE node up ({:?}), waiting for a device", args.live.transport);
 
     let mut rec = TraceWriter::create_if(args.live.trace.as_deref(), trace_header(N))?;
-    let run = host.run(Pacer::new(args.live.rate)?, duration, Some(stop), |node, tick| {
+    let mut refused = 0;
+    let run = host.run(Pacer::new(args.live.rate)?, duration, Some(stop), |host, tick| {
+        let node = host.node();
         if let Some(rec) = rec.as_mut() {
             trace_tick(rec, tick);
+        }
+        // The device is told at once; so is whoever runs the VE.
+        let link = host.link_stats();
+        if link.peers_refused > refused {
+            refused = link.peers_refused;
+            eprintln!(
+                "steadyhand serve: refused a device's handshake: peer key not authorised (its key \
+                 is not among --peer-key)"
+            );
         }
         if args.until_bye && node.peer_left() {
             return ControlFlow::Break(());

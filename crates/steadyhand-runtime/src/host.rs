@@ -416,7 +416,7 @@ impl<Nd: Node> Host<Nd> {
         &mut self.node
     }
 
-    /// The transport's counters.
+    /// The transport's counters (the secure channel's among them).
     pub fn link_stats(&self) -> LinkStats {
         self.link.stats()
     }
@@ -556,20 +556,21 @@ impl<Nd: Node> Host<Nd> {
     }
 
     /// Runs [`Host::step`] paced by `pacer` until `duration` (of this loop) has passed, `stop`
-    /// is set, or `on_tick` breaks. Node time continues from [`Host::elapsed`] at the start.
-    /// A failing step ends the loop with its error.
+    /// is set, or `on_tick` breaks; `on_tick` sees the host after each tick (its node, its
+    /// link's counters). Node time continues from [`Host::elapsed`] at the start. A failing
+    /// step ends the loop with its error.
     pub fn run(
         &mut self,
         pacer: Pacer,
         duration: Option<Duration>,
         stop: Option<&AtomicBool>,
-        mut on_tick: impl FnMut(&Nd, &Nd::Tick) -> ControlFlow<()>,
+        mut on_tick: impl FnMut(&Self, &Nd::Tick) -> ControlFlow<()>,
     ) -> Result<LoopSummary, HostError> {
         let offset = self.elapsed();
         let mut failed = None;
         let summary = crate::pacer::run_with(pacer, duration, stop, |scheduled| {
             match self.step(offset + scheduled) {
-                Ok(tick) => on_tick(&self.node, &tick),
+                Ok(tick) => on_tick(self, &tick),
                 Err(e) => {
                     failed = Some(e);
                     ControlFlow::Break(())
