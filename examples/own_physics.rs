@@ -18,7 +18,7 @@ use steadyhand::runtime::{
     DeviceError, DeviceNode, DeviceNodeConfig, DeviceReading, DeviceSpec, EnvironmentNode,
     EnvironmentNodeConfig, HapticDevice, Host, LinkSpec, Pacer,
 };
-use steadyhand::transport::EmulatorConfig;
+use steadyhand::transport::{EmulatorConfig, SecureConfig, StaticKeys};
 use steadyhand::{DelayProfile, MassDamper, MassDamperParams, Scenario, Vector, World};
 
 const DT: f64 = 0.001;
@@ -102,16 +102,25 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         SpringWall { x: 0.0, v: 0.0 },
         EnvironmentNodeConfig::from_scenario(&scenario),
     )?;
-    let mut ve =
-        Host::new(ve_node, LinkSpec::udp(ve_addr, device_addr).with_emulator(delayed(0.05)))?;
+    // Each end's static key pair (an app would read them with `steadyhand::transport::keys`):
+    // the VE lets in this device's key, the device talks to this VE's.
+    let (ve_keys, device_keys) = (StaticKeys::generate()?, StaticKeys::generate()?);
+    let ve_security = SecureConfig::responder(ve_keys.clone(), vec![device_keys.public]);
+    let device_security = SecureConfig::initiator(device_keys, ve_keys.public);
+    let mut ve = Host::new(
+        ve_node,
+        LinkSpec::udp(ve_addr, device_addr, ve_security).with_emulator(delayed(0.05)),
+    )?;
 
     let knob = Knob {
         spec: DeviceSpec::new(10.0),
         plant: MassDamper::new(MassDamperParams::new(0.2, 3.0)?, DT)?,
     };
     let device_node = DeviceNode::new(knob, DeviceNodeConfig::from_scenario(&scenario))?;
-    let mut device =
-        Host::new(device_node, LinkSpec::udp(device_addr, ve_addr).with_emulator(delayed(0.05)))?;
+    let mut device = Host::new(
+        device_node,
+        LinkSpec::udp(device_addr, ve_addr, device_security).with_emulator(delayed(0.05)),
+    )?;
 
     let ve_thread = std::thread::spawn(move || -> Result<f64, String> {
         let mut peak = 0.0f64;

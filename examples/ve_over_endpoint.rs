@@ -10,6 +10,8 @@
 //!   the device's timestamp.
 //! - The device: a simulated fig4 device node on the runtime's host, in a thread, 20 ms of
 //!   emulated delay each way.
+//! - Both ends authenticate: the app's endpoint reads through a [`SecureLink`] that answers
+//!   only the device's key, so nothing but that device can reach the app's physics.
 //!
 //! Run: `cargo run --release --example ve_over_endpoint`
 
@@ -19,7 +21,10 @@ use std::time::{Duration, Instant};
 use steadyhand::runtime::{
     DeviceNode, DeviceNodeConfig, DeviceSpec, Host, LinkSpec, Pacer, SimulatedDevice,
 };
-use steadyhand::transport::{Body, EmulatorConfig, Endpoint, EnvironmentForce, Packet, UdpLink};
+use steadyhand::transport::{
+    Body, EmulatorConfig, Endpoint, EnvironmentForce, Packet, SecureChannel, SecureConfig,
+    SecureLink, StaticKeys, UdpLink,
+};
 use steadyhand::{
     BackwardSample, DelayProfile, EnvironmentHalf, MmspEnvironmentHalf, Scenario, Vector,
 };
@@ -36,7 +41,10 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let node = DeviceNode::new(device, DeviceNodeConfig::from_scenario(&scenario))?;
     let emulator =
         EmulatorConfig { delay: DelayProfile::constant(0.02)?, ..EmulatorConfig::default() };
-    let mut host = Host::new(node, LinkSpec::udp(device_addr, ve_addr).with_emulator(emulator))?;
+    let (ve_keys, device_keys) = (StaticKeys::generate()?, StaticKeys::generate()?);
+    let security = SecureConfig::initiator(device_keys.clone(), ve_keys.public);
+    let mut host =
+        Host::new(node, LinkSpec::udp(device_addr, ve_addr, security).with_emulator(emulator))?;
     let device_thread = std::thread::spawn(move || -> Result<f64, String> {
         host.wait_for_peer(Duration::from_secs(5), None).map_err(|e| e.to_string())?;
         let mut x_m = 0.0;
@@ -52,18 +60,23 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     });
 
     // The app's VE: its own loop over an Endpoint.
-    let mut endpoint = Endpoint::new(Box::new(UdpLink::bind(ve_addr, device_addr)?), 1)?;
+    let channel = SecureChannel::new(SecureConfig::responder(ve_keys, vec![device_keys.public]))?;
+    let link = SecureLink::new(UdpLink::bind(ve_addr, device_addr)?, channel);
+    let mut endpoint = Endpoint::new(Box::new(link), 1)?;
     let mut half = MmspEnvironmentHalf::<1>::new(&scenario.compensator_params(), scenario.dt)?;
     let start = Instant::now();
     let ns = |t: Duration| u64::try_from(t.as_nanos()).unwrap_or(u64::MAX);
-    // The device node waits for a Hello before it starts its loop.
-    let hello = Body::hello(42, 1000.0);
-    endpoint.send_packet(&Packet { dof: 1, sequence: 0, sent_ns: 0, echo_ns: 0, body: hello })?;
+    // The device node says Hello until the VE answers with one, and only then starts its
+    // loop; it repeats its Hello while it hears none (the answer may be lost, or, here, not
+    // sendable until the handshake is done), so answer every Hello.
+    let hello = Packet { dof: 1, sequence: 0, sent_ns: 0, echo_ns: 0, body: Body::hello(42, 1e3) };
     let (mut sequence, mut peak) = (0u64, 0.0f64);
     while start.elapsed() < Duration::from_secs(8) {
         endpoint.poll()?;
-        if endpoint.pop_control().is_some_and(|p| matches!(p.body, Body::Bye { .. })) {
-            break;
+        match endpoint.pop_control().map(|p| p.body) {
+            Some(Body::Hello { .. }) => endpoint.send_packet(&hello)?,
+            Some(Body::Bye { .. }) => break,
+            _ => {}
         }
         let latest = endpoint.latest_device_state::<1>();
         if latest.get().is_some() {

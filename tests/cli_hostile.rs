@@ -73,6 +73,26 @@ fn tempdir(name: &str) -> PathBuf {
     dir
 }
 
+/// A VE's and a device's key options (`--key`, `--peer-key`), with fresh pairs in `dir`.
+fn key_options(dir: &Path) -> (Vec<String>, Vec<String>) {
+    use steadyhand::transport::keys::{public_key_path, write_key_pair};
+    let (ve, device) = (dir.join("ve.key"), dir.join("device.key"));
+    for k in [&ve, &device] {
+        let _ = std::fs::remove_file(k);
+        let _ = std::fs::remove_file(public_key_path(k));
+        write_key_pair(k).unwrap();
+    }
+    let args = |own: &Path, peer: &Path| {
+        vec![
+            "--key".to_owned(),
+            own.display().to_string(),
+            "--peer-key".to_owned(),
+            public_key_path(peer).display().to_string(),
+        ]
+    };
+    (args(&ve, &device), args(&device, &ve))
+}
+
 fn free_port() -> u16 {
     std::net::UdpSocket::bind("127.0.0.1:0").unwrap().local_addr().unwrap().port()
 }
@@ -161,9 +181,11 @@ fn a_trace_of_a_session_meant_to_last_months_is_streamed_and_ends_cleanly_on_sig
     let dir = tempdir("trace");
     let (ve_trace, dev_trace) = (dir.join("ve.csv"), dir.join("device.csv"));
     let (ve, dev) = (format!("127.0.0.1:{}", free_port()), format!("127.0.0.1:{}", free_port()));
+    let keys = key_options(&dir);
     let node = |role: &str, bind: &str, peer: &str, trace: &Path| {
         let mut cmd = Command::new(BIN);
         cmd.args([role, "--bind", bind, "--peer", peer, "--delay", "0", "--json"])
+            .args(if role == "serve" { &keys.0 } else { &keys.1 })
             .args(["--duration", "1e7", "--trace"])
             .arg(trace)
             .stdin(Stdio::null())
@@ -252,7 +274,17 @@ fn unusable_peer_addresses_are_one_line_errors_at_startup() {
         ["127.0.0.1:0", "0.0.0.0:7700", "255.255.255.255:7700", "224.0.0.1:7700", "[::1]:7700"]
     {
         for role in ["device", "serve"] {
-            let mut args = vec![role, "--bind", "127.0.0.1:0", "--peer", peer, "--duration", "0.5"];
+            // (Clear text: the address is what is wrong, not the keys.)
+            let mut args = vec![
+                role,
+                "--bind",
+                "127.0.0.1:0",
+                "--peer",
+                peer,
+                "--duration",
+                "0.5",
+                "--insecure",
+            ];
             if role == "device" {
                 // Today's code waited this long and then said only "no VE answered".
                 args.extend(["--wait-for-peer", "2"]);
@@ -301,14 +333,18 @@ fn output_into_a_closed_pipe_ends_quietly() {
     let r = steadyhand(&["sim", "fig4", "--duration", "1", "--record", mcap.to_str().unwrap()]);
     assert!(r.status.success(), "{}", r.stderr);
     let peer = format!("127.0.0.1:{}", free_port());
-    let serve =
-        ["serve", "--bind", "127.0.0.1:0", "--peer", &peer, "--duration", "0.2", "--delay", "0"];
+    let keys = key_options(&dir);
+    let serve: Vec<&str> =
+        ["serve", "--bind", "127.0.0.1:0", "--peer", &peer, "--duration", "0.2", "--delay", "0"]
+            .into_iter()
+            .chain(keys.0.iter().map(String::as_str))
+            .collect();
     for args in [
         &["inspect", mcap.to_str().unwrap()][..],
         &["inspect", mcap.to_str().unwrap(), "--json"],
         &["sim", "fig4", "--duration", "1"],
         &["presets"],
-        &serve,
+        &serve[..],
     ] {
         let what = args.join(" ");
         let (status, err) = into_closed_pipe(args);

@@ -68,8 +68,10 @@ fn a_peer_no_datagram_can_reach_is_an_error_at_the_first_send() {
     let s = Scenario::preset("fig4").unwrap();
     let device = SimulatedDevice::<1>::new(&s, DeviceSpec::new(20.0)).unwrap();
     let node = DeviceNode::new(device, DeviceNodeConfig::from_scenario(&s)).unwrap();
-    let spec =
-        LinkSpec::udp("127.0.0.1:0".parse().unwrap(), "127.255.255.255:7700".parse().unwrap());
+    let spec = LinkSpec::udp_insecure(
+        "127.0.0.1:0".parse().unwrap(),
+        "127.255.255.255:7700".parse().unwrap(),
+    );
     let mut host = Host::new(node, spec).unwrap();
     let err = host.wait_for_peer(Duration::from_secs(2), None).unwrap_err();
     assert!(matches!(err, HostError::Send(_)), "{err}");
@@ -83,7 +85,9 @@ fn a_port_in_use_is_an_open_error_naming_it() {
     let s = Scenario::preset("fig4").unwrap();
     let world = VirtualEnvironment::<1>::new(&s.environment, s.dt).unwrap();
     let node = EnvironmentNode::new(world, EnvironmentNodeConfig::from_scenario(&s)).unwrap();
-    let err = Host::new(node, LinkSpec::udp(addr, "127.0.0.1:9".parse().unwrap())).err().unwrap();
+    let err = Host::new(node, LinkSpec::udp_insecure(addr, "127.0.0.1:9".parse().unwrap()))
+        .err()
+        .unwrap();
     assert!(matches!(err, HostError::Open { .. }), "{err}");
     assert!(err.to_string().contains(&addr.to_string()), "{err}");
 }

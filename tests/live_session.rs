@@ -8,7 +8,9 @@ use std::net::UdpSocket;
 use std::sync::Mutex;
 use std::time::{Duration, Instant};
 
-use common::{finish, free_port, read_csv, report, scratch, spawn, strings, tube_error};
+use common::{
+    finish, free_port, key_options, read_csv, report, scratch, spawn, strings, tube_error,
+};
 
 use steadyhand::{CompensatorKind, Scenario, simulate};
 
@@ -19,7 +21,8 @@ struct Ends {
     device: Vec<String>,
 }
 
-fn udp_ends() -> Ends {
+/// Both ends' UDP addresses, without security options (the test adds keys or --insecure).
+fn udp_addresses() -> Ends {
     let (ve, dev) = (free_port(), free_port());
     Ends {
         serve: strings(&[
@@ -125,11 +128,16 @@ fn fig4_session_matches_the_simulator(
 }
 
 #[test]
-fn udp_two_processes_fig4_bounded_and_matching_the_simulator() {
+fn udp_two_processes_insecure_fig4_bounded_and_matching_the_simulator() {
     let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|p| p.into_inner());
-    let (dev, ve) = fig4_session_matches_the_simulator(udp_ends(), "udp");
-    assert_eq!(dev["packets"]["authenticated"], false, "no keys: clear text, and it says so");
-    assert_eq!(ve["packets"]["authenticated"], false);
+    let mut ends = udp_addresses();
+    ends.serve.push("--insecure".into());
+    ends.device.push("--insecure".into());
+    let (dev, ve) = fig4_session_matches_the_simulator(ends, "udp");
+    for r in [&dev, &ve] {
+        assert_eq!(r["packets"]["authenticated"], false, "--insecure: clear text, and it says so");
+        assert_eq!(r["packets"]["security"], "insecure", "{r}");
+    }
 }
 
 /// `steadyhand keygen --out dir/name`: the private key's path.
@@ -148,12 +156,13 @@ fn udp_two_processes_with_keys_are_authenticated_and_still_match_the_simulator()
     let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|p| p.into_inner());
     let dir = scratch("keys");
     let (ve_key, dev_key) = (keygen(&dir, "ve"), keygen(&dir, "device"));
-    let mut ends = udp_ends();
+    let mut ends = udp_addresses();
     ends.serve.extend(strings(&["--key", &ve_key, "--peer-key", &format!("{dev_key}.pub")]));
     ends.device.extend(strings(&["--key", &dev_key, "--peer-key", &format!("{ve_key}.pub")]));
     let (dev, ve) = fig4_session_matches_the_simulator(ends, "udp-keys");
     for r in [&dev, &ve] {
         assert_eq!(r["packets"]["authenticated"], true, "{r}");
+        assert_eq!(r["packets"]["security"], "authenticated", "{r}");
         // (With 0.5 s each way the device hears nothing for 1 s at the start and handshakes
         // again after 0.5 s of it; nothing in flight is lost to that.)
         assert!(r["packets"]["handshakes"].as_u64().unwrap() >= 1, "{r}");
@@ -167,7 +176,7 @@ fn a_device_whose_key_the_ve_does_not_know_is_told_so_at_once() {
     let dir = scratch("wrong-key");
     let (ve_key, dev_key, stranger) =
         (keygen(&dir, "ve"), keygen(&dir, "device"), keygen(&dir, "stranger"));
-    let ends = udp_ends();
+    let ends = udp_addresses();
     let mut serve = strings(&["serve", "--duration", "6", "--json", "--key", &ve_key]);
     serve.extend(strings(&["--peer-key", &format!("{dev_key}.pub")]));
     serve.extend(ends.serve);
@@ -243,7 +252,8 @@ fn flood_of_malformed_and_spoofed_datagrams_is_rejected_and_counted() {
     let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|p| p.into_inner());
     let (ve_port, dev_port) = (free_port(), free_port());
     let (ve_addr, dev_addr) = (format!("127.0.0.1:{ve_port}"), format!("127.0.0.1:{dev_port}"));
-    let serve = spawn(&strings(&[
+    let (ve_keys, device_keys) = key_options(&scratch("flood"), 1);
+    let mut serve = strings(&[
         "serve",
         "--bind",
         &ve_addr,
@@ -255,8 +265,10 @@ fn flood_of_malformed_and_spoofed_datagrams_is_rejected_and_counted() {
         "20",
         "--until-bye",
         "--json",
-    ]));
-    let device = spawn(&strings(&[
+    ]);
+    serve.extend(ve_keys);
+    let serve = spawn(&serve);
+    let mut device = strings(&[
         "device",
         "--bind",
         &dev_addr,
@@ -267,7 +279,9 @@ fn flood_of_malformed_and_spoofed_datagrams_is_rejected_and_counted() {
         "--duration",
         "5",
         "--json",
-    ]));
+    ]);
+    device.extend(device_keys.into_iter().flatten());
+    let device = spawn(&device);
     std::thread::sleep(Duration::from_millis(1500));
     let sent = flood(&ve_addr, 3000);
     let (ok, out, err) = finish(device, Duration::from_secs(30));
@@ -306,6 +320,8 @@ fn watchdog_fades_the_force_when_the_ve_dies_and_a_new_ve_resumes() {
         "--until-bye",
         "--json",
     ]);
+    let (ve_keys, device_keys) = key_options(&dir, 1);
+    let serve_args: Vec<String> = serve_args.into_iter().chain(ve_keys).collect();
     let first_ve = spawn(&serve_args);
     let mut device_args = strings(&[
         "device",
@@ -325,6 +341,7 @@ fn watchdog_fades_the_force_when_the_ve_dies_and_a_new_ve_resumes() {
         "--trace",
     ]);
     device_args.push(csv.display().to_string());
+    device_args.extend(device_keys.into_iter().flatten());
     let device = spawn(&device_args);
     // Killed during contact (F_h = 0.5 + sin(π t / 2) N presses the device on the wall from
     // about t = 5 s), and restarted 0.6 s later.

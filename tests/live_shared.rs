@@ -9,7 +9,9 @@ mod common;
 use std::path::Path;
 use std::time::Duration;
 
-use common::{finish, free_port, read_csv, report, reports, scratch, spawn, strings, tube_error};
+use common::{
+    finish, free_port, key_options, read_csv, report, reports, scratch, spawn, strings, tube_error,
+};
 
 use steadyhand::record::Recording;
 use steadyhand::record::shared::USERS_METADATA;
@@ -45,9 +47,11 @@ fn three_users_in(dir: &Path) -> (Scenario, String) {
 
 /// `steadyhand serve` of scenario `file` on UDP `ve` for at most 30 s, until every user who
 /// came said Bye, with a JSON report and `extra` options.
-fn serve(file: &str, ve: &str, extra: &[&str]) -> std::process::Child {
+/// `keys` are the VE's key options ([`common::key_options`]).
+fn serve(file: &str, ve: &str, keys: &[String], extra: &[&str]) -> std::process::Child {
     let mut args = strings(&["serve", "--scenario", file, "--bind", ve, "--duration", "30"]);
     args.extend(strings(&["--until-bye", "--json"]));
+    args.extend(keys.iter().cloned());
     args.extend(strings(extra));
     spawn(&args)
 }
@@ -61,9 +65,12 @@ fn three_users_over_udp_and_iceoryx2_one_leaves_and_rejoins_the_others_undisturb
     let csv0 = dir.join("user0.csv");
     let ve_trace = dir.join("ve.csv");
     let ve_record = dir.join("ve.mcap");
+    // Every UDP device has a key the VE lets in (the intruder too: it is refused its seat).
+    let (ve_keys, device_keys) = key_options(&dir, 4);
     let serve = serve(
         &file,
         &ve,
+        &ve_keys,
         &[
             "--with-shm",
             "--service",
@@ -74,7 +81,7 @@ fn three_users_over_udp_and_iceoryx2_one_leaves_and_rejoins_the_others_undisturb
             &ve_record.display().to_string(),
         ],
     );
-    let device = |user: &str, transport: &str, seconds: &str, trace: Option<&Path>| {
+    let device = |user: &str, transport: &str, seconds: &str, trace: Option<&Path>, key: usize| {
         let mut args = strings(&[
             "device",
             "--scenario",
@@ -96,17 +103,20 @@ fn three_users_over_udp_and_iceoryx2_one_leaves_and_rejoins_the_others_undisturb
             ])),
             _ => args.extend(strings(&["--service", &service])),
         }
+        if transport == "udp" {
+            args.extend(device_keys[key].iter().cloned());
+        }
         if let Some(path) = trace {
             args.extend(["--trace".to_owned(), path.display().to_string()]);
         }
         spawn(&args)
     };
-    let user0 = device("0", "udp", "8", Some(&csv0));
-    let user2 = device("2", "shm", "8", None);
-    let user1_first = device("1", "udp", "2.5", None);
+    let user0 = device("0", "udp", "8", Some(&csv0), 0);
+    let user2 = device("2", "shm", "8", None, 2);
+    let user1_first = device("1", "udp", "2.5", None, 1);
     std::thread::sleep(Duration::from_millis(1000));
     // A fourth device asking for user 0, which is taken: refused, and it says so.
-    let intruder = device("0", "udp", "2", None);
+    let intruder = device("0", "udp", "2", None, 3);
     let (ok, _, err) = finish(intruder, Duration::from_secs(20));
     assert!(!ok, "the intruder must fail");
     assert!(err.contains("user 0 is taken by another device"), "{err}");
@@ -114,7 +124,7 @@ fn three_users_over_udp_and_iceoryx2_one_leaves_and_rejoins_the_others_undisturb
     let first = report(ok, &out, &err);
     // User 1 comes back as a new session while the others keep pushing.
     std::thread::sleep(Duration::from_millis(700));
-    let user1_again = device("1", "udp", "3", None);
+    let user1_again = device("1", "udp", "3", None, 1);
 
     let reports = reports([user0, user2, user1_again], Duration::from_secs(40));
     let ve_report = ve_report_of(serve);
@@ -241,9 +251,10 @@ fn devices_that_name_no_user_take_the_free_seats_in_turn_and_run_as_those_users(
     let dir = scratch("free-seats");
     let (_, file) = three_users_in(&dir);
     let ve = format!("127.0.0.1:{}", free_port());
-    let serve = serve(&file, &ve, &[]);
-    let device = |seconds: &str| {
-        spawn(&strings(&[
+    let (ve_keys, device_keys) = key_options(&dir, 4);
+    let serve = serve(&file, &ve, &ve_keys, &[]);
+    let device = |seconds: &str, key: usize| {
+        let mut args = strings(&[
             "device",
             "--scenario",
             &file,
@@ -254,14 +265,16 @@ fn devices_that_name_no_user_take_the_free_seats_in_turn_and_run_as_those_users(
             &format!("127.0.0.1:{}", free_port()),
             "--peer",
             &ve,
-        ]))
+        ]);
+        args.extend(device_keys[key].iter().cloned());
+        spawn(&args)
     };
     let mut seated = Vec::new();
-    for _ in 0..3 {
-        seated.push(device("3"));
+    for i in 0..3 {
+        seated.push(device("3", i));
         std::thread::sleep(Duration::from_millis(300));
     }
-    let fourth = device("2");
+    let fourth = device("2", 3);
     let (ok, _, err) = finish(fourth, Duration::from_secs(20));
     assert!(!ok, "a fourth device finds no seat");
     assert!(err.contains("server full: 3 users"), "{err}");
@@ -290,4 +303,45 @@ fn devices_that_name_no_user_take_the_free_seats_in_turn_and_run_as_those_users(
         err.contains("over iceoryx2 each user of `three-on-fig4` has their own service"),
         "{err}"
     );
+}
+
+#[test]
+fn a_shared_ve_lets_in_the_devices_of_its_authorised_keys_file_and_refuses_a_stranger() {
+    let dir = scratch("authorized");
+    let (_, file) = three_users_in(&dir);
+    let ve = format!("127.0.0.1:{}", free_port());
+    // Two device keys in the file (with comments); the VE's own options are its key only.
+    let (ve_keys, device_keys) = key_options(&dir, 3);
+    let public = |i: usize| std::fs::read_to_string(format!("{}.pub", device_keys[i][1])).unwrap();
+    let authorized = dir.join("devices");
+    let text =
+        format!("# the lab's gloves\n{} alice\n{} bob\n", public(0).trim(), public(1).trim());
+    std::fs::write(&authorized, text).unwrap();
+    let serve =
+        serve(&file, &ve, &ve_keys[..2], &["--authorized-keys", &authorized.display().to_string()]);
+    let device = |user: &str, key: usize| {
+        let mut args = strings(&["device", "--scenario", &file, "--user", user, "--duration", "2"]);
+        args.extend(strings(&["--json", "--bind", &format!("127.0.0.1:{}", free_port())]));
+        args.extend(strings(&["--peer", &ve, "--wait-for-peer", "30"]));
+        args.extend(device_keys[key].iter().cloned());
+        spawn(&args)
+    };
+    let (alice, bob) = (device("0", 0), device("1", 1));
+    // The third key is not in the file: refused at once, and it says why.
+    let (ok, _, err) = finish(device("2", 2), Duration::from_secs(20));
+    assert!(!ok, "the stranger must fail");
+    assert!(err.contains("handshake failed: peer key not authorised"), "{err}");
+    let reports = reports([alice, bob], Duration::from_secs(30));
+    let (ok, out, err) = finish(serve, Duration::from_secs(20));
+    assert!(err.contains("refused a device's handshake: peer key not authorised"), "{err}");
+    let ve_report = report(ok, &out, &err);
+    for (i, r) in reports.iter().enumerate() {
+        assert_eq!(r["bounded"], true, "{r}");
+        assert_eq!(r["packets"]["security"], "authenticated", "{r}");
+        assert_eq!(ve_report["users"][i]["peer_joins"], 1, "{ve_report}");
+    }
+    assert_eq!(ve_report["users"][2]["peer_joins"], 0, "the stranger's seat stayed free");
+    assert_eq!(ve_report["security"], "authenticated", "{ve_report}");
+    assert!(ve_report["udp_handshakes"].as_u64().unwrap() >= 2, "{ve_report}");
+    assert!(ve_report["udp_peers_refused"].as_u64().unwrap() >= 1, "{ve_report}");
 }

@@ -98,6 +98,8 @@ fn a_node_killed_with_sigkill_leaves_every_record_up_to_its_last_flush() {
     // A VE node with no device: it still paces its loop and records every tick on /loop.
     let mut child = Command::new(env!("CARGO_BIN_EXE_steadyhand"))
         .args(["serve", "--bind", "127.0.0.1:0", "--peer", "127.0.0.1:9", "--duration", "120"])
+        // (No device ever comes: there is nobody to authenticate.)
+        .arg("--insecure")
         .arg("--record")
         .arg(&path)
         .stdin(Stdio::null())

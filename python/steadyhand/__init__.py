@@ -85,6 +85,7 @@ from .live import (
     VirtualEnvironment,
     decode_packet,
     encode_packet,
+    keygen,
 )
 
 __version__: str = _native.__version__
@@ -127,6 +128,7 @@ __all__ = [
     "VirtualEnvironment",
     "decode_packet",
     "encode_packet",
+    "keygen",
     "ArrayLike1D",
     "ConstantDelay",
     "ConstantSignal",

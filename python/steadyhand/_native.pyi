@@ -167,6 +167,9 @@ def encode_packet(
 def decode_packet(data: bytes, dof: int | None = None) -> Packet:
     """Decodes one datagram; raises DecodeError naming the cause."""
 
+def keygen(path: str) -> str:
+    """Writes a key pair (``path`` mode 0600, ``path.pub``); returns the public key in hex."""
+
 class DeviceHalf:
     """A compensator's device half (MMSP: eq. 4)."""
 
@@ -239,6 +242,7 @@ class EnvironmentNode:
         key: str | None = None,
         peer_key: str | Sequence[str] | None = None,
         psk: str | None = None,
+        insecure: bool = False,
     ) -> None: ...
     def step(self, now: float) -> dict[str, Any]: ...
     def peer_left(self) -> bool: ...
@@ -264,6 +268,7 @@ class DeviceNode:
         key: str | None = None,
         peer_key: str | None = None,
         psk: str | None = None,
+        insecure: bool = False,
     ) -> None: ...
     def handshake(self, now: float) -> bool: ...
     def step(self, now: float) -> dict[str, Any]: ...

@@ -23,6 +23,11 @@ Vectors are lists of ``dof`` floats. The Rust nodes (:class:`EnvironmentNode`,
 over ``transport="udp"`` (``bind=``/``peer=``) or ``"shm"`` (iceoryx2, ``service=``), and
 record every tick and packet to MCAP with ``record="node.mcap"`` (the same channels as the
 command line's ``--record``).
+
+Over UDP the nodes authenticate and seal every datagram (Noise IK): each takes its own
+private key (``key=``, made with :func:`keygen`) and its peer's public key (``peer_key=``);
+``insecure=True`` is clear text, for debugging only. iceoryx2 stays on this machine and is not
+authenticated.
 """
 
 from __future__ import annotations
@@ -46,7 +51,15 @@ __all__ = [
     "VirtualEnvironment",
     "decode_packet",
     "encode_packet",
+    "keygen",
 ]
+
+
+def keygen(path: str | os.PathLike[str]) -> str:
+    """Writes a new static key pair, as ``steadyhand keygen --out path`` does: the private key
+    to ``path`` (mode 0600; a node refuses a private key others may read) and the public key to
+    ``path.pub``; returns the public key in hex. Never overwrites a file (``OSError``)."""
+    return _native.keygen(os.fspath(path))
 
 
 def _scenario_data(scenario: Scenario | str) -> Any:
@@ -167,9 +180,11 @@ class EnvironmentNode:
     runtime's host); call :meth:`step` once per tick from your own loop with a monotonic time
     in seconds.
 
-    With ``key`` (this node's private key file, from ``steadyhand keygen``) and ``peer_key``
-    (the device's public key: a file or hex, or a list of them, one per device it lets in),
-    every UDP datagram is sealed and authenticated; ``psk`` adds a pre-shared key file."""
+    Over UDP every datagram is sealed and authenticated: ``key`` is this node's private key
+    file (from :func:`keygen` or ``steadyhand keygen``) and ``peer_key`` the device's public
+    key (a file or hex, or a list of them, one per device it lets in); ``psk`` adds a
+    pre-shared key file. Without keys the node refuses to start unless ``insecure=True``
+    (clear text: anyone who can send from the device's address can then speak for it)."""
 
     def __init__(
         self,
@@ -185,6 +200,7 @@ class EnvironmentNode:
         key: str | os.PathLike[str] | None = None,
         peer_key: str | os.PathLike[str] | Sequence[str | os.PathLike[str]] | None = None,
         psk: str | os.PathLike[str] | None = None,
+        insecure: bool = False,
     ) -> None:
         self._node = _native.EnvironmentNode(
             _scenario_data(scenario),
@@ -198,6 +214,7 @@ class EnvironmentNode:
             key=_path(key),
             peer_key=_peer_keys(peer_key),
             psk=_path(psk),
+            insecure=insecure,
         )
 
     def step(self, now: float) -> dict[str, Any]:
@@ -232,8 +249,9 @@ class DeviceNode:
     :meth:`handshake` raise ``ConnectionRefusedError`` (an ``OSError``) with its reason.
 
     ``key`` / ``peer_key`` (the VE's public key) / ``psk`` seal every UDP datagram as for
-    :class:`EnvironmentNode`; a VE that does not know this device's key makes
-    :meth:`handshake` raise ``OSError`` ("handshake failed: peer key not authorised")."""
+    :class:`EnvironmentNode` (or ``insecure=True`` for clear text); a VE that does not know
+    this device's key makes :meth:`handshake` raise ``OSError`` ("handshake failed: peer key
+    not authorised")."""
 
     def __init__(
         self,
@@ -253,6 +271,7 @@ class DeviceNode:
         key: str | os.PathLike[str] | None = None,
         peer_key: str | os.PathLike[str] | None = None,
         psk: str | os.PathLike[str] | None = None,
+        insecure: bool = False,
     ) -> None:
         self._node = _native.DeviceNode(
             _scenario_data(scenario),
@@ -270,6 +289,7 @@ class DeviceNode:
             key=_path(key),
             peer_key=_path(peer_key),
             psk=_path(psk),
+            insecure=insecure,
         )
 
     def handshake(self, now: float) -> bool:

@@ -20,12 +20,20 @@ def _free_port() -> int:
         return int(s.getsockname()[1])
 
 
-def _pair(delay: float, record: Path | None) -> tuple[sh.DeviceNode, sh.EnvironmentNode]:
+def _pair(
+    delay: float, record: Path | None, keys: Path
+) -> tuple[sh.DeviceNode, sh.EnvironmentNode]:
+    """A device and a VE on loopback, each with a fresh key pair in ``keys``."""
+    ve_public = sh.keygen(keys / "ve")
+    device_public = sh.keygen(keys / "device")
     ve_port, dev_port = _free_port(), _free_port()
-    ve = sh.EnvironmentNode("fig4", bind=f"127.0.0.1:{ve_port}", peer=f"127.0.0.1:{dev_port}")
+    ve = sh.EnvironmentNode(
+        "fig4", bind=f"127.0.0.1:{ve_port}", peer=f"127.0.0.1:{dev_port}",
+        key=keys / "ve", peer_key=device_public,
+    )
     dev = sh.DeviceNode(
         "fig4", bind=f"127.0.0.1:{dev_port}", peer=f"127.0.0.1:{ve_port}", delay=delay,
-        record=record,
+        record=record, key=keys / "device", peer_key=ve_public,
     )
     return dev, ve
 
@@ -35,7 +43,7 @@ def test_finish_delivers_the_held_bye_and_the_recording_has_the_emulator_counter
 ) -> None:
     record = tmp_path / "device.mcap"
     # What the device sends is held 0.2 s by its emulator.
-    dev, ve = _pair(0.2, record)
+    dev, ve = _pair(0.2, record, tmp_path)
     start = time.monotonic()
     now = 0.0
     while not dev.handshake(now):
@@ -61,10 +69,17 @@ def test_finish_delivers_the_held_bye_and_the_recording_has_the_emulator_counter
     # /link carries the emulator's real counters: 0.2 s of 1 kHz packets held in flight.
     from mcap.reader import make_reader
 
-    held = []
+    held, links = [], []
     with open(record, "rb") as f:
-        for _schema, channel, message in make_reader(f).iter_messages(topics=["/link"]):
-            held.append(json.loads(message.data)["emulator_held"])
+        reader = make_reader(f)
+        session = {m.name: m.metadata for m in reader.iter_metadata()}["steadyhand.session"]
+        for _schema, channel, message in reader.iter_messages(topics=["/link"]):
+            links.append(json.loads(message.data))
+            held.append(links[-1]["emulator_held"])
+    # The handshake's outcome: the session was sealed, and /link counts it.
+    assert session["security"] == "authenticated", session
+    assert links[-1]["authenticated"] == 1 and links[-1]["handshakes"] >= 1, links[-1]
+    assert links[-1]["dropped_unauthenticated"] == 0, links[-1]
     assert len(held) >= 4, held
     # (At least 20: the Python loop runs well above 100 Hz even on a loaded machine.)
     assert max(held) > 20, f"the emulator held nothing? {held}"
@@ -82,12 +97,17 @@ def test_a_port_already_taken_or_a_bad_peer_is_an_os_error() -> None:
         taken.bind(("127.0.0.1", 0))
         port = taken.getsockname()[1]
         with pytest.raises(OSError, match=f"cannot bind UDP 127.0.0.1:{port}"):
-            sh.EnvironmentNode("fig4", bind=f"127.0.0.1:{port}", peer="127.0.0.1:9")
+            sh.EnvironmentNode(
+                "fig4", bind=f"127.0.0.1:{port}", peer="127.0.0.1:9", insecure=True
+            )
     with pytest.raises(OSError, match="0.0.0.0:7700"):
-        sh.DeviceNode("fig4", bind="127.0.0.1:0", peer="0.0.0.0:7700")
+        sh.DeviceNode("fig4", bind="127.0.0.1:0", peer="0.0.0.0:7700", insecure=True)
     # Not an address at all is a value error, named.
     with pytest.raises(sh.Error, match="peer `nowhere`"):
-        sh.DeviceNode("fig4", bind="127.0.0.1:0", peer="nowhere")
+        sh.DeviceNode("fig4", bind="127.0.0.1:0", peer="nowhere", insecure=True)
+    # UDP without keys and without insecure=True is refused, saying what to give.
+    with pytest.raises(sh.Error, match=r"UDP sessions are authenticated: give key= .* insecure=True"):
+        sh.DeviceNode("fig4", bind="127.0.0.1:0", peer="127.0.0.1:9")
 
 
 def test_a_half_holds_the_newest_sample_between_arrivals() -> None:

@@ -121,11 +121,15 @@ def _free_port() -> int:
         return int(s.getsockname()[1])
 
 
-def _device(bin_path: Path, ve_port: int, dev_port: int, seconds: float) -> subprocess.Popen[str]:
+def _device(
+    bin_path: Path, ve_port: int, dev_port: int, seconds: float, security: list[str]
+) -> subprocess.Popen[str]:
+    """``steadyhand device`` against a VE on ``ve_port``; ``security`` is ``["--insecure"]``
+    or its ``--key``/``--peer-key`` options."""
     args = [
         str(bin_path), "device", "--bind", f"127.0.0.1:{dev_port}", "--peer",
         f"127.0.0.1:{ve_port}", "--scenario", "fig4", "--delay", "0.05",
-        "--duration", str(seconds), "--json",
+        "--duration", str(seconds), "--json", *security,
     ]
     return subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
 
@@ -143,7 +147,8 @@ def test_python_scripted_ve_against_a_rust_device_over_udp_stays_bounded(steadyh
     sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     sock.bind(("127.0.0.1", ve_port))
     sock.setblocking(False)
-    proc = _device(steadyhand_bin, ve_port, dev_port, 4.0)
+    # A VE made of raw datagrams speaks no Noise: the device runs in clear text for it.
+    proc = _device(steadyhand_bin, ve_port, dev_port, 4.0, ["--insecure"])
     s = sh.Scenario.preset("fig4")
     half = sh.EnvironmentHalf("mmsp", mass=s.model.mass, friction=s.model.friction, dt=s.dt)
     ve = sh.VirtualEnvironment(s)
@@ -206,11 +211,14 @@ def test_rust_environment_node_from_python_against_a_rust_device(
 ) -> None:
     ve_port, dev_port = _free_port(), _free_port()
     record = tmp_path / "ve.mcap"
+    ve_public = sh.keygen(tmp_path / "ve")
+    device_public = sh.keygen(tmp_path / "device")
     node = sh.EnvironmentNode(
         "fig4", bind=f"127.0.0.1:{ve_port}", peer=f"127.0.0.1:{dev_port}", delay=0.05,
-        record=record,
+        record=record, key=tmp_path / "ve", peer_key=device_public,
     )
-    proc = _device(steadyhand_bin, ve_port, dev_port, 3.0)
+    keys = ["--key", str(tmp_path / "device"), "--peer-key", ve_public]
+    proc = _device(steadyhand_bin, ve_port, dev_port, 3.0, keys)
     start = time.monotonic()
     next_tick, peak = start, 0.0
     try:
@@ -303,3 +311,15 @@ def test_python_nodes_with_keys_talk_sealed_and_refuse_a_key_they_do_not_know(
     assert ve.stats()["peer_joins"] == 0
     with pytest.raises(sh.Error, match="key needs peer_key"):
         sh.DeviceNode("fig4", bind="127.0.0.1:9", peer="127.0.0.1:8", key=dev_key)
+
+
+def test_keygen_writes_a_private_key_only_its_owner_reads_and_never_overwrites(
+    tmp_path: Path,
+) -> None:
+    import stat
+
+    public = sh.keygen(tmp_path / "glove")
+    assert len(public) == 64 and (tmp_path / "glove.pub").read_text().strip() == public
+    assert stat.S_IMODE(os.stat(tmp_path / "glove").st_mode) == 0o600
+    with pytest.raises(OSError, match="exists; remove it first"):
+        sh.keygen(tmp_path / "glove")

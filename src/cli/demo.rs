@@ -18,6 +18,7 @@ use super::args;
 use super::device::{DeviceArgs, run_session};
 use super::live::{LiveArgs, Transport};
 use super::sim::parse_compensator;
+use steadyhand::transport::keys::{public_key_path, write_key_pair};
 
 #[derive(Debug, Clone, Args)]
 pub struct DemoArgs {
@@ -62,6 +63,68 @@ pub struct DemoArgs {
     /// a device with their own delays, against one shared VE.
     #[arg(long, value_name = "K")]
     pub users: Option<usize>,
+    /// Clear-text UDP between the demo's processes (debugging only). By default the demo
+    /// makes throwaway keys for the VE and each device and the session is authenticated.
+    #[arg(long)]
+    pub insecure: bool,
+}
+
+/// Throwaway key pairs for the demo's processes, in a folder only this user may enter,
+/// removed when the demo ends.
+pub struct DemoKeys {
+    dir: PathBuf,
+}
+
+impl DemoKeys {
+    /// A fresh folder for the demo's keys.
+    pub fn new() -> Result<Self, Box<dyn std::error::Error>> {
+        let dir = std::env::temp_dir().join(format!("steadyhand-demo-keys-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        let mut builder = std::fs::DirBuilder::new();
+        #[cfg(unix)]
+        {
+            use std::os::unix::fs::DirBuilderExt;
+            builder.mode(0o700);
+        }
+        builder.create(&dir).map_err(|e| format!("cannot create {}: {e}", dir.display()))?;
+        Ok(Self { dir })
+    }
+
+    /// Writes the pair `name` (private key `name`, public `name.pub`); returns the private
+    /// key's path and the public key's.
+    pub fn pair(&self, name: &str) -> Result<(PathBuf, String), String> {
+        let private = self.dir.join(name);
+        write_key_pair(&private)?;
+        Ok((private.clone(), public_key_path(&private).to_string_lossy().into_owned()))
+    }
+}
+
+impl Drop for DemoKeys {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_dir_all(&self.dir);
+    }
+}
+
+/// Keys for the VE `ve` and its devices `devices` (one pair each, the VE authorising every
+/// device), unless the demo runs insecure or over shared memory; `None` then.
+pub fn demo_keys(
+    args: &DemoArgs,
+    ve: &mut LiveArgs,
+    devices: &mut [&mut LiveArgs],
+) -> Result<Option<DemoKeys>, Box<dyn std::error::Error>> {
+    if args.insecure || args.transport != Transport::Udp {
+        return Ok(None);
+    }
+    let keys = DemoKeys::new()?;
+    let (ve_private, ve_public) = keys.pair("ve")?;
+    for (i, device) in devices.iter_mut().enumerate() {
+        let (private, public) = keys.pair(&format!("device{i}"))?;
+        device.key = Some(private);
+        device.peer_key = vec![ve_public.clone()];
+        ve.peer_key.push(public);
+    }
+    ve.key = Some(ve_private);
+    Ok(Some(keys))
 }
 
 /// Where the VE node's recording goes when the device records to `device`: `run.mcap` →
@@ -97,7 +160,9 @@ impl DemoArgs {
             record: None,
             key: None,
             peer_key: Vec::new(),
+            authorized_keys: None,
             psk: None,
+            insecure: self.insecure,
         }
     }
 }
@@ -127,6 +192,15 @@ pub fn serve_command(
     }
     if let Some(path) = &args.record {
         cmd.arg("--record").arg(ve_recording_path(path));
+    }
+    if let Some(key) = &live.key {
+        cmd.arg("--key").arg(key);
+    }
+    for peer_key in &live.peer_key {
+        cmd.args(["--peer-key", peer_key]);
+    }
+    if live.insecure {
+        cmd.arg("--insecure");
     }
     match (live.delay, &live.profile) {
         (Some(d), _) => cmd.args(["--delay", &d.to_string()]),
@@ -197,9 +271,11 @@ pub fn run(args: DemoArgs, stop: &AtomicBool) -> Result<(), Box<dyn std::error::
         }
         Transport::Shm => (None, None, None),
     };
-    let serve_live = args.live(device_addr, serve_addr, &service);
+    let mut serve_live = args.live(device_addr, serve_addr, &service);
     let mut device_live = args.live(serve_addr, device_addr, &service);
     device_live.record = args.record.clone();
+    // Removed when the demo ends (after both processes read them).
+    let _keys = demo_keys(&args, &mut serve_live, &mut [&mut device_live])?;
     let mut child = serve_command(&args, &serve_live)?.spawn()?;
 
     let bar = ProgressBar::new((args.duration * 1000.0) as u64);
@@ -313,10 +389,18 @@ fn print_report(args: &DemoArgs, r: &Value) {
     ] {
         println!("    {label:<22} {:>11} {:>16}", t(&dev[key]), t(&ve[key]));
     }
-    if dev["authenticated"] == true {
-        println!("  authenticated            yes (Noise IK, sealed datagrams)");
-    } else {
-        println!("  authenticated            no: clear text (serve/device take --key/--peer-key)");
+    match dev["security"].as_str() {
+        Some("authenticated") => println!(
+            "  security                 authenticated (Noise IK, sealed datagrams, throwaway \
+             keys; {} handshake(s))",
+            t(&dev["handshakes"])
+        ),
+        Some("insecure") => {
+            println!(
+                "  security                 INSECURE: clear text, unauthenticated (--insecure)"
+            )
+        }
+        _ => println!("  security                 local shared memory (not authenticated)"),
     }
     let rtt = &r["rtt_ms"];
     println!(

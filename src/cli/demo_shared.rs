@@ -12,9 +12,9 @@ use serde_json::{Value, json};
 use steadyhand::BoundednessRule;
 use steadyhand::world_config::WorldConfig;
 
-use super::demo::{DemoArgs, collect, serve_command};
+use super::demo::{DemoArgs, collect, demo_keys, serve_command};
 use super::device::{DeviceArgs, DeviceReport, run_session};
-use super::live::Transport;
+use super::live::{LiveArgs, Transport};
 use super::trace::user_path;
 
 pub fn run(
@@ -56,18 +56,28 @@ pub fn run(
     let serve_addr = UdpSocket::bind("127.0.0.1:0")?.local_addr()?;
     let mut serve_live = args.live(None, Some(serve_addr), &service);
     serve_live.profile = None;
-    let mut child = serve_command(args, &serve_live)?.spawn()?;
-
     let sockets =
         (0..users).map(|_| UdpSocket::bind("127.0.0.1:0")).collect::<Result<Vec<_>, _>>()?;
+    let mut lives: Vec<LiveArgs> = sockets
+        .iter()
+        .enumerate()
+        .map(|(i, socket)| {
+            let mut live = args.live(Some(serve_addr), socket.local_addr().ok(), &service);
+            live.profile = None;
+            live.record = args.record.as_deref().map(|p| user_path(p, &names[i]));
+            live
+        })
+        .collect();
+    // One throwaway pair per device, all authorised by the VE; removed when the demo ends.
+    let _keys = demo_keys(args, &mut serve_live, &mut lives.iter_mut().collect::<Vec<_>>())?;
+    let mut child = serve_command(args, &serve_live)?.spawn()?;
+
     let results: Vec<Result<DeviceReport, String>> = std::thread::scope(|scope| {
         let handles: Vec<_> = sockets
             .into_iter()
+            .zip(lives)
             .enumerate()
-            .map(|(i, socket)| {
-                let mut live = args.live(Some(serve_addr), socket.local_addr().ok(), &service);
-                live.profile = None;
-                live.record = args.record.as_deref().map(|p| user_path(p, &names[i]));
+            .map(|(i, (socket, live))| {
                 let device_args = DeviceArgs {
                     live,
                     max_force: 20.0,
@@ -127,6 +137,8 @@ pub fn run(
         "users": rows,
         "bodies": world,
         "ve_loop": ve["loop"],
+        "security": ve["security"],
+        "handshakes": ve["udp_handshakes"],
         "bounded": bounded,
     });
     if args.record.is_some() {
@@ -192,6 +204,14 @@ fn print_report(args: &DemoArgs, r: &Value) {
             n(&u["peak_x_m"]),
             u["bounded"]
         );
+    }
+    match r["security"].as_str() {
+        Some("authenticated") => println!(
+            "  security: authenticated (Noise IK, sealed datagrams, throwaway keys; {} \
+             handshake(s))",
+            r["handshakes"]
+        ),
+        _ => println!("  security: INSECURE: clear text, unauthenticated (--insecure)"),
     }
     let w = &r["bodies"];
     if !w.is_null() {

@@ -13,7 +13,7 @@ use steadyhand::runtime::{
     DeviceNode, DeviceNodeConfig, DeviceSpec, Host, HostError, LoopSummary, NodeRecorder, Pacer,
     RecordingReport, RttSummary, SimulatedDevice, WatchdogConfig, ask_for_seat, new_session_id,
 };
-use steadyhand::transport::ANY_USER;
+use steadyhand::transport::{ANY_USER, Link, SecureChannel, SecureLink, UdpLink};
 use steadyhand::{BoundednessRule, Scenario};
 
 use super::args;
@@ -101,7 +101,13 @@ fn take_free_seat(
     let session_id = new_session_id();
     let wait = seconds("wait-for-peer", Some(args.wait_for_peer))?.unwrap_or_default();
     let dof = u8::try_from(scenario.dof).map_err(|_| "the scenario's DOF does not fit a packet")?;
-    let seat = ask_for_seat(&socket, peer, dof, args.live.rate, session_id, wait, Some(stop))
+    // The question goes over the session's own kind of link: sealed unless --insecure.
+    let udp = UdpLink::from_socket(socket.try_clone()?, peer)?;
+    let mut link: Box<dyn Link> = match args.live.security(Role::Device)? {
+        Some(config) => Box::new(SecureLink::new(udp, SecureChannel::new(config)?)),
+        None => Box::new(udp),
+    };
+    let seat = ask_for_seat(link.as_mut(), dof, args.live.rate, session_id, wait, Some(stop))
         .map_err(|e| match e {
             HostError::NoPeer(_) => {
                 format!("no VE answered within {:.1} s", wait.as_secs_f64())
@@ -220,6 +226,7 @@ fn session<const N: usize>(
         .collect();
     let mut rec = TraceWriter::create_if(args.live.trace.as_deref(), header)?;
     let mut host = Host::new(node, args.live.link_spec(Role::Device, scenario, udp)?)?;
+    args.live.warn_if_insecure("device");
     if let Some(path) = &args.live.record {
         host.record(NodeRecorder::create(path, &args.live.session_info("device", scenario)?)?);
     }
@@ -292,7 +299,12 @@ fn session<const N: usize>(
         compensator: args.live.compensator.to_string(),
         scenario: scenario.name.clone(),
         steps: stats.steps,
-        packets: PacketReport::new(finished.endpoint, finished.link, finished.emulator),
+        packets: PacketReport::new(
+            finished.endpoint,
+            finished.link,
+            finished.emulator,
+            args.live.protection(),
+        ),
         rtt,
         loop_timing: summary,
         peak_f_e_recv: peak_recv,

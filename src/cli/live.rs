@@ -9,7 +9,7 @@ use clap::{Args, ValueEnum};
 use serde::Serialize;
 use steadyhand::record::SessionInfo;
 use steadyhand::runtime::host::{LinkSpec, Transport as HostTransport};
-use steadyhand::transport::keys::secure_config;
+use steadyhand::transport::keys::{KeyOptions, Protection};
 use steadyhand::transport::{
     DecodeErrorCounts, EmulatorConfig, EmulatorStats, EndpointStats, Jitter, LinkStats, Loss,
     SecureConfig, ShmRole,
@@ -82,18 +82,26 @@ pub struct LiveArgs {
     /// watchdog events and the raw packets (see `steadyhand inspect`).
     #[arg(long, value_name = "FILE.mcap")]
     pub record: Option<PathBuf>,
-    /// This node's private key (`steadyhand keygen --out NAME`): every UDP datagram is then
-    /// sealed and authenticated (Noise IK); needs --peer-key.
+    /// This node's private key (`steadyhand keygen --out NAME`). Every UDP datagram is sealed
+    /// and authenticated (Noise IK), so UDP needs it with --peer-key, or --insecure.
     #[arg(long, value_name = "NAME")]
     pub key: Option<PathBuf>,
     /// The peer's public key: a file (`NAME.pub`) or the key in hex. A VE may take several,
     /// one per device it lets in.
     #[arg(long, value_name = "PEER.pub")]
     pub peer_key: Vec<String>,
+    /// A VE's file of authorised device public keys: one hex key per line (`#` comments),
+    /// added to --peer-key.
+    #[arg(long, value_name = "FILE")]
+    pub authorized_keys: Option<PathBuf>,
     /// A pre-shared key file (64 hex digits, mode 0600) both ends hold, mixed into the
     /// handshake.
     #[arg(long, value_name = "FILE")]
     pub psk: Option<PathBuf>,
+    /// Clear-text UDP, for debugging only: nothing is sealed or authenticated, so anyone who
+    /// can send from the peer's address can push the device. Every report says so.
+    #[arg(long)]
+    pub insecure: bool,
 }
 
 /// Which end of the loop a node is.
@@ -150,6 +158,8 @@ impl LiveArgs {
             ("outgoing_delay", delay),
             ("loss", self.loss.to_string()),
             ("jitter", self.jitter.to_string()),
+            // How the session's datagrams were protected; `/link` counts the handshakes.
+            ("security", self.protection().name().to_owned()),
         ] {
             info.extra.insert(k.to_owned(), v);
         }
@@ -178,13 +188,42 @@ impl LiveArgs {
         Ok(config)
     }
 
-    /// The link of `role`: the transport (UDP on `udp` if given, else bound to `--bind`, or
-    /// iceoryx2) and the emulator on what this node sends.
-    /// The secure channel of `--key` / `--peer-key` / `--psk`, if asked for: the device
-    /// initiates to its VE's key, the VE answers the devices whose keys it was given.
+    /// The key options as the transport crate takes them.
+    fn key_options(&self) -> KeyOptions {
+        KeyOptions {
+            key: self.key.clone(),
+            peer_keys: self.peer_key.clone(),
+            authorized_keys: self.authorized_keys.clone(),
+            psk: self.psk.clone(),
+            insecure: self.insecure,
+        }
+    }
+
+    /// The secure channel of `role` on UDP (`--key` / `--peer-key` / `--authorized-keys` /
+    /// `--psk`; an error without them unless `--insecure`): the device initiates to its VE's
+    /// key, the VE answers the devices whose keys it was given. `None` on iceoryx2 (local,
+    /// keys refused) and with `--insecure`.
     pub fn security(&self, role: Role) -> Result<Option<SecureConfig>, String> {
-        let initiator = role == Role::Device;
-        secure_config(initiator, self.key.as_deref(), &self.peer_key, self.psk.as_deref())
+        let options = self.key_options();
+        match self.transport {
+            Transport::Udp => options.udp_security(role == Role::Device),
+            Transport::Shm => options.check_local().map(|()| None),
+        }
+    }
+
+    /// How this node's datagrams are protected (every report says it).
+    pub fn protection(&self) -> Protection {
+        self.key_options().protection(self.transport == Transport::Shm)
+    }
+
+    /// Says on stderr, at start, when the session is clear text on purpose.
+    pub fn warn_if_insecure(&self, program: &str) {
+        if self.protection() == Protection::Insecure {
+            eprintln!(
+                "steadyhand {program}: --insecure: UDP datagrams are clear text and \
+                 unauthenticated; anyone who can send from the peer's address can push the device"
+            );
+        }
     }
 
     /// The UDP address `role` binds and its peer's: `--bind` and `--peer`, or the defaults
@@ -200,6 +239,8 @@ impl LiveArgs {
         )
     }
 
+    /// The link of `role`: the transport (UDP on `udp` if given, else bound to `--bind`, or
+    /// iceoryx2), the emulator on what this node sends, and the secure channel.
     pub fn link_spec(
         &self,
         role: Role,
@@ -258,8 +299,11 @@ pub struct PacketReport {
     pub dropped_duplicate: u64,
     /// State packets more than 2²⁰ ahead of the newest (forged or corrupt).
     pub dropped_too_far: u64,
-    /// Whether the datagrams were sealed and authenticated (`--key`); without, anyone who
-    /// can send from the peer's address can speak for it.
+    /// How the datagrams were protected: `authenticated` (sealed, Noise IK), `insecure`
+    /// (`--insecure`: clear text, anyone who can send from the peer's address speaks for it)
+    /// or `local` (iceoryx2 on this machine).
+    pub security: &'static str,
+    /// Whether the datagrams were sealed and authenticated.
     pub authenticated: bool,
     /// Secure handshakes completed.
     pub handshakes: u64,
@@ -272,8 +316,14 @@ pub struct PacketReport {
 }
 
 impl PacketReport {
-    /// The report from an endpoint's, its link's and its emulator's counters.
-    pub fn new(endpoint: EndpointStats, link: LinkStats, emulator: EmulatorStats) -> Self {
+    /// The report from an endpoint's, its link's and its emulator's counters, on a link
+    /// protected as `protection` says.
+    pub fn new(
+        endpoint: EndpointStats,
+        link: LinkStats,
+        emulator: EmulatorStats,
+        protection: Protection,
+    ) -> Self {
         let d: DecodeErrorCounts = endpoint.decode_errors;
         Self {
             sent: endpoint.packets_sent,
@@ -290,6 +340,7 @@ impl PacketReport {
             dropped_stale: endpoint.state.stale,
             dropped_duplicate: endpoint.state.duplicate,
             dropped_too_far: endpoint.state.too_far,
+            security: protection.name(),
             authenticated: link.authenticated,
             handshakes: link.handshakes,
             dropped_unauthenticated: link.dropped_unauthenticated,

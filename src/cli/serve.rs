@@ -106,6 +106,7 @@ fn serve<const N: usize>(
         host.record(NodeRecorder::create(path, &args.live.session_info("ve", scenario)?)?);
     }
     eprintln!("steadyhand serve: VE node up ({:?}), waiting for a device", args.live.transport);
+    args.live.warn_if_insecure("serve");
 
     let mut rec = TraceWriter::create_if(args.live.trace.as_deref(), trace_header(N))?;
     let mut refused = 0;
@@ -143,7 +144,12 @@ fn serve<const N: usize>(
         scenario: scenario.name.clone(),
         steps: stats.steps,
         active_steps: stats.active_steps,
-        packets: PacketReport::new(finished.endpoint, finished.link, finished.emulator),
+        packets: PacketReport::new(
+            finished.endpoint,
+            finished.link,
+            finished.emulator,
+            args.live.protection(),
+        ),
         loop_timing: summary,
         peak_f_e: stats.peak_f_e,
         peak_x_e: stats.peak_x_e,

@@ -61,6 +61,14 @@ pub struct SharedServeReport {
     /// found the peer table full (`dropped_foreign`) or too long (`dropped_oversize`).
     pub udp_dropped_foreign: u64,
     pub udp_dropped_oversize: u64,
+    /// How the UDP socket's datagrams were protected (`authenticated`, `insecure`; `local`
+    /// for iceoryx2 only) and the secure server's counters: handshakes completed, datagrams
+    /// that did not authenticate or were replays, handshakes refused (key not authorised).
+    pub security: &'static str,
+    pub udp_handshakes: u64,
+    pub udp_dropped_unauthenticated: u64,
+    pub udp_dropped_replayed: u64,
+    pub udp_peers_refused: u64,
     /// What the world holds at the end (bodies, target, energy books of a rigid world).
     pub bodies: Value,
     pub bounded: bool,
@@ -77,9 +85,6 @@ pub fn run(
     scenario: &Scenario,
     stop: &AtomicBool,
 ) -> Result<(), Box<dyn std::error::Error>> {
-    if args.live.key.is_some() || !args.live.peer_key.is_empty() {
-        return Err("--key/--peer-key: a shared VE does not authenticate its devices yet".into());
-    }
     let report = match (&scenario.world, scenario.dof) {
         (Some(WorldConfig::Rigid(_)), _) => {
             let world = steadyhand::physics::RigidWorld::from_scenario(scenario)?;
@@ -161,7 +166,9 @@ fn serve<const N: usize, W: World<N>>(
     };
     let shm =
         (args.live.transport == Transport::Shm || args.with_shm).then(|| args.live.service.clone());
-    let mut host = SharedHost::new(node, SharedLinks { udp, shm, emulators })?;
+    // The UDP socket is sealed unless --insecure; the iceoryx2 services are local.
+    let security = args.live.security(Role::Environment)?;
+    let mut host = SharedHost::new(node, SharedLinks { udp, shm, emulators, security })?;
     if let Some(path) = &args.live.record {
         let session = args.live.session_info("ve", scenario)?;
         let layout = SharedLayout::of(scenario);
@@ -187,7 +194,19 @@ fn serve<const N: usize, W: World<N>>(
             (None, _) => format!("iceoryx2 {}/user{{i}}", args.live.service),
         }
     );
-    let run = host.run(Pacer::new(args.live.rate)?, duration, Some(stop), |node, ticks| {
+    args.live.warn_if_insecure("serve");
+    let mut refused = 0;
+    let run = host.run(Pacer::new(args.live.rate)?, duration, Some(stop), |host, ticks| {
+        let node = host.node();
+        // The device is told at once; so is whoever runs the VE.
+        let now_refused = host.udp_stats().map_or(0, |u| u.peers_refused);
+        if now_refused > refused {
+            refused = now_refused;
+            eprintln!(
+                "steadyhand serve: refused a device's handshake: peer key not authorised (its key \
+                 is not among --peer-key / --authorized-keys)"
+            );
+        }
         for (rec, tick) in traces.iter_mut().zip(ticks) {
             trace_tick(rec, tick);
         }
@@ -245,6 +264,7 @@ fn serve<const N: usize, W: World<N>>(
                 finished.endpoint[i],
                 Default::default(),
                 finished.emulator[i],
+                args.live.protection(),
             ),
         })
         .collect();
@@ -259,6 +279,11 @@ fn serve<const N: usize, W: World<N>>(
         dropped_unseated,
         udp_dropped_foreign: finished.udp.map_or(0, |u| u.foreign_dropped),
         udp_dropped_oversize: finished.udp.map_or(0, |u| u.oversize_dropped),
+        security: args.live.protection().name(),
+        udp_handshakes: finished.udp.map_or(0, |u| u.handshakes),
+        udp_dropped_unauthenticated: finished.udp.map_or(0, |u| u.dropped_unauthenticated),
+        udp_dropped_replayed: finished.udp.map_or(0, |u| u.dropped_replayed),
+        udp_peers_refused: finished.udp.map_or(0, |u| u.peers_refused),
         bodies,
         bounded,
         recording: finished.recording,

@@ -23,6 +23,30 @@ pub fn scratch(name: &str) -> PathBuf {
     dir
 }
 
+/// Fresh key pairs in `dir` for a VE and `devices` devices: the VE's options (`--key`, and a
+/// `--peer-key` per device) and each device's (`--key`, `--peer-key` of the VE). UDP sessions
+/// are authenticated unless `--insecure`, so every UDP test end takes one of these.
+pub fn key_options(dir: &Path, devices: usize) -> (Vec<String>, Vec<Vec<String>>) {
+    use steadyhand::transport::keys::{public_key_path, write_key_pair};
+    let pair = |name: &str| {
+        let private = dir.join(name);
+        let _ = std::fs::remove_file(&private);
+        let _ = std::fs::remove_file(public_key_path(&private));
+        write_key_pair(&private).unwrap();
+        (private.display().to_string(), public_key_path(&private).display().to_string())
+    };
+    let (ve_private, ve_public) = pair("ve.key");
+    let mut ve = vec!["--key".to_owned(), ve_private];
+    let devices = (0..devices)
+        .map(|i| {
+            let (private, public) = pair(&format!("device{i}.key"));
+            ve.extend(["--peer-key".to_owned(), public]);
+            vec!["--key".to_owned(), private, "--peer-key".to_owned(), ve_public.clone()]
+        })
+        .collect();
+    (ve, devices)
+}
+
 /// A free UDP port on 127.0.0.1 (bound and released; loopback only).
 pub fn free_port() -> u16 {
     UdpSocket::bind("127.0.0.1:0").unwrap().local_addr().unwrap().port()

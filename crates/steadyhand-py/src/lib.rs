@@ -622,7 +622,7 @@ mod native {
     #[pymodule_export]
     use super::live::{
         DecodeError, DeviceHalf, DeviceNode, EnvironmentHalf, EnvironmentNode, Packet,
-        VirtualEnvironment, decode_packet, encode_packet,
+        VirtualEnvironment, decode_packet, encode_packet, keygen,
     };
     #[pymodule_export]
     use super::record::read_mcap;

@@ -22,6 +22,7 @@ use steadyhand_runtime::{
     EnvironmentNodeConfig, Host, HostError, HostReport, LinkSpec, Node, NodeError, NodeRecorder,
     SimulatedDevice, Transport, WatchdogConfig,
 };
+use steadyhand_transport::keys::KeyOptions;
 use steadyhand_transport::{
     ANY_USER, Body, DecodeError as RsDecodeError, DeviceState, EmulatorConfig, EnvironmentForce,
     Packet as RsPacket, Refusal, ShmRole, decode, encode_to_vec,
@@ -610,19 +611,16 @@ impl VirtualEnvironment {
 // Runtime nodes over real links, driven by the runtime's one host
 
 /// The keys of a Python node: its private key file `key`, its peer's public keys (`peer_key`,
-/// one or a list, files or hex) and a pre-shared key file `psk`.
+/// one or a list, files or hex), a pre-shared key file `psk`, or `insecure` for clear text.
 #[derive(Debug, Default)]
-struct Keys {
-    key: Option<String>,
-    peer_keys: Vec<String>,
-    psk: Option<String>,
-}
+struct Keys(KeyOptions);
 
 impl Keys {
     fn from_py(
         key: Option<String>,
         peer_key: Option<&Bound<'_, PyAny>>,
         psk: Option<String>,
+        insecure: bool,
     ) -> PyResult<Self> {
         let peer_keys = match peer_key {
             None => Vec::new(),
@@ -631,8 +629,36 @@ impl Keys {
                 value_err("peer_key must be a key file, a key in hex, or a list of them".into())
             })?,
         };
-        Ok(Self { key, peer_keys, psk })
+        Ok(Self(KeyOptions {
+            key: key.map(Into::into),
+            peer_keys,
+            authorized_keys: None,
+            psk: psk.map(Into::into),
+            insecure,
+        }))
     }
+}
+
+/// Writes a new static key pair: the private key to `path` (mode 0600) and the public key to
+/// `path.pub`, as `steadyhand keygen --out path` does; returns the public key in hex. Refuses
+/// to overwrite either file.
+#[pyfunction]
+pub fn keygen(path: std::path::PathBuf) -> PyResult<String> {
+    steadyhand_transport::keys::write_key_pair(&path)
+        .map(|k| steadyhand_transport::secure::to_hex(&k.public))
+        .map_err(PyOSError::new_err)
+}
+
+/// A key option's error with the Python names (`key=`, `peer_key=`, `insecure=True`).
+fn key_err(e: String) -> PyErr {
+    value_err(
+        e.replace("--peer-key PEER.pub", "peer_key=")
+            .replace("--key NAME", "key=")
+            .replace("--peer-key", "peer_key")
+            .replace("--key", "key")
+            .replace("--insecure", "insecure=True")
+            .replace("`steadyhand keygen --out NAME`", "steadyhand.keygen(path)"),
+    )
 }
 
 /// The link of a Python node: UDP (`bind`, `peer`) or iceoryx2 (`service`), with what this
@@ -667,13 +693,11 @@ fn link_spec(
         delay: DelayProfile::constant(delay).map_err(param_err)?,
         ..EmulatorConfig::default()
     };
-    let security = steadyhand_transport::keys::secure_config(
-        matches!(role, ShmRole::Device),
-        keys.key.as_deref().map(std::path::Path::new),
-        &keys.peer_keys,
-        keys.psk.as_deref().map(std::path::Path::new),
-    )
-    .map_err(|e| value_err(e.replace("--peer-key", "peer_key").replace("--key", "key")))?;
+    let security = match &transport {
+        Transport::Shm { .. } => keys.0.check_local().map(|()| None),
+        _ => keys.0.udp_security(matches!(role, ShmRole::Device)),
+    }
+    .map_err(key_err)?;
     Ok(LinkSpec { transport, emulator, security })
 }
 
@@ -694,13 +718,16 @@ fn host_err(e: HostError) -> PyErr {
 /// The recorder of a node asked to record to `path` (`record=`), if any.
 fn node_recorder(
     path: Option<&str>,
+    spec: &LinkSpec,
     role: &str,
     s: &steadyhand_core::Scenario,
     kind: CompensatorKind,
 ) -> PyResult<Option<NodeRecorder>> {
     let Some(path) = path else { return Ok(None) };
-    let info =
+    let mut info =
         SessionInfo::live(role, s, kind, 1.0 / s.dt, None).map_err(|e| value_err(e.to_string()))?;
+    // How the session's datagrams were protected; `/link` counts the handshakes.
+    info.extra.insert("security".into(), spec.security_name().into());
     NodeRecorder::create(std::path::Path::new(path), &info)
         .map(Some)
         .map_err(|e| PyOSError::new_err(e.to_string()))
@@ -807,7 +834,7 @@ impl EnvironmentNode {
     #[new]
     #[pyo3(signature = (scenario, compensator="mmsp", *, transport="udp", bind=None, peer=None,
                         service="steadyhand", delay=0.0, record=None, key=None, peer_key=None,
-                        psk=None))]
+                        psk=None, insecure=false))]
     #[allow(clippy::too_many_arguments)]
     fn new(
         scenario: &Bound<'_, PyAny>,
@@ -821,15 +848,16 @@ impl EnvironmentNode {
         key: Option<String>,
         peer_key: Option<&Bound<'_, PyAny>>,
         psk: Option<String>,
+        insecure: bool,
     ) -> PyResult<Self> {
         let s = scenario_from_py(scenario)?;
         s.require_single_user("a live node").map_err(param_err)?;
-        let keys = Keys::from_py(key, peer_key, psk)?;
+        let keys = Keys::from_py(key, peer_key, psk, insecure)?;
         guarded(|| {
             let kind: CompensatorKind = compensator.parse().map_err(param_err)?;
             let spec =
                 link_spec(transport, ShmRole::Environment, bind, peer, service, delay, &keys)?;
-            let recorder = node_recorder(record, "ve", &s, kind)?;
+            let recorder = node_recorder(record, &spec, "ve", &s, kind)?;
             let config = EnvironmentNodeConfig {
                 compensator: kind,
                 ..EnvironmentNodeConfig::from_scenario(&s)
@@ -931,7 +959,7 @@ impl DeviceNode {
     #[pyo3(signature = (scenario, compensator="mmsp", *, transport="udp", bind=None, peer=None,
                         service="steadyhand", delay=0.0, max_force=20.0, watchdog_timeout=0.1,
                         watchdog_ramp=0.2, record=None, user=None, key=None, peer_key=None,
-                        psk=None))]
+                        psk=None, insecure=false))]
     #[allow(clippy::too_many_arguments)]
     fn new(
         scenario: &Bound<'_, PyAny>,
@@ -949,9 +977,10 @@ impl DeviceNode {
         key: Option<String>,
         peer_key: Option<&Bound<'_, PyAny>>,
         psk: Option<String>,
+        insecure: bool,
     ) -> PyResult<Self> {
         let shared = scenario_from_py(scenario)?;
-        let keys = Keys::from_py(key, peer_key, psk)?;
+        let keys = Keys::from_py(key, peer_key, psk, insecure)?;
         // A shared scenario's device is one of its users: theirs are the device, model,
         // operator and τ1, and over iceoryx2 the service `{service}/user{i}`.
         let (s, service) = if shared.is_shared() {
@@ -985,7 +1014,7 @@ impl DeviceNode {
             let spec = DeviceSpec::new(max_force);
             spec.validate().map_err(param_err)?;
             let link = link_spec(transport, ShmRole::Device, bind, peer, service, delay, &keys)?;
-            let recorder = node_recorder(record, "device", &s, kind)?;
+            let recorder = node_recorder(record, &link, "device", &s, kind)?;
             let config = DeviceNodeConfig {
                 compensator: kind,
                 watchdog,

@@ -212,6 +212,11 @@ pub const TOPICS: [Topic; 8] = [
             f("emulated_lost", Integer, "", true, "outgoing frames the emulator lost"),
             f("emulated_reordered", Integer, "", true, "outgoing frames delivered out of order"),
             f("emulator_held", Integer, "", true, "outgoing frames held by the emulator now"),
+            f("authenticated", Integer, "", true, "1 when datagrams are sealed (Noise IK), else 0"),
+            f("handshakes", Integer, "", true, "secure handshakes completed"),
+            f("dropped_unauthenticated", Integer, "", true, "datagrams that did not authenticate"),
+            f("dropped_replayed", Integer, "", true, "datagrams (or handshakes) replayed"),
+            f("peers_refused", Integer, "", true, "handshakes refused: peer key not authorised"),
             f("rtt_p50_ms", Number, "ms", false, "median round trip device -> VE -> device"),
             f("rtt_p99_ms", Number, "ms", false, "99th percentile round trip"),
         ],
@@ -450,6 +455,16 @@ pub struct LinkRecord {
     pub emulated_reordered: u64,
     /// Outgoing frames held by the emulator now.
     pub emulator_held: u64,
+    /// 1 when the datagrams are sealed and authenticated, else 0.
+    pub authenticated: u64,
+    /// Secure handshakes completed.
+    pub handshakes: u64,
+    /// Datagrams that did not authenticate.
+    pub dropped_unauthenticated: u64,
+    /// Datagrams, or first handshake messages, replayed.
+    pub dropped_replayed: u64,
+    /// Handshakes refused: the peer's key is not authorised.
+    pub peers_refused: u64,
     /// Median round trip (ms), device only.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub rtt_p50_ms: Option<f64>,

@@ -175,8 +175,21 @@ pub struct LinkSpec {
 }
 
 impl LinkSpec {
-    /// UDP from `bind` to `peer`, no emulation.
-    pub fn udp(bind: SocketAddr, peer: SocketAddr) -> Self {
+    /// UDP from `bind` to `peer`, every datagram sealed and authenticated by a channel of
+    /// `security` (a device initiates to its VE's key; a VE answers the devices it lets in),
+    /// no emulation.
+    pub fn udp(bind: SocketAddr, peer: SocketAddr, security: SecureConfig) -> Self {
+        Self {
+            transport: Transport::Udp { bind, peer },
+            emulator: EmulatorConfig::default(),
+            security: Some(security),
+        }
+    }
+
+    /// Clear-text UDP from `bind` to `peer`, no emulation: for debugging only, since anyone
+    /// who can send from the peer's address can then push the device (the CLI's
+    /// `--insecure`).
+    pub fn udp_insecure(bind: SocketAddr, peer: SocketAddr) -> Self {
         Self {
             transport: Transport::Udp { bind, peer },
             emulator: EmulatorConfig::default(),
@@ -203,6 +216,18 @@ impl LinkSpec {
     pub fn with_emulator(mut self, emulator: EmulatorConfig) -> Self {
         self.emulator = emulator;
         self
+    }
+
+    /// How the frames will be protected, as reports and recordings name it: `authenticated`
+    /// (sealed), `local` (iceoryx2), `insecure` (clear text on a network), `custom` (an app's
+    /// own link, as the app protects it).
+    pub fn security_name(&self) -> &'static str {
+        match (&self.security, self.transport.name()) {
+            (Some(_), _) => "authenticated",
+            (None, "shm") => "local",
+            (None, "custom") => "custom",
+            (None, _) => "insecure",
+        }
     }
 
     /// Opens the transport and wraps it in the emulator.

@@ -4,17 +4,18 @@
 //! `--user`, Python `DeviceNode(user=None)`) takes the next free seat. But the node it builds
 //! runs *that user's* device, model (M̂ᵢ, B̂ᵢ, α), operator and τ1ᵢ — the VE's half of user i
 //! uses the same M̂ᵢ, B̂ᵢ, and MMSP needs the two copies to match — so the seat must be known
-//! first. [`ask_for_seat`] says Hello for any user ([`ANY_USER`]) on the device's own socket,
+//! first. [`ask_for_seat`] says Hello for any user ([`ANY_USER`]) on the device's own link (its socket,
+//! sealed like the session that follows),
 //! retransmitting every [`HELLO_INTERVAL`], and reads the seat from the VE's answering Hello
 //! (or the reason from its Refused). The node built afterwards asks for that user with the
 //! **same session id**, which the VE takes as the same device's Hello again, so the seat
 //! holds.
 
-use std::net::{SocketAddr, UdpSocket};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
-use steadyhand_transport::{ANY_USER, Body, MAX_FRAME_LEN, Packet, decode, encode_to_vec};
+use steadyhand_transport::Packet;
+use steadyhand_transport::{ANY_USER, Body, Link, LinkError, MAX_FRAME_LEN, decode, encode_to_vec};
 
 use crate::NodeError;
 use crate::host::HostError;
@@ -29,15 +30,14 @@ pub struct Seat {
     pub users: u16,
 }
 
-/// Asks the VE at `peer` for the next free user, from `socket`, for a device of `dof` DOF
+/// Asks the VE at the other end of `link` for the next free user, for a device of `dof` DOF
 /// looping at `rate_hz` whose session will be `session_id`; waits at most `timeout` (see the
 /// module docs). Fails with the VE's reason when it refuses ([`NodeError::Refused`], e.g.
-/// `server full: 2 users`), [`HostError::NoPeer`] when nothing answers, and
-/// [`HostError::Interrupted`] when `stop` is set. Datagrams from other addresses are ignored.
-/// The socket's read timeout is restored to none afterwards.
+/// `server full: 2 users`), [`HostError::NoPeer`] when nothing answers, [`HostError::Recv`]
+/// when a secure link's handshake is refused, and [`HostError::Interrupted`] when `stop` is
+/// set.
 pub fn ask_for_seat(
-    socket: &UdpSocket,
-    peer: SocketAddr,
+    link: &mut dyn Link,
     dof: u8,
     rate_hz: f64,
     session_id: u64,
@@ -49,60 +49,46 @@ pub fn ask_for_seat(
     let frame = encode_to_vec(&hello).map_err(NodeError::from)?;
     let start = Instant::now();
     let mut buf = [0u8; MAX_FRAME_LEN];
-    let result = loop {
+    loop {
         if stop.is_some_and(|s| s.load(Ordering::Relaxed)) {
-            break Err(HostError::Interrupted);
+            return Err(HostError::Interrupted);
         }
         if start.elapsed() > timeout {
-            break Err(HostError::NoPeer(timeout));
+            return Err(HostError::NoPeer(timeout));
         }
-        if let Err(e) = socket.send_to(&frame, peer) {
-            break Err(HostError::Send(e.into()));
+        match link.send(&frame) {
+            // (A secure link drops it until its handshake is done: asked again below.)
+            Err(e) if !e.is_transient() => return Err(HostError::Send(e)),
+            _ => {}
         }
-        match wait_for_answer(socket, peer, session_id, &mut buf) {
-            Ok(Some(seat)) => break seat,
-            Ok(None) => {}
-            Err(e) => break Err(HostError::Recv(e.into())),
+        if let Some(seat) = wait_for_answer(link, session_id, &mut buf)? {
+            return seat;
         }
-    };
-    let restored = socket.set_read_timeout(None).map_err(|e| HostError::Recv(e.into()));
-    let seat = result?;
-    restored?;
-    Ok(seat)
+    }
 }
 
-/// Reads what comes from `peer` for one Hello interval: the seat (or the refusal) once the
+/// Reads what comes over `link` for one Hello interval: the seat (or the refusal) once the
 /// VE answered, `None` if it did not yet.
 fn wait_for_answer(
-    socket: &UdpSocket,
-    peer: SocketAddr,
+    link: &mut dyn Link,
     session_id: u64,
     buf: &mut [u8],
-) -> std::io::Result<Option<Result<Seat, HostError>>> {
+) -> Result<Option<Result<Seat, HostError>>, HostError> {
     let until = Instant::now() + HELLO_INTERVAL;
     loop {
         let left = until.saturating_duration_since(Instant::now());
         if left.is_zero() {
             return Ok(None);
         }
-        socket.set_read_timeout(Some(left))?;
-        let (n, from) = match socket.recv_from(buf) {
-            Ok(got) => got,
-            Err(e)
-                if matches!(
-                    e.kind(),
-                    std::io::ErrorKind::WouldBlock | std::io::ErrorKind::TimedOut
-                ) =>
-            {
-                return Ok(None);
+        let n = match link.recv_timeout(buf, left) {
+            Ok(Some(n)) => n,
+            Ok(None) => return Ok(None),
+            // An ICMP port unreachable from a VE not up yet, a frame too long: ask again.
+            Err(e) if e.is_transient() || matches!(e, LinkError::BufferTooSmall { .. }) => {
+                continue;
             }
-            // An ICMP port unreachable from a VE not up yet: ask again next interval.
-            Err(e) if e.kind() == std::io::ErrorKind::ConnectionRefused => continue,
-            Err(e) => return Err(e),
+            Err(e) => return Err(HostError::Recv(e)),
         };
-        if from != peer {
-            continue;
-        }
         match decode(&buf[..n]).map(|p| p.body) {
             Ok(Body::Hello { user, users, .. }) if user != ANY_USER && users > 0 => {
                 return Ok(Some(Ok(Seat { user, users })));

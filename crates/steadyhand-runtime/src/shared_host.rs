@@ -4,9 +4,15 @@
 //! their own link (τ2ᵢ) — per-peer delay emulation stays on each side's own link, as for one
 //! user.
 //!
+//! With [`SharedLinks::security`] every UDP datagram is sealed: a [`SecureServer`] keeps one
+//! Noise channel per device address, answering the authorised device keys; only what opens
+//! reaches the node, and each user's frames are sealed for the peer seated there as they leave
+//! that user's emulator. iceoryx2 stays local and clear.
+//!
 //! Per [`SharedHost::step`] at node time `now`:
 //! 1. every waiting frame (at most [`MAX_DRAIN`] per link, and per user on the UDP socket) is
-//!    handed to the node with the peer it came from;
+//!    handed to the node with the peer it came from (on a secure socket: every datagram that
+//!    opens; handshake answers go straight back);
 //! 2. the node ticks every user and the world once;
 //! 3. everything the node transmits goes to the peer seated as its user (through that user's
 //!    emulator) or, for a refusal, straight to the peer that asked; packets for a free seat
@@ -25,7 +31,8 @@ use std::time::{Duration, Instant};
 use steadyhand_core::World;
 use steadyhand_transport::{
     Emulated, EmulatorConfig, EmulatorStats, EndpointStats, Link, LinkError, LinkStats,
-    MAX_FRAME_LEN, MAX_PACKET_LEN, UdpServer, encode,
+    MAX_FRAME_LEN, MAX_PACKET_LEN, SealingLink, SecureConfig, SecureServer, SharedChannel,
+    UdpServer, encode,
 };
 
 use crate::NodeError;
@@ -50,6 +57,9 @@ pub struct SharedLinks {
     /// Emulation of what the VE sends to user i (τ2ᵢ, loss, jitter): one per user, or empty
     /// for none.
     pub emulators: Vec<EmulatorConfig>,
+    /// Seal every UDP datagram (a responder's configuration: the authorised device keys);
+    /// `None` is clear text.
+    pub security: Option<SecureConfig>,
 }
 
 /// What a finished shared host reports, per user.
@@ -69,9 +79,10 @@ pub struct SharedHostReport {
     pub recording: Option<RecordingReport>,
 }
 
-/// One user's emulated link to the UDP peer seated there.
+/// One user's emulated link to the UDP peer seated there (sealed with that peer's channel).
 struct UdpOut {
     peer: PeerId,
+    sealer: Option<SharedChannel>,
     link: Emulated<Box<dyn Link + Send>>,
 }
 
@@ -79,6 +90,7 @@ struct UdpOut {
 pub struct SharedHost<const N: usize, W: World<N>> {
     node: SharedEnvironmentNode<N, W>,
     udp: Option<UdpServer>,
+    secure: Option<SecureServer>,
     udp_out: Vec<Option<UdpOut>>,
     /// Emulator counters of UDP out-links replaced by a new peer's (per user).
     udp_retired: Vec<EmulatorStats>,
@@ -86,7 +98,9 @@ pub struct SharedHost<const N: usize, W: World<N>> {
     emulators: Vec<EmulatorConfig>,
     origin: Instant,
     rx: [u8; MAX_FRAME_LEN],
+    opened: [u8; MAX_FRAME_LEN],
     tx: [u8; MAX_PACKET_LEN],
+    sealed: [u8; MAX_FRAME_LEN],
     sends_dropped: u64,
     #[cfg(feature = "record")]
     recorder: Option<SharedRecording>,
@@ -124,6 +138,21 @@ impl<const N: usize, W: World<N>> SharedHost<N, W> {
             })?),
             None => None,
         };
+        let secure = match (links.security, &udp) {
+            (Some(config), Some(_)) => Some(
+                // Room for every user twice over (a device restarted at a new port).
+                SecureServer::new(config, 2 * k.max(1) + 2)
+                    .map_err(|e| HostError::Node(NodeError::Config(e.to_string())))?,
+            ),
+            (Some(_), None) => {
+                return Err(HostError::Node(NodeError::Config(
+                    "keys without a UDP socket: iceoryx2 stays on this machine and is not \
+                     authenticated"
+                        .into(),
+                )));
+            }
+            (None, _) => None,
+        };
         let shm = match &links.shm {
             Some(prefix) => open_shm(prefix, &emulators)?,
             None => Vec::new(),
@@ -136,13 +165,16 @@ impl<const N: usize, W: World<N>> SharedHost<N, W> {
         Ok(Self {
             node,
             udp,
+            secure,
             udp_out: (0..k).map(|_| None).collect(),
             udp_retired: vec![EmulatorStats::default(); k],
             shm,
             emulators,
             origin: Instant::now(),
             rx: [0; MAX_FRAME_LEN],
+            opened: [0; MAX_FRAME_LEN],
             tx: [0; MAX_PACKET_LEN],
+            sealed: [0; MAX_FRAME_LEN],
             sends_dropped: 0,
             #[cfg(feature = "record")]
             recorder: None,
@@ -202,11 +234,31 @@ impl<const N: usize, W: World<N>> SharedHost<N, W> {
                 else {
                     break;
                 };
+                let frame = match &mut self.secure {
+                    Some(secure) => {
+                        let opened =
+                            secure.handle_datagram(now, peer, &self.rx[..n], &mut self.opened);
+                        while let Some((to, datagram)) = secure.poll_transmit() {
+                            // A lost answer is asked for again by the device's retries.
+                            let _ = udp.send_to(to, &datagram);
+                        }
+                        match opened {
+                            Some(m) => &self.opened[..m],
+                            None => continue,
+                        }
+                    }
+                    None => &self.rx[..n],
+                };
                 #[cfg(feature = "record")]
                 if let Some(r) = &self.recorder {
-                    r.recorder.frame_received(&self.rx[..n]);
+                    r.recorder.frame_received(frame);
                 }
-                self.node.handle_datagram_from(now, PeerId(peer), &self.rx[..n])?;
+                self.node.handle_datagram_from(now, PeerId(peer), frame)?;
+            }
+            if let Some(secure) = &mut self.secure
+                && secure.channels() > self.node.users()
+            {
+                secure.retain(|id| udp.peer_addr(id).is_some());
             }
         }
         for (i, link) in self.shm.iter_mut().enumerate() {
@@ -240,17 +292,34 @@ impl<const N: usize, W: World<N>> SharedHost<N, W> {
             let sent = match (peer, user) {
                 (PeerId(p), _) if p >= SHM_PEER => self.shm[(p - SHM_PEER) as usize].send(frame),
                 // A user's frames go through that user's emulator (τ2ᵢ); a refusal straight.
-                (peer, Some(user)) => udp_link(
+                (peer, Some(user)) => match udp_link(
                     &mut self.udp_out[user],
                     &mut self.udp_retired[user],
                     self.udp.as_ref(),
+                    self.secure.as_ref(),
                     peer,
                     &self.emulators[user],
-                )?
-                .send(frame),
-                (PeerId(p), None) => match &mut self.udp {
-                    Some(udp) => udp.send_to(p, frame),
-                    None => Ok(()),
+                )? {
+                    Some(link) => link.send(frame),
+                    // Not authenticated (yet): nothing is sent to it.
+                    None => Err(LinkError::Disconnected),
+                },
+                (PeerId(p), None) => match (&mut self.udp, &self.secure) {
+                    (Some(udp), None) => udp.send_to(p, frame),
+                    (Some(udp), Some(secure)) => match secure.sealer(p) {
+                        Some(channel) => {
+                            let sealed = channel
+                                .lock()
+                                .unwrap_or_else(std::sync::PoisonError::into_inner)
+                                .seal(frame, &mut self.sealed);
+                            match sealed {
+                                Ok(m) => udp.send_to(p, &self.sealed[..m]),
+                                Err(_) => Err(LinkError::Disconnected),
+                            }
+                        }
+                        None => Err(LinkError::Disconnected),
+                    },
+                    (None, _) => Ok(()),
                 },
             };
             if let (Ok(()), Some(user)) = (&sent, user) {
@@ -328,11 +397,31 @@ impl<const N: usize, W: World<N>> SharedHost<N, W> {
     /// Each user's link counters, on `/users/{i}/link` (the UDP socket's are everyone's).
     #[cfg(feature = "record")]
     fn record_links(&self, recorder: &NodeRecorder) {
-        let link = self.udp.as_ref().map(UdpServer::stats).unwrap_or_default();
+        let link = self.udp_stats().unwrap_or_default();
         for user in 0..self.node.users() {
             let (endpoint, emulator) = self.user_counters(user);
             recorder.user_link(user as u16, endpoint, link, emulator);
         }
+    }
+
+    /// The UDP socket's counters, with the secure server's (handshakes, datagrams that did not
+    /// authenticate, handshakes refused) when it seals.
+    pub fn udp_stats(&self) -> Option<LinkStats> {
+        let link = self.udp.as_ref()?.stats();
+        Some(match &self.secure {
+            Some(secure) => {
+                let s = secure.stats();
+                LinkStats {
+                    authenticated: true,
+                    handshakes: s.handshakes,
+                    dropped_unauthenticated: s.dropped_unauthenticated,
+                    dropped_replayed: s.dropped_replayed,
+                    peers_refused: s.rejected,
+                    ..link
+                }
+            }
+            None => link,
+        })
     }
 
     /// User `user`'s receiving counters and the emulator counters of every link their seat
@@ -349,19 +438,20 @@ impl<const N: usize, W: World<N>> SharedHost<N, W> {
     }
 
     /// Runs [`SharedHost::step`] paced by `pacer` until `duration` has passed, `stop` is set,
-    /// or `on_tick` breaks.
+    /// or `on_tick` breaks. `on_tick` gets the host (its node, its UDP counters) and every
+    /// user's tick.
     pub fn run(
         &mut self,
         pacer: Pacer,
         duration: Option<Duration>,
         stop: Option<&AtomicBool>,
-        mut on_tick: impl FnMut(&SharedEnvironmentNode<N, W>, &[EnvironmentTick<N>]) -> ControlFlow<()>,
+        mut on_tick: impl FnMut(&Self, &[EnvironmentTick<N>]) -> ControlFlow<()>,
     ) -> Result<LoopSummary, HostError> {
         let offset = self.elapsed();
         let mut failed = None;
         let summary = crate::pacer::run_with(pacer, duration, stop, |scheduled| {
             match self.step(offset + scheduled) {
-                Ok(_) => on_tick(&self.node, self.node.last_ticks()),
+                Ok(_) => on_tick(self, self.node.last_ticks()),
                 Err(e) => {
                     failed = Some(e);
                     ControlFlow::Break(())
@@ -412,7 +502,7 @@ impl<const N: usize, W: World<N>> SharedHost<N, W> {
         Ok(SharedHostReport {
             endpoint,
             emulator,
-            udp: self.udp.as_ref().map(UdpServer::stats),
+            udp: self.udp_stats(),
             sends_dropped: self.sends_dropped,
             #[cfg(feature = "record")]
             recording,
@@ -421,24 +511,43 @@ impl<const N: usize, W: World<N>> SharedHost<N, W> {
 }
 
 /// User `user`'s emulated link to UDP peer `peer`: the one it has, or a new one when the seat
-/// changed hands (the old link's counters are kept in `retired`).
+/// changed hands or the peer's secure channel was made anew (the old link's counters are
+/// kept in `retired`). `None` on a secure socket when the peer has no channel.
 fn udp_link<'a>(
     out: &'a mut Option<UdpOut>,
     retired: &mut EmulatorStats,
     udp: Option<&UdpServer>,
+    secure: Option<&SecureServer>,
     peer: PeerId,
     emulator: &EmulatorConfig,
-) -> Result<&'a mut Emulated<Box<dyn Link + Send>>, HostError> {
-    if out.as_ref().is_none_or(|o| o.peer != peer) {
+) -> Result<Option<&'a mut Emulated<Box<dyn Link + Send>>>, HostError> {
+    let sealer = match secure {
+        Some(secure) => match secure.sealer(peer.0) {
+            Some(channel) => Some(channel),
+            None => return Ok(None),
+        },
+        None => None,
+    };
+    let same = |o: &UdpOut| {
+        o.peer == peer
+            && match (&o.sealer, &sealer) {
+                (Some(a), Some(b)) => std::sync::Arc::ptr_eq(a, b),
+                (a, b) => a.is_none() && b.is_none(),
+            }
+    };
+    if out.as_ref().is_none_or(|o| !same(o)) {
         if let Some(old) = out.take() {
             *retired = add_stats(*retired, old.link.emulator_stats());
         }
         let link =
             udp.and_then(|u| u.link_to(peer.0)).ok_or(HostError::Send(LinkError::Disconnected))?;
-        let link: Box<dyn Link + Send> = Box::new(link);
-        *out = Some(UdpOut { peer, link: Emulated::new(link, emulator.clone())? });
+        let link: Box<dyn Link + Send> = match &sealer {
+            Some(channel) => Box::new(SealingLink::new(link, std::sync::Arc::clone(channel))),
+            None => Box::new(link),
+        };
+        *out = Some(UdpOut { peer, sealer, link: Emulated::new(link, emulator.clone())? });
     }
-    Ok(&mut out.as_mut().expect("set above").link)
+    Ok(out.as_mut().map(|o| &mut o.link))
 }
 
 fn add_stats(a: EmulatorStats, b: EmulatorStats) -> EmulatorStats {

@@ -96,29 +96,139 @@ pub fn read_public_key(arg: &str) -> Result<[u8; KEY_LEN], String> {
     key_from_hex(arg).map_err(|e| format!("--peer-key {arg}: no such file, and not a key: {e}"))
 }
 
-/// The secure channel a node asks for with its own private key file `key`, its peer's public
-/// keys `peer_keys` (files or hex) and an optional pre-shared key file `psk`; `None` when it
-/// gives neither key (clear text). A device (`initiator`) has exactly one peer, its VE; a VE
-/// takes the devices it lets in. The errors name the option (`--key`, `--peer-key`).
-pub fn secure_config(
-    initiator: bool,
-    key: Option<&Path>,
-    peer_keys: &[String],
-    psk: Option<&Path>,
-) -> Result<Option<SecureConfig>, String> {
-    let key = match (key, peer_keys.is_empty()) {
-        (None, true) => return Ok(None),
-        (None, false) => return Err("--peer-key needs --key (this node's private key)".into()),
-        (Some(_), true) => return Err("--key needs --peer-key (the peer's public key)".into()),
-        (Some(key), false) => key,
-    };
-    let local = read_private_key(key)?;
-    let peers = peer_keys.iter().map(|k| read_public_key(k)).collect::<Result<Vec<_>, _>>()?;
-    let role = match (initiator, peers.as_slice()) {
-        (true, [responder]) => Role::Initiator { responder: *responder },
-        (true, _) => return Err("--peer-key: a device has one VE (give one key)".into()),
-        (false, _) => Role::Responder { authorized: peers },
-    };
-    let psk = psk.map(read_psk).transpose()?;
-    Ok(Some(SecureConfig { local, role, psk }))
+/// Reads a file of authorised public keys (`--authorized-keys`): one key in hex per line;
+/// blank lines and lines starting with `#` are skipped, and anything after the key on its
+/// line is a comment (e.g. `3b6a… alice's glove`). An empty list is an error: a VE that lets
+/// nobody in is a mistake.
+pub fn read_authorized_keys(path: &Path) -> Result<Vec<[u8; KEY_LEN]>, String> {
+    let text = std::fs::read_to_string(path)
+        .map_err(|e| format!("cannot read authorised keys {}: {e}", path.display()))?;
+    let mut keys = Vec::new();
+    for (i, line) in text.lines().enumerate() {
+        let line = line.trim();
+        if line.is_empty() || line.starts_with('#') {
+            continue;
+        }
+        let word = line.split_whitespace().next().unwrap_or_default();
+        let key = key_from_hex(word)
+            .map_err(|e| format!("authorised keys {} line {}: {e}", path.display(), i + 1))?;
+        keys.push(key);
+    }
+    if keys.is_empty() {
+        return Err(format!("authorised keys {}: no key in the file", path.display()));
+    }
+    Ok(keys)
+}
+
+/// A node's security options, as `serve`, `device` and the Python nodes take them.
+#[derive(Debug, Clone, Default)]
+pub struct KeyOptions {
+    /// This node's private key file (`--key`).
+    pub key: Option<PathBuf>,
+    /// Its peer's public keys, files or hex (`--peer-key`); a VE may take several.
+    pub peer_keys: Vec<String>,
+    /// A VE's file of authorised device keys (`--authorized-keys`), added to `peer_keys`.
+    pub authorized_keys: Option<PathBuf>,
+    /// A pre-shared key file both ends hold (`--psk`).
+    pub psk: Option<PathBuf>,
+    /// Clear text on purpose (`--insecure`).
+    pub insecure: bool,
+}
+
+/// How a node's datagrams are protected, as every report says it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Protection {
+    /// Sealed and authenticated (Noise IK).
+    Authenticated,
+    /// Clear text (`--insecure`): anyone who can send from the peer's address speaks for it.
+    Insecure,
+    /// iceoryx2 shared memory: on this machine only, not authenticated.
+    Local,
+}
+
+impl Protection {
+    /// Its name in reports and recordings.
+    pub fn name(self) -> &'static str {
+        match self {
+            Protection::Authenticated => "authenticated",
+            Protection::Insecure => "insecure",
+            Protection::Local => "local",
+        }
+    }
+}
+
+impl KeyOptions {
+    /// Whether any key option was given.
+    fn any_key(&self) -> bool {
+        self.key.is_some()
+            || !self.peer_keys.is_empty()
+            || self.authorized_keys.is_some()
+            || self.psk.is_some()
+    }
+
+    /// The protection these options give a node on UDP (`local` false) or shared memory.
+    pub fn protection(&self, local: bool) -> Protection {
+        match (local, self.insecure) {
+            (true, _) => Protection::Local,
+            (false, true) => Protection::Insecure,
+            (false, false) => Protection::Authenticated,
+        }
+    }
+
+    /// The secure channel of a node on UDP: the device (`initiator`) initiates to its VE's
+    /// key, the VE answers the devices whose keys it was given. UDP is authenticated unless
+    /// `--insecure` says otherwise, so without keys this is an error that says what to give;
+    /// `None` only with `--insecure`. The errors name the options (`--key`, `--peer-key`).
+    pub fn udp_security(&self, initiator: bool) -> Result<Option<SecureConfig>, String> {
+        if self.insecure {
+            if self.any_key() {
+                return Err(
+                    "--insecure: clear text takes no keys (drop --insecure to use them)".into()
+                );
+            }
+            return Ok(None);
+        }
+        let mut peer_keys =
+            self.peer_keys.iter().map(|k| read_public_key(k)).collect::<Result<Vec<_>, _>>()?;
+        if let Some(path) = &self.authorized_keys {
+            if initiator {
+                return Err("--authorized-keys is the VE's list of devices; a device names its \
+                            VE with --peer-key"
+                    .into());
+            }
+            peer_keys.extend(read_authorized_keys(path)?);
+        }
+        let key = match (&self.key, peer_keys.is_empty()) {
+            (None, true) => {
+                return Err(
+                    "UDP sessions are authenticated: give --key NAME (this node's private \
+                            key) and --peer-key PEER.pub (make pairs with `steadyhand keygen \
+                            --out NAME`), or --insecure for clear text"
+                        .into(),
+                );
+            }
+            (None, false) => return Err("--peer-key needs --key (this node's private key)".into()),
+            (Some(_), true) => return Err("--key needs --peer-key (the peer's public key)".into()),
+            (Some(key), false) => key,
+        };
+        let local = read_private_key(key)?;
+        let role = match (initiator, peer_keys.as_slice()) {
+            (true, [responder]) => Role::Initiator { responder: *responder },
+            (true, _) => return Err("--peer-key: a device has one VE (give one key)".into()),
+            (false, _) => Role::Responder { authorized: peer_keys },
+        };
+        let psk = self.psk.as_deref().map(read_psk).transpose()?;
+        Ok(Some(SecureConfig { local, role, psk }))
+    }
+
+    /// Checks the options of a node on iceoryx2, which stays on this machine and is not
+    /// authenticated: keys there are a mistake, said at once.
+    pub fn check_local(&self) -> Result<(), String> {
+        if self.any_key() {
+            return Err("--key/--peer-key: iceoryx2 stays on this machine and is not \
+                        authenticated (keys are for UDP)"
+                .into());
+        }
+        Ok(())
+    }
 }

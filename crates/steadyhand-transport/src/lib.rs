@@ -56,6 +56,7 @@ pub mod replay;
 pub mod samples;
 pub mod secure;
 pub mod secure_link;
+pub mod secure_server;
 #[cfg(feature = "shm")]
 pub mod shm;
 pub mod udp;
@@ -74,10 +75,11 @@ pub use packet::{
 pub use receiver::{MAX_SEQUENCE_JUMP, NewestWins, NewestWinsStats, Verdict};
 pub use replay::ReplayWindow;
 pub use secure::{
-    RejectReason, Role as SecureRole, SecureChannel, SecureConfig, SecureError, SecureStats,
-    StaticKeys,
+    HandshakeBook, RejectReason, Role as SecureRole, SecureChannel, SecureConfig, SecureError,
+    SecureStats, StaticKeys,
 };
 pub use secure_link::SecureLink;
+pub use secure_server::{SealingLink, SecureServer, SharedChannel};
 #[cfg(feature = "shm")]
 pub use shm::{ShmConfig, ShmLink, ShmLinkThreadsafe, ShmRole, WireFrame};
 pub use udp::{MAX_SKIPPED_PER_RECV, UdpLink};

@@ -55,13 +55,18 @@ pub const SEAL_OVERHEAD: usize = 1 + 8 + 16;
 pub const HANDSHAKE_RETRY: Duration = Duration::from_millis(100);
 /// An initiator that heard nothing authenticated for this long starts a new handshake.
 pub const REHANDSHAKE_AFTER: Duration = Duration::from_millis(500);
+/// Refusals in a row (a Reject, or an answer that does not authenticate) that end a pending
+/// handshake. Both come unauthenticated, so one could be forged: a single one only makes the
+/// initiator try again, while a responder that really refuses says so to every retry (three
+/// take about 200 ms).
+pub const REFUSALS_TO_FAIL: u32 = 3;
 /// Largest handshake message (IK message 1: 32 + 48 + 8 + 16 bytes, plus the kind).
 const MAX_HANDSHAKE_LEN: usize = 128;
 
-const INIT: u8 = 1;
+pub(crate) const INIT: u8 = 1;
 const RESPONSE: u8 = 2;
 const DATA: u8 = 3;
-const REJECT: u8 = 4;
+pub(crate) const REJECT: u8 = 4;
 
 /// A static key pair (X25519).
 #[derive(Clone, PartialEq, Eq)]
@@ -120,6 +125,20 @@ pub struct SecureConfig {
     pub role: Role,
     /// An optional pre-shared key both ends hold.
     pub psk: Option<[u8; KEY_LEN]>,
+}
+
+impl SecureConfig {
+    /// A device's configuration: its keys `local`, the VE's public key `responder`, no
+    /// pre-shared key.
+    pub fn initiator(local: StaticKeys, responder: [u8; KEY_LEN]) -> Self {
+        Self { local, role: Role::Initiator { responder }, psk: None }
+    }
+
+    /// A VE's configuration: its keys `local`, the public keys of the devices it lets in, no
+    /// pre-shared key.
+    pub fn responder(local: StaticKeys, authorized: Vec<[u8; KEY_LEN]>) -> Self {
+        Self { local, role: Role::Responder { authorized }, psk: None }
+    }
 }
 
 /// Why a secure channel failed.
@@ -184,6 +203,17 @@ pub struct SecureStats {
     pub opened: u64,
 }
 
+impl std::ops::AddAssign for SecureStats {
+    fn add_assign(&mut self, o: Self) {
+        self.handshakes += o.handshakes;
+        self.dropped_unauthenticated += o.dropped_unauthenticated;
+        self.dropped_replayed += o.dropped_replayed;
+        self.rejected += o.rejected;
+        self.sealed += o.sealed;
+        self.opened += o.opened;
+    }
+}
+
 struct Pending {
     state: HandshakeState,
     init: Vec<u8>,
@@ -214,11 +244,29 @@ impl Established {
 
 /// What a responder remembers of an initiator it answered: the timestamp of the first
 /// message it accepted and its answer (sent again to a repeat of that message).
+#[derive(Clone)]
 struct Answered {
     peer: [u8; KEY_LEN],
     timestamp: u64,
     init: Vec<u8>,
     response: Vec<u8>,
+}
+
+/// What a responder remembers of the handshakes it answered, one entry per initiator key: the
+/// newest first message's timestamp (an older or equal one is a replay) and the answer to
+/// repeat. A [`SecureChannel`] keeps its own; a server with a channel per device address
+/// ([`crate::SecureServer`]) shares one between them, so a handshake captured at one address
+/// and played back from another starts nothing either. It holds at most one entry per
+/// authorised key.
+#[derive(Clone, Default)]
+pub struct HandshakeBook {
+    answered: Vec<Answered>,
+}
+
+impl std::fmt::Debug for HandshakeBook {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("HandshakeBook").field("initiators", &self.answered.len()).finish()
+    }
 }
 
 /// One end of an authenticated, encrypted channel; see the module docs. Sans-IO: datagrams go
@@ -232,9 +280,11 @@ pub struct SecureChannel {
     /// keys (its first datagram under them): until then a responder still seals with the old
     /// keys, and both ends open with either, so nothing in flight is lost (as in WireGuard).
     previous: Option<Established>,
-    answered: Vec<Answered>,
+    book: HandshakeBook,
     outbox: VecDeque<Vec<u8>>,
     last_reject: Option<Duration>,
+    /// Refusals heard in a row while the handshake is pending ([`REFUSALS_TO_FAIL`]).
+    refusals: u32,
     stats: SecureStats,
 }
 
@@ -259,9 +309,10 @@ impl SecureChannel {
             pending: None,
             established: None,
             previous: None,
-            answered: Vec::new(),
+            book: HandshakeBook::default(),
             outbox: VecDeque::new(),
             last_reject: None,
+            refusals: 0,
             stats: SecureStats::default(),
         })
     }
@@ -274,6 +325,11 @@ impl SecureChannel {
     /// The static public key of the peer of the established session.
     pub fn peer_key(&self) -> Option<[u8; KEY_LEN]> {
         self.established.as_ref().map(|e| e.peer)
+    }
+
+    /// When the peer was last heard under the established session's keys (node time).
+    pub fn last_heard(&self) -> Option<Duration> {
+        self.established.as_ref().map(|e| e.last_heard)
     }
 
     /// The counters.
@@ -355,10 +411,25 @@ impl SecureChannel {
         datagram: &[u8],
         out: &mut [u8],
     ) -> Result<Option<usize>, SecureError> {
+        let mut book = std::mem::take(&mut self.book);
+        let r = self.handle_datagram_with(now, datagram, out, &mut book);
+        self.book = book;
+        r
+    }
+
+    /// [`SecureChannel::handle_datagram`] with a responder's [`HandshakeBook`] shared with
+    /// other channels (an initiator has no use for one).
+    pub fn handle_datagram_with(
+        &mut self,
+        now: Duration,
+        datagram: &[u8],
+        out: &mut [u8],
+        book: &mut HandshakeBook,
+    ) -> Result<Option<usize>, SecureError> {
         match (datagram.first().copied(), &self.config.role) {
             (Some(DATA), _) => Ok(self.open(now, datagram, out)),
             (Some(INIT), Role::Responder { .. }) => {
-                self.answer(now, datagram);
+                self.answer(now, datagram, book);
                 Ok(None)
             }
             (Some(RESPONSE), Role::Initiator { .. }) => self.finish_handshake(now, datagram),
@@ -367,10 +438,15 @@ impl SecureChannel {
                     Some(1) => RejectReason::NotAuthorized,
                     _ => RejectReason::Unreadable,
                 };
-                // Believed only while no session is established: it ends the attempt.
+                // Believed only while no session is established, and only when repeated: it
+                // ends the attempt (the retry timer asks again meanwhile).
                 if self.established.is_none() {
-                    self.pending = None;
-                    return Err(SecureError::Rejected(reason));
+                    self.refusals += 1;
+                    if self.refusals >= REFUSALS_TO_FAIL {
+                        self.pending = None;
+                        return Err(SecureError::Rejected(reason));
+                    }
+                    return Ok(None);
                 }
                 self.stats.dropped_unauthenticated += 1;
                 Ok(None)
@@ -419,10 +495,10 @@ impl SecureChannel {
     }
 
     /// A responder's answer to a first message (module docs).
-    fn answer(&mut self, now: Duration, datagram: &[u8]) {
+    fn answer(&mut self, now: Duration, datagram: &[u8], book: &mut HandshakeBook) {
         let Role::Responder { authorized } = &self.config.role else { return };
         // A repeat of the first message we answered last: the same answer again.
-        if let Some(a) = self.answered.iter().find(|a| a.init == datagram) {
+        if let Some(a) = book.answered.iter().find(|a| a.init == datagram) {
             self.outbox.push_back(a.response.clone());
             return;
         }
@@ -452,7 +528,7 @@ impl SecureChannel {
                 return;
             }
         };
-        if self.answered.iter().any(|a| a.peer == peer && a.timestamp >= timestamp) {
+        if book.answered.iter().any(|a| a.peer == peer && a.timestamp >= timestamp) {
             // A captured first message played back: it starts nothing.
             self.stats.dropped_replayed += 1;
             return;
@@ -462,8 +538,8 @@ impl SecureChannel {
         let Ok(n) = state.write_message(&[], &mut response[1..]) else { return };
         response.truncate(1 + n);
         let Ok(transport) = state.into_stateless_transport_mode() else { return };
-        self.answered.retain(|a| a.peer != peer);
-        self.answered.push(Answered {
+        book.answered.retain(|a| a.peer != peer);
+        book.answered.push(Answered {
             peer,
             timestamp,
             init: datagram.to_vec(),
@@ -491,8 +567,8 @@ impl SecureChannel {
     }
 
     /// An initiator reads the answer to its pending first message. One that does not
-    /// authenticate ends the attempt with [`RejectReason::BadAnswer`] while no session is
-    /// established (as a Reject would), and is dropped otherwise.
+    /// authenticate is dropped and the attempt starts over; the [`REFUSALS_TO_FAIL`]th in a
+    /// row while no session is established ends it with [`RejectReason::BadAnswer`].
     fn finish_handshake(
         &mut self,
         now: Duration,
@@ -506,12 +582,16 @@ impl SecureChannel {
         if pending.state.read_message(&datagram[1..], &mut payload).is_err() {
             self.stats.dropped_unauthenticated += 1;
             if self.established.is_none() {
-                return Err(SecureError::Rejected(RejectReason::BadAnswer));
+                self.refusals += 1;
+                if self.refusals >= REFUSALS_TO_FAIL {
+                    return Err(SecureError::Rejected(RejectReason::BadAnswer));
+                }
             }
-            // (A failed read spends the handshake state: a re-handshake starts over.)
+            // (A failed read spends the handshake state: the attempt starts over.)
             self.start_handshake(now)?;
             return Ok(None);
         }
+        self.refusals = 0;
         let Role::Initiator { responder } = self.config.role else { return Ok(None) };
         let transport = pending.state.into_stateless_transport_mode().map_err(noise)?;
         let old = self.established.replace(Established::new(transport, responder, now, true));

@@ -60,3 +60,51 @@ fn bad_key_text_is_a_one_line_error() {
     assert!(e.contains("a key is 64 hex digits"), "{e}");
     assert!(!e.contains('\n'));
 }
+
+#[test]
+fn an_authorised_keys_file_takes_one_key_a_line_with_comments_and_names_a_bad_line() {
+    use steadyhand_transport::keys::read_authorized_keys;
+    let dir = scratch("authorized");
+    let (a, b) = (write_key_pair(&dir.join("a")).unwrap(), write_key_pair(&dir.join("b")).unwrap());
+    let file = dir.join("devices");
+    let text = format!(
+        "# the gloves of the lab\n\n{} alice's glove\n  {}\n",
+        to_hex(&a.public),
+        to_hex(&b.public)
+    );
+    std::fs::write(&file, text).unwrap();
+    assert_eq!(read_authorized_keys(&file).unwrap(), vec![a.public, b.public]);
+
+    std::fs::write(&file, format!("{}\nnot-a-key\n", to_hex(&a.public))).unwrap();
+    let e = read_authorized_keys(&file).unwrap_err();
+    assert!(e.contains("line 2") && e.contains("hex digits"), "{e}");
+    std::fs::write(&file, "# nobody\n").unwrap();
+    let e = read_authorized_keys(&file).unwrap_err();
+    assert!(e.ends_with("no key in the file"), "{e}");
+}
+
+#[test]
+fn without_keys_udp_is_refused_unless_insecure_and_keys_with_insecure_are_a_mistake() {
+    use steadyhand_transport::keys::{KeyOptions, Protection};
+    let none = KeyOptions::default();
+    let e = none.udp_security(true).unwrap_err();
+    assert!(e.starts_with("UDP sessions are authenticated: give --key NAME"), "{e}");
+    assert!(e.contains("or --insecure for clear text"), "{e}");
+    assert_eq!(none.protection(false), Protection::Authenticated);
+
+    let insecure = KeyOptions { insecure: true, ..KeyOptions::default() };
+    assert!(insecure.udp_security(true).unwrap().is_none());
+    assert_eq!(insecure.protection(false).name(), "insecure");
+    assert_eq!(insecure.protection(true).name(), "local", "iceoryx2 is local whatever is said");
+
+    let dir = scratch("options");
+    write_key_pair(&dir.join("ve")).unwrap();
+    let both = KeyOptions { key: Some(dir.join("ve")), insecure: true, ..KeyOptions::default() };
+    assert!(
+        both.udp_security(false).unwrap_err().starts_with("--insecure: clear text takes no keys")
+    );
+    let keyed = KeyOptions { insecure: false, ..both };
+    assert!(keyed.check_local().unwrap_err().contains("iceoryx2 stays on this machine"));
+    let device = KeyOptions { authorized_keys: Some(dir.join("ve.pub")), ..keyed.clone() };
+    assert!(device.udp_security(true).unwrap_err().starts_with("--authorized-keys is the VE's"));
+}

@@ -4,7 +4,9 @@
 
 use std::time::{Duration, Instant};
 
-use steadyhand_transport::secure::{RejectReason, Role, SecureChannel, SecureConfig, StaticKeys};
+use steadyhand_transport::secure::{
+    REFUSALS_TO_FAIL, RejectReason, Role, SecureChannel, SecureConfig, StaticKeys,
+};
 use steadyhand_transport::{InProcessLink, Link, LinkError, SecureLink, UdpLink};
 
 fn keys() -> StaticKeys {
@@ -165,15 +167,47 @@ fn a_device_key_the_ve_does_not_know_is_refused_with_the_reason() {
         psk: None,
     })
     .unwrap();
-    d.poll(ms(0)).unwrap();
-    deliver(&mut d, &mut v, ms(1));
-    assert!(!v.is_established());
-    assert_eq!(v.stats().rejected, 1);
-    let reject = v.poll_transmit().expect("a Reject");
+    // The VE refuses every retry; the third refusal in a row ends the attempt (a single one
+    // could be forged: it only makes the device ask again).
     let mut out = [0u8; 256];
-    let e = d.handle_datagram(ms(2), &reject, &mut out).unwrap_err();
-    assert_eq!(e.to_string(), "handshake failed: peer key not authorised");
-    assert!(matches!(e, steadyhand_transport::SecureError::Rejected(RejectReason::NotAuthorized)));
+    for retry in 0..REFUSALS_TO_FAIL as u64 {
+        let now = ms(200 * retry);
+        d.poll(now).unwrap();
+        deliver(&mut d, &mut v, now);
+        assert!(!v.is_established());
+        assert_eq!(v.stats().rejected, retry + 1);
+        let reject = v.poll_transmit().expect("a Reject");
+        let answer = d.handle_datagram(now, &reject, &mut out);
+        if retry + 1 < REFUSALS_TO_FAIL as u64 {
+            assert_eq!(answer.unwrap(), None, "refusal {} is not yet believed", retry + 1);
+            continue;
+        }
+        let e = answer.unwrap_err();
+        assert_eq!(e.to_string(), "handshake failed: peer key not authorised");
+        assert!(matches!(
+            e,
+            steadyhand_transport::SecureError::Rejected(RejectReason::NotAuthorized)
+        ));
+    }
+}
+
+#[test]
+fn one_forged_reject_or_answer_does_not_end_a_pending_handshake() {
+    let (mut d, mut v, ..) = pair();
+    d.poll(ms(0)).unwrap();
+    let init = d.poll_transmit().unwrap();
+    let mut out = [0u8; 256];
+    // Forged while the first message is on its way: a Reject, and an answer of garbage.
+    assert_eq!(d.handle_datagram(ms(1), &[4, 1], &mut out).unwrap(), None);
+    let mut forged_answer = vec![2u8];
+    forged_answer.extend([7u8; 48]);
+    assert_eq!(d.handle_datagram(ms(2), &forged_answer, &mut out).unwrap(), None);
+    // (The forged answer spent that attempt: the device asked again with a new message.)
+    let again = d.poll_transmit().expect("a new first message");
+    assert_ne!(again, init);
+    assert_eq!(v.handle_datagram(ms(3), &again, &mut out).unwrap(), None);
+    deliver(&mut v, &mut d, ms(4));
+    assert!(d.is_established() && v.is_established(), "the genuine answer still counts");
 }
 
 #[test]
@@ -195,13 +229,23 @@ fn a_wrong_ve_key_or_psk_is_refused_as_unreadable() {
             psk: psk_v,
         })
         .unwrap();
-        d.poll(ms(0)).unwrap();
-        deliver(&mut d, &mut v, ms(1));
         // The VE's Reject (it cannot read a message for another key), or its answer, which
-        // the device cannot read with another pre-shared key.
-        let reply = v.poll_transmit().expect("a reply");
+        // the device cannot read with another pre-shared key, to every retry.
         let mut out = [0u8; 256];
-        let e = d.handle_datagram(ms(2), &reply, &mut out).unwrap_err().to_string();
+        let mut failed = None;
+        for retry in 0..u64::from(REFUSALS_TO_FAIL) {
+            let now = ms(200 * retry);
+            d.poll(now).unwrap();
+            deliver(&mut d, &mut v, now);
+            let reply = v.poll_transmit().expect("a reply");
+            match d.handle_datagram(now, &reply, &mut out) {
+                Ok(None) => {}
+                Ok(Some(_)) => panic!("a reply is no frame"),
+                Err(e) => failed = Some((retry, e.to_string())),
+            }
+        }
+        let (retry, e) = failed.expect("the handshake failed");
+        assert_eq!(retry + 1, u64::from(REFUSALS_TO_FAIL), "at the third refusal, not before");
         let expected = match psk_d {
             None => "handshake failed: the peer could not read our handshake (wrong --peer-key?)",
             Some(_) => "handshake failed: the peer's answer did not authenticate (another --psk?)",
@@ -262,7 +306,7 @@ fn secure_links_carry_frames_over_an_in_process_pair_and_over_udp() {
 }
 
 #[test]
-fn a_refused_secure_link_fails_at_the_first_answer_with_the_reason() {
+fn a_refused_secure_link_fails_within_a_few_retries_with_the_reason() {
     let (a, b) = InProcessLink::pair();
     let ve = keys();
     let d = SecureChannel::new(SecureConfig {
@@ -278,11 +322,21 @@ fn a_refused_secure_link_fails_at_the_first_answer_with_the_reason() {
     })
     .unwrap();
     let (mut d, mut v) = (SecureLink::new(a, d), SecureLink::new(b, v));
-    // No waiting for a timeout: the refusal is the answer to the first message itself.
+    // No waiting for a timeout: the refusals are the answers to the first message and its
+    // retries (every 100 ms), so it fails in about 0.2 s.
     let mut buf = [0u8; 256];
     d.send(b"state").unwrap(); // sends the first message (the frame waits for the handshake)
-    assert_eq!(v.try_recv(&mut buf).unwrap(), None, "the VE refuses it");
-    let e = d.try_recv(&mut buf).unwrap_err();
+    let start = Instant::now();
+    let e = loop {
+        assert_eq!(v.try_recv(&mut buf).unwrap(), None, "the VE refuses it");
+        match d.try_recv(&mut buf) {
+            Ok(None) => {}
+            Ok(Some(_)) => panic!("nothing opens before the handshake"),
+            Err(e) => break e,
+        }
+        assert!(start.elapsed() < Duration::from_secs(5), "no refusal believed");
+        std::thread::sleep(Duration::from_millis(5));
+    };
     assert!(matches!(e, LinkError::Secure(_)), "{e:?}");
     assert_eq!(e.to_string(), "handshake failed: peer key not authorised");
     assert!(!e.is_transient());
