@@ -29,6 +29,7 @@ struct Run {
     not_connected: usize,
     forces_received: u64,
     peer_joins: u64,
+    hellos_ignored: u64,
 }
 
 /// fig4's device node: a 100 ms watchdog timeout and a 200 ms ramp.
@@ -56,6 +57,7 @@ fn run(forged: impl Fn(u64) -> Vec<Vec<u8>>) -> Run {
         not_connected: 0,
         forces_received: 0,
         peer_joins: 0,
+        hellos_ignored: 0,
     };
     for k in 0..STEPS {
         for frame in backward.due(k).into_iter().chain(forged(k)) {
@@ -78,6 +80,7 @@ fn run(forged: impl Fn(u64) -> Vec<Vec<u8>>) -> Run {
     }
     out.forces_received = device.stats().forces_received;
     out.peer_joins = device.stats().peer_joins;
+    out.hellos_ignored = device.endpoint_stats().hellos_ignored;
     out
 }
 
@@ -159,4 +162,5 @@ fn forged_hellos_of_new_sessions_do_not_reset_the_running_one() {
         _ => Vec::new(),
     });
     assert_unharmed(&attacked, "40 forged Hellos");
+    assert_eq!(attacked.hellos_ignored, 40, "each forged Hello ignored, and counted");
 }

@@ -40,6 +40,18 @@ fn demo_records_both_nodes_and_their_packets_match() {
     assert_eq!(device.session().unwrap()["role"], "device");
     assert_eq!(ve.session().unwrap()["role"], "ve");
     assert_eq!(device.dropped(), Some(0));
+    // The demo's throwaway keys sealed the session: said in both sessions' metadata, and the
+    // handshake counted on /link (the last record: the device's one handshake, nothing that
+    // failed to authenticate).
+    for rec in [&device, &ve] {
+        assert_eq!(rec.session().unwrap()["security"], "authenticated");
+        let link = &rec.tables[schema::LINK];
+        let last = |c: &str| *link.column(c).unwrap().last().unwrap();
+        assert_eq!(last("authenticated"), 1.0);
+        assert!(last("handshakes") >= 1.0);
+        assert_eq!(last("dropped_unauthenticated"), 0.0);
+        assert_eq!(last("peers_refused"), 0.0);
+    }
 
     // The device records every tick it reports, on each per-tick topic.
     let steps = report["steps"].as_u64().unwrap() as usize;

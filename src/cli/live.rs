@@ -299,6 +299,8 @@ pub struct PacketReport {
     pub dropped_duplicate: u64,
     /// State packets more than 2²⁰ ahead of the newest (forged or corrupt).
     pub dropped_too_far: u64,
+    /// Hellos of another session ignored while the running one was alive (stray or forged).
+    pub hellos_ignored: u64,
     /// How the datagrams were protected: `authenticated` (sealed, Noise IK), `insecure`
     /// (`--insecure`: clear text, anyone who can send from the peer's address speaks for it)
     /// or `local` (iceoryx2 on this machine).
@@ -340,6 +342,7 @@ impl PacketReport {
             dropped_stale: endpoint.state.stale,
             dropped_duplicate: endpoint.state.duplicate,
             dropped_too_far: endpoint.state.too_far,
+            hellos_ignored: endpoint.hellos_ignored,
             security: protection.name(),
             authenticated: link.authenticated,
             handshakes: link.handshakes,

@@ -174,7 +174,7 @@ impl Connection {
 
     /// Receiving counters (packets sent are counted by [`Connection::count_sent`]).
     pub fn stats(&self) -> EndpointStats {
-        self.inbox.stats()
+        EndpointStats { hellos_ignored: self.hellos_ignored, ..self.inbox.stats() }
     }
 
     /// Counts a packet the host handed to the link.

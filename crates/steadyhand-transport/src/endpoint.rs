@@ -119,6 +119,9 @@ pub struct EndpointStats {
     pub session_resets: u64,
     /// Receive errors from the link (polling went on where it could).
     pub link_recv_errors: u64,
+    /// Hellos of another peer session ignored because the running one was still alive (a
+    /// stray or forged Hello; the runtime's session rules count them).
+    pub hellos_ignored: u64,
 }
 
 /// Why an endpoint operation failed.

@@ -141,24 +141,12 @@ pub fn check_peer(local: SocketAddr, peer: SocketAddr) -> Result<(), LinkError> 
 
 impl Link for UdpLink {
     fn send(&mut self, frame: &[u8]) -> Result<(), LinkError> {
-        if frame.len() > MAX_FRAME_LEN {
-            self.stats.send_errors += 1;
-            return Err(LinkError::FrameTooLarge { len: frame.len(), max: MAX_FRAME_LEN });
+        let r = send_frame(&self.socket, self.peer, frame);
+        match r {
+            Ok(()) => self.stats.sent += 1,
+            Err(_) => self.stats.send_errors += 1,
         }
-        match self.socket.send_to(frame, self.peer) {
-            Ok(_) => {
-                self.stats.sent += 1;
-                Ok(())
-            }
-            Err(e) => {
-                self.stats.send_errors += 1;
-                if e.kind() == ErrorKind::WouldBlock {
-                    Err(LinkError::WouldBlock)
-                } else {
-                    Err(LinkError::Send { peer: self.peer, source: e })
-                }
-            }
-        }
+        r
     }
 
     /// At most [`MAX_SKIPPED_PER_RECV`] datagrams are read per call: a flood from another
@@ -203,5 +191,22 @@ impl Link for UdpLink {
 
     fn stats(&self) -> LinkStats {
         self.stats
+    }
+}
+
+/// Sends `frame` from `socket` to `peer`: a frame longer than [`MAX_FRAME_LEN`] is refused, a
+/// full socket buffer is [`LinkError::WouldBlock`] (transient), anything else names the peer.
+pub(crate) fn send_frame(
+    socket: &UdpSocket,
+    peer: SocketAddr,
+    frame: &[u8],
+) -> Result<(), LinkError> {
+    if frame.len() > MAX_FRAME_LEN {
+        return Err(LinkError::FrameTooLarge { len: frame.len(), max: MAX_FRAME_LEN });
+    }
+    match socket.send_to(frame, peer) {
+        Ok(_) => Ok(()),
+        Err(e) if e.kind() == ErrorKind::WouldBlock => Err(LinkError::WouldBlock),
+        Err(e) => Err(LinkError::Send { peer, source: e }),
     }
 }

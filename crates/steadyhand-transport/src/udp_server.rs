@@ -19,7 +19,7 @@ use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 use crate::link::{Link, LinkError, LinkStats, MAX_FRAME_LEN};
-use crate::udp::check_peer;
+use crate::udp::{check_peer, send_frame};
 
 /// How long an address must have been silent before a new one may take its place in a full
 /// table.
@@ -132,7 +132,7 @@ impl UdpServer {
     /// Sends `frame` to peer `id` (an error if it has left the table).
     pub fn send_to(&mut self, id: u64, frame: &[u8]) -> Result<(), LinkError> {
         let peer = self.peer_addr(id).ok_or(LinkError::Disconnected)?;
-        let r = send(&self.socket, peer, frame);
+        let r = send_frame(&self.socket, peer, frame);
         match r {
             Ok(()) => self.stats.sent += 1,
             Err(_) => self.stats.send_errors += 1,
@@ -153,17 +153,6 @@ impl UdpServer {
     }
 }
 
-fn send(socket: &UdpSocket, peer: SocketAddr, frame: &[u8]) -> Result<(), LinkError> {
-    if frame.len() > MAX_FRAME_LEN {
-        return Err(LinkError::FrameTooLarge { len: frame.len(), max: MAX_FRAME_LEN });
-    }
-    match socket.send_to(frame, peer) {
-        Ok(_) => Ok(()),
-        Err(e) if e.kind() == ErrorKind::WouldBlock => Err(LinkError::WouldBlock),
-        Err(e) => Err(LinkError::Send { peer, source: e }),
-    }
-}
-
 /// A [`Link`] to one peer of a [`UdpServer`], over its socket; sends only.
 #[derive(Debug)]
 pub struct UdpPeerLink {
@@ -181,7 +170,7 @@ impl UdpPeerLink {
 
 impl Link for UdpPeerLink {
     fn send(&mut self, frame: &[u8]) -> Result<(), LinkError> {
-        let r = send(&self.socket, self.peer, frame);
+        let r = send_frame(&self.socket, self.peer, frame);
         match r {
             Ok(()) => self.stats.sent += 1,
             Err(_) => self.stats.send_errors += 1,
