@@ -6,13 +6,13 @@
 
 mod common;
 
-use common::{Wire, ms};
+use common::{Wire, forged_force, forged_frame, ms};
 
 use steadyhand::runtime::{
     DeviceNode, DeviceNodeConfig, DeviceSpec, EnvironmentNode, EnvironmentNodeConfig, LinkState,
     SimulatedDevice, WatchdogConfig,
 };
-use steadyhand::transport::{Body, DeviceState, EnvironmentForce, Packet, encode_to_vec};
+use steadyhand::transport::{Body, DeviceState};
 use steadyhand::{MAX_DOF, Scenario, VirtualEnvironment};
 
 const MAX_FORCE: f64 = 20.0;
@@ -84,16 +84,6 @@ fn run(forged: impl Fn(u64) -> Vec<Vec<u8>>) -> Run {
     out
 }
 
-fn frame(sequence: u64, body: Body) -> Vec<u8> {
-    encode_to_vec(&Packet { dof: 1, sequence, sent_ns: 1, echo_ns: 0, body }).unwrap()
-}
-
-fn force(sequence: u64, f: f64) -> Vec<u8> {
-    let mut v = [0.0; MAX_DOF];
-    v[0] = f;
-    frame(sequence, Body::EnvironmentForce(EnvironmentForce { f: v, energy: 0.0 }))
-}
-
 /// The attack left no trace: forces as without it, the link connected, nothing clamped.
 fn assert_unharmed(attacked: &Run, what: &str) {
     let genuine = run(|_| Vec::new());
@@ -110,7 +100,7 @@ fn assert_unharmed(attacked: &Run, what: &str) {
 fn a_thousand_forged_forces_far_ahead_in_sequence_are_all_dropped() {
     // 40 N with sequence numbers 10⁹ + i, one per tick from 2 s on.
     let attacked = run(|k| match k {
-        2000..3000 => vec![force(1_000_000_000 + k, 40.0)],
+        2000..3000 => vec![forged_force(1_000_000_000 + k, 40.0)],
         _ => Vec::new(),
     });
     assert_unharmed(&attacked, "1000 forged forces");
@@ -118,7 +108,7 @@ fn a_thousand_forged_forces_far_ahead_in_sequence_are_all_dropped() {
 
 #[test]
 fn one_forged_force_with_the_last_sequence_number_does_not_end_the_stream() {
-    let attacked = run(|k| if k == 2000 { vec![force(u64::MAX, 40.0)] } else { Vec::new() });
+    let attacked = run(|k| if k == 2000 { vec![forged_force(u64::MAX, 40.0)] } else { Vec::new() });
     assert_unharmed(&attacked, "sequence 2⁶⁴ − 1");
 }
 
@@ -126,7 +116,7 @@ fn one_forged_force_with_the_last_sequence_number_does_not_end_the_stream() {
 fn forged_device_states_sent_to_the_device_mask_nothing() {
     let state = |i: u64| {
         let x = [0.0; MAX_DOF];
-        frame((1 << 62) + i, Body::DeviceState(DeviceState { x, v: x, energy: 0.0 }))
+        forged_frame((1 << 62) + i, Body::DeviceState(DeviceState { x, v: x, energy: 0.0 }))
     };
     let attacked = run(|k| if (2000..2500).contains(&k) { vec![state(k)] } else { Vec::new() });
     assert_unharmed(&attacked, "forged DeviceStates");
@@ -139,11 +129,11 @@ fn implausible_forces_do_not_keep_a_held_force_alive() {
     let s = Scenario::preset("fig4").unwrap();
     let mut device = device(&s);
     let hello = Body::Hello { session_id: 9, rate_hz: 1000.0, user: 0, users: 1 };
-    device.handle_datagram(ms(0), &frame(0, hello)).unwrap();
-    device.handle_datagram(ms(0), &force(1, 15.0)).unwrap();
+    device.handle_datagram(ms(0), &forged_frame(0, hello)).unwrap();
+    device.handle_datagram(ms(0), &forged_force(1, 15.0)).unwrap();
     let mut forces = Vec::new();
     for k in 1..3001 {
-        device.handle_datagram(ms(k), &force(1 + k, 1e5)).unwrap();
+        device.handle_datagram(ms(k), &forged_force(1 + k, 1e5)).unwrap();
         forces.push(device.tick(ms(k)).unwrap().force[0]);
     }
     // (The force ramps in with the watchdog's gain from the first packet on.)
@@ -155,8 +145,9 @@ fn implausible_forces_do_not_keep_a_held_force_alive() {
 #[test]
 fn forged_hellos_of_new_sessions_do_not_reset_the_running_one() {
     // 40 Hellos with new session ids, one every 25 ms from 2 s on, from the VE's address.
-    let hello =
-        |i: u64| frame(0, Body::Hello { session_id: 1000 + i, rate_hz: 1000.0, user: 0, users: 1 });
+    let hello = |i: u64| {
+        forged_frame(0, Body::Hello { session_id: 1000 + i, rate_hz: 1000.0, user: 0, users: 1 })
+    };
     let attacked = run(|k| match k {
         2000..3000 if k % 25 == 0 => vec![hello(k)],
         _ => Vec::new(),

@@ -23,8 +23,11 @@ use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
-use common::{finish, key_options, read_csv, report, scratch, spawn, strings, tube_error};
-use steadyhand::transport::{Body, DeviceState, EnvironmentForce, MAX_DOF, Packet, encode_to_vec};
+use common::{
+    finish, forged_force, forged_frame, key_options, read_csv, report, scratch, spawn, strings,
+    tube_error,
+};
+use steadyhand::transport::{Body, DeviceState, EnvironmentForce, MAX_DOF};
 use steadyhand::{CompensatorKind, Scenario, simulate};
 
 /// Set in the copy of this test that runs inside the namespace.
@@ -189,18 +192,8 @@ impl Drop for Raw {
     }
 }
 
-fn frame(sequence: u64, body: Body) -> Vec<u8> {
-    encode_to_vec(&Packet { dof: 1, sequence, sent_ns: 1, echo_ns: 0, body }).unwrap()
-}
-
-fn force(sequence: u64, f: f64) -> Vec<u8> {
-    let mut v = [0.0; MAX_DOF];
-    v[0] = f;
-    frame(sequence, Body::EnvironmentForce(EnvironmentForce { f: v, energy: 0.0 }))
-}
-
 fn state(sequence: u64, x: f64) -> Vec<u8> {
-    frame(
+    forged_frame(
         sequence,
         Body::DeviceState(DeviceState { x: [x; MAX_DOF], v: [0.0; MAX_DOF], energy: 0.0 }),
     )
@@ -233,7 +226,7 @@ fn random_frames(count: usize) -> Vec<Vec<u8>> {
                     Body::EnvironmentForce(EnvironmentForce { f, energy: 0.0 })
                 }
             };
-            frame(next() % 4, body)
+            forged_frame(next() % 4, body)
         })
         .collect()
 }
@@ -272,12 +265,13 @@ fn attack(start: Duration, stop: &Arc<AtomicBool>) -> Attack {
     let raw = Raw::open();
     let mut a = Attack::default();
     std::thread::sleep(start);
-    let mut to_device: Vec<Vec<u8>> = (0..1000).map(|i| force(1_000_000_000 + i, 40.0)).collect();
-    to_device.push(force(u64::MAX, 40.0));
-    to_device.extend((0..40).map(|i| frame(0, Body::hello(5000 + i, 1000.0))));
+    let mut to_device: Vec<Vec<u8>> =
+        (0..1000).map(|i| forged_force(1_000_000_000 + i, 40.0)).collect();
+    to_device.push(forged_force(u64::MAX, 40.0));
+    to_device.extend((0..40).map(|i| forged_frame(0, Body::hello(5000 + i, 1000.0))));
     to_device.extend((0..1000).map(|i| state((1 << 62) + i, 1.0)));
-    to_device.push(force(2, 15.0));
-    to_device.extend((0..3000).map(|i| force(3 + i, 1e5)));
+    to_device.push(forged_force(2, 15.0));
+    to_device.extend((0..3000).map(|i| forged_force(3 + i, 1e5)));
     to_device.extend(random_frames(20_000));
     // Forged sealed datagrams (the Data kind, a nonce, noise).
     to_device.extend((0..2000u64).map(|i| {
@@ -287,7 +281,7 @@ fn attack(start: Duration, stop: &Arc<AtomicBool>) -> Attack {
         d
     }));
     let mut to_ve: Vec<Vec<u8>> = (0..1000).map(|i| state(1_000_000_000 + i, 1e6)).collect();
-    to_ve.extend((0..40).map(|i| frame(0, Body::hello(7000 + i, 1000.0))));
+    to_ve.extend((0..40).map(|i| forged_frame(0, Body::hello(7000 + i, 1000.0))));
     to_ve.extend(random_frames(5_000));
     // About 8 datagrams a millisecond for 4 s.
     for (i, d) in to_device.iter().enumerate() {

@@ -9,7 +9,7 @@ use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
-use steadyhand::transport::{Packet, encode_to_vec};
+use steadyhand::transport::{Body, EnvironmentForce, MAX_DOF, Packet, encode_to_vec};
 
 /// The `steadyhand` program under test.
 pub fn bin() -> &'static str {
@@ -173,4 +173,17 @@ impl Wire {
 /// Milliseconds as a node time.
 pub fn ms(k: u64) -> Duration {
     Duration::from_millis(k)
+}
+
+/// A well-formed 1-DOF frame of `body` with `sequence`, as an attacker would forge it (a
+/// valid checksum, no seal).
+pub fn forged_frame(sequence: u64, body: Body) -> Vec<u8> {
+    encode_to_vec(&Packet { dof: 1, sequence, sent_ns: 1, echo_ns: 0, body }).unwrap()
+}
+
+/// A forged 1-DOF EnvironmentForce of `f` newtons with `sequence`.
+pub fn forged_force(sequence: u64, f: f64) -> Vec<u8> {
+    let mut v = [0.0; MAX_DOF];
+    v[0] = f;
+    forged_frame(sequence, Body::EnvironmentForce(EnvironmentForce { f: v, energy: 0.0 }))
 }

@@ -409,17 +409,7 @@ impl<const N: usize, W: World<N>> SharedHost<N, W> {
     pub fn udp_stats(&self) -> Option<LinkStats> {
         let link = self.udp.as_ref()?.stats();
         Some(match &self.secure {
-            Some(secure) => {
-                let s = secure.stats();
-                LinkStats {
-                    authenticated: true,
-                    handshakes: s.handshakes,
-                    dropped_unauthenticated: s.dropped_unauthenticated,
-                    dropped_replayed: s.dropped_replayed,
-                    peers_refused: s.rejected,
-                    ..link
-                }
-            }
+            Some(secure) => link.sealed_by(secure.stats()),
             None => link,
         })
     }

@@ -122,6 +122,22 @@ pub struct LinkStats {
     pub peers_refused: u64,
 }
 
+impl LinkStats {
+    /// These counters with a secure channel's ([`crate::SecureLink`], [`crate::SecureServer`]):
+    /// authenticated, with its handshakes, unauthenticated and replayed datagrams, and
+    /// refusals.
+    pub fn sealed_by(self, s: crate::secure::SecureStats) -> Self {
+        LinkStats {
+            authenticated: true,
+            handshakes: s.handshakes,
+            dropped_unauthenticated: s.dropped_unauthenticated,
+            dropped_replayed: s.dropped_replayed,
+            peers_refused: s.rejected,
+            ..self
+        }
+    }
+}
+
 /// A bidirectional, unreliable, frame-oriented connection to one peer.
 ///
 /// Object safe: the runtime holds a `Box<dyn Link>`.

@@ -147,14 +147,6 @@ impl<L: Link, C: Clock> Link for SecureLink<L, C> {
     }
 
     fn stats(&self) -> LinkStats {
-        let s = self.channel.stats();
-        LinkStats {
-            authenticated: true,
-            handshakes: s.handshakes,
-            dropped_unauthenticated: s.dropped_unauthenticated,
-            dropped_replayed: s.dropped_replayed,
-            peers_refused: s.rejected,
-            ..self.inner.stats()
-        }
+        self.inner.stats().sealed_by(self.channel.stats())
     }
 }
