@@ -52,6 +52,10 @@ fn demo_records_both_nodes_and_their_packets_match() {
         assert_eq!(last("dropped_unauthenticated"), 0.0);
         assert_eq!(last("peers_refused"), 0.0);
     }
+    let inspected =
+        Command::new(env!("CARGO_BIN_EXE_steadyhand")).arg("inspect").arg(&path).output();
+    let text = String::from_utf8_lossy(&inspected.unwrap().stdout).into_owned();
+    assert!(text.contains("security authenticated · transport udp"), "{text}");
 
     // The device records every tick it reports, on each per-tick topic.
     let steps = report["steps"].as_u64().unwrap() as usize;

@@ -210,6 +210,10 @@ fn print_report(r: &Value, metrics: Option<&Metrics>) {
             g("steadyhand_version"),
             g("wire_version")
         );
+        // A live session says how its datagrams were protected (older recordings do not).
+        if let Some(security) = s["security"].as_str() {
+            println!("  security {security} · transport {}", g("transport"));
+        }
     }
     println!(
         "  {:<18} {:<16} {:<28} {:>9} {:>11} {:>11}",
