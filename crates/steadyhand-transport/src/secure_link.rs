@@ -77,6 +77,11 @@ impl<L: Link, C: Clock> SecureLink<L, C> {
     /// Runs the channel's timers and sends what it wants sent.
     fn pump(&mut self) -> Result<(), LinkError> {
         self.channel.poll(self.clock.now())?;
+        self.flush()
+    }
+
+    /// Sends the handshake datagrams the channel has queued.
+    fn flush(&mut self) -> Result<(), LinkError> {
         while let Some(datagram) = self.channel.poll_transmit() {
             match self.inner.send(&datagram) {
                 // A lost handshake message is repeated by the timers.
@@ -97,7 +102,8 @@ impl<L: Link, C: Clock> SecureLink<L, C> {
         for _ in 0..MAX_OPEN_PER_RECV {
             let Some(n) = recv(&mut self.inner, &mut self.rx)? else { return Ok(None) };
             let opened = self.channel.handle_datagram(self.clock.now(), &self.rx[..n], buf);
-            self.pump()?;
+            // (An answer to a handshake message goes out at once; the timers ran above.)
+            self.flush()?;
             if let Some(len) = opened? {
                 return Ok(Some(len));
             }
