@@ -36,4 +36,10 @@ python3 -m venv "$venv"
 PIP_DISABLE_PIP_VERSION_CHECK=1 "$venv/bin/python" -m pip install --quiet ".[test]"
 STEADYHAND_BIN="$target_dir/debug/steadyhand" "$venv/bin/python" -m pytest python/tests -q
 
+echo "== fuzzing (every target, short fixed budget)"
+# docs/FUZZING.md: installs cargo-fuzz into fuzz/target/tools if missing, builds the targets
+# in fuzz/target (never target/) and fuzzes each for 20 s; fails on any crash. 4.5 min on
+# 2 cores from a clean checkout (7 min under load), about half of it the install and build.
+bash scripts/fuzz.sh 20
+
 echo "== all tests passed"

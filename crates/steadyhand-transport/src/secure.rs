@@ -214,10 +214,38 @@ impl std::ops::AddAssign for SecureStats {
     }
 }
 
+/// A first message sent and its handshake state, waiting for the answer.
 struct Pending {
     state: HandshakeState,
     init: Vec<u8>,
     sent_at: Duration,
+    /// This attempt's ephemeral private key and clock: what rebuilds `state` exactly as it
+    /// was after writing `init` when an answer that does not authenticate has spent it.
+    ephemeral: [u8; KEY_LEN],
+    timestamp: u64,
+}
+
+impl Pending {
+    /// The initiator's state after writing the first message with `ephemeral` and
+    /// `timestamp`, and that message.
+    fn write(
+        config: &SecureConfig,
+        ephemeral: &[u8; KEY_LEN],
+        timestamp: u64,
+    ) -> Result<(HandshakeState, Vec<u8>), SecureError> {
+        // The "testing only" name warns against one ephemeral for several handshakes; each
+        // attempt draws its own, and uses it again only to read another answer to the same
+        // first message (the bytes written are the same, as a retransmission's are).
+        let mut state = builder(config)?
+            .fixed_ephemeral_key_for_testing_only(ephemeral)
+            .build_initiator()
+            .map_err(noise)?;
+        let mut init = vec![0u8; MAX_HANDSHAKE_LEN];
+        init[0] = INIT;
+        let n = state.write_message(&timestamp.to_le_bytes(), &mut init[1..]).map_err(noise)?;
+        init.truncate(1 + n);
+        Ok((state, init))
+    }
 }
 
 struct Established {
@@ -361,14 +389,11 @@ impl SecureChannel {
     }
 
     fn start_handshake(&mut self, now: Duration) -> Result<(), SecureError> {
-        let mut state = builder(&self.config)?.build_initiator().map_err(noise)?;
-        let mut init = vec![0u8; MAX_HANDSHAKE_LEN];
-        init[0] = INIT;
-        let n =
-            state.write_message(&wall_clock_ns().to_le_bytes(), &mut init[1..]).map_err(noise)?;
-        init.truncate(1 + n);
+        let ephemeral = StaticKeys::generate()?.private;
+        let timestamp = wall_clock_ns();
+        let (state, init) = Pending::write(&self.config, &ephemeral, timestamp)?;
         self.outbox.push_back(init.clone());
-        self.pending = Some(Pending { state, init, sent_at: now });
+        self.pending = Some(Pending { state, init, sent_at: now, ephemeral, timestamp });
         Ok(())
     }
 
@@ -567,8 +592,9 @@ impl SecureChannel {
     }
 
     /// An initiator reads the answer to its pending first message. One that does not
-    /// authenticate is dropped and the attempt starts over; the [`REFUSALS_TO_FAIL`]th in a
-    /// row while no session is established ends it with [`RejectReason::BadAnswer`].
+    /// authenticate is dropped and the attempt goes on waiting for the genuine answer; the
+    /// [`REFUSALS_TO_FAIL`]th in a row while no session is established ends it with
+    /// [`RejectReason::BadAnswer`].
     fn finish_handshake(
         &mut self,
         now: Duration,
@@ -587,8 +613,14 @@ impl SecureChannel {
                     return Err(SecureError::Rejected(RejectReason::BadAnswer));
                 }
             }
-            // (A failed read spends the handshake state: the attempt starts over.)
-            self.start_handshake(now)?;
+            // A failed read spends the handshake state. Starting over would make the genuine
+            // answer, still on its way, the answer to a message no longer pending — and so
+            // every answer after it, one forged datagram sufficing for a livelock
+            // (fuzz/regressions/handshake). The same attempt goes on waiting instead.
+            let (state, init) =
+                Pending::write(&self.config, &pending.ephemeral, pending.timestamp)?;
+            debug_assert_eq!(init, pending.init, "a rebuilt first message is the same message");
+            self.pending = Some(Pending { state, ..pending });
             return Ok(None);
         }
         self.refusals = 0;

@@ -202,12 +202,53 @@ fn one_forged_reject_or_answer_does_not_end_a_pending_handshake() {
     let mut forged_answer = vec![2u8];
     forged_answer.extend([7u8; 48]);
     assert_eq!(d.handle_datagram(ms(2), &forged_answer, &mut out).unwrap(), None);
-    // (The forged answer spent that attempt: the device asked again with a new message.)
-    let again = d.poll_transmit().expect("a new first message");
-    assert_ne!(again, init);
-    assert_eq!(v.handle_datagram(ms(3), &again, &mut out).unwrap(), None);
+    // The same attempt goes on: no new first message, and the genuine answer to the one on
+    // its way still completes it.
+    assert!(d.poll_transmit().is_none(), "no new first message");
+    assert_eq!(v.handle_datagram(ms(3), &init, &mut out).unwrap(), None);
     deliver(&mut v, &mut d, ms(4));
     assert!(d.is_established() && v.is_established(), "the genuine answer still counts");
+    // A retry repeats the very same first message.
+    let (mut d2, ..) = pair();
+    d2.poll(ms(0)).unwrap();
+    let first = d2.poll_transmit().unwrap();
+    d2.handle_datagram(ms(1), &forged_answer, &mut out).unwrap();
+    d2.poll(ms(150)).unwrap();
+    assert_eq!(d2.poll_transmit().unwrap(), first, "retransmitted, not replaced");
+}
+
+#[test]
+fn a_forged_answer_during_a_re_handshake_does_not_desynchronise_the_ends() {
+    // fuzz/regressions/handshake/rehandshake-livelock: a forged one-byte answer while the
+    // device re-handshakes used to start a new attempt, so that every genuine answer came one
+    // attempt late, forever, and data stopped both ways.
+    let (mut d, mut v, ..) = pair();
+    handshake(&mut d, &mut v);
+    let mut out = [0u8; 256];
+    let sealed = seal(&mut d, b"a");
+    assert!(open(&mut v, &sealed).is_some());
+    d.poll(ms(600)).unwrap();
+    let init = d.poll_transmit().expect("a re-handshake after 500 ms of silence");
+    assert_eq!(d.handle_datagram(ms(601), &[2], &mut out).unwrap(), None, "forged, dropped");
+    // Lossless, in order, for a while: the ends settle on one session.
+    assert_eq!(v.handle_datagram(ms(602), &init, &mut out).unwrap(), None);
+    for k in 0..20 {
+        deliver(&mut v, &mut d, ms(603 + k));
+        d.poll(ms(603 + k)).unwrap();
+        deliver(&mut d, &mut v, ms(603 + k));
+    }
+    assert_eq!(d.stats().handshakes, 2, "{:?}", d.stats());
+    assert_eq!(v.stats().handshakes, 2, "{:?}", v.stats());
+    let b = seal(&mut d, b"b");
+    assert_eq!(
+        v.handle_datagram(ms(700), &b, &mut out).unwrap().map(|n| out[..n].to_vec()),
+        Some(b"b".to_vec())
+    );
+    let c = seal(&mut v, b"c");
+    assert_eq!(
+        d.handle_datagram(ms(701), &c, &mut out).unwrap().map(|n| out[..n].to_vec()),
+        Some(b"c".to_vec())
+    );
 }
 
 #[test]
