@@ -1,0 +1,236 @@
+//! The attacks of the hardening issue against an authenticated session through the in-process
+//! link (no root, no network): the device and VE nodes on their hosts, each link sealed by a
+//! `SecureLink`, and every forgery of the issue's table injected into what the device (and
+//! the VE) receive, as if it came from the peer's own address — plus the session's own sealed
+//! datagrams captured and played back. Pass means: every forgery counted as unauthenticated
+//! and every replay as replayed, exactly; no force at the clamp; the link connected
+//! throughout; one session each way; and the forces exactly those of the same session
+//! without the attack. (tests/spoofed_udp.rs makes the same attacks over real UDP from a raw
+//! socket.)
+
+mod common;
+
+use std::collections::VecDeque;
+use std::sync::{Arc, Mutex};
+use std::time::Duration;
+
+use common::{forged_force, forged_frame, ms};
+use steadyhand::runtime::{
+    DeviceNode, DeviceNodeConfig, DeviceSpec, EnvironmentNode, EnvironmentNodeConfig, Host,
+    LinkSpec, LinkState, SimulatedDevice,
+};
+use steadyhand::transport::secure::{SecureChannel, SecureConfig, StaticKeys};
+use steadyhand::transport::{
+    Body, DeviceState, InProcessLink, Link, LinkError, LinkStats, MAX_DOF, SecureLink,
+};
+use steadyhand::{Scenario, VirtualEnvironment};
+
+const MAX_FORCE: f64 = 20.0;
+const STEPS: u64 = 6000;
+
+type Shared<T> = Arc<Mutex<T>>;
+
+/// An in-process link end whose receiving side an attacker can add to (`inject`, handed out
+/// before what the peer sent) and listen to (`heard`: every datagram the peer sent).
+struct Tap {
+    inner: InProcessLink,
+    inject: Shared<VecDeque<Vec<u8>>>,
+    heard: Shared<Vec<Vec<u8>>>,
+}
+
+impl Link for Tap {
+    fn send(&mut self, frame: &[u8]) -> Result<(), LinkError> {
+        self.inner.send(frame)
+    }
+    fn try_recv(&mut self, buf: &mut [u8]) -> Result<Option<usize>, LinkError> {
+        if let Some(d) = self.inject.lock().unwrap().pop_front() {
+            buf[..d.len()].copy_from_slice(&d);
+            return Ok(Some(d.len()));
+        }
+        let got = self.inner.try_recv(buf)?;
+        if let Some(n) = got {
+            self.heard.lock().unwrap().push(buf[..n].to_vec());
+        }
+        Ok(got)
+    }
+    fn recv_timeout(&mut self, buf: &mut [u8], _: Duration) -> Result<Option<usize>, LinkError> {
+        self.try_recv(buf)
+    }
+    fn stats(&self) -> LinkStats {
+        self.inner.stats()
+    }
+}
+
+/// The attacker's hands on one end: what to inject and what was heard.
+#[derive(Clone, Default)]
+struct Hands {
+    inject: Shared<VecDeque<Vec<u8>>>,
+    heard: Shared<Vec<Vec<u8>>>,
+}
+
+fn tap(inner: InProcessLink, hands: &Hands) -> Tap {
+    Tap { inner, inject: Arc::clone(&hands.inject), heard: Arc::clone(&hands.heard) }
+}
+
+/// What one run gave, per tick and in total.
+#[derive(Debug, Default)]
+struct Run {
+    f_e_recv: Vec<f64>,
+    f_e: Vec<f64>,
+    clamped: usize,
+    not_connected: usize,
+    device_joins: u64,
+    ve_joins: u64,
+    device_link: LinkStats,
+    ve_link: LinkStats,
+    forged_to_device: u64,
+    forged_to_ve: u64,
+    replayed_to_device: u64,
+}
+
+fn state(sequence: u64, x: f64) -> Vec<u8> {
+    let s = DeviceState { x: [x; MAX_DOF], v: [0.0; MAX_DOF], energy: 0.0 };
+    forged_frame(sequence, Body::DeviceState(s))
+}
+
+/// What the attacker sends the device at tick `k` (the issue's table, from 1 s to 4 s): a
+/// different forgery each tick, then the VE's own sealed datagrams of 1 s earlier, played back.
+fn forgeries(k: u64, heard_by_device: &[Vec<u8>]) -> (Vec<Vec<u8>>, usize) {
+    let i = k.saturating_sub(1000);
+    let forged = match k {
+        1000..1200 => (0..5).map(|j| forged_force(1_000_000_000 + 5 * i + j, 40.0)).collect(),
+        1200 => vec![forged_force(u64::MAX, 40.0)],
+        1201..1241 => vec![forged_frame(0, Body::hello(5000 + i, 1000.0))],
+        1241..1441 => (0..5).map(|j| state((1 << 62) + 5 * i + j, 1.0)).collect(),
+        1441 => vec![forged_force(2, 15.0)],
+        1442..2442 => (0..3).map(|j| forged_force(3 + 3 * i + j, 1e5)).collect(),
+        2442..3442 => random_frames(k, 20),
+        3442..4000 => {
+            // Forged sealed datagrams: the Data kind, a nonce, noise.
+            (0..4u64)
+                .map(|j| {
+                    let mut d = vec![3u8];
+                    d.extend((1_000_000 + 4 * k + j).to_le_bytes());
+                    d.extend((0..60u8).map(|b| b.wrapping_mul(k as u8)));
+                    d
+                })
+                .collect()
+        }
+        _ => Vec::new(),
+    };
+    // Replays: what the device heard 1000 entries ago, once each, from 2 s on.
+    let replays = if (2000..4000).contains(&k) {
+        heard_by_device.get(heard_by_device.len().saturating_sub(1000)).cloned()
+    } else {
+        None
+    };
+    let n = usize::from(replays.is_some());
+    (forged.into_iter().chain(replays).collect(), n)
+}
+
+/// Well-formed frames with random fields and a valid checksum (the fuzzed frames of the
+/// issue's table), `count` of them, a stream seeded by `k`.
+fn random_frames(k: u64, count: usize) -> Vec<Vec<u8>> {
+    let mut x = k.wrapping_mul(0x9e37_79b9_7f4a_7c15) | 1;
+    let mut next = move || {
+        x ^= x << 13;
+        x ^= x >> 7;
+        x ^= x << 17;
+        x
+    };
+    (0..count)
+        .map(|_| {
+            let r = next();
+            let value = (r % 2000) as f64 - 1000.0;
+            let body = match r % 3 {
+                0 => Body::hello(next(), 1000.0),
+                1 => Body::DeviceState(DeviceState {
+                    x: [value; MAX_DOF],
+                    v: [value; MAX_DOF],
+                    energy: 0.0,
+                }),
+                _ => {
+                    let mut f = [0.0; MAX_DOF];
+                    f[0] = value;
+                    Body::EnvironmentForce(steadyhand::transport::EnvironmentForce {
+                        f,
+                        energy: 0.0,
+                    })
+                }
+            };
+            forged_frame(next() % 4, body)
+        })
+        .collect()
+}
+
+/// fig4 for 6 s between a device and a VE host over a sealed in-process pair; with `attack`,
+/// the forgeries above go to the device and forged device states to the VE.
+fn run(attack: bool) -> Run {
+    let s = Scenario::preset("fig4").unwrap();
+    let (device_keys, ve_keys) = (StaticKeys::generate().unwrap(), StaticKeys::generate().unwrap());
+    let d = SecureChannel::new(SecureConfig::initiator(device_keys.clone(), ve_keys.public));
+    let v = SecureChannel::new(SecureConfig::responder(ve_keys, vec![device_keys.public]));
+    let (a, b) = InProcessLink::pair();
+    let (at_device, at_ve) = (Hands::default(), Hands::default());
+    let device_link = SecureLink::new(tap(a, &at_device), d.unwrap());
+    let ve_link = SecureLink::new(tap(b, &at_ve), v.unwrap());
+
+    let sim = SimulatedDevice::<1>::new(&s, DeviceSpec::new(MAX_FORCE)).unwrap();
+    let config = DeviceNodeConfig { session_id: 1, ..DeviceNodeConfig::from_scenario(&s) };
+    let node = DeviceNode::new(sim, config).unwrap();
+    let mut device = Host::new(node, LinkSpec::custom(Box::new(device_link))).unwrap();
+    let world = VirtualEnvironment::<1>::new(&s.environment, s.dt).unwrap();
+    let config =
+        EnvironmentNodeConfig { session_id: 2, ..EnvironmentNodeConfig::from_scenario(&s) };
+    let node = EnvironmentNode::new(world, config).unwrap();
+    let mut ve = Host::new(node, LinkSpec::custom(Box::new(ve_link))).unwrap();
+
+    let mut out = Run::default();
+    for k in 0..STEPS {
+        if attack {
+            let heard = at_device.heard.lock().unwrap().clone();
+            let (forged, replays) = forgeries(k, &heard);
+            out.forged_to_device += (forged.len() - replays) as u64;
+            out.replayed_to_device += replays as u64;
+            at_device.inject.lock().unwrap().extend(forged);
+            if (1000..4000).contains(&k) && k % 3 == 0 {
+                at_ve.inject.lock().unwrap().push_back(state(1_000_000_000 + k, 1e6));
+                out.forged_to_ve += 1;
+            }
+        }
+        let tick = device.step(ms(k)).unwrap();
+        out.f_e_recv.push(tick.f_e_recv[0]);
+        out.clamped += usize::from(tick.force[0].abs() >= MAX_FORCE);
+        out.not_connected += usize::from(k > 200 && tick.link != LinkState::Connected);
+        out.f_e.push(ve.step(ms(k)).unwrap().f_e[0]);
+    }
+    out.device_joins = device.node().stats().peer_joins;
+    out.ve_joins = ve.node().stats().peer_joins;
+    out.device_link = device.link_stats();
+    out.ve_link = ve.link_stats();
+    out
+}
+
+#[test]
+fn every_forgery_and_replay_is_dropped_and_counted_and_the_session_is_untouched() {
+    let genuine = run(false);
+    assert!(genuine.f_e.iter().any(|f| *f > 1.0), "the session touches the wall");
+    assert_eq!(genuine.device_link.dropped_unauthenticated, 0);
+    let attacked = run(true);
+    assert!(attacked.forged_to_device > 25_000, "{}", attacked.forged_to_device);
+    assert!(attacked.replayed_to_device > 1000, "{}", attacked.replayed_to_device);
+
+    // Every datagram forged at the device is counted as not authentic, every replay as a
+    // replay: exactly, nothing else is lost in process.
+    let d = attacked.device_link;
+    assert!(d.authenticated && d.handshakes == 1, "{d:?}");
+    assert_eq!(d.dropped_unauthenticated, attacked.forged_to_device, "{d:?}");
+    assert_eq!(d.dropped_replayed, attacked.replayed_to_device, "{d:?}");
+    assert_eq!(attacked.ve_link.dropped_unauthenticated, attacked.forged_to_ve);
+    // …and none of it reached the session.
+    assert_eq!(attacked.clamped, 0, "ticks at the clamp");
+    assert_eq!(attacked.not_connected, 0, "ticks with the link not connected");
+    assert_eq!((attacked.device_joins, attacked.ve_joins), (1, 1));
+    assert_eq!(attacked.f_e_recv, genuine.f_e_recv, "the force the device felt");
+    assert_eq!(attacked.f_e, genuine.f_e, "the VE's F_e");
+}
