@@ -14,7 +14,7 @@ use std::collections::VecDeque;
 use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
-use common::{forged_force, forged_frame, ms};
+use common::{forged_force, forged_frame, ms, random_frames};
 use steadyhand::runtime::{
     DeviceNode, DeviceNodeConfig, DeviceSpec, EnvironmentNode, EnvironmentNodeConfig, Host,
     LinkSpec, LinkState, SimulatedDevice,
@@ -126,41 +126,6 @@ fn forgeries(k: u64, heard_by_device: &[Vec<u8>]) -> (Vec<Vec<u8>>, usize) {
     };
     let n = usize::from(replays.is_some());
     (forged.into_iter().chain(replays).collect(), n)
-}
-
-/// Well-formed frames with random fields and a valid checksum (the fuzzed frames of the
-/// issue's table), `count` of them, a stream seeded by `k`.
-fn random_frames(k: u64, count: usize) -> Vec<Vec<u8>> {
-    let mut x = k.wrapping_mul(0x9e37_79b9_7f4a_7c15) | 1;
-    let mut next = move || {
-        x ^= x << 13;
-        x ^= x >> 7;
-        x ^= x << 17;
-        x
-    };
-    (0..count)
-        .map(|_| {
-            let r = next();
-            let value = (r % 2000) as f64 - 1000.0;
-            let body = match r % 3 {
-                0 => Body::hello(next(), 1000.0),
-                1 => Body::DeviceState(DeviceState {
-                    x: [value; MAX_DOF],
-                    v: [value; MAX_DOF],
-                    energy: 0.0,
-                }),
-                _ => {
-                    let mut f = [0.0; MAX_DOF];
-                    f[0] = value;
-                    Body::EnvironmentForce(steadyhand::transport::EnvironmentForce {
-                        f,
-                        energy: 0.0,
-                    })
-                }
-            };
-            forged_frame(next() % 4, body)
-        })
-        .collect()
 }
 
 /// fig4 for 6 s between a device and a VE host over a sealed in-process pair; with `attack`,

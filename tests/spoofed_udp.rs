@@ -24,10 +24,10 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
 use common::{
-    finish, forged_force, forged_frame, key_options, read_csv, report, scratch, spawn, strings,
-    tube_error,
+    finish, forged_force, forged_frame, key_options, random_frames, read_csv, report, scratch,
+    spawn, strings, tube_error,
 };
-use steadyhand::transport::{Body, DeviceState, EnvironmentForce, MAX_DOF};
+use steadyhand::transport::{Body, DeviceState, MAX_DOF};
 use steadyhand::{CompensatorKind, Scenario, simulate};
 
 /// Set in the copy of this test that runs inside the namespace.
@@ -199,38 +199,6 @@ fn state(sequence: u64, x: f64) -> Vec<u8> {
     )
 }
 
-/// A deterministic stream of well-formed frames with random fields (a valid checksum): the
-/// fuzzed frames of the table.
-fn random_frames(count: usize) -> Vec<Vec<u8>> {
-    let mut x: u64 = 0x9e37_79b9_7f4a_7c15;
-    let mut next = move || {
-        x ^= x << 13;
-        x ^= x >> 7;
-        x ^= x << 17;
-        x
-    };
-    (0..count)
-        .map(|_| {
-            let r = next();
-            let value = (r % 2000) as f64 - 1000.0;
-            let body = match r % 4 {
-                0 => Body::hello(next(), 1000.0),
-                1 => Body::DeviceState(DeviceState {
-                    x: [value; MAX_DOF],
-                    v: [value; MAX_DOF],
-                    energy: 0.0,
-                }),
-                _ => {
-                    let mut f = [0.0; MAX_DOF];
-                    f[0] = value;
-                    Body::EnvironmentForce(EnvironmentForce { f, energy: 0.0 })
-                }
-            };
-            forged_frame(next() % 4, body)
-        })
-        .collect()
-}
-
 /// Counts of what the attacker sent each node and what it captured.
 #[derive(Default)]
 struct Attack {
@@ -272,7 +240,7 @@ fn attack(start: Duration, stop: &Arc<AtomicBool>) -> Attack {
     to_device.extend((0..1000).map(|i| state((1 << 62) + i, 1.0)));
     to_device.push(forged_force(2, 15.0));
     to_device.extend((0..3000).map(|i| forged_force(3 + i, 1e5)));
-    to_device.extend(random_frames(20_000));
+    to_device.extend(random_frames(1, 20_000));
     // Forged sealed datagrams (the Data kind, a nonce, noise).
     to_device.extend((0..2000u64).map(|i| {
         let mut d = vec![3u8];
@@ -282,7 +250,7 @@ fn attack(start: Duration, stop: &Arc<AtomicBool>) -> Attack {
     }));
     let mut to_ve: Vec<Vec<u8>> = (0..1000).map(|i| state(1_000_000_000 + i, 1e6)).collect();
     to_ve.extend((0..40).map(|i| forged_frame(0, Body::hello(7000 + i, 1000.0))));
-    to_ve.extend(random_frames(5_000));
+    to_ve.extend(random_frames(2, 5_000));
     // About 8 datagrams a millisecond for 4 s.
     for (i, d) in to_device.iter().enumerate() {
         raw.send(VE, DEVICE, d);

@@ -9,7 +9,7 @@ use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
-use steadyhand::transport::{Body, EnvironmentForce, MAX_DOF, Packet, encode_to_vec};
+use steadyhand::transport::{Body, DeviceState, EnvironmentForce, MAX_DOF, Packet, encode_to_vec};
 
 /// The `steadyhand` program under test.
 pub fn bin() -> &'static str {
@@ -186,4 +186,36 @@ pub fn forged_force(sequence: u64, f: f64) -> Vec<u8> {
     let mut v = [0.0; MAX_DOF];
     v[0] = f;
     forged_frame(sequence, Body::EnvironmentForce(EnvironmentForce { f: v, energy: 0.0 }))
+}
+
+/// Well-formed frames with random fields and a valid checksum (the fuzzed frames of the
+/// issue's table), `count` of them, a stream seeded by `seed`.
+pub fn random_frames(seed: u64, count: usize) -> Vec<Vec<u8>> {
+    let mut x = seed.wrapping_mul(0x9e37_79b9_7f4a_7c15) | 1;
+    let mut next = move || {
+        x ^= x << 13;
+        x ^= x >> 7;
+        x ^= x << 17;
+        x
+    };
+    (0..count)
+        .map(|_| {
+            let r = next();
+            let value = (r % 2000) as f64 - 1000.0;
+            let body = match r % 3 {
+                0 => Body::hello(next(), 1000.0),
+                1 => Body::DeviceState(DeviceState {
+                    x: [value; MAX_DOF],
+                    v: [value; MAX_DOF],
+                    energy: 0.0,
+                }),
+                _ => {
+                    let mut f = [0.0; MAX_DOF];
+                    f[0] = value;
+                    Body::EnvironmentForce(EnvironmentForce { f, energy: 0.0 })
+                }
+            };
+            forged_frame(next() % 4, body)
+        })
+        .collect()
 }
