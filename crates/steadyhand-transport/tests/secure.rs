@@ -367,17 +367,24 @@ fn a_refused_secure_link_fails_within_a_few_retries_with_the_reason() {
     // retries (every 100 ms), so it fails in about 0.2 s.
     let mut buf = [0u8; 256];
     d.send(b"state").unwrap(); // sends the first message (the frame waits for the handshake)
-    let start = Instant::now();
-    let e = loop {
+    // (Bounded: 1000 polls 5 ms apart, many times the retries needed.)
+    let mut failed = None;
+    for _ in 0..1000 {
         assert_eq!(v.try_recv(&mut buf).unwrap(), None, "the VE refuses it");
         match d.try_recv(&mut buf) {
             Ok(None) => {}
             Ok(Some(_)) => panic!("nothing opens before the handshake"),
-            Err(e) => break e,
+            Err(e) => {
+                failed = Some(e);
+                break;
+            }
         }
-        assert!(start.elapsed() < Duration::from_secs(5), "no refusal believed");
         std::thread::sleep(Duration::from_millis(5));
-    };
+    }
+    let e = failed.expect("no refusal believed");
+    // The device gave up only after three refusals in a row (the VE may have refused a retry
+    // more, whose Reject its rate limit held back).
+    assert!(v.secure_stats().rejected >= u64::from(REFUSALS_TO_FAIL), "{:?}", v.secure_stats());
     assert!(matches!(e, LinkError::Secure(_)), "{e:?}");
     assert_eq!(e.to_string(), "handshake failed: peer key not authorised");
     assert!(!e.is_transient());
