@@ -70,8 +70,11 @@ tools="$target_dir/tools"
 cargo_fuzz="$tools/bin/cargo-fuzz"
 if ! "$cargo_fuzz" --version 2>/dev/null | grep -q " $CARGO_FUZZ_VERSION\$"; then
     echo "== installing cargo-fuzz $CARGO_FUZZ_VERSION into $tools"
-    # Its own scratch build dir: never the main workspace's target/ (nor CARGO_TARGET_DIR).
-    build_tmp="$(mktemp -d)"
+    # Its own scratch build dir, beside the tools on the checkout's disk (not /tmp, which may
+    # be a small filesystem of its own), never the main workspace's target/ (nor
+    # CARGO_TARGET_DIR); removed once installed.
+    build_tmp="$target_dir/cargo-fuzz-build"
+    rm -rf "$build_tmp"
     cargo install cargo-fuzz --version "$CARGO_FUZZ_VERSION" --locked --quiet \
         --root "$tools" --target-dir "$build_tmp"
     rm -rf "$build_tmp"

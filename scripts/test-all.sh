@@ -36,6 +36,9 @@ python3 -m venv "$venv"
 PIP_DISABLE_PIP_VERSION_CHECK=1 "$venv/bin/python" -m pip install --quiet ".[test]"
 STEADYHAND_BIN="$target_dir/debug/steadyhand" "$venv/bin/python" -m pytest python/tests -q
 
+# What the builds so far take (CI once ran out of disk installing cargo-fuzz).
+echo "== disk: $(du -sh "$target_dir" | cut -f1) in ${target_dir#"$PWD"/}, $(df -h --output=avail . | tail -1 | tr -d ' ') free"
+
 echo "== fuzzing (every target, short fixed budget)"
 # docs/FUZZING.md: installs cargo-fuzz into fuzz/target/tools if missing, builds the targets
 # in fuzz/target (never target/) and fuzzes each for 20 s; fails on any crash. 4.5 min on
