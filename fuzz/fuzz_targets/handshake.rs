@@ -25,6 +25,13 @@
 //!
 //! Only `SecureChannel::{new, handle_datagram, poll, poll_transmit, seal, is_established,
 //! stats}` are used.
+//!
+//! Every mode ends its input once [`HANDSHAKE_BUDGET`] handshake datagrams (first messages
+//! and Responses, sent or handed to an end) have passed: each costs two or three X25519
+//! operations, which were 90 % of this target's time, and an input that replays dozens of
+//! handshakes explores little that two or three do not (a re-handshake, a forged answer in
+//! the middle of one, a replayed first message). docs/FUZZING.md has the rates before and
+//! after.
 #![no_main]
 
 use std::collections::{HashSet, VecDeque};
@@ -48,6 +55,29 @@ const BUF: usize = 512;
 const IN_FLIGHT: usize = 64;
 /// Rounds (one datagram each way) of the deliver-everything op.
 const DELIVERY_ROUNDS: usize = 8;
+/// Handshake datagrams (sent or received) after which an input ends (module docs).
+const HANDSHAKE_BUDGET: u32 = 12;
+
+/// What is left of an input's [`HANDSHAKE_BUDGET`].
+struct Budget(u32);
+
+impl Budget {
+    fn new() -> Self {
+        Budget(HANDSHAKE_BUDGET)
+    }
+
+    /// Counts `datagram` if it is a first message or a Response (the kinds that cost X25519
+    /// operations to write or read).
+    fn count(&mut self, datagram: &[u8]) {
+        if matches!(datagram.first(), Some(&INIT) | Some(&RESPONSE)) {
+            self.0 = self.0.saturating_sub(1);
+        }
+    }
+
+    fn is_spent(&self) -> bool {
+        self.0 == 0
+    }
+}
 
 /// The fixed keys: the VE's, the authorised device's, and the pre-shared key.
 struct Keys {
@@ -81,10 +111,13 @@ fn initiator(psk: Option<[u8; KEY_LEN]>) -> SecureChannel {
 fn lone_responder(mut input: Input<'_>, psk: Option<[u8; KEY_LEN]>) {
     let mut r = responder(psk);
     let (mut now, mut out, mut sealed) = (Duration::ZERO, [0u8; BUF], [0u8; BUF]);
-    while !input.is_empty() {
+    let mut budget = Budget::new();
+    while !input.is_empty() && !budget.is_spent() {
         match input.u8() % 3 {
             0 => {
-                let got = r.handle_datagram(now, input.chunk(), &mut out);
+                let datagram = input.chunk();
+                budget.count(datagram);
+                let got = r.handle_datagram(now, datagram, &mut out);
                 assert!(matches!(got, Ok(None)), "a responder fed garbage gave {got:?}");
             }
             1 => {
@@ -97,6 +130,7 @@ fn lone_responder(mut input: Input<'_>, psk: Option<[u8; KEY_LEN]>) {
             }
         }
         while let Some(d) = r.poll_transmit() {
+            budget.count(&d);
             assert!(
                 d.first() == Some(&RESPONSE) || (d.first() == Some(&REJECT) && d.len() == 2),
                 "a responder sent {d:02x?}"
@@ -113,12 +147,18 @@ fn lone_initiator(mut input: Input<'_>, psk: Option<[u8; KEY_LEN]>) {
     i.poll(now).expect("the first message");
     let first = i.poll_transmit().expect("the first message is queued");
     assert_eq!(first.first(), Some(&INIT));
-    while !input.is_empty() {
+    let mut budget = Budget::new();
+    budget.count(&first);
+    while !input.is_empty() && !budget.is_spent() {
         match input.u8() % 3 {
-            0 => match i.handle_datagram(now, input.chunk(), &mut out) {
-                Ok(None) | Err(SecureError::Rejected(_)) => {}
-                got => panic!("an initiator fed garbage gave {got:?}"),
-            },
+            0 => {
+                let datagram = input.chunk();
+                budget.count(datagram);
+                match i.handle_datagram(now, datagram, &mut out) {
+                    Ok(None) | Err(SecureError::Rejected(_)) => {}
+                    got => panic!("an initiator fed garbage gave {got:?}"),
+                }
+            }
             1 => {
                 now += advance(input.u8());
                 i.poll(now).expect("an initiator's timers never fail");
@@ -127,6 +167,7 @@ fn lone_initiator(mut input: Input<'_>, psk: Option<[u8; KEY_LEN]>) {
         }
         assert!(!i.is_established(), "garbage established the initiator");
         while let Some(d) = i.poll_transmit() {
+            budget.count(&d);
             assert_eq!(d.first(), Some(&INIT), "an initiator sent {d:02x?}");
         }
     }
@@ -160,6 +201,7 @@ struct Pair {
     genuine_handshake: [bool; 2],
     now: Duration,
     out: [u8; BUF],
+    budget: Budget,
 }
 
 impl Pair {
@@ -173,6 +215,7 @@ impl Pair {
             genuine_handshake: [false; 2],
             now: Duration::ZERO,
             out: [0u8; BUF],
+            budget: Budget::new(),
         };
         pair.poll();
         pair
@@ -180,6 +223,7 @@ impl Pair {
 
     /// Puts `bytes`, sent by end `from`, on the wire to the other end.
     fn send(&mut self, from: usize, bytes: Vec<u8>, sealed: Option<Vec<u8>>) {
+        self.budget.count(&bytes);
         let d = Datagram { id: self.next_id, bytes, sealed };
         self.next_id += 1;
         let to = 1 - from;
@@ -211,6 +255,7 @@ impl Pair {
 
     /// Hands `bytes` to end `to`; `genuine`: the datagram `d` exactly as its sender sent it.
     fn deliver(&mut self, to: usize, bytes: &[u8], genuine: Option<&Datagram>) {
+        self.budget.count(bytes);
         match self.ends[to].handle_datagram(self.now, bytes, &mut self.out) {
             Ok(Some(n)) => {
                 let d = genuine
@@ -302,7 +347,7 @@ impl Pair {
                 // DELIVERY_ROUNDS rounds (a handshake needs two; more only multiply X25519
                 // operations: fuzz/regressions/handshake/README.md).
                 for _ in 0..DELIVERY_ROUNDS {
-                    if self.to[I].is_empty() && self.to[R].is_empty() {
+                    if self.to[I].is_empty() && self.to[R].is_empty() || self.budget.is_spent() {
                         break;
                     }
                     self.deliver_front(I);
@@ -322,7 +367,7 @@ fuzz_target!(|data: &[u8]| {
         1 => lone_initiator(input, psk),
         _ => {
             let mut pair = Pair::new(psk);
-            while !input.is_empty() {
+            while !input.is_empty() && !pair.budget.is_spent() {
                 pair.step(&mut input);
             }
         }
