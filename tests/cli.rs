@@ -144,6 +144,27 @@ fn a_bad_scenario_file_is_one_line_naming_the_file_the_line_and_the_key() {
     );
 }
 
+#[test]
+fn sim_warns_on_stderr_about_a_non_causal_delay_and_still_simulates_it() {
+    let quiet = steadyhand(&["sim", "fig5-tau1", "--duration", "2", "--json"]);
+    assert_eq!(String::from_utf8_lossy(&quiet.stderr), "", "a causal preset warns of nothing");
+    let mut s = Scenario::preset("fig5-tau1").unwrap();
+    // τ2 = 0.5 + 0.5·sin(2πt/2): τ̇ reaches π/2.
+    s.delays.tau2 =
+        steadyhand::DelayProfile::Sinusoid { mean: 0.5, amplitude: 0.5, period: 2.0, phase: 0.0 };
+    let path = tempdir().join("non-causal.toml");
+    std::fs::write(&path, s.to_toml_string().unwrap()).unwrap();
+    let out = steadyhand(&["sim", path.to_str().unwrap(), "--duration", "2", "--json"]);
+    let report = json(&out);
+    assert_eq!(report["steps"], 2000);
+    let err = String::from_utf8(out.stderr).unwrap();
+    assert_eq!(err.lines().count(), 1, "{err}");
+    assert!(
+        err.starts_with("warning: delays.tau2 is not causal: its rate reaches 1.571 (τ̇ ≥ 1)"),
+        "{err}"
+    );
+}
+
 fn tempdir() -> std::path::PathBuf {
     let dir = std::env::temp_dir().join(format!(
         "steadyhand-cli-{}-{:?}",

@@ -27,8 +27,8 @@ compensator halves (:class:`DeviceHalf`, :class:`EnvironmentHalf`), the VE
 Every invalid value raises :class:`Error` (a ``ValueError``) naming the field and the constraint.
 """
 
-from __future__ import annotations
-
+# (No `from __future__ import annotations` here: it would leave a stray `annotations` name in
+# `dir(steadyhand)`; this module's few annotations need no postponing.)
 from . import _native
 from ._native import Error
 from ._scenario import (
@@ -51,6 +51,7 @@ from ._scenario import (
     RampSignal,
     SampledSignal,
     Scenario,
+    ScenarioWarning,
     Signal,
     SignalLike,
     SinusoidDelay,
@@ -109,7 +110,8 @@ def compensators() -> list[str]:
 def delay_steps(delay: float, dt: float) -> int:
     """Steps a sample sent with delay ``delay`` (s) spends in a channel stepping at ``dt`` (s):
     ``ceil(delay / dt)`` with a 1e-9-step tolerance, as the simulator computes it (a sample
-    sent at step k is available from step ``k + delay_steps(τ, dt)``)."""
+    sent at step k is available from step ``k + delay_steps(τ, dt)``). Raises :class:`Error`
+    for a delay outside [0, 60] s or a step outside [1e-6, 1] s (a zero step, a NaN)."""
     return _native.delay_steps(delay, dt)
 
 
@@ -151,6 +153,7 @@ __all__ = [
     "RampSignal",
     "SampledSignal",
     "Scenario",
+    "ScenarioWarning",
     "Signal",
     "SignalLike",
     "SinusoidDelay",

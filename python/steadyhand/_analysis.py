@@ -20,7 +20,7 @@ from typing import TYPE_CHECKING, Any, cast
 import numpy as np
 from numpy.typing import NDArray
 
-from . import _native
+from . import _args, _native
 from ._scenario import Scenario
 from ._sim import Metrics, _scenario_arg
 
@@ -74,7 +74,8 @@ class Comparison:
     metrics: dict[str, Metrics]
     """Compensator name → its :class:`Metrics`, in the order asked for."""
     table: str
-    """The table ``steadyhand compare`` prints (header, units, one line per compensator)."""
+    """What ``steadyhand compare`` prints: a title line (scenario, duration, the Smith
+    predictor's delay estimate), then the table (header, units, one line per compensator)."""
 
     @property
     def compensators(self) -> list[str]:
@@ -114,16 +115,19 @@ class Comparison:
 
 def compare(
     scenario: Scenario | str = "fig4",
-    compensators: Sequence[str] | None = None,
+    compensators: str | Sequence[str] | None = None,
     *,
     delay_estimate: float | None = None,
 ) -> Comparison:
     """Simulates ``scenario`` (a :class:`Scenario` or a preset name) once per compensator (all
-    of them by default) and returns their metrics; ``delay_estimate`` (s) overrides the classic
+    of them by default; one name or a list of names) and returns their metrics;
+    ``delay_estimate`` (s) overrides the classic
     Smith predictor's estimate of τ1 + τ2 (default τ1(0) + τ2(0))."""
     data, name = _scenario_data(scenario)
     rows, table = _native.compare(
-        data, list(compensators) if compensators is not None else None, delay_estimate
+        data,
+        _args.compensators("compensators", compensators),
+        _args.optional_number("delay_estimate", delay_estimate),
     )
     return Comparison(
         scenario=name,
@@ -244,15 +248,15 @@ def margins(
     fr = np.geomspace(0.25, 4.0, 49) if friction_ratios is None else np.asarray(friction_ratios, float)
     out = _native.stability_map(
         data,
-        compensator,
+        _args.compensator("compensator", compensator),
         [float(x) for x in mr],
         [float(x) for x in fr],
-        order,
-        cascade,
-        round_trip,
-        hand,
-        force_input,
-        delay_estimate,
+        _args.integer("order", order),
+        bool(cascade),
+        _args.optional_number("round_trip", round_trip),
+        _args.number_pair("hand", hand, "(K_h, B_h)"),
+        bool(force_input),
+        _args.optional_number("delay_estimate", delay_estimate),
     )
     rows, cols = len(out["mass_ratios"]), len(out["friction_ratios"])
     h = out["hand"]

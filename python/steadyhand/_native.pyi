@@ -34,8 +34,13 @@ def from_toml(text: str) -> dict[str, Any]:
 def to_toml(scenario: Any) -> str:
     """Validates scenario data and returns it as TOML text."""
 
-def validate(scenario: Any) -> None:
-    """Validates scenario data; raises Error naming the first invalid field."""
+def validate(scenario: Any) -> list[str]:
+    """Validates scenario data; raises Error naming the first invalid field. Returns the
+    scenario's warnings (valid, outside the paper's assumptions), one line each."""
+
+def delay_rate(profile: Any, dt: float | None = None) -> float:
+    """The largest rate τ̇ of one delay profile's data; ``dt`` for a per-step array without
+    its own."""
 
 def normalize(scenario: Any) -> dict[str, Any]:
     """Validates scenario data and returns it in canonical form."""
@@ -44,7 +49,8 @@ def step_count(duration: float, dt: float) -> int:
     """``round(duration / dt)``; raises Error for non-positive or non-finite values."""
 
 def delay_steps(delay: float, dt: float) -> int:
-    """Steps a sample with delay ``delay`` spends in a channel stepping at ``dt``."""
+    """Steps a sample with delay ``delay`` spends in a channel stepping at ``dt``; raises
+    Error for a delay or step outside their plausible ranges."""
 
 def simulate(
     scenario: Any, compensator: str, record: str | None = None

@@ -25,6 +25,7 @@ import copy
 import numbers
 import os
 import re
+import warnings
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field, fields
 from pathlib import Path
@@ -65,6 +66,7 @@ __all__ = [
     "RampSignal",
     "SampledSignal",
     "Scenario",
+    "ScenarioWarning",
     "Signal",
     "SignalLike",
     "User",
@@ -348,8 +350,31 @@ class Environment(_Node):
 # Delay profiles
 
 
+class ScenarioWarning(UserWarning):
+    """A scenario that is valid but breaks an assumption of the paper (today: a non-causal
+    delay, τ̇ ≥ 1 somewhere). The run is still simulated; :attr:`Scenario.warnings` lists
+    them, and :meth:`Scenario.validate` and :func:`steadyhand.simulate` warn with this
+    category."""
+
+
+class _Delay(_Node):
+    """What every delay profile can say about itself."""
+
+    def max_rate(self, dt: float | None = None) -> float:
+        """The largest rate τ̇ of the profile (dimensionless): the paper's stability argument
+        (eq. 8) assumes τ̇ < 1. ``dt`` is the step of a :class:`PerStepDelay` without its own
+        (for a scenario's delays, :attr:`Scenario.warnings` knows the step). Raises Error for
+        an invalid profile."""
+        return float(_native.delay_rate(self._to_data(), dt))
+
+    def is_causal(self, dt: float | None = None) -> bool:
+        """Whether τ̇ < 1 everywhere (:meth:`max_rate`): samples then never overtake each
+        other. A non-causal profile is still simulated (newest wins)."""
+        return self.max_rate(dt) < 1.0
+
+
 @dataclass(eq=False, repr=False)
-class ConstantDelay(_Node):
+class ConstantDelay(_Delay):
     """τ(t) = ``delay`` seconds for all t."""
 
     delay: float
@@ -358,7 +383,7 @@ class ConstantDelay(_Node):
 
 
 @dataclass(eq=False, repr=False)
-class PiecewiseLinearDelay(_Node):
+class PiecewiseLinearDelay(_Delay):
     """Linear interpolation between ``[time, delay]`` knots (seconds), an array of shape (n, 2)
     with strictly increasing times; held constant before the first and after the last knot."""
 
@@ -368,7 +393,7 @@ class PiecewiseLinearDelay(_Node):
 
 
 @dataclass(eq=False, repr=False)
-class SinusoidDelay(_Node):
+class SinusoidDelay(_Delay):
     """τ(t) = ``mean + amplitude·sin(2π t / period + phase)`` (seconds; radians for phase);
     ``mean − |amplitude|`` must be ≥ 0."""
 
@@ -381,7 +406,7 @@ class SinusoidDelay(_Node):
 
 
 @dataclass(eq=False, repr=False)
-class PerStepDelay(_Node):
+class PerStepDelay(_Delay):
     """One delay (s) per step: ``values[k]`` applies to samples sent in ``[k·dt, (k+1)·dt)``.
     With ``dt=None`` (the default) the step is the scenario's and the array must have exactly
     one value per simulation step; with an explicit ``dt`` any length is allowed and the last
@@ -799,7 +824,7 @@ class Scenario(_Node):
         self.baselines = baselines
         self.users = users
         self.world = world
-        self.validate()
+        _native.validate(self._to_data())  # warnings wait for validate() or a run
 
     # -- construction -------------------------------------------------------------------------
 
@@ -853,10 +878,24 @@ class Scenario(_Node):
         """Writes the scenario as a TOML file (validated first)."""
         Path(path).write_text(self.to_toml(), encoding="utf-8")
 
-    def validate(self) -> None:
+    def validate(self) -> list[str]:
         """Checks every value with the Rust core; raises :class:`steadyhand.Error` naming the
-        first invalid field (e.g. ``device.mass must be positive and finite (got -0.2)``)."""
-        _native.validate(self._to_data())
+        first invalid field (e.g. ``device.mass must be positive and finite (got -0.2)``).
+
+        Returns :attr:`warnings` (what is valid but outside the paper's assumptions), each
+        also issued as a :class:`ScenarioWarning`."""
+        found: list[str] = _native.validate(self._to_data())
+        for w in found:
+            warnings.warn(w, ScenarioWarning, stacklevel=2)
+        return found
+
+    @property
+    def warnings(self) -> list[str]:
+        """What is valid but outside the paper's assumptions, one line each (empty when
+        nothing is): a non-causal delay of the top level or of a user, e.g. ``delays.tau2
+        is not causal: its rate reaches 1.571 (τ̇ ≥ 1), ...``. The CLI's ``sim`` prints the
+        same lines. Raises Error for an invalid scenario."""
+        return list(_native.validate(self._to_data()))
 
     def normalized(self) -> Scenario:
         """A validated copy in canonical form: per-step arrays carry their ``dt``."""

@@ -7,6 +7,7 @@ import math
 import numbers
 import os
 import time
+import warnings
 from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import asdict, dataclass, fields
 from typing import TYPE_CHECKING, Any, ClassVar
@@ -14,9 +15,9 @@ from typing import TYPE_CHECKING, Any, ClassVar
 import numpy as np
 from numpy.typing import NDArray
 
-from . import _native
+from . import _args, _native
 from ._native import Error
-from ._scenario import FloatArray, Scenario, _data, _delay, _signal
+from ._scenario import FloatArray, Scenario, ScenarioWarning, _data, _delay, _signal
 
 if TYPE_CHECKING:
     import pandas
@@ -160,6 +161,13 @@ class Trace:
     def steps(self) -> int:
         """Number of rows (steps)."""
         return len(self.t)
+
+    @property
+    def warnings(self) -> list[str]:
+        """What the simulated scenario does outside the paper's assumptions (its
+        :attr:`Scenario.warnings`, e.g. a non-causal delay); empty for a run the paper's
+        stability argument covers."""
+        return self.scenario.warnings
 
     def __len__(self) -> int:
         return self.steps
@@ -347,6 +355,13 @@ def _scenario_arg(scenario: Scenario | str) -> Scenario:
     return scenario
 
 
+def _warn_about(scenario: Scenario) -> None:
+    """Issues the scenario's warnings (valid, outside the paper's assumptions) as
+    :class:`ScenarioWarning`, attributed to the caller of ``simulate``."""
+    for w in scenario.warnings:
+        warnings.warn(w, ScenarioWarning, stacklevel=3)
+
+
 def simulate(
     scenario: Scenario | str,
     compensator: str = "mmsp",
@@ -365,8 +380,10 @@ def simulate(
     ``OSError`` if the recording cannot be written.
     """
     scenario = _scenario_arg(scenario)
+    compensator = _args.compensator("compensator", compensator)
+    _warn_about(scenario)
     if scenario.users or scenario.world is not None:
-        return simulate_shared(scenario, compensator, record=record)
+        return _run_shared(scenario, compensator, record)
     path = None if record is None else os.fspath(record)
     columns, metrics, dof, dt = _native.simulate(scenario._to_data(), compensator, path)
     return Trace(columns, Metrics._from_dict(metrics), scenario.copy(), compensator, dof, dt)
@@ -393,6 +410,18 @@ def simulate_shared(
     Raises :class:`steadyhand.Error` for an invalid scenario and ``OSError`` if the recording
     cannot be written."""
     scenario = _scenario_arg(scenario)
+    if not isinstance(compensator, str):
+        compensator = _args.compensators("compensator", compensator) or []
+    _warn_about(scenario)
+    return _run_shared(scenario, compensator, record)
+
+
+def _run_shared(
+    scenario: Scenario,
+    compensator: str | Sequence[str],
+    record: str | os.PathLike[str] | None,
+) -> SharedTrace:
+    """:func:`simulate_shared` once the scenario's warnings were issued."""
     kinds = [compensator] if isinstance(compensator, str) else list(compensator)
     path = None if record is None else os.fspath(record)
     out = _native.simulate_shared(scenario._to_data(), kinds, path)
@@ -611,6 +640,14 @@ def sweep(
     value is checked before anything runs) or an unknown compensator.
     """
     base = _scenario_arg(scenario)
+    if isinstance(compensator, Mapping):
+        raise TypeError(
+            "sweep's second argument is the compensator's name; give the axes as keywords "
+            "(sweep(s, **{'delays.tau1.delay': [...]})) or as grids={...}"
+        )
+    compensator = _args.compensator("compensator", compensator)
+    if chunk_size is not None:
+        chunk_size = _args.integer("chunk_size", chunk_size)
     named: dict[str, list[Any]] = {}
     for raw_path, values in itertools.chain((grids or {}).items(), axes.items()):
         path = raw_path.replace("__", ".")

@@ -29,10 +29,23 @@ def test_compare_on_fig4_shows_the_papers_claims() -> None:
     assert mmsp.bounded and wave.bounded and not none.bounded
     assert mmsp.free_motion_force_rms < wave.free_motion_force_rms / 5
     assert mmsp.contact_discrepancy_rms > 5 * wave.contact_discrepancy_rms
-    # The table is the command line's, one line per compensator after header and units.
+    # The report is the command line's: a title line naming the scenario, the duration and
+    # the Smith estimate (τ1(0) + τ2(0) = 1.5 s), header, units, one line per compensator.
     lines = c.table.splitlines()
-    assert len(lines) == 2 + 5 and lines[6].startswith("mmsp")
+    assert lines[0] == "scenario fig4 · 20 s · smith delay estimate 1.5 s"
+    assert lines[1].split()[:3] == ["compensator", "bounded", "F_e/F_h"]
+    assert len(lines) == 3 + 5 and lines[7].startswith("mmsp")
     assert str(c) == c.table
+
+
+def test_compare_agrees_with_the_command_lines_printed_report(steadyhand_bin: Path) -> None:
+    out = subprocess.run(
+        [str(steadyhand_bin), "compare", "fig4", "--duration", "3"],
+        check=True, capture_output=True, text=True,
+    )
+    s = sh.Scenario.preset("fig4")
+    s.duration = 3.0
+    assert str(sh.compare(s)) + "\n" == out.stdout
 
 
 def test_compare_matches_simulate_and_takes_a_delay_estimate() -> None:

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 import pytest
 
@@ -127,3 +129,114 @@ def test_huge_runs_are_refused_not_allocated() -> None:
     s.duration = 1e5  # 10⁸ steps: ~11 GiB of trace
     with pytest.raises(sh.Error, match=r"duration: the trace of 100000000 steps would need"):
         sh.simulate(s)
+
+
+# --- Values the core used to accept silently, arguments named in their errors ---------------
+
+
+@pytest.mark.parametrize(
+    ("delay", "dt", "message"),
+    [
+        (1.0, 0.0, r"^dt = 0 s is outside the plausible range \[1e-6, 1\] s$"),
+        (-1.0, 1e-3, r"^delay = -1 s is outside the plausible range \[0, 60\] s$"),
+        (float("nan"), 1e-3, r"^delay must be finite \(got NaN\)$"),
+        (1e6, 1e-3, r"^delay = 1e6 s is outside"),
+    ],
+)
+def test_delay_steps_refuses_what_has_no_step_count(delay: float, dt: float, message: str) -> None:
+    assert sh.delay_steps(1.0, 1e-3) == 1000
+    with pytest.raises(sh.Error, match=message):
+        sh.delay_steps(delay, dt)
+
+
+@pytest.mark.parametrize("alpha", [-1.0, 0.0])
+def test_a_force_gain_that_feeds_back_nothing_is_refused(alpha: float) -> None:
+    s = sh.Scenario.preset("fig4")
+    s.alpha = alpha
+    with pytest.raises(sh.Error, match=r"^alpha = -?[01] is outside the plausible range \(0, 100\]$"):
+        sh.simulate(s)
+
+
+def test_margins_without_a_wall_say_there_is_no_contact() -> None:
+    s = sh.Scenario.preset("fig4")
+    s.environment.walls = []
+    with pytest.raises(sh.Error, match=r"^environment\.walls: none: there is no contact to analyse"):
+        sh.margins(s)
+
+
+@pytest.mark.parametrize(
+    ("call", "message"),
+    [
+        (lambda: sh.simulate("fig4", None), r"^compensator must be a compensator name such as 'mmsp'"),
+        (lambda: sh.simulate("fig4", 3), r"^compensator must be a compensator name.*got int 3$"),
+        (lambda: sh.margins("fig4", order=2.5), r"^order must be an integer \(got 2\.5\)$"),
+        (lambda: sh.margins("fig4", order=True), r"^order must be an integer \(got True\)$"),
+        (lambda: sh.margins("fig4", hand=(1, 2, 3)), r"^hand must be \(K_h, B_h\): two numbers \(got \(1, 2, 3\)\)$"),
+        (lambda: sh.margins("fig4", hand="stiff"), r"^hand must be \(K_h, B_h\)"),
+        (lambda: sh.margins("fig4", round_trip="1"), r"^round_trip must be a number or None"),
+        (lambda: sh.margins("fig4", None), r"^compensator must be a compensator name"),
+        (lambda: sh.compare("fig4", [1]), r"^compensators\[0\] must be a compensator name"),
+        (lambda: sh.compare("fig4", delay_estimate="0.5"), r"^delay_estimate must be a number"),
+        (
+            lambda: sh.sweep("fig4", {"delays.tau1.delay": [0.5]}),  # type: ignore[arg-type]
+            r"^sweep's second argument is the compensator's name; give the axes as keywords",
+        ),
+        (lambda: sh.sweep("fig4", None, delays__tau1__delay=[0.5]), r"^compensator must be"),
+    ],
+)
+def test_a_wrong_argument_type_names_the_argument(call: Any, message: str) -> None:
+    with pytest.raises(TypeError, match=message):
+        call()
+
+
+def test_compare_takes_one_name_as_well_as_a_list() -> None:
+    s = sh.Scenario.preset("fig4")
+    s.duration = 2.0
+    one = sh.compare(s, "mmsp")
+    assert one.compensators == ["mmsp"]
+    assert one.metrics["mmsp"] == sh.compare(s, ["mmsp"]).metrics["mmsp"]
+
+
+def test_an_optional_table_left_out_can_be_swept_at_its_defaults() -> None:
+    # fig4 has no [baselines] table: its Smith estimate is the default τ1(0) + τ2(0) = 1.5 s.
+    s = sh.Scenario.preset("fig4")
+    s.duration = 6.0
+    assert "baselines" not in s.to_dict()
+    r = sh.sweep(s, "smith", progress=False, **{"baselines.smith.delay_estimate": [0.25, 1.5]})
+    assert r.bounded.tolist() == [False, True], "a 0.25 s estimate of 1.5 s destabilizes Smith"
+    # A misspelt table is still an error naming it.
+    with pytest.raises(sh.Error, match=r"unknown field `baselinez`"):
+        sh.sweep(s, progress=False, **{"baselinez.smith.delay_estimate": [0.5]})
+
+
+# --- Huge delays: a clear error, never an allocation abort ------------------------------------
+
+
+@pytest.mark.parametrize(
+    ("set_delay", "message"),
+    [
+        (lambda s: setattr(s.delays, "tau1", 1e6), r"^delays\.tau1\.delay = 1e6 s is outside the plausible range \[0, 60\] s$"),
+        (lambda s: setattr(s.delays, "tau2", 1e7), r"^delays\.tau2\.delay = 1e7 s is outside"),
+        (lambda s: setattr(s.delays, "tau1", sh.SinusoidDelay(1e6, 1, 2)), r"^delays\.tau1\.mean = 1e6 s is outside"),
+        (lambda s: setattr(s.delays, "tau1", sh.PerStepDelay([0.5, 1e6], dt=10)), r"^delays\.tau1\.values\[1\] = 1e6 s is outside"),
+    ],
+)
+def test_a_huge_delay_is_a_clear_error(set_delay: Any, message: str) -> None:
+    s = sh.Scenario.preset("fig4")
+    set_delay(s)
+    with pytest.raises(sh.Error, match=message):
+        sh.simulate(s)
+
+
+def test_a_huge_swept_delay_is_a_clear_error() -> None:
+    with pytest.raises(sh.Error, match=r"sweep axis `delays\.tau1\.delay` value 1000000: delays\.tau1\.delay = 1e6 s is outside"):
+        sh.sweep("fig4", progress=False, **{"delays.tau1.delay": [1e6]})
+
+
+def test_the_longest_delay_at_the_finest_step_runs_in_the_memory_of_its_run() -> None:
+    # 60 s of delay at 1 µs steps spans 6·10⁷ steps; a 2 ms run has 2000 samples in flight.
+    s = sh.Scenario.preset("fig4")
+    s.dt, s.duration = 1e-6, 2e-3
+    s.delays.tau1 = 60.0
+    t = sh.simulate(s)
+    assert t.steps == 2000 and not t.f_e.any()

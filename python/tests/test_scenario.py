@@ -162,3 +162,46 @@ def test_unknown_attributes_and_wrong_types_are_rejected_at_once() -> None:
         s.delays.tau1 = "slow"  # type: ignore[assignment]
     with pytest.raises(sh.Error, match="1-D"):
         s.delays.tau1 = np.zeros((3, 3))
+
+
+# --- Causality: the paper's τ̇ < 1, reported where a user looks ------------------------------
+
+
+def test_a_non_causal_delay_is_warned_about_by_validate_simulate_and_the_trace() -> None:
+    import warnings
+
+    s = sh.Scenario.preset("fig5-tau1")
+    s.duration = 2.0
+    assert s.delays.tau1.is_causal() and s.warnings == [] and s.validate() == []
+    # τ2 = 0.5 + 0.5·sin(2πt/2): τ̇ reaches 2π·0.5/2 = π/2.
+    s.delays.tau2 = sh.SinusoidDelay(0.5, 0.5, 2.0)
+    assert not s.delays.tau2.is_causal()
+    assert s.delays.tau2.max_rate() == pytest.approx(np.pi / 2)
+    expected = "delays.tau2 is not causal: its rate reaches 1.571 (τ̇ ≥ 1)"
+    assert len(s.warnings) == 1 and s.warnings[0].startswith(expected)
+    with pytest.warns(sh.ScenarioWarning, match=r"^delays\.tau2 is not causal"):
+        assert s.validate() == s.warnings
+    with pytest.warns(sh.ScenarioWarning, match=r"^delays\.tau2 is not causal"):
+        t = sh.simulate(s)
+    assert t.steps == 2000 and t.warnings == s.warnings
+    # A causal run warns of nothing.
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        assert sh.simulate("fig5-tau1", "mmsp").warnings == []
+
+
+def test_the_rate_of_a_per_step_delay_needs_its_step() -> None:
+    # 0.1 s then 0.5 s, 0.1 s apart: τ̇ = 4.
+    assert sh.PerStepDelay([0.1, 0.5], dt=0.1).max_rate() == pytest.approx(4.0)
+    assert sh.PerStepDelay([0.1, 0.5]).max_rate(dt=0.1) == pytest.approx(4.0)
+    with pytest.raises(sh.Error, match=r"^delay\.dt: a per-step array without its own dt"):
+        sh.PerStepDelay([0.1, 0.5]).is_causal()
+    assert sh.ConstantDelay(0.5).is_causal()
+    assert sh.PiecewiseLinearDelay([[0, 0.1], [1, 0.5]]).max_rate() == pytest.approx(0.4)
+    with pytest.raises(sh.Error, match=r"^delay\.mean - \|amplitude\| must be non-negative"):
+        sh.SinusoidDelay(0.1, 0.5, 1.0).max_rate()
+
+
+def test_the_package_namespace_has_no_stray_names() -> None:
+    assert "annotations" not in dir(sh)
+    assert set(sh.__all__) <= set(dir(sh))

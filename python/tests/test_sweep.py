@@ -90,7 +90,7 @@ def test_invalid_sweeps_are_rejected_before_running() -> None:
     with pytest.raises(sh.Error, match=r"sweep axis `delays\.tau1\.delay` value -1: "
                                        r"delays\.tau1\.delay must be non-negative"):
         sh.sweep(_base(), progress=False, **{"delays.tau1.delay": [0.5, -1]})
-    with pytest.raises(sh.Error, match=r"no field `devise`"):
+    with pytest.raises(sh.Error, match=r"unknown field `devise`"):
         sh.sweep(_base(), progress=False, **{"devise.mass": [0.1]})
     with pytest.raises(sh.Error, match=r"out of range"):
         sh.sweep(_base(), progress=False, **{"environment.walls.2.stiffness": [0.1]})

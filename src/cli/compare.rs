@@ -42,12 +42,7 @@ pub fn run(args: CompareArgs) -> Result<(), Box<dyn std::error::Error>> {
     if args.json {
         println!("{}", serde_json::to_string(&comparison)?);
     } else {
-        let estimate = scenario.compensator_params().baselines.smith.delay_estimate.unwrap_or(0.0);
-        println!(
-            "scenario {} · {} s · smith delay estimate {estimate} s",
-            scenario.name, scenario.duration
-        );
-        println!("{}", comparison.table());
+        println!("{}", comparison.report());
     }
     Ok(())
 }

@@ -50,6 +50,11 @@ pub fn run(args: SimArgs) -> Result<(), Box<dyn std::error::Error>> {
     if let Some(e) = args.delay_estimate {
         scenario.baselines.smith.delay_estimate = Some(e);
     }
+    scenario.validate()?;
+    // Valid, but outside the paper's assumptions (a non-causal delay): said, then simulated.
+    for warning in scenario.warnings() {
+        eprintln!("warning: {warning}");
+    }
     if scenario.is_shared() {
         return run_shared(&args, &scenario);
     }

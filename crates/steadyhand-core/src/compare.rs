@@ -35,6 +35,9 @@ pub struct Comparison {
     pub scenario: String,
     /// Simulated time (s).
     pub duration: f64,
+    /// τ̂, the classic Smith predictor's estimate of τ1 + τ2 (s) in the `smith` row: the
+    /// scenario's, or `τ1(0) + τ2(0)` ([`Scenario::compensator_params`]).
+    pub delay_estimate: f64,
     /// One row per compensator, in the order asked for.
     pub rows: Vec<ComparisonRow>,
 }
@@ -57,6 +60,18 @@ impl Comparison {
     /// The row of `kind`, if it was run.
     pub fn row(&self, kind: CompensatorKind) -> Option<&Metrics> {
         self.rows.iter().find(|r| r.compensator == kind).map(|r| &r.metrics)
+    }
+
+    /// What `steadyhand compare` prints (and Python's `print(comparison)`): a title line
+    /// naming the scenario, the simulated time and τ̂, then [`Comparison::table`].
+    pub fn report(&self) -> String {
+        format!(
+            "scenario {} · {} s · smith delay estimate {} s\n{}",
+            self.scenario,
+            self.duration,
+            self.delay_estimate,
+            self.table()
+        )
     }
 
     /// The table as text: a header line, a units line, then one line per compensator with
@@ -104,5 +119,12 @@ pub fn compare(scenario: &Scenario, kinds: &[CompensatorKind]) -> Result<Compari
             Ok(ComparisonRow { compensator: k, metrics: Metrics::of(&simulate(scenario, k)?) })
         })
         .collect::<Result<_, ParamError>>()?;
-    Ok(Comparison { scenario: scenario.name.clone(), duration: scenario.duration, rows })
+    let delay_estimate =
+        scenario.compensator_params().baselines.smith.delay_estimate.unwrap_or(0.0);
+    Ok(Comparison {
+        scenario: scenario.name.clone(),
+        duration: scenario.duration,
+        delay_estimate,
+        rows,
+    })
 }

@@ -21,7 +21,7 @@
 //! |---|---|---|
 //! | [`DURATION`] | (0, 1e6] s | `duration` |
 //! | [`DT`] | [1e-6, 1] s | `dt` |
-//! | [`ALPHA`] | [0, 100] | `alpha` |
+//! | [`ALPHA`] | (0, 100] | `alpha` |
 //! | [`MASS`] | (0, 1e3] kg | `device.mass`, `model.mass`, `environment.probe.mass` |
 //! | [`DAMPING`] | [0, 1e5] N·s/m | `*.friction`, every `damping` |
 //! | [`STIFFNESS`] | [0, 1e7] N/m | every `stiffness` |
@@ -46,8 +46,10 @@
 //! | [`POWER_CAP`] | (0, 1e12] W | `baselines.tdpa.max_power` |
 //!
 //! The TDPA caps go up to 1e12 so that "no cap" can still be written as a huge number.
-//! Beside the per-value ranges, the largest delay of each channel may span at most
-//! [`MAX_DELAY_STEPS`] steps of `dt` (the simulator allocates its channel buffers up front).
+//! A delay's range is what a network (or a satellite hop) can plausibly do; the simulator's
+//! channel buffers are sized by the samples a run can have in flight, never by the delay
+//! alone ([`crate::channel::DelayChannel::for_run`]), so any delay in range costs no more
+//! memory than the run's own trace.
 
 use std::fmt;
 
@@ -134,8 +136,9 @@ fn number(x: f64) -> String {
 pub const DURATION: PlausibleRange = PlausibleRange::above(0.0, 1e6, "s");
 /// Simulation step: 1 µs (1 MHz) to 1 s.
 pub const DT: PlausibleRange = PlausibleRange::closed(1e-6, 1.0, "s");
-/// α, the gain on the fed-back force (1 in the paper).
-pub const ALPHA: PlausibleRange = PlausibleRange::closed(0.0, 100.0, "");
+/// α, the gain on the fed-back force (1 in the paper); 0 would feed back no force at all, so
+/// the operator would feel nothing the compensator does.
+pub const ALPHA: PlausibleRange = PlausibleRange::above(0.0, 100.0, "");
 /// Masses: device, model, probe (the paper's device: 0.2 kg).
 pub const MASS: PlausibleRange = PlausibleRange::above(0.0, 1e3, "kg");
 /// Viscous friction and damping (the paper's device: 3 N·s/m).
@@ -190,10 +193,6 @@ pub const FRICTION: PlausibleRange = PlausibleRange::closed(0.0, 100.0, "");
 /// Dimensionless ratios such as a damping ratio.
 pub const RATIO: PlausibleRange = PlausibleRange::closed(0.0, 1e3, "");
 
-/// Most steps of `dt` the largest delay of a channel may span (1000 s at 1 kHz): the
-/// simulator allocates a buffer of that many samples up front.
-pub const MAX_DELAY_STEPS: u64 = 1_000_000;
-
 /// Checks every number of `s` against its plausible range; the error names the first field
 /// outside its range. Assumes the structural checks of [`Scenario::validate`] passed.
 pub(crate) fn check_scenario(s: &Scenario) -> Result<(), ParamError> {
@@ -208,15 +207,6 @@ pub(crate) fn check_scenario(s: &Scenario) -> Result<(), ParamError> {
     environment(&s.environment)?;
     for (name, d) in [("delays.tau1", &s.delays.tau1), ("delays.tau2", &s.delays.tau2)] {
         delay(name, d)?;
-        let steps = crate::channel::delay_steps(d.max_delay(), s.dt);
-        if steps > MAX_DELAY_STEPS {
-            return Err(ParamError::Invalid {
-                field: name.into(),
-                reason: format!(
-                    "its largest delay spans {steps} steps of dt, more than {MAX_DELAY_STEPS}"
-                ),
-            });
-        }
     }
     baselines(&s.baselines)
 }
@@ -336,7 +326,7 @@ mod tests {
         assert_eq!(FORCE.to_string(), "[-1e4, 1e4] N");
         assert_eq!(MASS.to_string(), "(0, 1e3] kg");
         assert_eq!(DT.to_string(), "[1e-6, 1] s");
-        assert_eq!(ALPHA.to_string(), "[0, 100]");
+        assert_eq!(ALPHA.to_string(), "(0, 100]");
         assert_eq!(FORCE.quantity(1e308), "1e308 N");
         assert_eq!(FORCE.quantity(0.25), "0.25 N");
         assert_eq!(MASS.quantity(f64::NAN), "NaN kg");

@@ -137,6 +137,35 @@ impl Scenario {
         self.validate_shared()
     }
 
+    /// What is valid but breaks an assumption of the paper, one line each (empty when
+    /// nothing does): today a non-causal delay profile, τ̇ ≥ 1 somewhere
+    /// ([`DelayProfile::is_causal`]), of the top level or of a user. Such a run is simulated
+    /// (a later sample then overtakes an earlier one, which the channel drops newest-wins),
+    /// but the stability argument of eq. 8 assumes τ̇ < 1. `steadyhand sim` prints these on
+    /// stderr; the Python package has them as `Scenario.warnings` and on every trace.
+    pub fn warnings(&self) -> Vec<String> {
+        let mut delays = vec![(String::from("delays"), &self.delays)];
+        for (i, u) in self.users.iter().enumerate() {
+            if let Some(d) = &u.delays {
+                delays.push((format!("users[{i}].delays"), d));
+            }
+        }
+        let mut out = Vec::new();
+        for (path, d) in delays {
+            for (name, profile) in [("tau1", &d.tau1), ("tau2", &d.tau2)] {
+                if !profile.is_causal() {
+                    out.push(format!(
+                        "{path}.{name} is not causal: its rate reaches {:.3} (τ̇ ≥ 1), so later \
+                         samples overtake earlier ones (dropped, newest wins) and the paper's \
+                         stability argument (eq. 8, τ̇ < 1) does not hold",
+                        profile.max_rate()
+                    ));
+                }
+            }
+        }
+        out
+    }
+
     /// Number of steps the simulation runs: `round(duration / dt)`.
     pub fn steps(&self) -> usize {
         (self.duration / self.dt).round() as usize
@@ -253,6 +282,41 @@ mod tests {
         // A line that assigns nothing has no key.
         let Err(ParamError::Toml(e)) = Scenario::from_toml_str("[device\n") else { panic!() };
         assert_eq!((e.line(), e.key()), (Some(1), None), "{e}");
+    }
+
+    #[test]
+    fn a_non_causal_delay_is_valid_and_warned_about_by_its_path() {
+        // The presets' time-varying delays are causal by construction.
+        for s in crate::presets::all() {
+            assert_eq!(s.warnings(), Vec::<String>::new(), "{}", s.name);
+        }
+        let mut s = crate::presets::fig5_tau1();
+        // τ = 0.5 + 0.5·sin(2πt/2): τ̇ reaches 2π·0.5/2 ≈ 1.571.
+        s.delays.tau2 =
+            DelayProfile::Sinusoid { mean: 0.5, amplitude: 0.5, period: 2.0, phase: 0.0 };
+        s.validate().expect("non-causal is allowed");
+        let w = s.warnings();
+        assert_eq!(w.len(), 1, "{w:?}");
+        assert!(
+            w[0].starts_with("delays.tau2 is not causal: its rate reaches 1.571 (τ̇ ≥ 1)"),
+            "{}",
+            w[0]
+        );
+        // A user's own delays are named by the user's index.
+        let text = format!(
+            "{}\n[[users]]\n[[users]]\ndelays = {{ tau1 = {{ kind = \"piecewise-linear\", \
+             points = [[0.0, 0.1], [1.0, 0.1], [1.1, 0.3]] }}, tau2 = {{ kind = \"constant\", \
+             delay = 0.1 }} }}\n",
+            crate::presets::fig4().to_toml_string().unwrap()
+        );
+        let shared = Scenario::from_toml_str(&text).unwrap();
+        let w = shared.warnings();
+        assert_eq!(w.len(), 1, "{w:?}");
+        assert!(
+            w[0].starts_with("users[1].delays.tau1 is not causal: its rate reaches 2.000"),
+            "{}",
+            w[0]
+        );
     }
 
     #[test]

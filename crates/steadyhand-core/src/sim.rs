@@ -114,7 +114,7 @@ impl<const N: usize, D: DeviceHalf<N>, E: EnvironmentHalf<N>> UserLoop<N, D, E> 
                 reason: format!("scenario has {} DOF, simulator was built for {N}", scenario.dof),
             });
         }
-        let dt = scenario.dt;
+        let (dt, steps) = (scenario.dt, scenario.steps() as u64);
         Ok(Self {
             dt,
             plant: MassDamper::new(scenario.device, dt)?,
@@ -123,8 +123,8 @@ impl<const N: usize, D: DeviceHalf<N>, E: EnvironmentHalf<N>> UserLoop<N, D, E> 
             environment,
             tau1: scenario.delays.tau1.clone(),
             tau2: scenario.delays.tau2.clone(),
-            forward: DelayChannel::new(dt, scenario.delays.tau1.max_delay())?,
-            backward: DelayChannel::new(dt, scenario.delays.tau2.max_delay())?,
+            forward: DelayChannel::for_run(dt, scenario.delays.tau1.max_delay(), steps)?,
+            backward: DelayChannel::for_run(dt, scenario.delays.tau2.max_delay(), steps)?,
         })
     }
 

@@ -427,3 +427,15 @@ fn the_stability_map_of_figure_7() {
         .is_err()
     );
 }
+
+#[test]
+fn a_scenario_without_a_wall_has_no_contact_to_analyse() {
+    let mut s = Scenario::preset("fig4").unwrap();
+    s.environment.walls.clear();
+    let e = LinearLoop::from_scenario(&s).unwrap_err().to_string();
+    assert_eq!(
+        e,
+        "environment.walls: none: there is no contact to analyse (the margins are those of the \
+         loop in contact with the first wall)"
+    );
+}

@@ -3,7 +3,7 @@
 
 use steadyhand_core::delay::DelayProfile;
 use steadyhand_core::operator::{OperatorConfig, Signal};
-use steadyhand_core::{ParamError, Scenario, limits, presets};
+use steadyhand_core::{CompensatorKind, ParamError, Scenario, limits, presets, simulate};
 
 fn fig4() -> Scenario {
     Scenario::preset("fig4").unwrap()
@@ -94,9 +94,12 @@ fn other_kinds_of_value_have_their_own_range() {
     );
     let mut s = fig4();
     s.alpha = 100.5;
-    assert_eq!(message(&s), "alpha = 100.5 is outside the plausible range [0, 100]");
+    assert_eq!(message(&s), "alpha = 100.5 is outside the plausible range (0, 100]");
     s.alpha = -1.0;
     assert!(message(&s).starts_with("alpha = -1 is outside"));
+    // α = 0 feeds back nothing: the operator would feel no force whatever the VE does.
+    s.alpha = 0.0;
+    assert_eq!(message(&s), "alpha = 0 is outside the plausible range (0, 100]");
     let mut s = fig4();
     s.dt = 2.0;
     assert_eq!(message(&s), "dt = 2 s is outside the plausible range [1e-6, 1] s");
@@ -108,17 +111,32 @@ fn other_kinds_of_value_have_their_own_range() {
 }
 
 #[test]
-fn a_delay_too_long_for_the_step_is_rejected() {
+fn the_longest_plausible_delay_runs_at_the_finest_step_and_anything_longer_is_an_error() {
+    // 60 s at 1 µs steps is 6·10⁷ steps of delay: the channels reserve what a 2 ms run can
+    // have in flight (2000 samples), not the delay's span (once an allocation abort).
     let mut s = fig4();
     s.dt = 1e-6;
-    s.duration = 1.0;
-    s.delays.tau1 = DelayProfile::Constant { delay: 1.0 };
-    s.validate().expect("1e6 steps of delay is the limit");
-    s.delays.tau1 = DelayProfile::Constant { delay: 2.0 };
-    assert_eq!(
-        message(&s),
-        "delays.tau1: its largest delay spans 2000000 steps of dt, more than 1000000"
-    );
+    s.duration = 2e-3;
+    s.delays.tau1 = DelayProfile::Constant { delay: 60.0 };
+    s.delays.tau2 =
+        DelayProfile::Sinusoid { mean: 30.0, amplitude: 30.0, period: 100.0, phase: 0.0 };
+    let trace = simulate(&s, CompensatorKind::Mmsp).expect("a 60 s delay is in range");
+    assert_eq!(trace.len(), 2000);
+    // Nothing crossed the network in 2 ms: the VE saw no force and the device felt none.
+    assert!(trace.f_e.iter().all(|&f| f == 0.0));
+    for (name, delay, shown) in [("tau1", 60.001, "60.001"), ("tau2", 1e6, "1e6")] {
+        let mut s = fig4();
+        let too_long = DelayProfile::Constant { delay };
+        if name == "tau1" {
+            s.delays.tau1 = too_long
+        } else {
+            s.delays.tau2 = too_long
+        }
+        assert_eq!(
+            message(&s),
+            format!("delays.{name}.delay = {shown} s is outside the plausible range [0, 60] s")
+        );
+    }
 }
 
 #[test]

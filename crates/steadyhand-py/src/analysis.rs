@@ -27,7 +27,7 @@ fn with_estimate(mut s: Scenario, delay_estimate: Option<f64>) -> Scenario {
 
 /// Simulates scenario data once per compensator (all of them by default), with the GIL
 /// released. Returns `(rows, table)`: a list of `(name, metrics dict)` in the order asked for,
-/// and the table `steadyhand compare` prints.
+/// and the report `steadyhand compare` prints (title line, then the table).
 #[pyfunction]
 #[pyo3(signature = (scenario, compensators=None, delay_estimate=None))]
 pub fn compare<'py>(
@@ -51,7 +51,7 @@ pub fn compare<'py>(
             }
             rows.append((row.compensator.name(), metrics))?;
         }
-        Ok((rows, c.table()))
+        Ok((rows, c.report()))
     })
 }
 

@@ -13,7 +13,7 @@
 //! [...]}` for a delay) means "one value per simulation step": `dt` is taken from the scenario
 //! and the array must have exactly `round(duration / dt)` values.
 
-use steadyhand_core::{Metrics, ParamError, Scenario};
+use steadyhand_core::{DelayProfile, Metrics, ParamError, Scenario};
 use toml::Value;
 
 /// The scenario's step when the data leaves `dt` out (the core's default).
@@ -90,15 +90,50 @@ pub fn scenario_from_value(mut value: Value) -> Result<Scenario, ParamError> {
         return Err(invalid("scenario", "must be a table (dict) of fields"));
     };
     fill_per_step(table)?;
-    let scenario: Scenario = serde_path_to_error::deserialize(value).map_err(|e| {
+    let scenario: Scenario = deserialize(value, None)?;
+    scenario.validate()?;
+    Ok(scenario)
+}
+
+/// Deserializes a data tree with the core's serde impls; the error names the field by its
+/// path, under `prefix` (a tree that is one part of a scenario) or from the scenario's root.
+fn deserialize<T: serde::de::DeserializeOwned>(
+    value: Value,
+    prefix: Option<&str>,
+) -> Result<T, ParamError> {
+    serde_path_to_error::deserialize(value).map_err(|e| {
         let path = e.path().to_string();
-        let field = if path == "." { "scenario".to_owned() } else { path };
+        let field = match (prefix, path.as_str()) {
+            (None, ".") => "scenario".to_owned(),
+            (None, _) => path,
+            (Some(prefix), ".") => prefix.to_owned(),
+            (Some(prefix), _) => format!("{prefix}.{path}"),
+        };
         // toml's message may add a line naming the table; the path already says where.
         let msg = e.into_inner().to_string();
         invalid(field, msg.lines().next().unwrap_or_default().trim().to_owned())
-    })?;
-    scenario.validate()?;
-    Ok(scenario)
+    })
+}
+
+/// The largest rate τ̇ of one delay profile's data tree; `dt` is the step of a per-step
+/// array that has none of its own.
+pub fn delay_rate(mut value: Value, dt: Option<f64>) -> Result<f64, ParamError> {
+    if let Value::Table(t) = &mut value {
+        let per_step = t.get("kind").and_then(Value::as_str) == Some("per-step");
+        if per_step && !t.contains_key("dt") {
+            let dt = dt.ok_or_else(|| {
+                invalid(
+                    "delay.dt",
+                    "a per-step array without its own dt steps with the scenario: give dt \
+                     (or ask the scenario, Scenario.warnings)",
+                )
+            })?;
+            t.insert("dt".into(), Value::Float(dt));
+        }
+    }
+    let profile: DelayProfile = deserialize(value, Some("delay"))?;
+    profile.validate("delay")?;
+    Ok(profile.max_rate())
 }
 
 /// The data tree of a scenario (what [`scenario_from_value`] reads back).
@@ -146,10 +181,11 @@ pub fn parse_path(path: &str) -> Result<Vec<Segment>, ParamError> {
     Ok(out)
 }
 
-/// Sets the field at `path` in `root` to `value`. A missing table key is added only as the
-/// last segment (so optional fields can be set; a misspelt one is then rejected by the
-/// scenario's `deny_unknown_fields`); a numeric segment indexes an array (or is a key of a
-/// table).
+/// Sets the field at `path` in `root` to `value`. A missing table key is added, as an empty
+/// table where the path goes on: optional fields and optional tables left at their defaults
+/// can be set (`baselines.smith.delay_estimate` on a preset without `[baselines]`), and a
+/// misspelt key is then rejected by the scenario's `deny_unknown_fields`, which names it. A
+/// numeric segment indexes an array (or is a key of a table).
 pub fn set_path(root: &mut Value, path: &[Segment], value: Value) -> Result<(), ParamError> {
     let shown = display_path(path);
     let mut here = root;
@@ -163,9 +199,7 @@ pub fn set_path(root: &mut Value, path: &[Segment], value: Value) -> Result<(), 
                     t.insert(k.clone(), value);
                     return Ok(());
                 }
-                t.get_mut(k).ok_or_else(|| {
-                    invalid(format!("sweep path `{shown}`"), format!("{so_far} has no field `{k}`"))
-                })?
+                t.entry(k.clone()).or_insert_with(|| Value::Table(toml::Table::new()))
             }
             (Value::Table(t), Segment::Index(n)) => {
                 let k = n.to_string();
@@ -406,8 +440,17 @@ mod tests {
             Value::Float(1.0),
         );
         assert!(out_of_range.unwrap_err().to_string().contains("out of range"));
-        let missing = set_path(&mut v, &parse_path("devise.mass").unwrap(), Value::Float(1.0));
-        assert!(missing.unwrap_err().to_string().contains("no field `devise`"));
+        // A missing table is added (an optional table at its defaults); a misspelt one is
+        // then named by the scenario's own check.
+        let mut optional = fig4_value();
+        let estimate = parse_path("baselines.smith.delay_estimate").unwrap();
+        set_path(&mut optional, &estimate, Value::Float(0.5)).unwrap();
+        let s = scenario_from_value(optional).unwrap();
+        assert_eq!(s.baselines.smith.delay_estimate, Some(0.5));
+        let mut misspelt = fig4_value();
+        set_path(&mut misspelt, &parse_path("devise.mass").unwrap(), Value::Float(1.0)).unwrap();
+        let e = scenario_from_value(misspelt).unwrap_err().to_string();
+        assert!(e.starts_with("devise: unknown field `devise`"), "{e}");
         assert!(parse_path("a..b").is_err() && parse_path("a[x]").is_err());
     }
 

@@ -258,10 +258,24 @@ fn to_toml(scenario: &Bound<'_, PyAny>) -> PyResult<String> {
     guarded(|| s.to_toml_string().map_err(param_err))
 }
 
-/// Validates scenario data; raises Error naming the first invalid field.
+/// Validates scenario data; raises Error naming the first invalid field. Returns what is
+/// valid but outside the paper's assumptions, one line each ([`Scenario::warnings`]: a
+/// non-causal delay).
 #[pyfunction]
-fn validate(scenario: &Bound<'_, PyAny>) -> PyResult<()> {
-    scenario_from_py(scenario).map(drop)
+fn validate(scenario: &Bound<'_, PyAny>) -> PyResult<Vec<String>> {
+    scenario_from_py(scenario).map(|s| s.warnings())
+}
+
+/// The largest rate τ̇ of one delay profile's data (a dict of the scenario format), the
+/// paper's causality condition being τ̇ < 1 ([`steadyhand_core::DelayProfile::max_rate`]).
+/// `dt` is the step of a per-step array that has none of its own. Raises Error for an
+/// invalid profile, or a per-step array with neither its own `dt` nor `dt`.
+#[pyfunction]
+#[pyo3(signature = (profile, dt=None))]
+fn delay_rate(profile: &Bound<'_, PyAny>, dt: Option<f64>) -> PyResult<f64> {
+    let value = to_value(profile, "delay")?
+        .ok_or_else(|| PyTypeError::new_err("delay: a delay profile, not None"))?;
+    guarded(|| data::delay_rate(value, dt).map_err(param_err))
 }
 
 /// Validates scenario data and returns it in canonical form: defaults filled in, per-step
@@ -290,9 +304,10 @@ fn step_count(duration: f64, dt: f64) -> PyResult<usize> {
 
 /// Steps a sample with delay `delay` (s) spends in a channel stepping at `dt` (s):
 /// `ceil(delay / dt)` with a 1e-9-step tolerance (so 1.0 s at 1 ms is exactly 1000).
+/// Raises Error for a delay or step outside their plausible ranges (a zero step, NaN).
 #[pyfunction]
-fn delay_steps(delay: f64, dt: f64) -> u64 {
-    steadyhand_core::channel::delay_steps(delay, dt)
+fn delay_steps(delay: f64, dt: f64) -> PyResult<u64> {
+    steadyhand_core::channel::checked_delay_steps(delay, dt).map_err(param_err)
 }
 
 /// Simulates scenario data with the compensator called `compensator`, with the GIL released.
@@ -628,8 +643,8 @@ mod native {
     use super::record::read_mcap;
     #[pymodule_export]
     use super::{
-        Error, Sweep, compensator_names, delay_steps, from_toml, normalize, preset, preset_names,
-        simulate, simulate_shared, step_count, to_toml, validate,
+        Error, Sweep, compensator_names, delay_rate, delay_steps, from_toml, normalize, preset,
+        preset_names, simulate, simulate_shared, step_count, to_toml, validate,
     };
 
     use pyo3::prelude::*;

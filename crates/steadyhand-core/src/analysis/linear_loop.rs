@@ -136,15 +136,27 @@ fn poly(c: &[f64]) -> Poly {
 }
 
 impl LinearLoop {
-    /// The loop of a scenario, linearized in contact with its first wall (free space when it
-    /// has none), with the delays at t = 0 and, when the operator is an impedance hand, that
-    /// hand. The round trip is `τ1(0) + max(τ2(0), dt)`: a sampled loop holds at least one step
-    /// of computational delay (see [`crate::sim`]).
+    /// The loop of a scenario, linearized in contact with its first wall, with the delays at
+    /// t = 0 and, when the operator is an impedance hand, that hand. The round trip is
+    /// `τ1(0) + max(τ2(0), dt)`: a sampled loop holds at least one step of computational
+    /// delay (see [`crate::sim`]).
+    ///
+    /// A scenario without a wall is an error, not a free-space loop: the margins are a
+    /// contact's, and a map of free space (stable almost everywhere) would read as a verdict
+    /// on a contact that the scenario never makes. (A free-space [`LinearLoop`] can still be
+    /// built field by field, with a wall stiffness of 0.)
     pub fn from_scenario(s: &Scenario) -> Result<Self, ParamError> {
         s.validate()?;
         let env = &s.environment;
-        let (wall_stiffness, wall_damping) =
-            env.walls.first().map_or((0.0, 0.0), |w| (w.stiffness, w.damping));
+        let Some(wall) = env.walls.first() else {
+            return Err(ParamError::Invalid {
+                field: "environment.walls".into(),
+                reason: "none: there is no contact to analyse (the margins are those of the \
+                         loop in contact with the first wall)"
+                    .into(),
+            });
+        };
+        let (wall_stiffness, wall_damping) = (wall.stiffness, wall.damping);
         let hand = match &s.operator {
             OperatorConfig::Force { .. } => None,
             OperatorConfig::Impedance { stiffness, damping, .. } => {
