@@ -25,8 +25,12 @@ from ._scenario import Scenario
 from ._sim import Metrics, _scenario_arg
 
 if TYPE_CHECKING:
-    from matplotlib.axes import Axes
-    from matplotlib.figure import Figure
+    import matplotlib.axes
+    import matplotlib.figure
+else:
+    from ._optional import OptionalModule
+
+    matplotlib = OptionalModule("matplotlib")
 
 __all__ = ["Comparison", "StabilityMap", "compare", "margins"]
 
@@ -85,7 +89,7 @@ class Comparison:
     def __str__(self) -> str:
         return self.table
 
-    def plot(self, metrics: Sequence[str] = COMPARE_METRICS) -> Figure:
+    def plot(self, metrics: Sequence[str] = COMPARE_METRICS) -> matplotlib.figure.Figure:
         """One bar chart per metric, one bar per compensator; unbounded runs are hatched.
         Panels whose values span more than a factor 30 use a symmetric log scale (without
         compensation the forces are orders of magnitude larger)."""
@@ -100,17 +104,26 @@ class Comparison:
             for bar, n in zip(bars, names, strict=True):
                 bar.set_gid(f"{n}:{key}")
                 if not self.metrics[n].bounded:
+                    # The hatch is drawn in the edge colour: it must differ from the fill.
                     bar.set_hatch("//")
-                    bar.set_color("tab:red")
+                    bar.set_facecolor("tab:red")
+                    bar.set_edgecolor("black")
             finite = [abs(v) for v in values if math.isfinite(v) and v != 0.0]
-            if finite and max(finite) / min(finite) > 30.0:
+            symlog = bool(finite) and max(finite) / min(finite) > 30.0
+            if symlog:
                 ax.set_yscale("symlog", linthresh=min(finite))
+            # A negative value (wave variables' passive energy) must show below the axis:
+            # the bars' sticky edge at 0 would otherwise clip the autoscaled view there.
+            lowest = min((v for v in values if math.isfinite(v)), default=0.0)
+            if lowest < 0.0:
+                ax.axhline(0.0, color="black", linewidth=0.6)
+                ax.set_ylim(bottom=lowest * (3.0 if symlog else 1.15))
             ax.set_title(_LABELS.get(key, key), fontsize=10)
         for ax in list(axes.flat)[len(metrics) :]:
             ax.set_visible(False)
         fig.suptitle(f"{self.scenario}: compensators compared (red: not bounded)")
         fig.tight_layout()
-        return cast("Figure", fig)
+        return cast("matplotlib.figure.Figure", fig)
 
 
 def compare(
@@ -174,7 +187,7 @@ class StabilityMap:
         """About n/T (rad/s): the approximation follows e^{−sT} only below this frequency."""
         return self.order / self.round_trip if self.round_trip > 0 else math.inf
 
-    def plot(self, ax: Axes | None = None) -> Figure:
+    def plot(self, ax: matplotlib.axes.Axes | None = None) -> matplotlib.figure.Figure:
         """The map: colour = decay rate −max Re(s) (1/s, green stable, red unstable), the
         boundary as a black contour, the true model (1, 1) as a cross."""
         plt = _pyplot()
@@ -220,7 +233,7 @@ class StabilityMap:
         )
         fig.colorbar(mesh, ax=ax, label=r"decay rate $-\max\,\mathrm{Re}\,s$ (1/s)")
         fig.tight_layout()
-        return cast("Figure", fig)
+        return cast("matplotlib.figure.Figure", fig)
 
 
 def margins(

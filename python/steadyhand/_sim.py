@@ -6,6 +6,7 @@ import itertools
 import math
 import numbers
 import os
+import sys
 import time
 import warnings
 from collections.abc import Callable, Iterable, Mapping, Sequence
@@ -21,6 +22,10 @@ from ._scenario import FloatArray, Scenario, ScenarioWarning, _data, _delay, _si
 
 if TYPE_CHECKING:
     import pandas
+else:
+    from ._optional import OptionalModule
+
+    pandas = OptionalModule("pandas")
 
 __all__ = [
     "BodyTrack",
@@ -589,21 +594,44 @@ ProgressCallback = Callable[[int, int], None]
 def _progress_bar(
     progress: bool | ProgressCallback, total: int
 ) -> tuple[ProgressCallback, Callable[[], None]]:
+    """``(update, close)`` for a sweep of ``total`` points: ``progress`` itself when it is a
+    callable; a tqdm bar when tqdm is installed, else one plain line on stderr rewritten in
+    place; nothing for ``progress=False``."""
     if callable(progress):
         return progress, lambda: None
-    if progress:
-        try:
-            from tqdm.auto import tqdm  # type: ignore[import-untyped,unused-ignore]
-        except ImportError:
-            pass
-        else:
-            bar = tqdm(total=total, desc="sweep", unit="run")
+    if not progress:
+        return (lambda done, total: None), lambda: None
+    try:
+        from tqdm.auto import tqdm  # type: ignore[import-untyped,unused-ignore]
+    except ImportError:
+        return _text_progress(total)
+    bar = tqdm(total=total, desc="sweep", unit="run")
 
-            def update(done: int, _total: int) -> None:
-                bar.update(done - bar.n)
+    def update(done: int, _total: int) -> None:
+        bar.update(done - bar.n)
 
-            return update, bar.close
-    return (lambda done, total: None), lambda: None
+    return update, bar.close
+
+
+def _text_progress(total: int) -> tuple[ProgressCallback, Callable[[], None]]:
+    """The progress line without tqdm: ``sweep: 120/400 runs (30 %), 2.1 s`` on stderr, ended
+    with a newline when the sweep ends (or is interrupted)."""
+    start = time.perf_counter()
+    shown = [False]
+
+    def update(done: int, _total: int) -> None:
+        elapsed = time.perf_counter() - start
+        percent = 100.0 * done / total if total else 100.0
+        sys.stderr.write(f"\rsweep: {done}/{total} runs ({percent:.0f} %), {elapsed:.1f} s")
+        sys.stderr.flush()
+        shown[0] = True
+
+    def close() -> None:
+        if shown[0]:
+            sys.stderr.write("\n")
+            sys.stderr.flush()
+
+    return update, close
 
 
 def sweep(
@@ -628,9 +656,10 @@ def sweep(
     also matched against the keyword options.
 
     The points run in parallel on all cores (Rust, rayon, GIL released), in chunks of
-    ``chunk_size`` points; between chunks the progress is reported: with tqdm when it is
-    installed and ``progress`` is true (silently otherwise), or to ``progress(done, total)``
-    when it is a callable. Ctrl-C stops the sweep at the next chunk.
+    ``chunk_size`` points; between chunks the progress is reported when ``progress`` is
+    true: as a tqdm bar when tqdm is installed (``pip install 'steadyhand[progress]'``), else
+    as one plain line on stderr; or to ``progress(done, total)`` when it is a callable.
+    Ctrl-C stops the sweep at the next chunk.
 
     A shared base scenario (``[[users]]``) sweeps user parameters too
     (``"users[1].delays.tau1.delay"``), and every metric array gains a last axis with one entry

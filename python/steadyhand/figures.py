@@ -17,12 +17,16 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 if TYPE_CHECKING:
-    from matplotlib.figure import Figure
+    import matplotlib.figure
+else:
+    from ._optional import OptionalModule
+
+    matplotlib = OptionalModule("matplotlib")
 
 __all__ = ["FIGURES", "main", "write_figures"]
 
 
-def _figures() -> list[tuple[str, Callable[[], Figure]]]:
+def _figures() -> list[tuple[str, Callable[[], matplotlib.figure.Figure]]]:
     from . import plot
 
     return [

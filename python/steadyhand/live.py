@@ -2,27 +2,26 @@
 runtime nodes over real links — so a VE (or a device) can be prototyped in Python against a
 Rust node, or the reverse.
 
-A VE written in Python, answering a Rust ``steadyhand device`` over UDP::
+A VE written in Python, answering a Rust ``steadyhand device`` over UDP, is
+``examples/python_ve.py`` (a complete, tested program); its core, once per 1 ms tick::
 
-    import socket, time
-    import steadyhand as sh
-
-    s = sh.Scenario.preset("fig4")
-    half = sh.EnvironmentHalf("mmsp", mass=0.2, friction=3.0, dt=s.dt)  # M̂, B̂
-    ve = sh.VirtualEnvironment(s)
-    sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM); sock.bind(("127.0.0.1", 7700))
-    ...
     p = sh.decode_packet(datagram, dof=1)         # raises sh.DecodeError on anything damaged
-    x_mr, v_mr = half.reference(p.x, p.v)         # eq. 5: x_mr = x_h(t − τ1) − x_s
-    f_e = ve.step(x_mr, v_mr)
-    f, energy = half.feedback(f_e)
-    sock.sendto(sh.encode_packet("environment_force", 1, seq, now_ns, p.sent_ns, f=f), device)
+    if p.kind == "hello":                         # the handshake: answer every Hello with
+        sock.sendto(sh.encode_packet("hello", 1, seq, now_ns, session_id=4242), device)
+    elif p.kind == "device_state":                # ours, or the device never sends its state
+        x_mr, v_mr = half.reference(p.x, p.v)     # eq. 5: x_mr = x_h(t − τ1) − x_s
+        f_e = ve.step(x_mr, v_mr)
+        f, energy = half.feedback(f_e)
+        sock.sendto(sh.encode_packet("environment_force", 1, seq, now_ns, p.sent_ns, f=f,
+                                     energy=energy), device)
 
 Vectors are lists of ``dof`` floats. The Rust nodes (:class:`EnvironmentNode`,
 :class:`DeviceNode`) do all of that, plus the session handshake and the device-side safety,
 over ``transport="udp"`` (``bind=``/``peer=``) or ``"shm"`` (iceoryx2, ``service=``), and
 record every tick and packet to MCAP with ``record="node.mcap"`` (the same channels as the
-command line's ``--record``).
+command line's ``--record``). A node is a context manager: ``with sh.DeviceNode(...) as node:``
+closes it at the end of the block (:meth:`DeviceNode.close`: Bye sent and delivered, the
+recording closed, the socket released), and a closed node refuses to step.
 
 Over UDP the nodes authenticate and seal every datagram (Noise IK): each takes its own
 private key (``key=``, made with :func:`keygen`) and its peer's public key (``peer_key=``);
@@ -32,12 +31,11 @@ authenticated.
 
 from __future__ import annotations
 
-from typing import Any
-
-from . import _native
 import os
 from collections.abc import Sequence
+from typing import Any, Self
 
+from . import _native
 from ._native import DecodeError, Packet, decode_packet, encode_packet
 from ._scenario import Scenario, _data
 
@@ -175,7 +173,49 @@ def _peer_keys(
     return [os.fspath(k) for k in keys]
 
 
-class EnvironmentNode:
+class _LiveNode:
+    """What both runtime nodes share: the end of a session (:meth:`finish`, :meth:`close`)
+    and the context-manager protocol."""
+
+    _node: Any
+    _now: float = 0.0
+    _report: dict[str, Any] | None = None
+
+    def _ticked(self, now: float, result: Any) -> Any:
+        """``result`` of a tick at ``now`` (checked by the node): remembered for :meth:`close`."""
+        self._now = max(self._now, now)
+        return result
+
+    @property
+    def closed(self) -> bool:
+        """Whether :meth:`finish` or :meth:`close` ended the session (the node steps no
+        more; its socket or shared-memory ports are released)."""
+        return bool(self._node.finished())
+
+    def finish(self, now: float) -> dict[str, Any] | None:
+        """Ends the session at node time ``now`` (s): sends Bye, delivers what the emulated
+        delay still holds (waiting at most that delay plus 0.5 s, without further steps),
+        closes the MCAP recording (``record=``) and releases the link; returns ``{"path",
+        "written", "dropped"}`` when recording, else None. Afterwards the node refuses to
+        step; :meth:`stats` gives the final counters."""
+        self._report = self._node.finish(now)
+        return self._report
+
+    def close(self) -> dict[str, Any] | None:
+        """:meth:`finish` at the latest time the node was stepped at, if the session is still
+        open; else nothing more. Returns the recording's summary, as :meth:`finish` did."""
+        if not self.closed:
+            return self.finish(self._now)
+        return self._report
+
+    def __enter__(self) -> Self:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+
+class EnvironmentNode(_LiveNode):
     """The Rust VE node (VE half + VE + session handshake, driven over its link by the
     runtime's host); call :meth:`step` once per tick from your own loop with a monotonic time
     in seconds.
@@ -219,7 +259,7 @@ class EnvironmentNode:
 
     def step(self, now: float) -> dict[str, Any]:
         """One tick at node time ``now`` (s): ``{"active", "x_mr", "x_e", "f_e"}``."""
-        return self._node.step(now)
+        return self._ticked(now, self._node.step(now))
 
     def peer_left(self) -> bool:
         """Whether the device ended its session with Bye."""
@@ -229,15 +269,9 @@ class EnvironmentNode:
         """Node counters (steps, states received, peak F_e, …)."""
         return self._node.stats()
 
-    def finish(self, now: float) -> dict[str, Any] | None:
-        """Ends the session: sends Bye, delivers what the emulated delay still holds (waiting
-        at most that delay plus 0.5 s) and closes the MCAP recording (``record=``); returns
-        ``{"path", "written", "dropped"}`` when recording, else None. Afterwards the node
-        refuses to step; :meth:`stats` gives the final counters."""
-        return self._node.finish(now)
 
 
-class DeviceNode:
+class DeviceNode(_LiveNode):
     """The Rust device node with the scenario's simulated device (plant + operator): call
     :meth:`handshake` until it returns True, then :meth:`step` once per tick. Every commanded
     force is finite and at most ``max_force``; a silent VE fades the force out.
@@ -294,20 +328,14 @@ class DeviceNode:
 
     def handshake(self, now: float) -> bool:
         """Runs the session handshake only; True once the VE has answered."""
-        return self._node.handshake(now)
+        return bool(self._ticked(now, self._node.handshake(now)))
 
     def step(self, now: float) -> dict[str, Any]:
         """One tick: ``{"x_m", "x_h", "f_e_recv", "force", "gain", "link"}`` (``f_e_recv`` is
         α F_e(t − τ2); ``link`` is "waiting", "connected" or "lost")."""
-        return self._node.step(now)
+        return self._ticked(now, self._node.step(now))
 
     def stats(self) -> dict[str, Any]:
         """Node counters."""
         return self._node.stats()
 
-    def finish(self, now: float) -> dict[str, Any] | None:
-        """Ends the session: sends Bye, delivers what the emulated delay still holds (waiting
-        at most that delay plus 0.5 s) and closes the MCAP recording (``record=``); returns
-        ``{"path", "written", "dropped"}`` when recording, else None. Afterwards the node
-        refuses to step; :meth:`stats` gives the final counters."""
-        return self._node.finish(now)

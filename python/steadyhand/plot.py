@@ -29,8 +29,12 @@ from ._scenario import Scenario
 from ._sim import SharedTrace, Trace, simulate_shared
 
 if TYPE_CHECKING:
-    from matplotlib.axes import Axes
-    from matplotlib.figure import Figure
+    import matplotlib.axes
+    import matplotlib.figure
+else:
+    from ._optional import OptionalModule
+
+    matplotlib = OptionalModule("matplotlib")
 
 __all__ = ["compare", "figure4", "figure5", "figure6", "plot_trace", "shared"]
 
@@ -65,7 +69,7 @@ def _wall_positions(trace: Trace, axis: int) -> list[float]:
     return out
 
 
-def _draw_positions(ax: Axes, trace: Trace, axis: int, prefix: str = "") -> None:
+def _draw_positions(ax: matplotlib.axes.Axes, trace: Trace, axis: int, prefix: str = "") -> None:
     t = trace.t
     ax.plot(t, _component(trace.x_m, axis), label="$x_m$ device", gid=f"{prefix}x_m", lw=1.2)
     ax.plot(t, _component(trace.x_e, axis), label="$x_e$ probe (VE)", gid=f"{prefix}x_e", lw=1.2)
@@ -77,7 +81,7 @@ def _draw_positions(ax: Axes, trace: Trace, axis: int, prefix: str = "") -> None
     ax.grid(True, alpha=0.3)
 
 
-def _draw_forces(ax: Axes, trace: Trace, axis: int, prefix: str = "") -> None:
+def _draw_forces(ax: matplotlib.axes.Axes, trace: Trace, axis: int, prefix: str = "") -> None:
     t = trace.t
     ax.plot(t, _component(trace.f_h, axis), label="$F_h$ operator", gid=f"{prefix}f_h", lw=1.2)
     ax.plot(t, _component(trace.f_e, axis), label="$F_e$ environment", gid=f"{prefix}f_e", lw=1.2)
@@ -86,7 +90,7 @@ def _draw_forces(ax: Axes, trace: Trace, axis: int, prefix: str = "") -> None:
     ax.grid(True, alpha=0.3)
 
 
-def _draw_delays(ax: Axes, trace: Trace, prefix: str = "") -> None:
+def _draw_delays(ax: matplotlib.axes.Axes, trace: Trace, prefix: str = "") -> None:
     ax.plot(trace.t, trace.tau1, label=r"$\tau_1$ device→VE", gid=f"{prefix}tau1", lw=1.2)
     ax.plot(trace.t, trace.tau2, label=r"$\tau_2$ VE→device", gid=f"{prefix}tau2", lw=1.2)
     ax.set_ylabel("delay (s)")
@@ -107,7 +111,7 @@ def plot_trace(
     title: str | None = None,
     axis: int = 0,
     figsize: tuple[float, float] = FIGSIZE,
-) -> Figure:
+) -> matplotlib.figure.Figure:
     """Positions (x_m, x_e, wall surfaces) and forces (F_h, F_e) of ``trace`` over time, with a
     third panel of the delays τ1(t), τ2(t) when ``delays`` is true."""
     plt = _pyplot()
@@ -121,7 +125,7 @@ def plot_trace(
     ax[-1].set_xlabel("time (s)")
     fig.suptitle(title if title is not None else _title(trace))
     fig.tight_layout()
-    return cast("Figure", fig)
+    return cast("matplotlib.figure.Figure", fig)
 
 
 def _trace_of(trace: Trace | None, preset: str, compensator: str) -> Trace:
@@ -130,7 +134,7 @@ def _trace_of(trace: Trace | None, preset: str, compensator: str) -> Trace:
     return trace if trace is not None else simulate(Scenario.preset(preset), compensator)
 
 
-def figure4(trace: Trace | None = None, *, compensator: str = "mmsp") -> Figure:
+def figure4(trace: Trace | None = None, *, compensator: str = "mmsp") -> matplotlib.figure.Figure:
     """Paper figure 4: contact with a stiff wall under constant delays (τ1 = 1 s, τ2 = 0.5 s),
     matched model. Simulates preset ``fig4`` unless ``trace`` is given."""
     tr = _trace_of(trace, "fig4", compensator)
@@ -142,7 +146,7 @@ def figure5(
     trace: Trace | None = None,
     *,
     compensator: str = "mmsp",
-) -> Figure:
+) -> matplotlib.figure.Figure:
     """Paper figure 5: as figure 4 with time-varying delays, plus a panel of τ1(t) and τ2(t).
     ``case`` picks the preset ``fig5-tau1``, ``fig5-tau2`` or ``fig5-both``; simulated unless
     ``trace`` is given."""
@@ -153,7 +157,7 @@ def figure5(
     return plot_trace(tr, delays=True, title=f"Figure 5 — {_title(tr)}: {what[case]}")
 
 
-def figure6(trace: Trace | None = None, *, compensator: str = "mmsp") -> Figure:
+def figure6(trace: Trace | None = None, *, compensator: str = "mmsp") -> matplotlib.figure.Figure:
     """Paper figure 6: figure 4 with model error (m̂ = 0.3 kg, b̂ = 5 N·s/m against
     m = 0.2 kg, b = 3 N·s/m). Simulates preset ``fig6`` unless ``trace`` is given."""
     tr = _trace_of(trace, "fig6", compensator)
@@ -174,7 +178,7 @@ def compare(
     traces: Sequence[Trace] | None = None,
     axis: int = 0,
     figsize: tuple[float, float] = COMPARE_FIGSIZE,
-) -> Figure:
+) -> matplotlib.figure.Figure:
     """One scenario under several compensators, one column each (positions above, forces
     below; each panel keeps its own scale, since without compensation the forces are orders of
     magnitude larger). ``compensators`` defaults to all of them; pass ``traces`` to plot runs
@@ -202,7 +206,7 @@ def compare(
         axes[1, col].set_xlabel("time (s)")
     fig.suptitle(f"{traces[0].scenario.name}: compensators compared")
     fig.tight_layout()
-    return cast("Figure", fig)
+    return cast("matplotlib.figure.Figure", fig)
 
 
 def shared(
@@ -211,7 +215,7 @@ def shared(
     preset: str = "shared-push",
     compensator: str = "mmsp",
     figsize: tuple[float, float] = COMPARE_FIGSIZE,
-) -> Figure:
+) -> matplotlib.figure.Figure:
     """A shared scene: on the left a top view (x, y) of every moving body's path (a dot where
     it started, a square where it ended), each user's probe path and the target; on the right
     each user's felt force ‖α F_e(t − τ2)‖ over time. Simulates ``preset`` (default
@@ -258,4 +262,4 @@ def shared(
     verdict = "bounded" if tr.bounded else "NOT bounded"
     fig.suptitle(f"{tr.scenario.name} · {tr.compensator} · {len(tr.users)} users · {verdict}")
     fig.tight_layout()
-    return cast("Figure", fig)
+    return cast("matplotlib.figure.Figure", fig)

@@ -86,7 +86,7 @@ def test_finish_delivers_the_held_bye_and_the_recording_has_the_emulator_counter
     assert held[-1] == 0, "the final /link record comes after the drain"
 
     # A finished node refuses to tick, and keeps its final counters.
-    with pytest.raises(sh.Error, match="finished"):
+    with pytest.raises(sh.Error, match="closed"):
         dev.step(now + 1.0)
     assert dev.stats()["steps"] >= 600
     ve.finish(time.monotonic() - start)

@@ -141,69 +141,35 @@ def _report(proc: subprocess.Popen[str]) -> dict[str, object]:
     return report
 
 
-def test_python_scripted_ve_against_a_rust_device_over_udp_stays_bounded(steadyhand_bin: Path) -> None:
+EXAMPLE_VE = Path(__file__).resolve().parents[2] / "examples" / "python_ve.py"
+
+
+def test_the_python_ve_example_serves_a_rust_device_over_udp_and_stays_bounded(
+    steadyhand_bin: Path,
+) -> None:
+    """examples/python_ve.py, run as a user runs it, against a real `steadyhand device`."""
+    import sys
+
     ve_port, dev_port = _free_port(), _free_port()
-    device_addr = ("127.0.0.1", dev_port)
-    sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-    sock.bind(("127.0.0.1", ve_port))
-    sock.setblocking(False)
+    ve = subprocess.Popen(
+        [sys.executable, str(EXAMPLE_VE), "--bind", f"127.0.0.1:{ve_port}",
+         "--device", f"127.0.0.1:{dev_port}", "--timeout", "20"],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+    )
     # A VE made of raw datagrams speaks no Noise: the device runs in clear text for it.
     proc = _device(steadyhand_bin, ve_port, dev_port, 4.0, ["--insecure"])
-    s = sh.Scenario.preset("fig4")
-    half = sh.EnvironmentHalf("mmsp", mass=s.model.mass, friction=s.model.friction, dt=s.dt)
-    ve = sh.VirtualEnvironment(s)
-    session, seq, newest, newest_seq = 4242, 0, None, -1
-    peer_known, done = False, False
-    peak, contact_ticks, foreign = 0.0, 0, 0
-    start = time.monotonic()
-    next_tick = start
     try:
-        while not done and time.monotonic() - start < 20.0:
-            now = time.monotonic()
-            if now < next_tick:
-                time.sleep(max(0.0, next_tick - now - 0.0002))
-                continue
-            next_tick += 0.001
-            now_ns = int((now - start) * 1e9) + 1
-            while True:
-                try:
-                    data, addr = sock.recvfrom(512)
-                except BlockingIOError:
-                    break
-                if addr != device_addr:
-                    foreign += 1
-                    continue
-                p = sh.decode_packet(data, dof=1)
-                if p.kind == "hello" and not peer_known:
-                    peer_known = True
-                    seq += 1
-                    sock.sendto(sh.encode_packet("hello", 1, seq, now_ns, session_id=session), device_addr)
-                elif p.kind == "bye":
-                    done = True
-                elif p.kind == "device_state" and p.sequence > newest_seq:
-                    newest, newest_seq = p, p.sequence
-            if not peer_known and seq == 0:
-                seq += 1
-                sock.sendto(sh.encode_packet("hello", 1, seq, now_ns, session_id=session), device_addr)
-            if newest is None or done:
-                continue
-            x_mr, v_mr = half.reference(newest.x, newest.v)
-            f_e = ve.step(x_mr, v_mr)
-            f, energy = half.feedback(f_e)
-            seq += 1
-            frame = sh.encode_packet("environment_force", 1, seq, now_ns, newest.sent_ns, f=f, energy=energy)
-            sock.sendto(frame, device_addr)
-            peak = max(peak, abs(f_e[0]))
-            contact_ticks += ve.penetration > 0.0
-    finally:
-        sock.close()
         report = _report(proc)
-    assert done, "the device ended the session with Bye"
+    finally:
+        out, err = ve.communicate(timeout=40)
+    assert ve.returncode == 0, err
+    served = json.loads(out)
+    assert served["joined"] and served["said_bye"], served
     assert report["bounded"] is True, report
-    assert contact_ticks > 200, "the Python VE's probe really pressed the wall"
-    assert 0.5 < peak < 20.0, peak
+    assert served["contact_ticks"] > 200, "the Python VE's probe really pressed the wall"
+    assert 0.5 < served["peak_f_e"] < 20.0, served
     assert isinstance(report["peak_f_e_recv"], float) and report["peak_f_e_recv"] > 0.5
-    assert foreign == 0
+    assert served["foreign"] == 0 and served["undecodable"] == 0
 
 
 def test_rust_environment_node_from_python_against_a_rust_device(
@@ -323,3 +289,54 @@ def test_keygen_writes_a_private_key_only_its_owner_reads_and_never_overwrites(
     assert stat.S_IMODE(os.stat(tmp_path / "glove").st_mode) == 0o600
     with pytest.raises(OSError, match="exists; remove it first"):
         sh.keygen(tmp_path / "glove")
+
+
+def _bindable(port: int) -> bool:
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        try:
+            s.bind(("127.0.0.1", port))
+        except OSError:
+            return False
+        return True
+
+
+def test_closing_a_node_delivers_its_bye_through_the_delay_releases_its_port_and_ends_it() -> None:
+    ve_port, dev_port = _free_port(), _free_port()
+    # 0.2 s of emulated delay on the device's side: its Bye is still in the emulator when
+    # `close()` is called, and nothing steps the device afterwards.
+    with sh.EnvironmentNode(
+        "fig4", bind=f"127.0.0.1:{ve_port}", peer=f"127.0.0.1:{dev_port}", insecure=True
+    ) as ve:
+        with sh.DeviceNode(
+            "fig4", bind=f"127.0.0.1:{dev_port}", peer=f"127.0.0.1:{ve_port}", delay=0.2,
+            insecure=True,
+        ) as device:
+            start = time.monotonic()
+            now = 0.0
+            while not device.handshake(now) and now < 5.0:
+                ve.step(now)
+                time.sleep(0.001)
+                now = time.monotonic() - start
+            assert now < 5.0, "the handshake completed"
+            for _ in range(300):
+                now = time.monotonic() - start
+                device.step(now)
+                ve.step(now)
+                time.sleep(0.001)
+            assert ve.stats()["states_received"] > 0 and not ve.peer_left()
+            assert not _bindable(dev_port), "the device holds its port while open"
+        # Leaving the block closed the device: Bye delivered (the VE, stepping only now,
+        # reads it from its socket), port released, every later use refused.
+        assert device.closed and _bindable(dev_port)
+        with pytest.raises(sh.Error, match=r"^the node is closed: finish\(\) or close\(\) ended"):
+            device.step(now + 1.0)
+        assert device.close() is None, "closing twice is harmless"
+        assert device.stats()["steps"] >= 300, "the final counters stay readable"
+        deadline = time.monotonic() + 2.0
+        while not ve.peer_left() and time.monotonic() < deadline:
+            ve.step(time.monotonic() - start)
+            time.sleep(0.001)
+        assert ve.peer_left(), "the device's Bye reached the VE"
+    assert ve.closed and _bindable(ve_port)
+    with pytest.raises(sh.Error, match=r"^the node is closed"):
+        ve.step(100.0)

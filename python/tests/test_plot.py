@@ -151,3 +151,41 @@ def test_shared_figure_draws_the_box_path_and_each_users_force() -> None:
         assert "2 users" in fig._suptitle.get_text()  # type: ignore[attr-defined]
     finally:
         plt.close(fig)
+
+
+def test_comparison_plot_shows_negative_energy_and_hatches_unbounded_bars() -> None:
+    from matplotlib.colors import to_rgba
+
+    c = sh.compare("fig4", ["none", "wave", "mmsp"])
+    wave_energy = c.metrics["wave"].energy_injected
+    assert wave_energy < 0.0, "wave variables are passive: they absorb energy in contact"
+    fig = c.plot()
+    try:
+        bars = {p.get_gid(): p for ax in fig.axes for p in ax.patches if p.get_gid()}
+        energy = bars["wave:energy_injected"]
+        assert energy.get_height() == wave_energy
+        bottom, _ = energy.axes.get_ylim()
+        assert bottom < wave_energy, f"the view starts at {bottom}, above wave's {wave_energy} J"
+        unbounded = bars["none:force_ratio"]
+        assert unbounded.get_hatch() == "//"
+        assert to_rgba(unbounded.get_edgecolor()) != to_rgba(unbounded.get_facecolor()), (
+            "a hatch drawn in the fill colour is invisible"
+        )
+        assert not bars["mmsp:force_ratio"].get_hatch()
+    finally:
+        plt.close(fig)
+
+
+def test_the_plot_functions_type_hints_resolve_at_run_time() -> None:
+    import typing
+
+    from matplotlib.axes import Axes
+    from matplotlib.figure import Figure
+
+    for f in (plot.figure4, plot.figure5, plot.figure6, plot.compare, plot.shared, plot.plot_trace):
+        assert typing.get_type_hints(f)["return"] is Figure, f.__name__
+    assert typing.get_type_hints(sh.Comparison.plot)["return"] is Figure
+    hints = typing.get_type_hints(sh.StabilityMap.plot)
+    assert hints["return"] is Figure and hints["ax"] == Axes | None
+    pandas = pytest.importorskip("pandas")
+    assert typing.get_type_hints(sh.Trace.to_pandas)["return"] is pandas.DataFrame

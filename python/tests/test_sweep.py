@@ -113,3 +113,23 @@ def test_invalid_sweeps_are_rejected_before_running() -> None:
             duration=[4.0, 2.0],
             delays__tau1=[0.5, np.full(4000, 0.5)],
         )
+
+
+def test_progress_without_tqdm_is_one_plain_line_on_stderr() -> None:
+    import subprocess
+    import sys
+
+    code = (
+        "import sys; sys.modules['tqdm'] = None; sys.modules['tqdm.auto'] = None\n"
+        "import steadyhand as sh\n"
+        "r = sh.sweep('fig4', chunk_size=2, duration=[0.5, 1.0, 1.5])\n"
+        "print(r.bounded.tolist())\n"
+    )
+    # Bytes, not text: text mode would turn each \r into a newline.
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, check=True)
+    assert out.stdout == b"[True, True, True]\n"
+    stderr = out.stderr.decode()
+    # Rewritten in place (\r), one update per chunk of 2, ended by a newline.
+    updates = stderr.rstrip("\n").split("\r")[1:]
+    assert [u.split(" runs")[0] for u in updates] == ["sweep: 2/3", "sweep: 3/3"], stderr
+    assert updates[-1].startswith("sweep: 3/3 runs (100 %), ") and stderr.endswith(" s\n")

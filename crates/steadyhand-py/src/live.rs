@@ -783,9 +783,12 @@ fn host<Nd: Node>(node: Nd, spec: LinkSpec, recorder: Option<NodeRecorder>) -> P
     Ok(host)
 }
 
+/// What a node says when it is used after its session ended.
+const CLOSED: &str = "the node is closed: finish() or close() ended its session";
+
 /// A host that `finish` has consumed is gone: its node ticks no more.
 fn live<H>(host: &mut Option<H>) -> PyResult<&mut H> {
-    host.as_mut().ok_or_else(|| value_err("the node is finished".into()))
+    host.as_mut().ok_or_else(|| value_err(CLOSED.into()))
 }
 
 enum EnvHostN {
@@ -886,6 +889,11 @@ impl EnvironmentNode {
         })
     }
 
+    /// Whether `finish` ended the session (the host, its link and recording are gone).
+    fn finished(&self) -> bool {
+        self.host.is_none()
+    }
+
     /// Whether the device ended its session with Bye (after `finish`: whether it had).
     fn peer_left(&mut self) -> PyResult<bool> {
         if self.host.is_none() {
@@ -909,7 +917,7 @@ impl EnvironmentNode {
     /// `{path, written, dropped}` when recording, else None. The node ticks no more.
     fn finish<'py>(&mut self, py: Python<'py>, now: f64) -> PyResult<Option<Bound<'py, PyDict>>> {
         let now = seconds("now", now)?;
-        let host = self.host.take().ok_or_else(|| value_err("the node is finished".into()))?;
+        let host = self.host.take().ok_or_else(|| value_err(CLOSED.into()))?;
         per_dof!(EnvHostN, host, h => {
             self.final_stats = Some(stats_dict(py, &h.node().stats())?.unbind());
             self.final_peer_left = h.node().peer_left();
@@ -1032,6 +1040,11 @@ impl DeviceNode {
         })
     }
 
+    /// Whether `finish` ended the session (the host, its link and recording are gone).
+    fn finished(&self) -> bool {
+        self.host.is_none()
+    }
+
     /// Runs the handshake only; True once the VE has answered.
     fn handshake(&mut self, now: f64) -> PyResult<bool> {
         let now = seconds("now", now)?;
@@ -1072,7 +1085,7 @@ impl DeviceNode {
     /// `{path, written, dropped}` when recording, else None. The node ticks no more.
     fn finish<'py>(&mut self, py: Python<'py>, now: f64) -> PyResult<Option<Bound<'py, PyDict>>> {
         let now = seconds("now", now)?;
-        let host = self.host.take().ok_or_else(|| value_err("the node is finished".into()))?;
+        let host = self.host.take().ok_or_else(|| value_err(CLOSED.into()))?;
         per_dof!(DevHostN, host, h => {
             self.final_stats = Some(stats_dict(py, &h.node().stats())?.unbind());
             let report = h.finish(now).map_err(host_err)?;
