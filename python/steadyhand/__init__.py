@@ -76,6 +76,7 @@ from ._sim import (
     simulate_shared,
     sweep,
 )
+from ._recording import Recording, Topic, read_recording
 from .live import (
     DecodeError,
     DeviceHalf,
@@ -173,6 +174,9 @@ __all__ = [
     "delay_steps",
     "presets",
     "read_mcap",
+    "read_recording",
+    "Recording",
+    "Topic",
     "simulate",
     "simulate_shared",
     "sweep",

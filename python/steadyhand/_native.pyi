@@ -65,11 +65,11 @@ def simulate_shared(
     metrics)``), ``names``, ``bodies`` (name → ``(positions, rotations)``), ``energy`` and
     ``target`` (dicts or None), ``dof`` and ``dt``."""
 
-def read_mcap(
-    path: str,
-) -> tuple[dict[str, NDArray[np.float64]], dict[str, bool | int | float], int, float, str, str]:
-    """Reads a simulation recording; returns ``(columns, metrics, dof, dt, scenario_toml,
-    compensator)``."""
+def read_recording(path: str) -> dict[str, Any]:
+    """Reads any recording; returns a dict: ``complete``, ``stopped_at``, ``session``,
+    ``dropped``, ``tables`` (topic → ``(log_time, columns)``), ``frames`` (topic →
+    ``(log_time, [bytes])``) and ``trace`` (``(columns, metrics, dof, dt, compensator)`` for a
+    single user's simulation, else None)."""
 
 class Sweep:
     """A prepared parameter sweep over dotted field paths."""

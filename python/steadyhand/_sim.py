@@ -16,8 +16,9 @@ from typing import TYPE_CHECKING, Any, ClassVar
 import numpy as np
 from numpy.typing import NDArray
 
-from . import _args, _native
+from . import _args, _native, _recording
 from ._native import Error
+from ._recording import Recording
 from ._scenario import FloatArray, Scenario, ScenarioWarning, _data, _delay, _signal
 
 if TYPE_CHECKING:
@@ -453,17 +454,26 @@ def _run_shared(
     )
 
 
-def read_mcap(path: str | os.PathLike[str]) -> Trace:
-    """Reads a simulation recording (``simulate(..., record=path)`` or ``steadyhand sim
-    --record``) back into a :class:`Trace`: the same arrays, bit for bit, that
-    :func:`simulate` returned, the scenario and compensator stored in the file, and the
-    metrics recomputed from the recorded trace.
+def read_mcap(path: str | os.PathLike[str]) -> Trace | Recording:
+    """Reads a recording back.
 
-    Raises ``OSError`` if the file cannot be read and :class:`steadyhand.Error` if it is not a
-    simulation recording (a live node's recording holds only its half of the loop).
+    A single user's simulation (``simulate(..., record=path)`` or ``steadyhand sim
+    --record``) comes back as a :class:`Trace`: the same arrays, bit for bit, that
+    :func:`simulate` returned, the scenario and compensator stored in the file, and the
+    metrics recomputed from the recorded trace. Anything else (a live node's recording, which
+    holds its half of the loop, its loop timing and link counters; a shared simulation) comes
+    back as a :class:`Recording` of per-topic arrays (:func:`read_recording` always returns
+    that).
+
+    Raises ``OSError`` if the file cannot be read and :class:`steadyhand.Error` if it is not
+    MCAP, or a simulation recording whose trace is incomplete.
     """
-    columns, metrics, dof, dt, toml, compensator = _native.read_mcap(os.fspath(path))
-    return Trace(columns, Metrics._from_dict(metrics), Scenario.from_toml(toml), compensator, dof, dt)
+    p, data = _recording._read(path)
+    if data["trace"] is None:
+        return Recording(p, data)
+    columns, metrics, dof, dt, compensator = data["trace"]
+    scenario = Scenario.from_toml(data["session"].get("scenario", ""))
+    return Trace(columns, Metrics._from_dict(metrics), scenario, compensator, dof, dt)
 
 
 # ---------------------------------------------------------------------------------------------

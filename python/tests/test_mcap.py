@@ -181,6 +181,42 @@ def test_a_live_demo_recording_validates_and_its_frames_decode_by_the_documented
     assert all(set(m) == {"t", "f_h", "f_e_recv", "force", "gain"} for m in forces)
     assert all(m["tau1"] == 0.02 for _, m in device["/delays"])
 
+    # The same live recordings through steadyhand's own reader: per-topic arrays that hold
+    # exactly what the independent reader decoded.
+    for file, role, state in ((path, "device", "/device"), (tmp_path / "demo.ve.mcap", "ve", "/ve")):
+        rec = sh.read_mcap(file)
+        assert isinstance(rec, sh.Recording) and rec.role == role and rec.complete, rec
+        assert rec.dropped == 0 and rec.session["security"] == "authenticated"
+        independent, _, _ = _read_independently(file)
+        for topic in (state, "/forces", "/loop", "/link"):
+            got = rec.topic(topic)
+            rows = independent[topic]
+            assert got.rows == len(rows) and got.log_time.tolist() == [t for t, _ in rows], topic
+            for name, value in rows[-1][1].items():
+                if isinstance(value, list):  # a vector field: one (rows, dof) array
+                    assert got[name].shape == (len(rows), 1), (topic, name)
+                    assert got[name][-1].tolist() == value, (topic, name)
+                elif isinstance(value, (int, float)):
+                    assert got[name][-1] == value, (topic, name)
+        # The loop timing and the link counters as arrays, one row per tick / report.
+        assert rec.loop.rows > 1000 and np.isfinite(rec.loop["period_error_us"]).all()
+        assert np.all(np.diff(rec.link["packets_sent"]) >= 0), "counters only grow"
+        assert rec.link["authenticated"][-1] == 1
+        frames = rec.frames("/packets/tx")
+        assert len(frames) == len(rec.frame_times("/packets/tx")) > 1000
+        kinds = {p.kind for p in rec.packets("/packets/tx")}
+        assert {"hello", "bye"} <= kinds
+        with pytest.raises(KeyError, match=r"has no messages on /nowhere \(topics: "):
+            rec.topic("/nowhere")
+    # A simulation's recording still reads back as its trace, a shared one as topics.
+    shared = tmp_path / "shared.mcap"
+    s = sh.Scenario.preset("shared-walls")
+    s.duration = 0.2
+    sh.simulate(s, record=shared)
+    rec = sh.read_mcap(shared)
+    assert isinstance(rec, sh.Recording) and rec.role == "sim"
+    assert rec.topic("/users/1/device")["x_m"].shape == (200, 1)
+
 
 def test_read_mcap_errors_are_typed(tmp_path: Path) -> None:
     with pytest.raises(OSError):

@@ -1,13 +1,15 @@
 //! MCAP recordings from Python: `simulate(..., record=path)` writes the trace with
 //! `steadyhand_record::write_trace`; `read_mcap(path)` reads one back into the
-//! same arrays `simulate` returns.
+//! same arrays `simulate` returns; `read_recording(path)` reads any recording (a live node's
+//! too) as numpy arrays per topic.
 
 use std::path::{Path, PathBuf};
 
-use numpy::{PyArray1, PyArrayMethods};
+use numpy::ndarray::Array2;
+use numpy::{PyArray1, PyArray2, PyArrayMethods};
 use pyo3::exceptions::PyOSError;
 use pyo3::prelude::*;
-use pyo3::types::PyDict;
+use pyo3::types::{PyBytes, PyDict, PyList};
 use steadyhand_core::trace::COLUMNS;
 use steadyhand_core::{CompensatorKind, Metrics, Scenario, Trace};
 use steadyhand_record::SessionInfo;
@@ -84,27 +86,107 @@ pub(crate) fn trace_to_py<'py>(
     Ok((columns, out))
 }
 
-/// Reads a simulation recording. Returns `(columns, metrics, dof, dt, scenario_toml,
-/// compensator)`; metrics are recomputed from the recorded trace.
-#[pyfunction]
-#[allow(clippy::type_complexity)]
-pub fn read_mcap<'py>(
+/// The columns of one JSON topic's table as numpy arrays. A field its topic declares as a
+/// vector ([`steadyhand_record::schema::FieldKind::Vector`]), flattened by the reader into
+/// `name_0, name_1, …`, comes back as one `(rows, dof)` array `name`; every other column as
+/// a 1-D float64 array (NaN where a message lacked the field).
+fn table_to_py<'py>(
     py: Python<'py>,
-    path: PathBuf,
-) -> PyResult<(Bound<'py, PyDict>, Bound<'py, PyDict>, usize, f64, String, String)> {
+    topic: &str,
+    table: &steadyhand_record::Table,
+) -> PyResult<Bound<'py, PyDict>> {
+    use steadyhand_record::schema::{FieldKind, TOPICS};
+    let rows = table.len();
+    let vectors: Vec<&str> = TOPICS
+        .iter()
+        .filter(|t| topic.ends_with(t.name))
+        .flat_map(|t| t.fields.iter())
+        .filter(|f| f.kind == FieldKind::Vector)
+        .map(|f| f.name)
+        .collect();
+    let columns = PyDict::new(py);
+    let mut grouped = Vec::new();
+    for name in vectors {
+        let parts: Vec<&[f64]> =
+            (0..).map_while(|i| table.column(&format!("{name}_{i}"))).collect();
+        if parts.is_empty() {
+            continue;
+        }
+        let array = Array2::from_shape_fn((rows, parts.len()), |(r, i)| parts[i][r]);
+        columns.set_item(name, PyArray2::from_owned_array(py, array))?;
+        grouped.extend((0..parts.len()).map(|i| format!("{name}_{i}")));
+    }
+    for name in table.names() {
+        if !grouped.contains(name)
+            && let Some(col) = table.column(name)
+        {
+            columns.set_item(name, PyArray1::from_slice(py, col))?;
+        }
+    }
+    Ok(columns)
+}
+
+/// Reads any recording, a simulation's or a live node's. Returns a dict: `complete` (the
+/// file was finished), `stopped_at` (why reading stopped early, or None), `session` (the
+/// session metadata, a dict of strings), `dropped` (records the recorder dropped, or None),
+/// `tables` (JSON topic → `(log_time, columns)`: int64 ns per row and a dict of arrays, see
+/// [`table_to_py`]), `frames` (packet topic → `(log_time, list of bytes)`) and `trace`: for
+/// a single user's simulation (session role `sim`), `(columns, metrics, dof, dt, compensator)`
+/// as `simulate` returns them (metrics recomputed from the recorded trace), else None.
+#[pyfunction]
+pub fn read_recording<'py>(py: Python<'py>, path: PathBuf) -> PyResult<Bound<'py, PyDict>> {
     guarded(|| {
-        let (trace, metrics, toml, compensator) = py
+        let (rec, trace) = py
             .detach(|| {
                 let rec = Recording::read(&path)?;
-                let trace = rec.trace()?;
-                let metrics = Metrics::of(&trace);
-                let session = rec.session().cloned().unwrap_or_default();
-                let toml = session.get("scenario").cloned().unwrap_or_default();
-                let compensator = session.get("compensator").cloned().unwrap_or_default();
-                Ok::<_, RecordError>((trace, metrics, toml, compensator))
+                // A single user's simulation (a shared one keeps a trace per user, under
+                // /users/{i}/, read as topics).
+                let simulated = rec.session().and_then(|s| s.get("role")).map(String::as_str)
+                    == Some("sim")
+                    && rec.channel(steadyhand_record::schema::DEVICE).is_some();
+                let trace = if simulated { Some(rec.trace()?) } else { None };
+                Ok::<_, RecordError>((rec, trace))
             })
             .map_err(record_err)?;
-        let (columns, metrics) = trace_to_py(py, &trace, &metrics)?;
-        Ok((columns, metrics, trace.dof, trace.dt, toml, compensator))
+        let out = PyDict::new(py);
+        match trace {
+            Some(trace) => {
+                let compensator =
+                    rec.session().and_then(|s| s.get("compensator")).cloned().unwrap_or_default();
+                let (columns, metrics) = trace_to_py(py, &trace, &Metrics::of(&trace))?;
+                out.set_item("trace", (columns, metrics, trace.dof, trace.dt, compensator))?;
+            }
+            None => out.set_item("trace", py.None())?,
+        }
+        out.set_item("complete", rec.complete)?;
+        out.set_item("stopped_at", rec.stopped_at.clone())?;
+        let session = PyDict::new(py);
+        for (k, v) in rec.session().into_iter().flatten() {
+            session.set_item(k, v)?;
+        }
+        out.set_item("session", session)?;
+        out.set_item("dropped", rec.dropped())?;
+        let tables = PyDict::new(py);
+        for (topic, table) in &rec.tables {
+            let log_time: Vec<i64> =
+                table.log_time.iter().map(|&t| i64::try_from(t).unwrap_or(i64::MAX)).collect();
+            tables.set_item(
+                topic,
+                (PyArray1::from_vec(py, log_time), table_to_py(py, topic, table)?),
+            )?;
+        }
+        out.set_item("tables", tables)?;
+        let frames = PyDict::new(py);
+        for (topic, f) in &rec.frames {
+            let log_time: Vec<i64> =
+                f.log_time.iter().map(|&t| i64::try_from(t).unwrap_or(i64::MAX)).collect();
+            let list = PyList::empty(py);
+            for (_, bytes) in f.iter() {
+                list.append(PyBytes::new(py, bytes))?;
+            }
+            frames.set_item(topic, (PyArray1::from_vec(py, log_time), list))?;
+        }
+        out.set_item("frames", frames)?;
+        Ok(out)
     })
 }
