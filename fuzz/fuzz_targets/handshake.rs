@@ -26,12 +26,16 @@
 //! Only `SecureChannel::{new, handle_datagram, poll, poll_transmit, seal, is_established,
 //! stats}` are used.
 //!
-//! Every mode ends its input once [`HANDSHAKE_BUDGET`] handshake datagrams (first messages
-//! and Responses, sent or handed to an end) have passed: each costs two or three X25519
-//! operations, which were 90 % of this target's time, and an input that replays dozens of
-//! handshakes explores little that two or three do not (a re-handshake, a forged answer in
-//! the middle of one, a replayed first message). docs/FUZZING.md has the rates before and
-//! after.
+//! Built by `cargo fuzz` (`--cfg fuzzing`), the channel runs on a stand-in for X25519 (cheap,
+//! commutative, no security: `crypto` in `steadyhand_transport::secure`); the AEAD, the hash,
+//! snow's message processing and the channel's state machine are the real ones. Real X25519
+//! was 90 % of this target's time (ten scalar multiplications per handshake): 405 exec/s with
+//! it, about 10⁴ without (docs/FUZZING.md).
+//!
+//! Every mode also ends its input once [`HANDSHAKE_BUDGET`] handshake datagrams (first
+//! messages and Responses, sent or handed to an end) have passed: an input that replays dozens
+//! of handshakes explores little that two or three do not (a re-handshake, a forged answer in
+//! the middle of one, a replayed first message).
 #![no_main]
 
 use std::collections::{HashSet, VecDeque};

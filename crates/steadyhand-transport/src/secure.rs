@@ -86,18 +86,13 @@ impl std::fmt::Debug for StaticKeys {
 impl StaticKeys {
     /// A fresh key pair from the operating system's random source.
     pub fn generate() -> Result<Self, SecureError> {
-        let keys = Builder::new(params(false)).generate_keypair().map_err(noise)?;
+        let keys = crypto::builder(params(false)).generate_keypair().map_err(noise)?;
         Ok(Self { private: key(&keys.private)?, public: key(&keys.public)? })
     }
 
     /// The key pair of a private key (its public key computed from it).
     pub fn from_private(private: [u8; KEY_LEN]) -> Result<Self, SecureError> {
-        use snow::resolvers::{CryptoResolver, DefaultResolver};
-        let mut dh = DefaultResolver
-            .resolve_dh(&snow::params::DHChoice::Curve25519)
-            .ok_or_else(|| SecureError::Noise("no X25519 implementation".into()))?;
-        dh.set(&private);
-        Ok(Self { private, public: key(dh.pubkey())? })
+        Ok(Self { private, public: crypto::public_key(&private)? })
     }
 }
 
@@ -661,7 +656,7 @@ fn params(psk: bool) -> NoiseParams {
 }
 
 fn builder(config: &SecureConfig) -> Result<Builder<'_>, SecureError> {
-    let mut b = Builder::new(params(config.psk.is_some()))
+    let mut b = crypto::builder(params(config.psk.is_some()))
         .local_private_key(&config.local.private)
         .map_err(noise)?;
     if let Role::Initiator { responder } = &config.role {
@@ -671,6 +666,124 @@ fn builder(config: &SecureConfig) -> Result<Builder<'_>, SecureError> {
         b = b.psk(2, psk).map_err(noise)?;
     }
     Ok(b)
+}
+
+/// The primitives under the Noise handshake: snow's (ring's ChaCha20-Poly1305, BLAKE2s and
+/// X25519 from snow's default resolver) in every build but a fuzzing one.
+///
+/// Under `cargo fuzz` (`--cfg fuzzing`) X25519 is swapped for `StandIn`, a cheap
+/// commutative function with the same key sizes: the X25519 operations were 90 % of the
+/// `handshake` target's time (about 10 per handshake, 80 µs each), and the target fuzzes this
+/// module's state machine and snow's message processing, not the curve. Everything else
+/// (AEAD, hash, the replay window, the timestamps) is the real code. docs/FUZZING.md says so.
+mod crypto {
+    use snow::Builder;
+    use snow::params::NoiseParams;
+    use snow::resolvers::CryptoResolver;
+
+    use super::{KEY_LEN, SecureError, key};
+
+    /// A handshake builder on this build's primitives.
+    pub(super) fn builder<'a>(params: NoiseParams) -> Builder<'a> {
+        #[cfg(not(fuzzing))]
+        {
+            Builder::new(params)
+        }
+        #[cfg(fuzzing)]
+        {
+            Builder::with_resolver(params, Box::new(stand_in::Resolver))
+        }
+    }
+
+    /// The public key of `private` on this build's DH.
+    pub(super) fn public_key(private: &[u8; KEY_LEN]) -> Result<[u8; KEY_LEN], SecureError> {
+        #[cfg(not(fuzzing))]
+        let resolver = snow::resolvers::DefaultResolver;
+        #[cfg(fuzzing)]
+        let resolver = stand_in::Resolver;
+        let mut dh = resolver
+            .resolve_dh(&snow::params::DHChoice::Curve25519)
+            .ok_or_else(|| SecureError::Noise("no X25519 implementation".into()))?;
+        dh.set(private);
+        key(dh.pubkey())
+    }
+
+    #[cfg(fuzzing)]
+    mod stand_in {
+        use snow::params::{CipherChoice, DHChoice, HashChoice};
+        use snow::resolvers::{CryptoResolver, DefaultResolver, FallbackResolver, RingResolver};
+        use snow::types::{Cipher, Dh, Hash, Random};
+
+        use super::KEY_LEN;
+
+        /// snow's resolver with X25519 replaced by [`StandIn`].
+        pub(in super::super) struct Resolver;
+
+        impl CryptoResolver for Resolver {
+            fn resolve_rng(&self) -> Option<Box<dyn Random>> {
+                DefaultResolver.resolve_rng()
+            }
+            fn resolve_dh(&self, _choice: &DHChoice) -> Option<Box<dyn Dh>> {
+                Some(Box::new(StandIn::default()))
+            }
+            fn resolve_hash(&self, choice: &HashChoice) -> Option<Box<dyn Hash>> {
+                real().resolve_hash(choice)
+            }
+            fn resolve_cipher(&self, choice: &CipherChoice) -> Option<Box<dyn Cipher>> {
+                real().resolve_cipher(choice)
+            }
+        }
+
+        fn real() -> FallbackResolver {
+            FallbackResolver::new(Box::new(RingResolver), Box::new(DefaultResolver))
+        }
+
+        /// A stand-in for X25519 for fuzzing only, with no security at all: the public key
+        /// is the private key with its bits flipped, and the shared secret of a private key
+        /// `a` and a public key `!b` is `a XOR b` byte by byte (rotated by one so that no
+        /// secret is all zeros), so both ends compute the same secret, as with a real DH.
+        #[derive(Default)]
+        struct StandIn {
+            private: [u8; KEY_LEN],
+            public: [u8; KEY_LEN],
+        }
+
+        impl Dh for StandIn {
+            fn name(&self) -> &'static str {
+                "25519"
+            }
+            fn pub_len(&self) -> usize {
+                KEY_LEN
+            }
+            fn priv_len(&self) -> usize {
+                KEY_LEN
+            }
+            fn set(&mut self, privkey: &[u8]) {
+                self.private.copy_from_slice(&privkey[..KEY_LEN]);
+                for (p, s) in self.public.iter_mut().zip(&self.private) {
+                    *p = !s;
+                }
+            }
+            fn generate(&mut self, rng: &mut dyn Random) -> Result<(), snow::Error> {
+                let mut private = [0u8; KEY_LEN];
+                rng.try_fill_bytes(&mut private)?;
+                self.set(&private);
+                Ok(())
+            }
+            fn pubkey(&self) -> &[u8] {
+                &self.public
+            }
+            fn privkey(&self) -> &[u8] {
+                &self.private
+            }
+            fn dh(&self, pubkey: &[u8], out: &mut [u8]) -> Result<(), snow::Error> {
+                for i in 0..KEY_LEN {
+                    out[i] = (self.private[i] ^ !pubkey[i]).wrapping_add(i as u8 + 1);
+                }
+                Ok(())
+            }
+        }
+    }
 }
 
 fn noise(e: snow::Error) -> SecureError {

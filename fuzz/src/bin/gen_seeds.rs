@@ -1,8 +1,12 @@
 //! Writes the seed corpus of every fuzz target into `fuzz/seeds/<target>/`:
 //!
 //! ```text
-//! cargo run --manifest-path fuzz/Cargo.toml --features seedgen --bin gen_seeds -- fuzz/seeds
+//! RUSTFLAGS="--cfg fuzzing" cargo run --manifest-path fuzz/Cargo.toml --features seedgen \
+//!     --bin gen_seeds -- fuzz/seeds
 //! ```
+//!
+//! (`--cfg fuzzing`, as `cargo fuzz` builds the targets: the handshake seeds' messages are then
+//! made on the fuzz build's stand-in for X25519, so they read as genuine in the target.)
 //!
 //! Every seed is made by the project's own code: frames by the packet encoder, the node
 //! targets' datagram streams by a real device node and VE node talking over a zero-delay
