@@ -33,6 +33,7 @@ from . import _native
 from ._native import Error
 from ._scenario import (
     ArrayLike1D,
+    CompensatorName,
     ConstantDelay,
     ConstantSignal,
     Coupling,
@@ -45,6 +46,7 @@ from ._scenario import (
     ImpedanceOperator,
     MassDamper,
     Operator,
+    OperatorKind,
     PerStepDelay,
     PiecewiseLinearDelay,
     Probe,
@@ -102,10 +104,10 @@ def presets() -> list[str]:
     return _native.preset_names()
 
 
-def compensators() -> list[str]:
+def compensators() -> list[CompensatorName]:
     """Names of the compensators :func:`simulate`, :func:`sweep` and :func:`compare` accept
     (``"none"``, ``"smith"``, ``"wave"``, ``"tdpa"``, ``"mmsp"``)."""
-    return _native.compensator_names()
+    return _native.compensator_names()  # type: ignore[return-value]
 
 
 def delay_steps(delay: float, dt: float) -> int:
@@ -133,6 +135,7 @@ __all__ = [
     "encode_packet",
     "keygen",
     "ArrayLike1D",
+    "CompensatorName",
     "ConstantDelay",
     "ConstantSignal",
     "Coupling",
@@ -147,6 +150,7 @@ __all__ = [
     "MassDamper",
     "Metrics",
     "Operator",
+    "OperatorKind",
     "PerStepDelay",
     "PiecewiseLinearDelay",
     "Probe",

@@ -21,16 +21,18 @@ import numpy as np
 from numpy.typing import NDArray
 
 from . import _args, _native
-from ._scenario import Scenario
+from ._scenario import CompensatorName, Scenario
 from ._sim import Metrics, _scenario_arg
 
 if TYPE_CHECKING:
     import matplotlib.axes
     import matplotlib.figure
+    import pandas
 else:
     from ._optional import OptionalModule
 
     matplotlib = OptionalModule("matplotlib")
+    pandas = OptionalModule("pandas")
 
 __all__ = ["Comparison", "StabilityMap", "compare", "margins"]
 
@@ -89,6 +91,35 @@ class Comparison:
     def __str__(self) -> str:
         return self.table
 
+    def to_pandas(self) -> pandas.DataFrame:
+        """One row per compensator (the index, in the order asked for), one column per metric.
+        Needs pandas."""
+        rows = [self.metrics[n].as_dict() for n in self.compensators]
+        return pandas.DataFrame(rows, index=pandas.Index(self.compensators, name="compensator"))
+
+    def _repr_html_(self) -> str:
+        """A notebook's view: the title line and the table of :data:`COMPARE_METRICS` (plus
+        bounded), unbounded rows in red."""
+        import html
+
+        title, *_ = self.table.splitlines()
+        names = ("bounded", *COMPARE_METRICS)
+        header = "".join(f"<th>{html.escape(_LABELS.get(n, n))}</th>" for n in names)
+        body = []
+        for comp in self.compensators:
+            m = self.metrics[comp].as_dict()
+            style = "" if m["bounded"] else ' style="color:#c00"'
+            cells = "".join(
+                f"<td>{'yes' if m[n] else 'no'}</td>" if isinstance(m[n], bool)
+                else f"<td>{float(m[n]):.4g}</td>"
+                for n in names
+            )
+            body.append(f"<tr{style}><td>{html.escape(comp)}</td>{cells}</tr>")
+        return (
+            f"<b>{html.escape(title)}</b><table><tr><th>compensator</th>{header}</tr>"
+            + "".join(body) + "</table>"
+        )
+
     def plot(self, metrics: Sequence[str] = COMPARE_METRICS) -> matplotlib.figure.Figure:
         """One bar chart per metric, one bar per compensator; unbounded runs are hatched.
         Panels whose values span more than a factor 30 use a symmetric log scale (without
@@ -128,7 +159,7 @@ class Comparison:
 
 def compare(
     scenario: Scenario | str = "fig4",
-    compensators: str | Sequence[str] | None = None,
+    compensators: CompensatorName | Sequence[CompensatorName] | None = None,
     *,
     delay_estimate: float | None = None,
 ) -> Comparison:
@@ -238,7 +269,7 @@ class StabilityMap:
 
 def margins(
     scenario: Scenario | str = "fig4",
-    compensator: str = "mmsp",
+    compensator: CompensatorName = "mmsp",
     *,
     mass_ratios: Sequence[float] | NDArray[np.float64] | None = None,
     friction_ratios: Sequence[float] | NDArray[np.float64] | None = None,

@@ -5,7 +5,7 @@ lists, numbers, strings and numpy arrays.
 """
 
 from collections.abc import Sequence
-from typing import Any, Final
+from typing import Any, Final, Literal, TypeAlias
 
 import numpy as np
 from numpy.typing import NDArray
@@ -15,6 +15,9 @@ MAX_TRACE_BYTES: Final[int]
 """Largest trace (bytes) one run may allocate; a longer run raises Error."""
 COLUMNS: Final[list[str]]
 """Trace column names, in CSV order."""
+
+CompensatorName: TypeAlias = Literal["none", "smith", "wave", "tdpa", "mmsp"]
+PacketKind: TypeAlias = Literal["hello", "bye", "heartbeat", "device_state", "environment_force"]
 
 class Error(ValueError):
     """An invalid scenario, value or name; the message names the field and the constraint."""
@@ -64,6 +67,9 @@ def simulate_shared(
     """Simulates a shared scenario; returns a dict with ``users`` (a list of ``(columns,
     metrics)``), ``names``, ``bodies`` (name → ``(positions, rotations)``), ``energy`` and
     ``target`` (dicts or None), ``dof`` and ``dt``."""
+
+def write_csv(path: str, columns: dict[str, NDArray[np.float64]], dof: int, dt: float) -> None:
+    """Writes trace columns as the CSV ``steadyhand sim --csv`` writes."""
 
 def read_recording(path: str) -> dict[str, Any]:
     """Reads any recording; returns a dict: ``complete``, ``stopped_at``, ``session``,
@@ -122,7 +128,7 @@ class Packet:
     """A decoded packet; payload fields the kind does not carry are None."""
 
     @property
-    def kind(self) -> str: ...
+    def kind(self) -> PacketKind: ...
     @property
     def dof(self) -> int: ...
     @property
@@ -151,7 +157,7 @@ class Packet:
     def reason(self) -> str | None: ...
 
 def encode_packet(
-    kind: str,
+    kind: PacketKind,
     dof: int,
     sequence: int,
     sent_ns: int,
@@ -181,7 +187,7 @@ class DeviceHalf:
 
     def __init__(
         self,
-        compensator: str = "mmsp",
+        compensator: CompensatorName = "mmsp",
         *,
         mass: float | None = None,
         friction: float | None = None,
@@ -204,7 +210,7 @@ class EnvironmentHalf:
 
     def __init__(
         self,
-        compensator: str = "mmsp",
+        compensator: CompensatorName = "mmsp",
         *,
         mass: float | None = None,
         friction: float | None = None,
@@ -237,7 +243,7 @@ class EnvironmentNode:
     def __init__(
         self,
         scenario: Any,
-        compensator: str = "mmsp",
+        compensator: CompensatorName = "mmsp",
         *,
         transport: str = "udp",
         bind: str | None = None,
@@ -260,7 +266,7 @@ class DeviceNode:
     def __init__(
         self,
         scenario: Any,
-        compensator: str = "mmsp",
+        compensator: CompensatorName = "mmsp",
         *,
         transport: str = "udp",
         bind: str | None = None,

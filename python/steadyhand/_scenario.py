@@ -29,7 +29,7 @@ import warnings
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field, fields
 from pathlib import Path
-from typing import Any, ClassVar, Self, TypeAlias, Union
+from typing import Any, ClassVar, Literal, Self, TypeAlias, Union
 
 import numpy as np
 from numpy.typing import NDArray
@@ -40,6 +40,14 @@ from ._native import Error
 FloatArray: TypeAlias = NDArray[np.float64]
 """A numpy array of float64."""
 
+CompensatorName: TypeAlias = Literal["none", "smith", "wave", "tdpa", "mmsp"]
+"""A compensator's name (:func:`steadyhand.compensators`), so that a typo fails type checking;
+at run time an unknown name raises :class:`steadyhand.Error`."""
+
+OperatorKind: TypeAlias = Literal["force", "impedance"]
+"""The ``kind`` of an operator in the scenario format: :class:`ForceOperator` (a force F_h)
+or :class:`ImpedanceOperator` (a hand pulling toward a target)."""
+
 VectorLike: TypeAlias = Union[Sequence[float], NDArray[Any]]
 """One value per degree of freedom: a list/tuple of numbers or a 1-D array."""
 
@@ -48,6 +56,7 @@ ArrayLike1D: TypeAlias = Union[Sequence[float], NDArray[Any]]
 
 __all__ = [
     "ArrayLike1D",
+    "CompensatorName",
     "ConstantDelay",
     "ConstantSignal",
     "Coupling",
@@ -60,6 +69,7 @@ __all__ = [
     "ImpedanceOperator",
     "MassDamper",
     "Operator",
+    "OperatorKind",
     "PerStepDelay",
     "PiecewiseLinearDelay",
     "Probe",
@@ -350,6 +360,14 @@ class Environment(_Node):
 # Delay profiles
 
 
+def _native_warnings(s: Scenario) -> list[str]:
+    """The scenario's warnings, or none if it is invalid (a view must not raise)."""
+    try:
+        return list(_native.validate(s._to_data()))
+    except (Error, TypeError):
+        return []
+
+
 class ScenarioWarning(UserWarning):
     """A scenario that is valid but breaks an assumption of the paper (today: a non-causal
     delay, τ̇ ≥ 1 somewhere). The run is still simulated; :attr:`Scenario.warnings` lists
@@ -577,6 +595,11 @@ class ForceOperator(_Node):
 
     _KIND = "force"
     _FIELDS = ("signal", "direction")
+
+    @property
+    def kind(self) -> OperatorKind:
+        """``"force"``: the operator's ``kind`` in the scenario format."""
+        return "force"
     _COERCE = {"direction": _opt_vector}
     direction: list[float] | None
 
@@ -600,6 +623,11 @@ class ImpedanceOperator(_Node):
     B_h in N·s/m, both ≥ 0). ``direction`` defaults to the first axis, ``origin`` to zero."""
 
     _KIND = "impedance"
+
+    @property
+    def kind(self) -> OperatorKind:
+        """``"impedance"``: the operator's ``kind`` in the scenario format."""
+        return "impedance"
     _FIELDS = ("stiffness", "damping", "target", "direction", "origin")
     _COERCE = {
         "stiffness": _real,
@@ -900,6 +928,24 @@ class Scenario(_Node):
     def normalized(self) -> Scenario:
         """A validated copy in canonical form: per-step arrays carry their ``dt``."""
         return Scenario._from_data(_native.normalize(self._to_data()))
+
+    def _repr_html_(self) -> str:
+        """A notebook's view: name, description, duration and step, the delays, and the
+        whole scenario as TOML in a collapsed block."""
+        import html
+
+        try:
+            toml = self.to_toml()
+        except Error as e:
+            toml = f"# invalid: {e}"
+        warned = "".join(f"<p>⚠ {html.escape(w)}</p>" for w in _native_warnings(self))
+        return (
+            f"<b>Scenario</b> <code>{html.escape(self.name)}</code>: "
+            f"{html.escape(self.description)}<br/>{self.duration:g} s in steps of {self.dt:g} s, "
+            f"{self.dof} DOF · τ1: {html.escape(_short_repr(self.delays.tau1))} · "
+            f"τ2: {html.escape(_short_repr(self.delays.tau2))}{warned}"
+            f"<details><summary>TOML</summary><pre>{html.escape(toml)}</pre></details>"
+        )
 
     # -- conveniences -------------------------------------------------------------------------
 

@@ -19,14 +19,27 @@ from numpy.typing import NDArray
 from . import _args, _native, _recording
 from ._native import Error
 from ._recording import Recording
-from ._scenario import FloatArray, Scenario, ScenarioWarning, _data, _delay, _signal
+from ._scenario import (
+    CompensatorName,
+    FloatArray,
+    Scenario,
+    ScenarioWarning,
+    _data,
+    _delay,
+    _signal,
+)
 
 if TYPE_CHECKING:
+    import matplotlib.axes
+    import matplotlib.figure
     import pandas
+    import xarray
 else:
     from ._optional import OptionalModule
 
+    matplotlib = OptionalModule("matplotlib")
     pandas = OptionalModule("pandas")
+    xarray = OptionalModule("xarray")
 
 __all__ = [
     "BodyTrack",
@@ -190,6 +203,13 @@ class Trace:
         run)."""
         return dict(self._columns)
 
+    def to_csv(self, path: str | os.PathLike[str]) -> None:
+        """Writes the trace as the CSV ``steadyhand sim --csv`` writes, byte for byte: the
+        columns of :attr:`COLUMNS` (``x_m_0, …`` for N-DOF), one line per step, each number in
+        the shortest form that reads back to the same float. Raises ``OSError`` if the file
+        cannot be written."""
+        _native.write_csv(os.fspath(path), self._columns, self.dof, self.dt)
+
     def to_pandas(self) -> pandas.DataFrame:
         """The trace as a pandas DataFrame with the CSV's columns (``x_m`` for 1-DOF,
         ``x_m_0, …, x_m_{N−1}`` for N-DOF). Needs pandas."""
@@ -214,6 +234,33 @@ class Trace:
         :class:`SharedTrace` has one per user), so ``trace.users[i].x_m`` reads the same for
         both."""
         return [self]
+
+    def plot(self, *, delays: bool | None = None, axis: int = 0) -> matplotlib.figure.Figure:
+        """The figure-4 layout for this trace (:func:`steadyhand.plot.plot_trace`): positions
+        x_m, x_e and the walls, forces F_h, F_e, and the delays τ1(t), τ2(t) when ``delays``
+        (default: when either varies). ``axis`` is the component of an N-DOF trace. Needs
+        matplotlib."""
+        from .plot import plot_trace
+
+        if delays is None:
+            delays = bool(np.ptp(self.tau1) > 0.0 or np.ptp(self.tau2) > 0.0)
+        return plot_trace(self, delays=delays, axis=axis)
+
+    def _repr_html_(self) -> str:
+        """A notebook's view: the run, its warnings, its metrics and a small figure-4 plot
+        (as an inline PNG, when matplotlib is installed)."""
+        import html
+
+        rows = "".join(
+            f"<tr><td>{html.escape(k)}</td><td>{html.escape(_metric_cell(v))}</td></tr>"
+            for k, v in self.metrics.as_dict().items()
+        )
+        warned = "".join(f"<p>⚠ {html.escape(w)}</p>" for w in self.warnings)
+        return (
+            f"<b>Trace</b> of <code>{html.escape(self.scenario.name)}</code> · "
+            f"{html.escape(self.compensator)} · {self.steps} steps of {self.dt:g} s · "
+            f"{self.dof} DOF{warned}<table>{rows}</table>{_inline_png(self)}"
+        )
 
     def __repr__(self) -> str:
         return (
@@ -345,6 +392,18 @@ class SharedTrace(Trace):
         """Refused: a shared run has one trace per user (see :attr:`users`)."""
         raise Error("a shared run has one trace per user: use trace.users[i].to_pandas()")
 
+    def to_csv(self, path: str | os.PathLike[str]) -> None:
+        """Refused: a shared run has one trace per user (see :attr:`users`)."""
+        raise Error("a shared run has one trace per user: use trace.users[i].to_csv(path)")
+
+    def plot(self, *, delays: bool | None = None, axis: int = 0) -> matplotlib.figure.Figure:
+        """The shared figure (:func:`steadyhand.plot.shared`): the bodies' paths seen from
+        above and each user's force over time (``delays`` and ``axis`` are the single-user
+        layout's and do not apply)."""
+        from .plot import shared
+
+        return shared(self)
+
     def __repr__(self) -> str:
         return (
             f"SharedTrace(scenario={self.scenario.name!r}, compensator={self.compensator!r}, "
@@ -370,7 +429,7 @@ def _warn_about(scenario: Scenario) -> None:
 
 def simulate(
     scenario: Scenario | str,
-    compensator: str = "mmsp",
+    compensator: CompensatorName = "mmsp",
     *,
     record: str | os.PathLike[str] | None = None,
 ) -> Trace:
@@ -397,7 +456,7 @@ def simulate(
 
 def simulate_shared(
     scenario: Scenario | str,
-    compensator: str | Sequence[str] = "mmsp",
+    compensator: CompensatorName | Sequence[CompensatorName] = "mmsp",
     *,
     record: str | os.PathLike[str] | None = None,
 ) -> SharedTrace:
@@ -565,12 +624,164 @@ class SweepResult:
             cols[name] = arr.ravel()
         return pd.DataFrame(cols)
 
+    @property
+    def users(self) -> int:
+        """Users of a shared base scenario (the metrics' last axis), 0 for a single user."""
+        first = next(iter(self.metrics.values()), None)
+        return 0 if first is None or first.ndim == len(self.shape) else int(first.shape[-1])
+
+    def to_xarray(self) -> xarray.Dataset:
+        """The sweep as a labelled N-dimensional ``xarray.Dataset``: one dimension per axis
+        (named by its path, its values as the coordinate), plus ``user`` for a shared
+        scenario; one data variable per metric. ``ds.bounded.sel({"delays.tau1.delay":
+        0.5})`` picks by value. Needs xarray (``pip install xarray``)."""
+        dims = list(self.axes)
+        coords: dict[str, Any] = dict(self.axes)
+        if self.users:
+            dims.append("user")
+            coords["user"] = np.arange(self.users)
+        data = {name: (dims, arr) for name, arr in self.metrics.items()}
+        attrs = {"scenario": self.scenario.name, "compensator": self.compensator}
+        return xarray.Dataset(data, coords=coords, attrs=attrs)
+
+    def plot(
+        self,
+        metric: str = "bounded",
+        *,
+        user: int = 0,
+        ax: matplotlib.axes.Axes | None = None,
+    ) -> matplotlib.figure.Figure:
+        """The metric over the sweep's axes: over two axes a map (``bounded``: the stability
+        map, green bounded / red not; any other metric: a heat map with a colour bar, NaN
+        blank), over one axis a line (``bounded`` as 1/0). Rows are the first axis, columns
+        the second, each labelled with its values. ``user`` picks the user of a shared sweep.
+        Raises Error for more than two axes (select with :meth:`to_xarray` first). Needs
+        matplotlib."""
+        from .plot import _pyplot
+
+        values = self[metric]
+        if self.users:
+            if not 0 <= user < self.users:
+                raise Error(f"user {user}: the sweep has {self.users} users (0..{self.users - 1})")
+            values = values[..., user]
+        paths = list(self.axes)
+        if len(paths) not in (1, 2):
+            raise Error(
+                f"SweepResult.plot draws one or two axes, this sweep has {len(paths)}: "
+                "select the others first (to_xarray().sel(...))"
+            )
+        plt = _pyplot()
+        if ax is None:
+            fig, ax = plt.subplots(figsize=(6.4, 4.8))
+        else:
+            fig = ax.figure
+        labels = [[_tick_label(v) for v in self.axes[p]] for p in paths]
+        title = f"{self.scenario.name} · {self.compensator} · {metric}"
+        if self.users:
+            title += f" · user {user}"
+        if len(paths) == 1:
+            y = values.astype(float)
+            (line,) = ax.plot(np.arange(len(y)), y, marker="o", gid=metric)
+            ax.set_xticks(np.arange(len(y)), labels[0])
+            ax.set_xlabel(paths[0])
+            ax.set_ylabel(metric)
+        else:
+            if values.dtype == np.bool_:
+                from matplotlib.colors import ListedColormap
+
+                mesh = ax.imshow(
+                    values.astype(float), cmap=ListedColormap(["tab:red", "tab:green"]),
+                    vmin=0.0, vmax=1.0, origin="lower", aspect="auto",
+                )
+                title += " (green: bounded)"
+            else:
+                mesh = ax.imshow(values.astype(float), origin="lower", aspect="auto", cmap="viridis")
+                fig.colorbar(mesh, ax=ax, label=metric)
+            mesh.set_gid(metric)
+            ax.set_yticks(np.arange(len(labels[0])), labels[0])
+            ax.set_xticks(np.arange(len(labels[1])), labels[1])
+            ax.set_ylabel(paths[0])
+            ax.set_xlabel(paths[1])
+        ax.set_title(title, fontsize=10)
+        fig.tight_layout()
+        return fig  # type: ignore[no-any-return]
+
+    def _repr_html_(self) -> str:
+        """A notebook's view: the axes and, for up to 400 points, the table of every point."""
+        import html
+
+        axes = "".join(
+            f"<li><code>{html.escape(p)}</code>: {len(v)} values "
+            f"({html.escape(', '.join(_tick_label(x) for x in v[:8]))}"
+            f"{', …' if len(v) > 8 else ''})</li>"
+            for p, v in self.axes.items()
+        )
+        head = (
+            f"<b>SweepResult</b> of <code>{html.escape(self.scenario.name)}</code> · "
+            f"{html.escape(self.compensator)} · {self.size} points in {self.elapsed:.2f} s"
+            f"<ul>{axes}</ul>"
+        )
+        if self.size > 400 or self.users:
+            return head
+        rows = []
+        for index in np.ndindex(*self.shape):
+            cells = [_tick_label(v) for v in self.point(index).values()]
+            cells += [_metric_cell(self.metrics[m][index]) for m in _HTML_METRICS if m in self.metrics]
+            rows.append("<tr>" + "".join(f"<td>{html.escape(c)}</td>" for c in cells) + "</tr>")
+        header = [*self.axes, *(m for m in _HTML_METRICS if m in self.metrics)]
+        return (
+            head + "<table><tr>" + "".join(f"<th>{html.escape(h)}</th>" for h in header)
+            + "</tr>" + "".join(rows) + "</table>"
+        )
+
     def __repr__(self) -> str:
         axes = ", ".join(f"{p}: {len(v)}" for p, v in self.axes.items())
         return (
             f"SweepResult(shape={self.shape}, axes={{{axes}}}, compensator={self.compensator!r}, "
             f"elapsed={self.elapsed:.2f} s)"
         )
+
+
+_HTML_METRICS = ("bounded", "peak_f_e", "force_ratio", "contact_discrepancy_rms", "energy_injected")
+"""The metrics the notebook tables show."""
+
+
+def _inline_png(trace: Trace) -> str:
+    """A small plot of ``trace`` as an ``<img>`` with the PNG inline; empty without
+    matplotlib."""
+    import importlib.util
+
+    if importlib.util.find_spec("matplotlib") is None:
+        return ""
+    import base64
+    import io
+
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    from .plot import _draw_forces, _draw_positions
+
+    # An Agg figure of its own, not pyplot's: a notebook's display must not open a window.
+    fig = Figure(figsize=(6.0, 3.2), dpi=80)
+    FigureCanvasAgg(fig)
+    top, bottom = fig.subplots(2, 1, sharex=True)
+    _draw_positions(top, trace, 0)
+    _draw_forces(bottom, trace, 0)
+    bottom.set_xlabel("t (s)")
+    fig.tight_layout()
+    out = io.BytesIO()
+    fig.savefig(out, format="png")
+    return f'<img src="data:image/png;base64,{base64.b64encode(out.getvalue()).decode()}"/>'
+
+
+def _tick_label(v: Any) -> str:
+    return f"{v:g}" if isinstance(v, (float, np.floating)) else str(v)
+
+
+def _metric_cell(v: Any) -> str:
+    if isinstance(v, (bool, np.bool_)):
+        return "yes" if v else "no"
+    return f"{float(v):.4g}"
 
 
 def _axis_value(path: str, v: Any) -> Any:
@@ -646,7 +857,7 @@ def _text_progress(total: int) -> tuple[ProgressCallback, Callable[[], None]]:
 
 def sweep(
     scenario: Scenario | str,
-    compensator: str = "mmsp",
+    compensator: CompensatorName = "mmsp",
     *,
     progress: bool | ProgressCallback = True,
     grids: Mapping[str, Iterable[Any]] | None = None,

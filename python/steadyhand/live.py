@@ -37,7 +37,7 @@ from typing import Any, Self
 
 from . import _native
 from ._native import DecodeError, Packet, decode_packet, encode_packet
-from ._scenario import Scenario, _data
+from ._scenario import CompensatorName, Scenario, _data
 
 __all__ = [
     "DecodeError",
@@ -72,7 +72,7 @@ class _Half:
 
     def __init__(
         self,
-        compensator: str = "mmsp",
+        compensator: CompensatorName = "mmsp",
         *,
         mass: float | None = None,
         friction: float | None = None,
@@ -229,7 +229,7 @@ class EnvironmentNode(_LiveNode):
     def __init__(
         self,
         scenario: Scenario | str,
-        compensator: str = "mmsp",
+        compensator: CompensatorName = "mmsp",
         *,
         transport: str = "udp",
         bind: str | None = None,
@@ -290,7 +290,7 @@ class DeviceNode(_LiveNode):
     def __init__(
         self,
         scenario: Scenario | str,
-        compensator: str = "mmsp",
+        compensator: CompensatorName = "mmsp",
         *,
         transport: str = "udp",
         bind: str | None = None,

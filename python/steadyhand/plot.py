@@ -25,7 +25,7 @@ from typing import TYPE_CHECKING, Any, Literal, cast
 
 import numpy as np
 
-from ._scenario import Scenario
+from ._scenario import CompensatorName, Scenario
 from ._sim import SharedTrace, Trace, simulate_shared
 
 if TYPE_CHECKING:
@@ -134,7 +134,7 @@ def _trace_of(trace: Trace | None, preset: str, compensator: str) -> Trace:
     return trace if trace is not None else simulate(Scenario.preset(preset), compensator)
 
 
-def figure4(trace: Trace | None = None, *, compensator: str = "mmsp") -> matplotlib.figure.Figure:
+def figure4(trace: Trace | None = None, *, compensator: CompensatorName = "mmsp") -> matplotlib.figure.Figure:
     """Paper figure 4: contact with a stiff wall under constant delays (τ1 = 1 s, τ2 = 0.5 s),
     matched model. Simulates preset ``fig4`` unless ``trace`` is given."""
     tr = _trace_of(trace, "fig4", compensator)
@@ -145,7 +145,7 @@ def figure5(
     case: Literal["tau1", "tau2", "both"] = "tau1",
     trace: Trace | None = None,
     *,
-    compensator: str = "mmsp",
+    compensator: CompensatorName = "mmsp",
 ) -> matplotlib.figure.Figure:
     """Paper figure 5: as figure 4 with time-varying delays, plus a panel of τ1(t) and τ2(t).
     ``case`` picks the preset ``fig5-tau1``, ``fig5-tau2`` or ``fig5-both``; simulated unless
@@ -157,7 +157,7 @@ def figure5(
     return plot_trace(tr, delays=True, title=f"Figure 5 — {_title(tr)}: {what[case]}")
 
 
-def figure6(trace: Trace | None = None, *, compensator: str = "mmsp") -> matplotlib.figure.Figure:
+def figure6(trace: Trace | None = None, *, compensator: CompensatorName = "mmsp") -> matplotlib.figure.Figure:
     """Paper figure 6: figure 4 with model error (m̂ = 0.3 kg, b̂ = 5 N·s/m against
     m = 0.2 kg, b = 3 N·s/m). Simulates preset ``fig6`` unless ``trace`` is given."""
     tr = _trace_of(trace, "fig6", compensator)
@@ -173,7 +173,7 @@ def figure6(trace: Trace | None = None, *, compensator: str = "mmsp") -> matplot
 
 def compare(
     scenario: Scenario | str = "fig4",
-    compensators: Sequence[str] | None = None,
+    compensators: Sequence[CompensatorName] | None = None,
     *,
     traces: Sequence[Trace] | None = None,
     axis: int = 0,
@@ -213,7 +213,7 @@ def shared(
     trace: SharedTrace | None = None,
     *,
     preset: str = "shared-push",
-    compensator: str = "mmsp",
+    compensator: CompensatorName = "mmsp",
     figsize: tuple[float, float] = COMPARE_FIGSIZE,
 ) -> matplotlib.figure.Figure:
     """A shared scene: on the left a top view (x, y) of every moving body's path (a dot where

@@ -37,6 +37,10 @@ def test_mypy_catches_a_wrong_use(tmp_path: Path) -> None:
         "t = sh.simulate(sh.Scenario.preset('fig4'))\n"
         "x: str = t.metrics.peak_f_e\n"
         "sh.simulate(42)\n"
+        "sh.simulate('fig4', 'mmps')\n"
+        "sh.compare('fig4', ['none', 'wavee'])\n"
+        "sh.encode_packet('helo', 1, 0, 0)\n"
+        "k: sh.OperatorKind = sh.ForceOperator(1.0).kind\n"
     )
     proc = subprocess.run(
         [sys.executable, "-m", "mypy", "--strict", "--no-incremental",
@@ -44,4 +48,6 @@ def test_mypy_catches_a_wrong_use(tmp_path: Path) -> None:
         capture_output=True, text=True, cwd=tmp_path, check=False,
     )
     assert proc.returncode == 1, proc.stdout
-    assert "bad_usage.py:3: error" in proc.stdout and "bad_usage.py:4: error" in proc.stdout
+    for line in (3, 4, 5, 6, 7):  # a typo in a compensator's or a packet kind's name too
+        assert f"bad_usage.py:{line}: error" in proc.stdout, proc.stdout
+    assert "bad_usage.py:8:" not in proc.stdout, proc.stdout

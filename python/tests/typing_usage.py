@@ -52,8 +52,26 @@ assert_type(result, sh.SweepResult)
 bounded: NDArray[np.bool_] = result["bounded"]
 shape: tuple[int, ...] = result.shape
 
-names: list[str] = sh.presets() + sh.compensators()
+names: list[str] = [*sh.presets(), *sh.compensators()]
+for name in sh.compensators():  # each a CompensatorName, so simulate takes it
+    assert_type(sh.simulate(s, name), sh.Trace)
 steps: int = sh.delay_steps(1.0, 0.001)
+warnings_of_run: list[str] = trace.warnings
+causal: bool = sh.SinusoidDelay(0.5, 0.1, 10.0).is_causal()
+
+
+def live_forces(path: str) -> NDArray[np.float64]:
+    back = sh.read_mcap(path)
+    if isinstance(back, sh.Recording):
+        return back.forces["f_e_recv"]
+    return back.f_e_recv
+
+
+ds = result.to_xarray()
+sweep_fig: Figure = result.plot("peak_f_e")
+trace_fig: Figure = trace.plot()
+with sh.DeviceNode("fig4", bind="127.0.0.1:0", peer="127.0.0.1:9", insecure=True) as node:
+    closed: bool = node.closed
 
 fig = plot.figure4(trace)
 assert_type(fig, Figure)

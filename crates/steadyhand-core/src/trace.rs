@@ -152,6 +152,41 @@ impl Trace {
         col.get(k * width..(k + 1) * width)
     }
 
+    /// A trace built from its columns: `column(name)` gives every name of [`COLUMNS`] its
+    /// values, `steps` per scalar column and `steps × dof` (row-major) per vector column,
+    /// else the error names the column. For traces that crossed into another language and
+    /// back (the Python package writes its CSV with this and [`Trace::write_csv`]).
+    pub fn from_columns(
+        dof: usize,
+        dt: f64,
+        walls: Vec<WallParams>,
+        mut column: impl FnMut(&str) -> Option<Vec<f64>>,
+    ) -> Result<Self, ParamError> {
+        let bad = |name: &str, reason: String| ParamError::Invalid { field: name.into(), reason };
+        let mut trace = Trace::with_capacity(dof, dt, walls, 0);
+        let mut steps = None;
+        for name in COLUMNS {
+            let values = column(name).ok_or_else(|| bad(name, "missing".into()))?;
+            let width = if is_vector_column(name) { dof.max(1) } else { 1 };
+            let rows = values.len() / width;
+            if values.len() % width != 0 || steps.is_some_and(|s| s != rows) {
+                return Err(bad(
+                    name,
+                    format!(
+                        "has {} values; expected {} steps × {width}",
+                        values.len(),
+                        steps.unwrap_or(rows)
+                    ),
+                ));
+            }
+            steps = Some(rows);
+            if let Some(col) = trace.column_mut(name) {
+                *col = values;
+            }
+        }
+        Ok(trace)
+    }
+
     /// The CSV header for this trace's DOF.
     pub fn csv_header(&self) -> Vec<String> {
         csv_header(self.dof)

@@ -640,7 +640,7 @@ mod native {
         VirtualEnvironment, decode_packet, encode_packet, keygen,
     };
     #[pymodule_export]
-    use super::record::read_recording;
+    use super::record::{read_recording, write_csv};
     #[pymodule_export]
     use super::{
         Error, Sweep, compensator_names, delay_rate, delay_steps, from_toml, normalize, preset,

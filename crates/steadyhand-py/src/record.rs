@@ -190,3 +190,29 @@ pub fn read_recording<'py>(py: Python<'py>, path: PathBuf) -> PyResult<Bound<'py
         Ok(out)
     })
 }
+
+/// Writes a trace's columns (a dict of float64 arrays as `simulate` returns them) to `path`
+/// as the CSV `steadyhand sim --csv` writes ([`Trace::write_csv`]): the same header, the same
+/// numbers. Raises Error for a missing or mis-sized column and OSError if the file cannot be
+/// written.
+#[pyfunction]
+pub fn write_csv(path: PathBuf, columns: &Bound<'_, PyDict>, dof: usize, dt: f64) -> PyResult<()> {
+    guarded(|| {
+        let mut values = std::collections::HashMap::new();
+        for name in COLUMNS {
+            let Some(item) = columns.get_item(name)? else { continue };
+            let array = item.cast::<numpy::PyArrayDyn<f64>>().map_err(|_| {
+                pyo3::exceptions::PyTypeError::new_err(format!(
+                    "column {name} must be a float64 numpy array"
+                ))
+            })?;
+            let flat: Vec<f64> = array.readonly().as_array().iter().copied().collect();
+            values.insert(name, flat);
+        }
+        let trace = Trace::from_columns(dof, dt, Vec::new(), |name| values.remove(name))
+            .map_err(|e| Error::new_err(e.to_string()))?;
+        let io = |e: std::io::Error| PyOSError::new_err(format!("{}: {e}", path.display()));
+        let file = std::fs::File::create(&path).map_err(io)?;
+        trace.write_csv(std::io::BufWriter::new(file)).map_err(io)
+    })
+}
