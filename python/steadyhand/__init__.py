@@ -80,6 +80,8 @@ from ._sim import (
 )
 from ._recording import Recording, Topic, read_recording
 from .live import (
+    LoopSummary,
+    run_paced,
     DecodeError,
     DeviceHalf,
     DeviceNode,
@@ -134,6 +136,8 @@ __all__ = [
     "decode_packet",
     "encode_packet",
     "keygen",
+    "LoopSummary",
+    "run_paced",
     "ArrayLike1D",
     "CompensatorName",
     "ConstantDelay",

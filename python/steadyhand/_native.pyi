@@ -4,7 +4,7 @@ Scenario data crosses the boundary as plain data in the scenario file format: ne
 lists, numbers, strings and numpy arrays.
 """
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from typing import Any, Final, Literal, TypeAlias
 
 import numpy as np
@@ -250,6 +250,10 @@ class EnvironmentNode:
         peer: str | None = None,
         service: str = "steadyhand",
         delay: float = 0.0,
+        profile: Any = None,
+        jitter: float = 0.0,
+        loss: float = 0.0,
+        seed: int = 1,
         record: str | None = None,
         key: str | None = None,
         peer_key: str | Sequence[str] | None = None,
@@ -273,6 +277,10 @@ class DeviceNode:
         peer: str | None = None,
         service: str = "steadyhand",
         delay: float = 0.0,
+        profile: Any = None,
+        jitter: float = 0.0,
+        loss: float = 0.0,
+        seed: int = 1,
         max_force: float = 20.0,
         watchdog_timeout: float = 0.1,
         watchdog_ramp: float = 0.2,
@@ -288,3 +296,8 @@ class DeviceNode:
     def stats(self) -> dict[str, Any]: ...
     def finish(self, now: float) -> dict[str, Any] | None: ...
     def finished(self) -> bool: ...
+
+def run_paced(
+    callback: Callable[[float], bool | None], rate_hz: float = 1000.0, duration: float | None = None
+) -> dict[str, Any]:
+    """Calls ``callback(now)`` at ``rate_hz`` with the runtime's pacer; returns its timing."""

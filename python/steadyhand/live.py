@@ -32,7 +32,8 @@ authenticated.
 from __future__ import annotations
 
 import os
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
 from typing import Any, Self
 
 from . import _native
@@ -40,6 +41,8 @@ from ._native import DecodeError, Packet, decode_packet, encode_packet
 from ._scenario import CompensatorName, Scenario, _data
 
 __all__ = [
+    "LoopSummary",
+    "run_paced",
     "DecodeError",
     "DeviceHalf",
     "DeviceNode",
@@ -51,6 +54,51 @@ __all__ = [
     "encode_packet",
     "keygen",
 ]
+
+
+@dataclass(frozen=True)
+class LoopSummary:
+    """How a paced loop kept time (:func:`run_paced`): period error = ``|actual period − T|``."""
+
+    ticks: int
+    """Ticks run."""
+    rate_hz: float
+    """Nominal rate (Hz)."""
+    missed_deadlines: int
+    """Ticks that started more than a period late."""
+    skipped_ticks: int
+    """Of those, ticks not run at all (a stall beyond the catch-up burst)."""
+    period_error_p50_us: float
+    """Median period error (µs)."""
+    period_error_p99_us: float
+    """99th percentile (µs)."""
+    period_error_p999_us: float
+    """99.9th percentile (µs)."""
+    period_error_max_us: float
+    """Largest (µs)."""
+
+
+def run_paced(
+    callback: Callable[[float], bool | None],
+    rate_hz: float = 1000.0,
+    *,
+    duration: float | None = None,
+) -> LoopSummary:
+    """Runs ``callback(now)`` at ``rate_hz`` with the runtime's pacer (the one ``serve`` and
+    ``device`` tick with: sleep, then spin to each tick; late ticks are caught up so that a
+    model stepped per tick keeps the peer's time), ``now`` being the tick's scheduled time (s)
+    since the start, until the callback returns ``False``, ``duration`` seconds have passed or
+    Ctrl-C. The GIL is free while waiting. A Python VE then needs no timing loop::
+
+        with sh.EnvironmentNode("fig4", bind=..., peer=..., key=..., peer_key=...) as ve:
+            def tick(now: float) -> bool:
+                ve.step(now)
+                return not ve.peer_left()        # False ends the loop
+            timing = sh.run_paced(tick, 1000.0, duration=60.0)
+
+    Returns the loop's :class:`LoopSummary`; an exception in the callback ends the loop and
+    propagates. Raises Error for a rate outside [1, 10⁶] Hz."""
+    return LoopSummary(**_native.run_paced(callback, rate_hz, duration))
 
 
 def keygen(path: str | os.PathLike[str]) -> str:
@@ -220,6 +268,12 @@ class EnvironmentNode(_LiveNode):
     runtime's host); call :meth:`step` once per tick from your own loop with a monotonic time
     in seconds.
 
+    The link emulates a network on what this node sends, as the command line's options do:
+    a constant ``delay`` (s), or the delay profile of the scenario ``profile`` (its τ2 for a
+    VE, τ1 for a device; a preset name or a :class:`Scenario`), plus an extra delay uniform in
+    ``[0, jitter]`` s (it may reorder), each datagram lost with probability ``loss``, the
+    randomness seeded with ``seed``.
+
     Over UDP every datagram is sealed and authenticated: ``key`` is this node's private key
     file (from :func:`keygen` or ``steadyhand keygen``) and ``peer_key`` the device's public
     key (a file or hex, or a list of them, one per device it lets in); ``psk`` adds a
@@ -236,6 +290,10 @@ class EnvironmentNode(_LiveNode):
         peer: str | None = None,
         service: str = "steadyhand",
         delay: float = 0.0,
+        profile: Scenario | str | None = None,
+        jitter: float = 0.0,
+        loss: float = 0.0,
+        seed: int = 1,
         record: str | os.PathLike[str] | None = None,
         key: str | os.PathLike[str] | None = None,
         peer_key: str | os.PathLike[str] | Sequence[str | os.PathLike[str]] | None = None,
@@ -250,6 +308,10 @@ class EnvironmentNode(_LiveNode):
             peer=peer,
             service=service,
             delay=delay,
+            profile=None if profile is None else _scenario_data(profile),
+            jitter=jitter,
+            loss=loss,
+            seed=seed,
             record=None if record is None else os.fspath(record),
             key=_path(key),
             peer_key=_peer_keys(peer_key),
@@ -297,6 +359,10 @@ class DeviceNode(_LiveNode):
         peer: str | None = None,
         service: str = "steadyhand",
         delay: float = 0.0,
+        profile: Scenario | str | None = None,
+        jitter: float = 0.0,
+        loss: float = 0.0,
+        seed: int = 1,
         max_force: float = 20.0,
         watchdog_timeout: float = 0.1,
         watchdog_ramp: float = 0.2,
@@ -315,6 +381,10 @@ class DeviceNode(_LiveNode):
             peer=peer,
             service=service,
             delay=delay,
+            profile=None if profile is None else _scenario_data(profile),
+            jitter=jitter,
+            loss=loss,
+            seed=seed,
             max_force=max_force,
             watchdog_timeout=watchdog_timeout,
             watchdog_ramp=watchdog_ramp,

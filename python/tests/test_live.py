@@ -340,3 +340,60 @@ def test_closing_a_node_delivers_its_bye_through_the_delay_releases_its_port_and
     assert ve.closed and _bindable(ve_port)
     with pytest.raises(sh.Error, match=r"^the node is closed"):
         ve.step(100.0)
+
+
+def test_run_paced_calls_back_on_the_schedule_until_told_to_stop() -> None:
+    seen: list[float] = []
+
+    def tick(now: float) -> bool:
+        seen.append(now)
+        return len(seen) < 200
+
+    timing = sh.run_paced(tick, 1000.0)
+    assert isinstance(timing, sh.LoopSummary) and timing.ticks == 200 and timing.rate_hz == 1000.0
+    # `now` is the tick's scheduled time: k periods after the start, whatever the jitter.
+    np.testing.assert_allclose(np.diff(seen), 1e-3, rtol=0, atol=1e-9)
+    assert 0.0 <= timing.period_error_p50_us <= timing.period_error_max_us
+    # A callback without a return value runs until the duration ends.
+    ticks = []
+    sh.run_paced(ticks.append, 500.0, duration=0.1)
+    assert 45 <= len(ticks) <= 50 and ticks[-1] < 0.1
+    with pytest.raises(ZeroDivisionError):
+        sh.run_paced(lambda now: 1 / 0)
+    with pytest.raises(sh.Error, match=r"^rate: must be in \[1, 1000000\] Hz \(got 0\)$"):
+        sh.run_paced(lambda now: False, 0.0)
+    with pytest.raises(TypeError, match="callback must be callable"):
+        sh.run_paced(3)  # type: ignore[arg-type]
+
+
+def test_nodes_take_the_command_lines_emulator_options(tmp_path: Path) -> None:
+    ve_port, dev_port = _free_port(), _free_port()
+    record = tmp_path / "device.mcap"
+    # Everything the device sends is lost, its Hellos and states too: the VE (whose own
+    # Hellos do arrive) never hears of it.
+    with sh.EnvironmentNode(
+        "fig4", bind=f"127.0.0.1:{ve_port}", peer=f"127.0.0.1:{dev_port}", insecure=True
+    ) as ve, sh.DeviceNode(
+        "fig4", bind=f"127.0.0.1:{dev_port}", peer=f"127.0.0.1:{ve_port}", insecure=True,
+        profile="fig5-tau1", jitter=0.01, loss=1.0, seed=7, record=record,
+    ) as device:
+        connected = False
+        for k in range(300):
+            now = k * 1e-3
+            connected = connected or device.handshake(now)
+            if connected:
+                device.step(now)
+            ve.step(now)
+            time.sleep(0.0005)
+        assert connected and device.stats()["steps"] > 0
+        stats = ve.stats()
+        assert stats["peer_joins"] == 0 and stats["states_received"] == 0, stats
+    session = sh.read_recording(record).session
+    assert json.loads(session["outgoing_delay"]) == sh.Scenario.preset("fig5-tau1").delays.tau1.to_dict()
+    assert (session["loss"], session["jitter"], session["seed"]) == ("1", "0.01", "7")
+    with pytest.raises(sh.Error, match=r"^give delay= or profile=, not both$"):
+        sh.DeviceNode("fig4", bind="127.0.0.1:0", peer="127.0.0.1:9", insecure=True, delay=0.1, profile="fig4")
+    with pytest.raises(sh.Error, match=r"loss\.p must be a probability in \[0, 1\] \(got 1\.5\)"):
+        sh.DeviceNode("fig4", bind="127.0.0.1:0", peer="127.0.0.1:9", insecure=True, loss=1.5)
+    with pytest.raises(sh.Error, match=r"jitter\.high is invalid \(got 11\)"):
+        sh.EnvironmentNode("fig4", bind="127.0.0.1:0", peer="127.0.0.1:9", insecure=True, jitter=11.0)

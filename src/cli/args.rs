@@ -36,7 +36,7 @@ pub const ONE_WAY_DELAY_S: (f64, f64) = (0.0, 60.0);
 pub const ROUND_TRIP_S: (f64, f64) = (0.0, 2.0 * ONE_WAY_DELAY_S.1);
 
 /// `--jitter` (s): the extra delay is uniform in [0, J]; more than 10 s is not jitter.
-pub const JITTER_S: (f64, f64) = (0.0, 10.0);
+pub const JITTER_S: (f64, f64) = (0.0, steadyhand::transport::emulator::MAX_LIVE_JITTER);
 
 /// `--loss`: a probability.
 pub const LOSS: (f64, f64) = (0.0, 1.0);

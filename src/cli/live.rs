@@ -11,8 +11,8 @@ use steadyhand::record::SessionInfo;
 use steadyhand::runtime::host::{LinkSpec, Transport as HostTransport};
 use steadyhand::transport::keys::{KeyOptions, Protection};
 use steadyhand::transport::{
-    DecodeErrorCounts, EmulatorConfig, EmulatorStats, EndpointStats, Jitter, LinkStats, Loss,
-    SecureConfig, ShmRole,
+    DecodeErrorCounts, EmulatorConfig, EmulatorStats, EndpointStats, LinkStats, SecureConfig,
+    ShmRole,
 };
 use steadyhand::{CompensatorKind, DelayProfile, Scenario};
 
@@ -172,20 +172,8 @@ impl LiveArgs {
         role: Role,
         scenario: &Scenario,
     ) -> Result<EmulatorConfig, Box<dyn std::error::Error>> {
-        let config = EmulatorConfig {
-            delay: self.outgoing_delay(role, scenario)?,
-            jitter: if self.jitter > 0.0 {
-                Jitter::Uniform { low: 0.0, high: self.jitter }
-            } else {
-                Jitter::None
-            },
-            loss: if self.loss > 0.0 { Loss::Bernoulli { p: self.loss } } else { Loss::None },
-            duplicate: 0.0,
-            seed: self.seed,
-            capacity: 1 << 16,
-        };
-        config.validate()?;
-        Ok(config)
+        let delay = self.outgoing_delay(role, scenario)?;
+        Ok(EmulatorConfig::live(delay, self.jitter, self.loss, self.seed)?)
     }
 
     /// The key options as the transport crate takes them.

@@ -637,7 +637,7 @@ mod native {
     #[pymodule_export]
     use super::live::{
         DecodeError, DeviceHalf, DeviceNode, EnvironmentHalf, EnvironmentNode, Packet,
-        VirtualEnvironment, decode_packet, encode_packet, keygen,
+        VirtualEnvironment, decode_packet, encode_packet, keygen, run_paced,
     };
     #[pymodule_export]
     use super::record::{read_recording, write_csv};

@@ -25,7 +25,7 @@ use steadyhand_runtime::{
 use steadyhand_transport::keys::KeyOptions;
 use steadyhand_transport::{
     ANY_USER, Body, DecodeError as RsDecodeError, DeviceState, EmulatorConfig, EnvironmentForce,
-    Packet as RsPacket, Refusal, ShmRole, decode, encode_to_vec,
+    Loss, Packet as RsPacket, Refusal, ShmRole, decode, encode_to_vec,
 };
 
 use crate::{Error, guarded, param_err, scenario_from_py};
@@ -665,13 +665,50 @@ fn key_err(e: String) -> PyErr {
 /// node sends delayed by `delay` seconds in the user-space emulator, sealed with `keys` if
 /// given.
 #[allow(clippy::too_many_arguments)]
+/// A node's emulator options, as the command line's `--delay`, `--profile`, `--jitter`,
+/// `--loss` and `--seed` take them.
+struct Emulation {
+    delay: f64,
+    /// The scenario whose τ1 (a device) or τ2 (a VE) delays what the node sends.
+    profile: Option<steadyhand_core::Scenario>,
+    jitter: f64,
+    loss: f64,
+    seed: u64,
+}
+
+impl Emulation {
+    fn from_py(
+        delay: f64,
+        profile: Option<&Bound<'_, PyAny>>,
+        jitter: f64,
+        loss: f64,
+        seed: u64,
+    ) -> PyResult<Self> {
+        if profile.is_some() && delay != 0.0 {
+            return Err(value_err("give delay= or profile=, not both".into()));
+        }
+        let profile = profile.map(scenario_from_py).transpose()?;
+        Ok(Self { delay, profile, jitter, loss, seed })
+    }
+
+    fn config(&self, role: ShmRole) -> PyResult<EmulatorConfig> {
+        let delay = match &self.profile {
+            Some(s) if matches!(role, ShmRole::Device) => s.delays.tau1.clone(),
+            Some(s) => s.delays.tau2.clone(),
+            None => DelayProfile::constant(self.delay).map_err(param_err)?,
+        };
+        EmulatorConfig::live(delay, self.jitter, self.loss, self.seed)
+            .map_err(|e| value_err(e.to_string()))
+    }
+}
+
 fn link_spec(
     transport: &str,
     role: ShmRole,
     bind: Option<&str>,
     peer: Option<&str>,
     service: &str,
-    delay: f64,
+    emulation: &Emulation,
     keys: &Keys,
 ) -> PyResult<LinkSpec> {
     let transport = match transport {
@@ -689,10 +726,7 @@ fn link_spec(
         "shm" => Transport::Shm { role, service: service.to_owned() },
         other => return Err(value_err(format!("unknown transport `{other}` (udp or shm)"))),
     };
-    let emulator = EmulatorConfig {
-        delay: DelayProfile::constant(delay).map_err(param_err)?,
-        ..EmulatorConfig::default()
-    };
+    let emulator = emulation.config(role)?;
     let security = match &transport {
         Transport::Shm { .. } => keys.0.check_local().map(|()| None),
         _ => keys.0.udp_security(matches!(role, ShmRole::Device)),
@@ -724,10 +758,20 @@ fn node_recorder(
     kind: CompensatorKind,
 ) -> PyResult<Option<NodeRecorder>> {
     let Some(path) = path else { return Ok(None) };
-    let mut info =
-        SessionInfo::live(role, s, kind, 1.0 / s.dt, None).map_err(|e| value_err(e.to_string()))?;
-    // How the session's datagrams were protected; `/link` counts the handshakes.
+    let emulator = &spec.emulator;
+    let mut info = SessionInfo::live(role, s, kind, 1.0 / s.dt, Some(emulator.seed))
+        .map_err(|e| value_err(e.to_string()))?;
+    // How the session's datagrams were protected; `/link` counts the handshakes. The
+    // emulator's settings as the command line records them.
     info.extra.insert("security".into(), spec.security_name().into());
+    let delay = serde_json::to_string(&emulator.delay).map_err(|e| value_err(e.to_string()))?;
+    info.extra.insert("outgoing_delay".into(), delay);
+    let loss = match emulator.loss {
+        Loss::Bernoulli { p } => p,
+        _ => 0.0,
+    };
+    info.extra.insert("loss".into(), loss.to_string());
+    info.extra.insert("jitter".into(), emulator.jitter.max_extra().to_string());
     NodeRecorder::create(std::path::Path::new(path), &info)
         .map(Some)
         .map_err(|e| PyOSError::new_err(e.to_string()))
@@ -836,8 +880,9 @@ impl EnvironmentNode {
     /// iceoryx2 `service` prefix), delaying what it sends by `delay` seconds.
     #[new]
     #[pyo3(signature = (scenario, compensator="mmsp", *, transport="udp", bind=None, peer=None,
-                        service="steadyhand", delay=0.0, record=None, key=None, peer_key=None,
-                        psk=None, insecure=false))]
+                        service="steadyhand", delay=0.0, profile=None, jitter=0.0, loss=0.0,
+                        seed=1, record=None, key=None, peer_key=None, psk=None,
+                        insecure=false))]
     #[allow(clippy::too_many_arguments)]
     fn new(
         scenario: &Bound<'_, PyAny>,
@@ -847,6 +892,10 @@ impl EnvironmentNode {
         peer: Option<&str>,
         service: &str,
         delay: f64,
+        profile: Option<&Bound<'_, PyAny>>,
+        jitter: f64,
+        loss: f64,
+        seed: u64,
         record: Option<&str>,
         key: Option<String>,
         peer_key: Option<&Bound<'_, PyAny>>,
@@ -856,10 +905,11 @@ impl EnvironmentNode {
         let s = scenario_from_py(scenario)?;
         s.require_single_user("a live node").map_err(param_err)?;
         let keys = Keys::from_py(key, peer_key, psk, insecure)?;
+        let emulation = Emulation::from_py(delay, profile, jitter, loss, seed)?;
         guarded(|| {
             let kind: CompensatorKind = compensator.parse().map_err(param_err)?;
             let spec =
-                link_spec(transport, ShmRole::Environment, bind, peer, service, delay, &keys)?;
+                link_spec(transport, ShmRole::Environment, bind, peer, service, &emulation, &keys)?;
             let recorder = node_recorder(record, &spec, "ve", &s, kind)?;
             let config = EnvironmentNodeConfig {
                 compensator: kind,
@@ -965,9 +1015,10 @@ impl DeviceNode {
     /// `watchdog_timeout` seconds without a packet from the VE.
     #[new]
     #[pyo3(signature = (scenario, compensator="mmsp", *, transport="udp", bind=None, peer=None,
-                        service="steadyhand", delay=0.0, max_force=20.0, watchdog_timeout=0.1,
-                        watchdog_ramp=0.2, record=None, user=None, key=None, peer_key=None,
-                        psk=None, insecure=false))]
+                        service="steadyhand", delay=0.0, profile=None, jitter=0.0, loss=0.0,
+                        seed=1, max_force=20.0, watchdog_timeout=0.1, watchdog_ramp=0.2,
+                        record=None, user=None, key=None, peer_key=None, psk=None,
+                        insecure=false))]
     #[allow(clippy::too_many_arguments)]
     fn new(
         scenario: &Bound<'_, PyAny>,
@@ -977,6 +1028,10 @@ impl DeviceNode {
         peer: Option<&str>,
         service: &str,
         delay: f64,
+        profile: Option<&Bound<'_, PyAny>>,
+        jitter: f64,
+        loss: f64,
+        seed: u64,
         max_force: f64,
         watchdog_timeout: f64,
         watchdog_ramp: f64,
@@ -989,6 +1044,7 @@ impl DeviceNode {
     ) -> PyResult<Self> {
         let shared = scenario_from_py(scenario)?;
         let keys = Keys::from_py(key, peer_key, psk, insecure)?;
+        let emulation = Emulation::from_py(delay, profile, jitter, loss, seed)?;
         // A shared scenario's device is one of its users: theirs are the device, model,
         // operator and τ1, and over iceoryx2 the service `{service}/user{i}`.
         let (s, service) = if shared.is_shared() {
@@ -1021,7 +1077,8 @@ impl DeviceNode {
             };
             let spec = DeviceSpec::new(max_force);
             spec.validate().map_err(param_err)?;
-            let link = link_spec(transport, ShmRole::Device, bind, peer, service, delay, &keys)?;
+            let link =
+                link_spec(transport, ShmRole::Device, bind, peer, service, &emulation, &keys)?;
             let recorder = node_recorder(record, &link, "device", &s, kind)?;
             let config = DeviceNodeConfig {
                 compensator: kind,
@@ -1092,4 +1149,40 @@ impl DeviceNode {
             recording_dict(py, &report)
         })
     }
+}
+
+/// Calls `callback(now)` at `rate_hz` with the runtime's pacer ([`steadyhand_runtime::Pacer`]:
+/// sleep, then spin to the tick; late ticks caught up), `now` being the tick's scheduled time
+/// in seconds since the start, until the callback returns False, `duration` seconds have
+/// passed, or Ctrl-C. The GIL is released while waiting. Returns the loop's timing: ticks,
+/// rate_hz, missed_deadlines, skipped_ticks and the period error's p50/p99/p99.9/max in µs.
+/// An exception in the callback ends the loop and propagates.
+#[pyfunction]
+#[pyo3(signature = (callback, rate_hz=1000.0, duration=None))]
+pub fn run_paced<'py>(
+    py: Python<'py>,
+    callback: &Bound<'py, PyAny>,
+    rate_hz: f64,
+    duration: Option<f64>,
+) -> PyResult<Bound<'py, PyDict>> {
+    if !callback.is_callable() {
+        return Err(pyo3::exceptions::PyTypeError::new_err(
+            "callback must be callable: callback(now) -> bool | None",
+        ));
+    }
+    let duration = duration.map(|d| seconds("duration", d)).transpose()?;
+    let mut pacer = steadyhand_runtime::Pacer::new(rate_hz).map_err(param_err)?;
+    loop {
+        let now = py.detach(|| pacer.wait());
+        if duration.is_some_and(|d| now >= d) {
+            break;
+        }
+        py.check_signals()?;
+        let verdict = callback.call1((now.as_secs_f64(),))?;
+        // None (a callback without a return) goes on; only an explicit False stops.
+        if !verdict.is_none() && !verdict.is_truthy()? {
+            break;
+        }
+    }
+    stats_dict(py, &pacer.summary())
 }

@@ -140,7 +140,43 @@ fn jitter_finite(field: &'static str, value: f64) -> Result<(), EmulatorConfigEr
     if value.is_finite() { Ok(()) } else { Err(EmulatorConfigError::Jitter { field, value }) }
 }
 
+/// Most frames a live node's emulator holds ([`EmulatorConfig::live`]): a minute of a 1 kHz
+/// stream, the longest one-way delay the nodes take.
+pub const LIVE_CAPACITY: usize = 1 << 16;
+/// Largest jitter a live node's emulator takes (s): more than 10 s is not jitter.
+pub const MAX_LIVE_JITTER: f64 = 10.0;
+
 impl EmulatorConfig {
+    /// The emulator of a live node's outgoing link as `serve`, `device` and the Python nodes
+    /// set it up from their options: the delay profile, an extra delay uniform in
+    /// `[0, jitter]` seconds (0: none; at most [`MAX_LIVE_JITTER`]), each frame lost with
+    /// probability `loss`, the generator seeded with `seed`, room for [`LIVE_CAPACITY`]
+    /// frames. Validated.
+    pub fn live(
+        delay: DelayProfile,
+        jitter: f64,
+        loss: f64,
+        seed: u64,
+    ) -> Result<Self, EmulatorConfigError> {
+        if !(0.0..=MAX_LIVE_JITTER).contains(&jitter) {
+            return Err(EmulatorConfigError::Jitter { field: "high", value: jitter });
+        }
+        let config = EmulatorConfig {
+            delay,
+            jitter: if jitter > 0.0 {
+                Jitter::Uniform { low: 0.0, high: jitter }
+            } else {
+                Jitter::None
+            },
+            loss: if loss != 0.0 { Loss::Bernoulli { p: loss } } else { Loss::None },
+            duplicate: 0.0,
+            seed,
+            capacity: LIVE_CAPACITY,
+        };
+        config.validate()?;
+        Ok(config)
+    }
+
     /// The longest a frame is held (s): the profile's largest delay plus the jitter's
     /// [`Jitter::max_extra`].
     pub fn max_hold(&self) -> f64 {

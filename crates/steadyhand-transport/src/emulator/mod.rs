@@ -28,7 +28,10 @@ use std::cmp::Reverse;
 use std::collections::BinaryHeap;
 use std::time::Duration;
 
-pub use config::{DEFAULT_CAPACITY, EmulatorConfig, EmulatorConfigError, Jitter, Loss};
+pub use config::{
+    DEFAULT_CAPACITY, EmulatorConfig, EmulatorConfigError, Jitter, LIVE_CAPACITY, Loss,
+    MAX_LIVE_JITTER,
+};
 
 use crate::clock::{Clock, MonotonicClock};
 use crate::link::{Link, LinkError, LinkStats, MAX_FRAME_LEN};
