@@ -112,6 +112,11 @@ def compensators() -> list[CompensatorName]:
     return _native.compensator_names()  # type: ignore[return-value]
 
 
+def scenario_schema_json() -> str:
+    """The scenario format's JSON Schema as text (:meth:`Scenario.json_schema` parses it)."""
+    return _native.scenario_schema()
+
+
 def delay_steps(delay: float, dt: float) -> int:
     """Steps a sample sent with delay ``delay`` (s) spends in a channel stepping at ``dt`` (s):
     ``ceil(delay / dt)`` with a 1e-9-step tolerance, as the simulator computes it (a sample
@@ -180,6 +185,7 @@ __all__ = [
     "__version__",
     "compensators",
     "delay_steps",
+    "scenario_schema_json",
     "presets",
     "read_mcap",
     "read_recording",

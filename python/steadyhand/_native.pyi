@@ -41,6 +41,9 @@ def validate(scenario: Any) -> list[str]:
     """Validates scenario data; raises Error naming the first invalid field. Returns the
     scenario's warnings (valid, outside the paper's assumptions), one line each."""
 
+def scenario_schema() -> str:
+    """The scenario format's JSON Schema (derived from the Rust types), as JSON text."""
+
 def delay_rate(profile: Any, dt: float | None = None) -> float:
     """The largest rate τ̇ of one delay profile's data; ``dt`` for a per-step array without
     its own."""

@@ -22,6 +22,7 @@ own ``dt``, meaning "one value per simulation step"; such an array must have exa
 from __future__ import annotations
 
 import copy
+import json
 import numbers
 import os
 import re
@@ -905,6 +906,14 @@ class Scenario(_Node):
     def save(self, path: str | os.PathLike[str]) -> None:
         """Writes the scenario as a TOML file (validated first)."""
         Path(path).write_text(self.to_toml(), encoding="utf-8")
+
+    @staticmethod
+    def json_schema() -> dict[str, Any]:
+        """The scenario file format as a JSON Schema (draft 2020-12), derived from the Rust
+        types that define it (``crates/steadyhand-core``): for editors, validators and code
+        generators. These classes are tested against it (python/tests/test_schema.py)."""
+        schema: dict[str, Any] = json.loads(_native.scenario_schema())
+        return schema
 
     def validate(self) -> list[str]:
         """Checks every value with the Rust core; raises :class:`steadyhand.Error` naming the

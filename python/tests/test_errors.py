@@ -240,3 +240,16 @@ def test_the_longest_delay_at_the_finest_step_runs_in_the_memory_of_its_run() ->
     s.delays.tau1 = 60.0
     t = sh.simulate(s)
     assert t.steps == 2000 and not t.f_e.any()
+
+
+@pytest.mark.parametrize(
+    ("option", "value", "message"),
+    [
+        ("watchdog_timeout", -1.0, r"^watchdog_timeout must be a non-negative number of seconds \(got -1\)$"),
+        ("watchdog_ramp", float("nan"), r"^watchdog_ramp must be a non-negative number of seconds \(got NaN\)$"),
+        ("max_force", -5.0, r"max_force"),
+    ],
+)
+def test_a_bad_device_option_is_named(option: str, value: float, message: str) -> None:
+    with pytest.raises(sh.Error, match=message):
+        sh.DeviceNode("fig4", bind="127.0.0.1:0", peer="127.0.0.1:9", insecure=True, **{option: value})

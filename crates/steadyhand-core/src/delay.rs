@@ -12,6 +12,7 @@ use crate::error::{ParamError, finite, non_negative, positive};
 
 /// A delay in seconds as a function of the send time.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 #[serde(tag = "kind", rename_all = "kebab-case", deny_unknown_fields)]
 pub enum DelayProfile {
     /// τ(t) = `delay` for all t.

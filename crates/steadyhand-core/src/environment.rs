@@ -28,6 +28,7 @@ use crate::model::Vector;
 /// Adams & Hannaford's condition `B_c ≥ K_c·dt/2` (for the discrete coupling to be passive
 /// with a zero-order-hold device) is worth keeping; it is documented, not enforced.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 #[serde(deny_unknown_fields)]
 pub struct CouplingParams {
     /// K_c (N/m), ≥ 0.
@@ -49,6 +50,7 @@ impl CouplingParams {
 
 /// The probe: a small mass with viscous damping to ground.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 #[serde(deny_unknown_fields)]
 pub struct ProbeParams {
     /// m_e (kg), > 0.
@@ -59,6 +61,7 @@ pub struct ProbeParams {
 
 /// One unilateral wall (a half-space).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 #[serde(deny_unknown_fields)]
 pub struct WallParams {
     /// A point on the wall surface (m), one component per DOF.
@@ -85,6 +88,7 @@ pub const MAX_WALLS: usize = 64;
 
 /// A whole VE description: coupling, probe and walls (none = free space).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 #[serde(deny_unknown_fields)]
 pub struct EnvironmentConfig {
     /// Virtual coupling C(s).

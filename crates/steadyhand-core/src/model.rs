@@ -32,6 +32,7 @@ pub type Vector<const N: usize> = SVector<f64, N>;
 /// Apparent mass and viscous friction of a linear device model (isotropic: the same on every
 /// axis).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 #[serde(deny_unknown_fields)]
 pub struct MassDamperParams {
     /// Apparent mass M (kg), > 0.

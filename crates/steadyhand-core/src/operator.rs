@@ -14,6 +14,7 @@ use crate::model::Vector;
 
 /// A scalar function of time: a force profile (N) or a trajectory (m).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 #[serde(tag = "kind", rename_all = "kebab-case", deny_unknown_fields)]
 pub enum Signal {
     /// `value` for all t.
@@ -149,6 +150,7 @@ fn sample_index(t: f64, dt: f64, len: usize) -> usize {
 
 /// Who pushes on the device, as data.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 #[serde(tag = "kind", rename_all = "kebab-case", deny_unknown_fields)]
 pub enum OperatorConfig {
     /// A pure force input: `F_h(t) = signal(t) · direction` (paper eq. 3).

@@ -42,6 +42,7 @@ pub const MAX_STEPS: u64 = 1_000_000_000;
 
 /// The two channel delays.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 #[serde(deny_unknown_fields)]
 pub struct Delays {
     /// τ1(t): device → VE.
@@ -52,6 +53,7 @@ pub struct Delays {
 
 /// One experiment: device, model, operator, VE and delays.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 #[serde(deny_unknown_fields)]
 pub struct Scenario {
     /// Short name (a preset's name, or the user's).

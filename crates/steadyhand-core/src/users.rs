@@ -28,6 +28,7 @@ pub const MAX_USERS: usize = 64;
 
 /// One user of a shared scenario; every field but `origin` defaults to the scenario's own.
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 #[serde(deny_unknown_fields)]
 pub struct UserConfig {
     /// The user's port in the world, 0..K; default the entry's place in `[[users]]`.

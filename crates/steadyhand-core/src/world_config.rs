@@ -33,6 +33,7 @@ use crate::error::{ParamError, finite, non_negative, positive};
 
 /// Which world the users of a scenario touch.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 #[serde(tag = "kind", rename_all = "snake_case")]
 pub enum WorldConfig {
     /// One probe per user among the half-space walls of `[environment]`
@@ -45,6 +46,7 @@ pub enum WorldConfig {
 
 /// A rigid-body world: bodies, gravity, the users' ball probes and the solver settings.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 #[serde(deny_unknown_fields)]
 pub struct RigidWorldConfig {
     /// Gravity (m/s²), three components; default `[0, 0, −9.81]` (z up).
@@ -71,6 +73,7 @@ fn default_gravity() -> Vec<f64> {
 
 /// Each user's probe in a rigid world.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 #[serde(deny_unknown_fields)]
 pub struct BallProbeParams {
     /// Radius (m), > 0.
@@ -79,6 +82,7 @@ pub struct BallProbeParams {
 
 /// One body of a rigid world.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 #[serde(deny_unknown_fields)]
 pub struct BodyConfig {
     /// A name for reports, recordings and `target.body`; unique within the world.
@@ -115,6 +119,7 @@ fn zero3() -> Vec<f64> {
 
 /// Whether a body moves.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 #[serde(rename_all = "snake_case")]
 pub enum Motion {
     /// Fixed in the world.
@@ -126,6 +131,7 @@ pub enum Motion {
 
 /// The shape of a body.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 #[serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)]
 pub enum ShapeConfig {
     /// A box with these half extents (m) along its x, y, z.
@@ -155,6 +161,7 @@ pub enum ShapeConfig {
 /// a 1 cm box nor buzzes on it at dt = 1 ms, sinking 1 mm under 50 N (see the
 /// `steadyhand-world` crate's documentation for the measurements behind them).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 #[serde(deny_unknown_fields, default)]
 pub struct SolverParams {
     /// Solver iterations per step, 1..=64.
@@ -175,6 +182,7 @@ impl Default for SolverParams {
 
 /// Where a body should be brought.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 #[serde(deny_unknown_fields)]
 pub struct TargetConfig {
     /// The body's name.

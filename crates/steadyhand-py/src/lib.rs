@@ -286,6 +286,15 @@ fn normalize<'py>(py: Python<'py>, scenario: &Bound<'py, PyAny>) -> PyResult<Bou
     scenario_to_py(py, &s)
 }
 
+/// The scenario file format as a JSON Schema (draft 2020-12), derived from the Rust types
+/// (`steadyhand_core::Scenario` and everything it holds, with their serde attributes): the
+/// one definition of the format, which the Python classes are checked against.
+#[pyfunction]
+fn scenario_schema() -> PyResult<String> {
+    let schema = schemars::schema_for!(Scenario);
+    serde_json::to_string(&schema).map_err(|e| PyRuntimeError::new_err(e.to_string()))
+}
+
 /// Number of steps a run of `duration` seconds at steps of `dt` seconds takes:
 /// `round(duration / dt)`.
 #[pyfunction]
@@ -644,7 +653,7 @@ mod native {
     #[pymodule_export]
     use super::{
         Error, Sweep, compensator_names, delay_rate, delay_steps, from_toml, normalize, preset,
-        preset_names, simulate, simulate_shared, step_count, to_toml, validate,
+        preset_names, scenario_schema, simulate, simulate_shared, step_count, to_toml, validate,
     };
 
     use pyo3::prelude::*;

@@ -211,6 +211,7 @@ impl<const N: usize, T: EnvironmentHalf<N> + ?Sized> EnvironmentHalf<N> for Box<
 /// settings of the baseline schemes. They are deliberately separate from the plant's (M, B):
 /// model error is a scenario input.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 pub struct CompensatorParams {
     /// M̂, B̂: the device model used by both MMSP halves (and by the classic Smith predictor).
     pub model: MassDamperParams,
@@ -240,6 +241,7 @@ impl CompensatorParams {
 /// Settings of the baseline compensators the paper compares MMSP with. A scenario carries them
 /// in its optional `[baselines]` table; every field has a default.
 #[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 #[serde(deny_unknown_fields)]
 pub struct BaselineParams {
     /// Classic Smith predictor (paper figure 1).
@@ -270,6 +272,7 @@ impl BaselineParams {
 
 /// The compensators steadyhand implements, selectable by name.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 #[serde(rename_all = "kebab-case")]
 pub enum CompensatorKind {
     /// No compensation: delayed position forward, delayed force back (paper eq. 1).

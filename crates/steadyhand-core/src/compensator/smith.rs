@@ -44,6 +44,7 @@ pub const MAX_ESTIMATE_STEPS: u64 = 600_000;
 
 /// Settings of the classic Smith predictor.
 #[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 #[serde(deny_unknown_fields)]
 pub struct SmithParams {
     /// τ̂: estimate of the round-trip delay τ1 + τ2 (s). When a scenario leaves it out,

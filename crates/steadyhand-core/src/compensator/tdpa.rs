@@ -75,6 +75,7 @@ use crate::model::Vector;
 
 /// Settings of the TDPA passivity controllers.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 #[serde(deny_unknown_fields)]
 pub struct TdpaParams {
     /// β_max, largest damping the device-side controller adds (N·s/m), > 0. Default: M̂/dt,

@@ -78,6 +78,7 @@ use crate::model::Vector;
 
 /// Settings of the wave-variable scheme.
 #[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 #[serde(deny_unknown_fields)]
 pub struct WaveParams {
     /// b, the wave impedance (N·s/m), > 0. When a scenario leaves it out,
