@@ -54,7 +54,7 @@ const UNBOUNDED_RUN_CAPACITY: u64 = 1 << 16;
 impl<T: Copy> DelayChannel<T> {
     /// A channel for steps of `dt` seconds whose delays never exceed `max_delay` seconds, for
     /// a run of unknown length (larger delays still work, at the price of a buffer
-    /// reallocation; so do more than [`UNBOUNDED_RUN_CAPACITY`] samples in flight).
+    /// reallocation; so do more than 2¹⁶ samples in flight, the most it reserves).
     pub fn new(dt: f64, max_delay: f64) -> Result<Self, ParamError> {
         Self::for_run(dt, max_delay, UNBOUNDED_RUN_CAPACITY)
     }
