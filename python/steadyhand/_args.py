@@ -7,7 +7,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 from typing import Any
 
-from ._scenario import _integer, _is_real
+from ._scenario import _integer, _is_real, _opt_real
 
 
 def compensator(arg: str, v: object) -> str:
@@ -37,13 +37,8 @@ integer = _integer
 """An integer (not a bool, not a float with an integral value)."""
 
 
-def optional_number(arg: str, v: object) -> float | None:
-    """None, or a real number."""
-    if v is None:
-        return None
-    if not _is_real(v):
-        raise TypeError(f"{arg} must be a number or None (got {type(v).__name__} {v!r})")
-    return float(v)  # type: ignore[arg-type]
+optional_number = _opt_real
+"""None, or a real number."""
 
 
 def number_pair(arg: str, v: object, names: str) -> tuple[float, float] | None:

@@ -56,3 +56,23 @@ def three_dof(duration: float = 5.0) -> sh.Scenario:
         sh.Wall([0.0, 0.15, 0.0], [0.0, -1.0, 0.0], stiffness=3000.0, damping=2.0),
     ]
     return s
+
+
+def run_session(device: sh.DeviceNode, ve: sh.EnvironmentNode, ticks: int, start: float) -> float:
+    """Runs both nodes in this thread: the handshake (failing the test after 5 s), then
+    ``ticks`` ticks of each at about 1 kHz, on the clock ``time.monotonic() - start``.
+    Returns the last node time."""
+    import time
+
+    now = 0.0
+    while not device.handshake(now):
+        ve.step(now)
+        time.sleep(0.001)
+        now = time.monotonic() - start
+        assert now < 5.0, "the VE never answered"
+    for _ in range(ticks):
+        now = time.monotonic() - start
+        device.step(now)
+        ve.step(now)
+        time.sleep(0.001)
+    return now

@@ -173,10 +173,10 @@ def test_margins_without_a_wall_say_there_is_no_contact() -> None:
         (lambda: sh.margins("fig4", order=True), r"^order must be an integer \(got True\)$"),
         (lambda: sh.margins("fig4", hand=(1, 2, 3)), r"^hand must be \(K_h, B_h\): two numbers \(got \(1, 2, 3\)\)$"),
         (lambda: sh.margins("fig4", hand="stiff"), r"^hand must be \(K_h, B_h\)"),
-        (lambda: sh.margins("fig4", round_trip="1"), r"^round_trip must be a number or None"),
+        (lambda: sh.margins("fig4", round_trip="1"), r"^round_trip must be a number \(got '1'\)$"),
         (lambda: sh.margins("fig4", None), r"^compensator must be a compensator name"),
         (lambda: sh.compare("fig4", [1]), r"^compensators\[0\] must be a compensator name"),
-        (lambda: sh.compare("fig4", delay_estimate="0.5"), r"^delay_estimate must be a number"),
+        (lambda: sh.compare("fig4", delay_estimate="0.5"), r"^delay_estimate must be a number \(got '0\.5'\)$"),
         (
             lambda: sh.sweep("fig4", {"delays.tau1.delay": [0.5]}),  # type: ignore[arg-type]
             r"^sweep's second argument is the compensator's name; give the axes as keywords",

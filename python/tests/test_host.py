@@ -12,6 +12,7 @@ from pathlib import Path
 import pytest
 
 import steadyhand as sh
+from conftest import run_session
 
 
 def _free_port() -> int:
@@ -45,17 +46,7 @@ def test_finish_delivers_the_held_bye_and_the_recording_has_the_emulator_counter
     # What the device sends is held 0.2 s by its emulator.
     dev, ve = _pair(0.2, record, tmp_path)
     start = time.monotonic()
-    now = 0.0
-    while not dev.handshake(now):
-        ve.step(now)
-        time.sleep(0.001)
-        now = time.monotonic() - start
-        assert now < 5.0, "the VE never answered"
-    for _ in range(600):
-        now = time.monotonic() - start
-        dev.step(now)
-        ve.step(now)
-        time.sleep(0.001)
+    now = run_session(dev, ve, 600, start)
     # The device stops; its Byes sit in the emulator for 0.2 s. finish() must still send them
     # (nobody steps the device after this).
     recording = dev.finish(time.monotonic() - start)

@@ -16,6 +16,7 @@ import numpy as np
 import pytest
 
 import steadyhand as sh
+from conftest import run_session
 
 
 def test_packets_round_trip_and_damage_is_rejected() -> None:
@@ -312,17 +313,7 @@ def test_closing_a_node_delivers_its_bye_through_the_delay_releases_its_port_and
             insecure=True,
         ) as device:
             start = time.monotonic()
-            now = 0.0
-            while not device.handshake(now) and now < 5.0:
-                ve.step(now)
-                time.sleep(0.001)
-                now = time.monotonic() - start
-            assert now < 5.0, "the handshake completed"
-            for _ in range(300):
-                now = time.monotonic() - start
-                device.step(now)
-                ve.step(now)
-                time.sleep(0.001)
+            now = run_session(device, ve, 300, start)
             assert ve.stats()["states_received"] > 0 and not ve.peer_left()
             assert not _bindable(dev_port), "the device holds its port while open"
         # Leaving the block closed the device: Bye delivered (the VE, stepping only now,
