@@ -681,7 +681,7 @@ class SweepResult:
             title += f" · user {user}"
         if len(paths) == 1:
             y = values.astype(float)
-            (line,) = ax.plot(np.arange(len(y)), y, marker="o", gid=metric)
+            ax.plot(np.arange(len(y)), y, marker="o", gid=metric)
             ax.set_xticks(np.arange(len(y)), labels[0])
             ax.set_xlabel(paths[0])
             ax.set_ylabel(metric)

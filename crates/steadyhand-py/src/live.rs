@@ -661,10 +661,6 @@ fn key_err(e: String) -> PyErr {
     )
 }
 
-/// The link of a Python node: UDP (`bind`, `peer`) or iceoryx2 (`service`), with what this
-/// node sends delayed by `delay` seconds in the user-space emulator, sealed with `keys` if
-/// given.
-#[allow(clippy::too_many_arguments)]
 /// A node's emulator options, as the command line's `--delay`, `--profile`, `--jitter`,
 /// `--loss` and `--seed` take them.
 struct Emulation {
@@ -702,6 +698,8 @@ impl Emulation {
     }
 }
 
+/// The link of a Python node: UDP (`bind`, `peer`) or iceoryx2 (`service`), with what this
+/// node sends through the user-space emulator of `emulation`, sealed with `keys` if given.
 fn link_spec(
     transport: &str,
     role: ShmRole,
@@ -877,7 +875,8 @@ macro_rules! with_host {
 #[pymethods]
 impl EnvironmentNode {
     /// A VE node for scenario data over `transport` ("udp": `bind`/`peer` addresses; "shm":
-    /// iceoryx2 `service` prefix), delaying what it sends by `delay` seconds.
+    /// iceoryx2 `service` prefix); what it sends goes through an emulator of a constant
+    /// `delay` (s) or the τ2 of scenario `profile`, uniform `jitter` (s), `loss` and `seed`.
     #[new]
     #[pyo3(signature = (scenario, compensator="mmsp", *, transport="udp", bind=None, peer=None,
                         service="steadyhand", delay=0.0, profile=None, jitter=0.0, loss=0.0,
