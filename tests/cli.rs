@@ -145,6 +145,22 @@ fn a_bad_scenario_file_is_one_line_naming_the_file_the_line_and_the_key() {
 }
 
 #[test]
+fn margins_of_a_scenario_without_a_wall_say_there_is_no_contact() {
+    let mut s = Scenario::preset("fig4").unwrap();
+    s.environment.walls.clear();
+    let path = tempdir().join("free-space.toml");
+    std::fs::write(&path, s.to_toml_string().unwrap()).unwrap();
+    let out = steadyhand(&["margins", path.to_str().unwrap()]);
+    assert!(!out.status.success());
+    let err = String::from_utf8(out.stderr).unwrap();
+    assert!(
+        err.contains("environment.walls: none: there is no contact to analyse"),
+        "stderr was {err}"
+    );
+    assert_eq!(err.lines().count(), 1, "{err}");
+}
+
+#[test]
 fn sim_warns_on_stderr_about_a_non_causal_delay_and_still_simulates_it() {
     let quiet = steadyhand(&["sim", "fig5-tau1", "--duration", "2", "--json"]);
     assert_eq!(String::from_utf8_lossy(&quiet.stderr), "", "a causal preset warns of nothing");
