@@ -60,9 +60,9 @@ def delay_steps(delay: float, dt: float) -> int:
 
 def simulate(
     scenario: Any, compensator: str, record: str | None = None
-) -> tuple[dict[str, NDArray[np.float64]], dict[str, bool | int | float], int, float]:
-    """Simulates scenario data; returns ``(columns, metrics, dof, dt)``. With ``record``, also
-    writes the trace to that MCAP file."""
+) -> tuple[dict[str, NDArray[np.float64]], dict[str, bool | int | float], int, float, list[str]]:
+    """Simulates scenario data; returns ``(columns, metrics, dof, dt, warnings)``. With
+    ``record``, also writes the trace to that MCAP file."""
 
 def simulate_shared(
     scenario: Any, compensators: Sequence[str], record: str | None = None

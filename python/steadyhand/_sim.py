@@ -166,12 +166,14 @@ class Trace:
         compensator: str,
         dof: int,
         dt: float,
+        warnings: Sequence[str] = (),
     ) -> None:
         self._columns = dict(columns)
         for name, arr in self._columns.items():
             setattr(self, name, arr)
         self.metrics = metrics
         self.scenario = scenario
+        self._warnings = list(warnings)
         self.compensator = compensator
         self.dof = dof
         self.dt = dt
@@ -186,7 +188,7 @@ class Trace:
         """What the simulated scenario does outside the paper's assumptions (its
         :attr:`Scenario.warnings`, e.g. a non-causal delay); empty for a run the paper's
         stability argument covers."""
-        return self.scenario.warnings
+        return list(self._warnings)
 
     def __len__(self) -> int:
         return self.steps
@@ -335,9 +337,11 @@ class SharedTrace(Trace):
         compensator: str,
         dof: int,
         dt: float,
+        warnings: Sequence[str] = (),
     ) -> None:
         # Deliberately not Trace.__init__: a shared run has no columns of its own.
         self._users = list(users)
+        self._warnings = list(warnings)
         self._columns = {}
         self.names = list(names)
         self.bodies = dict(bodies)
@@ -420,10 +424,10 @@ def _scenario_arg(scenario: Scenario | str) -> Scenario:
     return scenario
 
 
-def _warn_about(scenario: Scenario) -> None:
-    """Issues the scenario's warnings (valid, outside the paper's assumptions) as
+def _warn(found: Sequence[str]) -> None:
+    """Issues a run's warnings (valid, outside the paper's assumptions) as
     :class:`ScenarioWarning`, attributed to the caller of ``simulate``."""
-    for w in scenario.warnings:
+    for w in found:
         warnings.warn(w, ScenarioWarning, stacklevel=3)
 
 
@@ -446,12 +450,14 @@ def simulate(
     """
     scenario = _scenario_arg(scenario)
     compensator = _args.compensator("compensator", compensator)
-    _warn_about(scenario)
     if scenario.users or scenario.world is not None:
-        return _run_shared(scenario, compensator, record)
+        shared = _run_shared(scenario, compensator, record)
+        _warn(shared.warnings)
+        return shared
     path = None if record is None else os.fspath(record)
-    columns, metrics, dof, dt = _native.simulate(scenario._to_data(), compensator, path)
-    return Trace(columns, Metrics._from_dict(metrics), scenario.copy(), compensator, dof, dt)
+    columns, metrics, dof, dt, found = _native.simulate(scenario._to_data(), compensator, path)
+    _warn(found)
+    return Trace(columns, Metrics._from_dict(metrics), scenario.copy(), compensator, dof, dt, found)
 
 
 def simulate_shared(
@@ -477,8 +483,9 @@ def simulate_shared(
     scenario = _scenario_arg(scenario)
     if not isinstance(compensator, str):
         compensator = _args.compensators("compensator", compensator) or []
-    _warn_about(scenario)
-    return _run_shared(scenario, compensator, record)
+    shared = _run_shared(scenario, compensator, record)
+    _warn(shared.warnings)
+    return shared
 
 
 def _run_shared(
@@ -486,14 +493,18 @@ def _run_shared(
     compensator: str | Sequence[str],
     record: str | os.PathLike[str] | None,
 ) -> SharedTrace:
-    """:func:`simulate_shared` once the scenario's warnings were issued."""
+    """:func:`simulate_shared` without issuing its warnings (its callers do, so that they
+    point at the user's call)."""
     kinds = [compensator] if isinstance(compensator, str) else list(compensator)
     path = None if record is None else os.fspath(record)
     out = _native.simulate_shared(scenario._to_data(), kinds, path)
     dof, dt = out["dof"], out["dt"]
     names = out["names"]
     users = [
-        Trace(columns, Metrics._from_dict(metrics), scenario.copy(), kinds[min(i, len(kinds) - 1)], dof, dt)
+        Trace(
+            columns, Metrics._from_dict(metrics), scenario.copy(),
+            kinds[min(i, len(kinds) - 1)], dof, dt, out["warnings"],
+        )
         for i, (columns, metrics) in enumerate(out["users"])
     ]
     bodies = {
@@ -509,7 +520,7 @@ def _run_shared(
     target = None if out["target"] is None else TargetReport(**out["target"])
     label = compensator if isinstance(compensator, str) else ",".join(kinds)
     return SharedTrace(
-        users, names, bodies, energy, target, scenario.copy(), label, dof, dt
+        users, names, bodies, energy, target, scenario.copy(), label, dof, dt, out["warnings"]
     )
 
 
@@ -532,7 +543,9 @@ def read_mcap(path: str | os.PathLike[str]) -> Trace | Recording:
         return Recording(p, data)
     columns, metrics, dof, dt, compensator = data["trace"]
     scenario = Scenario.from_toml(data["session"].get("scenario", ""))
-    return Trace(columns, Metrics._from_dict(metrics), scenario, compensator, dof, dt)
+    return Trace(
+        columns, Metrics._from_dict(metrics), scenario, compensator, dof, dt, scenario.warnings
+    )
 
 
 # ---------------------------------------------------------------------------------------------

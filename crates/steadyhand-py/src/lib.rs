@@ -321,9 +321,9 @@ fn delay_steps(delay: f64, dt: f64) -> PyResult<u64> {
 
 /// Simulates scenario data with the compensator called `compensator`, with the GIL released.
 ///
-/// Returns `(columns, metrics, dof, dt)`: a dict of numpy float64 arrays, one per trace column
-/// (shape (steps,) for 1-DOF and for t/tau1/tau2, (steps, dof) otherwise), and a dict of the
-/// metrics. With `record`, the trace is also written to that MCAP file.
+/// Returns `(columns, metrics, dof, dt, warnings)`: a dict of numpy float64 arrays, one per
+/// trace column (shape (steps,) for 1-DOF and for t/tau1/tau2, (steps, dof) otherwise), a dict
+/// of the metrics, and the scenario's warnings ([`Scenario::warnings`]). With `record`, the trace is also written to that MCAP file.
 #[pyfunction]
 #[pyo3(signature = (scenario, compensator, record=None))]
 #[allow(clippy::type_complexity)]
@@ -332,7 +332,7 @@ fn simulate<'py>(
     scenario: &Bound<'py, PyAny>,
     compensator: &str,
     record: Option<std::path::PathBuf>,
-) -> PyResult<(Bound<'py, PyDict>, Bound<'py, PyDict>, usize, f64)> {
+) -> PyResult<(Bound<'py, PyDict>, Bound<'py, PyDict>, usize, f64, Vec<String>)> {
     guarded(|| simulate_impl(py, scenario, compensator, record.as_deref()))
 }
 
@@ -342,7 +342,7 @@ fn simulate_impl<'py>(
     scenario: &Bound<'py, PyAny>,
     compensator: &str,
     record: Option<&std::path::Path>,
-) -> PyResult<(Bound<'py, PyDict>, Bound<'py, PyDict>, usize, f64)> {
+) -> PyResult<(Bound<'py, PyDict>, Bound<'py, PyDict>, usize, f64, Vec<String>)> {
     let kind: CompensatorKind = compensator.parse().map_err(param_err)?;
     let scenario = scenario_from_py(scenario)?;
     check_trace_size(&scenario)?;
@@ -357,7 +357,7 @@ fn simulate_impl<'py>(
         py.detach(|| record::record_trace(path, &scenario, kind, &trace))?;
     }
     let (columns, metrics) = record::trace_to_py(py, &trace, &metrics)?;
-    Ok((columns, metrics, trace.dof, trace.dt))
+    Ok((columns, metrics, trace.dof, trace.dt, scenario.warnings()))
 }
 
 /// Simulates a shared scenario (every user in one world) with one compensator per user (or
@@ -444,6 +444,7 @@ fn simulate_shared<'py>(
         }
         out.set_item("dof", scenario.dof)?;
         out.set_item("dt", scenario.dt)?;
+        out.set_item("warnings", scenario.warnings())?;
         Ok(out)
     })
 }

@@ -86,6 +86,12 @@ pub(crate) fn trace_to_py<'py>(
     Ok((columns, out))
 }
 
+/// Log times (ns) as an int64 numpy array (numpy has no fast path for u64 → datetime maths;
+/// a log time past 2⁶³ ns, year 2262, saturates).
+fn log_times<'py>(py: Python<'py>, ns: &[u64]) -> Bound<'py, PyArray1<i64>> {
+    PyArray1::from_iter(py, ns.iter().map(|&t| i64::try_from(t).unwrap_or(i64::MAX)))
+}
+
 /// The columns of one JSON topic's table as numpy arrays. A field its topic declares as a
 /// vector ([`steadyhand_record::schema::FieldKind::Vector`]), flattened by the reader into
 /// `name_0, name_1, …`, comes back as one `(rows, dof)` array `name`; every other column as
@@ -168,23 +174,19 @@ pub fn read_recording<'py>(py: Python<'py>, path: PathBuf) -> PyResult<Bound<'py
         out.set_item("dropped", rec.dropped())?;
         let tables = PyDict::new(py);
         for (topic, table) in &rec.tables {
-            let log_time: Vec<i64> =
-                table.log_time.iter().map(|&t| i64::try_from(t).unwrap_or(i64::MAX)).collect();
             tables.set_item(
                 topic,
-                (PyArray1::from_vec(py, log_time), table_to_py(py, topic, table)?),
+                (log_times(py, &table.log_time), table_to_py(py, topic, table)?),
             )?;
         }
         out.set_item("tables", tables)?;
         let frames = PyDict::new(py);
         for (topic, f) in &rec.frames {
-            let log_time: Vec<i64> =
-                f.log_time.iter().map(|&t| i64::try_from(t).unwrap_or(i64::MAX)).collect();
             let list = PyList::empty(py);
             for (_, bytes) in f.iter() {
                 list.append(PyBytes::new(py, bytes))?;
             }
-            frames.set_item(topic, (PyArray1::from_vec(py, log_time), list))?;
+            frames.set_item(topic, (log_times(py, &f.log_time), list))?;
         }
         out.set_item("frames", frames)?;
         Ok(out)
