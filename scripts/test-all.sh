@@ -5,6 +5,14 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
+# CI's disk is small (a clean run once ran out of it): no incremental caches, which a
+# one-off build never reuses and which are as large as the build itself.
+export CARGO_INCREMENTAL=0
+target_dir="${CARGO_TARGET_DIR:-$PWD/target}"
+disk() {
+    echo "== disk after $1: $(du -sh "$target_dir" 2>/dev/null | cut -f1) in ${target_dir#"$PWD"/}, $(df -h --output=avail . | tail -1 | tr -d ' ') free"
+}
+
 echo "== cargo fmt --check"
 cargo fmt --all -- --check
 
@@ -17,16 +25,36 @@ echo "== cargo clippy without default features (what an embedding app compiles)"
 cargo clippy -p steadyhand --no-default-features --lib --locked -- -D warnings
 cargo clippy -p steadyhand-runtime --no-default-features --lib --locked -- -D warnings
 
+disk "clippy"
+
 echo "== cargo test (workspace)"
 cargo test --workspace --locked
+disk "cargo test"
 
 echo "== cargo doc (warnings are errors)"
 RUSTDOCFLAGS="-D warnings" cargo doc --workspace --no-deps --locked
+disk "cargo doc"
+
+# The CLI the Python tests compare against (python/tests/test_simulate.py runs `steadyhand
+# sim`): the one `cargo test` built for the integration tests (a separate `cargo build` would
+# resolve other features for shared dependencies and rebuild a gigabyte of them).
+cli="$target_dir/debug/steadyhand"
+test -x "$cli" || { echo "cargo test built no $cli" >&2; exit 1; }
+
+# On a small disk (CI's), the debug build's intermediates go once its tests have run: the
+# Python extension (release) and the fuzz targets are separate builds of their own.
+free_gb() { df -BG --output=avail . | tail -1 | tr -dc '0-9'; }
+if [ "$(free_gb)" -lt 8 ]; then
+    echo "== low on disk ($(free_gb) GB free): removing target/debug but the CLI, and target/doc"
+    keep="$(mktemp -d)"
+    cp "$cli" "$keep/"
+    rm -rf "$target_dir/debug" "$target_dir/doc"
+    mkdir -p "$target_dir/debug"
+    mv "$keep/steadyhand" "$cli"
+    rmdir "$keep"
+fi
 
 echo "== python bindings (fresh venv, pip install .[test], pytest)"
-# The CLI the Python tests compare against (tests/…/test_simulate.py runs `steadyhand sim`).
-cargo build --bin steadyhand --locked
-target_dir="${CARGO_TARGET_DIR:-$PWD/target}"
 # A fresh virtual environment each run, always at the same path (so cargo's cache of the
 # extension, which depends on the interpreter's path, stays valid between runs).
 venv="$PWD/.venv-test"
@@ -34,15 +62,18 @@ rm -rf "$venv"
 python3 -m venv "$venv"
 # pip builds the wheel with maturin (pyproject.toml's build-system) in release mode.
 PIP_DISABLE_PIP_VERSION_CHECK=1 "$venv/bin/python" -m pip install --quiet ".[test]"
-STEADYHAND_BIN="$target_dir/debug/steadyhand" "$venv/bin/python" -m pytest python/tests -q
-
-# What the builds so far take (CI once ran out of disk installing cargo-fuzz).
-echo "== disk: $(du -sh "$target_dir" | cut -f1) in ${target_dir#"$PWD"/}, $(df -h --output=avail . | tail -1 | tr -d ' ') free"
+STEADYHAND_BIN="$cli" "$venv/bin/python" -m pytest python/tests -q
+disk "python"
+if [ "$(free_gb)" -lt 8 ]; then
+    echo "== low on disk ($(free_gb) GB free): removing target/release (the extension's build)"
+    rm -rf "$target_dir/release"
+fi
 
 echo "== fuzzing (every target, short fixed budget)"
 # docs/FUZZING.md: installs cargo-fuzz into fuzz/target/tools if missing, builds the targets
 # in fuzz/target (never target/) and fuzzes each for 20 s; fails on any crash. 4.5 min on
 # 2 cores from a clean checkout (7 min under load), about half of it the install and build.
 bash scripts/fuzz.sh 20
+disk "fuzzing"
 
 echo "== all tests passed"

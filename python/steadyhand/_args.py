@@ -7,7 +7,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 from typing import Any
 
-from ._scenario import _integer, _is_real, _opt_real
+from ._scenario_base import _integer, _is_real, _opt_real
 
 
 def compensator(arg: str, v: object) -> str:

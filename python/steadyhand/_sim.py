@@ -24,10 +24,9 @@ from ._scenario import (
     FloatArray,
     Scenario,
     ScenarioWarning,
-    _data,
-    _delay,
-    _signal,
 )
+from ._scenario_base import _data
+from ._scenario_types import _delay_profile, _signal
 
 if TYPE_CHECKING:
     import matplotlib.axes
@@ -801,7 +800,7 @@ def _axis_value(path: str, v: Any) -> Any:
     last = path.replace("[", ".").split(".")[-1]
     parent = path.split(".")[0]
     if parent == "delays" and last in ("tau1", "tau2"):
-        return _delay(path, v)._to_data()
+        return _delay_profile(path, v)._to_data()
     if parent == "operator" and last in ("signal", "target"):
         return _signal(path, v)._to_data()
     if isinstance(v, np.generic):

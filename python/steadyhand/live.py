@@ -38,7 +38,8 @@ from typing import Any, Self
 
 from . import _native
 from ._native import DecodeError, Packet, decode_packet, encode_packet
-from ._scenario import CompensatorName, Scenario, _data
+from ._scenario import CompensatorName, Scenario
+from ._scenario_base import _data
 
 __all__ = [
     "LoopSummary",

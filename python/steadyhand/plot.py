@@ -26,6 +26,7 @@ from typing import TYPE_CHECKING, Any, Literal, cast
 import numpy as np
 
 from ._scenario import CompensatorName, Scenario
+from ._scenario_types import RigidWorld
 from ._sim import SharedTrace, Trace, simulate_shared
 
 if TYPE_CHECKING:
@@ -247,9 +248,10 @@ def shared(
         force.plot(
             t, np.abs(f), lw=1, label=f"{name} (round trip {rt * 1000:.0f} ms)", gid=f"force:{name}"
         )
-    target = (tr.scenario.world or {}).get("target")
-    if target:
-        top.plot(target["position"][0], target["position"][1], "x", ms=12, color="k", label="target")
+    world = tr.scenario.world
+    target = world.target if isinstance(world, RigidWorld) else None
+    if target is not None:
+        top.plot(target.position[0], target.position[1], "x", ms=12, color="k", label="target")
     top.set_xlabel("x (m)")
     top.set_ylabel("y (m)")
     top.set_title("top view")

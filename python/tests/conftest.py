@@ -26,7 +26,7 @@ def steadyhand_bin() -> Path:
     if not path.is_absolute():
         path = REPO / path
     if not path.is_file():
-        pytest.skip(
+        pytest.fail(
             f"the steadyhand binary is missing at {path} (build it with `cargo build --bin "
             "steadyhand` or point STEADYHAND_BIN at it)"
         )

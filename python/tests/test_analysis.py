@@ -95,7 +95,7 @@ def test_margins_map_of_figure_7() -> None:
 
 
 def test_plots() -> None:
-    plt = pytest.importorskip("matplotlib.pyplot")
+    import matplotlib.pyplot as plt
     s = sh.Scenario.preset("fig4")
     s.duration = 3.0
     c = sh.compare(s, ["none", "wave", "mmsp"])

@@ -100,7 +100,7 @@ def test_baselines_table_survives_python() -> None:
     s = sh.Scenario.preset("fig4")
     text = s.to_toml() + "\n[baselines.smith]\ndelay_estimate = 1.25\n"
     again = sh.Scenario.from_toml(text)
-    assert again.baselines is not None and again.baselines["smith"]["delay_estimate"] == 1.25
+    assert again.baselines is not None and again.baselines.smith.delay_estimate == 1.25
     assert "delay_estimate = 1.25" in again.to_toml()
 
 

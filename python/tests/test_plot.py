@@ -12,7 +12,7 @@ import pytest
 
 import steadyhand as sh
 
-matplotlib = pytest.importorskip("matplotlib")
+import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
@@ -187,5 +187,5 @@ def test_the_plot_functions_type_hints_resolve_at_run_time() -> None:
     assert typing.get_type_hints(sh.Comparison.plot)["return"] is Figure
     hints = typing.get_type_hints(sh.StabilityMap.plot)
     assert hints["return"] is Figure and hints["ax"] == Axes | None
-    pandas = pytest.importorskip("pandas")
+    import pandas
     assert typing.get_type_hints(sh.Trace.to_pandas)["return"] is pandas.DataFrame

@@ -12,7 +12,7 @@ import pytest
 
 import steadyhand as sh
 
-matplotlib = pytest.importorskip("matplotlib")
+import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
@@ -27,7 +27,7 @@ def _sweep() -> sh.SweepResult:
 
 
 def test_a_sweep_is_a_labelled_xarray_dataset() -> None:
-    xr = pytest.importorskip("xarray")
+    import xarray as xr
     r = _sweep()
     ds = r.to_xarray()
     assert isinstance(ds, xr.Dataset)
@@ -40,7 +40,7 @@ def test_a_sweep_is_a_labelled_xarray_dataset() -> None:
 
 
 def test_a_shared_sweep_has_a_user_dimension() -> None:
-    pytest.importorskip("xarray")
+    import xarray  # noqa: F401 (a test extra: fails loudly if missing)
     s = sh.Scenario.preset("shared-walls")
     s.duration = 0.5
     r = sh.sweep(s, progress=False, **{"users[0].alpha": [0.5, 1.0]})
@@ -113,7 +113,7 @@ def test_trace_to_csv_is_byte_for_byte_sims_csv(tmp_path: Path, steadyhand_bin: 
 
 
 def test_comparison_to_pandas_has_a_row_per_compensator() -> None:
-    pd = pytest.importorskip("pandas")
+    import pandas as pd
     s = sh.Scenario.preset("fig4")
     s.duration = 3.0
     c = sh.compare(s, ["none", "mmsp"])

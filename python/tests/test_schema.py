@@ -1,17 +1,29 @@
-"""The Python scenario classes hold exactly the fields of the scenario format, whose one
-definition is the Rust types (their JSON Schema, derived with schemars): a field added to,
-renamed in or removed from the Rust side fails here until the Python class follows."""
+"""The Python scenario classes are generated from the scenario format's one definition, the Rust
+types (their JSON Schema, derived with schemars), by python/tools/gen_scenario.py: the committed
+module must be what the generator makes of the installed extension's schema, so a field added
+to, renamed in or removed from the Rust side fails here until the module is regenerated."""
 
 from __future__ import annotations
 
+import importlib.util
 import inspect
 import json
+import subprocess
+import sys
+from pathlib import Path
+from types import ModuleType
 from typing import Any
 
+import jsonschema
+import numpy as np
 import pytest
 
 import steadyhand as sh
-from steadyhand import _scenario as scn
+from steadyhand import _scenario_types as types
+
+ROOT = Path(__file__).resolve().parents[2]
+GENERATOR = ROOT / "python" / "tools" / "gen_scenario.py"
+GENERATED = ROOT / "python" / "steadyhand" / "_scenario_types.py"
 
 
 def _schema() -> dict[str, Any]:
@@ -19,77 +31,150 @@ def _schema() -> dict[str, Any]:
     return schema
 
 
+def _generator() -> ModuleType:
+    spec = importlib.util.spec_from_file_location("gen_scenario", GENERATOR)
+    assert spec is not None and spec.loader is not None
+    module = importlib.util.module_from_spec(spec)
+    sys.modules["gen_scenario"] = module  # its dataclasses look themselves up there
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_the_committed_classes_are_what_the_generator_makes_of_the_rust_schema() -> None:
+    expected = _generator().render(_schema())
+    committed = GENERATED.read_text(encoding="utf-8")
+    assert committed == expected, (
+        "python/steadyhand/_scenario_types.py is out of date with the Rust types: run "
+        "`python python/tools/gen_scenario.py`"
+    )
+    # And the module in use is that file (not an older installed copy).
+    assert Path(types.__file__).read_text(encoding="utf-8") == expected
+
+
+def test_the_generator_command_checks_and_writes(tmp_path: Path) -> None:
+    schema_file = tmp_path / "schema.json"
+    schema_file.write_text(sh.scenario_schema_json(), encoding="utf-8")
+    check = subprocess.run(
+        [sys.executable, str(GENERATOR), "--check", "--schema", str(schema_file)],
+        capture_output=True, text=True, timeout=60,
+    )
+    assert check.returncode == 0, check.stderr
+    # A field the Rust side gains is a drift the check reports.
+    grown = _schema()
+    grown["$defs"]["MassDamperParams"]["properties"]["stiffness"] = {"type": "number"}
+    schema_file.write_text(json.dumps(grown), encoding="utf-8")
+    drift = subprocess.run(
+        [sys.executable, str(GENERATOR), "--check", "--schema", str(schema_file)],
+        capture_output=True, text=True, timeout=60,
+    )
+    assert drift.returncode == 1 and "out of date" in drift.stderr
+
+
+def test_a_field_added_to_the_schema_becomes_a_typed_coerced_property(tmp_path: Path) -> None:
+    grown = _schema()
+    grown["$defs"]["MassDamperParams"]["properties"]["stiffness"] = {
+        "description": "A spring to ground K (N/m).",
+        "type": "number",
+        "default": 0.0,
+    }
+    path = tmp_path / "grown_types.py"
+    code = _generator().render(grown).replace("from ._scenario_base", "from steadyhand._scenario_base")
+    path.write_text(code, encoding="utf-8")
+    spec = importlib.util.spec_from_file_location("grown_types", path)
+    assert spec is not None and spec.loader is not None
+    grown_types = importlib.util.module_from_spec(spec)
+    sys.modules["grown_types"] = grown_types
+    try:
+        spec.loader.exec_module(grown_types)
+    finally:
+        del sys.modules["grown_types"]
+    cls = grown_types.MassDamper
+    m = cls(0.2, 3.0)
+    assert m.stiffness == 0.0 and m.to_dict() == {"mass": 0.2, "friction": 3.0, "stiffness": 0.0}
+    m.stiffness = 50
+    assert m.stiffness == 50.0 and isinstance(m.stiffness, float)
+    with pytest.raises(TypeError, match="MassDamper.stiffness must be a number"):
+        m.stiffness = "stiff"
+    assert cls.stiffness.__doc__ == "A spring to ground K (N/m)."
+    assert inspect.signature(cls).parameters["stiffness"].default == 0.0
+
+
+def _classes() -> dict[str, type[Any]]:
+    return {
+        n: c
+        for n, c in vars(types).items()
+        if isinstance(c, type) and issubclass(c, types._Node) and c.__module__ == types.__name__
+    }
+
+
 def _resolve(schema: dict[str, Any], node: dict[str, Any]) -> dict[str, Any]:
     ref = node.get("$ref")
-    if ref is None:
-        return node
-    name = ref.removeprefix("#/$defs/")
-    return _resolve(schema, schema["$defs"][name])
+    return node if ref is None else _resolve(schema, schema["$defs"][ref.removeprefix("#/$defs/")])
 
 
-def _object(schema: dict[str, Any], name: str) -> dict[str, Any]:
-    return _resolve(schema, schema["$defs"][name]) if name != "Scenario" else schema
+def test_every_table_and_kind_of_the_schema_has_a_class_with_exactly_its_fields() -> None:
+    schema = _schema()
+    tables = [("Scenario", schema)] + list(schema["$defs"].items())
+    by_fields: dict[tuple[str | None, frozenset[str]], list[str]] = {}
+    for name, cls in _classes().items():
+        by_fields.setdefault((cls._KIND, frozenset(cls._fields())), []).append(name)
+    seen = 0
+    for name, table in tables:
+        variants = table.get("oneOf", [table])
+        for v in variants:
+            if v.get("type") != "object":
+                continue  # a string enum (Motion): a Literal, not a class
+            kind = v["properties"]["kind"]["const"] if "kind" in v.get("properties", {}) else None
+            fields = frozenset(v.get("properties", {})) - {"kind"}
+            assert (kind, fields) in by_fields, f"{name} kind {kind!r}: no class with {sorted(fields)}"
+            seen += 1
+    assert seen == len(_classes())  # and no class without a table
 
 
-def _variants(schema: dict[str, Any], name: str) -> dict[str, dict[str, Any]]:
-    """A tagged enum's variants by their `kind`."""
-    out = {}
-    for v in _object(schema, name)["oneOf"]:
-        out[v["properties"]["kind"]["const"]] = v
-    return out
+def test_python_constructors_need_no_more_than_the_format_requires() -> None:
+    schema = _schema()
+    for name, cls in _classes().items():
+        if name == "_ScenarioFields":
+            continue
+        params = list(inspect.signature(cls.__init__).parameters.values())[1:]
+        required = {p.name for p in params if p.default is inspect.Parameter.empty}
+        table = next(
+            v
+            for t in [schema, *schema["$defs"].values()]
+            for v in t.get("oneOf", [t])
+            if v.get("type") == "object"
+            and frozenset(v.get("properties", {})) - {"kind"} == frozenset(cls._fields())
+            and (cls._KIND is None or v["properties"].get("kind", {}).get("const") == cls._KIND)
+        )
+        assert required <= set(table.get("required", [])), name
 
 
-def _python_fields(cls: type[Any]) -> set[str]:
-    return set(cls._fields())
-
-
-def _python_required(cls: type[Any]) -> set[str]:
-    """The arguments a Python constructor cannot do without."""
-    params = list(inspect.signature(cls.__init__).parameters.values())[1:]
-    return {p.name for p in params if p.default is inspect.Parameter.empty}
-
-
-PLAIN = {
-    "MassDamperParams": scn.MassDamper,
-    "CouplingParams": scn.Coupling,
-    "ProbeParams": scn.Probe,
-    "WallParams": scn.Wall,
-    "EnvironmentConfig": scn.Environment,
-    "Delays": scn.Delays,
-    "UserConfig": scn.User,
-    "Scenario": scn.Scenario,
-}
-TAGGED = {
-    "DelayProfile": scn._DELAY_KINDS,
-    "Signal": scn._SIGNAL_KINDS,
-    "OperatorConfig": scn._OPERATOR_KINDS,
-}
-
-
-@pytest.mark.parametrize("rust", sorted(PLAIN))
-def test_a_plain_table_has_the_rust_types_fields(rust: str) -> None:
-    obj = _object(_schema(), rust)
-    cls = PLAIN[rust]
-    assert _python_fields(cls) == set(obj["properties"]), cls.__name__
-    # Python may default more than the file format does (an Environment's coupling), never
-    # demand what the format lets out.
-    assert _python_required(cls) <= set(obj.get("required", [])), f"{cls.__name__}: required"
-
-
-@pytest.mark.parametrize("rust", sorted(TAGGED))
-def test_a_tagged_table_has_the_rust_types_kinds_and_each_kinds_fields(rust: str) -> None:
-    variants = _variants(_schema(), rust)
-    kinds = TAGGED[rust]
-    assert set(kinds) == set(variants), f"{rust}: kinds"
-    for kind, cls in kinds.items():
-        schema_fields = set(variants[kind]["properties"]) - {"kind"}
-        assert _python_fields(cls) == schema_fields, f"{rust} kind {kind!r}"
-        assert _python_required(cls) <= set(variants[kind]["required"]), f"{rust} {kind!r}"
-        assert cls._KIND == kind
+def test_generated_classes_keep_the_ergonomics() -> None:
+    s = sh.Scenario.preset("fig4")
+    s.delays.tau1 = 0.5
+    assert s.delays.tau1 == sh.ConstantDelay(0.5)
+    s.delays.tau2 = np.full(s.steps, 0.25)
+    assert isinstance(s.delays.tau2, sh.PerStepDelay) and s.delays.tau2.dt is None
+    s.set_force(np.ones(s.steps))
+    assert isinstance(s.operator, sh.ForceOperator)
+    assert isinstance(s.operator.signal, sh.SampledSignal)
+    s.environment = {"coupling": {"stiffness": 500.0, "damping": 5.0}, "probe": {"mass": 0.02, "damping": 0.5}}
+    assert s.environment.coupling == sh.Coupling(500.0, 5.0) and s.environment.walls == []
+    # Optional tables are classes too, built from dicts and defaulted field by field.
+    s.baselines = {"smith": {"delay_estimate": 1.25}}
+    assert isinstance(s.baselines, sh.Baselines) and s.baselines.smith.delay_estimate == 1.25
+    assert s.baselines.tdpa.max_power == 100.0
+    push = sh.Scenario.preset("shared-push")
+    assert isinstance(push.world, sh.RigidWorld)
+    assert push.world.solver.iterations == 8 and push.world.bodies[0].shape.kind == "ground"
+    with pytest.raises(sh.Error, match=r"Body.motion must be one of 'static', 'dynamic'"):
+        push.world.bodies[0].motion = "floating"  # type: ignore[assignment]
+    with pytest.raises(sh.Error, match="unknown shape kind 'cone'"):
+        push.world.bodies[0].shape = {"kind": "cone"}
+    assert sh.Scenario.from_toml(push.to_toml()) == push
 
 
 def test_the_schema_is_public_and_validates_every_preset() -> None:
-    jsonschema = pytest.importorskip("jsonschema")
     schema = sh.Scenario.json_schema()
     assert schema == _schema() and schema["title"] == "Scenario"
     validator = jsonschema.Draft202012Validator(schema)

@@ -102,9 +102,8 @@ def test_bad_users_and_worlds_are_one_line_errors_naming_the_field() -> None:
     with pytest.raises(sh.Error, match=r"users\[1\]\.index: user 1 is already users\[0\]"):
         s.validate()
     s = _two_users_on_fig4()
-    s.world = {"kind": "jelly"}
-    with pytest.raises(sh.Error, match="unknown variant `jelly`"):
-        s.validate()
+    with pytest.raises(sh.Error, match=r"^Scenario\.world\.kind: unknown world kind 'jelly'"):
+        s.world = {"kind": "jelly"}
     s = _two_users_on_fig4()
     s.world = {"kind": "rigid", "probe": {"radius": 0.01}}
     with pytest.raises(sh.Error, match="a rigid world needs 3-DOF users"):
@@ -119,7 +118,7 @@ def test_the_presets_round_trip_with_their_users_and_worlds() -> None:
         assert len(s.users) >= 2, name
         assert sh.Scenario.from_toml(s.to_toml()) == s
     push = sh.Scenario.preset("shared-push")
-    assert push.world is not None and push.world["kind"] == "rigid"
+    assert push.world is not None and push.world.kind == "rigid"
     assert push.users[0].origin is not None and len(push.users[0].origin) == 3
 
 

@@ -86,7 +86,7 @@ def test_n_dof_shapes() -> None:
 
 
 def test_to_pandas_has_the_csv_columns() -> None:
-    pd = pytest.importorskip("pandas")
+    import pandas as pd
     df = sh.simulate(three_dof(1.0)).to_pandas()
     assert isinstance(df, pd.DataFrame)
     assert list(df.columns[:4]) == ["t", "f_h_0", "f_h_1", "f_h_2"]

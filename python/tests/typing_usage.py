@@ -59,6 +59,19 @@ steps: int = sh.delay_steps(1.0, 0.001)
 warnings_of_run: list[str] = trace.warnings
 causal: bool = sh.SinusoidDelay(0.5, 0.1, 10.0).is_causal()
 
+# The generated classes of the optional tables and the shared world are typed too.
+push = sh.Scenario.preset("shared-push")
+assert_type(push.world, sh.World | None)
+if isinstance(push.world, sh.RigidWorld):
+    body = push.world.bodies[0]
+    assert_type(body, sh.Body)
+    assert_type(body.motion, sh.Motion)
+    assert_type(body.shape.kind, sh.ShapeKind)
+    assert_type(push.world.solver.iterations, int)
+push.baselines = sh.Baselines(smith={"delay_estimate": 0.2})
+assert push.baselines is not None
+assert_type(push.baselines.smith.delay_estimate, float | None)
+
 
 def live_forces(path: str) -> NDArray[np.float64]:
     back = sh.read_mcap(path)

@@ -44,6 +44,9 @@ pub enum DelayProfile {
         /// Spacing of the samples in seconds (normally the simulation step).
         dt: f64,
         /// Delays in seconds.
+        // Tells generated bindings (python/tools/gen_scenario.py) that this is one value per
+        // step, an array, not a vector with one component per DOF.
+        #[cfg_attr(feature = "schema", schemars(extend("x-per-step" = true)))]
         values: Vec<f64>,
     },
 }

@@ -29,8 +29,8 @@ use crate::error::{ParamError, non_negative, positive};
 /// An N-vector of f64: positions, velocities or forces of an N-DOF device.
 pub type Vector<const N: usize> = SVector<f64, N>;
 
-/// Apparent mass and viscous friction of a linear device model (isotropic: the same on every
-/// axis).
+/// Apparent mass and viscous friction of a linear device model `M ẍ + B ẋ = u` (isotropic: the
+/// same on every axis); a scenario's real device (plant) and the compensator's model M̂, B̂.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 #[serde(deny_unknown_fields)]

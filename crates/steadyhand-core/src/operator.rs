@@ -56,6 +56,9 @@ pub enum Signal {
         /// Spacing (s), normally the simulation step.
         dt: f64,
         /// The samples.
+        // Tells generated bindings (python/tools/gen_scenario.py) that this is one value per
+        // step, an array, not a vector with one component per DOF.
+        #[cfg_attr(feature = "schema", schemars(extend("x-per-step" = true)))]
         values: Vec<f64>,
     },
 }
@@ -161,7 +164,8 @@ pub enum OperatorConfig {
         #[serde(default, skip_serializing_if = "Option::is_none")]
         direction: Option<Vec<f64>>,
     },
-    /// An impedance hand pulling toward `x_d(t) = origin + target(t) · direction`.
+    /// An impedance hand pulling toward `x_d(t) = origin + target(t) · direction` through a
+    /// spring-damper: `F_h = K_h (x_d − x_m) + B_h (ẋ_d − ẋ_m)`.
     Impedance {
         /// K_h (N/m), ≥ 0.
         stiffness: f64,
