@@ -42,7 +42,7 @@ from ._scenario import (
     ScenarioWarning,
     VectorLike,
 )
-from ._analysis import Comparison, StabilityMap, compare, margins
+from ._analysis import Comparison, Judgement, StabilityMap, Verdict, compare, margins
 from ._sim import (
     BodyTrack,
     Metrics,
@@ -107,7 +107,9 @@ def delay_steps(delay: float, dt: float) -> int:
 __all__ = [
     "COLUMNS",
     "Comparison",
+    "Judgement",
     "StabilityMap",
+    "Verdict",
     "compare",
     "margins",
     "DecodeError",

@@ -15,7 +15,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any, cast
+from typing import TYPE_CHECKING, Any, Literal, TypeAlias, cast
 
 import numpy as np
 from numpy.typing import NDArray
@@ -34,7 +34,7 @@ else:
     matplotlib = OptionalModule("matplotlib")
     pandas = OptionalModule("pandas")
 
-__all__ = ["Comparison", "StabilityMap", "compare", "margins"]
+__all__ = ["Comparison", "Judgement", "StabilityMap", "Verdict", "compare", "margins"]
 
 COMPARE_METRICS: tuple[str, ...] = (
     "force_ratio",
@@ -71,6 +71,27 @@ def _scenario_data(scenario: Scenario | str) -> tuple[Any, str]:
     return s._to_data(), s.name
 
 
+Verdict: TypeAlias = Literal["stable", "limit-cycle", "divergent"]
+"""A run's verdict against its zero-delay reference (:class:`Judgement`)."""
+
+
+@dataclass(frozen=True)
+class Judgement:
+    """A run judged against the scenario's zero-delay reference (the same scenario with
+    τ1 = τ2 = 0 and no compensation): ``divergent`` when its peak force or position is far
+    beyond the reference's, ``limit-cycle`` when its contact force oscillates where the
+    reference's does not (``chatter``, the RMS of the high-passed ``F_e − F_e,ref(t − τ1)``
+    over contact steps, in N), ``stable`` otherwise. An impedance hand cannot fool it the way it
+    fools ``bounded``, whose ratio divides by the operator's own force."""
+
+    verdict: Verdict
+    chatter: float
+    force_multiple: float
+    """Peak ‖F_e‖ divided by the reference's."""
+    reference_contact_force_rms: float
+    """The reference's RMS contact force (N): what the chatter is compared with."""
+
+
 @dataclass(frozen=True)
 class Comparison:
     """The metrics of one scenario under several compensators."""
@@ -82,6 +103,8 @@ class Comparison:
     table: str
     """What ``steadyhand compare`` prints: a title line (scenario, duration, the Smith
     predictor's delay estimate), then the table (header, units, one line per compensator)."""
+    judgements: dict[str, Judgement]
+    """Compensator name → its :class:`Judgement` against the zero-delay reference."""
 
     @property
     def compensators(self) -> list[str]:
@@ -94,22 +117,30 @@ class Comparison:
     def to_pandas(self) -> pandas.DataFrame:
         """One row per compensator (the index, in the order asked for), one column per metric.
         Needs pandas."""
-        rows = [self.metrics[n].as_dict() for n in self.compensators]
+        rows = [
+            {"verdict": self.judgements[n].verdict, "chatter": self.judgements[n].chatter}
+            | self.metrics[n].as_dict()
+            for n in self.compensators
+        ]
         return pandas.DataFrame(rows, index=pandas.Index(self.compensators, name="compensator"))
 
     def _repr_html_(self) -> str:
-        """A notebook's view: the title line and the table of :data:`COMPARE_METRICS` (plus
-        bounded), unbounded rows in red."""
+        """A notebook's view: the title line and the table of the verdict, chatter and
+        :data:`COMPARE_METRICS` (plus bounded); divergent rows in red, limit cycles in
+        orange."""
         import html
 
         title, *_ = self.table.splitlines()
         names = ("bounded", *COMPARE_METRICS)
         header = "".join(f"<th>{html.escape(_LABELS.get(n, n))}</th>" for n in names)
+        header = f"<th>verdict</th><th>chatter (N)</th>{header}"
+        colours = {"divergent": ' style="color:#c00"', "limit-cycle": ' style="color:#c60"'}
         body = []
         for comp in self.compensators:
             m = self.metrics[comp].as_dict()
-            style = "" if m["bounded"] else ' style="color:#c00"'
-            cells = "".join(
+            j = self.judgements[comp]
+            style = colours.get(j.verdict, "")
+            cells = f"<td>{j.verdict}</td><td>{j.chatter:.4g}</td>" + "".join(
                 f"<td>{'yes' if m[n] else 'no'}</td>" if isinstance(m[n], bool)
                 else f"<td>{float(m[n]):.4g}</td>"
                 for n in names
@@ -175,8 +206,17 @@ def compare(
     )
     return Comparison(
         scenario=name,
-        metrics={n: Metrics._from_dict(m) for n, m in rows},
+        metrics={n: Metrics._from_dict(m) for n, m, _ in rows},
         table=table,
+        judgements={
+            n: Judgement(
+                verdict=cast(Verdict, j["verdict"]),
+                chatter=float(j["chatter"]),
+                force_multiple=float(j["force_multiple"]),
+                reference_contact_force_rms=float(j["reference_contact_force_rms"]),
+            )
+            for n, _, j in rows
+        },
     )
 
 

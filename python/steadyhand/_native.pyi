@@ -105,8 +105,9 @@ class Sweep:
 
 def compare(
     scenario: Any, compensators: Sequence[str] | None = None, delay_estimate: float | None = None
-) -> tuple[list[tuple[str, dict[str, bool | int | float]]], str]:
-    """Simulates scenario data once per compensator; returns ``(rows, table)``."""
+) -> tuple[list[tuple[str, dict[str, bool | int | float], dict[str, str | float]]], str]:
+    """Simulates scenario data once per compensator; returns ``(rows, table)``, each row
+    ``(name, metrics, judgement)``."""
 
 def stability_map(
     scenario: Any,

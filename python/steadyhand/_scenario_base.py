@@ -127,15 +127,17 @@ def _tagged(label: str, kinds: Mapping[str, type[Any]], data: Mapping[str, Any],
     return _from_mapping(label, cls, data)
 
 
-def _node_coercer(cls: type[Any]) -> Callable[[str, object], Any]:
-    """The field coercion for a field holding a ``cls``: a ``cls`` as is, or a mapping of its
-    fields."""
+def _node_coercer(cls: type[Any], *also: type[Any]) -> Callable[[str, object], Any]:
+    """The field coercion for a field holding a ``cls``: a ``cls`` as is, a mapping of its
+    fields, or an instance of one of ``also`` (converted through its fields)."""
 
     def coerce(label: str, v: object) -> Any:
         if isinstance(v, cls):
             return v
         if isinstance(v, Mapping):
             return _from_mapping(label, cls, v)
+        if also and isinstance(v, also):
+            return _from_mapping(label, cls, v._to_data())
         article = "an" if cls.__name__[0] in "AEIO" else "a"  # a User, an Environment
         raise TypeError(f"{label} must be {article} {cls.__name__} (got {type(v).__name__})")
 
@@ -198,6 +200,8 @@ class _Node:
     coerces the value (type checks only: the Rust core validates the values) and stores it in
     ``_values``; plus data conversion, equality and a short repr."""
 
+    _TABLE: ClassVar[str] = ""
+    """The Rust type (the schema's table) the class was generated from."""
     _KIND: ClassVar[str | None] = None
     _FIELDS: ClassVar[tuple[str, ...]] = ()
     _values: dict[str, Any]

@@ -51,8 +51,10 @@ __all__ = [
     "Environment",
     "ForceOperator",
     "GroundShape",
+    "Hand",
     "ImpedanceOperator",
     "MassDamper",
+    "Model",
     "Motion",
     "Operator",
     "OperatorKind",
@@ -87,6 +89,7 @@ class MassDamper(_Node):
     """Apparent mass and viscous friction of a linear device model ``M ẍ + B ẋ = u`` (isotropic: the
     same on every axis); a scenario's real device (plant) and the compensator's model M̂, B̂."""
 
+    _TABLE = "MassDamperParams"
     _FIELDS = ("mass", "friction")
 
     def __init__(
@@ -116,9 +119,90 @@ class MassDamper(_Node):
         self._values["friction"] = _real(self._label("friction"), value)
 
 
+class Model(_Node):
+    """The compensator's model in a scenario (the ``[model]`` table): M̂, B̂ and, optionally, the
+    estimate of the operator's hand (``[model.hand]``) that makes MMSP operator-aware."""
+
+    _TABLE = "ModelParams"
+    _FIELDS = ("mass", "friction", "hand")
+
+    def __init__(
+        self,
+        mass: float,
+        friction: float,
+        hand: Hand | Mapping[str, Any] | None = None,
+    ) -> None:
+        self.mass = mass
+        self.friction = friction
+        self.hand = hand
+
+    @property
+    def mass(self) -> float:
+        """Apparent mass M̂ (kg), > 0."""
+        return self._values["mass"]  # type: ignore[no-any-return]
+
+    @mass.setter
+    def mass(self, value: float) -> None:
+        self._values["mass"] = _real(self._label("mass"), value)
+
+    @property
+    def friction(self) -> float:
+        """Viscous friction B̂ (N·s/m), ≥ 0."""
+        return self._values["friction"]  # type: ignore[no-any-return]
+
+    @friction.setter
+    def friction(self, value: float) -> None:
+        self._values["friction"] = _real(self._label("friction"), value)
+
+    @property
+    def hand(self) -> Hand | None:
+        """The operator's hand as MMSP models it: K̂_h, B̂_h (absent: plain MMSP, a pure force
+        operator)."""
+        return self._values.get("hand")
+
+    @hand.setter
+    def hand(self, value: Hand | Mapping[str, Any] | None) -> None:
+        self._values["hand"] = _optional(_hand)(self._label("hand"), value)
+
+
+class Hand(_Node):
+    """A fixed estimate of the operator's hand impedance: stiffness K̂_h (N/m) and damping B̂_h
+    (N·s/m), both ≥ 0. Zero for both is plain MMSP."""
+
+    _TABLE = "HandParams"
+    _FIELDS = ("stiffness", "damping")
+
+    def __init__(
+        self,
+        stiffness: float = 0.0,
+        damping: float = 0.0,
+    ) -> None:
+        self.stiffness = stiffness
+        self.damping = damping
+
+    @property
+    def stiffness(self) -> float:
+        """K̂_h (N/m), ≥ 0."""
+        return self._values["stiffness"]  # type: ignore[no-any-return]
+
+    @stiffness.setter
+    def stiffness(self, value: float) -> None:
+        self._values["stiffness"] = _real(self._label("stiffness"), value)
+
+    @property
+    def damping(self) -> float:
+        """B̂_h (N·s/m), ≥ 0."""
+        return self._values["damping"]  # type: ignore[no-any-return]
+
+    @damping.setter
+    def damping(self, value: float) -> None:
+        self._values["damping"] = _real(self._label("damping"), value)
+
+
 class ForceOperator(_Node):
     """A pure force input: ``F_h(t) = signal(t) · direction`` (paper eq. 3)."""
 
+    _TABLE = "OperatorConfig"
     _KIND = "force"
     _FIELDS = ("signal", "direction")
 
@@ -158,6 +242,7 @@ class ImpedanceOperator(_Node):
     """An impedance hand pulling toward ``x_d(t) = origin + target(t) · direction`` through a
     spring-damper: ``F_h = K_h (x_d − x_m) + B_h (ẋ_d − ẋ_m)``."""
 
+    _TABLE = "OperatorConfig"
     _KIND = "impedance"
     _FIELDS = ("stiffness", "damping", "target", "direction", "origin")
 
@@ -229,6 +314,7 @@ class ImpedanceOperator(_Node):
 class ConstantSignal(_Node):
     """``value`` for all t."""
 
+    _TABLE = "Signal"
     _KIND = "constant"
     _FIELDS = ("value",)
 
@@ -256,6 +342,7 @@ class ConstantSignal(_Node):
 class SinusoidSignal(_Node):
     """``offset + amplitude · sin(2π·frequency·t + phase)``."""
 
+    _TABLE = "Signal"
     _KIND = "sinusoid"
     _FIELDS = ("amplitude", "frequency", "phase", "offset")
 
@@ -316,6 +403,7 @@ class SinusoidSignal(_Node):
 class StepSignal(_Node):
     """0 before ``at`` seconds, ``amplitude`` from then on."""
 
+    _TABLE = "Signal"
     _KIND = "step"
     _FIELDS = ("amplitude", "at")
 
@@ -354,6 +442,7 @@ class StepSignal(_Node):
 class RampSignal(_Node):
     """0 before ``start``, then rising with ``slope`` per second for ``duration`` seconds, then held."""
 
+    _TABLE = "Signal"
     _KIND = "ramp"
     _FIELDS = ("slope", "start", "duration")
 
@@ -403,6 +492,7 @@ class RampSignal(_Node):
 class SampledSignal(_Node):
     """One value per step of ``dt`` seconds (zero-order hold); the last value holds afterwards."""
 
+    _TABLE = "Signal"
     _KIND = "sampled"
     _FIELDS = ("values", "dt")
 
@@ -447,6 +537,7 @@ class Environment(_Node):
     Python's defaults are the presets' coupling (K_c = 1000 N/m, B_c = 10 N·s/m) and probe (m_e
     = 0.02 kg, b_e = 0.5 N·s/m), in free space."""
 
+    _TABLE = "EnvironmentConfig"
     _FIELDS = ("coupling", "probe", "walls")
 
     def __init__(
@@ -493,6 +584,7 @@ class Coupling(_Node):
     Adams & Hannaford's condition ``B_c ≥ K_c·dt/2`` (for the discrete coupling to be passive
     with a zero-order-hold device) is worth keeping; it is documented, not enforced."""
 
+    _TABLE = "CouplingParams"
     _FIELDS = ("stiffness", "damping")
 
     def __init__(
@@ -525,6 +617,7 @@ class Coupling(_Node):
 class Probe(_Node):
     """The probe: a small mass with viscous damping to ground."""
 
+    _TABLE = "ProbeParams"
     _FIELDS = ("mass", "damping")
 
     def __init__(
@@ -557,6 +650,7 @@ class Probe(_Node):
 class Wall(_Node):
     """One unilateral wall (a half-space)."""
 
+    _TABLE = "WallParams"
     _FIELDS = ("position", "normal", "stiffness", "damping")
 
     def __init__(
@@ -614,6 +708,7 @@ class Delays(_Node):
     Each accepts a delay profile, a number of seconds (:class:`ConstantDelay`) or an array with
     one delay per step (:class:`PerStepDelay`)."""
 
+    _TABLE = "Delays"
     _FIELDS = ("tau1", "tau2")
 
     def __init__(
@@ -646,6 +741,7 @@ class Delays(_Node):
 class ConstantDelay(_Delay):
     """τ(t) = ``delay`` for all t."""
 
+    _TABLE = "DelayProfile"
     _KIND = "constant"
     _FIELDS = ("delay",)
 
@@ -674,6 +770,7 @@ class PiecewiseLinearDelay(_Delay):
     """Linear interpolation between ``(time, delay)`` knots; held constant before the first
     knot and after the last one. Times must be strictly increasing."""
 
+    _TABLE = "DelayProfile"
     _KIND = "piecewise-linear"
     _FIELDS = ("points",)
 
@@ -701,6 +798,7 @@ class PiecewiseLinearDelay(_Delay):
 class SinusoidDelay(_Delay):
     """τ(t) = ``mean + amplitude · sin(2π t / period + phase)``."""
 
+    _TABLE = "DelayProfile"
     _KIND = "sinusoid"
     _FIELDS = ("mean", "amplitude", "period", "phase")
 
@@ -762,6 +860,7 @@ class PerStepDelay(_Delay):
     """One delay per step of length ``dt``: ``values[k]`` applies to samples sent in
     ``[k·dt, (k+1)·dt)``; the last value holds after the end of the array."""
 
+    _TABLE = "DelayProfile"
     _KIND = "per-step"
     _FIELDS = ("values", "dt")
 
@@ -804,6 +903,7 @@ class Baselines(_Node):
     """Settings of the baseline compensators the paper compares MMSP with. A scenario carries them
     in its optional ``[baselines]`` table; every field has a default."""
 
+    _TABLE = "BaselineParams"
     _FIELDS = ("smith", "wave", "tdpa")
 
     def __init__(
@@ -847,6 +947,7 @@ class Baselines(_Node):
 class SmithParams(_Node):
     """Settings of the classic Smith predictor."""
 
+    _TABLE = "SmithParams"
     _FIELDS = ("delay_estimate",)
 
     def __init__(
@@ -870,6 +971,7 @@ class SmithParams(_Node):
 class WaveParams(_Node):
     """Settings of the wave-variable scheme."""
 
+    _TABLE = "WaveParams"
     _FIELDS = ("impedance", "drift_gain", "filter_cutoff")
 
     def __init__(
@@ -917,6 +1019,7 @@ class WaveParams(_Node):
 class TdpaParams(_Node):
     """Settings of the TDPA passivity controllers."""
 
+    _TABLE = "TdpaParams"
     _FIELDS = ("max_damping", "min_velocity", "max_admittance", "min_force", "max_power")
 
     def __init__(
@@ -992,6 +1095,7 @@ class TdpaParams(_Node):
 class User(_Node):
     """One user of a shared scenario; every field but ``origin`` defaults to the scenario's own."""
 
+    _TABLE = "UserConfig"
     _FIELDS = ("index", "name", "dof", "alpha", "device", "model", "operator", "delays", "origin")
 
     def __init__(
@@ -1001,7 +1105,7 @@ class User(_Node):
         dof: int | None = None,
         alpha: float | None = None,
         device: MassDamper | Mapping[str, Any] | None = None,
-        model: MassDamper | Mapping[str, Any] | None = None,
+        model: Model | MassDamper | Mapping[str, Any] | None = None,
         operator: Operator | Mapping[str, Any] | None = None,
         delays: Delays | Mapping[str, Any] | None = None,
         origin: VectorLike | None = None,
@@ -1062,13 +1166,13 @@ class User(_Node):
         self._values["device"] = _optional(_mass_damper)(self._label("device"), value)
 
     @property
-    def model(self) -> MassDamper | None:
+    def model(self) -> Model | None:
         """This user's model: M̂, B̂."""
         return self._values.get("model")
 
     @model.setter
-    def model(self, value: MassDamper | Mapping[str, Any] | None) -> None:
-        self._values["model"] = _optional(_mass_damper)(self._label("model"), value)
+    def model(self, value: Model | MassDamper | Mapping[str, Any] | None) -> None:
+        self._values["model"] = _optional(_model)(self._label("model"), value)
 
     @property
     def operator(self) -> Operator | None:
@@ -1103,6 +1207,7 @@ class ProbesWorld(_Node):
     """One probe per user among the half-space walls of ``[environment]``
     (``ProbeWorld``); the probes do not touch each other."""
 
+    _TABLE = "WorldConfig"
     _KIND = "probes"
     _FIELDS = ()
 
@@ -1119,6 +1224,7 @@ class RigidWorld(_Node):
     """A rigid-body world (the ``steadyhand-world`` crate): bodies, a ground, gravity, and one
     ball probe per user, all of which touch each other. 3-DOF users only."""
 
+    _TABLE = "WorldConfig"
     _KIND = "rigid"
     _FIELDS = ("probe", "gravity", "bodies", "solver", "target")
 
@@ -1192,6 +1298,7 @@ class RigidWorld(_Node):
 class BallProbe(_Node):
     """Each user's probe in a rigid world."""
 
+    _TABLE = "BallProbeParams"
     _FIELDS = ("radius",)
 
     def __init__(
@@ -1213,6 +1320,7 @@ class BallProbe(_Node):
 class Body(_Node):
     """One body of a rigid world."""
 
+    _TABLE = "BodyConfig"
     _FIELDS = ("name", "shape", "motion", "mass", "friction", "restitution", "position", "rotation")
 
     def __init__(
@@ -1311,6 +1419,7 @@ class Body(_Node):
 class BoxShape(_Node):
     """A box with these half extents (m) along its x, y, z."""
 
+    _TABLE = "ShapeConfig"
     _KIND = "box"
     _FIELDS = ("half_extents",)
 
@@ -1338,6 +1447,7 @@ class BoxShape(_Node):
 class BallShape(_Node):
     """A ball."""
 
+    _TABLE = "ShapeConfig"
     _KIND = "ball"
     _FIELDS = ("radius",)
 
@@ -1365,6 +1475,7 @@ class BallShape(_Node):
 class CylinderShape(_Node):
     """A cylinder along the body's z axis."""
 
+    _TABLE = "ShapeConfig"
     _KIND = "cylinder"
     _FIELDS = ("radius", "half_height")
 
@@ -1404,6 +1515,7 @@ class GroundShape(_Node):
     """The ground: the half-space below the horizontal plane through the body's position
     (z up). Static only."""
 
+    _TABLE = "ShapeConfig"
     _KIND = "ground"
     _FIELDS = ()
 
@@ -1422,6 +1534,7 @@ class Solver(_Node):
     a 1 cm box nor buzzes on it at dt = 1 ms, sinking 1 mm under 50 N (see the
     ``steadyhand-world`` crate's documentation for the measurements behind them)."""
 
+    _TABLE = "SolverParams"
     _FIELDS = ("iterations", "ccd", "contact_frequency", "contact_damping_ratio")
 
     def __init__(
@@ -1476,6 +1589,7 @@ class Solver(_Node):
 class Target(_Node):
     """Where a body should be brought."""
 
+    _TABLE = "TargetConfig"
     _FIELDS = ("body", "position", "tolerance")
 
     def __init__(
@@ -1520,6 +1634,7 @@ class Target(_Node):
 class _ScenarioFields(_Node):
     """One experiment: device, model, operator, VE and delays."""
 
+    _TABLE = "Scenario"
     _FIELDS = ("name", "duration", "device", "model", "operator", "environment", "delays", "description", "dt", "dof", "alpha", "baselines", "users", "world")
 
     @property
@@ -1550,13 +1665,14 @@ class _ScenarioFields(_Node):
         self._values["device"] = _mass_damper(self._label("device"), value)
 
     @property
-    def model(self) -> MassDamper:
-        """The compensator's model of it: M̂, B̂."""
+    def model(self) -> Model:
+        """The compensator's model of it: M̂, B̂, and optionally the operator's hand K̂_h, B̂_h
+        (``[model.hand]``: operator-aware MMSP, ``hand``)."""
         return self._values["model"]  # type: ignore[no-any-return]
 
     @model.setter
-    def model(self, value: MassDamper | Mapping[str, Any]) -> None:
-        self._values["model"] = _mass_damper(self._label("model"), value)
+    def model(self, value: Model | MassDamper | Mapping[str, Any]) -> None:
+        self._values["model"] = _model(self._label("model"), value)
 
     @property
     def operator(self) -> Operator:
@@ -1651,6 +1767,12 @@ class _ScenarioFields(_Node):
 
 
 _mass_damper = _node_coercer(MassDamper)
+
+
+_model = _node_coercer(Model, MassDamper)
+
+
+_hand = _node_coercer(Hand)
 
 
 Operator: TypeAlias = Union[ForceOperator, ImpedanceOperator]

@@ -33,9 +33,25 @@ def test_compare_on_fig4_shows_the_papers_claims() -> None:
     # the Smith estimate (τ1(0) + τ2(0) = 1.5 s), header, units, one line per compensator.
     lines = c.table.splitlines()
     assert lines[0] == "scenario fig4 · 20 s · smith delay estimate 1.5 s"
-    assert lines[1].split()[:3] == ["compensator", "bounded", "F_e/F_h"]
+    assert lines[1].split()[:4] == ["compensator", "verdict", "chatter", "bounded"]
     assert len(lines) == 3 + 5 and lines[7].startswith("mmsp")
     assert str(c) == c.table
+    # Judged against the undelayed fig4 as well: none diverges, every scheme holds.
+    assert c.judgements["none"].verdict == "divergent"
+    assert all(c.judgements[n].verdict == "stable" for n in ("smith", "wave", "tdpa", "mmsp"))
+
+
+def test_compare_on_a_hand_tells_limit_cycle_from_stable_and_adds_the_aware_row() -> None:
+    c = sh.compare("hand-contact")
+    assert c.compensators == ["none", "smith", "wave", "tdpa", "mmsp", "mmsp-aware"]
+    verdicts = {n: j.verdict for n, j in c.judgements.items()}
+    assert verdicts["none"] == "divergent" and c.metrics["none"].bounded  # bounded is fooled
+    assert verdicts["mmsp"] == "limit-cycle" and verdicts["mmsp-aware"] == "stable"
+    assert c.judgements["mmsp"].chatter > 1.0 > 100 * c.judgements["mmsp-aware"].chatter
+    frame = c.to_pandas()
+    assert list(frame.columns[:2]) == ["verdict", "chatter"]
+    assert frame.loc["mmsp-aware", "verdict"] == "stable"
+    assert "limit-cycle" in c._repr_html_()
 
 
 def test_compare_agrees_with_the_command_lines_printed_report(steadyhand_bin: Path) -> None:

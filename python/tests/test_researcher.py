@@ -40,7 +40,6 @@ def test_a_sweep_is_a_labelled_xarray_dataset() -> None:
 
 
 def test_a_shared_sweep_has_a_user_dimension() -> None:
-    import xarray  # noqa: F401 (a test extra: fails loudly if missing)
     s = sh.Scenario.preset("shared-walls")
     s.duration = 0.5
     r = sh.sweep(s, progress=False, **{"users[0].alpha": [0.5, 1.0]})

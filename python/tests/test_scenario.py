@@ -14,7 +14,7 @@ import steadyhand as sh
 def test_every_preset_loads_and_round_trips_through_toml() -> None:
     assert sh.presets() == [
         "fig4", "fig5-tau1", "fig5-tau2", "fig5-both", "fig6", "fig4-3dof",
-        "shared-walls", "shared-push", "shared-squeeze",
+        "shared-walls", "shared-push", "shared-squeeze", "hand-contact", "hand-contact-aware",
     ]
     for name in sh.presets():
         s = sh.Scenario.preset(name)
@@ -28,7 +28,7 @@ def test_preset_fields_are_attributes_with_the_core_values() -> None:
     s = sh.Scenario.preset("fig4")
     assert (s.duration, s.dt, s.dof, s.alpha) == (20.0, 0.001, 1, 1.0)
     assert (s.device.mass, s.device.friction) == (0.2, 3.0)
-    assert s.model == s.device
+    assert s.model == sh.Model(s.device.mass, s.device.friction)
     assert isinstance(s.operator, sh.ForceOperator)
     assert s.operator.signal == sh.SinusoidSignal(1.0, 0.25, phase=0.0, offset=0.5)
     assert s.environment.coupling == sh.Coupling(1000.0, 10.0)
@@ -41,7 +41,7 @@ def test_preset_fields_are_attributes_with_the_core_values() -> None:
     fig5 = sh.Scenario.preset("fig5-tau1")
     assert isinstance(fig5.delays.tau1, sh.PiecewiseLinearDelay)
     assert fig5.delays.tau1.points.shape[1] == 2
-    assert sh.Scenario.preset("fig6").model == sh.MassDamper(0.3, 5.0)
+    assert sh.Scenario.preset("fig6").model == sh.Model(0.3, 5.0)
 
 
 def test_nested_fields_are_settable_and_reach_the_simulator() -> None:
@@ -63,7 +63,7 @@ def test_nested_fields_are_settable_and_reach_the_simulator() -> None:
 def test_keyword_construction_with_defaults() -> None:
     s = sh.Scenario(duration=2.0, force=1.0)
     assert s.name == "custom" and s.dt == 0.001 and s.dof == 1
-    assert s.device == sh.MassDamper(0.2, 3.0) and s.model == s.device
+    assert s.device == sh.MassDamper(0.2, 3.0) and s.model == sh.Model(0.2, 3.0, hand=None)
     assert s.model is not s.device
     assert s.environment.walls == [] and s.delays.tau1 == sh.ConstantDelay(0.0)
     assert s.operator == sh.ForceOperator(sh.ConstantSignal(1.0))

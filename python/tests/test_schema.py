@@ -107,28 +107,28 @@ def _classes() -> dict[str, type[Any]]:
     }
 
 
-def _resolve(schema: dict[str, Any], node: dict[str, Any]) -> dict[str, Any]:
-    ref = node.get("$ref")
-    return node if ref is None else _resolve(schema, schema["$defs"][ref.removeprefix("#/$defs/")])
+def _table_of(schema: dict[str, Any], cls: type[Any]) -> dict[str, Any]:
+    """The schema of the table (or the kind of a tagged table) ``cls`` was generated from."""
+    table = schema if cls._TABLE == "Scenario" else schema["$defs"][cls._TABLE]
+    if cls._KIND is None:
+        return table  # type: ignore[no-any-return]
+    return next(v for v in table["oneOf"] if v["properties"]["kind"]["const"] == cls._KIND)
 
 
 def test_every_table_and_kind_of_the_schema_has_a_class_with_exactly_its_fields() -> None:
     schema = _schema()
-    tables = [("Scenario", schema)] + list(schema["$defs"].items())
-    by_fields: dict[tuple[str | None, frozenset[str]], list[str]] = {}
-    for name, cls in _classes().items():
-        by_fields.setdefault((cls._KIND, frozenset(cls._fields())), []).append(name)
-    seen = 0
-    for name, table in tables:
-        variants = table.get("oneOf", [table])
-        for v in variants:
-            if v.get("type") != "object":
-                continue  # a string enum (Motion): a Literal, not a class
-            kind = v["properties"]["kind"]["const"] if "kind" in v.get("properties", {}) else None
-            fields = frozenset(v.get("properties", {})) - {"kind"}
-            assert (kind, fields) in by_fields, f"{name} kind {kind!r}: no class with {sorted(fields)}"
-            seen += 1
-    assert seen == len(_classes())  # and no class without a table
+    classes = _classes()
+    covered = set()
+    for cls in classes.values():
+        table = _table_of(schema, cls)
+        assert set(cls._fields()) == set(table.get("properties", {})) - {"kind"}, cls.__name__
+        covered.add((cls._TABLE, cls._KIND))
+    expected = set()
+    for name, table in [("Scenario", schema), *schema["$defs"].items()]:
+        for v in table.get("oneOf", [table]):
+            if v.get("type") == "object":  # (a string enum, Motion, is a Literal)
+                expected.add((name, v["properties"]["kind"]["const"] if "kind" in v.get("properties", {}) else None))
+    assert covered == expected
 
 
 def test_python_constructors_need_no_more_than_the_format_requires() -> None:
@@ -138,15 +138,7 @@ def test_python_constructors_need_no_more_than_the_format_requires() -> None:
             continue
         params = list(inspect.signature(cls.__init__).parameters.values())[1:]
         required = {p.name for p in params if p.default is inspect.Parameter.empty}
-        table = next(
-            v
-            for t in [schema, *schema["$defs"].values()]
-            for v in t.get("oneOf", [t])
-            if v.get("type") == "object"
-            and frozenset(v.get("properties", {})) - {"kind"} == frozenset(cls._fields())
-            and (cls._KIND is None or v["properties"].get("kind", {}).get("const") == cls._KIND)
-        )
-        assert required <= set(table.get("required", [])), name
+        assert required <= set(_table_of(schema, cls).get("required", [])), name
 
 
 def test_generated_classes_keep_the_ergonomics() -> None:

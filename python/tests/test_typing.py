@@ -6,14 +6,10 @@ import subprocess
 import sys
 from pathlib import Path
 
-import pytest
-
 HERE = Path(__file__).resolve().parent
 
 
 def test_mypy_strict_passes_on_the_usage_file(tmp_path: Path) -> None:
-    import mypy  # noqa: F401 (a test extra: fails loudly if missing)
-    import matplotlib  # noqa: F401 (a test extra: fails loudly if missing)
     proc = subprocess.run(
         [
             sys.executable, "-m", "mypy", "--strict", "--no-incremental",
@@ -30,7 +26,6 @@ def test_mypy_strict_passes_on_the_usage_file(tmp_path: Path) -> None:
 
 def test_mypy_catches_a_wrong_use(tmp_path: Path) -> None:
     """…and the stubs are not just Any: a misuse is reported."""
-    import mypy  # noqa: F401 (a test extra: fails loudly if missing)
     bad = tmp_path / "bad_usage.py"
     bad.write_text(
         "import steadyhand as sh\n"

@@ -22,6 +22,8 @@ type accepts (a number for a constant delay, an array with one value per step).
 from __future__ import annotations
 
 import argparse
+import importlib.machinery
+import importlib.util
 import json
 import re
 import sys
@@ -72,6 +74,9 @@ NOUNS = {
         "; use Scenario.set_force(...) to drive the device with a force signal or array",
     ),
 }
+# Tables a field also accepts an instance of, converted field by field (a scenario's model
+# given as the MassDamper of its device, as before the model had a hand estimate).
+ALSO_ACCEPTS = {"ModelParams": "MassDamperParams"}
 # Docstring lines Python adds below the Rust description.
 NOTES = {
     "Delays": "Each accepts a delay profile, a number of seconds (:class:`ConstantDelay`) or an "
@@ -219,7 +224,8 @@ class Generator:
                 like = f"{self.union_base(name)}Like" if name in SHORTHANDS else f"{alias} | Mapping[str, Any]"
                 return FieldType(alias, like, self.coercer(name)), False
             cls = self.class_name(name)
-            return FieldType(cls, f"{cls} | Mapping[str, Any]", self.coercer(name)), False
+            also = "".join(f"{self.class_name(o)} | " for o in ALSO_ACCEPTS.get(name, "").split() if o)
+            return FieldType(cls, f"{cls} | {also}Mapping[str, Any]", self.coercer(name)), False
         types = node.get("type")
         nullable = isinstance(types, list) and "null" in types
         if isinstance(types, list):
@@ -282,6 +288,7 @@ class Generator:
         w(f"\n\nclass {cls}({base}):\n")
         w(_doc(obj.get("description"), "    ", extra_doc))
         w("\n")
+        w(f"    _TABLE = {_py(owner)}\n")
         if kind is not None:
             w(f"    _KIND = {_py(kind)}\n")
         # Fields in the constructor's order, required first (reprs read like calls).
@@ -320,7 +327,8 @@ class Generator:
         cls = self.class_name(name)
         self.emit_class(name, cls, "_Node", obj, None, NOTES.get(name))
         if name not in NO_INIT:
-            self.tail.append(f"\n\n{self.coercer(name)} = _node_coercer({cls})\n")
+            also = "".join(f", {self.class_name(o)}" for o in ALSO_ACCEPTS.get(name, "").split())
+            self.tail.append(f"\n\n{self.coercer(name)} = _node_coercer({cls}{also})\n")
 
     def emit_tagged(self, name: str, obj: dict[str, Any]) -> None:
         variants = {v["properties"]["kind"]["const"]: v for v in obj["oneOf"]}
@@ -382,6 +390,24 @@ def render(schema: dict[str, Any]) -> str:
     return Generator(schema).render()
 
 
+def _installed_native() -> Any:
+    """The installed extension ``steadyhand._native``, loaded on its own: importing the package
+    would import the very module this script is about to rewrite (which may not match the new
+    schema yet)."""
+    spec = importlib.util.find_spec("steadyhand")
+    if spec is None or not spec.submodule_search_locations:
+        raise SystemExit("steadyhand is not installed: pip install . first (or pass --schema)")
+    for folder in spec.submodule_search_locations:
+        for path in Path(folder).glob("_native*.so"):
+            loader = importlib.machinery.ExtensionFileLoader("steadyhand._native", str(path))
+            native_spec = importlib.util.spec_from_loader("steadyhand._native", loader)
+            assert native_spec is not None
+            module = importlib.util.module_from_spec(native_spec)
+            loader.exec_module(module)
+            return module
+    raise SystemExit(f"no steadyhand._native extension in {spec.submodule_search_locations}")
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--check", action="store_true", help="fail if the file is out of date")
@@ -390,9 +416,7 @@ def main() -> int:
     if args.schema:
         schema = json.loads(args.schema.read_text(encoding="utf-8"))
     else:
-        from steadyhand import _native
-
-        schema = json.loads(_native.scenario_schema())
+        schema = json.loads(_installed_native().scenario_schema())
     text = render(schema)
     if args.check:
         if OUT.read_text(encoding="utf-8") != text:

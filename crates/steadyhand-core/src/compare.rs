@@ -15,17 +15,25 @@ use serde::{Deserialize, Serialize};
 
 use crate::compensator::CompensatorKind;
 use crate::error::ParamError;
+use crate::hand::HandParams;
 use crate::metrics::Metrics;
+use crate::operator::OperatorConfig;
 use crate::scenario::Scenario;
 use crate::sim::simulate;
+use crate::verdict::{Judgement, VerdictRule};
 
 /// One compensator's run.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct ComparisonRow {
     /// The compensator.
     pub compensator: CompensatorKind,
+    /// The row's name: the compensator's, or `mmsp-aware` for MMSP with the matched hand
+    /// estimate ([`compare`]).
+    pub name: String,
     /// Its metrics.
     pub metrics: Metrics,
+    /// Its verdict against the scenario's zero-delay reference ([`crate::verdict`]).
+    pub judgement: Judgement,
 }
 
 /// A scenario's metrics under several compensators.
@@ -75,15 +83,16 @@ impl Comparison {
     }
 
     /// The table as text: a header line, a units line, then one line per compensator with
-    /// the values of [`COLUMNS`] formatted as in [`Metrics::table`].
+    /// its verdict and chatter ([`crate::verdict`]) and the values of [`COLUMNS`] formatted
+    /// as in [`Metrics::table`].
     pub fn table(&self) -> String {
         let width = 12;
-        let mut out = format!("{:<12}", "compensator");
+        let mut out = format!("{:<12}{:>width$}{:>width$}", "compensator", "verdict", "chatter");
         for (_, header, _) in COLUMNS {
             out.push_str(&format!("{header:>width$}"));
         }
         out.push('\n');
-        out.push_str(&format!("{:<12}", ""));
+        out.push_str(&format!("{:<12}{:>width$}{:>width$}", "", "", "[N]"));
         for (_, _, unit) in COLUMNS {
             out.push_str(&format!(
                 "{:>width$}",
@@ -92,7 +101,12 @@ impl Comparison {
         }
         for row in &self.rows {
             out.push('\n');
-            out.push_str(&format!("{:<12}", row.compensator.name()));
+            out.push_str(&format!(
+                "{:<12}{:>width$}{:>width$.4}",
+                row.name,
+                row.judgement.verdict.name(),
+                row.judgement.chatter
+            ));
             let values = row.metrics.table();
             for (name, _, _) in COLUMNS {
                 let v =
@@ -104,7 +118,10 @@ impl Comparison {
     }
 }
 
-/// Simulates `scenario` once per compensator in `kinds` and collects the metrics.
+/// Simulates `scenario` once per compensator in `kinds` and collects the metrics and the
+/// verdicts against the zero-delay reference. When the operator is an impedance hand that the
+/// scenario's model does not estimate and `kinds` has MMSP, a last row `mmsp-aware` runs
+/// operator-aware MMSP with the matched estimate (K̂_h = K_h, B̂_h = B_h, [`crate::hand`]).
 pub fn compare(scenario: &Scenario, kinds: &[CompensatorKind]) -> Result<Comparison, ParamError> {
     scenario.validate()?;
     if kinds.is_empty() {
@@ -113,12 +130,27 @@ pub fn compare(scenario: &Scenario, kinds: &[CompensatorKind]) -> Result<Compari
             reason: "name at least one compensator".into(),
         });
     }
-    let rows = kinds
-        .iter()
-        .map(|&k| {
-            Ok(ComparisonRow { compensator: k, metrics: Metrics::of(&simulate(scenario, k)?) })
+    let reference = simulate(&scenario.zero_delay_reference(), CompensatorKind::None)?;
+    let rule = VerdictRule::default();
+    let row = |s: &Scenario, k: CompensatorKind, name: &str| -> Result<ComparisonRow, ParamError> {
+        let trace = simulate(s, k)?;
+        Ok(ComparisonRow {
+            compensator: k,
+            name: name.to_owned(),
+            metrics: Metrics::of(&trace),
+            judgement: rule.judge(&trace, &reference),
         })
-        .collect::<Result<_, ParamError>>()?;
+    };
+    let mut rows =
+        kinds.iter().map(|&k| row(scenario, k, k.name())).collect::<Result<Vec<_>, _>>()?;
+    if let (OperatorConfig::Impedance { stiffness, damping, .. }, None) =
+        (&scenario.operator, scenario.model.hand)
+        && kinds.contains(&CompensatorKind::Mmsp)
+    {
+        let mut aware = scenario.clone();
+        aware.model.hand = Some(HandParams { stiffness: *stiffness, damping: *damping });
+        rows.push(row(&aware, CompensatorKind::Mmsp, "mmsp-aware")?);
+    }
     let delay_estimate =
         scenario.compensator_params().baselines.smith.delay_estimate.unwrap_or(0.0);
     Ok(Comparison {

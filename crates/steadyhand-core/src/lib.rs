@@ -35,6 +35,7 @@ pub mod compensator;
 pub mod delay;
 pub mod environment;
 pub mod error;
+pub mod hand;
 pub mod limits;
 pub mod metrics;
 pub mod model;
@@ -45,6 +46,7 @@ pub mod shared;
 pub mod sim;
 pub mod trace;
 pub mod users;
+pub mod verdict;
 pub mod world;
 pub mod world_config;
 
@@ -58,6 +60,7 @@ pub use compensator::{
 pub use delay::DelayProfile;
 pub use environment::{EnvironmentConfig, VirtualEnvironment};
 pub use error::ParamError;
+pub use hand::{HandParams, ModelParams};
 pub use metrics::{BoundednessRule, Metrics};
 pub use model::{MassDamper, MassDamperParams, Vector};
 pub use operator::{Operator, OperatorConfig, Signal};
@@ -66,6 +69,7 @@ pub use shared::SharedSimulator;
 pub use sim::{Simulator, UserLoop, simulate};
 pub use trace::Trace;
 pub use users::UserConfig;
+pub use verdict::{Judgement, Verdict, VerdictRule};
 pub use world::{ProbeContact, ProbeWorld, World};
 pub use world_config::WorldConfig;
 

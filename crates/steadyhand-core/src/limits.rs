@@ -199,9 +199,13 @@ pub(crate) fn check_scenario(s: &Scenario) -> Result<(), ParamError> {
     DURATION.check("duration", s.duration)?;
     DT.check("dt", s.dt)?;
     ALPHA.check("alpha", s.alpha)?;
-    for (name, p) in [("device", &s.device), ("model", &s.model)] {
+    for (name, p) in [("device", &s.device), ("model", &s.model.mass_damper())] {
         MASS.check(&format!("{name}.mass"), p.mass)?;
         DAMPING.check(&format!("{name}.friction"), p.friction)?;
+    }
+    if let Some(hand) = &s.model.hand {
+        STIFFNESS.check("model.hand.stiffness", hand.stiffness)?;
+        DAMPING.check("model.hand.damping", hand.damping)?;
     }
     operator(&s.operator)?;
     environment(&s.environment)?;

@@ -31,6 +31,7 @@ use crate::compensator::{BaselineParams, CompensatorParams};
 use crate::delay::DelayProfile;
 use crate::environment::EnvironmentConfig;
 use crate::error::{ParamError, TomlError, finite, positive};
+use crate::hand::ModelParams;
 use crate::model::MassDamperParams;
 use crate::operator::OperatorConfig;
 use crate::users::UserConfig;
@@ -74,8 +75,9 @@ pub struct Scenario {
     pub alpha: f64,
     /// The real device (plant): M, B.
     pub device: MassDamperParams,
-    /// The compensator's model of it: M̂, B̂.
-    pub model: MassDamperParams,
+    /// The compensator's model of it: M̂, B̂, and optionally the operator's hand K̂_h, B̂_h
+    /// (`[model.hand]`: operator-aware MMSP, [`crate::hand`]).
+    pub model: ModelParams,
     /// Who pushes on the device.
     pub operator: OperatorConfig,
     /// The virtual environment.
@@ -168,6 +170,23 @@ impl Scenario {
         out
     }
 
+    /// The same scenario with τ1 = τ2 = 0 (its users' too): the undelayed loop that
+    /// [`crate::verdict`] judges a run against.
+    pub fn zero_delay_reference(&self) -> Scenario {
+        let mut s = self.clone();
+        let zero = Delays {
+            tau1: DelayProfile::Constant { delay: 0.0 },
+            tau2: DelayProfile::Constant { delay: 0.0 },
+        };
+        s.delays = zero.clone();
+        for u in &mut s.users {
+            if u.delays.is_some() {
+                u.delays = Some(zero.clone());
+            }
+        }
+        s
+    }
+
     /// Number of steps the simulation runs: `round(duration / dt)`.
     pub fn steps(&self) -> usize {
         (self.duration / self.dt).round() as usize
@@ -193,7 +212,12 @@ impl Scenario {
         if baselines.tdpa.max_admittance.is_none() {
             baselines.tdpa.max_admittance = Some(if z > 0.0 { 1.0 / z } else { 1.0 });
         }
-        CompensatorParams { model: self.model, alpha: self.alpha, baselines }
+        CompensatorParams {
+            model: self.model.mass_damper(),
+            alpha: self.alpha,
+            baselines,
+            hand: self.model.hand,
+        }
     }
 
     /// Parses and validates a scenario from TOML text.

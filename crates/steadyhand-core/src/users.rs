@@ -19,6 +19,7 @@
 use serde::{Deserialize, Serialize};
 
 use crate::error::ParamError;
+use crate::hand::ModelParams;
 use crate::model::MassDamperParams;
 use crate::operator::OperatorConfig;
 use crate::scenario::{Delays, Scenario};
@@ -48,7 +49,7 @@ pub struct UserConfig {
     pub device: Option<MassDamperParams>,
     /// This user's model: M̂, B̂.
     #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub model: Option<MassDamperParams>,
+    pub model: Option<ModelParams>,
     /// Who pushes on this user's device.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub operator: Option<OperatorConfig>,

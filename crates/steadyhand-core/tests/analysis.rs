@@ -302,7 +302,8 @@ fn spring_scenario(
     s.model = MassDamperParams {
         mass: mass_ratio * s.device.mass,
         friction: friction_ratio * s.device.friction,
-    };
+    }
+    .into();
     s.environment.walls = vec![
         WallParams { position: vec![0.0], normal: vec![-1.0], stiffness: 3000.0, damping: 0.0 },
         WallParams { position: vec![0.0], normal: vec![1.0], stiffness: 3000.0, damping: 0.0 },

@@ -368,7 +368,7 @@ fn baselines_reject_invalid_settings_with_typed_errors() {
     s.baselines.tdpa.max_admittance = Some(0.0);
     assert!(CompensatorKind::Tdpa.environment_half::<1>(&s.compensator_params(), s.dt).is_err());
     // Without a scenario to fill them in, Smith and wave halves say what is missing.
-    let bare = steadyhand_core::CompensatorParams::new(s.model, 1.0);
+    let bare = steadyhand_core::CompensatorParams::new(s.model.mass_damper(), 1.0);
     assert!(CompensatorKind::Smith.environment_half::<1>(&bare, 0.001).is_err());
     assert!(CompensatorKind::Wave.device_half::<1>(&bare, 0.001).is_err());
     assert!(CompensatorKind::Tdpa.environment_half::<1>(&bare, 0.001).is_err());

@@ -67,7 +67,7 @@ proptest! {
     ) {
         let mut s = Scenario::preset("fig4").unwrap();
         s.device = MassDamperParams { mass, friction };
-        s.model = MassDamperParams { mass: m_hat, friction: b_hat };
+        s.model = MassDamperParams { mass: m_hat, friction: b_hat }.into();
         s.dt = dt;
         // Keep valid runs short so the property test stays fast.
         s.duration = if duration.is_finite() { duration.clamp(-1.0, 0.05) } else { duration };

@@ -26,8 +26,10 @@ fn with_estimate(mut s: Scenario, delay_estimate: Option<f64>) -> Scenario {
 }
 
 /// Simulates scenario data once per compensator (all of them by default), with the GIL
-/// released. Returns `(rows, table)`: a list of `(name, metrics dict)` in the order asked for,
-/// and the report `steadyhand compare` prints (title line, then the table).
+/// released. Returns `(rows, table)`: a list of `(name, metrics dict, judgement dict)` in the
+/// order asked for (the judgement against the zero-delay reference: `verdict`, `chatter`,
+/// `force_multiple`, `reference_contact_force_rms`), and the report `steadyhand compare`
+/// prints (title line, then the table).
 #[pyfunction]
 #[pyo3(signature = (scenario, compensators=None, delay_estimate=None))]
 pub fn compare<'py>(
@@ -49,7 +51,13 @@ pub fn compare<'py>(
             for (name, v) in data::metric_fields(&row.metrics) {
                 metrics.set_item(name, metric_to_py(py, v)?)?;
             }
-            rows.append((row.compensator.name(), metrics))?;
+            let j = &row.judgement;
+            let judgement = PyDict::new(py);
+            judgement.set_item("verdict", j.verdict.name())?;
+            judgement.set_item("chatter", j.chatter)?;
+            judgement.set_item("force_multiple", j.force_multiple)?;
+            judgement.set_item("reference_contact_force_rms", j.reference_contact_force_rms)?;
+            rows.append((row.name.as_str(), metrics, judgement))?;
         }
         Ok((rows, c.report()))
     })

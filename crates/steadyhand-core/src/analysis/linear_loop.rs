@@ -63,6 +63,10 @@
 //! hand, so even a perfect device model leaves `D̂ − D_h = −(B_h s + K_h)` in front of the
 //! delayed term: the cancellation of eq. (8) is gone, and stability depends on the delay again.
 //!
+//! Operator-aware MMSP ([`crate::hand`]) puts an estimate of the hand into both model copies,
+//! `D̂_h = M̂ s² + (B̂ + B̂_h) s + K̂_h`, in χ_mmsp in place of D̂: with a matched device model
+//! and estimate, `D̂_h − D_h = 0` and the delay leaves the denominator again.
+//!
 //! # Roots at the origin
 //!
 //! Multiplying through by D and D̂ can put a factor s into χ that is no pole of the loop: with
@@ -123,6 +127,10 @@ pub struct LinearLoop {
     pub alpha: f64,
     /// The operator's hand; `None` for the paper's pure force input.
     pub hand: Option<HandImpedance>,
+    /// MMSP's estimate of the hand, K̂_h and B̂_h in both model copies (operator-aware MMSP);
+    /// `None`: plain MMSP.
+    #[serde(default)]
+    pub hand_estimate: Option<HandImpedance>,
     /// The VE in contact.
     pub environment: LinearEnvironment,
     /// T = τ1 + τ2 (s).
@@ -166,9 +174,13 @@ impl LinearLoop {
         let params = s.compensator_params();
         let l = LinearLoop {
             device: s.device,
-            model: s.model,
+            model: s.model.mass_damper(),
             alpha: s.alpha,
             hand,
+            hand_estimate: s
+                .model
+                .hand
+                .map(|h| HandImpedance { stiffness: h.stiffness, damping: h.damping }),
             environment: LinearEnvironment {
                 coupling_stiffness: env.coupling.stiffness,
                 coupling_damping: env.coupling.damping,
@@ -193,6 +205,10 @@ impl LinearLoop {
             non_negative("hand.stiffness", h.stiffness)?;
             non_negative("hand.damping", h.damping)?;
         }
+        if let Some(h) = self.hand_estimate {
+            non_negative("hand_estimate.stiffness", h.stiffness)?;
+            non_negative("hand_estimate.damping", h.damping)?;
+        }
         let e = &self.environment;
         non_negative("environment.coupling_stiffness", e.coupling_stiffness)?;
         non_negative("environment.coupling_damping", e.coupling_damping)?;
@@ -211,9 +227,16 @@ impl LinearLoop {
         poly(&[kh, self.device.friction + bh, self.device.mass])
     }
 
-    /// D̂.
+    /// D̂ of the classic Smith predictor's model.
     fn model_den(&self) -> Poly {
         poly(&[0.0, self.model.friction, self.model.mass])
+    }
+
+    /// D̂_h = M̂ s² + (B̂ + B̂_h) s + K̂_h, MMSP's model copies with the hand estimate (D̂
+    /// without one).
+    fn mmsp_model_den(&self) -> Poly {
+        let (kh, bh) = self.hand_estimate.map_or((0.0, 0.0), |h| (h.stiffness, h.damping));
+        poly(&[kh, self.model.friction + bh, self.model.mass])
     }
 
     /// (N_E, D_E) of E(s) = C P/(P + C).
@@ -241,7 +264,7 @@ impl LinearLoop {
         let chi = match kind {
             CompensatorKind::None => d.mul(&de).mul(&dt).add(&ne.mul(&nt).scale(alpha)),
             CompensatorKind::Mmsp => {
-                let dh = self.model_den();
+                let dh = self.mmsp_model_den();
                 d.mul(&dh)
                     .mul(&de)
                     .mul(&dt)
@@ -275,6 +298,17 @@ impl LinearLoop {
             });
         }
         Ok(chi)
+    }
+
+    /// The same loop with MMSP's hand estimate at `K̂_h = stiffness_ratio·K_h`,
+    /// `B̂_h = damping_ratio·B_h` of the scenario's hand (none without a hand).
+    pub fn with_hand_ratios(&self, stiffness_ratio: f64, damping_ratio: f64) -> Self {
+        let mut l = *self;
+        l.hand_estimate = self.hand.map(|h| HandImpedance {
+            stiffness: stiffness_ratio * h.stiffness,
+            damping: damping_ratio * h.damping,
+        });
+        l
     }
 
     /// The same loop with the model scaled to `m̂ = mass_ratio·M`, `b̂ = friction_ratio·B`.

@@ -5,6 +5,7 @@ use crate::compensator::{
     Latest,
 };
 use crate::error::ParamError;
+use crate::hand::HandParams;
 use crate::model::{MassDamper, Vector};
 
 /// MMSP device half (paper eq. 4).
@@ -36,18 +37,28 @@ use crate::model::{MassDamper, Vector};
 /// assert!((free.0 - pushed.0).abs() < 1e-12, "x_h does not see F_e");
 /// assert!(pushed.1 < free.1, "the device itself does");
 /// ```
+///
+/// With a hand estimate (K̂_h, B̂_h in `params.hand`, [`crate::hand`]) the copy is the
+/// operator-aware one, `M̂ ẍ_c + (B̂ + B̂_h) ẋ_c + K̂_h x_c = α F_e(t − τ2)`.
 #[derive(Debug, Clone)]
 pub struct MmspDeviceHalf<const N: usize> {
     /// The model copy; its state is x_c, ẋ_c.
     model: MassDamper<N>,
     alpha: f64,
+    /// K̂_h, B̂_h; none: plain MMSP (and bit for bit its arithmetic).
+    hand: Option<HandParams>,
 }
 
 impl<const N: usize> MmspDeviceHalf<N> {
-    /// A device half with model (M̂, B̂) and gain α from `params`, stepping at `dt`.
+    /// A device half with model (M̂, B̂), gain α and hand estimate from `params`, stepping at
+    /// `dt`.
     pub fn new(params: &CompensatorParams, dt: f64) -> Result<Self, ParamError> {
         params.validate()?;
-        Ok(Self { model: MassDamper::new(params.model, dt)?, alpha: params.alpha })
+        Ok(Self {
+            model: MassDamper::new(params.model, dt)?,
+            alpha: params.alpha,
+            hand: params.hand,
+        })
     }
 
     /// The model's position x_c (m).
@@ -69,7 +80,7 @@ impl<const N: usize> DeviceHalf<N> for MmspDeviceHalf<N> {
         let f_e = received.map_or_else(Vector::zeros, |s| s.f);
         let sample = ForwardSample { x: x_m + self.model.x, v: v_m + self.model.v, energy: 0.0 };
         let f_e_recv = f_e * self.alpha;
-        self.model.step(&f_e_recv);
+        self.model.step(&model_input(&f_e_recv, self.hand.as_ref(), &self.model));
         DeviceCommand { f_e_recv, sample }
     }
 }
@@ -80,18 +91,43 @@ impl<const N: usize> DeviceHalf<N> for MmspDeviceHalf<N> {
 /// `M̂ ẍ_s + B̂ ẋ_s = α F_e(t)`, and feeds the VE `x_mr = x_h(t − τ1(t)) − x_s`
 /// (velocity likewise). Combined with eq. (4) this gives eq. (8): the VE touches a passive
 /// mass-damper (M̂, B̂) driven by F_h(t − τ1(t)), whatever the delays do.
+///
+/// With a hand estimate the copy is `M̂ ẍ_s + (B̂ + B̂_h) ẋ_s + K̂_h x_s = α F_e(t)`, the same
+/// as the device's, and the VE touches a passive mass-spring-damper anchored at the delayed
+/// hand target instead ([`crate::hand`]).
 #[derive(Debug, Clone)]
 pub struct MmspEnvironmentHalf<const N: usize> {
     /// The model copy; its state is x_s, ẋ_s.
     model: MassDamper<N>,
     alpha: f64,
+    /// K̂_h, B̂_h; none: plain MMSP.
+    hand: Option<HandParams>,
 }
 
 impl<const N: usize> MmspEnvironmentHalf<N> {
-    /// A VE half with model (M̂, B̂) and gain α from `params`, stepping at `dt`.
+    /// A VE half with model (M̂, B̂), gain α and hand estimate from `params`, stepping at `dt`.
     pub fn new(params: &CompensatorParams, dt: f64) -> Result<Self, ParamError> {
         params.validate()?;
-        Ok(Self { model: MassDamper::new(params.model, dt)?, alpha: params.alpha })
+        Ok(Self {
+            model: MassDamper::new(params.model, dt)?,
+            alpha: params.alpha,
+            hand: params.hand,
+        })
+    }
+}
+
+/// The input a model copy integrates over one step: α F_e, less the estimated hand's pull
+/// `K̂_h x + B̂_h ẋ` at the copy's state at the start of the step (held over the step, as the
+/// simulator holds the hand's force). Without an estimate, α F_e itself.
+#[inline]
+fn model_input<const N: usize>(
+    alpha_f_e: &Vector<N>,
+    hand: Option<&HandParams>,
+    copy: &MassDamper<N>,
+) -> Vector<N> {
+    match hand {
+        Some(hand) => alpha_f_e - hand.pull(&copy.x, &copy.v),
+        None => *alpha_f_e,
     }
 }
 
@@ -108,7 +144,8 @@ impl<const N: usize> EnvironmentHalf<N> for MmspEnvironmentHalf<N> {
     /// Advances x_s under α F_e(t) (the force of this same step: no algebraic loop) and
     /// sends F_e back.
     fn feedback(&mut self, f_e: &Vector<N>) -> BackwardSample<N> {
-        self.model.step(&(f_e * self.alpha));
+        let alpha_f_e = f_e * self.alpha;
+        self.model.step(&model_input(&alpha_f_e, self.hand.as_ref(), &self.model));
         BackwardSample { f: *f_e, energy: 0.0 }
     }
 

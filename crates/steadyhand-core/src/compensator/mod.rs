@@ -24,7 +24,7 @@
 //! | `smith` | classic Smith predictor, figure 1 | Smith (1957); the paper's §2 | [`UncompensatedDeviceHalf`] | [`SmithEnvironmentHalf`] |
 //! | `wave` | wave variables | Niemeyer & Slotine (1991, 2004) | [`WaveDeviceHalf`] | [`WaveEnvironmentHalf`] |
 //! | `tdpa` | time-domain passivity approach | Ryu & Hannaford (2002); Ryu, Kwon & Hannaford (2004); Artigas et al. (2010) | [`TdpaDeviceHalf`] | [`TdpaEnvironmentHalf`] |
-//! | `mmsp` | master-model-based Smith predictor, figure 3 | the paper's §3 | [`MmspDeviceHalf`] | [`MmspEnvironmentHalf`] |
+//! | `mmsp` | master-model-based Smith predictor, figure 3 (operator-aware with a hand estimate, [`crate::hand`]) | the paper's §3 | [`MmspDeviceHalf`] | [`MmspEnvironmentHalf`] |
 //!
 //! # What travels in the packet slots
 //!
@@ -59,6 +59,7 @@ pub use tdpa::{TdpaDeviceHalf, TdpaEnvironmentHalf, TdpaParams};
 pub use wave::{WaveDeviceHalf, WaveEnvironmentHalf, WaveParams};
 
 use crate::error::{ParamError, finite};
+use crate::hand::HandParams;
 use crate::model::{MassDamperParams, Vector};
 
 /// The newest sample received so far, held between arrivals: what a half is given every step.
@@ -220,18 +221,26 @@ pub struct CompensatorParams {
     /// Settings of the classic Smith predictor, wave variables and TDPA.
     #[serde(default)]
     pub baselines: BaselineParams,
+    /// K̂_h, B̂_h: the operator's hand in both MMSP model copies (operator-aware MMSP,
+    /// [`crate::hand`]); none: plain MMSP.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub hand: Option<HandParams>,
 }
 
 impl CompensatorParams {
     /// MMSP parameters with the baselines at their defaults (the Smith predictor then has no
-    /// delay estimate: set `baselines.smith.delay_estimate` before building it).
+    /// delay estimate: set `baselines.smith.delay_estimate` before building it) and no hand
+    /// estimate.
     pub fn new(model: MassDamperParams, alpha: f64) -> Self {
-        Self { model, alpha, baselines: BaselineParams::default() }
+        Self { model, alpha, baselines: BaselineParams::default(), hand: None }
     }
 
-    /// Rejects an invalid model, a non-finite α or invalid baseline settings.
+    /// Rejects an invalid model or hand estimate, a non-finite α or invalid baseline settings.
     pub fn validate(&self) -> Result<(), ParamError> {
         self.model.validate("model")?;
+        if let Some(hand) = &self.hand {
+            hand.validate("model.hand")?;
+        }
         finite("alpha", self.alpha)?;
         self.baselines.validate("baselines")?;
         Ok(())

@@ -1,5 +1,7 @@
 //! The paper's scenarios (its §4, figures 4–6) as ready-made [`Scenario`]s, plus `fig4-3dof`,
-//! figure 4 on a 3-DOF device.
+//! figure 4 on a 3-DOF device, the shared scenes (`shared-walls`, `shared-push`,
+//! `shared-squeeze`) and an impedance hand against fig4's wall ([`hand`]: `hand-contact`,
+//! `hand-contact-aware`).
 //!
 //! The paper fixes the device (m = 0.2 kg, b = 3 N·s/m), the wall position (0.20 m) and the
 //! delays; it gives no wall stiffness, coupling gains or force amplitude. The values chosen
@@ -26,13 +28,15 @@ use crate::model::MassDamperParams;
 use crate::operator::{OperatorConfig, Signal};
 use crate::scenario::{Delays, Scenario};
 
+pub mod hand;
+pub use hand::{hand_contact, hand_contact_aware};
 mod shared;
 pub use shared::shared_walls;
 pub mod rigid;
 pub use rigid::{shared_push, shared_squeeze};
 
 /// Names of all presets, in the order `steadyhand presets` lists them.
-pub const NAMES: [&str; 9] = [
+pub const NAMES: [&str; 11] = [
     "fig4",
     "fig5-tau1",
     "fig5-tau2",
@@ -42,6 +46,8 @@ pub const NAMES: [&str; 9] = [
     "shared-walls",
     "shared-push",
     "shared-squeeze",
+    "hand-contact",
+    "hand-contact-aware",
 ];
 
 /// The preset called `name`.
@@ -56,6 +62,8 @@ pub fn by_name(name: &str) -> Result<Scenario, ParamError> {
         "shared-walls" => Ok(shared::shared_walls()),
         "shared-push" => Ok(rigid::shared_push()),
         "shared-squeeze" => Ok(rigid::shared_squeeze()),
+        "hand-contact" => Ok(hand::hand_contact()),
+        "hand-contact-aware" => Ok(hand::hand_contact_aware()),
         other => Err(ParamError::UnknownPreset(other.to_owned())),
     }
 }
@@ -78,7 +86,7 @@ pub fn fig4() -> Scenario {
         dof: 1,
         alpha: 1.0,
         device,
-        model: device,
+        model: device.into(),
         operator: OperatorConfig::Force {
             signal: Signal::Sinusoid { amplitude: 1.0, frequency: 0.25, phase: 0.0, offset: 0.5 },
             direction: None,
@@ -154,7 +162,7 @@ pub fn fig6() -> Scenario {
     let mut s = fig4();
     s.name = "fig6".into();
     s.description = "as fig4 with model error: m_hat = 0.3 kg, b_hat = 5 N s/m".into();
-    s.model = MassDamperParams { mass: 0.3, friction: 5.0 };
+    s.model = MassDamperParams { mass: 0.3, friction: 5.0 }.into();
     s
 }
 

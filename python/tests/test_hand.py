@@ -1,0 +1,53 @@
+"""Operator-aware MMSP from Python: the hand estimate is `Scenario.model.hand` (the
+`[model.hand]` table), and with it the wall an impedance hand presses on stays steady."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import steadyhand as sh
+
+
+def _late_force(trace: sh.Trace) -> tuple[float, float]:
+    late = trace.f_e[-3000:]
+    return float(late.mean()), float(late.std())
+
+
+def test_the_aware_preset_carries_a_matched_estimate_and_holds_the_force() -> None:
+    plain = sh.Scenario.preset("hand-contact")
+    aware = sh.Scenario.preset("hand-contact-aware")
+    assert plain.model.hand is None
+    assert aware.model.hand == sh.Hand(stiffness=1000.0, damping=5.0)
+    assert isinstance(aware.operator, sh.ImpedanceOperator)
+    assert (aware.operator.stiffness, aware.operator.damping) == (1000.0, 5.0)
+    assert "[model.hand]" in aware.to_toml()
+
+    mean, std = _late_force(sh.simulate(aware, "mmsp"))
+    assert std < 0.1 and mean == pytest.approx(21.43, rel=0.05)
+    plain_mean, plain_std = _late_force(sh.simulate(plain, "mmsp"))
+    assert plain_std > 1.0 or abs(plain_mean - 21.43) > 10.0
+
+
+def test_the_estimate_is_set_like_any_field_and_checked_by_the_core() -> None:
+    s = sh.Scenario.preset("hand-contact")
+    s.model.hand = {"stiffness": 500.0}
+    assert s.model.hand == sh.Hand(stiffness=500.0, damping=0.0)
+    s.model.hand.stiffness = -1.0
+    with pytest.raises(sh.Error, match=r"model\.hand\.stiffness"):
+        s.validate()
+    with pytest.raises(TypeError, match="Hand.damping must be a number"):
+        s.model.hand.damping = "soft"  # type: ignore[assignment]
+    # A model given as a MassDamper (as before it had a hand) is still a model.
+    s.model = sh.MassDamper(0.2, 3.0)
+    assert s.model == sh.Model(0.2, 3.0) and s.model.hand is None
+
+
+def test_x_h_is_the_same_at_any_delay_with_a_matched_estimate() -> None:
+    runs = []
+    for round_trip in (0.05, 0.4):
+        s = sh.Scenario.preset("hand-contact-aware")
+        s.delays = sh.Delays(round_trip / 2, round_trip / 2)
+        runs.append(sh.simulate(s, "mmsp"))
+    assert np.max(np.abs(runs[0].x_h - runs[1].x_h)) < 1e-9
+    assert np.max(np.abs(runs[0].x_m - runs[1].x_m)) > 1e-4
