@@ -94,7 +94,8 @@ fn margins_maps_the_model_error_plane() {
     let abscissa: Vec<f64> =
         out["abscissa"].as_array().unwrap().iter().map(|v| v.as_f64().unwrap()).collect();
     assert_eq!(abscissa.len(), 12);
-    assert_eq!(out["mass_ratios"].as_array().unwrap().len(), 3);
+    assert_eq!(out["rows"].as_array().unwrap().len(), 3);
+    assert_eq!(out["axes"], "model");
     // Row m̂/m = 1 (index 1), b̂/b = 0.5 … 3: stable at the lower ratios, unstable at b̂ = 3b.
     assert!(abscissa[4] < 0.0 && abscissa[7] > 0.0, "{abscissa:?}");
 
@@ -135,4 +136,57 @@ fn margins_maps_the_model_error_plane() {
     assert!(!refused.status.success());
     let bad_range = steadyhand(&["margins", "fig4", "--mass-ratios", "0:1:3"]);
     assert!(!bad_range.status.success());
+}
+
+#[test]
+fn margins_maps_the_hand_estimate_of_operator_aware_mmsp() {
+    let out = json(&steadyhand(&[
+        "margins",
+        "hand-contact",
+        "--over",
+        "hand",
+        "--order",
+        "8",
+        "--stiffness-ratios",
+        "0.01:1:3",
+        "--damping-ratios",
+        "1:1:1",
+        "--json",
+    ]));
+    assert_eq!(out["axes"], "hand");
+    let abscissa: Vec<f64> =
+        out["abscissa"].as_array().unwrap().iter().map(|v| v.as_f64().unwrap()).collect();
+    // K̂_h/K_h = 0.01, 0.1, 1 (B̂_h matched): next to no estimate is plain MMSP, unstable with
+    // this hand; the matched estimate is stable.
+    assert_eq!(abscissa.len(), 3);
+    assert!(abscissa[0] > 0.0 && abscissa[2] < 0.0, "{abscissa:?}");
+    let text =
+        steadyhand(&["margins", "hand-contact", "--over", "hand", "--stiffness-ratios", "0.5:2:3"]);
+    let stdout = String::from_utf8_lossy(&text.stdout);
+    assert!(text.status.success() && stdout.contains("K̂_h/K_h"), "{stdout}");
+    // A scenario without a hand has no estimate to map: one line, no panic.
+    let refused = steadyhand(&["margins", "fig4", "--over", "hand"]);
+    let stderr = String::from_utf8_lossy(&refused.stderr);
+    assert!(!refused.status.success() && stderr.contains("impedance hand"), "{stderr}");
+    assert_eq!(stderr.trim().lines().count(), 1, "{stderr}");
+}
+
+#[test]
+fn compare_judges_each_row_against_the_undelayed_loop_and_adds_the_aware_row() {
+    let out = json(&steadyhand(&["compare", "hand-contact", "--json"]));
+    let rows = out["rows"].as_array().unwrap();
+    let verdict = |name: &str| {
+        let row = rows.iter().find(|r| r["name"] == name).unwrap();
+        row["judgement"]["verdict"].as_str().unwrap().to_owned()
+    };
+    assert_eq!(verdict("none"), "divergent");
+    assert_eq!(verdict("mmsp"), "limit-cycle");
+    assert_eq!(verdict("mmsp-aware"), "stable");
+    assert_eq!(rows.last().unwrap()["compensator"], "mmsp");
+    let table = steadyhand(&["compare", "hand-contact", "--compensators", "mmsp"]);
+    let text = String::from_utf8(table.stdout).unwrap();
+    let lines: Vec<&str> = text.lines().collect();
+    assert!(lines[1].starts_with("compensator") && lines[1].contains("verdict"), "{text}");
+    assert!(lines[3].starts_with("mmsp ") && lines[3].contains("limit-cycle"), "{text}");
+    assert!(lines[4].starts_with("mmsp-aware") && lines[4].contains("stable"), "{text}");
 }

@@ -42,7 +42,7 @@ from ._scenario import (
     ScenarioWarning,
     VectorLike,
 )
-from ._analysis import Comparison, Judgement, StabilityMap, Verdict, compare, margins
+from ._analysis import Comparison, Judgement, MapAxes, StabilityMap, Verdict, compare, margins
 from ._sim import (
     BodyTrack,
     Metrics,
@@ -108,6 +108,7 @@ __all__ = [
     "COLUMNS",
     "Comparison",
     "Judgement",
+    "MapAxes",
     "StabilityMap",
     "Verdict",
     "compare",

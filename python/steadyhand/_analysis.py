@@ -21,6 +21,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from . import _args, _native
+from ._native import Error
 from ._scenario import CompensatorName, Scenario
 from ._sim import Metrics, _scenario_arg
 
@@ -34,7 +35,7 @@ else:
     matplotlib = OptionalModule("matplotlib")
     pandas = OptionalModule("pandas")
 
-__all__ = ["Comparison", "Judgement", "StabilityMap", "Verdict", "compare", "margins"]
+__all__ = ["Comparison", "Judgement", "MapAxes", "StabilityMap", "Verdict", "compare", "margins"]
 
 COMPARE_METRICS: tuple[str, ...] = (
     "force_ratio",
@@ -220,18 +221,26 @@ def compare(
     )
 
 
+MapAxes: TypeAlias = Literal["model", "hand"]
+"""What a :class:`StabilityMap` varies: the device model (m̂/m, b̂/b) or MMSP's hand estimate
+(K̂_h/K_h, B̂_h/B_h)."""
+
+
 @dataclass(frozen=True)
 class StabilityMap:
-    """The stability verdict of the linearized loop over model errors (paper figure 7)."""
+    """The stability verdict of the linearized loop over model errors (paper figure 7), or over
+    the errors of operator-aware MMSP's hand estimate (``axes="hand"``)."""
 
     scenario: str
     """Scenario name."""
     compensator: str
     """The scheme analysed (``none``, ``smith`` or ``mmsp``)."""
-    mass_ratios: NDArray[np.float64]
-    """m̂/m of each row."""
-    friction_ratios: NDArray[np.float64]
-    """b̂/b of each column."""
+    axes: MapAxes
+    """What the rows and columns vary."""
+    rows: NDArray[np.float64]
+    """The ratio of each row: m̂/m, or K̂_h/K_h."""
+    columns: NDArray[np.float64]
+    """The ratio of each column: b̂/b, or B̂_h/B_h."""
     abscissa: NDArray[np.float64]
     """Largest real part of the closed-loop roots (1/s), shape (rows, columns); < 0 stable."""
     round_trip: float
@@ -242,6 +251,34 @@ class StabilityMap:
     """``"pade"`` or ``"cascade"`` (the paper's written formula)."""
     hand: tuple[float, float] | None
     """The impedance hand (K_h, B_h), or None for the paper's force input."""
+    hand_estimate: tuple[float, float] | None = None
+    """MMSP's hand estimate (K̂_h, B̂_h) of a model map (the scenario's ``[model.hand]``), or
+    None."""
+
+    def _ratios(self, axes: MapAxes, which: NDArray[np.float64], name: str) -> NDArray[np.float64]:
+        if self.axes != axes:
+            raise Error(f"a map over the {self.axes} has no {name}: use rows and columns")
+        return which
+
+    @property
+    def mass_ratios(self) -> NDArray[np.float64]:
+        """m̂/m of each row (a model map)."""
+        return self._ratios("model", self.rows, "mass_ratios")
+
+    @property
+    def friction_ratios(self) -> NDArray[np.float64]:
+        """b̂/b of each column (a model map)."""
+        return self._ratios("model", self.columns, "friction_ratios")
+
+    @property
+    def stiffness_ratios(self) -> NDArray[np.float64]:
+        """K̂_h/K_h of each row (a hand map)."""
+        return self._ratios("hand", self.rows, "stiffness_ratios")
+
+    @property
+    def damping_ratios(self) -> NDArray[np.float64]:
+        """B̂_h/B_h of each column (a hand map)."""
+        return self._ratios("hand", self.columns, "damping_ratios")
 
     @property
     def stable(self) -> NDArray[np.bool_]:
@@ -260,7 +297,8 @@ class StabilityMap:
 
     def plot(self, ax: matplotlib.axes.Axes | None = None) -> matplotlib.figure.Figure:
         """The map: colour = decay rate −max Re(s) (1/s, green stable, red unstable), the
-        boundary as a black contour, the true model (1, 1) as a cross."""
+        boundary as a black contour, the true model (or the matched hand estimate) (1, 1) as a
+        cross."""
         plt = _pyplot()
         if ax is None:
             fig, ax = plt.subplots(figsize=(6.4, 5.0))
@@ -270,8 +308,8 @@ class StabilityMap:
         finite = margin[np.isfinite(margin)]
         lim = float(np.max(np.abs(finite))) if finite.size else 1.0
         mesh = ax.pcolormesh(
-            self.friction_ratios,
-            self.mass_ratios,
+            self.columns,
+            self.rows,
             np.clip(margin, -lim, lim),
             cmap="RdYlGn",
             vmin=-lim,
@@ -281,7 +319,7 @@ class StabilityMap:
         mesh.set_gid("margin")
         if self.stable.any() and (~self.stable).any() and min(self.abscissa.shape) > 1:
             contour = ax.contour(
-                self.friction_ratios, self.mass_ratios, margin, levels=[0.0], colors="k"
+                self.columns, self.rows, margin, levels=[0.0], colors="k"
             )
             contour.set_gid("boundary")
         ax.plot([1.0], [1.0], "kx", markersize=10, gid="true-model")
@@ -289,13 +327,17 @@ class StabilityMap:
         ax.set_yscale("log")
         from matplotlib.ticker import FixedLocator, NullLocator, ScalarFormatter
 
-        for axis, values in ((ax.xaxis, self.friction_ratios), (ax.yaxis, self.mass_ratios)):
+        for axis, values in ((ax.xaxis, self.columns), (ax.yaxis, self.rows)):
             ticks = [t for t in (0.125, 0.25, 0.5, 1.0, 2.0, 4.0, 8.0) if values.min() <= t <= values.max()]
             axis.set_major_locator(FixedLocator(ticks))
             axis.set_major_formatter(ScalarFormatter())
             axis.set_minor_locator(NullLocator())
-        ax.set_xlabel(r"$\hat b / b$")
-        ax.set_ylabel(r"$\hat m / m$")
+        if self.axes == "hand":
+            ax.set_xlabel(r"$\hat B_h / B_h$")
+            ax.set_ylabel(r"$\hat K_h / K_h$")
+        else:
+            ax.set_xlabel(r"$\hat b / b$")
+            ax.set_ylabel(r"$\hat m / m$")
         source = "force input" if self.hand is None else f"hand K_h={self.hand[0]:g}, B_h={self.hand[1]:g}"
         ax.set_title(
             f"{self.scenario} · {self.compensator} · T = {self.round_trip:g} s · "
@@ -313,6 +355,8 @@ def margins(
     *,
     mass_ratios: Sequence[float] | NDArray[np.float64] | None = None,
     friction_ratios: Sequence[float] | NDArray[np.float64] | None = None,
+    stiffness_ratios: Sequence[float] | NDArray[np.float64] | None = None,
+    damping_ratios: Sequence[float] | NDArray[np.float64] | None = None,
     order: int = 4,
     cascade: bool = False,
     round_trip: float | None = None,
@@ -326,10 +370,20 @@ def margins(
     overrides T = τ1(0) + τ2(0); ``hand = (K_h, B_h)`` analyses an impedance hand instead of the
     paper's force input (``force_input=True`` forces the latter when the scenario's operator is
     a hand); ``order``/``cascade`` choose the delay approximation. At long delays raise the
-    order: the approximation is faithful only below about ``order / T`` rad/s."""
+    order: the approximation is faithful only below about ``order / T`` rad/s.
+
+    With ``stiffness_ratios`` and/or ``damping_ratios`` the map is over operator-aware MMSP's
+    hand estimate instead, K̂_h/K_h × B̂_h/B_h against the loop's hand (the device model stays
+    the scenario's); a model map of a scenario with ``[model.hand]`` keeps its estimate."""
     data, name = _scenario_data(scenario)
-    mr = np.geomspace(0.25, 4.0, 25) if mass_ratios is None else np.asarray(mass_ratios, float)
-    fr = np.geomspace(0.25, 4.0, 49) if friction_ratios is None else np.asarray(friction_ratios, float)
+    over_hand = stiffness_ratios is not None or damping_ratios is not None
+    if over_hand and (mass_ratios is not None or friction_ratios is not None):
+        raise Error("margins: give mass/friction ratios (a model map) or stiffness/damping "
+                    "ratios (a hand map), not both")
+    row_ratios = stiffness_ratios if over_hand else mass_ratios
+    column_ratios = damping_ratios if over_hand else friction_ratios
+    mr = np.geomspace(0.25, 4.0, 25) if row_ratios is None else np.asarray(row_ratios, float)
+    fr = np.geomspace(0.25, 4.0, 49) if column_ratios is None else np.asarray(column_ratios, float)
     out = _native.stability_map(
         data,
         _args.compensator("compensator", compensator),
@@ -341,17 +395,20 @@ def margins(
         _args.number_pair("hand", hand, "(K_h, B_h)"),
         bool(force_input),
         _args.optional_number("delay_estimate", delay_estimate),
+        "hand" if over_hand else "model",
     )
-    rows, cols = len(out["mass_ratios"]), len(out["friction_ratios"])
-    h = out["hand"]
+    rows, cols = len(out["rows"]), len(out["columns"])
+    h, e = out["hand"], out["hand_estimate"]
     return StabilityMap(
         scenario=name,
         compensator=str(out["compensator"]),
-        mass_ratios=np.asarray(out["mass_ratios"], dtype=float),
-        friction_ratios=np.asarray(out["friction_ratios"], dtype=float),
+        axes=cast(MapAxes, out["axes"]),
+        rows=np.asarray(out["rows"], dtype=float),
+        columns=np.asarray(out["columns"], dtype=float),
         abscissa=np.asarray(out["abscissa"], dtype=float).reshape(rows, cols),
         round_trip=float(out["round_trip"]),
         order=int(out["order"]),
         approximation=str(out["approximation"]),
         hand=None if h is None else (float(h[0]), float(h[1])),
+        hand_estimate=None if e is None else (float(e[0]), float(e[1])),
     )

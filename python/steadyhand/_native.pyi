@@ -112,16 +112,18 @@ def compare(
 def stability_map(
     scenario: Any,
     compensator: str,
-    mass_ratios: Sequence[float],
-    friction_ratios: Sequence[float],
+    rows: Sequence[float],
+    columns: Sequence[float],
     order: int = 4,
     cascade: bool = False,
     round_trip: float | None = None,
     hand: tuple[float, float] | None = None,
     force_input: bool = False,
     delay_estimate: float | None = None,
+    axes: str = "model",
 ) -> dict[str, Any]:
-    """The linear stability map over (m̂/m, b̂/b); ``abscissa`` is flat, row-major."""
+    """The linear stability map over (m̂/m, b̂/b) or, with ``axes="hand"``, over
+    (K̂_h/K_h, B̂_h/B_h); ``abscissa`` is flat, row-major."""
 
 # --- live use (crates/steadyhand-py/src/live.rs) ---
 

@@ -51,3 +51,23 @@ def test_x_h_is_the_same_at_any_delay_with_a_matched_estimate() -> None:
         runs.append(sh.simulate(s, "mmsp"))
     assert np.max(np.abs(runs[0].x_h - runs[1].x_h)) < 1e-9
     assert np.max(np.abs(runs[0].x_m - runs[1].x_m)) > 1e-4
+
+
+def test_margins_over_the_hand_estimate() -> None:
+    m = sh.margins("hand-contact", stiffness_ratios=[0.01, 1.0, 1.5], damping_ratios=[1.0, 2.0],
+                   order=8)
+    assert m.axes == "hand" and m.abscissa.shape == (3, 2)
+    np.testing.assert_array_equal(m.stiffness_ratios, [0.01, 1.0, 1.5])
+    assert not m.stable[0, 0] and m.stable[1:, :].all()
+    with pytest.raises(sh.Error, match="no mass_ratios"):
+        _ = m.mass_ratios
+    # A model map of the aware preset keeps its estimate: the matched model is stable there,
+    # where plain MMSP with the same hand is not.
+    aware = sh.margins("hand-contact-aware", mass_ratios=[1.0], friction_ratios=[1.0], order=8)
+    plain = sh.margins("hand-contact", mass_ratios=[1.0], friction_ratios=[1.0], order=8)
+    assert aware.hand_estimate == (1000.0, 5.0) and aware.stable[0, 0]
+    assert plain.hand_estimate is None and not plain.stable[0, 0]
+    with pytest.raises(sh.Error, match="impedance hand"):
+        sh.margins("fig4", stiffness_ratios=[1.0])
+    with pytest.raises(sh.Error, match="not both"):
+        sh.margins("hand-contact", mass_ratios=[1.0], stiffness_ratios=[1.0])

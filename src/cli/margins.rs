@@ -1,9 +1,10 @@
 //! `steadyhand margins`: where in the (m̂/m, b̂/b) plane the linearized loop is stable (paper
-//! figure 7), with the paper's force input or an impedance hand.
+//! figure 7), with the paper's force input or an impedance hand; or, with `--over hand`, where
+//! in the (K̂_h/K_h, B̂_h/B_h) plane of operator-aware MMSP's hand estimate.
 
 use clap::Args;
 use steadyhand::CompensatorKind;
-use steadyhand::analysis::{DelayApproximation, HandImpedance, LinearLoop, StabilityMap};
+use steadyhand::analysis::{DelayApproximation, HandImpedance, LinearLoop, MapAxes, StabilityMap};
 
 use super::args;
 use super::sim::parse_compensator;
@@ -34,6 +35,17 @@ pub struct MarginsArgs {
     /// b̂/b range as LOW:HIGH:COUNT, log-spaced.
     #[arg(long, default_value = "0.25:4:49", value_parser = parse_range)]
     friction_ratios: Ratios,
+    /// What to vary: `model` (m̂/m, b̂/b; MMSP keeps the scenario's hand estimate, if any) or
+    /// `hand` (MMSP's hand estimate K̂_h/K_h, B̂_h/B_h against the hand; needs an impedance
+    /// hand, from the scenario or `--hand-stiffness`).
+    #[arg(long, default_value = "model", value_parser = parse_axes)]
+    over: MapAxes,
+    /// K̂_h/K_h range as LOW:HIGH:COUNT, log-spaced, for `--over hand`.
+    #[arg(long, default_value = "0.25:4:25", value_parser = parse_range)]
+    stiffness_ratios: Ratios,
+    /// B̂_h/B_h range as LOW:HIGH:COUNT, log-spaced, for `--over hand`.
+    #[arg(long, default_value = "0.25:4:49", value_parser = parse_range)]
+    damping_ratios: Ratios,
     /// Operator hand stiffness K_h (N/m): analyse with an impedance hand instead of a pure
     /// force input (overrides the scenario's operator).
     #[arg(long, value_name = "N/M", value_parser = args::hand_stiffness)]
@@ -55,6 +67,14 @@ struct Ratios(Vec<f64>);
 
 fn parse_range(s: &str) -> Result<Ratios, String> {
     args::model_ratios(s).map(Ratios)
+}
+
+fn parse_axes(s: &str) -> Result<MapAxes, String> {
+    match s {
+        "model" => Ok(MapAxes::Model),
+        "hand" => Ok(MapAxes::Hand),
+        other => Err(format!("unknown axes `{other}` (model or hand)")),
+    }
 }
 
 pub fn run(args: MarginsArgs) -> Result<(), Box<dyn std::error::Error>> {
@@ -79,13 +99,11 @@ pub fn run(args: MarginsArgs) -> Result<(), Box<dyn std::error::Error>> {
     } else {
         DelayApproximation::Pade { order: args.order }
     };
-    let map = StabilityMap::compute(
-        &lp,
-        args.compensator,
-        approx,
-        &args.mass_ratios.0,
-        &args.friction_ratios.0,
-    )?;
+    let (rows, columns) = match args.over {
+        MapAxes::Model => (&args.mass_ratios.0, &args.friction_ratios.0),
+        MapAxes::Hand => (&args.stiffness_ratios.0, &args.damping_ratios.0),
+    };
+    let map = StabilityMap::over(&lp, args.compensator, approx, args.over, rows, columns)?;
     if args.json {
         println!("{}", serde_json::to_string(&map)?);
         return Ok(());
@@ -96,10 +114,16 @@ pub fn run(args: MarginsArgs) -> Result<(), Box<dyn std::error::Error>> {
 
 fn print_map(name: &str, map: &StabilityMap) {
     let lp = &map.base;
-    let input = match lp.hand {
+    let mut input = match lp.hand {
         None => "force input F_h (paper)".to_owned(),
         Some(h) => format!("impedance hand K_h = {} N/m, B_h = {} N s/m", h.stiffness, h.damping),
     };
+    if let (MapAxes::Model, Some(h)) = (map.axes, lp.hand_estimate) {
+        input.push_str(&format!(
+            " · hand estimate K̂_h = {} N/m, B̂_h = {} N s/m",
+            h.stiffness, h.damping
+        ));
+    }
     let approx = match map.approximation {
         DelayApproximation::Pade { order } => format!("Padé ({order},{order})"),
         DelayApproximation::Cascade { order } => format!("cascade of {order} first-order sections"),
@@ -115,16 +139,16 @@ fn print_map(name: &str, map: &StabilityMap) {
         lp.device.friction,
         map.approximation.order() as f64 / lp.round_trip.max(f64::MIN_POSITIVE)
     );
+    let (row_label, column_label) = map.axes.labels();
     println!(
-        "   m̂/m  b̂/b → {:.3} … {:.3}",
-        map.friction_ratios[0],
-        map.friction_ratios[map.friction_ratios.len() - 1]
+        "{row_label:>8}  {column_label} → {:.3} … {:.3}",
+        map.columns[0],
+        map.columns[map.columns.len() - 1]
     );
-    for i in (0..map.mass_ratios.len()).rev() {
-        let row: String = (0..map.friction_ratios.len())
-            .map(|j| if map.stable_at(i, j) { '#' } else { '.' })
-            .collect();
-        println!("{:>8.3}  {row}", map.mass_ratios[i]);
+    for i in (0..map.rows.len()).rev() {
+        let row: String =
+            (0..map.columns.len()).map(|j| if map.stable_at(i, j) { '#' } else { '.' }).collect();
+        println!("{:>8.3}  {row}", map.rows[i]);
     }
     println!("stable share of the grid: {:.1} %", 100.0 * map.stable_fraction());
 }

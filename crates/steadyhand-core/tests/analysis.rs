@@ -440,3 +440,42 @@ fn a_scenario_without_a_wall_has_no_contact_to_analyse() {
          loop in contact with the first wall)"
     );
 }
+
+#[test]
+fn the_map_over_the_hand_estimate_is_stable_where_the_estimate_is_close_and_needs_a_hand() {
+    use steadyhand_core::analysis::MapAxes;
+    let s = Scenario::preset("hand-contact").unwrap();
+    let lp = LinearLoop::from_scenario(&s).unwrap();
+    let pade = DelayApproximation::Pade { order: 8 };
+    // Rows K̂_h/K_h, columns B̂_h/B_h: the matched estimate (1, 1) and its neighbourhood are
+    // stable; an estimate of next to nothing is plain MMSP, which the hand destabilizes.
+    let ratios = [0.01, 0.7, 1.0, 1.5];
+    let map = StabilityMap::over(&lp, CompensatorKind::Mmsp, pade, MapAxes::Hand, &ratios, &ratios)
+        .unwrap();
+    assert_eq!((map.axes, map.rows.len(), map.columns.len()), (MapAxes::Hand, 4, 4));
+    for i in 1..4 {
+        for j in 1..4 {
+            assert!(
+                map.stable_at(i, j),
+                "({}, {}) {}",
+                ratios[i],
+                ratios[j],
+                map.abscissa_at(i, j)
+            );
+        }
+    }
+    assert!(!map.stable_at(0, 0), "{}", map.abscissa_at(0, 0));
+    let mut plain = lp;
+    plain.hand_estimate = None;
+    assert!(!LoopStability::of(&plain, CompensatorKind::Mmsp, pade).unwrap().stable);
+    // The matched estimate of the scenario's own hand is the model map's estimate too.
+    let aware =
+        LinearLoop::from_scenario(&Scenario::preset("hand-contact-aware").unwrap()).unwrap();
+    assert!(LoopStability::of(&aware, CompensatorKind::Mmsp, pade).unwrap().stable);
+    // No hand, or a scheme without a hand estimate: nothing to map, said in one line.
+    let fig4 = fig4_loop();
+    for (l, kind) in [(&fig4, CompensatorKind::Mmsp), (&lp, CompensatorKind::None)] {
+        let err = StabilityMap::over(l, kind, pade, MapAxes::Hand, &ratios, &ratios).unwrap_err();
+        assert!(err.to_string().contains("impedance hand and mmsp"), "{err}");
+    }
+}

@@ -4,7 +4,9 @@
 use numpy::PyArray1;
 use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyList};
-use steadyhand_core::analysis::{DelayApproximation, HandImpedance, LinearLoop, StabilityMap};
+use steadyhand_core::analysis::{
+    DelayApproximation, HandImpedance, LinearLoop, MapAxes, StabilityMap,
+};
 use steadyhand_core::{CompensatorKind, Scenario};
 
 use crate::{check_trace_size, data, guarded, metric_to_py, param_err, scenario_from_py};
@@ -63,32 +65,44 @@ pub fn compare<'py>(
     })
 }
 
-/// The stability map of the linearized loop over `m̂/m` (`mass_ratios`, rows) and `b̂/b`
-/// (`friction_ratios`, columns). `hand = (K_h, B_h)` analyses an impedance hand; `force_input`
-/// the paper's pure force input even if the scenario's operator is a hand. Returns a dict:
-/// `abscissa` (flat, row-major, 1/s; < 0 stable), the ratios, `round_trip`, `hand`
-/// (`None` or `(K_h, B_h)`), `order`, `approximation` ("pade" or "cascade"), `compensator`.
+/// The stability map of the linearized loop over `rows` × `columns`: with `axes = "model"`,
+/// m̂/m × b̂/b; with `axes = "hand"`, MMSP's hand estimate K̂_h/K_h × B̂_h/B_h. `hand = (K_h,
+/// B_h)` analyses an impedance hand; `force_input` the paper's pure force input even if the
+/// scenario's operator is a hand. Returns a dict: `abscissa` (flat, row-major, 1/s; < 0
+/// stable), `axes`, `rows`, `columns`, `round_trip`, `hand` (`None` or `(K_h, B_h)`),
+/// `hand_estimate` (likewise), `order`, `approximation` ("pade" or "cascade"), `compensator`.
 #[pyfunction]
 #[pyo3(signature = (
-    scenario, compensator, mass_ratios, friction_ratios, order=4, cascade=false,
-    round_trip=None, hand=None, force_input=false, delay_estimate=None
+    scenario, compensator, rows, columns, order=4, cascade=false,
+    round_trip=None, hand=None, force_input=false, delay_estimate=None, axes="model"
 ))]
 #[allow(clippy::too_many_arguments)]
 pub fn stability_map<'py>(
     py: Python<'py>,
     scenario: &Bound<'py, PyAny>,
     compensator: &str,
-    mass_ratios: Vec<f64>,
-    friction_ratios: Vec<f64>,
+    rows: Vec<f64>,
+    columns: Vec<f64>,
     order: usize,
     cascade: bool,
     round_trip: Option<f64>,
     hand: Option<(f64, f64)>,
     force_input: bool,
     delay_estimate: Option<f64>,
+    axes: &str,
 ) -> PyResult<Bound<'py, PyDict>> {
     guarded(|| {
         let kind: CompensatorKind = compensator.parse().map_err(param_err)?;
+        let axes = match axes {
+            "model" => MapAxes::Model,
+            "hand" => MapAxes::Hand,
+            other => {
+                return Err(param_err(steadyhand_core::ParamError::Invalid {
+                    field: "axes".into(),
+                    reason: format!("unknown axes `{other}` (model or hand)"),
+                }));
+            }
+        };
         let s = with_estimate(scenario_from_py(scenario)?, delay_estimate);
         let mut lp = LinearLoop::from_scenario(&s).map_err(param_err)?;
         if let Some(t) = round_trip {
@@ -106,14 +120,15 @@ pub fn stability_map<'py>(
         };
         let map = py.detach(|| {
             guarded(|| {
-                StabilityMap::compute(&lp, kind, approx, &mass_ratios, &friction_ratios)
-                    .map_err(param_err)
+                StabilityMap::over(&lp, kind, approx, axes, &rows, &columns).map_err(param_err)
             })
         })?;
         let out = PyDict::new(py);
         out.set_item("abscissa", PyArray1::from_vec(py, map.abscissa.clone()))?;
-        out.set_item("mass_ratios", PyArray1::from_vec(py, map.mass_ratios.clone()))?;
-        out.set_item("friction_ratios", PyArray1::from_vec(py, map.friction_ratios.clone()))?;
+        out.set_item("axes", if axes == MapAxes::Hand { "hand" } else { "model" })?;
+        out.set_item("rows", PyArray1::from_vec(py, map.rows.clone()))?;
+        out.set_item("columns", PyArray1::from_vec(py, map.columns.clone()))?;
+        out.set_item("hand_estimate", map.base.hand_estimate.map(|h| (h.stiffness, h.damping)))?;
         out.set_item("round_trip", map.base.round_trip)?;
         out.set_item("hand", map.base.hand.map(|h| (h.stiffness, h.damping)))?;
         out.set_item("order", order)?;

@@ -2,7 +2,8 @@
 //! delays, the closed-loop characteristic polynomials of eq. (1) (no compensation), eq. (2)/(7)
 //! (MMSP with model error) and of the classic Smith predictor, their roots, the stability
 //! verdict and margin, and the stability map over model errors (paper figure 7), with the
-//! paper's force input or an impedance hand.
+//! paper's force input or an impedance hand — or over the hand estimate of operator-aware MMSP
+//! ([`MapAxes::Hand`]).
 //!
 //! ```
 //! use steadyhand_core::analysis::{DelayApproximation, LinearLoop, LoopStability};
@@ -21,4 +22,4 @@ pub mod stability;
 pub use linear_loop::{HandImpedance, LinearEnvironment, LinearLoop};
 pub use pade::{DelayApproximation, pade_coefficients};
 pub use poly::Poly;
-pub use stability::{LoopStability, StabilityMap, log_space};
+pub use stability::{LoopStability, MapAxes, StabilityMap, log_space};

@@ -47,21 +47,54 @@ impl LoopStability {
     }
 }
 
-/// The stability verdict over a grid of model errors, paper figure 7.
+/// What a [`StabilityMap`] varies.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum MapAxes {
+    /// The device model: rows m̂/m, columns b̂/b (paper figure 7).
+    Model,
+    /// MMSP's hand estimate against the loop's hand: rows K̂_h/K_h, columns B̂_h/B_h
+    /// (operator-aware MMSP, [`crate::hand`]); the device model stays the base loop's.
+    Hand,
+}
+
+impl MapAxes {
+    /// The rows' and columns' names: `("m̂/m", "b̂/b")` or `("K̂_h/K_h", "B̂_h/B_h")`.
+    pub fn labels(self) -> (&'static str, &'static str) {
+        match self {
+            MapAxes::Model => ("m̂/m", "b̂/b"),
+            MapAxes::Hand => ("K̂_h/K_h", "B̂_h/B_h"),
+        }
+    }
+
+    /// The loop at grid point (`row`, `column`).
+    fn at(self, base: &LinearLoop, row: f64, column: f64) -> LinearLoop {
+        match self {
+            MapAxes::Model => base.with_model_ratios(row, column),
+            MapAxes::Hand => base.with_hand_ratios(row, column),
+        }
+    }
+}
+
+/// The stability verdict over a grid of model errors, paper figure 7 ([`MapAxes::Model`]),
+/// or of hand-estimate errors ([`MapAxes::Hand`]).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct StabilityMap {
     /// The scheme analysed (none, smith or mmsp).
     pub compensator: CompensatorKind,
     /// The delay approximation used.
     pub approximation: DelayApproximation,
-    /// The loop at the matched model (its `model` is replaced at every grid point).
+    /// The loop at the matched model (its `model`, or its hand estimate, is replaced at every
+    /// grid point).
     pub base: LinearLoop,
-    /// m̂/m of each row.
-    pub mass_ratios: Vec<f64>,
-    /// b̂/b of each column.
-    pub friction_ratios: Vec<f64>,
-    /// Spectral abscissa (1/s) per point, row-major: `abscissa[i * friction_ratios.len() + j]`
-    /// for `mass_ratios[i]`, `friction_ratios[j]`.
+    /// What the rows and columns vary.
+    pub axes: MapAxes,
+    /// The ratio of each row: m̂/m, or K̂_h/K_h.
+    pub rows: Vec<f64>,
+    /// The ratio of each column: b̂/b, or B̂_h/B_h.
+    pub columns: Vec<f64>,
+    /// Spectral abscissa (1/s) per point, row-major: `abscissa[i * columns.len() + j]` for
+    /// `rows[i]`, `columns[j]`.
     pub abscissa: Vec<f64>,
 }
 
@@ -69,7 +102,8 @@ pub struct StabilityMap {
 pub const MAX_MAP_POINTS: usize = 250_000;
 
 impl StabilityMap {
-    /// Computes the map of `kind` for `base` over the given ratios (each positive and finite).
+    /// Computes the map of `kind` for `base` over model errors: rows m̂/m (`mass_ratios`),
+    /// columns b̂/b (`friction_ratios`), each positive and finite.
     pub fn compute(
         base: &LinearLoop,
         kind: CompensatorKind,
@@ -77,14 +111,40 @@ impl StabilityMap {
         mass_ratios: &[f64],
         friction_ratios: &[f64],
     ) -> Result<Self, ParamError> {
+        Self::over(base, kind, approximation, MapAxes::Model, mass_ratios, friction_ratios)
+    }
+
+    /// Computes the map of `kind` for `base` over `axes` (rows and columns each positive and
+    /// finite). A hand map needs a loop with a hand ([`LinearLoop::hand`]) and MMSP, the only
+    /// scheme with a hand estimate.
+    pub fn over(
+        base: &LinearLoop,
+        kind: CompensatorKind,
+        approximation: DelayApproximation,
+        axes: MapAxes,
+        rows: &[f64],
+        columns: &[f64],
+    ) -> Result<Self, ParamError> {
         base.validate()?;
-        for (i, r) in mass_ratios.iter().enumerate() {
-            positive(&format!("mass_ratios[{i}]"), *r)?;
+        if axes == MapAxes::Hand && (base.hand.is_none() || kind != CompensatorKind::Mmsp) {
+            return Err(ParamError::Invalid {
+                field: "axes".into(),
+                reason: "a map over the hand estimate needs an impedance hand and mmsp (the only \
+                         scheme that estimates the hand)"
+                    .into(),
+            });
         }
-        for (j, r) in friction_ratios.iter().enumerate() {
-            positive(&format!("friction_ratios[{j}]"), *r)?;
+        let (row_name, column_name) = match axes {
+            MapAxes::Model => ("mass_ratios", "friction_ratios"),
+            MapAxes::Hand => ("stiffness_ratios", "damping_ratios"),
+        };
+        for (i, r) in rows.iter().enumerate() {
+            positive(&format!("{row_name}[{i}]"), *r)?;
         }
-        let points = mass_ratios.len().saturating_mul(friction_ratios.len());
+        for (j, r) in columns.iter().enumerate() {
+            positive(&format!("{column_name}[{j}]"), *r)?;
+        }
+        let points = rows.len().saturating_mul(columns.len());
         if points == 0 || points > MAX_MAP_POINTS {
             return Err(ParamError::Invalid {
                 field: "grid".into(),
@@ -92,9 +152,9 @@ impl StabilityMap {
             });
         }
         let mut abscissa = Vec::with_capacity(points);
-        for &mr in mass_ratios {
-            for &fr in friction_ratios {
-                let lp = base.with_model_ratios(mr, fr);
+        for &row in rows {
+            for &column in columns {
+                let lp = axes.at(base, row, column);
                 abscissa.push(LoopStability::of(&lp, kind, approximation)?.abscissa);
             }
         }
@@ -102,15 +162,16 @@ impl StabilityMap {
             compensator: kind,
             approximation,
             base: *base,
-            mass_ratios: mass_ratios.to_vec(),
-            friction_ratios: friction_ratios.to_vec(),
+            axes,
+            rows: rows.to_vec(),
+            columns: columns.to_vec(),
             abscissa,
         })
     }
 
-    /// The abscissa at row `i` (mass ratio), column `j` (friction ratio).
+    /// The abscissa at row `i`, column `j`.
     pub fn abscissa_at(&self, i: usize, j: usize) -> f64 {
-        self.abscissa[i * self.friction_ratios.len() + j]
+        self.abscissa[i * self.columns.len() + j]
     }
 
     /// Whether the loop is stable at row `i`, column `j`.
