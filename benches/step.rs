@@ -52,6 +52,7 @@ fn compensator_halves(c: &mut Criterion) {
                     x: Vector::<1>::new(phase),
                     v: Vector::<1>::new(0.1),
                     energy: 0.0,
+                    hand: None,
                 };
                 let r = env.reference(black_box(&steadyhand::Latest::of(fwd)));
                 black_box(env.feedback(black_box(&Vector::<1>::new(phase))));

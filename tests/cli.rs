@@ -190,3 +190,26 @@ fn tempdir() -> std::path::PathBuf {
     std::fs::create_dir_all(&dir).unwrap();
     dir
 }
+
+#[test]
+fn live_nodes_refuse_an_online_hand_estimate_in_one_line_and_sim_runs_it() {
+    for node in ["serve", "device"] {
+        let out = steadyhand(&[
+            node,
+            "--scenario",
+            "hand-contact-online",
+            "--insecure",
+            "--duration",
+            "1",
+        ]);
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(!out.status.success(), "{node} must refuse: {err}");
+        assert!(
+            err.contains("model.hand.estimate") && err.contains("simulator only"),
+            "{node}: {err}"
+        );
+        assert_eq!(err.trim().lines().count(), 1, "{node}: {err}");
+    }
+    let out = json(&steadyhand(&["sim", "hand-contact-online", "--json"]));
+    assert_eq!(out["bounded"], serde_json::Value::Bool(true));
+}

@@ -52,6 +52,7 @@ __all__ = [
     "ForceOperator",
     "GroundShape",
     "Hand",
+    "HandEstimateKind",
     "ImpedanceOperator",
     "MassDamper",
     "Model",
@@ -166,23 +167,43 @@ class Model(_Node):
 
 
 class Hand(_Node):
-    """A fixed estimate of the operator's hand impedance: stiffness K̂_h (N/m) and damping B̂_h
-    (N·s/m), both ≥ 0. Zero for both is plain MMSP."""
+    """The estimate of the operator's hand impedance MMSP puts into both model copies: stiffness
+    K̂_h (N/m) and damping B̂_h (N·s/m), both ≥ 0, fixed or estimated online. Zero for both,
+    fixed, is plain MMSP."""
 
     _TABLE = "HandParams"
-    _FIELDS = ("stiffness", "damping")
+    _FIELDS = ("estimate", "stiffness", "damping", "max_stiffness", "max_damping", "forgetting_time", "rate_time")
 
     def __init__(
         self,
+        estimate: HandEstimateKind = "fixed",
         stiffness: float = 0.0,
         damping: float = 0.0,
+        max_stiffness: float = 5000.0,
+        max_damping: float = 50.0,
+        forgetting_time: float = 0.2,
+        rate_time: float = 0.5,
     ) -> None:
+        self.estimate = estimate
         self.stiffness = stiffness
         self.damping = damping
+        self.max_stiffness = max_stiffness
+        self.max_damping = max_damping
+        self.forgetting_time = forgetting_time
+        self.rate_time = rate_time
+
+    @property
+    def estimate(self) -> HandEstimateKind:
+        """``fixed`` (default) or ``online``."""
+        return self._values["estimate"]  # type: ignore[no-any-return]
+
+    @estimate.setter
+    def estimate(self, value: HandEstimateKind) -> None:
+        self._values["estimate"] = _choice("fixed", "online")(self._label("estimate"), value)
 
     @property
     def stiffness(self) -> float:
-        """K̂_h (N/m), ≥ 0."""
+        """K̂_h (N/m), ≥ 0; online, the starting value."""
         return self._values["stiffness"]  # type: ignore[no-any-return]
 
     @stiffness.setter
@@ -191,12 +212,50 @@ class Hand(_Node):
 
     @property
     def damping(self) -> float:
-        """B̂_h (N·s/m), ≥ 0."""
+        """B̂_h (N·s/m), ≥ 0; online, the starting value."""
         return self._values["damping"]  # type: ignore[no-any-return]
 
     @damping.setter
     def damping(self, value: float) -> None:
         self._values["damping"] = _real(self._label("damping"), value)
+
+    @property
+    def max_stiffness(self) -> float:
+        """Online: the largest K̂_h the estimate may take (N/m), > 0."""
+        return self._values["max_stiffness"]  # type: ignore[no-any-return]
+
+    @max_stiffness.setter
+    def max_stiffness(self, value: float) -> None:
+        self._values["max_stiffness"] = _real(self._label("max_stiffness"), value)
+
+    @property
+    def max_damping(self) -> float:
+        """Online: the largest B̂_h (N·s/m), > 0."""
+        return self._values["max_damping"]  # type: ignore[no-any-return]
+
+    @max_damping.setter
+    def max_damping(self, value: float) -> None:
+        self._values["max_damping"] = _real(self._label("max_damping"), value)
+
+    @property
+    def forgetting_time(self) -> float:
+        """Online: the forgetting time of the least-squares fit (s), > 0: older samples weigh
+        e⁻¹ after this long."""
+        return self._values["forgetting_time"]  # type: ignore[no-any-return]
+
+    @forgetting_time.setter
+    def forgetting_time(self, value: float) -> None:
+        self._values["forgetting_time"] = _real(self._label("forgetting_time"), value)
+
+    @property
+    def rate_time(self) -> float:
+        """Online: the shortest time the estimate may take to cross its whole range (s), > 0 —
+        so that it moves slowly against the loop (and the round trip) it is part of."""
+        return self._values["rate_time"]  # type: ignore[no-any-return]
+
+    @rate_time.setter
+    def rate_time(self, value: float) -> None:
+        self._values["rate_time"] = _real(self._label("rate_time"), value)
 
 
 class ForceOperator(_Node):
@@ -1773,6 +1832,10 @@ _model = _node_coercer(Model, MassDamper)
 
 
 _hand = _node_coercer(Hand)
+
+
+HandEstimateKind: TypeAlias = Literal["fixed", "online"]
+"""Where the hand estimate comes from."""
 
 
 Operator: TypeAlias = Union[ForceOperator, ImpedanceOperator]

@@ -71,3 +71,16 @@ def test_margins_over_the_hand_estimate() -> None:
         sh.margins("fig4", stiffness_ratios=[1.0])
     with pytest.raises(sh.Error, match="not both"):
         sh.margins("hand-contact", mass_ratios=[1.0], stiffness_ratios=[1.0])
+
+
+def test_an_online_estimate_finds_the_hand() -> None:
+    s = sh.Scenario.preset("hand-contact-online")
+    assert s.model.hand is not None and s.model.hand.estimate == "online"
+    assert (s.model.hand.stiffness, s.model.hand.forgetting_time) == (0.0, 0.2)
+    mean, std = _late_force(sh.simulate(s, "mmsp"))
+    assert std < 0.1 and mean == pytest.approx(21.43, rel=0.05)
+    with pytest.raises(sh.Error, match="Hand.estimate must be one of 'fixed', 'online'"):
+        s.model.hand.estimate = "learned"  # type: ignore[assignment]
+    s.model.hand.max_stiffness = -1.0
+    with pytest.raises(sh.Error, match=r"model\.hand\.max_stiffness"):
+        s.validate()

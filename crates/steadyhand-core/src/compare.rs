@@ -148,7 +148,7 @@ pub fn compare(scenario: &Scenario, kinds: &[CompensatorKind]) -> Result<Compari
         && kinds.contains(&CompensatorKind::Mmsp)
     {
         let mut aware = scenario.clone();
-        aware.model.hand = Some(HandParams { stiffness: *stiffness, damping: *damping });
+        aware.model.hand = Some(HandParams::fixed(*stiffness, *damping));
         rows.push(row(&aware, CompensatorKind::Mmsp, "mmsp-aware")?);
     }
     let delay_estimate =

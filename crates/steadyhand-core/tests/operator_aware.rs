@@ -48,7 +48,7 @@ fn a_matched_hand_estimate_holds_the_undelayed_force_where_plain_mmsp_chatters()
         (0.2, 200.0, 2.0),
         (0.2, 1000.0, 5.0),
     ] {
-        let matched = Some(HandParams { stiffness: k_h, damping: b_h });
+        let matched = Some(HandParams::fixed(k_h, b_h));
         let reference = simulate(&scene(k_h, b_h, 0.0, None), CompensatorKind::None).unwrap();
         let (f_ref, ref_std) = late_force(&reference);
         assert!(ref_std < 0.01 && (f_ref - equilibrium(k_h)).abs() < 0.01 * f_ref, "{f_ref}");
@@ -72,7 +72,7 @@ fn a_matched_hand_estimate_holds_the_undelayed_force_where_plain_mmsp_chatters()
 fn with_a_matched_estimate_x_h_does_not_see_the_delay() {
     // M ẍ_h + B ẋ_h = K_h (x_d − x_h) + B_h (ẋ_d − ẋ_h): the same x_h at any round trip (to
     // rounding), although x_m and F_e differ.
-    let hand = Some(HandParams { stiffness: 1000.0, damping: 5.0 });
+    let hand = Some(HandParams::fixed(1000.0, 5.0));
     let near = simulate(&scene(1000.0, 5.0, 0.05, hand), CompensatorKind::Mmsp).unwrap();
     let far = simulate(&scene(1000.0, 5.0, 0.4, hand), CompensatorKind::Mmsp).unwrap();
     let worst = near.x_h.iter().zip(&far.x_h).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
@@ -90,7 +90,7 @@ fn the_estimate_is_robust_from_sixty_percent_to_twice_the_true_hand() {
     let (f_ref, _) = late_force(&reference);
     for round_trip in [0.05, 0.15, 0.2] {
         for ratio in [0.6, 2.0] {
-            let estimate = HandParams { stiffness: ratio * 1000.0, damping: ratio * 5.0 };
+            let estimate = HandParams::fixed(ratio * 1000.0, ratio * 5.0);
             let t =
                 simulate(&scene(1000.0, 5.0, round_trip, Some(estimate)), CompensatorKind::Mmsp)
                     .unwrap();
@@ -107,7 +107,7 @@ fn no_estimate_is_plain_mmsp_bit_for_bit_and_the_presets_say_what_they_are() {
     let plain = Scenario::preset("hand-contact").unwrap();
     assert_eq!(plain.model.hand, None);
     let aware = Scenario::preset("hand-contact-aware").unwrap();
-    assert_eq!(aware.model.hand, Some(HandParams { stiffness: 1000.0, damping: 5.0 }));
+    assert_eq!(aware.model.hand, Some(HandParams::fixed(1000.0, 5.0)));
     // A zero estimate is written out but is plain MMSP's arithmetic only up to signed zeros;
     // no estimate at all is plain MMSP exactly, which is what fig4–6 keep.
     let fig4 = Scenario::preset("fig4").unwrap();
@@ -167,4 +167,47 @@ fn the_papers_presets_keep_their_verdicts_under_the_reference() {
     let s = Scenario::preset("hand-contact").unwrap();
     let mmsp = verdict::judge(&s, &simulate(&s, CompensatorKind::Mmsp).unwrap()).unwrap();
     assert!(mmsp.settled_steps > s.steps() / 2, "{mmsp:?}");
+}
+
+#[test]
+fn an_online_estimate_finds_the_hand_and_then_holds_the_undelayed_force() {
+    for (round_trip, k_h, b_h) in
+        [(0.05, 200.0, 2.0), (0.05, 1000.0, 5.0), (0.2, 200.0, 2.0), (0.2, 1000.0, 5.0)]
+    {
+        let reference = simulate(&scene(k_h, b_h, 0.0, None), CompensatorKind::None).unwrap();
+        let (f_ref, _) = late_force(&reference);
+        let online = scene(k_h, b_h, round_trip, Some(HandParams::online()));
+        let t = simulate(&online, CompensatorKind::Mmsp).unwrap();
+        // After the 2 s convergence window (and the 1 s reach): the last 3 s of 10.
+        let (mean, std) = late_force(&t);
+        let case = format!("round trip {round_trip} s, K_h {k_h}, B_h {b_h}");
+        assert!(std < 0.1, "{case}: online F_e std {std} N");
+        assert!((mean - f_ref).abs() < 0.05 * f_ref, "{case}: online F_e {mean} N vs {f_ref} N");
+    }
+}
+
+#[test]
+fn an_online_estimate_against_a_pure_force_keeps_the_papers_runs_bounded() {
+    // Not yet what it should be (docs/ARCHITECTURE.md, "Operator-aware MMSP"): against a
+    // force source the fit finds a small spurious impedance at each contact, which at 1.5 s of
+    // round trip raises fig4's peak force by about 13 % and fig6's by 78 %. What holds: every
+    // run stays bounded and none diverges against its undelayed reference.
+    for name in ["fig4", "fig5-both", "fig6"] {
+        let mut online = Scenario::preset(name).unwrap();
+        online.model.hand = Some(HandParams::online());
+        let t = simulate(&online, CompensatorKind::Mmsp).unwrap();
+        assert!(Metrics::of(&t).bounded, "{name}");
+        let judged = verdict::judge(&online, &t).unwrap();
+        assert_ne!(judged.verdict, Verdict::Divergent, "{name}: {judged:?}");
+    }
+}
+
+#[test]
+fn an_online_estimate_is_refused_by_the_live_nodes_in_one_line() {
+    let s = Scenario::preset("hand-contact-online").unwrap();
+    let err = s.compensator_params().check_live().unwrap_err().to_string();
+    assert!(err.contains("model.hand.estimate") && err.contains("simulator"), "{err}");
+    assert!(
+        Scenario::preset("hand-contact-aware").unwrap().compensator_params().check_live().is_ok()
+    );
 }

@@ -462,9 +462,12 @@ fn env_reference<const N: usize>(
     energy: f64,
 ) -> PyResult<(Vec<f64>, Vec<f64>)> {
     let sample = match (x, v) {
-        (Some(x), Some(v)) => {
-            Some(ForwardSample { x: vector::<N>("x_h", x)?, v: vector::<N>("v_h", v)?, energy })
-        }
+        (Some(x), Some(v)) => Some(ForwardSample {
+            x: vector::<N>("x_h", x)?,
+            v: vector::<N>("v_h", v)?,
+            energy,
+            hand: None,
+        }),
         (None, None) => None,
         _ => return Err(value_err("give both x_h and v_h, or neither".into())),
     };

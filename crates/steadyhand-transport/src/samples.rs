@@ -25,7 +25,7 @@ impl<const N: usize> From<&ForwardSample<N>> for DeviceState {
 /// A DeviceState payload as the VE half's input (its first N components).
 impl<const N: usize> From<&DeviceState> for ForwardSample<N> {
     fn from(p: &DeviceState) -> Self {
-        ForwardSample { x: to_vector(&p.x), v: to_vector(&p.v), energy: p.energy }
+        ForwardSample { x: to_vector(&p.x), v: to_vector(&p.v), energy: p.energy, hand: None }
     }
 }
 
@@ -53,6 +53,7 @@ mod tests {
             x: Vector::<2>::new(0.1, -0.2),
             v: Vector::<2>::new(3.0, 4.0),
             energy: 0.5,
+            hand: None,
         };
         let p = DeviceState::from(&s);
         assert_eq!(p.x, [0.1, -0.2, 0.0, 0.0, 0.0, 0.0]);

@@ -83,6 +83,7 @@ use crate::analysis::pade::DelayApproximation;
 use crate::analysis::poly::Poly;
 use crate::compensator::CompensatorKind;
 use crate::error::{ParamError, finite, non_negative, positive};
+use crate::hand::HandEstimateKind;
 use crate::model::MassDamperParams;
 use crate::operator::OperatorConfig;
 use crate::scenario::Scenario;
@@ -145,7 +146,8 @@ fn poly(c: &[f64]) -> Poly {
 
 impl LinearLoop {
     /// The loop of a scenario, linearized in contact with its first wall, with the delays at
-    /// t = 0 and, when the operator is an impedance hand, that hand. The round trip is
+    /// t = 0 and, when the operator is an impedance hand, that hand (and MMSP's estimate of
+    /// it from `[model.hand]`; an online estimate is taken where it converges, at the hand). The round trip is
     /// `τ1(0) + max(τ2(0), dt)`: a sampled loop holds at least one step of computational
     /// delay (see [`crate::sim`]).
     ///
@@ -177,10 +179,11 @@ impl LinearLoop {
             model: s.model.mass_damper(),
             alpha: s.alpha,
             hand,
-            hand_estimate: s
-                .model
-                .hand
-                .map(|h| HandImpedance { stiffness: h.stiffness, damping: h.damping }),
+            // An online estimate is analysed where it converges: at the hand itself.
+            hand_estimate: s.model.hand.map(|h| match (h.estimate, hand) {
+                (HandEstimateKind::Online, Some(true_hand)) => true_hand,
+                _ => HandImpedance { stiffness: h.stiffness, damping: h.damping },
+            }),
             environment: LinearEnvironment {
                 coupling_stiffness: env.coupling.stiffness,
                 coupling_damping: env.coupling.damping,

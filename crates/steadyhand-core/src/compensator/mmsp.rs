@@ -1,11 +1,12 @@
 //! The master-model-based Smith predictor (MMSP), paper §3.1, figure 3.
 
+use crate::analysis::HandImpedance;
 use crate::compensator::{
     BackwardSample, CompensatorParams, DeviceCommand, DeviceHalf, EnvironmentHalf, ForwardSample,
     Latest,
 };
 use crate::error::ParamError;
-use crate::hand::HandParams;
+use crate::hand::{HandEstimateKind, HandEstimator, HandParams};
 use crate::model::{MassDamper, Vector};
 
 /// MMSP device half (paper eq. 4).
@@ -47,6 +48,8 @@ pub struct MmspDeviceHalf<const N: usize> {
     alpha: f64,
     /// K̂_h, B̂_h; none: plain MMSP (and bit for bit its arithmetic).
     hand: Option<HandParams>,
+    /// With `estimate = "online"`: what moves `hand` every step.
+    estimator: Option<HandEstimator<N>>,
 }
 
 impl<const N: usize> MmspDeviceHalf<N> {
@@ -54,11 +57,23 @@ impl<const N: usize> MmspDeviceHalf<N> {
     /// `dt`.
     pub fn new(params: &CompensatorParams, dt: f64) -> Result<Self, ParamError> {
         params.validate()?;
+        let estimator = match params.hand {
+            Some(h) if h.estimate == HandEstimateKind::Online => {
+                Some(HandEstimator::new(&h, params.model, dt)?)
+            }
+            _ => None,
+        };
         Ok(Self {
             model: MassDamper::new(params.model, dt)?,
             alpha: params.alpha,
             hand: params.hand,
+            estimator,
         })
+    }
+
+    /// The hand estimate the copy uses now (K̂_h, B̂_h), if any.
+    pub fn hand(&self) -> Option<HandParams> {
+        self.hand
     }
 
     /// The model's position x_c (m).
@@ -78,8 +93,17 @@ impl<const N: usize> DeviceHalf<N> for MmspDeviceHalf<N> {
     ) -> DeviceCommand<N> {
         let received = received.get();
         let f_e = received.map_or_else(Vector::zeros, |s| s.f);
-        let sample = ForwardSample { x: x_m + self.model.x, v: v_m + self.model.v, energy: 0.0 };
         let f_e_recv = f_e * self.alpha;
+        // Online: the fit of the hand so far sets this step's estimate, and the sample tells
+        // the VE's copy which one was used.
+        let mut sent = None;
+        if let Some(estimator) = &mut self.estimator {
+            let h = estimator.step(x_m, v_m, &f_e_recv);
+            self.hand = Some(h);
+            sent = Some(HandImpedance { stiffness: h.stiffness, damping: h.damping });
+        }
+        let sample =
+            ForwardSample { x: x_m + self.model.x, v: v_m + self.model.v, energy: 0.0, hand: sent };
         self.model.step(&model_input(&f_e_recv, self.hand.as_ref(), &self.model));
         DeviceCommand { f_e_recv, sample }
     }
@@ -132,9 +156,15 @@ fn model_input<const N: usize>(
 }
 
 impl<const N: usize> EnvironmentHalf<N> for MmspEnvironmentHalf<N> {
-    /// x_mr = x_h(t − τ1) − x_s, ẋ_mr = ẋ_h(t − τ1) − ẋ_s.
+    /// x_mr = x_h(t − τ1) − x_s, ẋ_mr = ẋ_h(t − τ1) − ẋ_s. A sample carrying the device's
+    /// online hand estimate sets this copy's (the device's copy used it with that sample).
     fn reference(&mut self, received: &Latest<ForwardSample<N>>) -> (Vector<N>, Vector<N>) {
         let received = received.get();
+        if let (Some(h), Some(sent)) = (&mut self.hand, received.and_then(|s| s.hand))
+            && h.estimate == HandEstimateKind::Online
+        {
+            (h.stiffness, h.damping) = (sent.stiffness, sent.damping);
+        }
         match received {
             Some(s) => (s.x - self.model.x, s.v - self.model.v),
             None => (-self.model.x, -self.model.v),

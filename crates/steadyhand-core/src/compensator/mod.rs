@@ -58,8 +58,9 @@ pub use smith::{MAX_ESTIMATE_STEPS, SmithEnvironmentHalf, SmithParams};
 pub use tdpa::{TdpaDeviceHalf, TdpaEnvironmentHalf, TdpaParams};
 pub use wave::{WaveDeviceHalf, WaveEnvironmentHalf, WaveParams};
 
+use crate::analysis::HandImpedance;
 use crate::error::{ParamError, finite};
-use crate::hand::HandParams;
+use crate::hand::{HandEstimateKind, HandParams};
 use crate::model::{MassDamperParams, Vector};
 
 /// The newest sample received so far, held between arrivals: what a half is given every step.
@@ -122,6 +123,10 @@ pub struct ForwardSample<const N: usize> {
     pub v: Vector<N>,
     /// Energy carried for passivity-based schemes (J); 0 for MMSP and none.
     pub energy: f64,
+    /// MMSP with an online hand estimate: the (K̂_h, B̂_h) the device's copy used this step,
+    /// which the VE's copy applies with the sample (both copies then run the same parameter
+    /// sequence, [`crate::hand::HandEstimator`]); none otherwise.
+    pub hand: Option<HandImpedance>,
 }
 
 /// What the VE half sends back each step (VE → device, delayed by τ2).
@@ -233,6 +238,21 @@ impl CompensatorParams {
     /// estimate.
     pub fn new(model: MassDamperParams, alpha: f64) -> Self {
         Self { model, alpha, baselines: BaselineParams::default(), hand: None }
+    }
+
+    /// Refuses an online hand estimate: the live wire format (version 1) does not carry the
+    /// estimate from the device half to the VE half, so the two copies would drift apart.
+    /// Live nodes call this; the simulator passes the estimate with each sample.
+    pub fn check_live(&self) -> Result<(), ParamError> {
+        match self.hand {
+            Some(h) if h.estimate == HandEstimateKind::Online => Err(ParamError::Invalid {
+                field: "model.hand.estimate".into(),
+                reason: "`online` runs in the simulator only: the live wire format does not \
+                         carry the estimate to the VE yet (give a fixed estimate)"
+                    .into(),
+            }),
+            _ => Ok(()),
+        }
     }
 
     /// Rejects an invalid model or hand estimate, a non-finite α or invalid baseline settings.

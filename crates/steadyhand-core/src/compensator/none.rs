@@ -29,7 +29,7 @@ impl<const N: usize> DeviceHalf<N> for UncompensatedDeviceHalf {
         let f_e = received.map_or_else(Vector::zeros, |s| s.f);
         DeviceCommand {
             f_e_recv: f_e * self.alpha,
-            sample: ForwardSample { x: *x_m, v: *v_m, energy: 0.0 },
+            sample: ForwardSample { x: *x_m, v: *v_m, energy: 0.0, hand: None },
         }
     }
 }

@@ -278,7 +278,7 @@ impl<const N: usize> DeviceHalf<N> for TdpaDeviceHalf<N> {
         book(feedback.dot(v_m), dt, &mut self.energy_in, &mut self.energy_out);
         DeviceCommand {
             f_e_recv: feedback,
-            sample: ForwardSample { x: *x_m, v: *v_m, energy: self.energy_in },
+            sample: ForwardSample { x: *x_m, v: *v_m, energy: self.energy_in, hand: None },
         }
     }
 }

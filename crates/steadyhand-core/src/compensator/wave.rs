@@ -193,7 +193,7 @@ impl<const N: usize> DeviceHalf<N> for WaveDeviceHalf<N> {
         self.energy_in += 0.5 * (u_m.norm_squared() - wave_raw.norm_squared()) * dt;
         DeviceCommand {
             f_e_recv: feedback,
-            sample: ForwardSample { x: *x_m, v: u_m / sqrt_2b, energy: 0.0 },
+            sample: ForwardSample { x: *x_m, v: u_m / sqrt_2b, energy: 0.0, hand: None },
         }
     }
 }

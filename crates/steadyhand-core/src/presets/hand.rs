@@ -13,7 +13,7 @@ use crate::operator::{OperatorConfig, Signal};
 use crate::scenario::{Delays, Scenario};
 
 /// K_h (N/m) and B_h (N·s/m) of the presets' hand.
-pub const HAND: HandParams = HandParams { stiffness: 1000.0, damping: 5.0 };
+pub const HAND: HandParams = HandParams::fixed(1000.0, 5.0);
 /// Where the hand's target is held: 5 cm inside fig4's wall at 0.20 m (m).
 pub const TARGET_DEPTH: f64 = 0.25;
 
@@ -48,5 +48,15 @@ pub fn hand_contact_aware() -> Scenario {
     s.description =
         "hand-contact with operator-aware MMSP: a matched hand estimate in [model.hand]".into();
     s.model.hand = Some(HAND);
+    s
+}
+
+/// `hand-contact-online`: `hand-contact` with operator-aware MMSP estimating the hand while
+/// the session runs (`[model.hand] estimate = "online"`, from zero).
+pub fn hand_contact_online() -> Scenario {
+    let mut s = hand_contact();
+    s.name = "hand-contact-online".into();
+    s.description = "hand-contact with operator-aware MMSP estimating the hand online".into();
+    s.model.hand = Some(HandParams::online());
     s
 }

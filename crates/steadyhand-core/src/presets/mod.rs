@@ -1,7 +1,7 @@
 //! The paper's scenarios (its §4, figures 4–6) as ready-made [`Scenario`]s, plus `fig4-3dof`,
 //! figure 4 on a 3-DOF device, the shared scenes (`shared-walls`, `shared-push`,
 //! `shared-squeeze`) and an impedance hand against fig4's wall ([`hand`]: `hand-contact`,
-//! `hand-contact-aware`).
+//! `hand-contact-aware`, `hand-contact-online`).
 //!
 //! The paper fixes the device (m = 0.2 kg, b = 3 N·s/m), the wall position (0.20 m) and the
 //! delays; it gives no wall stiffness, coupling gains or force amplitude. The values chosen
@@ -29,14 +29,14 @@ use crate::operator::{OperatorConfig, Signal};
 use crate::scenario::{Delays, Scenario};
 
 pub mod hand;
-pub use hand::{hand_contact, hand_contact_aware};
+pub use hand::{hand_contact, hand_contact_aware, hand_contact_online};
 mod shared;
 pub use shared::shared_walls;
 pub mod rigid;
 pub use rigid::{shared_push, shared_squeeze};
 
 /// Names of all presets, in the order `steadyhand presets` lists them.
-pub const NAMES: [&str; 11] = [
+pub const NAMES: [&str; 12] = [
     "fig4",
     "fig5-tau1",
     "fig5-tau2",
@@ -48,6 +48,7 @@ pub const NAMES: [&str; 11] = [
     "shared-squeeze",
     "hand-contact",
     "hand-contact-aware",
+    "hand-contact-online",
 ];
 
 /// The preset called `name`.
@@ -64,6 +65,7 @@ pub fn by_name(name: &str) -> Result<Scenario, ParamError> {
         "shared-squeeze" => Ok(rigid::shared_squeeze()),
         "hand-contact" => Ok(hand::hand_contact()),
         "hand-contact-aware" => Ok(hand::hand_contact_aware()),
+        "hand-contact-online" => Ok(hand::hand_contact_online()),
         other => Err(ParamError::UnknownPreset(other.to_owned())),
     }
 }
