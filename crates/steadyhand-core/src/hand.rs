@@ -67,17 +67,23 @@ pub struct HandParams {
     pub rate_time: f64,
 }
 
+/// Defaults of the online estimate's limits and times (see [`HandParams`]).
+const MAX_STIFFNESS: f64 = 5000.0;
+const MAX_DAMPING: f64 = 50.0;
+const FORGETTING_TIME: f64 = 0.2;
+const RATE_TIME: f64 = 0.5;
+
 fn default_max_stiffness() -> f64 {
-    5000.0
+    MAX_STIFFNESS
 }
 fn default_max_damping() -> f64 {
-    50.0
+    MAX_DAMPING
 }
 fn default_forgetting_time() -> f64 {
-    0.2
+    FORGETTING_TIME
 }
 fn default_rate_time() -> f64 {
-    0.5
+    RATE_TIME
 }
 
 impl Default for HandParams {
@@ -93,10 +99,10 @@ impl HandParams {
             estimate: HandEstimateKind::Fixed,
             stiffness,
             damping,
-            max_stiffness: 5000.0,
-            max_damping: 50.0,
-            forgetting_time: 0.2,
-            rate_time: 0.5,
+            max_stiffness: MAX_STIFFNESS,
+            max_damping: MAX_DAMPING,
+            forgetting_time: FORGETTING_TIME,
+            rate_time: RATE_TIME,
         }
     }
 

@@ -23,8 +23,8 @@
 //! | [`DT`] | [1e-6, 1] s | `dt` |
 //! | [`ALPHA`] | (0, 100] | `alpha` |
 //! | [`MASS`] | (0, 1e3] kg | `device.mass`, `model.mass`, `environment.probe.mass` |
-//! | [`DAMPING`] | [0, 1e5] N·s/m | `*.friction`, every `damping` |
-//! | [`STIFFNESS`] | [0, 1e7] N/m | every `stiffness` |
+//! | [`DAMPING`] | [0, 1e5] N·s/m | `*.friction`, every `damping`, `model.hand.max_damping` |
+//! | [`STIFFNESS`] | [0, 1e7] N/m | every `stiffness`, `model.hand.max_stiffness` |
 //! | [`FORCE`] | [-1e4, 1e4] N | force signals: `value`, `amplitude`, `offset`, `values[i]` |
 //! | [`FORCE_RATE`] | [-1e6, 1e6] N/s | force ramp `slope` |
 //! | [`POSITION`] | [-100, 100] m | wall `position`, operator `origin`, target signals |
@@ -33,7 +33,7 @@
 //! | [`FREQUENCY`] | [0, 1e4] Hz | signal `frequency`, `baselines.wave.filter_cutoff` |
 //! | [`PHASE`] | [-1e3, 1e3] rad | every `phase` |
 //! | [`TIME`] | [-1e6, 1e6] s | signal `at`, `start`; delay knot times |
-//! | [`SPAN`] | [0, 1e6] s | ramp `duration` |
+//! | [`SPAN`] | [0, 1e6] s | ramp `duration`, `model.hand.forgetting_time`, `model.hand.rate_time` |
 //! | [`PERIOD`] | (0, 1e6] s | sinusoidal delay `period` |
 //! | [`SPACING`] | (0, 1e3] s | `dt` of sampled signals and per-step delays |
 //! | [`DELAY`] | [0, 60] s | every delay, `baselines.smith.delay_estimate` |
@@ -204,8 +204,7 @@ pub(crate) fn check_scenario(s: &Scenario) -> Result<(), ParamError> {
         DAMPING.check(&format!("{name}.friction"), p.friction)?;
     }
     if let Some(hand) = &s.model.hand {
-        STIFFNESS.check("model.hand.stiffness", hand.stiffness)?;
-        DAMPING.check("model.hand.damping", hand.damping)?;
+        hand_estimate("model.hand", hand)?;
     }
     operator(&s.operator)?;
     environment(&s.environment)?;
@@ -213,6 +212,16 @@ pub(crate) fn check_scenario(s: &Scenario) -> Result<(), ParamError> {
         delay(name, d)?;
     }
     baselines(&s.baselines)
+}
+
+/// A `[model.hand]` table: the estimate and, online, its limits and times.
+fn hand_estimate(field: &str, h: &crate::hand::HandParams) -> Result<(), ParamError> {
+    STIFFNESS.check(&format!("{field}.stiffness"), h.stiffness)?;
+    DAMPING.check(&format!("{field}.damping"), h.damping)?;
+    STIFFNESS.check(&format!("{field}.max_stiffness"), h.max_stiffness)?;
+    DAMPING.check(&format!("{field}.max_damping"), h.max_damping)?;
+    SPAN.check(&format!("{field}.forgetting_time"), h.forgetting_time)?;
+    SPAN.check(&format!("{field}.rate_time"), h.rate_time)
 }
 
 /// A signal whose values are in `value` units and whose slopes are in `rate` units.

@@ -70,8 +70,11 @@ impl fmt::Display for Verdict {
 /// Thresholds of the verdict (see the module docs).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct VerdictRule {
-    /// Largest peak ‖F_e‖ as a multiple of the reference's.
+    /// Largest peak ‖F_e‖ as a multiple of the reference's...
     pub force_multiple: f64,
+    /// ...taken against at least this reference force (N), for a reference that never
+    /// touches anything.
+    pub force_floor: f64,
     /// Largest peak ‖x_m‖, ‖x_e‖ as a multiple of the reference's...
     pub position_multiple: f64,
     /// ...plus this (m).
@@ -93,6 +96,7 @@ impl Default for VerdictRule {
     fn default() -> Self {
         Self {
             force_multiple: 2.5,
+            force_floor: 0.1,
             position_multiple: 20.0,
             position_slack: 0.1,
             chatter_share: 0.05,
@@ -177,7 +181,7 @@ impl VerdictRule {
     pub fn judge(&self, trace: &Trace, reference: &Trace) -> Judgement {
         let (peak_f, peak_x, finite) = peaks(trace);
         let (ref_f, ref_x, _) = peaks(reference);
-        let force_multiple = peak_f / ref_f.max(self.chatter_floor);
+        let force_multiple = peak_f / ref_f.max(self.force_floor);
 
         // Settled contact: steps at which the reference is in contact and at rest, its
         // high-passed force below `settled_share` of the force itself (the reference's own

@@ -124,6 +124,12 @@ fn a_bad_hand_estimate_is_a_one_line_error_naming_the_field() {
         ("damping = nan", "model.hand.damping"),
         ("stiffness = 1e300", "model.hand.stiffness"),
         ("spring = 3.0", "spring"),
+        ("estimate = \"learned\"", "learned"),
+        ("estimate = \"online\"\nmax_stiffness = 1e300", "model.hand.max_stiffness"),
+        ("estimate = \"online\"\nmax_damping = -1.0", "model.hand.max_damping"),
+        ("estimate = \"online\"\nforgetting_time = inf", "model.hand.forgetting_time"),
+        ("estimate = \"online\"\nrate_time = 0.0", "model.hand.rate_time"),
+        ("estimate = \"online\"\nstiffness = 6000.0", "model.hand"),
     ] {
         let mut toml = Scenario::preset("hand-contact").unwrap().to_toml_string().unwrap();
         toml.push_str(&format!("\n[model.hand]\n{text}\n"));
