@@ -70,11 +70,7 @@ fn parse_range(s: &str) -> Result<Ratios, String> {
 }
 
 fn parse_axes(s: &str) -> Result<MapAxes, String> {
-    match s {
-        "model" => Ok(MapAxes::Model),
-        "hand" => Ok(MapAxes::Hand),
-        other => Err(format!("unknown axes `{other}` (model or hand)")),
-    }
+    s.parse().map_err(|e: steadyhand::ParamError| e.to_string())
 }
 
 pub fn run(args: MarginsArgs) -> Result<(), Box<dyn std::error::Error>> {

@@ -197,13 +197,7 @@ impl Metrics {
                 - dot(&trace.f_e_recv[s.clone()], &trace.v_m[s.clone()]))
                 * trace.dt;
             let x_e = &trace.x_e[s.clone()];
-            let (touching, pen) = match trace.contacts.get(k) {
-                Some(c) => (c.touching, c.depth),
-                None => {
-                    let pen = trace.walls.iter().map(|w| w.penetration(x_e)).fold(0.0, f64::max);
-                    (pen > 0.0, pen)
-                }
-            };
+            let (touching, pen) = trace.contact_at(k);
             peak_pen = peak_pen.max(pen);
             let f_felt = &trace.f_e_recv[s.clone()];
             free.add(k, touching, delay_steps(trace.tau2[k], trace.dt) as usize, norm(f_felt));

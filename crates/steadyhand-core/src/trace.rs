@@ -99,6 +99,21 @@ impl Trace {
         self.t.len()
     }
 
+    /// Whether the probe touches something at step `k`, and how deep (m): the world's own
+    /// contact where it recorded one ([`Trace::contacts`]), else the deepest penetration of
+    /// x_e into the walls.
+    pub fn contact_at(&self, k: usize) -> (bool, f64) {
+        match self.contacts.get(k) {
+            Some(c) => (c.touching, c.depth),
+            None => {
+                let n = self.dof.max(1);
+                let x_e = &self.x_e[k * n..(k + 1) * n];
+                let depth = self.walls.iter().map(|w| w.penetration(x_e)).fold(0.0, f64::max);
+                (depth > 0.0, depth)
+            }
+        }
+    }
+
     /// Whether the trace has no rows.
     pub fn is_empty(&self) -> bool {
         self.t.is_empty()

@@ -130,17 +130,6 @@ fn norm(v: &[f64]) -> f64 {
     v.iter().map(|x| x * x).sum::<f64>().sqrt()
 }
 
-fn in_contact(trace: &Trace, k: usize) -> bool {
-    let n = trace.dof.max(1);
-    match trace.contacts.get(k) {
-        Some(c) => c.touching,
-        None => {
-            let x_e = &trace.x_e[k * n..(k + 1) * n];
-            trace.walls.iter().any(|w| w.penetration(x_e) > 0.0)
-        }
-    }
-}
-
 /// Peak ‖F_e‖ and peak ‖x_m‖, ‖x_e‖ of `trace`, and whether every value was finite.
 fn peaks(trace: &Trace) -> (f64, f64, bool) {
     let n = trace.dof.max(1);
@@ -193,7 +182,7 @@ impl VerdictRule {
         let (mut ref_sq, mut chatter_sq, mut settled, mut resting) = (0.0, 0.0, 0usize, 0usize);
         for k in 0..trace.len().min(reference.len()) {
             let f_ref = norm(&reference.f_e[k * n..(k + 1) * n]);
-            let at_rest = in_contact(reference, k)
+            let at_rest = reference.contact_at(k).0
                 && f_ref > 0.0
                 && ref_high[k] <= self.settled_share * f_ref;
             resting = if at_rest { resting + 1 } else { 0 };

@@ -93,16 +93,7 @@ pub fn stability_map<'py>(
 ) -> PyResult<Bound<'py, PyDict>> {
     guarded(|| {
         let kind: CompensatorKind = compensator.parse().map_err(param_err)?;
-        let axes = match axes {
-            "model" => MapAxes::Model,
-            "hand" => MapAxes::Hand,
-            other => {
-                return Err(param_err(steadyhand_core::ParamError::Invalid {
-                    field: "axes".into(),
-                    reason: format!("unknown axes `{other}` (model or hand)"),
-                }));
-            }
-        };
+        let axes: MapAxes = axes.parse().map_err(param_err)?;
         let s = with_estimate(scenario_from_py(scenario)?, delay_estimate);
         let mut lp = LinearLoop::from_scenario(&s).map_err(param_err)?;
         if let Some(t) = round_trip {
@@ -125,7 +116,7 @@ pub fn stability_map<'py>(
         })?;
         let out = PyDict::new(py);
         out.set_item("abscissa", PyArray1::from_vec(py, map.abscissa.clone()))?;
-        out.set_item("axes", if axes == MapAxes::Hand { "hand" } else { "model" })?;
+        out.set_item("axes", axes.name())?;
         out.set_item("rows", PyArray1::from_vec(py, map.rows.clone()))?;
         out.set_item("columns", PyArray1::from_vec(py, map.columns.clone()))?;
         out.set_item("hand_estimate", map.base.hand_estimate.map(|h| (h.stiffness, h.damping)))?;

@@ -59,6 +59,14 @@ pub enum MapAxes {
 }
 
 impl MapAxes {
+    /// `model` or `hand`, as the CLI and Python name them.
+    pub fn name(self) -> &'static str {
+        match self {
+            MapAxes::Model => "model",
+            MapAxes::Hand => "hand",
+        }
+    }
+
     /// The rows' and columns' names: `("m̂/m", "b̂/b")` or `("K̂_h/K_h", "B̂_h/B_h")`.
     pub fn labels(self) -> (&'static str, &'static str) {
         match self {
@@ -73,6 +81,19 @@ impl MapAxes {
             MapAxes::Model => base.with_model_ratios(row, column),
             MapAxes::Hand => base.with_hand_ratios(row, column),
         }
+    }
+}
+
+impl std::str::FromStr for MapAxes {
+    type Err = ParamError;
+
+    fn from_str(s: &str) -> Result<Self, ParamError> {
+        [MapAxes::Model, MapAxes::Hand].into_iter().find(|a| a.name() == s).ok_or_else(|| {
+            ParamError::Invalid {
+                field: "axes".into(),
+                reason: format!("unknown axes `{s}` (model or hand)"),
+            }
+        })
     }
 }
 
