@@ -355,7 +355,7 @@ fn seal_open() {
         sequence: 1,
         sent_ns: 1,
         echo_ns: 0,
-        body: Body::DeviceState(DeviceState { x: [0.1; 6], v: [0.0; 6], energy: 0.0 }),
+        body: Body::DeviceState(DeviceState { x: [0.1; 6], v: [0.0; 6], energy: 0.0, hand: None }),
     };
     let mut wire = [0u8; 256];
     let (mut seal_h, mut open_h, mut codec_h) = (histogram(), histogram(), histogram());

@@ -192,24 +192,47 @@ fn tempdir() -> std::path::PathBuf {
 }
 
 #[test]
-fn live_nodes_refuse_an_online_hand_estimate_in_one_line_and_sim_runs_it() {
-    for node in ["serve", "device"] {
-        let out = steadyhand(&[
-            node,
-            "--scenario",
-            "hand-contact-online",
-            "--insecure",
-            "--duration",
-            "1",
-        ]);
+fn identify_measures_the_device_and_prints_its_model_table() {
+    // Driving fig4's simulated device (m = 0.2 kg, b = 3 N·s/m): the printed [model] table
+    // is the device's, and it is a scenario's table (it replaces fig6's wrong model and the
+    // result parses).
+    let out = steadyhand(&["identify", "--scenario", "fig6"]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let table = String::from_utf8(out.stdout).unwrap();
+    assert!(table.contains("[model]\nmass = 0.200000\nfriction = 3.00000\n"), "{table}");
+    let fig6 = Scenario::preset("fig6").unwrap().to_toml_string().unwrap();
+    let start = fig6.find("[model]\n").unwrap();
+    let end = fig6[start + 1..].find("\n[").map_or(fig6.len(), |i| start + 2 + i);
+    let mended =
+        Scenario::from_toml_str(&format!("{}{}\n{table}", &fig6[..start], &fig6[end..])).unwrap();
+    assert_eq!((mended.model.mass, mended.model.friction), (0.2, 3.0));
+
+    // From a recording of fig6: what the device did under the force it felt is the device's
+    // (0.2, 3), not the model fig6 gave its copies (0.3, 5).
+    let dir = std::env::temp_dir().join(format!("steadyhand-identify-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let mcap = dir.join("fig6.mcap");
+    let rec = steadyhand(&["sim", "fig6", "--duration", "10", "--record", mcap.to_str().unwrap()]);
+    assert!(rec.status.success(), "{}", String::from_utf8_lossy(&rec.stderr));
+    let id = json(&steadyhand(&["identify", mcap.to_str().unwrap(), "--json"]));
+    let (mass, friction) = (id["mass"].as_f64().unwrap(), id["friction"].as_f64().unwrap());
+    assert!((mass - 0.2).abs() < 0.002 && (friction - 3.0).abs() < 0.03, "{id}");
+    assert!(id["mass_interval"].as_f64().unwrap() < 0.002, "{id}");
+
+    // Noise widens the interval; bad input is one line.
+    let noisy = json(&steadyhand(&["identify", "--velocity-noise", "0.002", "--json"]));
+    assert!(noisy["mass_interval"].as_f64().unwrap() > 1e-4, "{noisy}");
+    for (args, message) in [
+        (&["identify", "--amplitude", "-1"][..], "excitation.amplitude"),
+        (&["identify", "--f-max", "0.1"][..], "excitation.f_max"),
+        (&["identify", "--velocity-noise", "nan"][..], "--velocity-noise"),
+        (&["identify", "--scenario", "nope"][..], "nope"),
+        (&["identify", "/no/such.mcap"][..], "/no/such.mcap"),
+    ] {
+        let out = steadyhand(args);
         let err = String::from_utf8_lossy(&out.stderr);
-        assert!(!out.status.success(), "{node} must refuse: {err}");
-        assert!(
-            err.contains("model.hand.estimate") && err.contains("simulator only"),
-            "{node}: {err}"
-        );
-        assert_eq!(err.trim().lines().count(), 1, "{node}: {err}");
+        assert!(!out.status.success(), "{args:?}");
+        assert!(err.contains(message) && err.trim().lines().count() == 1, "{args:?}: {err}");
     }
-    let out = json(&steadyhand(&["sim", "hand-contact-online", "--json"]));
-    assert_eq!(out["bounded"], serde_json::Value::Bool(true));
+    std::fs::remove_dir_all(&dir).ok();
 }

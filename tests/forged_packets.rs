@@ -116,7 +116,10 @@ fn one_forged_force_with_the_last_sequence_number_does_not_end_the_stream() {
 fn forged_device_states_sent_to_the_device_mask_nothing() {
     let state = |i: u64| {
         let x = [0.0; MAX_DOF];
-        forged_frame((1 << 62) + i, Body::DeviceState(DeviceState { x, v: x, energy: 0.0 }))
+        forged_frame(
+            (1 << 62) + i,
+            Body::DeviceState(DeviceState { x, v: x, energy: 0.0, hand: None }),
+        )
     };
     let attacked = run(|k| if (2000..2500).contains(&k) { vec![state(k)] } else { Vec::new() });
     assert_unharmed(&attacked, "forged DeviceStates");

@@ -89,7 +89,7 @@ struct Run {
 }
 
 fn state(sequence: u64, x: f64) -> Vec<u8> {
-    let s = DeviceState { x: [x; MAX_DOF], v: [0.0; MAX_DOF], energy: 0.0 };
+    let s = DeviceState { x: [x; MAX_DOF], v: [0.0; MAX_DOF], energy: 0.0, hand: None };
     forged_frame(sequence, Body::DeviceState(s))
 }
 

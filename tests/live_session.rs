@@ -224,7 +224,7 @@ fn flood(target: &str, count: usize) -> usize {
         sequence: u64::MAX - 1,
         sent_ns: 1,
         echo_ns: 0,
-        body: Body::DeviceState(DeviceState { x: [1e6; 6], v: [1e6; 6], energy: 0.0 }),
+        body: Body::DeviceState(DeviceState { x: [1e6; 6], v: [1e6; 6], energy: 0.0, hand: None }),
     })
     .unwrap();
     let mut sent = 0;
@@ -428,4 +428,58 @@ fn demo_runs_a_bounded_session_and_reports_it_as_json() {
             assert!(r["device_loop"][key].as_f64().is_some(), "{key} missing: {r}");
         }
     }
+}
+
+/// Mean and standard deviation of `values` over their last `n` entries.
+fn late_stats(values: &[f64], n: usize) -> (f64, f64) {
+    let late = &values[values.len() - n..];
+    let mean = late.iter().sum::<f64>() / n as f64;
+    let var = late.iter().map(|f| (f - mean).powi(2)).sum::<f64>() / n as f64;
+    (mean, var.sqrt())
+}
+
+/// An impedance hand (K_h = 1000 N/m, B_h = 5 N·s/m) held 5 cm inside fig4's wall, 25 ms each
+/// way, over authenticated UDP between two processes: `scenario` on both ends. Returns the
+/// device's trace and the VE's report.
+fn hand_contact_session(
+    scenario: &str,
+) -> (std::collections::HashMap<String, Vec<f64>>, serde_json::Value) {
+    let dir = scratch(scenario);
+    let dev_csv = dir.join("device.csv");
+    let (ve_keys, device_keys) = key_options(&dir, 1);
+    let mut ends = udp_addresses();
+    ends.serve.extend(ve_keys);
+    ends.device.extend(device_keys[0].clone());
+    let mut serve =
+        strings(&["serve", "--scenario", scenario, "--duration", "30", "--until-bye", "--json"]);
+    serve.extend(ends.serve);
+    // 21.4 N of steady contact force: above the default 20 N limit, which would clip it.
+    let mut device = strings(&["device", "--scenario", scenario, "--duration", "6", "--json"]);
+    device.extend(strings(&["--max-force", "40", "--trace", &dev_csv.display().to_string()]));
+    device.extend(ends.device);
+    let ve = spawn(&serve);
+    let (ok, out, err) = finish(spawn(&device), Duration::from_secs(40));
+    let dev_report = report(ok, &out, &err);
+    assert_eq!(dev_report["packets"]["authenticated"], true, "{dev_report}");
+    let (ok, out, err) = finish(ve, Duration::from_secs(10));
+    (read_csv(&dev_csv), report(ok, &out, &err))
+}
+
+#[test]
+fn an_online_hand_estimate_travels_with_the_device_state_and_holds_the_contact_live() {
+    // Operator-aware MMSP estimating the hand on the device, the estimate carried to the VE's
+    // model copy in each DeviceState (wire flag FLAG_HAND): the contact force holds the
+    // undelayed loop's 21.4 N without chatter, where plain MMSP chatters by newtons. If the VE
+    // did not apply the device's estimate, its copy x_s would not cancel the device's x_c
+    // and the contact would be neither steady nor at the undelayed force.
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|p| p.into_inner());
+    let (online, ve) = hand_contact_session("hand-contact-online");
+    assert_eq!(ve["bounded"], true, "{ve}");
+    let (mean, std) = late_stats(&online["f_e_recv"], 2000);
+    assert!(std < 0.2, "online estimate, live: F_e std {std} N over the last 2 s");
+    assert!((mean - 21.43).abs() < 0.05 * 21.43, "online estimate, live: F_e {mean} N");
+
+    let (plain, _) = hand_contact_session("hand-contact");
+    let (_, std) = late_stats(&plain["f_e_recv"], 2000);
+    assert!(std > 1.0, "plain MMSP should chatter with this hand, live: F_e std {std} N");
 }

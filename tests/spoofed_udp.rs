@@ -195,7 +195,12 @@ impl Drop for Raw {
 fn state(sequence: u64, x: f64) -> Vec<u8> {
     forged_frame(
         sequence,
-        Body::DeviceState(DeviceState { x: [x; MAX_DOF], v: [0.0; MAX_DOF], energy: 0.0 }),
+        Body::DeviceState(DeviceState {
+            x: [x; MAX_DOF],
+            v: [0.0; MAX_DOF],
+            energy: 0.0,
+            hand: None,
+        }),
     )
 }
 

@@ -18,7 +18,7 @@
 use libfuzzer_sys::fuzz_target;
 use std::time::Duration;
 use steadyhand_fuzz::{Input, PacketBuilder, packet_is_finite, repair_crc};
-use steadyhand_transport::packet::{DecodeError, EncodeError, MAX_PACKET_LEN};
+use steadyhand_transport::packet::{Body, DecodeError, DeviceState, EncodeError, MAX_PACKET_LEN};
 use steadyhand_transport::{MAX_DOF, decode, decode_expecting_dof, encode};
 
 /// Decodes `frame`; if it decodes, checks the packet and that it re-encodes to `frame`.
@@ -67,6 +67,10 @@ fuzz_target!(|data: &[u8]| {
         }
         Err(EncodeError::DofOutOfRange(d)) => assert!(!(1..=MAX_DOF).contains(&usize::from(d))),
         Err(EncodeError::NonFinite { .. }) => assert!(!packet_is_finite(&packet)),
+        Err(EncodeError::NegativeHand { .. }) => assert!(matches!(
+            packet.body,
+            Body::DeviceState(DeviceState { hand: Some(h), .. }) if h.stiffness < 0.0 || h.damping < 0.0
+        )),
         Err(e @ EncodeError::BufferTooSmall { .. }) => panic!("{e} with a MAX_PACKET_LEN buffer"),
     }
 });

@@ -25,6 +25,7 @@
 
 use std::time::Duration;
 
+use steadyhand_core::analysis::HandImpedance;
 use steadyhand_transport::{
     ANY_USER, Body, DeviceState, EnvironmentForce, MAX_DOF, Packet, PacketKind, Refusal,
 };
@@ -283,6 +284,9 @@ impl PacketBuilder {
                 s.x[..d].iter_mut().for_each(|c| *c = input.f64());
                 s.v[..d].iter_mut().for_each(|c| *c = input.f64());
                 s.energy = input.f64();
+                if input.u8() % 2 == 1 {
+                    s.hand = Some(HandImpedance { stiffness: input.f64(), damping: input.f64() });
+                }
                 Body::DeviceState(s)
             }
             PacketKind::EnvironmentForce => {
@@ -356,7 +360,9 @@ pub fn packet_is_finite(p: &Packet) -> bool {
     match &p.body {
         Body::Hello { rate_hz, .. } => rate_hz.is_finite(),
         Body::DeviceState(s) => {
-            s.x[..d].iter().chain(&s.v[..d]).all(|c| c.is_finite()) && s.energy.is_finite()
+            s.x[..d].iter().chain(&s.v[..d]).all(|c| c.is_finite())
+                && s.energy.is_finite()
+                && s.hand.is_none_or(|h| h.stiffness.is_finite() && h.damping.is_finite())
         }
         Body::EnvironmentForce(e) => e.f[..d].iter().all(|c| c.is_finite()) && e.energy.is_finite(),
         Body::Bye { .. } | Body::Heartbeat | Body::Refused { .. } => true,

@@ -58,6 +58,7 @@ from ._sim import (
     sweep,
 )
 from ._recording import Recording, Topic, read_recording
+from ._identify import ExcitationKind, Identification, identify
 from .live import (
     LoopSummary,
     run_paced,
@@ -106,6 +107,9 @@ def delay_steps(delay: float, dt: float) -> int:
 
 __all__ = [
     "COLUMNS",
+    "ExcitationKind",
+    "Identification",
+    "identify",
     "Comparison",
     "Judgement",
     "MapAxes",

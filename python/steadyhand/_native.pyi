@@ -152,6 +152,9 @@ class Packet:
     @property
     def energy(self) -> float | None: ...
     @property
+    def hand(self) -> tuple[float, float] | None:
+        """The online hand estimate (K̂_h, B̂_h) a device_state carries, if any."""
+    @property
     def session_id(self) -> int | None: ...
     @property
     def rate_hz(self) -> float | None: ...
@@ -178,9 +181,10 @@ def encode_packet(
     user: int = 65535,
     users: int = 0,
     reason: str | None = None,
+    hand: tuple[float, float] | None = None,
 ) -> bytes:
     """Encodes one packet ("hello", "bye", "heartbeat", "device_state", "environment_force",
-    "refused")."""
+    "refused"); ``hand`` = (K̂_h, B̂_h) adds an online hand estimate to a device_state."""
 
 def decode_packet(data: bytes, dof: int | None = None) -> Packet:
     """Decodes one datagram; raises DecodeError naming the cause."""
@@ -307,3 +311,20 @@ def run_paced(
     callback: Callable[[float], bool | None], rate_hz: float = 1000.0, duration: float | None = None
 ) -> dict[str, Any]:
     """Calls ``callback(now)`` at ``rate_hz`` with the runtime's pacer; returns its timing."""
+
+def identify_device(
+    scenario: dict[str, Any],
+    kind: str,
+    amplitude: float,
+    f_min: float,
+    f_max: float,
+    duration: float,
+    max_force: float,
+    position_noise: float,
+    velocity_noise: float,
+    seed: int,
+) -> dict[str, Any]:
+    """Drives a scenario's simulated device with a force excitation and fits M̂, B̂."""
+
+def identify_fit(dt: float, dof: int, v: list[float], u: list[float]) -> dict[str, Any]:
+    """Fits M̂, B̂ to velocities and held forces (steps × dof, flat)."""

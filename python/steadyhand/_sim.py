@@ -146,6 +146,10 @@ class Trace:
     tau2: FloatArray
     """τ2 (s) for the sample sent at this step."""
 
+    hand_estimate: FloatArray | None
+    """With ``[model.hand] estimate = "online"``: the hand estimate (K̂_h, B̂_h) the model
+    copies used at each step, shape ``(steps, 2)``; None otherwise (not a CSV column)."""
+
     metrics: Metrics
     """The run's metrics."""
     scenario: Scenario
@@ -168,6 +172,7 @@ class Trace:
         warnings: Sequence[str] = (),
     ) -> None:
         self._columns = dict(columns)
+        self.hand_estimate = self._columns.pop("hand_estimate", None)
         for name, arr in self._columns.items():
             setattr(self, name, arr)
         self.metrics = metrics

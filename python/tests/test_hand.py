@@ -77,8 +77,19 @@ def test_an_online_estimate_finds_the_hand() -> None:
     s = sh.Scenario.preset("hand-contact-online")
     assert s.model.hand is not None and s.model.hand.estimate == "online"
     assert (s.model.hand.stiffness, s.model.hand.forgetting_time) == (0.0, 0.2)
-    mean, std = _late_force(sh.simulate(s, "mmsp"))
+    trace = sh.simulate(s, "mmsp")
+    mean, std = _late_force(trace)
     assert std < 0.1 and mean == pytest.approx(21.43, rel=0.05)
+    # The estimate per step: near nothing before the first contact, the hand's after it.
+    assert trace.hand_estimate is not None and trace.hand_estimate.shape == (len(trace.t), 2)
+    assert trace.hand_estimate[200, 0] < 200.0
+    assert 500.0 < trace.hand_estimate[-1, 0] < 1500.0
+    assert sh.simulate("hand-contact-aware", "mmsp").hand_estimate is None
+    # A pure force operator leaves the estimate at (almost) nothing.
+    fig4 = sh.Scenario.preset("fig4")
+    fig4.model.hand = sh.Hand(estimate="online")
+    estimate = sh.simulate(fig4, "mmsp").hand_estimate
+    assert estimate is not None and estimate[:, 0].max() < 2.0
     with pytest.raises(sh.Error, match="Hand.estimate must be one of 'fixed', 'online'"):
         s.model.hand.estimate = "learned"  # type: ignore[assignment]
     s.model.hand.max_stiffness = -1.0

@@ -7,6 +7,7 @@ import json
 import os
 import random
 import socket
+import struct
 import subprocess
 import time
 from collections import deque
@@ -45,6 +46,31 @@ def test_packets_round_trip_and_damage_is_rejected() -> None:
     with pytest.raises(sh.Error, match="unknown packet kind"):
         sh.encode_packet("telepathy", 1, 1, 1)
     assert issubclass(sh.DecodeError, sh.Error)
+
+
+def test_a_device_state_carries_an_online_hand_estimate_behind_its_flag() -> None:
+    plain = sh.encode_packet("device_state", 1, 1, 1, x=[0.1], v=[0.0])
+    assert sh.decode_packet(plain).hand is None and plain[7] == 0
+    frame = sh.encode_packet("device_state", 1, 1, 1, x=[0.1], v=[0.0], hand=(750.0, 4.5))
+    assert len(frame) == len(plain) + 16 and frame[7] == 1
+    assert sh.decode_packet(frame).hand == (750.0, 4.5)
+    with pytest.raises(sh.Error, match="negative hand estimate"):
+        sh.encode_packet("device_state", 1, 1, 1, x=[0.1], v=[0.0], hand=(-1.0, 0.0))
+    forged = bytearray(frame)
+    forged[36 + 24 : 36 + 32] = struct.pack("<d", -5.0)
+    forged[-4:] = struct.pack("<I", _crc32c(bytes(forged[:-4])))
+    with pytest.raises(sh.DecodeError, match="negative hand estimate in payload word 3"):
+        sh.decode_packet(bytes(forged))
+
+
+def _crc32c(data: bytes) -> int:
+    """CRC-32C (Castagnoli), bitwise: the wire format's trailer."""
+    crc = 0xFFFFFFFF
+    for byte in data:
+        crc ^= byte
+        for _ in range(8):
+            crc = (crc >> 1) ^ (0x82F63B78 if crc & 1 else 0)
+    return crc ^ 0xFFFFFFFF
 
 
 def test_halves_driven_from_python_reproduce_the_simulator() -> None:

@@ -5,6 +5,7 @@ mod compare;
 mod demo;
 mod demo_shared;
 mod device;
+mod identify;
 mod inspect;
 mod keygen;
 mod live;
@@ -39,6 +40,9 @@ enum Command {
     /// Simulate a scenario under several compensators and print one table of stability,
     /// transparency and energy metrics.
     Compare(compare::CompareArgs),
+    /// Measure the device model (M̂, B̂) by driving the device with a known force (or from an
+    /// MCAP recording) and print the `[model]` table with 95 % intervals.
+    Identify(identify::IdentifyArgs),
     /// Stability map of the linearized loop over model errors (m̂/m, b̂/b), paper figure 7.
     Margins(margins::MarginsArgs),
     /// List the built-in scenarios, or print one as TOML.
@@ -83,6 +87,7 @@ pub fn run(cli: Cli) -> Result<(), Box<dyn std::error::Error>> {
         Command::Sim(args) => sim::run(args),
         Command::Compare(args) => compare::run(args),
         Command::Margins(args) => margins::run(args),
+        Command::Identify(args) => identify::run(args),
         Command::Presets(args) => presets::run(args),
         Command::Serve(args) => serve::run(args, &STOP),
         Command::Device(args) => device::run(args, &STOP),

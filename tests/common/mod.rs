@@ -208,6 +208,7 @@ pub fn random_frames(seed: u64, count: usize) -> Vec<Vec<u8>> {
                     x: [value; MAX_DOF],
                     v: [value; MAX_DOF],
                     energy: 0.0,
+                    hand: None,
                 }),
                 _ => {
                     let mut f = [0.0; MAX_DOF];

@@ -182,24 +182,34 @@ impl From<MassDamperParams> for ModelParams {
 
 /// Online estimate of the operator's hand from what the device measures (`[model.hand]
 /// estimate = "online"`): recursive least squares with forgetting on
-/// `F_h ≈ K_h (x₀ − x_m) − B_h ẋ_m`, projected onto `[0, K_max] × [0, B_max]`, the estimate
-/// the copies use moving at most across its whole range per `rate_time`.
+/// `F_h ≈ K_h (x₀ − x_m) − B_h ẋ_m − M_h ẍ_m`, projected onto `[0, K_max] × [0, B_max]`, the
+/// estimate the copies use moving at most across its whole range per `rate_time`.
 ///
 /// F_h is rarely measured, but it is observable from the device equation
 /// `M ẍ_m + B ẋ_m = F_h − α F_e(t − τ2)`: through the model's exact zero-order-hold map
 /// ([`crate::model::MassDamperZoh`], with M̂, B̂) the force held over the last step is
 /// `u = (ẋ_m[k] − v_from_v·ẋ_m[k−1]) / v_from_u`, and `F_h = u + α F_e(t − τ2)` of that step.
-/// The regressors are `(−x_m,i, −ẋ_m,i, e_i)` for each axis i and the parameters
-/// `(K_h, B_h, K_h x₀,0, …)`: the hand's rest point x₀ is fitted too. F_h and the first two
-/// regressors are high-passed alike (2 Hz, first order) before the fit: a hand's target moves
-/// slowly (a reach, a drift), and its motion would otherwise read as stiffness; what is left
-/// is how the hand answers the device's own quick motion — the contact transients and the
-/// chatter a wrong estimate causes, which is what the estimate needs. The covariance is capped,
-/// so that a hand held still (no excitation) cannot wind the fit up: the estimate then holds.
+/// The regressors are `(−x_m,i, −ẋ_m,i, e_i, −ẍ_m,i)` for each axis i and the parameters
+/// `(K_h, B_h, K_h x₀,0, …, M_h)`: the hand's rest point x₀ and its mass M_h are fitted too
+/// and not used — M_h also takes up an error of M̂, which the reconstructed F_h carries as
+/// `(M̂ − M) ẍ_m` and would otherwise read as stiffness at the contacts' frequencies (fig6's
+/// M̂ = 1.5 M made K̂_h ≈ 35 N/m against a pure force).
+///
+/// What makes the fit a hand's and not the loop's: an operator's intent is slow, a hand's
+/// impedance answers at every frequency. F_h and the regressors are high-passed alike before
+/// the fit (5 Hz, fourth order: a signal at 0.25 Hz keeps 10⁻⁵ of itself), so the fit sees
+/// only how F_h answers the device's quick motion — the contact transients and the chatter a
+/// wrong estimate causes. A pure force operator's F_h has nothing there, and the estimate
+/// stays at 0 (fig4–6 within 0.5 % of plain MMSP); with a first-order 2 Hz filter the
+/// leftover of the operator's own swing, a single frequency that any (K, B) can fit, gave
+/// K̂_h ≈ 20 N/m and 13–78 % more peak force at 1.5 s of round trip. The filters start from
+/// the first sample (as if the signals had been constant before), so that the session's start
+/// is not a step. The covariance is capped, so that a hand held still (no excitation) cannot
+/// wind the fit up: the estimate then holds.
 #[derive(Debug, Clone)]
 pub struct HandEstimator<const N: usize> {
     zoh: MassDamperZoh,
-    /// θ = (K_h, B_h, K_h x₀,0, …, K_h x₀,N−1); N + 2 ≤ [`crate::MAX_DOF`] + 2 entries used.
+    /// θ = (K_h, B_h, K_h x₀,0, …, K_h x₀,N−1, M_h); N + 3 ≤ [`MAX_PARAMS`] entries used.
     theta: [f64; MAX_PARAMS],
     /// The RLS covariance.
     p: [[f64; MAX_PARAMS]; MAX_PARAMS],
@@ -212,18 +222,27 @@ pub struct HandEstimator<const N: usize> {
     estimate: HandParams,
     /// (x_m, ẋ_m, α F_e(t − τ2)) of the previous step.
     last: Option<(Vector<N>, Vector<N>, Vector<N>)>,
-    /// High-pass filters of (F_h, x_m, ẋ_m) per axis: (last input, output) each.
-    filters: [[(f64, f64); 3]; crate::MAX_DOF],
-    /// The high-pass's coefficient, RC/(RC + dt); 0 without one.
+    /// High-pass filters of (F_h, −x_m, −ẋ_m, −ẍ_m) per axis, [`HIGH_PASS_ORDER`] first-order
+    /// sections each: (last input, output) per section.
+    filters: [[[(f64, f64); HIGH_PASS_ORDER]; 4]; crate::MAX_DOF],
+    /// The sections' coefficient, RC/(RC + dt).
     high_pass: f64,
+    /// Whether the filters have seen their first sample.
+    primed: bool,
+    /// The step (s), for ẍ_m = (ẋ_m[k] − ẋ_m[k−1]) / dt.
+    dt: f64,
 }
 
-const MAX_PARAMS: usize = crate::MAX_DOF + 2;
+/// K_h, B_h, one rest point per axis, M_h.
+const MAX_PARAMS: usize = crate::MAX_DOF + 3;
 /// Cutoff of the high-pass on the regression's signals (Hz): it keeps what the hand does
-/// against the device's quick motion and drops the slow motion of its target (measured on
-/// `hand-contact`: 0.2 Hz leaves a 200 N/m hand's estimate at half its value, 2 Hz finds
-/// every hand of 200–1000 N/m within 3 s).
-const HIGH_PASS_HZ: f64 = 2.0;
+/// against the device's quick motion and drops the operator's intent (measured on fig4–6 and
+/// `hand-contact`: 4–8 Hz at fourth order all keep fig4–6 within 1 % of plain MMSP and find
+/// every hand of 200–1000 N/m at 50 and 200 ms of round trip).
+const HIGH_PASS_HZ: f64 = 5.0;
+/// First-order sections in each high-pass: four leave 10⁻⁵ of a 0.25 Hz swing at 5 Hz; one
+/// or two let it through enough to be fitted as a hand.
+const HIGH_PASS_ORDER: usize = 4;
 /// Initial and largest covariance (a weak prior, and the anti-windup cap).
 const P_INITIAL: f64 = 1e6;
 
@@ -232,7 +251,7 @@ impl<const N: usize> HandEstimator<N> {
     /// stiffness and damping.
     pub fn new(params: &HandParams, model: MassDamperParams, dt: f64) -> Result<Self, ParamError> {
         params.validate("model.hand")?;
-        let n = N + 2;
+        let n = N + 3;
         let mut p = [[0.0; MAX_PARAMS]; MAX_PARAMS];
         for (i, row) in p.iter_mut().enumerate().take(n) {
             row[i] = P_INITIAL;
@@ -251,11 +270,13 @@ impl<const N: usize> HandEstimator<N> {
             ),
             estimate: *params,
             last: None,
-            filters: [[(0.0, 0.0); 3]; crate::MAX_DOF],
+            filters: [[[(0.0, 0.0); HIGH_PASS_ORDER]; 4]; crate::MAX_DOF],
+            dt,
             high_pass: {
                 let rc = 1.0 / (2.0 * std::f64::consts::PI * HIGH_PASS_HZ);
                 rc / (rc + dt)
             },
+            primed: false,
         })
     }
 
@@ -275,16 +296,25 @@ impl<const N: usize> HandEstimator<N> {
                     let u = (v_m[i] - self.zoh.v_from_v * v0[i]) / self.zoh.v_from_u;
                     let f_h = u + f0[i];
                     let a = self.high_pass;
-                    let mut filtered = [f_h, -x0[i], -v0[i]];
-                    for (signal, (last, out)) in filtered.iter_mut().zip(&mut self.filters[i]) {
-                        *out = a * (*out + *signal - *last);
-                        *last = *signal;
-                        *signal = *out;
+                    let acc = (v_m[i] - v0[i]) / self.dt;
+                    // y, then the regressors of K_h, B_h and M_h.
+                    let mut filtered = [f_h, -x0[i], -v0[i], -acc];
+                    for (signal, sections) in filtered.iter_mut().zip(&mut self.filters[i]) {
+                        if !self.primed {
+                            sections[0].0 = *signal;
+                        }
+                        for (last, out) in sections.iter_mut() {
+                            *out = a * (*out + *signal - *last);
+                            *last = *signal;
+                            *signal = *out;
+                        }
                     }
                     let mut phi = [0.0; MAX_PARAMS];
                     (phi[0], phi[1], phi[2 + i]) = (filtered[1], filtered[2], 1.0);
+                    phi[N + 2] = filtered[3];
                     self.update(&phi, filtered[0]);
                 }
+                self.primed = true;
             }
         }
         self.follow();
@@ -293,7 +323,7 @@ impl<const N: usize> HandEstimator<N> {
 
     /// One RLS update with regressor `phi` and measurement `y`.
     fn update(&mut self, phi: &[f64; MAX_PARAMS], y: f64) {
-        let n = N + 2;
+        let n = N + 3;
         let mut p_phi = [0.0; MAX_PARAMS];
         for (i, out) in p_phi.iter_mut().enumerate().take(n) {
             *out = (0..n).map(|j| self.p[i][j] * phi[j]).sum();

@@ -36,6 +36,7 @@ pub mod delay;
 pub mod environment;
 pub mod error;
 pub mod hand;
+pub mod identify;
 pub mod limits;
 pub mod metrics;
 pub mod model;

@@ -14,6 +14,7 @@
 //! holds one step of computational delay, even with τ2 = 0 — as a real sampled system does.
 //! Nothing in [`Simulator::step`] allocates; only [`Simulator::run`] allocates, for the trace.
 
+use crate::analysis::HandImpedance;
 use crate::channel::DelayChannel;
 use crate::compensator::{
     BackwardSample, BoxedDeviceHalf, BoxedEnvironmentHalf, CompensatorKind, DeviceCommand,
@@ -58,6 +59,9 @@ pub struct Row<const N: usize> {
     pub tau1: f64,
     /// τ2 (s) for the sample sent this step.
     pub tau2: f64,
+    /// The online hand estimate (K̂_h, B̂_h) the device's copy used this step; none without
+    /// one.
+    pub hand: Option<HandImpedance>,
 }
 
 /// One user's side of the loop: device (plant M, B, operator), compensator halves and the two
@@ -173,6 +177,7 @@ impl<const N: usize, D: DeviceHalf<N>, E: EnvironmentHalf<N>> UserLoop<N, D, E> 
             f_e_recv: step.command.f_e_recv,
             tau1: step.tau1,
             tau2,
+            hand: step.command.sample.hand,
         }
     }
 
@@ -211,6 +216,7 @@ impl<const N: usize> Row<N> {
             f_e_recv: z,
             tau1: 0.0,
             tau2: 0.0,
+            hand: None,
         }
     }
 }
@@ -305,6 +311,9 @@ pub fn push_row<const N: usize>(trace: &mut Trace, row: &Row<N>) {
     }
     trace.tau1.push(row.tau1);
     trace.tau2.push(row.tau2);
+    if let Some(hand) = row.hand {
+        trace.hand.push(hand);
+    }
 }
 
 fn simulate_n<const N: usize>(

@@ -6,6 +6,7 @@
 
 use std::io::{self, BufRead, Write};
 
+use crate::analysis::HandImpedance;
 use crate::environment::WallParams;
 use crate::error::ParamError;
 use crate::world::ProbeContact;
@@ -65,6 +66,9 @@ pub struct Trace {
     /// [`crate::World::probe_contact`]); empty when the metrics find contact from `walls`
     /// instead. Not a CSV column.
     pub contacts: Vec<ProbeContact>,
+    /// The online hand estimate (K̂_h, B̂_h) at each step (`[model.hand] estimate =
+    /// "online"`, [`crate::hand::HandEstimator`]); empty otherwise. Not a CSV column.
+    pub hand: Vec<HandImpedance>,
 }
 
 impl Trace {
@@ -91,6 +95,7 @@ impl Trace {
             tau1: s(),
             tau2: s(),
             contacts: Vec::new(),
+            hand: Vec::new(),
         }
     }
 

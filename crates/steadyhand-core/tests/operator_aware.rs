@@ -3,10 +3,15 @@
 //! `hand-contact-aware`): plain MMSP chatters, the aware one holds the undelayed loop's force;
 //! and the verdict against the zero-delay reference that tells them apart.
 
+use steadyhand_core::analysis::HandImpedance;
+use steadyhand_core::compensator::MmspEnvironmentHalf;
 use steadyhand_core::delay::DelayProfile;
 use steadyhand_core::operator::OperatorConfig;
 use steadyhand_core::verdict::{self, Verdict};
-use steadyhand_core::{CompensatorKind, HandParams, Metrics, Scenario, Trace, simulate};
+use steadyhand_core::{
+    CompensatorKind, CompensatorParams, EnvironmentHalf, ForwardSample, HandParams, Latest,
+    Metrics, Scenario, Trace, Vector, simulate,
+};
 
 /// `hand-contact` with the hand (K_h, B_h), a round trip `round_trip` split evenly, and the
 /// estimate `estimate` in `[model.hand]`.
@@ -193,27 +198,98 @@ fn an_online_estimate_finds_the_hand_and_then_holds_the_undelayed_force() {
 }
 
 #[test]
-fn an_online_estimate_against_a_pure_force_keeps_the_papers_runs_bounded() {
-    // Not yet what it should be (docs/ARCHITECTURE.md, "Operator-aware MMSP"): against a
-    // force source the fit finds a small spurious impedance at each contact, which at 1.5 s of
-    // round trip raises fig4's peak force by about 13 % and fig6's by 78 %. What holds: every
-    // run stays bounded and none diverges against its undelayed reference.
-    for name in ["fig4", "fig5-both", "fig6"] {
-        let mut online = Scenario::preset(name).unwrap();
+fn an_online_estimate_against_a_pure_force_stays_near_zero_and_leaves_the_papers_runs_as_they_were()
+{
+    // The acceptance: a force-source operator with the estimator on gives fig4–6
+    // within 2 % of plain MMSP, because the estimate stays near 0 (docs/ARCHITECTURE.md,
+    // "Operator-aware MMSP": the fit sees only how F_h answers the device's quick motion).
+    for name in ["fig4", "fig5-tau1", "fig5-tau2", "fig5-both", "fig6"] {
+        let plain = Scenario::preset(name).unwrap();
+        let mut online = plain.clone();
         online.model.hand = Some(HandParams::online());
         let t = simulate(&online, CompensatorKind::Mmsp).unwrap();
-        assert!(Metrics::of(&t).bounded, "{name}");
-        let judged = verdict::judge(&online, &t).unwrap();
-        assert_ne!(judged.verdict, Verdict::Divergent, "{name}: {judged:?}");
+        assert_eq!(t.hand.len(), t.len(), "{name}: one estimate per step");
+        let largest = t.hand.iter().map(|h| h.stiffness.max(10.0 * h.damping)).fold(0.0, f64::max);
+        assert!(largest < 2.0, "{name}: the estimate reached {largest} N/m (or 10× N·s/m)");
+        let (a, b) =
+            (Metrics::of(&simulate(&plain, CompensatorKind::Mmsp).unwrap()), Metrics::of(&t));
+        for (metric, x, y) in [
+            ("peak_f_e", a.peak_f_e, b.peak_f_e),
+            ("peak_x_m", a.peak_x_m, b.peak_x_m),
+            ("peak_penetration", a.peak_penetration, b.peak_penetration),
+            ("force_error_rms", a.force_error_rms, b.force_error_rms),
+            ("contact_discrepancy_rms", a.contact_discrepancy_rms, b.contact_discrepancy_rms),
+            ("contact_fraction", a.contact_fraction, b.contact_fraction),
+        ] {
+            assert!((y - x).abs() <= 0.02 * x.abs(), "{name}: {metric} {y} online vs {x} plain");
+        }
     }
 }
 
 #[test]
-fn an_online_estimate_is_refused_by_the_live_nodes_in_one_line() {
-    let s = Scenario::preset("hand-contact-online").unwrap();
-    let err = s.compensator_params().check_live().unwrap_err().to_string();
-    assert!(err.contains("model.hand.estimate") && err.contains("simulator"), "{err}");
-    assert!(
-        Scenario::preset("hand-contact-aware").unwrap().compensator_params().check_live().is_ok()
-    );
+fn an_online_estimate_finds_the_hand_it_is_coupled_to() {
+    // Not only a force that holds (the test above): the estimate itself lands near the hand,
+    // and it does so from the contact's transients — before contact (the free reach) it has
+    // nothing to fit and stays low.
+    for (round_trip, k_h, b_h) in [(0.05, 200.0, 2.0), (0.2, 200.0, 2.0), (0.2, 1000.0, 5.0)] {
+        let t = simulate(
+            &scene(k_h, b_h, round_trip, Some(HandParams::online())),
+            CompensatorKind::Mmsp,
+        )
+        .unwrap();
+        let last = t.hand[t.len() - 1];
+        let case = format!("round trip {round_trip} s, K_h {k_h}");
+        assert!(
+            (0.5 * k_h..=1.5 * k_h).contains(&last.stiffness),
+            "{case}: K̂_h {} N/m at the end",
+            last.stiffness
+        );
+        assert!(last.damping <= 2.0 * b_h, "{case}: B̂_h {} N·s/m", last.damping);
+        assert!(
+            t.hand[200].stiffness < 0.2 * k_h,
+            "{case}: K̂_h {} N/m at 0.2 s",
+            t.hand[200].stiffness
+        );
+    }
+}
+
+#[test]
+fn the_ve_copy_follows_the_estimate_each_sample_carries_within_its_own_limits() {
+    // Live, the estimate reaches the VE in each DeviceState; its copy x_s must then run the
+    // device copy's parameters whatever the VE was given itself, and no further than its own
+    // [model.hand] limits (5000 N/m, 50 N·s/m by default), whatever a sample says.
+    let dt = 0.001;
+    let base = Scenario::preset("hand-contact").unwrap().compensator_params();
+    let run = |params: &CompensatorParams, carried: Option<HandImpedance>| {
+        let mut half = MmspEnvironmentHalf::<1>::new(params, dt).unwrap();
+        let sample = ForwardSample {
+            x: Vector::<1>::zeros(),
+            v: Vector::<1>::zeros(),
+            energy: 0.0,
+            hand: carried,
+        };
+        (0..500)
+            .map(|_| {
+                let (x_mr, _) = half.reference(&Latest::of(sample));
+                half.feedback(&Vector::<1>::from_element(5.0));
+                x_mr[0]
+            })
+            .collect::<Vec<_>>()
+    };
+    let with_fixed = |k: f64, b: f64| {
+        let mut p = base;
+        p.hand = Some(HandParams::fixed(k, b));
+        p
+    };
+    let sent = HandImpedance { stiffness: 800.0, damping: 4.0 };
+    // No estimate of its own: the VE's copy runs the carried one, exactly.
+    assert_eq!(run(&base, Some(sent)), run(&with_fixed(800.0, 4.0), None));
+    assert_ne!(run(&base, Some(sent)), run(&base, None), "the estimate changes x_s");
+    // An absurd estimate is held to the limits.
+    let absurd = HandImpedance { stiffness: 1e12, damping: 1e9 };
+    assert_eq!(run(&base, Some(absurd)), run(&with_fixed(5000.0, 50.0), None));
+    let mut tight = base;
+    tight.hand =
+        Some(HandParams { max_stiffness: 300.0, max_damping: 1.0, ..HandParams::online() });
+    assert_eq!(run(&tight, Some(sent)), run(&with_fixed(300.0, 1.0), None));
 }

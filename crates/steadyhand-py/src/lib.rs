@@ -17,6 +17,7 @@
 
 mod analysis;
 pub mod data;
+mod identify;
 pub mod live;
 mod record;
 
@@ -644,6 +645,8 @@ impl Sweep {
 mod native {
     #[pymodule_export]
     use super::analysis::{compare, stability_map};
+    #[pymodule_export]
+    use super::identify::{identify_device_py, identify_fit};
     #[pymodule_export]
     use super::live::{
         DecodeError, DeviceHalf, DeviceNode, EnvironmentHalf, EnvironmentNode, Packet,

@@ -11,6 +11,7 @@ use pyo3::create_exception;
 use pyo3::exceptions::PyOSError;
 use pyo3::prelude::*;
 use pyo3::types::{PyBytes, PyDict};
+use steadyhand_core::analysis::HandImpedance;
 use steadyhand_core::compensator::{BoxedDeviceHalf, BoxedEnvironmentHalf};
 use steadyhand_core::{
     BackwardSample, CompensatorKind, CompensatorParams, DelayProfile, ForwardSample, Latest,
@@ -127,6 +128,9 @@ pub struct Packet {
     f: Option<Vec<f64>>,
     /// Energy value (state packets).
     energy: Option<f64>,
+    /// The online hand estimate (K̂_h, B̂_h) the device's model copy used (device_state with
+    /// one).
+    hand: Option<(f64, f64)>,
     /// Session id (hello, bye).
     session_id: Option<u64>,
     /// Step rate (hello).
@@ -170,6 +174,7 @@ fn packet_to_py(p: &RsPacket) -> Packet {
         v: None,
         f: None,
         energy: None,
+        hand: None,
         session_id: None,
         rate_hz: None,
         user: None,
@@ -195,6 +200,7 @@ fn packet_to_py(p: &RsPacket) -> Packet {
             out.x = Some(s.x[..d].to_vec());
             out.v = Some(s.v[..d].to_vec());
             out.energy = Some(s.energy);
+            out.hand = s.hand.map(|h| (h.stiffness, h.damping));
         }
         Body::EnvironmentForce(f) => {
             out.f = Some(f.f[..d].to_vec());
@@ -205,13 +211,13 @@ fn packet_to_py(p: &RsPacket) -> Packet {
 }
 
 /// Encodes one packet. `kind` is "hello", "bye", "heartbeat", "device_state" (needs `x`,
-/// `v`), "environment_force" (needs `f`) or "refused" (needs `reason`); vectors have `dof`
-/// components. Raises Error for an unknown kind or reason, a wrong length or a non-finite
-/// value.
+/// `v`; `hand` = (K̂_h, B̂_h) adds an online hand estimate), "environment_force" (needs `f`)
+/// or "refused" (needs `reason`); vectors have `dof` components. Raises Error for an unknown
+/// kind or reason, a wrong length, a non-finite value or a negative hand estimate.
 #[pyfunction]
 #[pyo3(signature = (kind, dof, sequence, sent_ns, echo_ns=0, *, x=None, v=None, f=None,
                     energy=0.0, session_id=0, rate_hz=1000.0, user=ANY_USER, users=0,
-                    reason=None))]
+                    reason=None, hand=None))]
 #[allow(clippy::too_many_arguments)]
 pub fn encode_packet<'py>(
     py: Python<'py>,
@@ -229,6 +235,7 @@ pub fn encode_packet<'py>(
     user: u16,
     users: u16,
     reason: Option<&str>,
+    hand: Option<(f64, f64)>,
 ) -> PyResult<Bound<'py, PyBytes>> {
     guarded(|| {
         check_dof(dof)?;
@@ -263,6 +270,7 @@ pub fn encode_packet<'py>(
                     x: padded("x", x, dof)?,
                     v: padded("v", v, dof)?,
                     energy,
+                    hand: hand.map(|(stiffness, damping)| HandImpedance { stiffness, damping }),
                 })
             }
             "environment_force" => {

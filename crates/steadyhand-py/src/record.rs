@@ -79,6 +79,11 @@ pub(crate) fn trace_to_py<'py>(
             columns.set_item(name, arr)?;
         }
     }
+    if !trace.hand.is_empty() {
+        // Not a CSV column: the online hand estimate (K̂_h, B̂_h) per step, (steps, 2).
+        let flat: Vec<f64> = trace.hand.iter().flat_map(|h| [h.stiffness, h.damping]).collect();
+        columns.set_item("hand_estimate", PyArray1::from_vec(py, flat).reshape([steps, 2])?)?;
+    }
     let out = PyDict::new(py);
     for (name, v) in data::metric_fields(metrics) {
         out.set_item(name, metric_to_py(py, v)?)?;

@@ -182,7 +182,6 @@ impl<const N: usize, D: HapticDevice<N>> DeviceNode<N, D> {
         make_half: DeviceHalfFactory<N>,
     ) -> Result<Self, NodeError> {
         device.spec().validate()?;
-        config.params.check_live()?;
         if !(config.rate_hz.is_finite() && config.rate_hz > 0.0) {
             return Err(
                 ParamError::NotPositive { field: "rate_hz".into(), value: config.rate_hz }.into()

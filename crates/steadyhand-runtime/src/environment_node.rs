@@ -116,10 +116,8 @@ impl EnvironmentNodeConfig {
         1.0 / self.rate_hz
     }
 
-    /// Checks the rate, the plausibility limits and that the model can run live
-    /// ([`CompensatorParams::check_live`]).
+    /// Checks the rate and the plausibility limits.
     pub fn validate(&self) -> Result<(), ParamError> {
-        self.params.check_live()?;
         for (field, value) in [
             ("rate_hz", self.rate_hz),
             ("max_plausible_position", self.max_plausible_position),

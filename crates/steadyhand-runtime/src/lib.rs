@@ -21,6 +21,7 @@ pub mod device;
 pub mod device_node;
 pub mod environment_node;
 pub mod host;
+pub mod identify;
 pub mod pacer;
 mod port;
 #[cfg(feature = "record")]
@@ -46,6 +47,7 @@ pub use environment_node::{
     EnvironmentTick,
 };
 pub use host::{Host, HostError, HostReport, LinkSpec, Node, Transport};
+pub use identify::{IdentifyError, NoisySensor, identify_device};
 pub use pacer::{LoopSummary, Overrun, Pacer};
 #[cfg(feature = "record")]
 pub use recording::{NodeRecorder, RecordingReport};

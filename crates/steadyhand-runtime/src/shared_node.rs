@@ -149,9 +149,6 @@ impl<const N: usize, W: World<N>> SharedEnvironmentNode<N, W> {
     /// with their own model (`config.user_params`).
     pub fn new(world: W, config: SharedEnvironmentNodeConfig) -> Result<Self, NodeError> {
         let k = world.ports();
-        for params in &config.user_params {
-            params.check_live()?;
-        }
         let make_half = match config.user_params.len() {
             0 => (0..k).map(|_| config.port.half_factory()).collect(),
             n if n == k => config

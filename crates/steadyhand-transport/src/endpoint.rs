@@ -56,7 +56,7 @@ pub struct DecodeErrorCounts {
     pub reserved_not_zero: u64,
     /// [`DecodeError::BadChecksum`].
     pub bad_checksum: u64,
-    /// [`DecodeError::NonFinite`].
+    /// [`DecodeError::NonFinite`], [`DecodeError::NegativeHand`]: a value out of its range.
     pub non_finite: u64,
     /// [`DecodeError::DofMismatch`].
     pub dof_mismatch: u64,
@@ -77,7 +77,9 @@ impl DecodeErrorCounts {
                 &mut self.reserved_not_zero
             }
             DecodeError::BadChecksum { .. } => &mut self.bad_checksum,
-            DecodeError::NonFinite { .. } => &mut self.non_finite,
+            DecodeError::NonFinite { .. } | DecodeError::NegativeHand { .. } => {
+                &mut self.non_finite
+            }
             DecodeError::DofMismatch { .. } => &mut self.dof_mismatch,
         };
         *c += 1;

@@ -14,7 +14,7 @@
 //! |      4 |    1 | version, [`VERSION`] (= 2)                                     |
 //! |      5 |    1 | kind ([`PacketKind`]: 1 Hello, 2 Bye, 3 Heartbeat, 4 DeviceState, 5 EnvironmentForce, 6 Refused) |
 //! |      6 |    1 | dof, degrees of freedom, `1..=`[`MAX_DOF`]                     |
-//! |      7 |    1 | flags, must be 0                                               |
+//! |      7 |    1 | flags: bit 0 [`FLAG_HAND`] on a DeviceState (it carries a hand estimate); otherwise 0 |
 //! |      8 |    8 | sequence number (u64), per sender; counts its state packets (one per tick), control packets repeat the current one |
 //! |     16 |    8 | sender's monotonic timestamp in ns (u64)                       |
 //! |     24 |    8 | echo of the peer's last timestamp in ns (u64), 0 if none yet   |
@@ -30,7 +30,7 @@
 //! | Hello            | `session_id: u64`, `rate_hz: f64`, seat word: `user: u16`, `users: u16`, 4 zero bytes | 24 |
 //! | Bye              | `session_id: u64`                                     | 8             |
 //! | Heartbeat        | (empty)                                               | 0             |
-//! | DeviceState      | `x[0..d]: f64`, `v[0..d]: f64`, `energy: f64`         | `8 (2d + 1)`  |
+//! | DeviceState      | `x[0..d]: f64`, `v[0..d]: f64`, `energy: f64`; with [`FLAG_HAND`] then `K̂_h: f64`, `B̂_h: f64` | `8 (2d + 1)`, `+ 16` |
 //! | EnvironmentForce | `f[0..d]: f64`, `energy: f64`                         | `8 (d + 1)`   |
 //! | Refused          | `session_id: u64` (the refused one), word: `user: u16`, `users: u16`, `reason: u8` ([`Refusal`]: 1 full, 2 taken, 3 no such user, 4 another user's, 5 another DOF), 3 zero bytes | 16 |
 //!
@@ -39,18 +39,26 @@
 //! the device and how many it serves (a single-user VE: user 0 of 1). A VE that cannot seat
 //! a device answers with Refused instead (server full, user taken, no such user).
 //!
-//! The largest frame (a 6-DOF DeviceState) is [`MAX_PACKET_LEN`] = 144 bytes.
+//! A DeviceState with [`FLAG_HAND`] carries the online hand estimate (K̂_h ≥ 0, B̂_h ≥ 0) the
+//! device's model copy used for this sample (operator-aware MMSP, `[model.hand] estimate =
+//! "online"`), so that the VE's copy applies the same one; without the flag a frame is
+//! byte for byte what it was before the flag existed.
+//!
+//! The largest frame (a 6-DOF DeviceState with a hand estimate) is [`MAX_PACKET_LEN`] = 160
+//! bytes.
 //!
 //! # Validation
 //!
 //! [`decode`] never panics. It checks, in this order: length, magic, version, kind, dof,
 //! payload length for the kind and dof, total length (truncated / trailing bytes), checksum,
-//! flags and reserved bytes, that every float is finite, and that a seat word's padding is
-//! zero and a refusal's reason known; each failure has its own
+//! flags and reserved bytes, that every float is finite, that a hand estimate is not
+//! negative, and that a seat word's padding is zero and a refusal's reason known; each failure
+//! has its own
 //! [`DecodeError`] variant. [`encode`] refuses non-finite values and a dof out of range, so an
 //! encoder and decoder of this module always agree. Vector components beyond `dof` are not
 //! sent; decoding fills them with zeros.
 
+use steadyhand_core::analysis::HandImpedance;
 use thiserror::Error;
 
 /// The four magic bytes every frame starts with.
@@ -66,8 +74,13 @@ pub use steadyhand_core::MAX_DOF;
 pub const HEADER_LEN: usize = 36;
 /// Size of the CRC-32C trailer in bytes.
 pub const CRC_LEN: usize = 4;
-/// The largest payload: a [`MAX_DOF`] DeviceState, `8 · (2 · 6 + 1)` bytes.
-pub const MAX_PAYLOAD_LEN: usize = 8 * (2 * MAX_DOF + 1);
+/// The flags bit of a DeviceState that carries a hand estimate (K̂_h, B̂_h).
+pub const FLAG_HAND: u8 = 1;
+/// Payload bytes a hand estimate adds to a DeviceState.
+pub const HAND_LEN: usize = 16;
+/// The largest payload: a [`MAX_DOF`] DeviceState with a hand estimate,
+/// `8 · (2 · 6 + 1) + 16` bytes.
+pub const MAX_PAYLOAD_LEN: usize = 8 * (2 * MAX_DOF + 1) + HAND_LEN;
 /// The largest encoded frame in bytes.
 pub const MAX_PACKET_LEN: usize = HEADER_LEN + MAX_PAYLOAD_LEN + CRC_LEN;
 /// The smallest encoded frame in bytes (a Heartbeat).
@@ -118,7 +131,8 @@ impl PacketKind {
         }
     }
 
-    /// Payload length in bytes for this kind at `dof` degrees of freedom.
+    /// Payload length in bytes for this kind at `dof` degrees of freedom (a DeviceState
+    /// without a hand estimate: add [`HAND_LEN`] for one).
     pub fn payload_len(self, dof: usize) -> usize {
         match self {
             Self::Hello => 24,
@@ -146,6 +160,9 @@ pub struct DeviceState {
     pub v: [f64; MAX_DOF],
     /// Energy value for passivity-based compensators, 0 otherwise.
     pub energy: f64,
+    /// The online hand estimate (K̂_h, B̂_h), both ≥ 0, the device's model copy used for this
+    /// sample ([`FLAG_HAND`]); none without one.
+    pub hand: Option<HandImpedance>,
 }
 
 /// The environment's force, sent VE → device each step.
@@ -288,7 +305,20 @@ impl Packet {
 
     /// Encoded size in bytes (header + payload + checksum) if `dof` is valid.
     pub fn encoded_len(&self) -> usize {
-        HEADER_LEN + self.kind().payload_len(usize::from(self.dof)) + CRC_LEN
+        HEADER_LEN + self.payload_len(usize::from(self.dof)) + CRC_LEN
+    }
+
+    /// The flags byte this packet is sent with.
+    pub fn flags(&self) -> u8 {
+        match self.body {
+            Body::DeviceState(DeviceState { hand: Some(_), .. }) => FLAG_HAND,
+            _ => 0,
+        }
+    }
+
+    fn payload_len(&self, dof: usize) -> usize {
+        let hand = if self.flags() & FLAG_HAND != 0 { HAND_LEN } else { 0 };
+        self.kind().payload_len(dof) + hand
     }
 }
 
@@ -301,6 +331,12 @@ pub enum EncodeError {
     /// A float to be sent was NaN or infinite; `index` counts the payload's 8-byte words.
     #[error("non-finite value in payload word {index}")]
     NonFinite {
+        /// Index of the offending 8-byte payload word.
+        index: usize,
+    },
+    /// A hand estimate to be sent was negative.
+    #[error("negative hand estimate in payload word {index}")]
+    NegativeHand {
         /// Index of the offending 8-byte payload word.
         index: usize,
     },
@@ -365,8 +401,8 @@ pub enum DecodeError {
         /// Checksum of the received header and payload.
         computed: u32,
     },
-    /// The flags byte or the reserved field is not zero.
-    #[error("flags {flags:#04x} / reserved {reserved:#06x} must be zero")]
+    /// The flags byte has a bit its kind does not define, or the reserved field is not zero.
+    #[error("flags {flags:#04x} / reserved {reserved:#06x}: unknown flags or non-zero reserved")]
     ReservedNotZero {
         /// The flags byte.
         flags: u8,
@@ -376,6 +412,12 @@ pub enum DecodeError {
     /// A float in the payload is NaN or infinite; `index` counts the payload's 8-byte words.
     #[error("non-finite value in payload word {index}")]
     NonFinite {
+        /// Index of the offending 8-byte payload word.
+        index: usize,
+    },
+    /// A DeviceState's hand estimate is negative; `index` counts the payload's 8-byte words.
+    #[error("negative hand estimate in payload word {index}")]
+    NegativeHand {
         /// Index of the offending 8-byte payload word.
         index: usize,
     },
@@ -434,18 +476,18 @@ impl Writer<'_> {
 pub fn encode(packet: &Packet, out: &mut [u8]) -> Result<usize, EncodeError> {
     let d = check_dof(packet.dof).ok_or(EncodeError::DofOutOfRange(packet.dof))?;
     let kind = packet.kind();
-    let payload_len = kind.payload_len(d);
+    let payload_len = packet.payload_len(d);
     let total = HEADER_LEN + payload_len + CRC_LEN;
     if out.len() < total {
         return Err(EncodeError::BufferTooSmall { needed: total, got: out.len() });
     }
     let mut w = Writer { buf: out, pos: 0, word: 0 };
     w.bytes(&MAGIC);
-    w.bytes(&[VERSION, kind as u8, packet.dof, 0]);
+    w.bytes(&[VERSION, kind as u8, packet.dof, packet.flags()]);
     w.bytes(&packet.sequence.to_le_bytes());
     w.bytes(&packet.sent_ns.to_le_bytes());
     w.bytes(&packet.echo_ns.to_le_bytes());
-    // payload_len ≤ MAX_PAYLOAD_LEN = 104, so the cast is lossless.
+    // payload_len ≤ MAX_PAYLOAD_LEN = 120, so the cast is lossless.
     w.bytes(&(payload_len as u16).to_le_bytes());
     w.bytes(&[0, 0]);
     match &packet.body {
@@ -464,6 +506,14 @@ pub fn encode(packet: &Packet, out: &mut [u8]) -> Result<usize, EncodeError> {
             w.f64s(&s.x[..d])?;
             w.f64s(&s.v[..d])?;
             w.f64(s.energy)?;
+            if let Some(hand) = &s.hand {
+                for value in [hand.stiffness, hand.damping] {
+                    if value < 0.0 {
+                        return Err(EncodeError::NegativeHand { index: w.word });
+                    }
+                    w.f64(value)?;
+                }
+            }
         }
         Body::EnvironmentForce(e) => {
             w.f64s(&e.f[..d])?;
@@ -538,7 +588,8 @@ pub fn decode(bytes: &[u8]) -> Result<Packet, DecodeError> {
     let kind = PacketKind::from_byte(kind_byte).ok_or(DecodeError::UnknownKind(kind_byte))?;
     let d = check_dof(dof).ok_or(DecodeError::DofOutOfRange(dof))?;
     let payload_len = usize::from(read_u16(bytes, 32));
-    let expected = kind.payload_len(d);
+    let hand = kind == PacketKind::DeviceState && flags & FLAG_HAND != 0;
+    let expected = kind.payload_len(d) + if hand { HAND_LEN } else { 0 };
     if payload_len != expected {
         return Err(DecodeError::PayloadLength { kind, dof, expected, got: payload_len });
     }
@@ -559,7 +610,8 @@ pub fn decode(bytes: &[u8]) -> Result<Packet, DecodeError> {
         return Err(DecodeError::BadChecksum { stored, computed });
     }
     let reserved = read_u16(bytes, 34);
-    if flags != 0 || reserved != 0 {
+    let known = if kind == PacketKind::DeviceState { FLAG_HAND } else { 0 };
+    if flags & !known != 0 || reserved != 0 {
         return Err(DecodeError::ReservedNotZero { flags, reserved });
     }
     let mut r = Reader { payload: &bytes[HEADER_LEN..body_end], word: 0 };
@@ -588,6 +640,15 @@ pub fn decode(bytes: &[u8]) -> Result<Packet, DecodeError> {
             r.f64s(&mut s.x[..d])?;
             r.f64s(&mut s.v[..d])?;
             s.energy = r.f64()?;
+            if hand {
+                let index = r.word;
+                let (stiffness, damping) = (r.f64()?, r.f64()?);
+                if stiffness < 0.0 || damping < 0.0 {
+                    let index = if stiffness < 0.0 { index } else { index + 1 };
+                    return Err(DecodeError::NegativeHand { index });
+                }
+                s.hand = Some(HandImpedance { stiffness, damping });
+            }
             Body::DeviceState(s)
         }
         PacketKind::EnvironmentForce => {

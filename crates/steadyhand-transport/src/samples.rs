@@ -15,17 +15,17 @@ fn to_vector<const N: usize>(a: &[f64; MAX_DOF]) -> Vector<N> {
     Vector::<N>::from_column_slice(&a[..N])
 }
 
-/// x_h, ẋ_h (and energy) as a DeviceState payload.
+/// x_h, ẋ_h (energy, and the online hand estimate) as a DeviceState payload.
 impl<const N: usize> From<&ForwardSample<N>> for DeviceState {
     fn from(s: &ForwardSample<N>) -> Self {
-        DeviceState { x: to_array(&s.x), v: to_array(&s.v), energy: s.energy }
+        DeviceState { x: to_array(&s.x), v: to_array(&s.v), energy: s.energy, hand: s.hand }
     }
 }
 
 /// A DeviceState payload as the VE half's input (its first N components).
 impl<const N: usize> From<&DeviceState> for ForwardSample<N> {
     fn from(p: &DeviceState) -> Self {
-        ForwardSample { x: to_vector(&p.x), v: to_vector(&p.v), energy: p.energy, hand: None }
+        ForwardSample { x: to_vector(&p.x), v: to_vector(&p.v), energy: p.energy, hand: p.hand }
     }
 }
 

@@ -2,10 +2,11 @@
 //! over random and mutated input.
 
 use proptest::prelude::*;
+use steadyhand_core::analysis::HandImpedance;
 use steadyhand_transport::packet::{
-    ANY_USER, Body, DecodeError, DeviceState, EncodeError, EnvironmentForce, HEADER_LEN, MAX_DOF,
-    MAX_PACKET_LEN, MIN_PACKET_LEN, Packet, PacketKind, Refusal, decode, decode_expecting_dof,
-    encode, encode_to_vec,
+    ANY_USER, Body, DecodeError, DeviceState, EncodeError, EnvironmentForce, FLAG_HAND, HAND_LEN,
+    HEADER_LEN, MAX_DOF, MAX_PACKET_LEN, MIN_PACKET_LEN, Packet, PacketKind, Refusal, decode,
+    decode_expecting_dof, encode, encode_to_vec,
 };
 
 fn with_crc(mut bytes: Vec<u8>) -> Vec<u8> {
@@ -148,8 +149,12 @@ fn golden_bytes_refused() {
 fn sizes() {
     assert_eq!(HEADER_LEN, 36);
     assert_eq!(MIN_PACKET_LEN, 40);
-    assert_eq!(MAX_PACKET_LEN, 144);
-    assert_eq!(encode_to_vec(&device_state(6, 0)).unwrap().len(), MAX_PACKET_LEN);
+    assert_eq!(MAX_PACKET_LEN, 160);
+    assert_eq!(encode_to_vec(&device_state(6, 0)).unwrap().len(), 144);
+    assert_eq!(
+        encode_to_vec(&with_hand(device_state(6, 0), 1.0, 2.0)).unwrap().len(),
+        MAX_PACKET_LEN
+    );
 }
 
 #[test]
@@ -226,8 +231,55 @@ fn encode_errors() {
     let p = device_state(6, 1);
     assert_eq!(
         encode(&p, &mut buf[..100]),
-        Err(EncodeError::BufferTooSmall { needed: MAX_PACKET_LEN, got: 100 })
+        Err(EncodeError::BufferTooSmall { needed: 144, got: 100 })
     );
+}
+
+fn with_hand(mut p: Packet, stiffness: f64, damping: f64) -> Packet {
+    if let Body::DeviceState(s) = &mut p.body {
+        s.hand = Some(HandImpedance { stiffness, damping });
+    }
+    p
+}
+
+#[test]
+fn a_hand_estimate_rides_on_a_device_state_behind_its_flag() {
+    // Without an estimate a DeviceState is what it always was (flags 0, golden bytes above);
+    // with one, flag bit 0 is set and K̂_h, B̂_h follow the energy.
+    let plain = encode_to_vec(&device_state(2, 3)).unwrap();
+    let p = with_hand(device_state(2, 3), 812.5, 4.25);
+    let bytes = encode_to_vec(&p).unwrap();
+    assert_eq!(bytes.len(), plain.len() + HAND_LEN);
+    assert_eq!(bytes[7], FLAG_HAND);
+    assert_eq!(&bytes[..7], &plain[..7]);
+    assert_eq!(u16::from_le_bytes([bytes[32], bytes[33]]) as usize, 8 * 5 + HAND_LEN);
+    let at = HEADER_LEN + 8 * 5;
+    assert_eq!(&bytes[at..at + 8], &812.5f64.to_le_bytes());
+    assert_eq!(&bytes[at + 8..at + 16], &4.25f64.to_le_bytes());
+    assert_eq!(decode(&bytes), Ok(p));
+    assert_eq!(decode(&plain).map(|q| q.body), Ok(device_state(2, 3).body));
+
+    // A negative estimate is refused on both sides, naming its payload word; so is NaN.
+    let mut buf = [0u8; MAX_PACKET_LEN];
+    assert_eq!(
+        encode(&with_hand(device_state(2, 3), -1.0, 4.0), &mut buf),
+        Err(EncodeError::NegativeHand { index: 5 })
+    );
+    assert_eq!(
+        encode(&with_hand(device_state(2, 3), 1.0, f64::NAN), &mut buf),
+        Err(EncodeError::NonFinite { index: 6 })
+    );
+    for (word, value) in [(5, -1.0f64), (6, -1e-300)] {
+        let mut v = bytes.clone();
+        let at = HEADER_LEN + 8 * word;
+        v[at..at + 8].copy_from_slice(&value.to_le_bytes());
+        fix_crc(&mut v);
+        assert_eq!(decode(&v), Err(DecodeError::NegativeHand { index: word }), "{value}");
+    }
+    let mut v = bytes.clone();
+    v[at..at + 8].copy_from_slice(&f64::INFINITY.to_le_bytes());
+    fix_crc(&mut v);
+    assert_eq!(decode(&v), Err(DecodeError::NonFinite { index: 5 }));
 }
 
 fn valid() -> Vec<u8> {
@@ -326,10 +378,28 @@ fn decode_error_bad_checksum() {
 
 #[test]
 fn decode_error_reserved_and_flags() {
+    // A bit no kind defines.
     let mut v = valid();
-    v[7] = 1;
+    v[7] = 2;
+    fix_crc(&mut v);
+    assert_eq!(decode(&v), Err(DecodeError::ReservedNotZero { flags: 2, reserved: 0 }));
+    // FLAG_HAND on a kind that carries no hand estimate.
+    let force = Packet {
+        dof: 1,
+        sequence: 1,
+        sent_ns: 1,
+        echo_ns: 0,
+        body: Body::EnvironmentForce(EnvironmentForce { f: [1.0; MAX_DOF], energy: 0.0 }),
+    };
+    let mut v = encode_to_vec(&force).unwrap();
+    v[7] = FLAG_HAND;
     fix_crc(&mut v);
     assert_eq!(decode(&v), Err(DecodeError::ReservedNotZero { flags: 1, reserved: 0 }));
+    // FLAG_HAND on a DeviceState without the estimate's 16 bytes.
+    let mut v = valid();
+    v[7] = FLAG_HAND;
+    fix_crc(&mut v);
+    assert!(matches!(decode(&v), Err(DecodeError::PayloadLength { expected: 72, got: 56, .. })));
     let mut v = valid();
     v[35] = 1;
     fix_crc(&mut v);
@@ -376,7 +446,7 @@ fn finite() -> impl Strategy<Value = f64> {
 fn arb_packet() -> impl Strategy<Value = Packet> {
     let dof = 1..=MAX_DOF as u8;
     let vec6 = || prop::array::uniform6(finite());
-    let body = (0u8..6, any::<u64>(), finite(), vec6(), vec6(), finite(), any::<(u16, u16)>());
+    let body = (0u8..7, any::<u64>(), finite(), vec6(), vec6(), finite(), any::<(u16, u16)>());
     (dof, any::<u64>(), any::<u64>(), any::<u64>(), body).prop_map(
         |(dof, sequence, sent_ns, echo_ns, (k, id, r, mut a, mut b, e, (user, users)))| {
             for i in usize::from(dof)..MAX_DOF {
@@ -388,7 +458,13 @@ fn arb_packet() -> impl Strategy<Value = Packet> {
                 5 => Body::Refused { session_id: id, user, users, reason: Refusal::Taken },
                 1 => Body::Bye { session_id: id },
                 2 => Body::Heartbeat,
-                3 => Body::DeviceState(DeviceState { x: a, v: b, energy: e }),
+                3 => Body::DeviceState(DeviceState { x: a, v: b, energy: e, hand: None }),
+                6 => Body::DeviceState(DeviceState {
+                    x: a,
+                    v: b,
+                    energy: e,
+                    hand: Some(HandImpedance { stiffness: e.abs(), damping: r.abs() }),
+                }),
                 _ => Body::EnvironmentForce(EnvironmentForce { f: a, energy: e }),
             };
             Packet { dof, sequence, sent_ns, echo_ns, body }

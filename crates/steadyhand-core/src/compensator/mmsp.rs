@@ -157,13 +157,20 @@ fn model_input<const N: usize>(
 
 impl<const N: usize> EnvironmentHalf<N> for MmspEnvironmentHalf<N> {
     /// x_mr = x_h(t − τ1) − x_s, ẋ_mr = ẋ_h(t − τ1) − ẋ_s. A sample carrying the device's
-    /// online hand estimate sets this copy's (the device's copy used it with that sample).
+    /// online hand estimate sets this copy's (the device's copy used it with that sample),
+    /// clamped to `[0, max_stiffness] × [0, max_damping]` of this side's `[model.hand]`.
     fn reference(&mut self, received: &Latest<ForwardSample<N>>) -> (Vector<N>, Vector<N>) {
         let received = received.get();
-        if let (Some(h), Some(sent)) = (&mut self.hand, received.and_then(|s| s.hand))
-            && h.estimate == HandEstimateKind::Online
-        {
-            (h.stiffness, h.damping) = (sent.stiffness, sent.damping);
+        if let Some(sent) = received.and_then(|s| s.hand) {
+            // The device's copy is the one that knows the hand: follow it even where this
+            // side was given no estimate (or a fixed one), within this side's own limits —
+            // a sample that comes this far is from the authenticated peer, and the limits
+            // keep even its mistakes a passive copy.
+            let h = self.hand.get_or_insert_with(HandParams::online);
+            let within =
+                |value: f64, max: f64| if value.is_finite() { value.clamp(0.0, max) } else { 0.0 };
+            h.stiffness = within(sent.stiffness, h.max_stiffness);
+            h.damping = within(sent.damping, h.max_damping);
         }
         match received {
             Some(s) => (s.x - self.model.x, s.v - self.model.v),

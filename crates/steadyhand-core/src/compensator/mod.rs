@@ -60,7 +60,7 @@ pub use wave::{WaveDeviceHalf, WaveEnvironmentHalf, WaveParams};
 
 use crate::analysis::HandImpedance;
 use crate::error::{ParamError, finite};
-use crate::hand::{HandEstimateKind, HandParams};
+use crate::hand::HandParams;
 use crate::model::{MassDamperParams, Vector};
 
 /// The newest sample received so far, held between arrivals: what a half is given every step.
@@ -238,21 +238,6 @@ impl CompensatorParams {
     /// estimate.
     pub fn new(model: MassDamperParams, alpha: f64) -> Self {
         Self { model, alpha, baselines: BaselineParams::default(), hand: None }
-    }
-
-    /// Refuses an online hand estimate: the live wire format (version 1) does not carry the
-    /// estimate from the device half to the VE half, so the two copies would drift apart.
-    /// Live nodes call this; the simulator passes the estimate with each sample.
-    pub fn check_live(&self) -> Result<(), ParamError> {
-        match self.hand {
-            Some(h) if h.estimate == HandEstimateKind::Online => Err(ParamError::Invalid {
-                field: "model.hand.estimate".into(),
-                reason: "`online` runs in the simulator only: the live wire format does not \
-                         carry the estimate to the VE yet (give a fixed estimate)"
-                    .into(),
-            }),
-            _ => Ok(()),
-        }
     }
 
     /// Rejects an invalid model or hand estimate, a non-finite α or invalid baseline settings.

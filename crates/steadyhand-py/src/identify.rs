@@ -1,0 +1,108 @@
+//! `identify` from Python: drive a scenario's simulated device with a force excitation, or
+//! fit recorded data (docs/ARCHITECTURE.md, "Identification").
+
+use pyo3::prelude::*;
+use pyo3::types::PyDict;
+use steadyhand_core::identify::{Excitation, ExcitationKind, Identification, fit};
+use steadyhand_runtime::{DeviceSpec, NoisySensor, SimulatedDevice, identify_device};
+
+use crate::{Error, guarded, param_err, scenario_from_py};
+
+fn to_py<'py>(py: Python<'py>, id: &Identification) -> PyResult<Bound<'py, PyDict>> {
+    let out = PyDict::new(py);
+    out.set_item("mass", id.mass)?;
+    out.set_item("friction", id.friction)?;
+    out.set_item("mass_interval", id.mass_interval)?;
+    out.set_item("friction_interval", id.friction_interval)?;
+    out.set_item("residual_rms", id.residual_rms)?;
+    out.set_item("samples", id.samples)?;
+    out.set_item("toml", id.model_toml())?;
+    Ok(out)
+}
+
+fn drive<const N: usize>(
+    scenario: &steadyhand_core::Scenario,
+    excitation: &Excitation,
+    max_force: f64,
+    noise: (f64, f64),
+    seed: u64,
+) -> PyResult<Identification> {
+    let device =
+        SimulatedDevice::<N>::new(scenario, DeviceSpec::new(max_force)).map_err(param_err)?;
+    let mut noisy = NoisySensor::new(device, noise.0, noise.1, seed);
+    identify_device(&mut noisy, excitation, scenario.dt).map_err(|e| Error::new_err(e.to_string()))
+}
+
+/// Drives the device of `scenario` (nobody holding it) with the excitation and fits M̂, B̂;
+/// returns a dict (mass, friction, their 95 % half-intervals, residual_rms, samples, toml).
+#[pyfunction(name = "identify_device")]
+#[pyo3(signature = (scenario, kind, amplitude, f_min, f_max, duration, max_force,
+                    position_noise, velocity_noise, seed))]
+#[allow(clippy::too_many_arguments)]
+pub fn identify_device_py<'py>(
+    py: Python<'py>,
+    scenario: &Bound<'py, PyAny>,
+    kind: &str,
+    amplitude: f64,
+    f_min: f64,
+    f_max: f64,
+    duration: f64,
+    max_force: f64,
+    position_noise: f64,
+    velocity_noise: f64,
+    seed: u64,
+) -> PyResult<Bound<'py, PyDict>> {
+    guarded(|| {
+        let mut scenario = scenario_from_py(scenario)?;
+        scenario.operator = steadyhand_core::OperatorConfig::Force {
+            signal: steadyhand_core::Signal::Constant { value: 0.0 },
+            direction: None,
+        };
+        let kind = match kind {
+            "multisine" => ExcitationKind::Multisine,
+            "chirp" => ExcitationKind::Chirp,
+            other => {
+                return Err(Error::new_err(format!(
+                    "unknown excitation `{other}` (expected multisine or chirp)"
+                )));
+            }
+        };
+        for (field, value) in
+            [("position_noise", position_noise), ("velocity_noise", velocity_noise)]
+        {
+            if !(value.is_finite() && value >= 0.0) {
+                return Err(Error::new_err(format!("{field} must be finite and ≥ 0, got {value}")));
+            }
+        }
+        if !(max_force.is_finite() && max_force > 0.0) {
+            return Err(Error::new_err(format!(
+                "max_force must be positive and finite, got {max_force}"
+            )));
+        }
+        let excitation = Excitation { kind, amplitude, f_min, f_max, duration };
+        let noise = (position_noise, velocity_noise);
+        let id = py.detach(|| match scenario.dof {
+            1 => drive::<1>(&scenario, &excitation, max_force, noise, seed),
+            2 => drive::<2>(&scenario, &excitation, max_force, noise, seed),
+            3 => drive::<3>(&scenario, &excitation, max_force, noise, seed),
+            4 => drive::<4>(&scenario, &excitation, max_force, noise, seed),
+            5 => drive::<5>(&scenario, &excitation, max_force, noise, seed),
+            6 => drive::<6>(&scenario, &excitation, max_force, noise, seed),
+            n => Err(Error::new_err(format!("unsupported DOF {n}"))),
+        })?;
+        to_py(py, &id)
+    })
+}
+
+/// Fits M̂, B̂ to velocities `v` and the forces `u` held over each step (both `steps × dof`,
+/// flat row-major) at step `dt`; the same dict as [`identify_device_py`].
+#[pyfunction]
+pub fn identify_fit<'py>(
+    py: Python<'py>,
+    dt: f64,
+    dof: usize,
+    v: Vec<f64>,
+    u: Vec<f64>,
+) -> PyResult<Bound<'py, PyDict>> {
+    guarded(|| to_py(py, &fit(dt, dof, &v, &u).map_err(param_err)?))
+}

@@ -1,0 +1,90 @@
+//! `identify`: the device model (M̂, B̂) measured by driving a device with a known force
+//! (docs/ARCHITECTURE.md, "Identification"), on the simulated device of the paper's presets.
+
+use steadyhand::identify::{Excitation, ExcitationKind, fit};
+use steadyhand::runtime::{DeviceSpec, NoisySensor, SimulatedDevice, identify_device};
+use steadyhand::{MassDamperParams, OperatorConfig, Scenario, Signal};
+
+/// fig4's device (m = 0.2 kg, b = 3 N·s/m), or `device`, with nobody holding it.
+fn unheld(device: MassDamperParams) -> Scenario {
+    let mut s = Scenario::preset("fig4").unwrap();
+    s.device = device;
+    s.operator = OperatorConfig::Force { signal: Signal::Constant { value: 0.0 }, direction: None };
+    s
+}
+
+/// `s` as TOML with its `[model]` table replaced by `table`, parsed back.
+fn with_model_table(s: &Scenario, table: &str) -> Scenario {
+    let text = s.to_toml_string().unwrap();
+    let start = text.find("[model]\n").expect("a [model] table");
+    let end = text[start + 1..].find("\n[").map_or(text.len(), |i| start + 2 + i);
+    Scenario::from_toml_str(&format!("{}{}\n{table}", &text[..start], &text[end..])).unwrap()
+}
+
+#[test]
+fn recovers_the_simulated_devices_mass_and_friction_within_one_percent_without_noise() {
+    for (device, kind) in [
+        (MassDamperParams { mass: 0.2, friction: 3.0 }, ExcitationKind::Multisine),
+        (MassDamperParams { mass: 0.2, friction: 3.0 }, ExcitationKind::Chirp),
+        (MassDamperParams { mass: 1.5, friction: 0.4 }, ExcitationKind::Multisine),
+    ] {
+        let s = unheld(device);
+        let mut sim = SimulatedDevice::<1>::new(&s, DeviceSpec::new(20.0)).unwrap();
+        let excitation = Excitation { kind, ..Excitation::default() };
+        let id = identify_device(&mut sim, &excitation, s.dt).unwrap();
+        let case = format!("{device:?} {kind:?}");
+        assert!((id.mass - device.mass).abs() < 0.01 * device.mass, "{case}: M̂ {}", id.mass);
+        assert!(
+            (id.friction - device.friction).abs() < 0.01 * device.friction,
+            "{case}: B̂ {}",
+            id.friction
+        );
+        assert!(id.mass_interval < 1e-6 && id.friction_interval < 1e-6, "{case}: {id:?}");
+        // The printed table is a scenario's [model] that parses back to the same values.
+        let scenario = with_model_table(&s, &id.model_toml());
+        assert!((scenario.model.mass / id.mass - 1.0).abs() < 1e-5, "{}", id.model_toml());
+        assert!((scenario.model.friction / id.friction - 1.0).abs() < 1e-5, "{}", id.model_toml());
+    }
+}
+
+#[test]
+fn with_sensor_noise_the_truth_lies_within_the_stated_interval() {
+    let device = MassDamperParams { mass: 0.2, friction: 3.0 };
+    let s = unheld(device);
+    let mut inside = 0;
+    for seed in 1..=20u64 {
+        let sim = SimulatedDevice::<1>::new(&s, DeviceSpec::new(20.0)).unwrap();
+        // An encoder's 10 µm and a differentiated velocity's 2 mm/s.
+        let mut noisy = NoisySensor::new(sim, 1e-5, 2e-3, seed);
+        let id = identify_device(&mut noisy, &Excitation::default(), s.dt).unwrap();
+        assert!(id.mass_interval > 0.0 && id.mass_interval < 0.05 * device.mass, "{id:?}");
+        assert!(id.friction_interval < 0.05 * device.friction, "{id:?}");
+        if (id.mass - device.mass).abs() <= id.mass_interval
+            && (id.friction - device.friction).abs() <= id.friction_interval
+        {
+            inside += 1;
+        }
+    }
+    // 95 % intervals for each of two parameters: most seeds must cover both.
+    assert!(inside >= 16, "the truth was inside both intervals for {inside} of 20 seeds");
+}
+
+#[test]
+fn bad_data_and_bad_excitations_are_one_line_errors() {
+    let v = vec![0.0; 100];
+    let err = fit(0.001, 1, &v, &v).unwrap_err().to_string();
+    assert!(err.contains("did not move the device"), "{err}");
+    let mut nan = vec![0.1; 100];
+    nan[7] = f64::NAN;
+    assert!(fit(0.001, 1, &nan, &v).unwrap_err().to_string().contains("non-finite"));
+    assert!(fit(0.001, 2, &v[..99], &v[..99]).unwrap_err().to_string().contains("steps × dof"));
+    assert!(fit(0.0, 1, &v, &v).unwrap_err().to_string().contains("dt"));
+    for (excitation, field) in [
+        (Excitation { amplitude: -1.0, ..Excitation::default() }, "excitation.amplitude"),
+        (Excitation { f_max: 0.1, ..Excitation::default() }, "excitation.f_max"),
+        (Excitation { duration: f64::INFINITY, ..Excitation::default() }, "excitation.duration"),
+    ] {
+        let err = excitation.validate().unwrap_err().to_string();
+        assert!(err.contains(field) && !err.contains('\n'), "{err}");
+    }
+}
