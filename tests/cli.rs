@@ -236,3 +236,34 @@ fn identify_measures_the_device_and_prints_its_model_table() {
     }
     std::fs::remove_dir_all(&dir).ok();
 }
+
+#[test]
+fn workspace_maps_arm2s_verdicts_over_poses() {
+    let out = steadyhand(&["workspace", "--reaches", "0.28:0.36:2", "--angles", "-10:0:2"]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let text = String::from_utf8(out.stdout).unwrap();
+    // Rows from the outer reach down: a limit cycle straight ahead at 36 cm, stable at home.
+    let rows: Vec<&str> = text.lines().filter(|l| l.trim_start().starts_with("0.")).collect();
+    assert_eq!(rows.len(), 2, "{text}");
+    assert!(rows[0].trim_start().starts_with("0.360  ~~"), "{text}");
+    assert!(rows[1].trim_start().starts_with("0.280  ##"), "{text}");
+    let map = json(&steadyhand(&[
+        "workspace",
+        "--reaches",
+        "0.28:0.28:1",
+        "--angles",
+        "0:0:1",
+        "--json",
+    ]));
+    assert_eq!(map["cells"][0]["outcome"], "judged", "{map}");
+    assert_eq!(map["cells"][0]["judgement"]["verdict"], "stable", "{map}");
+    for (args, message) in [
+        (&["workspace", "fig4"][..], "no [arm]"),
+        (&["workspace", "--reaches", "0:1:3"][..], "--reaches"),
+        (&["workspace", "--angles", "-90:90:1000"][..], "COUNT"),
+    ] {
+        let out = steadyhand(args);
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(!out.status.success() && err.contains(message), "{args:?}: {err}");
+    }
+}

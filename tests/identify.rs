@@ -88,3 +88,19 @@ fn bad_data_and_bad_excitations_are_one_line_errors() {
         assert!(err.contains(field) && !err.contains('\n'), "{err}");
     }
 }
+
+#[test]
+fn arm2s_constant_model_is_what_identify_measures_at_its_home_pose() {
+    // The 2-link arm is heavier along some directions than others (apparent mass 0.13–0.38 kg
+    // at home); the axes are excited independently and pooled, and the preset's model is what
+    // that gives at the home pose (`steadyhand identify --scenario arm2 --amplitude 0.5
+    // --f-min 2`: small and quick, so that the arm stays near home).
+    let mut s = Scenario::preset("arm2").unwrap();
+    s.operator = OperatorConfig::Force { signal: Signal::Constant { value: 0.0 }, direction: None };
+    let mut arm = SimulatedDevice::<2>::new(&s, DeviceSpec::new(20.0)).unwrap();
+    let excitation = Excitation { amplitude: 0.5, f_min: 2.0, ..Excitation::default() };
+    let id = identify_device(&mut arm, &excitation, s.dt).unwrap();
+    let model = steadyhand::presets::arm::IDENTIFIED;
+    assert!((id.mass / model.mass - 1.0).abs() < 0.01, "M̂ {} vs {}", id.mass, model.mass);
+    assert!((id.friction / model.friction - 1.0).abs() < 0.01, "B̂ {}", id.friction);
+}

@@ -59,6 +59,7 @@ from ._sim import (
 )
 from ._recording import Recording, Topic, read_recording
 from ._identify import ExcitationKind, Identification, identify
+from ._workspace import PoseOutcome, WorkspaceMap, workspace_map
 from .live import (
     LoopSummary,
     run_paced,
@@ -110,6 +111,9 @@ __all__ = [
     "ExcitationKind",
     "Identification",
     "identify",
+    "PoseOutcome",
+    "WorkspaceMap",
+    "workspace_map",
     "Comparison",
     "Judgement",
     "MapAxes",

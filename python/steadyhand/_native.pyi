@@ -328,3 +328,8 @@ def identify_device(
 
 def identify_fit(dt: float, dof: int, v: list[float], u: list[float]) -> dict[str, Any]:
     """Fits M̂, B̂ to velocities and held forces (steps × dof, flat)."""
+
+def workspace_map(
+    scenario: dict[str, Any], compensator: str, reaches: list[float], angles: list[float]
+) -> str:
+    """The arm's workspace map as JSON text."""

@@ -46,6 +46,7 @@ from ._scenario_base import (
     _short_repr,
 )
 from ._scenario_types import (
+    Arm,
     Baselines,
     Delays,
     Environment,
@@ -129,6 +130,7 @@ class Scenario(_ScenarioFields):
         dof: int = 1,
         alpha: float = 1.0,
         device: MassDamper | None = None,
+        arm: Arm | Mapping[str, Any] | None = None,
         model: Model | MassDamper | None = None,
         environment: Environment | None = None,
         delays: Delays | None = None,
@@ -147,6 +149,7 @@ class Scenario(_ScenarioFields):
         self.dof = dof
         self.alpha = alpha
         self.device = device if device is not None else MassDamper(0.2, 3.0)
+        self.arm = arm
         self.model = model if model is not None else copy.deepcopy(self.device)
         if operator is not None:
             self.operator = operator

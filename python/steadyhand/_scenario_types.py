@@ -35,6 +35,7 @@ from ._scenario_base import (
 )
 
 __all__ = [
+    "Arm",
     "BallProbe",
     "BallShape",
     "Baselines",
@@ -118,6 +119,73 @@ class MassDamper(_Node):
     @friction.setter
     def friction(self, value: float) -> None:
         self._values["friction"] = _real(self._label("friction"), value)
+
+
+class Arm(_Node):
+    """A 2-link planar arm (the ``[arm]`` table of a scenario; ``dof`` must be 2)."""
+
+    _TABLE = "ArmParams"
+    _FIELDS = ("lengths", "masses", "home", "handle_mass", "joint_friction")
+
+    def __init__(
+        self,
+        lengths: VectorLike,
+        masses: VectorLike,
+        home: VectorLike,
+        handle_mass: float = 0.0,
+        joint_friction: VectorLike | None = None,
+    ) -> None:
+        self.lengths = lengths
+        self.masses = masses
+        self.home = home
+        self.handle_mass = handle_mass
+        self.joint_friction = [0.0, 0.0] if joint_friction is None else joint_friction
+
+    @property
+    def lengths(self) -> list[float]:
+        """Link lengths l₁, l₂ (m), each > 0."""
+        return self._values["lengths"]  # type: ignore[no-any-return]
+
+    @lengths.setter
+    def lengths(self, value: VectorLike) -> None:
+        self._values["lengths"] = _vector(self._label("lengths"), value)
+
+    @property
+    def masses(self) -> list[float]:
+        """Link masses m₁, m₂ (kg), each > 0 (uniform rods)."""
+        return self._values["masses"]  # type: ignore[no-any-return]
+
+    @masses.setter
+    def masses(self, value: VectorLike) -> None:
+        self._values["masses"] = _vector(self._label("masses"), value)
+
+    @property
+    def home(self) -> list[float]:
+        """Joint angles q₁, q₂ (rad) of the home pose, where x_m = 0; q₂ away from 0 and π (a
+        stretched or folded arm is singular)."""
+        return self._values["home"]  # type: ignore[no-any-return]
+
+    @home.setter
+    def home(self, value: VectorLike) -> None:
+        self._values["home"] = _vector(self._label("home"), value)
+
+    @property
+    def handle_mass(self) -> float:
+        """Point mass of the handle at the tip (kg), ≥ 0."""
+        return self._values["handle_mass"]  # type: ignore[no-any-return]
+
+    @handle_mass.setter
+    def handle_mass(self, value: float) -> None:
+        self._values["handle_mass"] = _real(self._label("handle_mass"), value)
+
+    @property
+    def joint_friction(self) -> list[float]:
+        """Viscous friction of each joint b₁, b₂ (N·m·s/rad), ≥ 0."""
+        return self._values["joint_friction"]  # type: ignore[no-any-return]
+
+    @joint_friction.setter
+    def joint_friction(self, value: VectorLike) -> None:
+        self._values["joint_friction"] = _vector(self._label("joint_friction"), value)
 
 
 class Model(_Node):
@@ -1694,7 +1762,7 @@ class _ScenarioFields(_Node):
     """One experiment: device, model, operator, VE and delays."""
 
     _TABLE = "Scenario"
-    _FIELDS = ("name", "duration", "device", "model", "operator", "environment", "delays", "description", "dt", "dof", "alpha", "baselines", "users", "world")
+    _FIELDS = ("name", "duration", "device", "model", "operator", "environment", "delays", "description", "dt", "dof", "alpha", "arm", "baselines", "users", "world")
 
     @property
     def name(self) -> str:
@@ -1716,7 +1784,8 @@ class _ScenarioFields(_Node):
 
     @property
     def device(self) -> MassDamper:
-        """The real device (plant): M, B."""
+        """The real device (plant): M, B. With an ``[arm]``, the arm is the plant and ``device``
+        only stands for it where a mass-damper is needed (the linear analysis)."""
         return self._values["device"]  # type: ignore[no-any-return]
 
     @device.setter
@@ -1797,6 +1866,16 @@ class _ScenarioFields(_Node):
         self._values["alpha"] = _real(self._label("alpha"), value)
 
     @property
+    def arm(self) -> Arm | None:
+        """A 2-link planar arm as the device (paper footnote 3, ``arm``; ``dof`` = 2): its
+        apparent mass varies over the workspace. Absent: the mass-damper ``device``."""
+        return self._values.get("arm")
+
+    @arm.setter
+    def arm(self, value: Arm | Mapping[str, Any] | None) -> None:
+        self._values["arm"] = _optional(_arm)(self._label("arm"), value)
+
+    @property
     def baselines(self) -> Baselines | None:
         """Settings of the classic Smith predictor, wave variables and TDPA (optional table)."""
         return self._values.get("baselines")
@@ -1826,6 +1905,9 @@ class _ScenarioFields(_Node):
 
 
 _mass_damper = _node_coercer(MassDamper)
+
+
+_arm = _node_coercer(Arm)
 
 
 _model = _node_coercer(Model, MassDamper)

@@ -2,11 +2,13 @@
 
 Files: ``fig4.png``, ``fig5-tau1.png``, ``fig5-tau2.png``, ``fig5-both.png``, ``fig6.png``
 (all with the MMSP compensator), ``compare.png`` (preset fig4 without compensation and with
-MMSP) and ``shared-push.png`` (two users pushing one box in a rigid world: a top view of the
-box's path and each user's force). Uses matplotlib's Agg backend, so no display is needed. At
-the default 100 dpi the single-trace figures are 800 × 600 pixels, ``compare.png`` and
-``shared-push.png`` 1100 × 600.
-"""
+MMSP), ``shared-push.png`` (two users pushing one box in a rigid world: a top view of the
+box's path and each user's force), and beyond the paper ``hand-contact.png`` (an impedance
+hand on the wall: plain MMSP, wave variables and operator-aware MMSP), ``hand-estimate.png``
+(the online hand estimate converging) and ``arm2-workspace.png`` (the 2-link arm's verdicts
+over its workspace). Uses matplotlib's Agg backend, so no display is needed. At the default
+100 dpi the single-trace figures are 800 × 600 pixels, ``compare.png``, ``shared-push.png``
+and ``hand-contact.png`` 1100 × 600."""
 
 from __future__ import annotations
 
@@ -37,6 +39,9 @@ def _figures() -> list[tuple[str, Callable[[], matplotlib.figure.Figure]]]:
         ("fig6", plot.figure6),
         ("compare", lambda: plot.compare("fig4", ["none", "mmsp"])),
         ("shared-push", plot.shared),
+        ("hand-contact", plot.hand_contact),
+        ("hand-estimate", plot.hand_estimate),
+        ("arm2-workspace", plot.workspace),
     ]
 
 
@@ -48,6 +53,9 @@ FIGURES: tuple[str, ...] = (
     "fig6",
     "compare",
     "shared-push",
+    "hand-contact",
+    "hand-estimate",
+    "arm2-workspace",
 )
 """The file names (without ``.png``) :func:`write_figures` writes, in order."""
 

@@ -13,6 +13,11 @@ carries the trace column it draws as its ``gid`` (``"x_m"``, ``"f_e"``, ...; in
 - :func:`compare` — one scenario under several compensators, side by side;
 - :func:`shared` — a shared scene (preset ``shared-push``): a top view of the bodies' paths
   and each user's probe, and each user's force over time;
+- :func:`hand_contact` — an impedance hand on fig4's wall (preset ``hand-contact``): the
+  contact force under plain MMSP, operator-aware MMSP and wave variables;
+- :func:`hand_estimate` — the online hand estimate (preset ``hand-contact-online``) converging
+  on the hand, and the contact force it holds;
+- :func:`workspace` — the 2-link arm's workspace map (preset ``arm2``): verdicts over poses;
 - :func:`plot_trace` — the layout they share, for any trace.
 
 For N-DOF traces the component ``axis`` (default 0) is drawn.
@@ -32,12 +37,24 @@ from ._sim import SharedTrace, Trace, simulate_shared
 if TYPE_CHECKING:
     import matplotlib.axes
     import matplotlib.figure
+
+    from ._workspace import WorkspaceMap
 else:
     from ._optional import OptionalModule
 
     matplotlib = OptionalModule("matplotlib")
 
-__all__ = ["compare", "figure4", "figure5", "figure6", "plot_trace", "shared"]
+__all__ = [
+    "compare",
+    "figure4",
+    "figure5",
+    "figure6",
+    "hand_contact",
+    "hand_estimate",
+    "plot_trace",
+    "shared",
+    "workspace",
+]
 
 FIGSIZE = (8.0, 6.0)
 """Size (inches) of the single-trace figures; at the default 100 dpi, 800 × 600 pixels."""
@@ -263,5 +280,132 @@ def shared(
     force.legend(fontsize="small")
     verdict = "bounded" if tr.bounded else "NOT bounded"
     fig.suptitle(f"{tr.scenario.name} · {tr.compensator} · {len(tr.users)} users · {verdict}")
+    fig.tight_layout()
+    return cast("matplotlib.figure.Figure", fig)
+
+
+def _norm(arr: np.ndarray[Any, Any]) -> np.ndarray[Any, Any]:
+    return arr if arr.ndim == 1 else np.linalg.norm(arr, axis=1)
+
+
+def hand_contact(
+    *,
+    preset: str = "hand-contact",
+    figsize: tuple[float, float] = COMPARE_FIGSIZE,
+) -> matplotlib.figure.Figure:
+    """An impedance hand held 5 cm inside fig4's wall (preset ``hand-contact``: K_h = 1000 N/m,
+    50 ms of round trip): the contact force F_e under plain MMSP (a limit cycle), wave variables
+    (steady, but a soft wall) and operator-aware MMSP (``hand-contact-aware``: the undelayed
+    loop's force), against the undelayed loop itself. Lines carry ``gid``s ``"mmsp"``,
+    ``"wave"``, ``"mmsp-aware"`` and ``"undelayed"``."""
+    from ._sim import simulate
+
+    plt = _pyplot()
+    base = Scenario.preset(preset)
+    aware = base.copy()
+    aware.model.hand = {"stiffness": 1000.0, "damping": 5.0}
+    undelayed = base.copy()
+    undelayed.delays.tau1 = 0.0
+    undelayed.delays.tau2 = 0.0
+    runs = [
+        ("undelayed", "undelayed loop (no delay)", simulate(undelayed, "none"), "k:"),
+        ("mmsp", "plain MMSP", simulate(base, "mmsp"), "C3-"),
+        ("wave", "wave variables", simulate(base, "wave"), "C1-"),
+        ("mmsp-aware", "operator-aware MMSP", simulate(aware, "mmsp"), "C0-"),
+    ]
+    fig, (whole, late) = plt.subplots(1, 2, figsize=figsize)
+    for gid, label, tr, style in runs:
+        f = _norm(tr.f_e)
+        whole.plot(tr.t, f, style, lw=1, label=label, gid=gid)
+        tail = tr.t >= tr.t[-1] - 1.0
+        late.plot(tr.t[tail], f[tail], style, lw=1, label=label)
+    whole.set_title("contact force $F_e$")
+    late.set_title("the last second")
+    for ax in (whole, late):
+        ax.set_xlabel("time (s)")
+        ax.set_ylabel("force (N)")
+    whole.legend(fontsize="small")
+    rt = base.delays.tau1.delay + base.delays.tau2.delay  # type: ignore[union-attr]
+    fig.suptitle(f"{preset}: an impedance hand on the wall, round trip {rt * 1000:.0f} ms")
+    fig.tight_layout()
+    return cast("matplotlib.figure.Figure", fig)
+
+
+def hand_estimate(
+    trace: Trace | None = None,
+    *,
+    figsize: tuple[float, float] = FIGSIZE,
+) -> matplotlib.figure.Figure:
+    """The online hand estimate (preset ``hand-contact-online`` unless ``trace`` is given):
+    K̂_h and B̂_h over time against the true hand (dashed), and the contact force F_e the
+    estimate holds. Lines carry ``gid``s ``"stiffness"``, ``"damping"`` and ``"f_e"``."""
+    from ._sim import simulate
+
+    plt = _pyplot()
+    tr = trace if trace is not None else simulate("hand-contact-online", "mmsp")
+    if tr.hand_estimate is None:
+        raise ValueError("the trace has no online hand estimate ([model.hand] estimate = 'online')")
+    hand = tr.scenario.operator
+    fig, (k_ax, b_ax, f_ax) = plt.subplots(3, 1, sharex=True, figsize=figsize)
+    k_ax.plot(tr.t, tr.hand_estimate[:, 0], lw=1.5, label="$\\hat K_h$", gid="stiffness")
+    b_ax.plot(tr.t, tr.hand_estimate[:, 1], lw=1.5, label="$\\hat B_h$", gid="damping")
+    if hand.kind == "impedance":
+        k_ax.axhline(hand.stiffness, ls="--", color="k", lw=1, label="$K_h$")  # type: ignore[union-attr]
+        b_ax.axhline(hand.damping, ls="--", color="k", lw=1, label="$B_h$")  # type: ignore[union-attr]
+    f_ax.plot(tr.t, _norm(tr.f_e), lw=1, color="C3", label="$F_e$", gid="f_e")
+    k_ax.set_ylabel("N/m")
+    b_ax.set_ylabel("N·s/m")
+    f_ax.set_ylabel("N")
+    f_ax.set_xlabel("time (s)")
+    for ax in (k_ax, b_ax, f_ax):
+        ax.legend(fontsize="small", loc="lower right")
+    k_ax.set_title("the hand estimate the model copies use")
+    fig.suptitle(f"{tr.scenario.name}: the hand estimated online")
+    fig.tight_layout()
+    return cast("matplotlib.figure.Figure", fig)
+
+
+_OUTCOME_STYLE = {
+    "stable": ("o", "C2", "stable"),
+    "limit-cycle": ("s", "C1", "limit cycle"),
+    "divergent": ("X", "C3", "divergent"),
+    "no-contact": ("x", "0.6", "no contact (wall out of reach)"),
+}
+
+
+def workspace(
+    wmap: WorkspaceMap | None = None,
+    *,
+    figsize: tuple[float, float] = FIGSIZE,
+) -> matplotlib.figure.Figure:
+    """The 2-link arm's workspace map (preset ``arm2`` on the default grid unless ``wmap`` is
+    given), top view: each home pose a marker coloured by verdict, on the shading of the
+    largest apparent mass there; the base at the origin. Marker groups carry ``gid``s
+    ``"stable"``, ``"limit-cycle"``, ``"divergent"`` and ``"no-contact"``."""
+    from ._workspace import workspace_map
+
+    plt = _pyplot()
+    m = wmap if wmap is not None else workspace_map()
+    r, a = np.meshgrid(m.reaches, m.angles, indexing="ij")
+    x, y = r * np.cos(a), r * np.sin(a)
+    fig, ax = plt.subplots(figsize=figsize)
+    heavy = m.apparent_mass[..., 1]
+    shade = ax.scatter(x, y, c=heavy, s=900, marker="s", cmap="Blues", alpha=0.5, vmin=0.0)
+    fig.colorbar(shade, ax=ax, label="largest apparent mass (kg)")
+    for outcome, (marker, color, label) in _OUTCOME_STYLE.items():
+        mask = m.outcome == outcome
+        if mask.any():
+            ax.plot(x[mask], y[mask], marker, ls="", color=color, ms=9, label=label, gid=outcome)
+    ax.plot([0.0], [0.0], "k^", ms=10, label="base")
+    ax.set_xlabel("x (m)")
+    ax.set_ylabel("y (m)")
+    ax.axis("equal")
+    ax.legend(fontsize="small", loc="lower left")
+    ax.set_title(
+        f"constant model $\\hat M$ = {m.model[0]} kg, $\\hat B$ = {m.model[1]} N·s/m; "
+        f"stable at {m.share('stable') * 100:.0f} % of the poses in contact",
+        fontsize="medium",
+    )
+    fig.suptitle(f"{m.scenario} · {m.compensator}: the task from every home pose")
     fig.tight_layout()
     return cast("matplotlib.figure.Figure", fig)

@@ -26,6 +26,9 @@ EXPECTED = {
     "fig6.png": (800, 600),
     "compare.png": (1100, 600),
     "shared-push.png": (1100, 600),
+    "hand-contact.png": (1100, 600),
+    "hand-estimate.png": (800, 600),
+    "arm2-workspace.png": (800, 600),
 }
 
 
@@ -189,3 +192,40 @@ def test_the_plot_functions_type_hints_resolve_at_run_time() -> None:
     assert hints["return"] is Figure and hints["ax"] == Axes | None
     import pandas
     assert typing.get_type_hints(sh.Trace.to_pandas)["return"] is pandas.DataFrame
+
+
+def test_the_hand_figures_draw_the_runs_they_name() -> None:
+    fig = plot.hand_contact()
+    try:
+        lines = _lines(fig)
+        aware = sh.Scenario.preset("hand-contact-aware")
+        np.testing.assert_array_equal(lines["mmsp-aware"].get_ydata(), sh.simulate(aware).f_e)  # type: ignore[attr-defined]
+        np.testing.assert_array_equal(lines["mmsp"].get_ydata(), sh.simulate("hand-contact").f_e)  # type: ignore[attr-defined]
+        assert {"wave", "undelayed"} <= set(lines)
+    finally:
+        plt.close(fig)
+    trace = sh.simulate("hand-contact-online")
+    fig = plot.hand_estimate(trace)
+    try:
+        lines = _lines(fig)
+        assert trace.hand_estimate is not None
+        np.testing.assert_array_equal(lines["stiffness"].get_ydata(), trace.hand_estimate[:, 0])  # type: ignore[attr-defined]
+        np.testing.assert_array_equal(lines["damping"].get_ydata(), trace.hand_estimate[:, 1])  # type: ignore[attr-defined]
+    finally:
+        plt.close(fig)
+    with pytest.raises(ValueError, match="no online hand estimate"):
+        plot.hand_estimate(sh.simulate("hand-contact"))
+
+
+def test_the_workspace_figure_marks_each_pose_by_its_verdict() -> None:
+    wmap = sh.workspace_map(reaches=[0.28, 0.36], angles=np.radians([-10.0, 0.0]))
+    fig = plot.workspace(wmap)
+    try:
+        lines = _lines(fig)
+        stable = lines["stable"]
+        xs = np.asarray(stable.get_xdata())  # type: ignore[attr-defined]
+        assert len(xs) == int((wmap.outcome == "stable").sum()) == 2
+        np.testing.assert_allclose(np.hypot(xs, stable.get_ydata()), 0.28)  # type: ignore[attr-defined]
+        assert len(lines["limit-cycle"].get_xdata()) == 2  # type: ignore[attr-defined]
+    finally:
+        plt.close(fig)

@@ -15,7 +15,7 @@ def test_every_preset_loads_and_round_trips_through_toml() -> None:
     assert sh.presets() == [
         "fig4", "fig5-tau1", "fig5-tau2", "fig5-both", "fig6", "fig4-3dof",
         "shared-walls", "shared-push", "shared-squeeze", "hand-contact", "hand-contact-aware",
-        "hand-contact-online",
+        "hand-contact-online", "arm2",
     ]
     for name in sh.presets():
         s = sh.Scenario.preset(name)

@@ -186,6 +186,38 @@ pub fn model_ratios(s: &str) -> Result<Vec<f64>, String> {
     steadyhand::analysis::log_space(lo, hi, n).map_err(|e| e.to_string())
 }
 
+/// Reach of a workspace map's poses (m).
+pub const REACH_M: (f64, f64) = (1e-3, 100.0);
+/// Angle of a workspace map's poses (degrees).
+pub const ANGLE_DEG: (f64, f64) = (-360.0, 360.0);
+/// Poses along one axis of a workspace map.
+pub const POSE_COUNT: (usize, usize) = (1, 100);
+
+/// LOW:HIGH:COUNT, linearly spaced, each end within `range` (in `unit`).
+fn linear_range(s: &str, range: (f64, f64), unit: &str) -> Result<Vec<f64>, String> {
+    let parts: Vec<&str> = s.split(':').collect();
+    let [lo, hi, n] = parts.as_slice() else {
+        return Err(format!("expected LOW:HIGH:COUNT (got `{s}`)"));
+    };
+    let lo = real(lo, range, false, unit).map_err(|e| format!("LOW {e}"))?;
+    let hi = real(hi, range, false, unit).map_err(|e| format!("HIGH {e}"))?;
+    let n = integer(n, POSE_COUNT, "").map_err(|e| format!("COUNT {e}"))?;
+    if n == 1 {
+        return Ok(vec![lo]);
+    }
+    Ok((0..n).map(|i| lo + (hi - lo) * i as f64 / (n - 1) as f64).collect())
+}
+
+/// Reaches of a workspace map, LOW:HIGH:COUNT in metres.
+pub fn reaches(s: &str) -> Result<Vec<f64>, String> {
+    linear_range(s, REACH_M, " m")
+}
+
+/// Angles of a workspace map, LOW:HIGH:COUNT in degrees (returned in radians).
+pub fn angles(s: &str) -> Result<Vec<f64>, String> {
+    Ok(linear_range(s, ANGLE_DEG, "°")?.into_iter().map(f64::to_radians).collect())
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -15,6 +15,7 @@ mod serve;
 mod serve_shared;
 mod sim;
 mod trace;
+mod workspace;
 
 use std::sync::atomic::{AtomicBool, Ordering};
 
@@ -45,6 +46,9 @@ enum Command {
     Identify(identify::IdentifyArgs),
     /// Stability map of the linearized loop over model errors (m̂/m, b̂/b), paper figure 7.
     Margins(margins::MarginsArgs),
+    /// Run a scenario on the 2-link arm from every pose of a grid over its workspace and map
+    /// the verdicts (stable / limit cycle / divergent).
+    Workspace(workspace::WorkspaceArgs),
     /// List the built-in scenarios, or print one as TOML.
     Presets(presets::PresetsArgs),
     /// Run the VE node: the compensator's VE half and the scenario's virtual environment.
@@ -88,6 +92,7 @@ pub fn run(cli: Cli) -> Result<(), Box<dyn std::error::Error>> {
         Command::Compare(args) => compare::run(args),
         Command::Margins(args) => margins::run(args),
         Command::Identify(args) => identify::run(args),
+        Command::Workspace(args) => workspace::run(args),
         Command::Presets(args) => presets::run(args),
         Command::Serve(args) => serve::run(args, &STOP),
         Command::Device(args) => device::run(args, &STOP),

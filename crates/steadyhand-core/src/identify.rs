@@ -85,18 +85,32 @@ impl Excitation {
         Ok(())
     }
 
-    /// The force (N) at time `t` (s), within ±`amplitude`.
+    /// The force (N) at time `t` (s), within ±`amplitude`: every sine of the multisine, the
+    /// whole sweep of the chirp.
     pub fn force(&self, t: f64) -> f64 {
+        self.force_on(t, 0, 1)
+    }
+
+    /// The force (N) on axis `axis` of `axes` at time `t` (s), within ±`amplitude`. The axes
+    /// are excited independently, so that an anisotropic device is measured along each of them
+    /// rather than along their diagonal: a multisine gives axis i every `axes`-th of its sines
+    /// (other frequencies on every axis), a chirp starts axis i's sweep `i/axes` of the way in.
+    pub fn force_on(&self, t: f64, axis: usize, axes: usize) -> f64 {
         use std::f64::consts::PI;
+        let axes = axes.max(1);
         let value = match self.kind {
             ExcitationKind::Chirp => {
+                let shift = (axis % axes) as f64 / axes as f64 * self.duration;
+                let t = (t + shift) % self.duration;
                 let rate = (self.f_max - self.f_min) / self.duration;
                 (2.0 * PI * (self.f_min * t + 0.5 * rate * t * t)).sin()
             }
             ExcitationKind::Multisine => {
                 let k = MULTISINE_COMPONENTS as f64;
                 let ratio = (self.f_max / self.f_min).ln() / (k - 1.0);
-                let sum: f64 = (0..MULTISINE_COMPONENTS)
+                let mine = (0..MULTISINE_COMPONENTS).filter(|n| n % axes == axis % axes);
+                let count = mine.clone().count() as f64;
+                let sum: f64 = mine
                     .map(|n| {
                         let f = self.f_min * (ratio * n as f64).exp();
                         let phase = -PI * (n * (n + 1)) as f64 / k;
@@ -105,7 +119,7 @@ impl Excitation {
                     .sum();
                 // Schroeder phases keep the crest factor near √2 · √(K/2): scaled to use the
                 // range, clipped where a peak still exceeds it (the fit uses what was applied).
-                sum / (0.5 * k).sqrt() / std::f64::consts::SQRT_2
+                sum / (0.5 * count).sqrt() / std::f64::consts::SQRT_2
             }
         };
         self.amplitude * value.clamp(-1.0, 1.0)

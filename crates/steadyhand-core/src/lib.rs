@@ -29,6 +29,7 @@
 #![deny(missing_docs)]
 
 pub mod analysis;
+pub mod arm;
 pub mod channel;
 pub mod compare;
 pub mod compensator;
@@ -48,6 +49,7 @@ pub mod sim;
 pub mod trace;
 pub mod users;
 pub mod verdict;
+pub mod workspace;
 pub mod world;
 pub mod world_config;
 

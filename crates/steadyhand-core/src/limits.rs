@@ -22,7 +22,10 @@
 //! | [`DURATION`] | (0, 1e6] s | `duration` |
 //! | [`DT`] | [1e-6, 1] s | `dt` |
 //! | [`ALPHA`] | (0, 100] | `alpha` |
-//! | [`MASS`] | (0, 1e3] kg | `device.mass`, `model.mass`, `environment.probe.mass` |
+//! | [`MASS`] | (0, 1e3] kg | `device.mass`, `model.mass`, `environment.probe.mass`, `arm.masses[i]` |
+//! | [`MASS_OR_NONE`] | [0, 1e3] kg | `arm.handle_mass` |
+//! | [`JOINT_DAMPING`] | [0, 1e4] N·m·s/rad | `arm.joint_friction[i]` |
+//! | [`LENGTH`] | (0, 100] m | `arm.lengths[i]`, a rigid world's sizes |
 //! | [`DAMPING`] | [0, 1e5] N·s/m | `*.friction`, every `damping`, `model.hand.max_damping` |
 //! | [`STIFFNESS`] | [0, 1e7] N/m | every `stiffness`, `model.hand.max_stiffness` |
 //! | [`FORCE`] | [-1e4, 1e4] N | force signals: `value`, `amplitude`, `offset`, `values[i]` |
@@ -31,7 +34,7 @@
 //! | [`SPEED`] | [-100, 100] m/s | target ramp `slope`, `baselines.tdpa.min_velocity` |
 //! | [`DIRECTION`] | [-1e3, 1e3] | operator `direction`, wall `normal` (components) |
 //! | [`FREQUENCY`] | [0, 1e4] Hz | signal `frequency`, `baselines.wave.filter_cutoff` |
-//! | [`PHASE`] | [-1e3, 1e3] rad | every `phase` |
+//! | [`PHASE`] | [-1e3, 1e3] rad | every `phase`, `arm.home[i]` |
 //! | [`TIME`] | [-1e6, 1e6] s | signal `at`, `start`; delay knot times |
 //! | [`SPAN`] | [0, 1e6] s | ramp `duration`, `model.hand.forgetting_time`, `model.hand.rate_time` |
 //! | [`PERIOD`] | (0, 1e6] s | sinusoidal delay `period` |
@@ -190,6 +193,10 @@ pub const LENGTH: PlausibleRange = PlausibleRange::above(0.0, 100.0, "m");
 pub const ACCELERATION: PlausibleRange = PlausibleRange::closed(-1e3, 1e3, "m/s²");
 /// Coulomb friction coefficients (rubber on rubber ≈ 1–2).
 pub const FRICTION: PlausibleRange = PlausibleRange::closed(0.0, 100.0, "");
+/// A mass that may be zero: the arm's handle.
+pub const MASS_OR_NONE: PlausibleRange = PlausibleRange::closed(0.0, 1e3, "kg");
+/// Viscous friction of a joint.
+pub const JOINT_DAMPING: PlausibleRange = PlausibleRange::closed(0.0, 1e4, "N·m·s/rad");
 /// Dimensionless ratios such as a damping ratio.
 pub const RATIO: PlausibleRange = PlausibleRange::closed(0.0, 1e3, "");
 
@@ -205,6 +212,13 @@ pub(crate) fn check_scenario(s: &Scenario) -> Result<(), ParamError> {
     }
     if let Some(hand) = &s.model.hand {
         hand_estimate("model.hand", hand)?;
+    }
+    if let Some(arm) = &s.arm {
+        LENGTH.check_all("arm.lengths", &arm.lengths)?;
+        MASS.check_all("arm.masses", &arm.masses)?;
+        MASS_OR_NONE.check("arm.handle_mass", arm.handle_mass)?;
+        JOINT_DAMPING.check_all("arm.joint_friction", &arm.joint_friction)?;
+        PHASE.check_all("arm.home", &arm.home)?;
     }
     operator(&s.operator)?;
     environment(&s.environment)?;

@@ -27,6 +27,7 @@
 
 use serde::{Deserialize, Serialize};
 
+use crate::arm::ArmParams;
 use crate::compensator::{BaselineParams, CompensatorParams};
 use crate::delay::DelayProfile;
 use crate::environment::EnvironmentConfig;
@@ -73,8 +74,13 @@ pub struct Scenario {
     /// α, the gain on the fed-back force (paper eq. 3).
     #[serde(default = "default_alpha")]
     pub alpha: f64,
-    /// The real device (plant): M, B.
+    /// The real device (plant): M, B. With an `[arm]`, the arm is the plant and `device`
+    /// only stands for it where a mass-damper is needed (the linear analysis).
     pub device: MassDamperParams,
+    /// A 2-link planar arm as the device (paper footnote 3, [`crate::arm`]; `dof` = 2): its
+    /// apparent mass varies over the workspace. Absent: the mass-damper `device`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub arm: Option<ArmParams>,
     /// The compensator's model of it: M̂, B̂, and optionally the operator's hand K̂_h, B̂_h
     /// (`[model.hand]`: operator-aware MMSP, [`crate::hand`]).
     pub model: ModelParams,
@@ -131,6 +137,15 @@ impl Scenario {
         }
         finite("alpha", self.alpha)?;
         self.device.validate("device")?;
+        if let Some(arm) = &self.arm {
+            arm.validate("arm")?;
+            if self.dof != 2 {
+                return Err(ParamError::Invalid {
+                    field: "arm".into(),
+                    reason: format!("the 2-link arm moves in 2 DOF, the scenario has {}", self.dof),
+                });
+            }
+        }
         self.model.validate("model")?;
         self.operator.validate("operator", self.dof)?;
         self.environment.validate("environment", self.dof)?;

@@ -15,6 +15,7 @@
 //! Nothing in [`Simulator::step`] allocates; only [`Simulator::run`] allocates, for the trace.
 
 use crate::analysis::HandImpedance;
+use crate::arm::Plant;
 use crate::channel::DelayChannel;
 use crate::compensator::{
     BackwardSample, BoxedDeviceHalf, BoxedEnvironmentHalf, CompensatorKind, DeviceCommand,
@@ -23,7 +24,7 @@ use crate::compensator::{
 use crate::delay::DelayProfile;
 use crate::environment::VirtualEnvironment;
 use crate::error::ParamError;
-use crate::model::{MassDamper, Vector};
+use crate::model::Vector;
 use crate::operator::Operator;
 use crate::scenario::Scenario;
 use crate::trace::Trace;
@@ -69,7 +70,7 @@ pub struct Row<const N: usize> {
 /// and a [`VirtualEnvironment`]; [`crate::shared::SharedSimulator`] is K users and one world.
 pub struct UserLoop<const N: usize, D = BoxedDeviceHalf<N>, E = BoxedEnvironmentHalf<N>> {
     dt: f64,
-    plant: MassDamper<N>,
+    plant: Plant<N>,
     operator: Operator<N>,
     device: D,
     environment: E,
@@ -121,7 +122,7 @@ impl<const N: usize, D: DeviceHalf<N>, E: EnvironmentHalf<N>> UserLoop<N, D, E> 
         let (dt, steps) = (scenario.dt, scenario.steps() as u64);
         Ok(Self {
             dt,
-            plant: MassDamper::new(scenario.device, dt)?,
+            plant: Plant::of(scenario)?,
             operator: Operator::new(&scenario.operator)?,
             device,
             environment,
@@ -136,7 +137,7 @@ impl<const N: usize, D: DeviceHalf<N>, E: EnvironmentHalf<N>> UserLoop<N, D, E> 
     /// VE half's reference for the world.
     pub fn begin(&mut self, k: u64) -> UserStep<N> {
         let t = k as f64 * self.dt;
-        let (x_m, v_m) = (self.plant.x, self.plant.v);
+        let (x_m, v_m) = (self.plant.x(), self.plant.v());
 
         let received = self.backward.receive(k);
         let command = self.device.step(&x_m, &v_m, received);

@@ -1,5 +1,6 @@
-//! `identify` from Python: drive a scenario's simulated device with a force excitation, or
-//! fit recorded data (docs/ARCHITECTURE.md, "Identification").
+//! `identify` and the arm's workspace map from Python: drive a scenario's simulated device
+//! with a force excitation, fit recorded data (docs/ARCHITECTURE.md, "Identification"), or
+//! map a scenario on the 2-link arm over its workspace.
 
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
@@ -105,4 +106,27 @@ pub fn identify_fit<'py>(
     u: Vec<f64>,
 ) -> PyResult<Bound<'py, PyDict>> {
     guarded(|| to_py(py, &fit(dt, dof, &v, &u).map_err(param_err)?))
+}
+
+/// Runs a scenario with an `[arm]` from every (reach, angle) pose of the grid (m, rad) with
+/// `compensator` and judges each run ([`steadyhand_core::workspace`]), with the GIL released;
+/// returns the map as JSON text.
+#[pyfunction]
+pub fn workspace_map(
+    py: Python<'_>,
+    scenario: &Bound<'_, PyAny>,
+    compensator: &str,
+    reaches: Vec<f64>,
+    angles: Vec<f64>,
+) -> PyResult<String> {
+    guarded(|| {
+        let scenario = scenario_from_py(scenario)?;
+        let kind: steadyhand_core::CompensatorKind = compensator.parse().map_err(param_err)?;
+        let map = py
+            .detach(|| {
+                steadyhand_core::workspace::workspace_map(&scenario, kind, &reaches, &angles)
+            })
+            .map_err(param_err)?;
+        serde_json::to_string(&map).map_err(|e| Error::new_err(e.to_string()))
+    })
 }

@@ -646,7 +646,7 @@ mod native {
     #[pymodule_export]
     use super::analysis::{compare, stability_map};
     #[pymodule_export]
-    use super::identify::{identify_device_py, identify_fit};
+    use super::identify::{identify_device_py, identify_fit, workspace_map};
     #[pymodule_export]
     use super::live::{
         DecodeError, DeviceHalf, DeviceNode, EnvironmentHalf, EnvironmentNode, Packet,

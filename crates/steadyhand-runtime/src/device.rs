@@ -8,7 +8,8 @@
 
 use std::fmt;
 
-use steadyhand_core::{MassDamper, Operator, ParamError, Scenario, Vector};
+use steadyhand_core::arm::Plant;
+use steadyhand_core::{Operator, ParamError, Scenario, Vector};
 
 /// What the hardware can do. A node never commands more than `max_force`, and drops force
 /// samples above [`DeviceSpec::max_plausible_force`] as implausible.
@@ -106,7 +107,8 @@ pub trait HapticDevice<const N: usize> {
     fn command_force(&mut self, force: &Vector<N>) -> Result<(), DeviceError>;
 }
 
-/// The scenario's plant (M, B) pushed by its operator, one simulated step per tick.
+/// The scenario's plant (M, B, or its 2-link `[arm]`) pushed by its operator, one simulated
+/// step per tick.
 ///
 /// [`HapticDevice::read`] samples x_m and computes the operator force F_h for this tick;
 /// [`HapticDevice::command_force`] advances the plant by one `dt` under `F_h + force` — the
@@ -114,7 +116,7 @@ pub trait HapticDevice<const N: usize> {
 /// simulation step by step.
 #[derive(Debug, Clone)]
 pub struct SimulatedDevice<const N: usize> {
-    plant: MassDamper<N>,
+    plant: Plant<N>,
     operator: Operator<N>,
     spec: DeviceSpec,
     dt: f64,
@@ -128,7 +130,7 @@ impl<const N: usize> SimulatedDevice<N> {
         scenario.validate()?;
         spec.validate()?;
         Ok(Self {
-            plant: MassDamper::new(scenario.device, scenario.dt)?,
+            plant: Plant::of(scenario)?,
             operator: Operator::new(&scenario.operator)?,
             spec,
             dt: scenario.dt,
@@ -154,8 +156,9 @@ impl<const N: usize> HapticDevice<N> for SimulatedDevice<N> {
     }
 
     fn read(&mut self) -> Result<DeviceReading<N>, DeviceError> {
-        self.f_h = self.operator.force(self.time(), &self.plant.x, &self.plant.v);
-        Ok(DeviceReading { x: self.plant.x, v: self.plant.v, f_h: Some(self.f_h) })
+        let (x, v) = (self.plant.x(), self.plant.v());
+        self.f_h = self.operator.force(self.time(), &x, &v);
+        Ok(DeviceReading { x, v, f_h: Some(self.f_h) })
     }
 
     fn command_force(&mut self, force: &Vector<N>) -> Result<(), DeviceError> {

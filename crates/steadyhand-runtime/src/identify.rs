@@ -18,8 +18,9 @@ pub enum IdentifyError {
     Device(#[from] DeviceError),
 }
 
-/// Drives `device` at step `dt` (s) with `excitation` on every axis — its amplitude held to
-/// the device's `max_force` (by norm over the axes) — and fits M̂, B̂ to what it measured.
+/// Drives `device` at step `dt` (s) with `excitation` on every axis, independently
+/// ([`Excitation::force_on`]) — its amplitude held to the device's `max_force` (by norm over
+/// the axes) — and fits M̂, B̂ to what it measured, pooled over the axes.
 /// The force the fit uses is the one commanded plus the operator's, where the device
 /// measures it (nobody should hold the handle). The device ends at rest: the last command is
 /// zero.
@@ -40,7 +41,8 @@ pub fn identify_device<const N: usize, D: HapticDevice<N>>(
     let (mut v, mut u) = (Vec::with_capacity(steps * N), Vec::with_capacity(steps * N));
     for k in 0..steps {
         let reading = device.read()?;
-        let force = Vector::<N>::from_element(excitation.force(k as f64 * dt));
+        let t = k as f64 * dt;
+        let force = Vector::<N>::from_fn(|i, _| excitation.force_on(t, i, N));
         let applied = force + reading.f_h.unwrap_or_else(Vector::zeros);
         v.extend_from_slice(reading.v.as_slice());
         u.extend_from_slice(applied.as_slice());

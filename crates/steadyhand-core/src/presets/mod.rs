@@ -28,6 +28,8 @@ use crate::model::MassDamperParams;
 use crate::operator::{OperatorConfig, Signal};
 use crate::scenario::{Delays, Scenario};
 
+pub mod arm;
+pub use arm::arm2;
 pub mod hand;
 pub use hand::{hand_contact, hand_contact_aware, hand_contact_online};
 mod shared;
@@ -36,7 +38,7 @@ pub mod rigid;
 pub use rigid::{shared_push, shared_squeeze};
 
 /// Names of all presets, in the order `steadyhand presets` lists them.
-pub const NAMES: [&str; 12] = [
+pub const NAMES: [&str; 13] = [
     "fig4",
     "fig5-tau1",
     "fig5-tau2",
@@ -49,6 +51,7 @@ pub const NAMES: [&str; 12] = [
     "hand-contact",
     "hand-contact-aware",
     "hand-contact-online",
+    "arm2",
 ];
 
 /// The preset called `name`.
@@ -66,6 +69,7 @@ pub fn by_name(name: &str) -> Result<Scenario, ParamError> {
         "hand-contact" => Ok(hand::hand_contact()),
         "hand-contact-aware" => Ok(hand::hand_contact_aware()),
         "hand-contact-online" => Ok(hand::hand_contact_online()),
+        "arm2" => Ok(arm::arm2()),
         other => Err(ParamError::UnknownPreset(other.to_owned())),
     }
 }
@@ -88,6 +92,7 @@ pub fn fig4() -> Scenario {
         dof: 1,
         alpha: 1.0,
         device,
+        arm: None,
         model: device.into(),
         operator: OperatorConfig::Force {
             signal: Signal::Sinusoid { amplitude: 1.0, frequency: 0.25, phase: 0.0, offset: 0.5 },

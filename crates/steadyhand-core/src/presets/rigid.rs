@@ -51,6 +51,7 @@ fn two_user_base(name: &str, description: &str, duration: f64) -> Scenario {
         dof: 3,
         alpha: 1.0,
         device,
+        arm: None,
         model: device.into(),
         operator: OperatorConfig::Force {
             signal: Signal::Constant { value: 0.0 },
