@@ -12,6 +12,9 @@
 //!   device's own report (`--json`).
 //! - **UDP + recording**: the same with `steadyhand device --record`, to show what recording
 //!   costs the loop.
+//! - The two-process rows run twice: normal threads, and both nodes with `--realtime`
+//!   (SCHED_FIFO 50, memory locked; the `mode` column is what the device reported). Without
+//!   the privilege for it the real-time rows fail with the system's refusal.
 //!
 //! Each configuration runs `STEADYHAND_BENCH_PACED_S` seconds (default 8; the issue suggests
 //! 30 s for a final number — the default keeps `cargo bench` within ~10 minutes on two cores).
@@ -44,6 +47,8 @@ struct Row {
     max: f64,
     missed: u64,
     rtt_p50_ms: Option<f64>,
+    /// How the loop thread ran, as the node reports it (`normal`, `SCHED_FIFO 50, …`).
+    mode: String,
 }
 
 fn from_summary(transport: &str, s: &pacer::LoopSummary, rtt: Option<f64>) -> Row {
@@ -57,6 +62,7 @@ fn from_summary(transport: &str, s: &pacer::LoopSummary, rtt: Option<f64>) -> Ro
         max: s.period_error_max_us,
         missed: s.missed_deadlines,
         rtt_p50_ms: rtt,
+        mode: "normal".to_owned(),
     }
 }
 
@@ -110,8 +116,17 @@ fn free_port() -> u16 {
     std::net::UdpSocket::bind("127.0.0.1:0").expect("bind").local_addr().expect("addr").port()
 }
 
-/// `steadyhand serve` and `steadyhand device` as two processes; the device's report.
-fn two_processes(label: &str, transport: &str, rate: f64, duration: Duration, record: bool) -> Row {
+/// `steadyhand serve` and `steadyhand device` as two processes (UDP in clear text: the loop's
+/// timing, not the sealing, is measured here; `--bench secure` has that), both with
+/// `--realtime` when `realtime`; the device's report.
+fn two_processes(
+    label: &str,
+    transport: &str,
+    rate: f64,
+    duration: Duration,
+    record: bool,
+    realtime: bool,
+) -> Row {
     let (ve_port, dev_port) = (free_port(), free_port());
     let ve_addr = format!("127.0.0.1:{ve_port}");
     let dev_addr = format!("127.0.0.1:{dev_port}");
@@ -121,6 +136,12 @@ fn two_processes(label: &str, transport: &str, rate: f64, duration: Duration, re
         cmd.args(["--transport", transport, "--service", &service, "--rate", &rate_s])
             .args(["--scenario", "fig4", "--delay", "0", "--json"])
             .stdin(Stdio::null());
+        if transport == "udp" {
+            cmd.arg("--insecure");
+        }
+        if realtime {
+            cmd.arg("--realtime");
+        }
     };
     let mut serve = Command::new(BIN);
     serve.arg("serve");
@@ -170,6 +191,7 @@ fn two_processes(label: &str, transport: &str, rate: f64, duration: Duration, re
         rtt_p50_ms: report["rtt"]["p50_ms"]
             .as_f64()
             .filter(|_| report["rtt"]["count"].as_u64() > Some(0)),
+        mode: report["realtime"].as_str().unwrap_or("?").to_owned(),
     }
 }
 
@@ -177,14 +199,15 @@ fn print_table(rows: &[Row]) {
     println!();
     println!("paced loop, device node (period error in µs; share = p99.9 / period)");
     println!(
-        "| loop | rate (Hz) | ticks | p50 | p99 | p99.9 | max | missed deadlines | p99.9 share of period | RTT p50 (ms) |"
+        "| loop | mode | rate (Hz) | ticks | p50 | p99 | p99.9 | max | missed deadlines | p99.9 share of period | RTT p50 (ms) |"
     );
-    println!("|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|");
+    println!("|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|");
     for r in rows {
         let period_us = 1e6 / r.rate;
         println!(
-            "| {} | {:.0} | {} | {:.1} | {:.1} | {:.1} | {:.1} | {} | {:.1} % | {} |",
+            "| {} | {} | {:.0} | {} | {:.1} | {:.1} | {:.1} | {:.1} | {} | {:.1} % | {} |",
             r.transport,
+            r.mode,
             r.rate,
             r.ticks,
             r.p50,
@@ -220,14 +243,19 @@ fn main() {
         if wanted("in-process") {
             rows.push(in_process(rate, duration));
         }
-        if wanted("udp") {
-            rows.push(two_processes("UDP (processes)", "udp", rate, duration, false));
-        }
-        if wanted("shm") {
-            rows.push(two_processes("iceoryx2 (processes)", "shm", rate, duration, false));
+        for realtime in [false, true] {
+            // Filter words: `udp`, `shm`, `realtime` (both transports' real-time rows).
+            let suffix = if realtime { " realtime" } else { "" };
+            if wanted(&format!("udp{suffix}")) {
+                rows.push(two_processes("UDP (processes)", "udp", rate, duration, false, realtime));
+            }
+            if wanted(&format!("shm{suffix}")) {
+                let label = "iceoryx2 (processes)";
+                rows.push(two_processes(label, "shm", rate, duration, false, realtime));
+            }
         }
         if rate == 1000.0 && wanted("record") {
-            rows.push(two_processes("UDP + --record", "udp", rate, duration, true));
+            rows.push(two_processes("UDP + --record", "udp", rate, duration, true, false));
         }
     }
     print_table(&rows);

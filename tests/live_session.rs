@@ -483,3 +483,44 @@ fn an_online_hand_estimate_travels_with_the_device_state_and_holds_the_contact_l
     let (_, std) = late_stats(&plain["f_e_recv"], 2000);
     assert!(std > 1.0, "plain MMSP should chatter with this hand, live: F_e std {std} N");
 }
+
+#[test]
+fn realtime_loops_run_as_asked_or_say_in_one_line_why_not() {
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|p| p.into_inner());
+    let one_line = |out: &std::process::Output| {
+        let err = String::from_utf8_lossy(&out.stderr).trim().to_owned();
+        assert!(!out.status.success(), "must fail: {err}");
+        assert_eq!(err.lines().count(), 1, "{err}");
+        err
+    };
+    // What no system grants is refused before anything runs.
+    let cpu = |args: &[&str]| {
+        std::process::Command::new(env!("CARGO_BIN_EXE_steadyhand")).args(args).output().unwrap()
+    };
+    let err = one_line(&cpu(&["device", "--insecure", "--duration", "1", "--cpu", "100000"]));
+    assert!(err.contains("cannot pin the loop to CPU 100000: no such CPU"), "{err}");
+    let err = one_line(&cpu(&["serve", "--insecure", "--duration", "1", "--realtime=0"]));
+    assert!(err.contains("--realtime") && err.contains("[1, 99]"), "{err}");
+
+    // The demo with both loops in real time, pinned: they run so, and say so, or the system's
+    // refusal comes back as one line naming what was refused and how to allow it.
+    let demo = spawn(&strings(&["demo", "--realtime", "--cpu", "0", "--duration", "2", "--json"]));
+    let (ok, out, err) = finish(demo, Duration::from_secs(60));
+    if ok {
+        let r = report(ok, &out, &err);
+        let cpus = std::thread::available_parallelism().map_or(1, usize::from);
+        assert_eq!(r["device_realtime"], "SCHED_FIFO 50, memory locked, CPU 0", "{r}");
+        let ve_cpu = if cpus > 1 { 1 } else { 0 };
+        assert_eq!(r["ve_realtime"], format!("SCHED_FIFO 50, memory locked, CPU {ve_cpu}"), "{r}");
+        assert_eq!(r["bounded"], true, "{r}");
+        assert!(r["steps"].as_u64().unwrap() >= 1900, "{r}");
+    } else {
+        let err = err.trim();
+        assert_eq!(err.lines().count(), 1, "{err}");
+        assert!(
+            err.contains("cannot run the loop in real time: SCHED_FIFO priority 50 refused")
+                || err.contains("cannot lock the loop's memory"),
+            "{err}"
+        );
+    }
+}

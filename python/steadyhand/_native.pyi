@@ -333,3 +333,6 @@ def workspace_map(
     scenario: dict[str, Any], compensator: str, reaches: list[float], angles: list[float]
 ) -> str:
     """The arm's workspace map as JSON text."""
+
+def enter_realtime(priority: int | None = None, cpu: int | None = None) -> str:
+    """Runs the calling thread in real time (SCHED_FIFO, memory locked) and/or pinned."""

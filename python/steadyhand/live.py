@@ -37,7 +37,7 @@ from dataclasses import dataclass
 from typing import Any, Self
 
 from . import _native
-from ._native import DecodeError, Packet, decode_packet, encode_packet
+from ._native import DecodeError, Error, Packet, decode_packet, encode_packet
 from ._scenario import CompensatorName, Scenario
 from ._scenario_base import _data
 
@@ -229,6 +229,8 @@ class _LiveNode:
     _node: Any
     _now: float = 0.0
     _report: dict[str, Any] | None = None
+    realtime: str = "normal"
+    """How the constructing thread runs: ``"normal"``, ``"SCHED_FIFO 50, memory locked"``, …"""
 
     def _ticked(self, now: float, result: Any) -> Any:
         """``result`` of a tick at ``now`` (checked by the node): remembered for :meth:`close`."""
@@ -264,6 +266,21 @@ class _LiveNode:
         self.close()
 
 
+def _enter_realtime(realtime: int | bool | None, cpu: int | None) -> str:
+    """Applies a node constructor's ``realtime`` / ``cpu`` to the calling thread."""
+    if realtime is True:
+        priority: int | None = 50
+    elif realtime is None or realtime is False:
+        priority = None
+    elif isinstance(realtime, int) and 1 <= realtime <= 99:
+        priority = realtime
+    else:
+        raise Error(f"realtime must be a SCHED_FIFO priority in 1..=99 or True, got {realtime!r}")
+    if cpu is not None and (isinstance(cpu, bool) or not isinstance(cpu, int) or cpu < 0):
+        raise Error(f"cpu must be a CPU number ≥ 0, got {cpu!r}")
+    return _native.enter_realtime(priority, cpu)
+
+
 class EnvironmentNode(_LiveNode):
     """The Rust VE node (VE half + VE + session handshake, driven over its link by the
     runtime's host); call :meth:`step` once per tick from your own loop with a monotonic time
@@ -279,7 +296,13 @@ class EnvironmentNode(_LiveNode):
     file (from :func:`keygen` or ``steadyhand keygen``) and ``peer_key`` the device's public
     key (a file or hex, or a list of them, one per device it lets in); ``psk`` adds a
     pre-shared key file. Without keys the node refuses to start unless ``insecure=True``
-    (clear text: anyone who can send from the device's address can then speak for it)."""
+    (clear text: anyone who can send from the device's address can then speak for it).
+
+    ``realtime`` (a SCHED_FIFO priority 1–99, or True for 50) runs the thread that constructs
+    the node — the one that should call :meth:`step` — in real time with memory locked, and
+    ``cpu`` pins it to one CPU; a system that refuses raises ``OSError`` saying what and why
+    (no silent fallback). ``node.realtime`` names the mode (``"normal"``, ``"SCHED_FIFO 50,
+    memory locked, CPU 1"``)."""
 
     def __init__(
         self,
@@ -300,7 +323,10 @@ class EnvironmentNode(_LiveNode):
         peer_key: str | os.PathLike[str] | Sequence[str | os.PathLike[str]] | None = None,
         psk: str | os.PathLike[str] | None = None,
         insecure: bool = False,
+        realtime: int | bool | None = None,
+        cpu: int | None = None,
     ) -> None:
+        self.realtime = _enter_realtime(realtime, cpu)
         self._node = _native.EnvironmentNode(
             _scenario_data(scenario),
             compensator,
@@ -348,7 +374,8 @@ class DeviceNode(_LiveNode):
     ``key`` / ``peer_key`` (the VE's public key) / ``psk`` seal every UDP datagram as for
     :class:`EnvironmentNode` (or ``insecure=True`` for clear text); a VE that does not know
     this device's key makes :meth:`handshake` raise ``OSError`` ("handshake failed: peer key
-    not authorised")."""
+    not authorised"). ``realtime`` and ``cpu`` run the constructing thread in real time as for
+    :class:`EnvironmentNode`."""
 
     def __init__(
         self,
@@ -373,7 +400,10 @@ class DeviceNode(_LiveNode):
         peer_key: str | os.PathLike[str] | None = None,
         psk: str | os.PathLike[str] | None = None,
         insecure: bool = False,
+        realtime: int | bool | None = None,
+        cpu: int | None = None,
     ) -> None:
+        self.realtime = _enter_realtime(realtime, cpu)
         self._node = _native.DeviceNode(
             _scenario_data(scenario),
             compensator,

@@ -414,3 +414,28 @@ def test_nodes_take_the_command_lines_emulator_options(tmp_path: Path) -> None:
         sh.DeviceNode("fig4", bind="127.0.0.1:0", peer="127.0.0.1:9", insecure=True, loss=1.5)
     with pytest.raises(sh.Error, match=r"jitter\.high is invalid \(got 11\)"):
         sh.EnvironmentNode("fig4", bind="127.0.0.1:0", peer="127.0.0.1:9", insecure=True, jitter=11.0)
+
+
+def test_a_node_pins_its_thread_and_refuses_what_the_system_cannot_do() -> None:
+    import threading
+
+    result: dict[str, object] = {}
+
+    def pinned() -> None:
+        # Pinning needs no privilege: the constructing thread then runs on CPU 0 only.
+        node = sh.EnvironmentNode("fig4", bind="127.0.0.1:0", peer="127.0.0.1:9", insecure=True, cpu=0)
+        result["mode"] = node.realtime
+        result["cpus"] = os.sched_getaffinity(0)
+        node.close()
+
+    thread = threading.Thread(target=pinned)
+    thread.start()
+    thread.join(timeout=30)
+    assert result == {"mode": "normal, CPU 0", "cpus": {0}}
+    assert sh.DeviceNode("fig4", bind="127.0.0.1:0", peer="127.0.0.1:9", insecure=True).realtime == "normal"
+    with pytest.raises(OSError, match="cannot pin the loop to CPU 100000: no such CPU"):
+        sh.DeviceNode("fig4", bind="127.0.0.1:0", peer="127.0.0.1:9", insecure=True, cpu=100_000)
+    with pytest.raises(sh.Error, match="realtime must be a SCHED_FIFO priority in 1..=99"):
+        sh.EnvironmentNode("fig4", bind="127.0.0.1:0", peer="127.0.0.1:9", insecure=True, realtime=100)
+    with pytest.raises(sh.Error, match="cpu must be a CPU number"):
+        sh.EnvironmentNode("fig4", bind="127.0.0.1:0", peer="127.0.0.1:9", insecure=True, cpu=-1)

@@ -186,6 +186,14 @@ pub fn model_ratios(s: &str) -> Result<Vec<f64>, String> {
     steadyhand::analysis::log_space(lo, hi, n).map_err(|e| e.to_string())
 }
 
+/// `--realtime=PRIORITY`: a SCHED_FIFO priority.
+pub const REALTIME_PRIORITY: (u8, u8) = (1, 99);
+
+/// `--realtime`, see [`REALTIME_PRIORITY`].
+pub fn realtime_priority(s: &str) -> Result<u8, String> {
+    integer(s, REALTIME_PRIORITY, "")
+}
+
 /// Reach of a workspace map's poses (m).
 pub const REACH_M: (f64, f64) = (1e-3, 100.0);
 /// Angle of a workspace map's poses (degrees).

@@ -67,6 +67,14 @@ pub struct DemoArgs {
     /// makes throwaway keys for the VE and each device and the session is authenticated.
     #[arg(long)]
     pub insecure: bool,
+    /// Run both nodes' loop threads in real time: SCHED_FIFO at PRIORITY (1–99; 50 without a
+    /// value), memory locked. An error if the system refuses.
+    #[arg(long, value_name = "PRIORITY", num_args = 0..=1, require_equals = true,
+          default_missing_value = "50", value_parser = args::realtime_priority)]
+    pub realtime: Option<u8>,
+    /// Pin the device's loop to CPU N and the VE's to the next one (CPU 0 after the last).
+    #[arg(long, value_name = "N")]
+    pub cpu: Option<usize>,
 }
 
 /// Throwaway key pairs for the demo's processes, in a folder only this user may enter,
@@ -163,6 +171,8 @@ impl DemoArgs {
             authorized_keys: None,
             psk: None,
             insecure: self.insecure,
+            realtime: self.realtime,
+            cpu: self.cpu,
         }
     }
 }
@@ -184,6 +194,12 @@ pub fn serve_command(
         // Outlive the device by a margin; --until-bye ends it as soon as the device is done.
         .args(["--duration", &(args.duration + 30.0).to_string()])
         .args(["--until-bye", "--json", "--exit-on-stdin-eof"]);
+    if let Some(priority) = live.realtime {
+        cmd.arg(format!("--realtime={priority}"));
+    }
+    if let Some(cpu) = live.cpu {
+        cmd.args(["--cpu", &cpu.to_string()]);
+    }
     if let Some(bind) = live.bind {
         cmd.args(["--bind", &bind.to_string()]);
     }
@@ -272,10 +288,15 @@ pub fn run(args: DemoArgs, stop: &AtomicBool) -> Result<(), Box<dyn std::error::
         Transport::Shm => (None, None, None),
     };
     let mut serve_live = args.live(device_addr, serve_addr, &service);
+    let cpus = std::thread::available_parallelism().map_or(1, usize::from);
+    serve_live.cpu = args.cpu.map(|cpu| (cpu + 1) % cpus.max(cpu + 1));
     let mut device_live = args.live(serve_addr, device_addr, &service);
     device_live.record = args.record.clone();
     // Removed when the demo ends (after both processes read them).
     let _keys = demo_keys(&args, &mut serve_live, &mut [&mut device_live])?;
+    // The device's loop is this thread: a system that refuses real time says so before the
+    // VE starts (the VE then asks for the same on its own).
+    device_live.enter_realtime()?;
     let mut child = serve_command(&args, &serve_live)?.spawn()?;
 
     let bar = ProgressBar::new((args.duration * 1000.0) as u64);
@@ -331,6 +352,8 @@ pub fn run(args: DemoArgs, stop: &AtomicBool) -> Result<(), Box<dyn std::error::
         "peak_force": device.peak_force,
         "peak_x_m": device.peak_x_m,
         "link_events": device.link_events,
+        "device_realtime": device.realtime,
+        "ve_realtime": ve["realtime"],
         "bounded": bounded,
     });
     if let Some(rec) = &device.recording {

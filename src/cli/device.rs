@@ -10,7 +10,7 @@ use clap::Args;
 use indicatif::ProgressBar;
 use serde::Serialize;
 use steadyhand::runtime::{
-    DeviceNode, DeviceNodeConfig, DeviceSpec, Host, HostError, LoopSummary, NodeRecorder, Pacer,
+    DeviceNode, DeviceNodeConfig, DeviceSpec, Host, HostError, LoopSummary, NodeRecorder,
     RecordingReport, RttSummary, SimulatedDevice, WatchdogConfig, ask_for_seat, new_session_id,
 };
 use steadyhand::transport::{ANY_USER, Link, SecureChannel, SecureLink, UdpLink};
@@ -158,6 +158,8 @@ pub struct DeviceReport {
     pub compensator_resets: u64,
     pub all_finite: bool,
     pub bounded: bool,
+    /// How the loop thread ran: `normal`, `SCHED_FIFO 50, memory locked`, …
+    pub realtime: String,
     /// The MCAP recording, with `--record`.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub recording: Option<RecordingReport>,
@@ -205,6 +207,7 @@ fn session<const N: usize>(
     let duration = seconds("duration", args.live.duration)?;
     let wait = seconds("wait-for-peer", Some(args.wait_for_peer))?.unwrap_or_default();
     let device = SimulatedDevice::<N>::new(scenario, DeviceSpec::new(args.max_force))?;
+    let realtime = args.live.enter_realtime()?;
     let config = DeviceNodeConfig {
         compensator: args.live.compensator,
         rate_hz: args.live.rate,
@@ -247,7 +250,7 @@ fn session<const N: usize>(
     let mut all_finite = true;
     let mut last_progress = 0u64;
     let dt = scenario.dt;
-    let run = host.run(Pacer::new(args.live.rate)?, duration, Some(stop), |_, tick| {
+    let run = host.run(args.live.pacer()?, duration, Some(stop), |_, tick| {
         let t = tick.tick as f64 * dt;
         let f_h = tick.f_h.unwrap_or_else(steadyhand::Vector::zeros);
         peak_recv = peak_recv.max(tick.f_e_recv.norm());
@@ -319,6 +322,7 @@ fn session<const N: usize>(
         compensator_resets: stats.compensator_resets,
         all_finite,
         bounded: rule.judge(all_finite, peak_recv, peak_f_h, peak_x),
+        realtime,
         recording: finished.recording,
     })
 }

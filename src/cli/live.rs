@@ -9,6 +9,7 @@ use clap::{Args, ValueEnum};
 use serde::Serialize;
 use steadyhand::record::SessionInfo;
 use steadyhand::runtime::host::{LinkSpec, Transport as HostTransport};
+use steadyhand::runtime::{Pacer, Realtime};
 use steadyhand::transport::keys::{KeyOptions, Protection};
 use steadyhand::transport::{
     DecodeErrorCounts, EmulatorConfig, EmulatorStats, EndpointStats, LinkStats, SecureConfig,
@@ -102,6 +103,14 @@ pub struct LiveArgs {
     /// can send from the peer's address can push the device. Every report says so.
     #[arg(long)]
     pub insecure: bool,
+    /// Run the loop thread in real time: SCHED_FIFO at PRIORITY (1–99; 50 without a value),
+    /// memory locked. An error if the system refuses (no silent fallback).
+    #[arg(long, value_name = "PRIORITY", num_args = 0..=1, require_equals = true,
+          default_missing_value = "50", value_parser = args::realtime_priority)]
+    pub realtime: Option<u8>,
+    /// Pin the loop thread to this CPU.
+    #[arg(long, value_name = "N")]
+    pub cpu: Option<usize>,
 }
 
 /// Which end of the loop a node is.
@@ -114,6 +123,24 @@ pub enum Role {
 }
 
 impl LiveArgs {
+    /// `--realtime` and `--cpu` as the runtime takes them.
+    pub fn realtime(&self) -> Realtime {
+        Realtime { priority: self.realtime, cpu: self.cpu }
+    }
+
+    /// Applies `--realtime` / `--cpu` to the calling thread (the loop's), before anything is
+    /// opened; the mode for the report.
+    pub fn enter_realtime(&self) -> Result<String, Box<dyn std::error::Error>> {
+        Ok(self.realtime().apply()?.to_string())
+    }
+
+    /// The loop's pacer at `--rate`, spinning as a `--realtime` loop should.
+    pub fn pacer(&self) -> Result<Pacer, Box<dyn std::error::Error>> {
+        let pacer = Pacer::new(self.rate)?;
+        let window = self.realtime().spin_window(pacer.period());
+        Ok(pacer.with_spin_window(window))
+    }
+
     /// The scenario, with `--rate` setting its step (a shared one too).
     pub fn load_scenario(&self) -> Result<Scenario, Box<dyn std::error::Error>> {
         let mut s = super::load_scenario(&self.scenario)?;

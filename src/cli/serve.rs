@@ -8,7 +8,7 @@ use clap::Args;
 use serde::Serialize;
 use steadyhand::runtime::{
     EnvironmentNode, EnvironmentNodeConfig, EnvironmentTick, Host, LoopSummary, NodeRecorder,
-    Pacer, RecordingReport,
+    RecordingReport,
 };
 use steadyhand::{BoundednessRule, Scenario, VirtualEnvironment};
 
@@ -60,6 +60,8 @@ pub struct ServeReport {
     /// Everything finite and the probe within the position limit (the VE alone cannot see
     /// the operator force; the device and the demo judge the force ratio).
     pub bounded: bool,
+    /// How the loop thread ran: `normal`, `SCHED_FIFO 50, memory locked`, …
+    pub realtime: String,
     /// The MCAP recording, with `--record`.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub recording: Option<RecordingReport>,
@@ -93,6 +95,7 @@ fn serve<const N: usize>(
     stop: &AtomicBool,
 ) -> Result<ServeReport, Box<dyn std::error::Error>> {
     let duration = seconds("duration", args.live.duration)?;
+    let realtime = args.live.enter_realtime()?;
     let config = EnvironmentNodeConfig {
         compensator: args.live.compensator,
         rate_hz: args.live.rate,
@@ -110,7 +113,7 @@ fn serve<const N: usize>(
 
     let mut rec = TraceWriter::create_if(args.live.trace.as_deref(), trace_header(N))?;
     let mut refused = 0;
-    let run = host.run(Pacer::new(args.live.rate)?, duration, Some(stop), |host, tick| {
+    let run = host.run(args.live.pacer()?, duration, Some(stop), |host, tick| {
         let node = host.node();
         if let Some(rec) = rec.as_mut() {
             trace_tick(rec, tick);
@@ -159,6 +162,7 @@ fn serve<const N: usize>(
         resets: stats.resets,
         all_finite: stats.all_finite,
         bounded: stats.all_finite && stats.peak_x_e <= rule.position_limit,
+        realtime,
         recording: finished.recording,
     })
 }

@@ -14,8 +14,8 @@ use serde::Serialize;
 use serde_json::{Value, json};
 use steadyhand::record::SharedLayout;
 use steadyhand::runtime::{
-    EnvironmentNodeConfig, LoopSummary, NodeRecorder, Pacer, RecordingReport,
-    SharedEnvironmentNode, SharedEnvironmentNodeConfig, SharedHost, SharedLinks,
+    EnvironmentNodeConfig, LoopSummary, NodeRecorder, RecordingReport, SharedEnvironmentNode,
+    SharedEnvironmentNodeConfig, SharedHost, SharedLinks,
 };
 use steadyhand::transport::EmulatorConfig;
 use steadyhand::world_config::WorldConfig;
@@ -72,6 +72,8 @@ pub struct SharedServeReport {
     /// What the world holds at the end (bodies, target, energy books of a rigid world).
     pub bodies: Value,
     pub bounded: bool,
+    /// How the loop thread ran: `normal`, `SCHED_FIFO 50, memory locked`, …
+    pub realtime: String,
     /// The MCAP recording, with `--record`.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub recording: Option<RecordingReport>,
@@ -138,6 +140,7 @@ fn serve<const N: usize, W: World<N>>(
     summary: fn(&W) -> Value,
 ) -> Result<SharedServeReport, Box<dyn std::error::Error>> {
     let duration = seconds("duration", args.live.duration)?;
+    let realtime = args.live.enter_realtime()?;
     let port = EnvironmentNodeConfig {
         compensator: args.live.compensator,
         rate_hz: args.live.rate,
@@ -196,7 +199,7 @@ fn serve<const N: usize, W: World<N>>(
     );
     args.live.warn_if_insecure("serve");
     let mut refused = 0;
-    let run = host.run(Pacer::new(args.live.rate)?, duration, Some(stop), |host, ticks| {
+    let run = host.run(args.live.pacer()?, duration, Some(stop), |host, ticks| {
         let node = host.node();
         // The device is told at once; so is whoever runs the VE.
         let now_refused = host.udp_stats().map_or(0, |u| u.peers_refused);
@@ -286,6 +289,7 @@ fn serve<const N: usize, W: World<N>>(
         udp_peers_refused: finished.udp.map_or(0, |u| u.peers_refused),
         bodies,
         bounded,
+        realtime,
         recording: finished.recording,
         traces: trace_paths,
     })

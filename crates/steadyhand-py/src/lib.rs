@@ -650,7 +650,7 @@ mod native {
     #[pymodule_export]
     use super::live::{
         DecodeError, DeviceHalf, DeviceNode, EnvironmentHalf, EnvironmentNode, Packet,
-        VirtualEnvironment, decode_packet, encode_packet, keygen, run_paced,
+        VirtualEnvironment, decode_packet, encode_packet, enter_realtime, keygen, run_paced,
     };
     #[pymodule_export]
     use super::record::{read_recording, write_csv};

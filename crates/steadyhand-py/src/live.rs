@@ -210,6 +210,21 @@ fn packet_to_py(p: &RsPacket) -> Packet {
     out
 }
 
+/// Runs the calling thread in real time: SCHED_FIFO at `priority` (1..=99; None: the normal
+/// scheduler) with memory locked, pinned to `cpu` if given; returns the mode (`SCHED_FIFO 50,
+/// memory locked, CPU 1`). Raises OSError naming what the system refused; never falls back.
+#[pyfunction]
+#[pyo3(signature = (priority=None, cpu=None))]
+pub fn enter_realtime(priority: Option<u8>, cpu: Option<usize>) -> PyResult<String> {
+    guarded(|| {
+        let mode = steadyhand_runtime::Realtime { priority, cpu }.apply().map_err(|e| match e {
+            steadyhand_runtime::RealtimeError::Priority(_) => value_err(e.to_string()),
+            other => pyo3::exceptions::PyOSError::new_err(other.to_string()),
+        })?;
+        Ok(mode.to_string())
+    })
+}
+
 /// Encodes one packet. `kind` is "hello", "bye", "heartbeat", "device_state" (needs `x`,
 /// `v`; `hand` = (K̂_h, B̂_h) adds an online hand estimate), "environment_force" (needs `f`)
 /// or "refused" (needs `reason`); vectors have `dof` components. Raises Error for an unknown

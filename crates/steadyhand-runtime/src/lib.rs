@@ -24,6 +24,7 @@ pub mod host;
 pub mod identify;
 pub mod pacer;
 mod port;
+pub mod realtime;
 #[cfg(feature = "record")]
 pub mod recording;
 pub mod safety;
@@ -49,6 +50,7 @@ pub use environment_node::{
 pub use host::{Host, HostError, HostReport, LinkSpec, Node, Transport};
 pub use identify::{IdentifyError, NoisySensor, identify_device};
 pub use pacer::{LoopSummary, Overrun, Pacer};
+pub use realtime::{Realtime, RealtimeError, RealtimeMode};
 #[cfg(feature = "record")]
 pub use recording::{NodeRecorder, RecordingReport};
 pub use safety::{ForceLimiter, LinkEvent, LinkState, Watchdog, WatchdogConfig};

@@ -29,8 +29,15 @@ pub const MIN_RATE_HZ: f64 = 1.0;
 /// The fastest loop a pacer runs (Hz).
 pub const MAX_RATE_HZ: f64 = 1e6;
 
-/// How long before a tick the pacer stops sleeping and starts spinning.
+/// How long before a tick the pacer stops sleeping and starts spinning (a normal thread: the
+/// OS oversleeps by tens of µs).
 pub const SPIN_WINDOW: Duration = Duration::from_micros(200);
+/// The largest share of a period a real-time (SCHED_FIFO) loop spins ([`crate::Realtime`]):
+/// such a thread must leave the CPU between ticks. One that spins through whole periods
+/// (200 µs of spin is all of a 10 kHz period) runs into the kernel's real-time throttling
+/// (`sched_rt_runtime_us`, 95 % of each second) and is stopped for 50 ms at a time (measured:
+/// docs/BENCHMARKS.md).
+pub const REALTIME_SPIN_SHARE: f64 = 0.5;
 
 /// What the pacer does after a missed deadline (see the module docs).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -77,6 +84,7 @@ pub struct LoopSummary {
 pub struct Pacer {
     period: Duration,
     overrun: Overrun,
+    spin_window: Duration,
     start: Instant,
     next: Instant,
     last_tick: Option<Instant>,
@@ -105,6 +113,7 @@ impl Pacer {
         Ok(Self {
             period: Duration::from_secs_f64(1.0 / rate_hz),
             overrun,
+            spin_window: SPIN_WINDOW,
             start: now,
             next: now,
             last_tick: None,
@@ -113,6 +122,13 @@ impl Pacer {
             skipped: 0,
             errors: Histogram::new_with_bounds(1, 60_000_000_000, 3).expect("static bounds"),
         })
+    }
+
+    /// This pacer, spinning the last `window` before each tick instead of [`SPIN_WINDOW`]
+    /// (a SCHED_FIFO loop's: [`crate::Realtime::spin_window`]).
+    pub fn with_spin_window(mut self, window: Duration) -> Self {
+        self.spin_window = window;
+        self
     }
 
     /// The nominal period.
@@ -133,8 +149,8 @@ impl Pacer {
                 break;
             }
             let left = self.next - now;
-            if left > SPIN_WINDOW {
-                std::thread::sleep(left - SPIN_WINDOW);
+            if left > self.spin_window {
+                std::thread::sleep(left - self.spin_window);
             } else {
                 std::hint::spin_loop();
             }
