@@ -4,8 +4,10 @@
 //! `recv_from`, and one whose source address is not exactly the configured peer (IP and port)
 //! is dropped and counted in [`LinkStats::foreign_dropped`], so spoofed or stray traffic is
 //! visible. Datagrams longer than [`MAX_FRAME_LEN`] are dropped and counted in
-//! [`LinkStats::oversize_dropped`]. [`Link::recv_timeout`] switches the socket to a blocking
-//! read with a timeout for the wait and back to non-blocking afterwards.
+//! [`LinkStats::oversize_dropped`]. [`Link::recv_timeout`] waits for the socket to become
+//! readable in one `ppoll(2)` with the remaining time, the socket staying non-blocking: two
+//! system calls per wait (the wait and the read), where switching the socket to a blocking
+//! read with a timeout and back took four (`wait_readable`; other systems keep that switch).
 //!
 //! The peer address is checked when the link is made ([`LinkError::InvalidPeer`]): port 0,
 //! an unspecified, broadcast or multicast address, an address of the other family than the
@@ -101,7 +103,32 @@ impl UdpLink {
         }
     }
 
-    fn blocking_read(&mut self, wait: Duration) -> Result<Option<(usize, SocketAddr)>, LinkError> {
+    /// Waits at most `wait` for a datagram and reads it: `ppoll(2)` on the non-blocking socket,
+    /// then one read (Linux); `Ok(None)` if none came.
+    #[cfg(target_os = "linux")]
+    fn wait_and_read(&mut self, wait: Duration) -> Result<Option<(usize, SocketAddr)>, LinkError> {
+        use std::os::fd::AsRawFd;
+        let mut fd = libc::pollfd { fd: self.socket.as_raw_fd(), events: libc::POLLIN, revents: 0 };
+        // A wait beyond time_t (Duration::MAX upstream is capped at a year) cannot occur.
+        let ts = libc::timespec {
+            tv_sec: libc::time_t::try_from(wait.as_secs()).unwrap_or(libc::time_t::MAX),
+            tv_nsec: wait.subsec_nanos() as libc::c_long,
+        };
+        // SAFETY: `fd` is one valid pollfd for a socket this link owns, `ts` a valid timespec,
+        // and a null signal mask leaves the thread's mask as it is.
+        let ready = unsafe { libc::ppoll(&mut fd, 1, &ts, std::ptr::null()) };
+        if ready < 0 {
+            let e = std::io::Error::last_os_error();
+            // A signal ends the wait early; the caller's loop waits again.
+            return if e.kind() == ErrorKind::Interrupted { Ok(None) } else { Err(e.into()) };
+        }
+        if ready == 0 { Ok(None) } else { self.read_one() }
+    }
+
+    /// Waits at most `wait` for a datagram and reads it: a blocking read with a timeout, the
+    /// socket switched back to non-blocking afterwards; `Ok(None)` if none came.
+    #[cfg(not(target_os = "linux"))]
+    fn wait_and_read(&mut self, wait: Duration) -> Result<Option<(usize, SocketAddr)>, LinkError> {
         self.socket.set_nonblocking(false)?;
         let set = self.socket.set_read_timeout(Some(wait));
         let r = set.map_err(LinkError::from).and_then(|()| self.read_one());
@@ -181,7 +208,7 @@ impl Link for UdpLink {
             }
             // A zero read timeout means "block forever" to the OS; never pass one.
             let wait = (deadline - now).max(Duration::from_micros(1));
-            if let Some((n, from)) = self.blocking_read(wait)?
+            if let Some((n, from)) = self.wait_and_read(wait)?
                 && let Some(len) = self.accept(n, from, buf)?
             {
                 return Ok(Some(len));

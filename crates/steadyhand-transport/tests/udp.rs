@@ -82,6 +82,31 @@ fn recv_timeout_waits_for_a_late_datagram_and_ends_when_nothing_comes() {
     assert_eq!(got, (None, None));
 }
 
+#[test]
+fn a_stranger_s_datagram_during_a_wait_does_not_end_it() {
+    // The wait is on the socket (ppoll): a foreign datagram wakes it, is dropped and counted,
+    // and the wait goes on for the peer's.
+    let (a, mut b) = linked_pair();
+    let target = b.local_addr().unwrap();
+    let (intruder, _) = socket();
+    let sender = std::thread::spawn(move || {
+        std::thread::sleep(Duration::from_millis(10));
+        intruder.send_to(b"stranger", target).unwrap();
+        std::thread::sleep(Duration::from_millis(30));
+        let mut a = a;
+        a.send(b"peer!").unwrap();
+        a
+    });
+    let (b, got) = returns_within(Duration::from_secs(5), move || {
+        let mut buf = [0u8; 64];
+        let got = b.recv_timeout(&mut buf, Duration::from_secs(2)).unwrap();
+        (b, got.map(|n| buf[..n].to_vec()))
+    });
+    drop(sender.join().unwrap());
+    assert_eq!(got.as_deref(), Some(&b"peer!"[..]));
+    assert_eq!((b.stats().foreign_dropped, b.stats().received), (1, 1));
+}
+
 /// Runs `f` on its own thread and returns its result, failing the test if it has not returned
 /// within `limit` (a hang, not a speed: the limit is far above any real duration).
 fn returns_within<T: Send + 'static>(limit: Duration, f: impl FnOnce() -> T + Send + 'static) -> T {
