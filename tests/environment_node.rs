@@ -202,3 +202,24 @@ fn a_device_restart_resets_the_session() {
     let reply = ve.poll_transmit().expect("a reply");
     assert!(matches!(reply.body, Body::EnvironmentForce(_)) && reply.echo_ns == 2);
 }
+
+#[test]
+fn a_state_with_an_implausible_hand_estimate_is_dropped_and_counted() {
+    // A hand estimate travels with each DeviceState (operator-aware MMSP online); one beyond
+    // any hand (1e300 N/m) or negative is refused like an implausible position, not clamped
+    // into the VE's model copy.
+    use steadyhand::analysis::HandImpedance;
+    let with_hand = |seq: u64, stiffness: f64, damping: f64| {
+        let mut s = DeviceState::default();
+        s.x[0] = 0.01;
+        s.hand = Some(HandImpedance { stiffness, damping });
+        frame(seq, Body::DeviceState(s))
+    };
+    let mut ve = node();
+    ve.handle_datagram(ms(0), &hello(1, 5)).unwrap();
+    ve.handle_datagram(ms(1), &with_hand(2, 800.0, 4.0)).unwrap();
+    ve.handle_datagram(ms(2), &with_hand(3, 1e300, 4.0)).unwrap();
+    ve.handle_datagram(ms(3), &with_hand(4, 800.0, 1e9)).unwrap();
+    let stats = ve.stats();
+    assert_eq!((stats.states_received, stats.states_rejected), (1, 2), "{stats:?}");
+}

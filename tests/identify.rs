@@ -71,6 +71,12 @@ fn with_sensor_noise_the_truth_lies_within_the_stated_interval() {
 
 #[test]
 fn bad_data_and_bad_excitations_are_one_line_errors() {
+    // A run too long to keep in memory is refused before it starts.
+    let s = unheld(MassDamperParams { mass: 0.2, friction: 3.0 });
+    let mut sim = SimulatedDevice::<1>::new(&s, DeviceSpec::new(20.0)).unwrap();
+    let long = Excitation { duration: 3600.0, ..Excitation::default() };
+    let err = identify_device(&mut sim, &long, 1e-6).unwrap_err().to_string();
+    assert!(err.contains("at most 10000000") && !err.contains('\n'), "{err}");
     let v = vec![0.0; 100];
     let err = fit(0.001, 1, &v, &v).unwrap_err().to_string();
     assert!(err.contains("did not move the device"), "{err}");
@@ -83,6 +89,9 @@ fn bad_data_and_bad_excitations_are_one_line_errors() {
         (Excitation { amplitude: -1.0, ..Excitation::default() }, "excitation.amplitude"),
         (Excitation { f_max: 0.1, ..Excitation::default() }, "excitation.f_max"),
         (Excitation { duration: f64::INFINITY, ..Excitation::default() }, "excitation.duration"),
+        (Excitation { duration: 1e300, ..Excitation::default() }, "excitation.duration"),
+        (Excitation { amplitude: 1e300, ..Excitation::default() }, "excitation.amplitude"),
+        (Excitation { f_max: 1e300, ..Excitation::default() }, "excitation.f_max"),
     ] {
         let err = excitation.validate().unwrap_err().to_string();
         assert!(err.contains(field) && !err.contains('\n'), "{err}");

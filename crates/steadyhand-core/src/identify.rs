@@ -52,6 +52,9 @@ pub struct Excitation {
     pub duration: f64,
 }
 
+/// The longest identification run (s): an hour.
+pub const MAX_DURATION: f64 = 3600.0;
+
 /// Sines in a multisine.
 const MULTISINE_COMPONENTS: usize = 12;
 
@@ -70,12 +73,19 @@ impl Default for Excitation {
 }
 
 impl Excitation {
-    /// Rejects non-positive or non-finite values and `f_max ≤ f_min`.
+    /// Rejects non-positive or non-finite values, values outside their plausible range (a
+    /// force of [`crate::limits::FORCE`], frequencies of [`crate::limits::FREQUENCY`], at most
+    /// [`MAX_DURATION`]) and `f_max ≤ f_min`.
     pub fn validate(&self) -> Result<(), ParamError> {
         positive("excitation.amplitude", self.amplitude)?;
         positive("excitation.f_min", self.f_min)?;
         positive("excitation.f_max", self.f_max)?;
         positive("excitation.duration", self.duration)?;
+        crate::limits::FORCE.check("excitation.amplitude", self.amplitude)?;
+        crate::limits::FREQUENCY.check("excitation.f_min", self.f_min)?;
+        crate::limits::FREQUENCY.check("excitation.f_max", self.f_max)?;
+        crate::limits::PlausibleRange::above(0.0, MAX_DURATION, "s")
+            .check("excitation.duration", self.duration)?;
         if self.f_max <= self.f_min {
             return Err(ParamError::Invalid {
                 field: "excitation.f_max".into(),

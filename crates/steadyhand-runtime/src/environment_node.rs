@@ -90,7 +90,9 @@ pub struct EnvironmentNodeConfig {
     pub session_id: u64,
     /// DeviceState samples with ‖x‖ above this (m) are implausible and dropped.
     pub max_plausible_position: f64,
-    /// DeviceState samples with ‖ẋ‖ above this (m/s) are implausible and dropped.
+    /// DeviceState samples with ‖ẋ‖ above this (m/s) are implausible and dropped (so are
+    /// samples whose hand estimate lies outside the plausible stiffness and damping of
+    /// `steadyhand_core::limits`).
     pub max_plausible_velocity: f64,
     /// Smooth the playout of device samples (see the module docs); off: newest sample as is.
     pub smooth_playout: bool,

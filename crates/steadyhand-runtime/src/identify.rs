@@ -7,6 +7,9 @@ use steadyhand_core::identify::{Excitation, Identification, fit};
 
 use crate::device::{DeviceError, DeviceReading, DeviceSpec, HapticDevice};
 
+/// The most steps one identification drives (and keeps in memory).
+pub const MAX_STEPS: usize = 10_000_000;
+
 /// Why a device could not be identified.
 #[derive(Debug, thiserror::Error)]
 pub enum IdentifyError {
@@ -37,7 +40,17 @@ pub fn identify_device<const N: usize, D: HapticDevice<N>>(
     }
     let mut excitation = *excitation;
     excitation.amplitude = excitation.amplitude.min(device.spec().max_force / (N as f64).sqrt());
-    let steps = (excitation.duration / dt).round() as usize;
+    let steps = (excitation.duration / dt).round();
+    if steps > MAX_STEPS as f64 {
+        return Err(steadyhand_core::ParamError::Invalid {
+            field: "excitation.duration".into(),
+            reason: format!(
+                "{steps:.3e} steps at dt = {dt} s; at most {MAX_STEPS} (shorten it or lengthen dt)"
+            ),
+        }
+        .into());
+    }
+    let steps = steps as usize;
     let (mut v, mut u) = (Vec::with_capacity(steps * N), Vec::with_capacity(steps * N));
     for k in 0..steps {
         let reading = device.read()?;

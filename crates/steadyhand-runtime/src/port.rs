@@ -13,6 +13,7 @@
 use std::time::Duration;
 
 use steadyhand_core::compensator::BoxedEnvironmentHalf;
+use steadyhand_core::limits;
 use steadyhand_core::{BackwardSample, EnvironmentHalf, ForwardSample, Latest, Vector, World};
 use steadyhand_transport::{ANY_USER, Body, EndpointStats, EnvironmentForce, Packet};
 
@@ -143,10 +144,16 @@ impl<const N: usize> DevicePort<N> {
                 }
                 let sample = ForwardSample::<N>::from(&s);
                 self.last_heard = Some(now);
-                // `!(… <= …)`: a NaN (possible through `handle_packet`) is implausible too.
+                // `!(… <= …)`: a NaN (possible through `handle_packet`) is implausible too. A
+                // hand estimate must lie in the plausible ranges of a hand
+                // (`steadyhand_core::limits`, the table scenarios are checked against).
+                let hand_plausible = sample.hand.is_none_or(|h| {
+                    limits::STIFFNESS.contains(h.stiffness) && limits::DAMPING.contains(h.damping)
+                });
                 if !(sample.x.norm() <= config.max_plausible_position
                     && sample.v.norm() <= config.max_plausible_velocity
-                    && sample.energy.is_finite())
+                    && sample.energy.is_finite()
+                    && hand_plausible)
                 {
                     self.stats.states_rejected += 1;
                     return Ok(PortEvent::None);
