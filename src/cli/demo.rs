@@ -444,6 +444,12 @@ fn print_report(args: &DemoArgs, r: &Value) {
             l["missed_deadlines"]
         );
     }
+    let mode = |key: &str| r[key].as_str().unwrap_or("?").to_owned();
+    println!(
+        "  loop threads             device {} · VE {}",
+        mode("device_realtime"),
+        mode("ve_realtime")
+    );
     println!(
         "  peak |F_e|               {:.3} N (operator peak {:.3} N, device peak {:.3} m)",
         n(&r["peak_f_e"]),
