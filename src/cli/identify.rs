@@ -8,8 +8,7 @@ use std::path::PathBuf;
 use clap::{Args, ValueEnum};
 use steadyhand::identify::{Excitation, ExcitationKind, Identification, fit};
 use steadyhand::record::Recording;
-use steadyhand::runtime::{DeviceSpec, NoisySensor, SimulatedDevice, identify_device};
-use steadyhand::{OperatorConfig, Scenario, Signal};
+use steadyhand::runtime::{DeviceSpec, identify_simulated};
 
 use super::args;
 
@@ -61,16 +60,6 @@ pub struct IdentifyArgs {
     json: bool,
 }
 
-fn drive<const N: usize>(
-    scenario: &Scenario,
-    excitation: &Excitation,
-    args: &IdentifyArgs,
-) -> Result<Identification, Box<dyn std::error::Error>> {
-    let device = SimulatedDevice::<N>::new(scenario, DeviceSpec::new(args.max_force))?;
-    let mut noisy = NoisySensor::new(device, args.position_noise, args.velocity_noise, args.seed);
-    Ok(identify_device(&mut noisy, excitation, scenario.dt)?)
-}
-
 /// The fit of a recording: the device's velocity under the force it felt, F_h − α F_e(t − τ2).
 fn from_recording(path: &std::path::Path) -> Result<Identification, Box<dyn std::error::Error>> {
     let trace = Recording::read(path)?.trace()?;
@@ -90,9 +79,7 @@ pub fn run(args: IdentifyArgs) -> Result<(), Box<dyn std::error::Error>> {
                     return Err(format!("{field} must be finite and ≥ 0, got {value}").into());
                 }
             }
-            let mut scenario = super::load_scenario(&args.scenario)?;
-            scenario.operator =
-                OperatorConfig::Force { signal: Signal::Constant { value: 0.0 }, direction: None };
+            let scenario = super::load_scenario(&args.scenario)?;
             let kind = match args.excitation {
                 Shape::Multisine => ExcitationKind::Multisine,
                 Shape::Chirp => ExcitationKind::Chirp,
@@ -104,15 +91,9 @@ pub fn run(args: IdentifyArgs) -> Result<(), Box<dyn std::error::Error>> {
                 f_max: args.f_max,
                 duration: args.duration,
             };
-            match scenario.dof {
-                1 => drive::<1>(&scenario, &excitation, &args)?,
-                2 => drive::<2>(&scenario, &excitation, &args)?,
-                3 => drive::<3>(&scenario, &excitation, &args)?,
-                4 => drive::<4>(&scenario, &excitation, &args)?,
-                5 => drive::<5>(&scenario, &excitation, &args)?,
-                6 => drive::<6>(&scenario, &excitation, &args)?,
-                n => return Err(format!("unsupported DOF {n}").into()),
-            }
+            let spec = DeviceSpec::new(args.max_force);
+            let noise = (args.position_noise, args.velocity_noise);
+            identify_simulated(&scenario, &excitation, spec, noise, args.seed)?
         }
     };
     if args.json {

@@ -5,7 +5,7 @@
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 use steadyhand_core::identify::{Excitation, ExcitationKind, Identification, fit};
-use steadyhand_runtime::{DeviceSpec, NoisySensor, SimulatedDevice, identify_device};
+use steadyhand_runtime::{DeviceSpec, identify_simulated};
 
 use crate::{Error, guarded, param_err, scenario_from_py};
 
@@ -19,19 +19,6 @@ fn to_py<'py>(py: Python<'py>, id: &Identification) -> PyResult<Bound<'py, PyDic
     out.set_item("samples", id.samples)?;
     out.set_item("toml", id.model_toml())?;
     Ok(out)
-}
-
-fn drive<const N: usize>(
-    scenario: &steadyhand_core::Scenario,
-    excitation: &Excitation,
-    max_force: f64,
-    noise: (f64, f64),
-    seed: u64,
-) -> PyResult<Identification> {
-    let device =
-        SimulatedDevice::<N>::new(scenario, DeviceSpec::new(max_force)).map_err(param_err)?;
-    let mut noisy = NoisySensor::new(device, noise.0, noise.1, seed);
-    identify_device(&mut noisy, excitation, scenario.dt).map_err(|e| Error::new_err(e.to_string()))
 }
 
 /// Drives the device of `scenario` (nobody holding it) with the excitation and fits M̂, B̂;
@@ -54,11 +41,7 @@ pub fn identify_device_py<'py>(
     seed: u64,
 ) -> PyResult<Bound<'py, PyDict>> {
     guarded(|| {
-        let mut scenario = scenario_from_py(scenario)?;
-        scenario.operator = steadyhand_core::OperatorConfig::Force {
-            signal: steadyhand_core::Signal::Constant { value: 0.0 },
-            direction: None,
-        };
+        let scenario = scenario_from_py(scenario)?;
         let kind = match kind {
             "multisine" => ExcitationKind::Multisine,
             "chirp" => ExcitationKind::Chirp,
@@ -75,22 +58,12 @@ pub fn identify_device_py<'py>(
                 return Err(Error::new_err(format!("{field} must be finite and ≥ 0, got {value}")));
             }
         }
-        if !(max_force.is_finite() && max_force > 0.0) {
-            return Err(Error::new_err(format!(
-                "max_force must be positive and finite, got {max_force}"
-            )));
-        }
         let excitation = Excitation { kind, amplitude, f_min, f_max, duration };
         let noise = (position_noise, velocity_noise);
-        let id = py.detach(|| match scenario.dof {
-            1 => drive::<1>(&scenario, &excitation, max_force, noise, seed),
-            2 => drive::<2>(&scenario, &excitation, max_force, noise, seed),
-            3 => drive::<3>(&scenario, &excitation, max_force, noise, seed),
-            4 => drive::<4>(&scenario, &excitation, max_force, noise, seed),
-            5 => drive::<5>(&scenario, &excitation, max_force, noise, seed),
-            6 => drive::<6>(&scenario, &excitation, max_force, noise, seed),
-            n => Err(Error::new_err(format!("unsupported DOF {n}"))),
-        })?;
+        let spec = DeviceSpec::new(max_force);
+        let id = py
+            .detach(|| identify_simulated(&scenario, &excitation, spec, noise, seed))
+            .map_err(|e| Error::new_err(e.to_string()))?;
         to_py(py, &id)
     })
 }

@@ -2,10 +2,10 @@
 //! excitation and fit its model (M̂, B̂) ([`steadyhand_core::identify`], docs/ARCHITECTURE.md,
 //! "Identification").
 
-use steadyhand_core::Vector;
 use steadyhand_core::identify::{Excitation, Identification, fit};
+use steadyhand_core::{OperatorConfig, Scenario, Signal, Vector};
 
-use crate::device::{DeviceError, DeviceReading, DeviceSpec, HapticDevice};
+use crate::device::{DeviceError, DeviceReading, DeviceSpec, HapticDevice, SimulatedDevice};
 
 /// The most steps one identification drives (and keeps in memory).
 pub const MAX_STEPS: usize = 10_000_000;
@@ -63,6 +63,49 @@ pub fn identify_device<const N: usize, D: HapticDevice<N>>(
     }
     device.command_force(&Vector::zeros())?;
     Ok(fit(dt, N, &v, &u)?)
+}
+
+/// [`identify_device`] on the simulated device of `scenario` (its plant, any DOF) with limits
+/// `spec`, nobody holding it, read through a [`NoisySensor`] of `noise` = (position m,
+/// velocity m/s) standard deviations seeded with `seed`: what `steadyhand identify` and
+/// Python's `identify` drive.
+pub fn identify_simulated(
+    scenario: &Scenario,
+    excitation: &Excitation,
+    spec: DeviceSpec,
+    noise: (f64, f64),
+    seed: u64,
+) -> Result<Identification, IdentifyError> {
+    fn drive<const N: usize>(
+        s: &Scenario,
+        excitation: &Excitation,
+        spec: DeviceSpec,
+        noise: (f64, f64),
+        seed: u64,
+    ) -> Result<Identification, IdentifyError> {
+        let device = SimulatedDevice::<N>::new(s, spec)?;
+        identify_device(&mut NoisySensor::new(device, noise.0, noise.1, seed), excitation, s.dt)
+    }
+    let unheld = Scenario {
+        operator: OperatorConfig::Force {
+            signal: Signal::Constant { value: 0.0 },
+            direction: None,
+        },
+        ..scenario.clone()
+    };
+    match unheld.dof {
+        1 => drive::<1>(&unheld, excitation, spec, noise, seed),
+        2 => drive::<2>(&unheld, excitation, spec, noise, seed),
+        3 => drive::<3>(&unheld, excitation, spec, noise, seed),
+        4 => drive::<4>(&unheld, excitation, spec, noise, seed),
+        5 => drive::<5>(&unheld, excitation, spec, noise, seed),
+        6 => drive::<6>(&unheld, excitation, spec, noise, seed),
+        n => Err(steadyhand_core::ParamError::Invalid {
+            field: "dof".into(),
+            reason: format!("unsupported DOF {n}"),
+        }
+        .into()),
+    }
 }
 
 /// A device whose position and velocity readings carry Gaussian noise of standard deviation

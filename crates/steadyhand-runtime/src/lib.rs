@@ -48,7 +48,7 @@ pub use environment_node::{
     EnvironmentTick,
 };
 pub use host::{Host, HostError, HostReport, LinkSpec, Node, Transport};
-pub use identify::{IdentifyError, NoisySensor, identify_device};
+pub use identify::{IdentifyError, NoisySensor, identify_device, identify_simulated};
 pub use pacer::{LoopSummary, Overrun, Pacer};
 pub use realtime::{Realtime, RealtimeError, RealtimeMode};
 #[cfg(feature = "record")]
