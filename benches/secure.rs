@@ -12,8 +12,10 @@
 //!    key pairs' worth of Diffie-Hellman on each side), and over UDP with [`SecureLink`]s from
 //!    the first send to the first frame opened;
 //! 4. **flood**: a 1 kHz paced loop that reads its peer's link each tick ([`UdpLink`], as a
-//!    node's host does), with and without a thread sending foreign datagrams at it as fast as
-//!    it can (1 M/s asked for): the loop's period error p50/p99/p99.9, and the rate reached.
+//!    node's host does) while the peer sends it a datagram a tick, with and without a thread
+//!    sending foreign datagrams at it as fast as it can (1 M/s asked for), at an unconnected
+//!    link and at a connected one (the default): the loop's period error p50/p99/p99.9, the
+//!    rate reached and the share of the peer's datagrams received.
 //!
 //! `cargo bench --bench secure`; `STEADYHAND_BENCH_RT_BLOCKS` (default 10 blocks of 1000 round
 //! trips per way), `STEADYHAND_BENCH_FLOOD_S` (seconds per flood configuration, default 5).
@@ -271,17 +273,33 @@ fn handshakes() {
 
 // ------------------------------------------------------------------------ flood
 
-/// A 1 kHz paced loop reading its peer's link every tick for `seconds`, while `flood`
-/// threads send foreign datagrams at it; returns the loop's period errors and the datagrams
-/// sent per second.
-fn paced_under_flood(seconds: f64, flood: bool) -> (Histogram<u64>, f64) {
+/// How the flood bench's loop is set up.
+#[derive(Clone, Copy, PartialEq)]
+enum Flood {
+    /// No flood.
+    None,
+    /// A flood at a link that filters foreign datagrams itself ([`UdpLink::unconnected`]).
+    AtUnconnected,
+    /// A flood at a link connected to its peer ([`UdpLink::from_socket`], the default): the
+    /// kernel drops the flood.
+    AtConnected,
+}
+
+/// A 1 kHz paced loop reading its peer's link every tick for `seconds`, while the peer sends
+/// it one datagram a tick and, unless `Flood::None`, a thread sends foreign datagrams at it
+/// as fast as it can; returns the loop's period errors, the foreign datagrams sent per second
+/// and the share of the peer's datagrams the loop received.
+fn paced_under_flood(seconds: f64, flood: Flood) -> (Histogram<u64>, f64, f64) {
     let (loop_socket, peer) = sockets();
     let target = loop_socket.local_addr().unwrap();
-    let mut link = UdpLink::from_socket(loop_socket, peer.local_addr().unwrap()).unwrap();
+    let peer_addr = peer.local_addr().unwrap();
+    let mut link = match flood {
+        Flood::AtUnconnected => UdpLink::unconnected(loop_socket, peer_addr).unwrap(),
+        _ => UdpLink::from_socket(loop_socket, peer_addr).unwrap(),
+    };
     let stop = Arc::new(AtomicBool::new(false));
-    let sent = Arc::new(AtomicU64::new(0));
-    let flooder = flood.then(|| {
-        let (stop, sent) = (Arc::clone(&stop), Arc::clone(&sent));
+    let flooder = (flood != Flood::None).then(|| {
+        let stop = Arc::clone(&stop);
         std::thread::spawn(move || {
             let socket = UdpSocket::bind("127.0.0.1:0").unwrap();
             socket.connect(target).unwrap();
@@ -292,6 +310,8 @@ fn paced_under_flood(seconds: f64, flood: bool) -> (Histogram<u64>, f64) {
             while !stop.load(Ordering::Relaxed) {
                 let due = (start.elapsed().as_secs_f64() * 1e6) as u64;
                 while n < due {
+                    // (A connected target's kernel answers with ICMP port unreachable, which
+                    // fails a later send: count only what went.)
                     if socket.send(&junk).is_ok() {
                         n += 1;
                     } else {
@@ -300,7 +320,6 @@ fn paced_under_flood(seconds: f64, flood: bool) -> (Histogram<u64>, f64) {
                 }
                 std::hint::spin_loop();
             }
-            sent.store(n, Ordering::Relaxed);
             n as f64 / start.elapsed().as_secs_f64()
         })
     });
@@ -309,6 +328,7 @@ fn paced_under_flood(seconds: f64, flood: bool) -> (Histogram<u64>, f64) {
     let mut errors = histogram();
     let mut buf = [0u8; 512];
     let mut last: Option<Instant> = None;
+    let mut genuine_sent = 0u64;
     for _ in 0..ticks {
         pacer.wait();
         // The period error as the pacer's summary counts it: |actual period − 1 ms|.
@@ -318,8 +338,11 @@ fn paced_under_flood(seconds: f64, flood: bool) -> (Histogram<u64>, f64) {
             errors.saturating_record(err.max(1));
         }
         last = Some(now);
-        // What a node's host does each tick: drain the link (foreign datagrams are skipped,
-        // at most 64 per call, and counted).
+        // The peer's datagram of this tick, then what a node's host does each tick: drain the
+        // link (an unconnected one skips foreign datagrams, at most 64 per call, counted).
+        if peer.send_to(&[0xa5; 56], target).is_ok() {
+            genuine_sent += 1;
+        }
         for _ in 0..64 {
             if link.try_recv(&mut buf).unwrap().is_none() {
                 break;
@@ -328,18 +351,30 @@ fn paced_under_flood(seconds: f64, flood: bool) -> (Histogram<u64>, f64) {
     }
     stop.store(true, Ordering::Relaxed);
     let rate = flooder.map_or(0.0, |f| f.join().unwrap());
-    assert!(!flood || link.stats().foreign_dropped > 0, "the flood reached the loop");
-    (errors, rate)
+    if flood == Flood::AtUnconnected {
+        assert!(link.stats().foreign_dropped > 0, "the flood reached the loop");
+    }
+    let delivered = link.stats().received as f64 / genuine_sent.max(1) as f64;
+    (errors, rate, delivered)
 }
 
 fn floods() {
     let seconds: f64 =
         std::env::var("STEADYHAND_BENCH_FLOOD_S").ok().and_then(|v| v.parse().ok()).unwrap_or(5.0);
-    let (quiet, _) = paced_under_flood(seconds, false);
-    let (flooded, rate) = paced_under_flood(seconds, true);
     println!("1 kHz paced loop reading its UDP link every tick: period error (how late each tick)");
-    row("no flood", &quiet);
-    row(&format!("flood {:.2} M datagrams/s", rate / 1e6), &flooded);
+    for (name, flood) in [
+        ("no flood", Flood::None),
+        ("unconnected", Flood::AtUnconnected),
+        ("connected", Flood::AtConnected),
+    ] {
+        let (errors, rate, delivered) = paced_under_flood(seconds, flood);
+        let what = match flood {
+            Flood::None => name.to_owned(),
+            _ => format!("{name}, flood {:.2} M/s", rate / 1e6),
+        };
+        row(&what, &errors);
+        println!("  {:<28} peer's datagrams received {:.1} %", "", 100.0 * delivered);
+    }
 }
 
 /// Seal and open of one 64-byte frame, timed per batch of 1000 (the per-call time), with

@@ -6,7 +6,7 @@
 
 mod common;
 
-use common::{Wire, forged_force, forged_frame, ms};
+use common::{Wire, forged_force, forged_frame, ms, random_frames};
 
 use steadyhand::runtime::{
     DeviceNode, DeviceNodeConfig, DeviceSpec, EnvironmentNode, EnvironmentNodeConfig, LinkState,
@@ -157,4 +157,20 @@ fn forged_hellos_of_new_sessions_do_not_reset_the_running_one() {
     });
     assert_unharmed(&attacked, "40 forged Hellos");
     assert_eq!(attacked.hellos_ignored, 40, "each forged Hello ignored, and counted");
+}
+
+#[test]
+fn twenty_thousand_random_frames_with_a_valid_checksum_change_nothing() {
+    // Hellos, device states and forces with random fields (forces up to 1000 N) and low
+    // sequence numbers, 4 a tick from 1 s to 6 s, from the VE's address: stale to a running
+    // session, or another session's Hellos, or implausible.
+    let frames = random_frames(7, 20_000);
+    let attacked = run(|k| match k {
+        1000..6000 => {
+            let i = (k - 1000) as usize * 4;
+            frames[i..i + 4].to_vec()
+        }
+        _ => Vec::new(),
+    });
+    assert_unharmed(&attacked, "20 000 random frames");
 }

@@ -86,6 +86,34 @@ struct Run {
     forged_to_device: u64,
     forged_to_ve: u64,
     replayed_to_device: u64,
+    /// Every datagram the VE sent the device, in order (what an attacker captures).
+    heard_by_device: Vec<Vec<u8>>,
+}
+
+/// The static keys of the device and of the VE.
+struct Keys {
+    device: StaticKeys,
+    ve: StaticKeys,
+}
+
+impl Keys {
+    fn generate() -> Self {
+        Self { device: StaticKeys::generate().unwrap(), ve: StaticKeys::generate().unwrap() }
+    }
+
+    /// The device's end of a sealed session with this VE over `link`.
+    fn device_link(&self, link: Tap) -> SecureLink<Tap> {
+        let config = SecureConfig::initiator(self.device.clone(), self.ve.public);
+        SecureLink::new(link, SecureChannel::new(config).unwrap())
+    }
+}
+
+/// fig4's device node on its host over `link`.
+fn device_host(s: &Scenario, link: SecureLink<Tap>) -> Host<DeviceNode<1, SimulatedDevice<1>>> {
+    let sim = SimulatedDevice::<1>::new(s, DeviceSpec::new(MAX_FORCE)).unwrap();
+    let config = DeviceNodeConfig { session_id: 1, ..DeviceNodeConfig::from_scenario(s) };
+    let node = DeviceNode::new(sim, config).unwrap();
+    Host::new(node, LinkSpec::custom(Box::new(link))).unwrap()
 }
 
 fn state(sequence: u64, x: f64) -> Vec<u8> {
@@ -130,20 +158,13 @@ fn forgeries(k: u64, heard_by_device: &[Vec<u8>]) -> (Vec<Vec<u8>>, usize) {
 
 /// fig4 for 6 s between a device and a VE host over a sealed in-process pair; with `attack`,
 /// the forgeries above go to the device and forged device states to the VE.
-fn run(attack: bool) -> Run {
+fn run(attack: bool, keys: &Keys) -> Run {
     let s = Scenario::preset("fig4").unwrap();
-    let (device_keys, ve_keys) = (StaticKeys::generate().unwrap(), StaticKeys::generate().unwrap());
-    let d = SecureChannel::new(SecureConfig::initiator(device_keys.clone(), ve_keys.public));
-    let v = SecureChannel::new(SecureConfig::responder(ve_keys, vec![device_keys.public]));
+    let v = SecureChannel::new(SecureConfig::responder(keys.ve.clone(), vec![keys.device.public]));
     let (a, b) = InProcessLink::pair();
     let (at_device, at_ve) = (Hands::default(), Hands::default());
-    let device_link = SecureLink::new(tap(a, &at_device), d.unwrap());
     let ve_link = SecureLink::new(tap(b, &at_ve), v.unwrap());
-
-    let sim = SimulatedDevice::<1>::new(&s, DeviceSpec::new(MAX_FORCE)).unwrap();
-    let config = DeviceNodeConfig { session_id: 1, ..DeviceNodeConfig::from_scenario(&s) };
-    let node = DeviceNode::new(sim, config).unwrap();
-    let mut device = Host::new(node, LinkSpec::custom(Box::new(device_link))).unwrap();
+    let mut device = device_host(&s, keys.device_link(tap(a, &at_device)));
     let world = VirtualEnvironment::<1>::new(&s.environment, s.dt).unwrap();
     let config =
         EnvironmentNodeConfig { session_id: 2, ..EnvironmentNodeConfig::from_scenario(&s) };
@@ -173,15 +194,17 @@ fn run(attack: bool) -> Run {
     out.ve_joins = ve.node().stats().peer_joins;
     out.device_link = device.link_stats();
     out.ve_link = ve.link_stats();
+    out.heard_by_device = at_device.heard.lock().unwrap().clone();
     out
 }
 
 #[test]
 fn every_forgery_and_replay_is_dropped_and_counted_and_the_session_is_untouched() {
-    let genuine = run(false);
+    let keys = Keys::generate();
+    let genuine = run(false, &keys);
     assert!(genuine.f_e.iter().any(|f| *f > 1.0), "the session touches the wall");
     assert_eq!(genuine.device_link.dropped_unauthenticated, 0);
-    let attacked = run(true);
+    let attacked = run(true, &keys);
     assert!(attacked.forged_to_device > 25_000, "{}", attacked.forged_to_device);
     assert!(attacked.replayed_to_device > 1000, "{}", attacked.replayed_to_device);
 
@@ -198,4 +221,34 @@ fn every_forgery_and_replay_is_dropped_and_counted_and_the_session_is_untouched(
     assert_eq!((attacked.device_joins, attacked.ve_joins), (1, 1));
     assert_eq!(attacked.f_e_recv, genuine.f_e_recv, "the force the device felt");
     assert_eq!(attacked.f_e, genuine.f_e, "the VE's F_e");
+}
+
+#[test]
+fn a_captured_session_played_to_a_device_with_no_ve_starts_nothing() {
+    // What the VE sent in a whole session (its handshake answer, its sealed forces), played
+    // back in time to the same device, restarted, with no VE: the answer is to a first
+    // message this device never sent and the forces are sealed under keys it never had.
+    let keys = Keys::generate();
+    let s = Scenario::preset("fig4").unwrap();
+    let captured = run(false, &keys).heard_by_device;
+    assert!(captured.len() > 5000, "{} datagrams captured", captured.len());
+    let (a, _silent_ve) = InProcessLink::pair();
+    let hands = Hands::default();
+    let mut device = device_host(&s, keys.device_link(tap(a, &hands)));
+    let per_tick = captured.len().div_ceil(STEPS as usize);
+    let mut felt = 0.0_f64;
+    for (k, chunk) in (0..STEPS).zip(captured.chunks(per_tick)) {
+        hands.inject.lock().unwrap().extend(chunk.iter().cloned());
+        let tick = device.step(ms(k)).unwrap();
+        felt = felt.max(tick.f_e_recv[0].abs()).max(tick.force[0].abs());
+        assert_ne!(tick.link, LinkState::Connected, "tick {k}");
+    }
+    let link = device.link_stats();
+    assert_eq!(link.handshakes, 0, "{link:?}");
+    assert_eq!(device.node().stats().peer_joins, 0);
+    assert_eq!(device.node().stats().forces_received, 0);
+    assert_eq!(felt, 0.0, "no force rendered");
+    // Every datagram was refused by the seal (the answer to an unknown first message among
+    // them): nothing got as far as the session layer.
+    assert_eq!(link.dropped_unauthenticated + link.dropped_replayed, captured.len() as u64);
 }

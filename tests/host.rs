@@ -91,3 +91,28 @@ fn a_port_in_use_is_an_open_error_naming_it() {
     assert!(matches!(err, HostError::Open { .. }), "{err}");
     assert!(err.to_string().contains(&addr.to_string()), "{err}");
 }
+
+#[test]
+fn garbage_from_the_peer_costs_a_tick_a_bounded_number_of_frames() {
+    use steadyhand::runtime::MAX_UNDECODABLE_PER_TICK;
+    use steadyhand::transport::Link;
+    // 200 undecodable frames, then a genuine session's, from the peer's end of the link (as
+    // spoofed clear text would come): each tick takes at most 64 of them, and the rest of the
+    // queue, the genuine frames among them, on the ticks after.
+    let s = Scenario::preset("fig4").unwrap();
+    let (mut attacker, b) = InProcessLink::pair();
+    let world = VirtualEnvironment::new(&s.environment, s.dt).unwrap();
+    let node = EnvironmentNode::new(world, EnvironmentNodeConfig::from_scenario(&s)).unwrap();
+    let mut ve: VeHost = Host::new(node, LinkSpec::custom(Box::new(b))).unwrap();
+    for i in 0..200u8 {
+        attacker.send(&[i; 40]).unwrap();
+    }
+    let undecodable = |ve: &VeHost| ve.node().endpoint_stats().decode_errors.total();
+    for tick in 1..=3 {
+        ve.step(ms(tick)).unwrap();
+        assert_eq!(undecodable(&ve), tick * MAX_UNDECODABLE_PER_TICK, "tick {tick}");
+    }
+    ve.step(ms(4)).unwrap();
+    assert_eq!(undecodable(&ve), 200, "the rest, and nothing left behind");
+    assert_eq!(ve.node().endpoint_stats().frames_received, 200);
+}

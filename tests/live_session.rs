@@ -9,7 +9,7 @@ use std::sync::Mutex;
 use std::time::{Duration, Instant};
 
 use common::{
-    finish, free_port, key_options, read_csv, report, scratch, spawn, strings, tube_error,
+    finish, free_port, key_options, read_csv, report, reports, scratch, spawn, strings, tube_error,
 };
 
 use steadyhand::{CompensatorKind, Scenario, simulate};
@@ -208,6 +208,99 @@ fn a_device_whose_key_the_ve_does_not_know_is_told_so_at_once() {
     }
 }
 
+/// A pre-shared key file (64 hex digits, mode 0600) in `dir`.
+fn psk_file(dir: &std::path::Path, name: &str, byte: u8) -> String {
+    let path = dir.join(name);
+    std::fs::write(&path, format!("{}\n", format!("{byte:02x}").repeat(32))).unwrap();
+    #[cfg(unix)]
+    {
+        use std::os::unix::fs::PermissionsExt;
+        std::fs::set_permissions(&path, std::fs::Permissions::from_mode(0o600)).unwrap();
+    }
+    path.display().to_string()
+}
+
+#[test]
+fn another_ve_key_or_psk_fails_the_handshake_and_both_ends_say_so_while_one_psk_works() {
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|p| p.into_inner());
+    let dir = scratch("psk");
+    let (ve_key, dev_key, stranger) =
+        (keygen(&dir, "ve"), keygen(&dir, "device"), keygen(&dir, "stranger"));
+    let (psk_a, psk_b) = (psk_file(&dir, "a.psk", 0xa5), psk_file(&dir, "b.psk", 0x5a));
+    let ve_pub = format!("{ve_key}.pub");
+    let stranger_pub = format!("{stranger}.pub");
+    // (the VE key the device holds, the device's --psk, the VE's --psk)
+    let failing: [(&str, Option<&str>, Option<&str>); 2] =
+        [(&stranger_pub, None, None), (&ve_pub, Some(&psk_b), Some(&psk_a))];
+    for (peer_key, dev_psk, ve_psk) in failing {
+        let ends = udp_addresses();
+        let mut serve = strings(&["serve", "--duration", "4", "--json", "--key", &ve_key]);
+        serve.extend(strings(&["--peer-key", &format!("{dev_key}.pub")]));
+        serve.extend(ve_psk.map(|p| strings(&["--psk", p])).unwrap_or_default());
+        serve.extend(ends.serve);
+        let ve = spawn(&serve);
+        let mut device = strings(&["device", "--duration", "2", "--json", "--key", &dev_key]);
+        device.extend(strings(&["--peer-key", peer_key, "--wait-for-peer", "60"]));
+        device.extend(dev_psk.map(|p| strings(&["--psk", p])).unwrap_or_default());
+        device.extend(ends.device);
+        // Refused at the third retry, not after the 60 s a silent VE would cost.
+        let (ok, _, err) = finish(spawn(&device), Duration::from_secs(20));
+        assert!(!ok, "the device must fail ({peer_key}, {dev_psk:?})");
+        assert!(
+            err.contains(
+                "handshake failed: the peer could not read our handshake (wrong --peer-key, or \
+                 another --psk?)"
+            ),
+            "{err}"
+        );
+        let (ok, out, err) = finish(ve, Duration::from_secs(20));
+        assert!(
+            err.contains(
+                "refused a device's handshake: unreadable (the device holds another key for this \
+                 VE, or another --psk)"
+            ),
+            "{err}"
+        );
+        let ve = report(ok, &out, &err);
+        assert!(ve["packets"]["peers_unreadable"].as_u64().unwrap() >= 1, "{ve}");
+        assert_eq!(ve["packets"]["peers_refused"], 0, "{ve}");
+        assert_eq!(ve["packets"]["handshakes"], 0, "{ve}");
+        assert_eq!(ve["peer_joins"], 0, "{ve}");
+    }
+
+    // Both ends holding the same pre-shared key: a sealed session.
+    let ends = udp_addresses();
+    let mut serve = strings(&["serve", "--duration", "10", "--until-bye", "--json"]);
+    serve.extend(strings(&["--key", &ve_key, "--peer-key", &format!("{dev_key}.pub")]));
+    serve.extend(strings(&["--psk", &psk_a]));
+    serve.extend(ends.serve);
+    let ve = spawn(&serve);
+    let mut device = strings(&["device", "--duration", "1", "--json", "--key", &dev_key]);
+    device.extend(strings(&["--peer-key", &ve_pub, "--psk", &psk_a]));
+    device.extend(ends.device);
+    for r in reports([spawn(&device), ve], Duration::from_secs(20)) {
+        assert_eq!(r["packets"]["security"], "authenticated", "{r}");
+        assert!(r["packets"]["handshakes"].as_u64().unwrap() >= 1, "{r}");
+        assert_eq!(r["packets"]["dropped_unauthenticated"], 0, "{r}");
+        assert_eq!(r["peer_joins"], 1, "{r}");
+    }
+
+    // A pre-shared key others can read is refused, as a private key is.
+    #[cfg(unix)]
+    {
+        use std::os::unix::fs::PermissionsExt;
+        std::fs::set_permissions(&psk_b, std::fs::Permissions::from_mode(0o644)).unwrap();
+        let mut device = strings(&["device", "--duration", "1", "--key", &dev_key]);
+        device.extend(strings(&["--peer-key", &ve_pub, "--psk", &psk_b]));
+        let (ok, _, err) = finish(spawn(&device), Duration::from_secs(10));
+        assert!(!ok);
+        assert!(
+            err.contains("refusing to read pre-shared key") && err.contains("mode 0644"),
+            "{err}"
+        );
+    }
+}
+
 #[test]
 fn shm_two_processes_fig4_bounded_and_matching_the_simulator() {
     let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|p| p.into_inner());
@@ -290,13 +383,13 @@ fn flood_of_malformed_and_spoofed_datagrams_is_rejected_and_counted() {
     let ve = report(ok, &out, &err);
     assert_eq!(dev["bounded"], true, "{dev}");
     assert_eq!(ve["bounded"], true, "{ve}");
-    let foreign = ve["packets"]["dropped_foreign"].as_u64().unwrap();
-    assert!(
-        foreign as f64 >= 0.99 * sent as f64 && foreign as usize <= sent,
-        "{foreign} of {sent}: {ve}"
-    );
+    // The VE's socket is connected to its device: the kernel drops every datagram from the
+    // flooding address before the socket's buffer, so the VE reads, decodes and counts none.
+    assert!(sent > 1000, "{sent} datagrams sent");
+    assert_eq!(ve["packets"]["dropped_foreign"], 0, "{ve}");
     assert_eq!(ve["states_rejected"], 0, "no spoofed state reached the VE");
-    assert_eq!(ve["packets"]["dropped_decode"], 0, "foreign datagrams are dropped before decoding");
+    assert_eq!(ve["packets"]["dropped_decode"], 0, "foreign datagrams never reach the decoder");
+    assert_eq!(ve["packets"]["dropped_unauthenticated"], 0, "nor the seal");
     assert!(dev["peak_f_e_recv"].as_f64().unwrap() < 20.0);
 }
 

@@ -4,7 +4,7 @@
 use std::collections::HashSet;
 use std::process::Command;
 
-use steadyhand::record::{Recording, schema};
+use steadyhand::record::{LINK_METADATA, Recording, schema};
 use steadyhand::transport::{Body, PacketKind, decode};
 
 fn frames(rec: &Recording, topic: &str, kind: PacketKind) -> Vec<Vec<u8>> {
@@ -51,6 +51,13 @@ fn demo_records_both_nodes_and_their_packets_match() {
         assert!(last("handshakes") >= 1.0);
         assert_eq!(last("dropped_unauthenticated"), 0.0);
         assert_eq!(last("peers_refused"), 0.0);
+        // ...and how the handshake ended, in the metadata written at the end.
+        let end = &rec.metadata[LINK_METADATA];
+        assert_eq!(end["authenticated"], "true");
+        assert_eq!(end["handshake"], "completed");
+        assert_eq!(end["handshakes"].parse::<f64>().unwrap(), last("handshakes"));
+        assert_eq!(end["dropped_unauthenticated"], "0");
+        assert_eq!(end["peers_unreadable"], "0");
     }
     let inspected =
         Command::new(env!("CARGO_BIN_EXE_steadyhand")).arg("inspect").arg(&path).output();

@@ -13,7 +13,8 @@
 //! replayed is accepted (every one counted as unauthenticated or replayed), no force at the
 //! clamp, the link never lost, one session each way, and the force the device felt is the
 //! simulator's (the run without the attack) within the live tube. Then the captured session
-//! is played to a fresh device with no VE: it connects to nothing and renders nothing.
+//! is played to a fresh device with no VE: it connects to nothing and renders nothing. And
+//! a flood from another address, as fast as one core sends it, while a session runs.
 
 mod common;
 
@@ -386,4 +387,82 @@ fn forged_and_replayed_datagrams_from_the_peers_own_address_are_all_dropped() {
     assert!(!ok, "the lone device must not start a session: {out}");
     assert!(err.contains("no VE answered within 3.0 s"), "{err}");
     assert!(played > 1000, "{played} datagrams played back");
+}
+
+/// Sends datagrams from `from` (not the peer's address) to the device as fast as one thread
+/// can, from `start` until `stop`; returns how many were sent and over how long.
+fn flood(from: SocketAddrV4, start: Duration, stop: &AtomicBool) -> (u64, Duration) {
+    let socket = std::net::UdpSocket::bind(from).unwrap();
+    socket.set_nonblocking(true).unwrap();
+    std::thread::sleep(start);
+    let frame = forged_force(1_000_000_000, 40.0);
+    let (began, mut sent) = (Instant::now(), 0u64);
+    while !stop.load(Ordering::Relaxed) && began.elapsed() < Duration::from_secs(4) {
+        for _ in 0..256 {
+            if socket.send_to(&frame, DEVICE).is_ok() {
+                sent += 1;
+            }
+        }
+    }
+    (sent, began.elapsed())
+}
+
+#[test]
+fn a_flood_from_a_foreign_address_leaves_the_session_as_it_was() {
+    if !inside_own_namespace("a_flood_from_a_foreign_address_leaves_the_session_as_it_was") {
+        return;
+    }
+    loopback_up();
+    let dir = scratch("flood");
+    let (ve_keys, device_keys) = key_options(&dir, 1);
+    let csv = dir.join("device.csv");
+    let mut serve = strings(&["serve", "--scenario", "fig4", "--duration", "30", "--until-bye"]);
+    serve.extend(strings(&["--json", "--bind", &VE.to_string(), "--peer", &DEVICE.to_string()]));
+    serve.extend(ve_keys);
+    let mut device = strings(&["device", "--scenario", "fig4", "--duration", "6", "--json"]);
+    device.extend(strings(&["--bind", &DEVICE.to_string(), "--peer", &VE.to_string()]));
+    device.extend(device_keys.into_iter().flatten());
+    device.extend(["--trace".to_owned(), csv.display().to_string()]);
+
+    let stop = Arc::new(AtomicBool::new(false));
+    let flooder = {
+        let stop = Arc::clone(&stop);
+        let from = SocketAddrV4::new(Ipv4Addr::LOCALHOST, 7999);
+        std::thread::spawn(move || flood(from, Duration::from_millis(1500), &stop))
+    };
+    let ve = spawn(&serve);
+    let dev = spawn(&device);
+    let (ok, out, err) = finish(dev, Duration::from_secs(60));
+    stop.store(true, Ordering::Relaxed);
+    let (sent, over) = flooder.join().unwrap();
+    let dev = report(ok, &out, &err);
+    let (ok, out, err) = finish(ve, Duration::from_secs(20));
+    let ve = report(ok, &out, &err);
+
+    let rate = sent as f64 / over.as_secs_f64();
+    eprintln!("flood: {sent} datagrams in {over:?} ({rate:.0}/s)\ndevice: {dev}");
+    assert!(sent > 100_000, "the flood ran: {sent} datagrams");
+    let p = &dev["packets"];
+    // The device's socket is connected to the VE: the kernel drops the flood before the
+    // socket's buffer (none of it read, none counted here), so it crowds out none of the VE's
+    // datagrams and touches nothing: no force from it, no second session, the link never
+    // lost. (Unconnected, the same flood cost the device half its forces and its link.)
+    assert_eq!(p["dropped_foreign"], 0, "{dev}");
+    assert_eq!(p["dropped_decode"], 0, "{dev}");
+    assert_eq!(dev["forces_rejected"], 0, "{dev}");
+    assert_eq!(dev["forces_clamped"], 0, "{dev}");
+    assert_eq!(dev["peer_joins"], 1, "{dev}");
+    assert_eq!(dev["link_events"], 1, "{dev}");
+    assert_eq!(ve["peer_joins"], 1, "{ve}");
+
+    // The force the device felt is the simulator's, within the live tube.
+    let steps = dev["steps"].as_u64().unwrap();
+    let mut scenario = Scenario::preset("fig4").unwrap();
+    scenario.duration = steps as f64 * scenario.dt;
+    let sim = simulate(&scenario, CompensatorKind::Mmsp).unwrap();
+    let live = read_csv(&csv);
+    let x_h_err = live["x_h"].iter().zip(&sim.x_h).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
+    assert!(x_h_err < 1e-9, "x_h differs from the simulation by {x_h_err}");
+    let f_err = tube_error(&live["f_e_recv"], &sim.f_e_recv, 50);
+    assert!(f_err < 0.5, "f_e_recv leaves the simulation's tube by {f_err} N: {dev}");
 }

@@ -355,7 +355,10 @@ class EnvironmentNode(_LiveNode):
         return self._node.peer_left()
 
     def stats(self) -> dict[str, Any]:
-        """Node counters (steps, states received, peak F_e, …)."""
+        """Node counters (steps, states received, peak F_e, …), how the datagrams were
+        protected (``security``: ``authenticated``, ``insecure`` or ``local``) and the link's
+        counters (``handshakes``, ``dropped_unauthenticated``, ``dropped_replayed``,
+        ``peers_refused``, ``peers_unreadable``, ``dropped_foreign``)."""
         return self._node.stats()
 
 
@@ -437,6 +440,7 @@ class DeviceNode(_LiveNode):
         return self._ticked(now, self._node.step(now))
 
     def stats(self) -> dict[str, Any]:
-        """Node counters."""
+        """Node counters, ``security`` and the link's counters (as
+        :meth:`EnvironmentNode.stats`)."""
         return self._node.stats()
 

@@ -285,6 +285,11 @@ def test_python_nodes_with_keys_talk_sealed_and_refuse_a_key_they_do_not_know(
     assert ve.stats()["states_received"] > 500, ve.stats()
     device.finish(2.0)
     ve.finish(2.0)
+    # Both say how their datagrams were protected, and count the handshake.
+    for stats in (device.stats(), ve.stats()):
+        assert stats["security"] == "authenticated", stats
+        assert stats["handshakes"] >= 1 and stats["dropped_unauthenticated"] == 0, stats
+        assert stats["peers_refused"] == 0 and stats["peers_unreadable"] == 0, stats
 
     # A device whose key the VE does not know: the handshake itself fails, with the reason.
     ve_port, dev_port = _free_port(), _free_port()
@@ -302,8 +307,53 @@ def test_python_nodes_with_keys_talk_sealed_and_refuse_a_key_they_do_not_know(
             ve.step(k * 0.001)
             time.sleep(0.0002)
     assert ve.stats()["peer_joins"] == 0
+    assert ve.stats()["peers_refused"] >= 1, ve.stats()
     with pytest.raises(sh.Error, match="key needs peer_key"):
         sh.DeviceNode("fig4", bind="127.0.0.1:9", peer="127.0.0.1:8", key=dev_key)
+
+
+def _psk(path: Path, byte: int) -> Path:
+    path.write_text(f"{byte:02x}" * 32 + "\n")
+    path.chmod(0o600)
+    return path
+
+
+def test_python_nodes_with_a_pre_shared_key_talk_and_another_one_is_unreadable(
+    steadyhand_bin: Path, tmp_path: Path
+) -> None:
+    ve_key = _keygen(steadyhand_bin, tmp_path / "ve")
+    dev_key = _keygen(steadyhand_bin, tmp_path / "device")
+    psk_a, psk_b = _psk(tmp_path / "a.psk", 0xA5), _psk(tmp_path / "b.psk", 0x5A)
+
+    def pair(dev_psk: Path, ve_psk: Path) -> tuple[sh.DeviceNode, sh.EnvironmentNode]:
+        ve_port, dev_port = _free_port(), _free_port()
+        ve = sh.EnvironmentNode(
+            "fig4", bind=f"127.0.0.1:{ve_port}", peer=f"127.0.0.1:{dev_port}",
+            key=ve_key, peer_key=tmp_path / "device.pub", psk=ve_psk,
+        )
+        device = sh.DeviceNode(
+            "fig4", bind=f"127.0.0.1:{dev_port}", peer=f"127.0.0.1:{ve_port}",
+            key=dev_key, peer_key=tmp_path / "ve.pub", psk=dev_psk,
+        )
+        return device, ve
+
+    device, ve = pair(psk_a, psk_a)
+    run_session(device, ve, 500, time.monotonic())
+    assert ve.stats()["states_received"] > 250 and ve.stats()["handshakes"] >= 1, ve.stats()
+    device.finish(1.0)
+    ve.finish(1.0)
+
+    device, ve = pair(psk_b, psk_a)
+    with pytest.raises(OSError, match="could not read our handshake .wrong --peer-key, or another --psk"):
+        for k in range(2000):
+            device.handshake(k * 0.001)
+            ve.step(k * 0.001)
+            time.sleep(0.0002)
+    assert ve.stats()["peers_unreadable"] >= 1 and ve.stats()["handshakes"] == 0, ve.stats()
+
+    psk_b.chmod(0o644)
+    with pytest.raises(sh.Error, match="refusing to read pre-shared key .* mode 0644"):
+        pair(psk_b, psk_a)
 
 
 def test_keygen_writes_a_private_key_only_its_owner_reads_and_never_overwrites(

@@ -48,10 +48,13 @@ pub struct DeviceArgs {
 }
 
 impl DeviceArgs {
-    /// The scenario this device runs (a shared scenario's user `--user`), the user it asks
-    /// for, and its link options (the iceoryx2 service of that user).
-    fn own_scenario(&self) -> Result<(Scenario, u16, LiveArgs), Box<dyn std::error::Error>> {
-        let scenario = self.live.load_scenario()?;
+    /// The scenario this device runs of the loaded `scenario` (a shared scenario's user
+    /// `--user`), the user it asks for, and its link options (the iceoryx2 service of that
+    /// user).
+    fn own_scenario(
+        &self,
+        scenario: Scenario,
+    ) -> Result<(Scenario, u16, LiveArgs), Box<dyn std::error::Error>> {
         if !scenario.is_shared() {
             return Ok((scenario, self.user.unwrap_or(ANY_USER), self.live.clone()));
         }
@@ -86,10 +89,10 @@ impl DeviceArgs {
 /// keeps the seat (`steadyhand::runtime::seat`). Anything else is returned as it is.
 fn take_free_seat(
     args: &DeviceArgs,
+    scenario: &Scenario,
     udp: Option<UdpSocket>,
     stop: &AtomicBool,
 ) -> Result<(DeviceArgs, Option<UdpSocket>), Box<dyn std::error::Error>> {
-    let scenario = args.live.load_scenario()?;
     if !scenario.is_shared() || args.user.is_some() || args.live.transport != Transport::Udp {
         return Ok((args.clone(), udp));
     }
@@ -183,8 +186,9 @@ pub fn run_session(
     progress: Option<&ProgressBar>,
     stop: &AtomicBool,
 ) -> Result<DeviceReport, Box<dyn std::error::Error>> {
-    let (seated, udp) = take_free_seat(args, udp, stop)?;
-    let (scenario, user, live) = seated.own_scenario()?;
+    let loaded = args.live.load_scenario()?;
+    let (seated, udp) = take_free_seat(args, &loaded, udp, stop)?;
+    let (scenario, user, live) = seated.own_scenario(loaded)?;
     let args = &DeviceArgs { live, user: Some(user), ..seated };
     match scenario.dof {
         1 => session::<1>(args, &scenario, udp, progress, stop),

@@ -3,7 +3,7 @@
 
 use std::net::SocketAddr;
 use std::path::PathBuf;
-use std::time::Duration;
+use std::time::{Duration, Instant};
 
 use clap::{Args, ValueEnum};
 use serde::Serialize;
@@ -330,6 +330,9 @@ pub struct PacketReport {
     pub dropped_replayed: u64,
     /// Handshakes refused: the peer's key is not authorised.
     pub peers_refused: u64,
+    /// Handshakes that could not be read: the peer holds another key for us, or another
+    /// pre-shared key.
+    pub peers_unreadable: u64,
 }
 
 impl PacketReport {
@@ -364,6 +367,54 @@ impl PacketReport {
             dropped_unauthenticated: link.dropped_unauthenticated,
             dropped_replayed: link.dropped_replayed,
             peers_refused: link.peers_refused,
+            peers_unreadable: link.peers_unreadable,
+        }
+    }
+}
+
+/// Tells whoever runs the VE that a device's handshake failed, as the device is told: a key
+/// not authorised, or a first message it could not read (the device holds another key for
+/// this VE, or another `--psk`). At most one line per kind a second, since a device repeats
+/// its first message until it gives up (and forgeries could be many).
+pub struct HandshakeNotices {
+    keys_flags: &'static str,
+    seen: [u64; 2],
+    said: [Option<Instant>; 2],
+}
+
+impl HandshakeNotices {
+    /// How often one kind of failure is said at most.
+    const EVERY: Duration = Duration::from_secs(1);
+
+    /// `keys_flags` names the options that authorise devices (e.g. `--peer-key`).
+    pub fn new(keys_flags: &'static str) -> Self {
+        Self { keys_flags, seen: [0; 2], said: [None; 2] }
+    }
+
+    /// Says what the counters in `link` add since the last call.
+    pub fn update(&mut self, link: &LinkStats) {
+        let counts = [link.peers_refused, link.peers_unreadable];
+        for (i, &count) in counts.iter().enumerate() {
+            if count <= self.seen[i] {
+                continue;
+            }
+            self.seen[i] = count;
+            if self.said[i].is_some_and(|t| t.elapsed() < Self::EVERY) {
+                continue;
+            }
+            self.said[i] = Some(Instant::now());
+            if i == 0 {
+                eprintln!(
+                    "steadyhand serve: refused a device's handshake: peer key not authorised \
+                     (its key is not among {})",
+                    self.keys_flags
+                );
+            } else {
+                eprintln!(
+                    "steadyhand serve: refused a device's handshake: unreadable (the device \
+                     holds another key for this VE, or another --psk)"
+                );
+            }
         }
     }
 }

@@ -12,7 +12,7 @@ use steadyhand::runtime::{
 };
 use steadyhand::{BoundednessRule, Scenario, VirtualEnvironment};
 
-use super::live::{LiveArgs, PacketReport, Role, columns, print_table, seconds};
+use super::live::{HandshakeNotices, LiveArgs, PacketReport, Role, columns, print_table, seconds};
 use super::trace::TraceWriter;
 
 #[derive(Debug, Clone, Args)]
@@ -112,21 +112,14 @@ fn serve<const N: usize>(
     args.live.warn_if_insecure("serve");
 
     let mut rec = TraceWriter::create_if(args.live.trace.as_deref(), trace_header(N))?;
-    let mut refused = 0;
+    let mut notices = HandshakeNotices::new("--peer-key");
     let run = host.run(args.live.pacer()?, duration, Some(stop), |host, tick| {
         let node = host.node();
         if let Some(rec) = rec.as_mut() {
             trace_tick(rec, tick);
         }
         // The device is told at once; so is whoever runs the VE.
-        let link = host.link_stats();
-        if link.peers_refused > refused {
-            refused = link.peers_refused;
-            eprintln!(
-                "steadyhand serve: refused a device's handshake: peer key not authorised (its key \
-                 is not among --peer-key)"
-            );
-        }
+        notices.update(&host.link_stats());
         if args.until_bye && node.peer_left() {
             return ControlFlow::Break(());
         }

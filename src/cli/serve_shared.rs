@@ -21,7 +21,7 @@ use steadyhand::transport::EmulatorConfig;
 use steadyhand::world_config::WorldConfig;
 use steadyhand::{BoundednessRule, ProbeWorld, Scenario, World};
 
-use super::live::{PacketReport, Role, Transport, print_table, seconds};
+use super::live::{HandshakeNotices, PacketReport, Role, Transport, print_table, seconds};
 use super::serve::{ServeArgs, trace_header, trace_tick};
 use super::trace::{TraceWriter, user_path};
 
@@ -63,12 +63,14 @@ pub struct SharedServeReport {
     pub udp_dropped_oversize: u64,
     /// How the UDP socket's datagrams were protected (`authenticated`, `insecure`; `local`
     /// for iceoryx2 only) and the secure server's counters: handshakes completed, datagrams
-    /// that did not authenticate or were replays, handshakes refused (key not authorised).
+    /// that did not authenticate or were replays, handshakes refused (key not authorised) and
+    /// unreadable (the device holds another key for this VE, or another `--psk`).
     pub security: &'static str,
     pub udp_handshakes: u64,
     pub udp_dropped_unauthenticated: u64,
     pub udp_dropped_replayed: u64,
     pub udp_peers_refused: u64,
+    pub udp_peers_unreadable: u64,
     /// What the world holds at the end (bodies, target, energy books of a rigid world).
     pub bodies: Value,
     pub bounded: bool,
@@ -198,18 +200,11 @@ fn serve<const N: usize, W: World<N>>(
         }
     );
     args.live.warn_if_insecure("serve");
-    let mut refused = 0;
+    let mut notices = HandshakeNotices::new("--peer-key / --authorized-keys");
     let run = host.run(args.live.pacer()?, duration, Some(stop), |host, ticks| {
         let node = host.node();
         // The device is told at once; so is whoever runs the VE.
-        let now_refused = host.udp_stats().map_or(0, |u| u.peers_refused);
-        if now_refused > refused {
-            refused = now_refused;
-            eprintln!(
-                "steadyhand serve: refused a device's handshake: peer key not authorised (its key \
-                 is not among --peer-key / --authorized-keys)"
-            );
-        }
+        notices.update(&host.udp_stats().unwrap_or_default());
         for (rec, tick) in traces.iter_mut().zip(ticks) {
             trace_tick(rec, tick);
         }
@@ -287,6 +282,7 @@ fn serve<const N: usize, W: World<N>>(
         udp_dropped_unauthenticated: finished.udp.map_or(0, |u| u.dropped_unauthenticated),
         udp_dropped_replayed: finished.udp.map_or(0, |u| u.dropped_replayed),
         udp_peers_refused: finished.udp.map_or(0, |u| u.peers_refused),
+        udp_peers_unreadable: finished.udp.map_or(0, |u| u.peers_unreadable),
         bodies,
         bounded,
         realtime,

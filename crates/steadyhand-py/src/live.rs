@@ -26,7 +26,7 @@ use steadyhand_runtime::{
 use steadyhand_transport::keys::KeyOptions;
 use steadyhand_transport::{
     ANY_USER, Body, DecodeError as RsDecodeError, DeviceState, EmulatorConfig, EnvironmentForce,
-    Loss, Packet as RsPacket, Refusal, ShmRole, decode, encode_to_vec,
+    LinkStats, Loss, Packet as RsPacket, Refusal, ShmRole, decode, encode_to_vec,
 };
 
 use crate::{Error, guarded, param_err, scenario_from_py};
@@ -842,6 +842,27 @@ fn stats_dict<'py, T: serde::Serialize>(
     Ok(out)
 }
 
+/// A node's counters as Python sees them: the node's own, then how its datagrams were
+/// protected (`security`: authenticated, insecure, local) and the link's counters (foreign
+/// datagrams, handshakes, datagrams that did not authenticate or were replays, handshakes
+/// refused and unreadable), as the CLI's reports give them.
+fn node_stats<'py, T: serde::Serialize>(
+    py: Python<'py>,
+    stats: &T,
+    security: &str,
+    link: &LinkStats,
+) -> PyResult<Bound<'py, PyDict>> {
+    let out = stats_dict(py, stats)?;
+    out.set_item("security", security)?;
+    out.set_item("dropped_foreign", link.foreign_dropped)?;
+    out.set_item("handshakes", link.handshakes)?;
+    out.set_item("dropped_unauthenticated", link.dropped_unauthenticated)?;
+    out.set_item("dropped_replayed", link.dropped_replayed)?;
+    out.set_item("peers_refused", link.peers_refused)?;
+    out.set_item("peers_unreadable", link.peers_unreadable)?;
+    Ok(out)
+}
+
 /// Builds a node's host and starts its recording.
 fn host<Nd: Node>(node: Nd, spec: LinkSpec, recorder: Option<NodeRecorder>) -> PyResult<Host<Nd>> {
     let mut host = Host::new(node, spec).map_err(host_err)?;
@@ -889,6 +910,8 @@ pub struct EnvironmentNode {
     final_stats: Option<Py<PyDict>>,
     /// `peer_left` at `finish`.
     final_peer_left: bool,
+    /// How its datagrams are protected ([`LinkSpec::security_name`]).
+    security: &'static str,
 }
 
 /// Calls `$body` with the live host of a node enum as `$h`.
@@ -936,6 +959,7 @@ impl EnvironmentNode {
             let spec =
                 link_spec(transport, ShmRole::Environment, bind, peer, service, &emulation, &keys)?;
             let recorder = node_recorder(record, &spec, "ve", &s, kind)?;
+            let security = spec.security_name();
             let config = EnvironmentNodeConfig {
                 compensator: kind,
                 ..EnvironmentNodeConfig::from_scenario(&s)
@@ -944,6 +968,7 @@ impl EnvironmentNode {
                 host: Some(build_dof!(EnvHostN, s.dof, make_env_host(&s, config, spec, recorder))),
                 final_stats: None,
                 final_peer_left: false,
+                security,
             })
         })
     }
@@ -984,7 +1009,10 @@ impl EnvironmentNode {
         {
             return Ok(s.bind(py).clone());
         }
-        with_host!(EnvHostN, self.host, h => stats_dict(py, &h.node().stats()))
+        let security = self.security;
+        with_host!(EnvHostN, self.host, h => {
+            node_stats(py, &h.node().stats(), security, &h.link_stats())
+        })
     }
 
     /// Ends the session: sends Bye, delivers what the emulator still holds (waiting at most
@@ -994,7 +1022,8 @@ impl EnvironmentNode {
         let now = seconds("now", now)?;
         let host = self.host.take().ok_or_else(|| value_err(CLOSED.into()))?;
         per_dof!(EnvHostN, host, h => {
-            self.final_stats = Some(stats_dict(py, &h.node().stats())?.unbind());
+            let stats = node_stats(py, &h.node().stats(), self.security, &h.link_stats())?;
+            self.final_stats = Some(stats.unbind());
             self.final_peer_left = h.node().peer_left();
             let report = h.finish(now).map_err(host_err)?;
             recording_dict(py, &report)
@@ -1031,6 +1060,8 @@ pub struct DeviceNode {
     host: Option<DevHostN>,
     /// The counters at `finish`.
     final_stats: Option<Py<PyDict>>,
+    /// How its datagrams are protected ([`LinkSpec::security_name`]).
+    security: &'static str,
 }
 
 #[pymethods]
@@ -1105,6 +1136,7 @@ impl DeviceNode {
             let link =
                 link_spec(transport, ShmRole::Device, bind, peer, service, &emulation, &keys)?;
             let recorder = node_recorder(record, &link, "device", &s, kind)?;
+            let security = link.security_name();
             let config = DeviceNodeConfig {
                 compensator: kind,
                 watchdog,
@@ -1118,6 +1150,7 @@ impl DeviceNode {
                     make_dev_host(&s, config, spec, link, recorder)
                 )),
                 final_stats: None,
+                security,
             })
         })
     }
@@ -1159,7 +1192,10 @@ impl DeviceNode {
         {
             return Ok(s.bind(py).clone());
         }
-        with_host!(DevHostN, self.host, h => stats_dict(py, &h.node().stats()))
+        let security = self.security;
+        with_host!(DevHostN, self.host, h => {
+            node_stats(py, &h.node().stats(), security, &h.link_stats())
+        })
     }
 
     /// Ends the session: commands zero force, sends Bye, delivers what the emulator still
@@ -1169,7 +1205,8 @@ impl DeviceNode {
         let now = seconds("now", now)?;
         let host = self.host.take().ok_or_else(|| value_err(CLOSED.into()))?;
         per_dof!(DevHostN, host, h => {
-            self.final_stats = Some(stats_dict(py, &h.node().stats())?.unbind());
+            let stats = node_stats(py, &h.node().stats(), self.security, &h.link_stats())?;
+            self.final_stats = Some(stats.unbind());
             let report = h.finish(now).map_err(host_err)?;
             recording_dict(py, &report)
         })

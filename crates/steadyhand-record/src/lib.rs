@@ -49,7 +49,10 @@
 //! ([`RecorderConfig::queue_capacity`]) without blocking or allocating; if the writer has
 //! fallen behind and the queue is full, the record is dropped and counted. The count goes
 //! into the file at every flush (a `/recorder` message) and at the end (the
-//! `steadyhand.recorder` metadata record); [`Recording::dropped`] reads it back.
+//! `steadyhand.recorder` metadata record); [`Recording::dropped`] reads it back. A live
+//! node's recording also ends with a [`LINK_METADATA`] record (`steadyhand.link`): whether
+//! its datagrams were sealed, how the handshake ended and the link's final counters
+//! (`Recorder::finish_with`).
 //!
 //! # Crash safety
 //!
@@ -82,8 +85,8 @@ pub use schema::{
 pub use shared::{BodyPath, ScenePart, SharedLayout, write_shared_trace};
 pub use tap::TapLink;
 pub use writer::{
-    McapSink, RECORDER_METADATA, RecordSender, Recorder, RecordingStats, SESSION_METADATA,
-    log_time_of, write_trace, write_trace_to,
+    LINK_METADATA, McapSink, RECORDER_METADATA, RecordSender, Recorder, RecordingStats,
+    SESSION_METADATA, log_time_of, write_trace, write_trace_to,
 };
 
 /// Version of the recording layout (topics and fields) written into the session metadata.

@@ -217,6 +217,7 @@ pub const TOPICS: [Topic; 8] = [
             f("dropped_unauthenticated", Integer, "", true, "datagrams that did not authenticate"),
             f("dropped_replayed", Integer, "", true, "datagrams (or handshakes) replayed"),
             f("peers_refused", Integer, "", true, "handshakes refused: peer key not authorised"),
+            f("peers_unreadable", Integer, "", true, "handshakes unreadable: another key or psk"),
             f("rtt_p50_ms", Number, "ms", false, "median round trip device -> VE -> device"),
             f("rtt_p99_ms", Number, "ms", false, "99th percentile round trip"),
         ],
@@ -465,6 +466,9 @@ pub struct LinkRecord {
     pub dropped_replayed: u64,
     /// Handshakes refused: the peer's key is not authorised.
     pub peers_refused: u64,
+    /// Handshakes that could not be read: the peer holds another key for us or another
+    /// pre-shared key.
+    pub peers_unreadable: u64,
     /// Median round trip (ms), device only.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub rtt_p50_ms: Option<f64>,

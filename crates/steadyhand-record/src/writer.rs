@@ -27,6 +27,9 @@ pub const SESSION_METADATA: &str = "steadyhand.session";
 /// Name of the metadata record the recorder writes when it finishes: `written`, `dropped`,
 /// `queue_capacity`.
 pub const RECORDER_METADATA: &str = "steadyhand.recorder";
+/// Name of the metadata record a live node writes when its session ends: `security`, the
+/// `handshake` outcome and the link's final counters (see the runtime's `NodeRecorder`).
+pub const LINK_METADATA: &str = "steadyhand.link";
 
 /// Counts of a finished recording.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
@@ -318,6 +321,11 @@ impl<W: Write + Seek> McapSink<W> {
         Ok(self.writer.flush()?)
     }
 
+    /// Writes a metadata record (e.g. [`LINK_METADATA`]).
+    pub fn write_metadata(&mut self, metadata: &Metadata) -> Result<(), RecordError> {
+        Ok(self.writer.write_metadata(metadata)?)
+    }
+
     /// Writes the final counts (a [`schema::RECORDER`] message and the
     /// [`RECORDER_METADATA`] record), the summary and the footer.
     pub fn finish(
@@ -426,7 +434,8 @@ enum Message {
     /// A record of one user of a shared recording.
     User(u64, u16, Record),
     Scene(u64, ScenePart),
-    Finish,
+    /// The end, with metadata records to write before the final counts.
+    Finish(Vec<Metadata>),
 }
 
 /// The non-blocking side of a [`Recorder`]: cheap to clone, one per producer (the loop, a
@@ -443,7 +452,7 @@ impl std::fmt::Debug for Message {
             Message::Record(t, r) => write!(f, "Record({t}, {})", r.topic()),
             Message::User(t, user, r) => write!(f, "User({t}, {user}, {})", r.topic()),
             Message::Scene(t, _) => write!(f, "Scene({t})"),
-            Message::Finish => f.write_str("Finish"),
+            Message::Finish(_) => f.write_str("Finish"),
         }
     }
 }
@@ -574,24 +583,35 @@ impl Recorder {
     /// Writes everything queued before this call, then the final counts, the summary and the
     /// footer; returns the counts. Records offered after this call are dropped. Blocks until
     /// the writer is done (not for use inside the loop).
-    pub fn finish(mut self) -> Result<RecordingStats, RecordError> {
-        self.stop()
+    pub fn finish(self) -> Result<RecordingStats, RecordError> {
+        self.finish_with(BTreeMap::new())
     }
 
-    fn stop(&mut self) -> Result<RecordingStats, RecordError> {
+    /// [`Recorder::finish`], writing a metadata record per entry of `metadata` (name → map;
+    /// what is only known at the end, e.g. [`LINK_METADATA`]) before the final counts.
+    pub fn finish_with(
+        mut self,
+        metadata: BTreeMap<String, BTreeMap<String, String>>,
+    ) -> Result<RecordingStats, RecordError> {
+        self.stop(
+            metadata.into_iter().map(|(name, metadata)| Metadata { name, metadata }).collect(),
+        )
+    }
+
+    fn stop(&mut self, metadata: Vec<Metadata>) -> Result<RecordingStats, RecordError> {
         let Some(thread) = self.thread.take() else {
             return Ok(RecordingStats::default());
         };
         // Blocking send: waits for room behind the queued records. It fails only if the
         // writer thread has already ended (after an error), which join reports.
-        let _ = self.sender.tx.send(Message::Finish);
+        let _ = self.sender.tx.send(Message::Finish(metadata));
         thread.join().map_err(|_| RecordError::WriterPanicked)?
     }
 }
 
 impl Drop for Recorder {
     fn drop(&mut self) {
-        let _ = self.stop();
+        let _ = self.stop(Vec::new());
     }
 }
 
@@ -604,10 +624,15 @@ fn write_loop<W: Write + Seek>(
     let capacity = config.queue_capacity as u64;
     let mut next_flush = Instant::now() + config.flush_interval;
     let mut dirty = false;
+    let mut last_words = Vec::new();
     loop {
         let wait = next_flush.saturating_duration_since(Instant::now());
         match rx.recv_timeout(wait.max(Duration::from_micros(1))) {
-            Ok(Message::Finish) | Err(RecvTimeoutError::Disconnected) => break,
+            Ok(Message::Finish(metadata)) => {
+                last_words = metadata;
+                break;
+            }
+            Err(RecvTimeoutError::Disconnected) => break,
             Ok(message) => {
                 write_message(&mut sink, message)?;
                 dirty = true;
@@ -630,6 +655,9 @@ fn write_loop<W: Write + Seek>(
         write_message(&mut sink, message)?;
     }
     drop(rx);
+    for m in &last_words {
+        sink.write_metadata(m)?;
+    }
     sink.finish(dropped.load(Ordering::Relaxed), capacity)
 }
 
@@ -643,6 +671,6 @@ fn write_message<W: Write + Seek>(
             sink.write_user(usize::from(user), log_time, &record)
         }
         Message::Scene(log_time, part) => sink.write_scene(log_time, part),
-        Message::Finish => Ok(()),
+        Message::Finish(_) => Ok(()),
     }
 }

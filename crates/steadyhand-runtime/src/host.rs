@@ -67,6 +67,13 @@ use crate::pacer::{LoopSummary, Pacer};
 use crate::recording::{NodeRecorder, RecordingReport};
 use crate::{DeviceNode, DeviceTick, EnvironmentNode, EnvironmentTick, NodeError, RttSummary};
 
+/// Most frames that fail to decode one [`Host::step`] takes from the link before it leaves
+/// the rest for the next tick: garbage from the peer's own address (spoofed, with
+/// `--insecure`, where nothing seals the datagrams; a sealed link drops forgeries before
+/// they are frames, [`steadyhand_transport::secure_link::MAX_OPEN_PER_RECV`] a receive) costs
+/// a tick a bounded time, and a genuine burst behind it is read on the following ticks.
+pub const MAX_UNDECODABLE_PER_TICK: u64 = 64;
+
 /// How long [`Host::finish`] waits, beyond the longest emulated delay and jitter, for held
 /// frames (the Byes) to go out.
 pub const DRAIN_MARGIN: Duration = Duration::from_millis(500);
@@ -456,8 +463,10 @@ impl<Nd: Node> Host<Nd> {
         self.link.config().delay.at(self.link.clock().now().as_secs_f64())
     }
 
-    /// Hands every waiting frame to the node.
+    /// Hands every waiting frame to the node, until [`MAX_UNDECODABLE_PER_TICK`] of them
+    /// failed to decode (the rest wait for the next tick).
     fn receive(&mut self, now: Duration) -> Result<(), HostError> {
+        let undecodable_before = self.node.endpoint_stats().decode_errors.total();
         for _ in 0..MAX_DRAIN {
             let n = match self.link.try_recv(&mut self.rx) {
                 Ok(Some(n)) => n,
@@ -472,6 +481,10 @@ impl<Nd: Node> Host<Nd> {
                 r.frame_received(&self.rx[..n]);
             }
             self.node.handle_datagram(now, &self.rx[..n])?;
+            let undecodable = self.node.endpoint_stats().decode_errors.total();
+            if undecodable - undecodable_before >= MAX_UNDECODABLE_PER_TICK {
+                break;
+            }
         }
         Ok(())
     }
@@ -627,7 +640,8 @@ impl<Nd: Node> Host<Nd> {
                     self.link.emulator_stats(),
                     self.node.rtt(),
                 );
-                Some(r.finish().map_err(|e| HostError::Record(e.to_string()))?)
+                let link = self.link.stats();
+                Some(r.finish(Some(&link)).map_err(|e| HostError::Record(e.to_string()))?)
             }
             None => None,
         };

@@ -6,14 +6,15 @@
 //! Frames and records are stamped with the node time of the tick that sent or received them,
 //! which is also what the packets carry in `sent_ns`.
 
+use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 
 use serde::Serialize;
 use steadyhand_record::{
-    DelayRecord, DeviceRecord, EnvironmentRecord, ForceRecord, FrameRecord, LinkRecord, LoopRecord,
-    Record, RecordSender, Recorder, RecorderConfig, ScenePart, SessionInfo, SharedLayout,
-    WatchdogRecord,
+    DelayRecord, DeviceRecord, EnvironmentRecord, ForceRecord, FrameRecord, LINK_METADATA,
+    LinkRecord, LoopRecord, Record, RecordSender, Recorder, RecorderConfig, ScenePart, SessionInfo,
+    SharedLayout, WatchdogRecord,
 };
 use steadyhand_transport::{Clock, EmulatorStats, EndpointStats, LinkStats, ManualClock};
 
@@ -205,6 +206,7 @@ impl NodeRecorder {
                 dropped_unauthenticated: link.dropped_unauthenticated,
                 dropped_replayed: link.dropped_replayed,
                 peers_refused: link.peers_refused,
+                peers_unreadable: link.peers_unreadable,
                 rtt_p50_ms: rtt.map(|r| r.p50_ms),
                 rtt_p99_ms: rtt.map(|r| r.p99_ms),
             }),
@@ -293,13 +295,77 @@ impl NodeRecorder {
         self.record_for(user, Record::Delays(DelayRecord { t, tau1: None, tau2: Some(tau2) }));
     }
 
-    /// Finishes the file (blocks until the writer is done).
-    pub fn finish(self) -> Result<RecordingReport, crate::NodeError> {
+    /// Finishes the file (blocks until the writer is done). `link`, the link's final
+    /// counters, becomes the [`LINK_METADATA`] record: whether the datagrams were sealed, how
+    /// the handshake ended ([`handshake_outcome`]) and what was dropped.
+    pub fn finish(self, link: Option<&LinkStats>) -> Result<RecordingReport, crate::NodeError> {
         let path = self.path;
         drop(self.sender);
-        let stats = self.recorder.finish().map_err(|e| {
+        let metadata = link
+            .map(|l| BTreeMap::from([(LINK_METADATA.to_owned(), link_metadata(l))]))
+            .unwrap_or_default();
+        let stats = self.recorder.finish_with(metadata).map_err(|e| {
             crate::NodeError::Record(format!("recording to {} failed: {e}", path.display()))
         })?;
         Ok(RecordingReport { path, written: stats.written, dropped: stats.dropped })
+    }
+}
+
+/// How a session's secure handshake ended, from its link's final counters: `none` (the
+/// datagrams were not sealed: `--insecure`, iceoryx2), `completed` (at least once),
+/// `refused: peer key not authorised`, `refused: unreadable` (another key or pre-shared key),
+/// or `not completed` (nobody answered).
+pub fn handshake_outcome(link: &LinkStats) -> &'static str {
+    if !link.authenticated {
+        "none"
+    } else if link.handshakes > 0 {
+        "completed"
+    } else if link.peers_refused > 0 {
+        "refused: peer key not authorised"
+    } else if link.peers_unreadable > 0 {
+        "refused: unreadable"
+    } else {
+        "not completed"
+    }
+}
+
+/// The [`LINK_METADATA`] record of a link's final counters.
+fn link_metadata(link: &LinkStats) -> BTreeMap<String, String> {
+    let count = |name: &str, n: u64| (name.to_owned(), n.to_string());
+    BTreeMap::from([
+        ("authenticated".to_owned(), link.authenticated.to_string()),
+        ("handshake".to_owned(), handshake_outcome(link).to_owned()),
+        count("handshakes", link.handshakes),
+        count("dropped_unauthenticated", link.dropped_unauthenticated),
+        count("dropped_replayed", link.dropped_replayed),
+        count("peers_refused", link.peers_refused),
+        count("peers_unreadable", link.peers_unreadable),
+        count("dropped_foreign", link.foreign_dropped),
+        count("sent", link.sent),
+        count("received", link.received),
+    ])
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_handshake_outcome_names_how_a_sealed_session_began_or_did_not() {
+        let sealed = LinkStats { authenticated: true, ..LinkStats::default() };
+        let cases = [
+            (LinkStats { handshakes: 1, ..LinkStats::default() }, "none"),
+            (sealed, "not completed"),
+            (LinkStats { handshakes: 2, peers_refused: 1, ..sealed }, "completed"),
+            (LinkStats { peers_refused: 3, ..sealed }, "refused: peer key not authorised"),
+            (LinkStats { peers_unreadable: 3, ..sealed }, "refused: unreadable"),
+        ];
+        for (link, outcome) in cases {
+            assert_eq!(handshake_outcome(&link), outcome, "{link:?}");
+            assert_eq!(link_metadata(&link)["handshake"], outcome);
+        }
+        let m = link_metadata(&LinkStats { dropped_replayed: 7, foreign_dropped: 9, ..sealed });
+        assert_eq!((m["dropped_replayed"].as_str(), m["dropped_foreign"].as_str()), ("7", "9"));
+        assert_eq!(m["authenticated"], "true");
     }
 }

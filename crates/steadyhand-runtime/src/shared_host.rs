@@ -483,7 +483,9 @@ impl<const N: usize, W: World<N>> SharedHost<N, W> {
         let recording = match self.recorder.take() {
             Some(r) => {
                 self.record_links(&r.recorder);
-                Some(r.recorder.finish().map_err(|e| HostError::Record(e.to_string()))?)
+                let udp = self.udp_stats();
+                let finished = r.recorder.finish(udp.as_ref());
+                Some(finished.map_err(|e| HostError::Record(e.to_string()))?)
             }
             None => None,
         };

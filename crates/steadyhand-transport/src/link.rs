@@ -120,12 +120,15 @@ pub struct LinkStats {
     pub dropped_replayed: u64,
     /// Handshakes of peers whose key is not authorised, refused ([`crate::SecureLink`]).
     pub peers_refused: u64,
+    /// Handshakes that could not be read: a peer holding another key for us or another
+    /// pre-shared key, or a forgery ([`crate::SecureLink`]).
+    pub peers_unreadable: u64,
 }
 
 impl LinkStats {
     /// These counters with a secure channel's ([`crate::SecureLink`], [`crate::SecureServer`]):
-    /// authenticated, with its handshakes, unauthenticated and replayed datagrams, and
-    /// refusals.
+    /// authenticated, with its handshakes, unauthenticated and replayed datagrams, refusals and
+    /// unreadable handshakes.
     pub fn sealed_by(self, s: crate::secure::SecureStats) -> Self {
         LinkStats {
             authenticated: true,
@@ -133,6 +136,7 @@ impl LinkStats {
             dropped_unauthenticated: s.dropped_unauthenticated,
             dropped_replayed: s.dropped_replayed,
             peers_refused: s.rejected,
+            peers_unreadable: s.unreadable,
             ..self
         }
     }

@@ -4,7 +4,7 @@
 //!
 //! # Handshake: Noise IK
 //!
-//! `Noise_IK_25519_ChaChaPoly_BLAKE2s` (`Noise_IKpsk2_…` with a pre-shared key): the device
+//! `Noise_IK_25519_ChaChaPoly_BLAKE2s` (`Noise_IKpsk1_…` with a pre-shared key): the device
 //! (**initiator**) knows the VE's static public key; the VE (**responder**) learns the device's
 //! static key from the first message, encrypted, and checks it against its list of authorised
 //! device keys (one for a single-user VE, one per device for a shared VE; KK would need the VE
@@ -45,8 +45,11 @@ use crate::replay::ReplayWindow;
 
 /// The Noise pattern without a pre-shared key.
 pub const NOISE_PATTERN: &str = "Noise_IK_25519_ChaChaPoly_BLAKE2s";
-/// The Noise pattern with a pre-shared key (mixed in after the second message's DH).
-pub const NOISE_PATTERN_PSK: &str = "Noise_IKpsk2_25519_ChaChaPoly_BLAKE2s";
+/// The Noise pattern with a pre-shared key, mixed in at the end of the first message: a
+/// responder holding another pre-shared key cannot read that message and says so (a Reject,
+/// counted in [`SecureStats::unreadable`]) — with the key mixed in later (`psk2`, as WireGuard
+/// does) only the initiator would notice, and the VE would have nothing to report.
+pub const NOISE_PATTERN_PSK: &str = "Noise_IKpsk1_25519_ChaChaPoly_BLAKE2s";
 /// Length of a static key, public or private, and of a pre-shared key.
 pub const KEY_LEN: usize = 32;
 /// Bytes a sealed frame adds: the kind, the nonce and the tag.
@@ -175,7 +178,9 @@ impl std::fmt::Display for RejectReason {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         f.write_str(match self {
             RejectReason::NotAuthorized => "peer key not authorised",
-            RejectReason::Unreadable => "the peer could not read our handshake (wrong --peer-key?)",
+            RejectReason::Unreadable => {
+                "the peer could not read our handshake (wrong --peer-key, or another --psk?)"
+            }
             RejectReason::BadAnswer => "the peer's answer did not authenticate (another --psk?)",
         })
     }
@@ -190,8 +195,11 @@ pub struct SecureStats {
     pub dropped_unauthenticated: u64,
     /// Datagrams whose nonce (or handshake timestamp) was seen before.
     pub dropped_replayed: u64,
-    /// Handshakes the responder refused.
+    /// Handshakes the responder refused: the initiator's key is not authorised.
     pub rejected: u64,
+    /// First messages the responder could not read: an initiator that holds another public
+    /// key for this responder or another pre-shared key (or a forged message).
+    pub unreadable: u64,
     /// Datagrams sealed.
     pub sealed: u64,
     /// Datagrams opened.
@@ -204,6 +212,7 @@ impl std::ops::AddAssign for SecureStats {
         self.dropped_unauthenticated += o.dropped_unauthenticated;
         self.dropped_replayed += o.dropped_replayed;
         self.rejected += o.rejected;
+        self.unreadable += o.unreadable;
         self.sealed += o.sealed;
         self.opened += o.opened;
     }
@@ -529,6 +538,7 @@ impl SecureChannel {
         let mut payload = [0u8; MAX_HANDSHAKE_LEN];
         let Ok(n) = state.read_message(&datagram[1..], &mut payload) else {
             self.stats.dropped_unauthenticated += 1;
+            self.stats.unreadable += 1;
             self.reject(now, RejectReason::Unreadable);
             return;
         };
@@ -663,7 +673,7 @@ fn builder(config: &SecureConfig) -> Result<Builder<'_>, SecureError> {
         b = b.remote_public_key(responder).map_err(noise)?;
     }
     if let Some(psk) = &config.psk {
-        b = b.psk(2, psk).map_err(noise)?;
+        b = b.psk(1, psk).map_err(noise)?;
     }
     Ok(b)
 }

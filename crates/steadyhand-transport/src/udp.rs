@@ -1,9 +1,17 @@
 //! [`UdpLink`]: frames as UDP datagrams between one local socket and one configured peer.
 //!
-//! The socket is non-blocking and *not* `connect`ed: every datagram is read with
-//! `recv_from`, and one whose source address is not exactly the configured peer (IP and port)
-//! is dropped and counted in [`LinkStats::foreign_dropped`], so spoofed or stray traffic is
-//! visible. Datagrams longer than [`MAX_FRAME_LEN`] are dropped and counted in
+//! The socket is non-blocking and `connect`ed to the peer, so the kernel itself drops every
+//! datagram whose source is not exactly the peer (IP and port) before it reaches the socket's
+//! buffer: a flood from another address cannot crowd the peer's datagrams out of that buffer
+//! (measured: a one-core flood of 300 000 datagrams a second from elsewhere lost half of an
+//! unconnected device's forces and its link; tests/spoofed_udp.rs), and reading costs one
+//! `recv` per datagram of the peer's. What the kernel drops is not counted here (its
+//! `UdpNoPorts` counts it). Where `connect` fails (no route to the peer yet), the link stays
+//! unconnected and filters itself: every datagram is read with `recv_from`, and one from
+//! another address is dropped and counted in [`LinkStats::foreign_dropped`]. Datagrams from
+//! the peer's own address are the peer's as far as UDP can tell; only the seal
+//! ([`crate::SecureLink`]) tells them apart. Datagrams longer than [`MAX_FRAME_LEN`] are
+//! dropped and counted in
 //! [`LinkStats::oversize_dropped`]. [`Link::recv_timeout`] waits for the socket to become
 //! readable in one `ppoll(2)` with the remaining time, the socket staying non-blocking: two
 //! system calls per wait (the wait and the read), where switching the socket to a blocking
@@ -30,6 +38,8 @@ pub const MAX_SKIPPED_PER_RECV: usize = 64;
 pub struct UdpLink {
     socket: UdpSocket,
     peer: SocketAddr,
+    /// Whether the socket is connected to `peer` (the kernel filters other sources).
+    connected: bool,
     scratch: [u8; MAX_FRAME_LEN + 1],
     stats: LinkStats,
 }
@@ -44,9 +54,31 @@ impl UdpLink {
     /// Wraps an already bound socket (it is switched to non-blocking mode); fails with
     /// [`LinkError::InvalidPeer`] if `peer` cannot be reached from it.
     pub fn from_socket(socket: UdpSocket, peer: SocketAddr) -> Result<Self, LinkError> {
+        let mut link = Self::unconnected(socket, peer)?;
+        link.connected = link.socket.connect(peer).is_ok();
+        Ok(link)
+    }
+
+    /// [`UdpLink::from_socket`] without connecting the socket: the link reads every datagram
+    /// and drops and counts those from other addresses itself ([`LinkStats::foreign_dropped`]),
+    /// at most [`MAX_SKIPPED_PER_RECV`] a receive. For diagnosing stray traffic; a flood from
+    /// elsewhere can then crowd the peer's datagrams out of the socket's buffer.
+    pub fn unconnected(socket: UdpSocket, peer: SocketAddr) -> Result<Self, LinkError> {
         check_peer(socket.local_addr()?, peer)?;
         socket.set_nonblocking(true)?;
-        Ok(UdpLink { socket, peer, scratch: [0; MAX_FRAME_LEN + 1], stats: LinkStats::default() })
+        Ok(UdpLink {
+            socket,
+            peer,
+            connected: false,
+            scratch: [0; MAX_FRAME_LEN + 1],
+            stats: LinkStats::default(),
+        })
+    }
+
+    /// Whether the kernel filters the peer's datagrams (the socket is connected to it; see
+    /// the module docs).
+    pub fn is_connected(&self) -> bool {
+        self.connected
     }
 
     /// The local address the socket is bound to (useful after binding port 0).
@@ -59,9 +91,13 @@ impl UdpLink {
         self.peer
     }
 
-    /// Changes the peer; datagrams from the old peer count as foreign from now on.
+    /// Changes the peer (connecting the socket to it, if it was connected); datagrams from
+    /// the old peer are foreign from now on.
     pub fn set_peer(&mut self, peer: SocketAddr) {
         self.peer = peer;
+        if self.connected {
+            self.connected = self.socket.connect(peer).is_ok();
+        }
     }
 
     /// Handles one datagram of `n` bytes from `from`: `Some(len)` if it is for the caller.
@@ -88,9 +124,15 @@ impl UdpLink {
         Ok(Some(n))
     }
 
-    /// Reads one datagram; `Ok(None)` on would-block / timeout.
+    /// Reads one datagram; `Ok(None)` on would-block / timeout. A connected socket holds
+    /// the peer's datagrams only.
     fn read_one(&mut self) -> Result<Option<(usize, SocketAddr)>, LinkError> {
-        match self.socket.recv_from(&mut self.scratch) {
+        let read = if self.connected {
+            self.socket.recv(&mut self.scratch).map(|n| (n, self.peer))
+        } else {
+            self.socket.recv_from(&mut self.scratch)
+        };
+        match read {
             Ok(v) => Ok(Some(v)),
             Err(e) if matches!(e.kind(), ErrorKind::WouldBlock | ErrorKind::TimedOut) => Ok(None),
             // A previous send to a closed port (ICMP unreachable) surfaces here on Linux; it
@@ -168,7 +210,11 @@ pub fn check_peer(local: SocketAddr, peer: SocketAddr) -> Result<(), LinkError> 
 
 impl Link for UdpLink {
     fn send(&mut self, frame: &[u8]) -> Result<(), LinkError> {
-        let r = send_frame(&self.socket, self.peer, frame);
+        let r = if self.connected {
+            send_connected(&self.socket, self.peer, frame)
+        } else {
+            send_frame(&self.socket, self.peer, frame)
+        };
         match r {
             Ok(()) => self.stats.sent += 1,
             Err(_) => self.stats.send_errors += 1,
@@ -228,10 +274,23 @@ pub(crate) fn send_frame(
     peer: SocketAddr,
     frame: &[u8],
 ) -> Result<(), LinkError> {
+    send_with(peer, frame, || socket.send_to(frame, peer))
+}
+
+/// [`send_frame`] on a socket connected to `peer`.
+fn send_connected(socket: &UdpSocket, peer: SocketAddr, frame: &[u8]) -> Result<(), LinkError> {
+    send_with(peer, frame, || socket.send(frame))
+}
+
+fn send_with(
+    peer: SocketAddr,
+    frame: &[u8],
+    send: impl FnOnce() -> std::io::Result<usize>,
+) -> Result<(), LinkError> {
     if frame.len() > MAX_FRAME_LEN {
         return Err(LinkError::FrameTooLarge { len: frame.len(), max: MAX_FRAME_LEN });
     }
-    match socket.send_to(frame, peer) {
+    match send() {
         Ok(_) => Ok(()),
         Err(e) if e.kind() == ErrorKind::WouldBlock => Err(LinkError::WouldBlock),
         Err(e) => Err(LinkError::Send { peer, source: e }),

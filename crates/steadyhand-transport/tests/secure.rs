@@ -270,8 +270,8 @@ fn a_wrong_ve_key_or_psk_is_refused_as_unreadable() {
             psk: psk_v,
         })
         .unwrap();
-        // The VE's Reject (it cannot read a message for another key), or its answer, which
-        // the device cannot read with another pre-shared key, to every retry.
+        // The VE's Reject to every retry: it cannot read a first message sealed for another
+        // key, nor one that mixed in another pre-shared key.
         let mut out = [0u8; 256];
         let mut failed = None;
         for retry in 0..u64::from(REFUSALS_TO_FAIL) {
@@ -287,11 +287,15 @@ fn a_wrong_ve_key_or_psk_is_refused_as_unreadable() {
         }
         let (retry, e) = failed.expect("the handshake failed");
         assert_eq!(retry + 1, u64::from(REFUSALS_TO_FAIL), "at the third refusal, not before");
-        let expected = match psk_d {
-            None => "handshake failed: the peer could not read our handshake (wrong --peer-key?)",
-            Some(_) => "handshake failed: the peer's answer did not authenticate (another --psk?)",
-        };
-        assert_eq!(e, expected);
+        assert_eq!(
+            e,
+            "handshake failed: the peer could not read our handshake (wrong --peer-key, or \
+             another --psk?)"
+        );
+        // The VE knows too, and counts it apart from a key it does not authorise.
+        assert_eq!(v.stats().unreadable, u64::from(REFUSALS_TO_FAIL), "{psk_d:?}");
+        assert_eq!(v.stats().rejected, 0);
+        assert_eq!(v.stats().handshakes, 0);
         assert!(!d.is_established());
     }
 }

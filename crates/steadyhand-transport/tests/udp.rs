@@ -20,6 +20,15 @@ fn linked_pair() -> (UdpLink, UdpLink) {
     (UdpLink::from_socket(sa, ab).unwrap(), UdpLink::from_socket(sb, aa).unwrap())
 }
 
+/// A connected link `a` and an unconnected one `b` that filters (and counts) foreign
+/// datagrams itself.
+fn unconnected_pair() -> (UdpLink, UdpLink) {
+    let ((sa, aa), (sb, ab)) = (socket(), socket());
+    let b = UdpLink::unconnected(sb, aa).unwrap();
+    assert!(!b.is_connected());
+    (UdpLink::from_socket(sa, ab).unwrap(), b)
+}
+
 fn force(seq: u64, f0: f64) -> Packet {
     let mut f = EnvironmentForce::default();
     f.f[0] = f0;
@@ -84,9 +93,9 @@ fn recv_timeout_waits_for_a_late_datagram_and_ends_when_nothing_comes() {
 
 #[test]
 fn a_stranger_s_datagram_during_a_wait_does_not_end_it() {
-    // The wait is on the socket (ppoll): a foreign datagram wakes it, is dropped and counted,
-    // and the wait goes on for the peer's.
-    let (a, mut b) = linked_pair();
+    // The wait is on the socket (ppoll): a foreign datagram wakes an unconnected link, is
+    // dropped and counted, and the wait goes on for the peer's.
+    let (a, mut b) = unconnected_pair();
     let target = b.local_addr().unwrap();
     let (intruder, _) = socket();
     let sender = std::thread::spawn(move || {
@@ -119,7 +128,7 @@ fn returns_within<T: Send + 'static>(limit: Duration, f: impl FnOnce() -> T + Se
 
 #[test]
 fn third_socket_is_dropped_and_counted_as_foreign() {
-    let (mut a, mut b) = linked_pair();
+    let (mut a, mut b) = unconnected_pair();
     let (intruder, _) = socket();
     let target = b.local_addr().unwrap();
     intruder.send_to(b"spoofed", target).unwrap();
@@ -290,7 +299,7 @@ fn a_refused_send_is_an_error_naming_the_peer_even_through_the_emulator() {
 #[test]
 fn a_flood_from_another_address_costs_each_receive_a_bounded_number_of_reads() {
     use steadyhand_transport::MAX_SKIPPED_PER_RECV;
-    let (mut a, mut b) = linked_pair();
+    let (mut a, mut b) = unconnected_pair();
     let (intruder, _) = socket();
     let target = b.local_addr().unwrap();
     let flood = 3 * MAX_SKIPPED_PER_RECV;
@@ -316,4 +325,35 @@ fn a_flood_from_another_address_costs_each_receive_a_bounded_number_of_reads() {
     assert_eq!(&buf[..got], b"genuine");
     assert_eq!(b.stats().foreign_dropped, flood as u64);
     assert_eq!(calls, 4, "three bounded receives of the flood, then the genuine one");
+}
+
+#[test]
+fn a_connected_link_never_sees_another_address_s_datagrams() {
+    // The kernel drops them before the socket's buffer: the genuine datagram behind a flood
+    // comes with the first receive, and there is nothing to count.
+    let (mut a, mut b) = linked_pair();
+    assert!(a.is_connected() && b.is_connected());
+    let (intruder, _) = socket();
+    let target = b.local_addr().unwrap();
+    for _ in 0..200 {
+        intruder.send_to(b"flood", target).unwrap();
+    }
+    a.send(b"genuine").unwrap();
+    std::thread::sleep(Duration::from_millis(50));
+    let mut buf = [0u8; 64];
+    let n = b.try_recv(&mut buf).unwrap().expect("the genuine datagram, first");
+    assert_eq!(&buf[..n], b"genuine");
+    assert_eq!(b.try_recv(&mut buf).unwrap(), None, "nothing of the flood behind it");
+    assert_eq!((b.stats().foreign_dropped, b.stats().received), (0, 1));
+    // Changing the peer reconnects: the old peer is the stranger now.
+    let (mut c, c_addr) = {
+        let (sc, ac) = socket();
+        (UdpLink::from_socket(sc, target).unwrap(), ac)
+    };
+    b.set_peer(c_addr);
+    a.send(b"old peer").unwrap();
+    c.send(b"new peer").unwrap();
+    assert_eq!(recv(&mut b).unwrap(), b"new peer");
+    std::thread::sleep(Duration::from_millis(20));
+    assert_eq!(b.try_recv(&mut buf).unwrap(), None);
 }
