@@ -1,17 +1,22 @@
 //! Round trip device → VE → device carrying real packets, through our stack and through the
-//! bare transport doing the same exchange with the same payload sizes, in the same run.
+//! bare transport doing the same exchange with the same payload sizes, in the same run, with
+//! both sides waiting the same way: once both **spinning** (polling the link, yielding the CPU
+//! between polls) and once both **blocking** (asleep in the kernel until the frame comes).
 //!
 //! - **ours**: the runtime's nodes on its `Host`, as the CLI runs them. One exchange is one
 //!   device tick — the `DeviceNode` steps the simulated fig4 device and the MMSP device half
-//!   and sends x_h as a 1-DOF DeviceState (64 bytes) — and the wait for the answer: the VE
-//!   side's `Host` waits for the datagram (`Host::wait_datagram`), ticks its `EnvironmentNode`
+//!   and sends x_h as a 1-DOF DeviceState (64 bytes) — and the wait for the answer
+//!   (`Host::wait_datagram`). The VE side is a device-clocked VE (`Host::run_clocked`, what
+//!   `serve --clock device` runs): it waits for the datagram, ticks its `EnvironmentNode`
 //!   (decode, newest wins, playout, MMSP VE half, one fig4 VE step) and sends the
-//!   EnvironmentForce (56 bytes) back; the device's host waits for it the same way. Over
-//!   iceoryx2 ours uses the thread-safe `ipc_threadsafe` service (the host's links are `Send`).
-//! - **bare**: the same two messages (64 bytes there, 56 back) through the plain transport —
-//!   `std::sync::mpsc` between threads, `std::net::UdpSocket` blocking send/recv, iceoryx2
-//!   publish/subscribe of `[u8; 64]` / `[u8; 56]` busy-polled with `yield_now` between polls
-//!   (the wait our `ShmLink` uses for its first 200 µs) — and no encode, decode or VE work.
+//!   EnvironmentForce (56 bytes) back. Both hosts wait with `Wait::Spin` or `Wait::Block`.
+//!   Over iceoryx2 ours uses the thread-safe `ipc_threadsafe` service (the host's links are
+//!   `Send`), woken by its event service when blocking.
+//! - **bare**: the same two messages (64 bytes there, 56 back) through the plain transport,
+//!   with no encode, decode or VE work: `std::sync::mpsc` between threads (`try_recv` polled,
+//!   or `recv`), `std::net::UdpSocket` connected (non-blocking `recv` polled, or a blocking
+//!   `recv`), iceoryx2 publish/subscribe of `[u8; 64]` / `[u8; 56]` (`receive` polled, or a
+//!   listener's `blocking_wait` on an event the sender notifies after each sample).
 //!
 //! Transports: in-process (two threads, [`InProcessLink`] vs `mpsc::sync_channel`); UDP on
 //! 127.0.0.1 between two processes; iceoryx2 shared memory between two processes. The VE side
@@ -19,20 +24,26 @@
 //!
 //! Each exchange is measured in alternating blocks of ours and bare (so drift on a shared
 //! machine hits both alike), every round trip recorded in an `hdrhistogram`; the table gives
-//! p50/p99/p99.9/max and the ratio ours/bare. Then criterion measures the mean of each.
+//! p50/p99/p99.9/max and the ratio ours/bare per waiting strategy. Then criterion measures the
+//! mean of each.
 //!
 //! `cargo bench --bench round_trip`; `STEADYHAND_BENCH_RT_BLOCKS` (default 10 blocks of 1000
-//! round trips per side) sizes the table run. See docs/BENCHMARKS.md.
+//! round trips per side) sizes the table run; `cargo bench --bench round_trip -- UDP` runs
+//! only the rows whose name contains `UDP` (likewise `iceoryx2`, `in-process`, `spin`,
+//! `block`). See docs/BENCHMARKS.md.
 
 use std::io::{BufRead, BufReader};
 use std::net::{SocketAddr, UdpSocket};
+use std::ops::ControlFlow;
 use std::process::{Child, Command, Stdio};
-use std::sync::mpsc::{Receiver, SyncSender, sync_channel};
+use std::sync::mpsc::{Receiver, SyncSender, TryRecvError, sync_channel};
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
 use criterion::Criterion;
 use hdrhistogram::Histogram;
+use iceoryx2::port::listener::Listener;
+use iceoryx2::port::notifier::Notifier;
 use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::*;
@@ -40,13 +51,56 @@ use steadyhand::runtime::{
     DeviceNode, DeviceNodeConfig, DeviceSpec, EnvironmentNode, EnvironmentNodeConfig, Host,
     LinkSpec, SimulatedDevice,
 };
-use steadyhand::transport::{InProcessLink, Link, ShmConfig, ShmLinkThreadsafe, ShmRole, UdpLink};
+use steadyhand::transport::{
+    InProcessLink, Link, ShmConfig, ShmLinkThreadsafe, ShmRole, UdpLink, Wait,
+};
 use steadyhand::{Scenario, VirtualEnvironment};
 
 const REQUEST_LEN: usize = 64;
 const REPLY_LEN: usize = 56;
 const QUIT: u8 = 0xff;
 const WAIT: Duration = Duration::from_secs(2);
+
+/// How both sides of a row wait.
+#[derive(Clone, Copy, PartialEq)]
+enum Waiting {
+    Spin,
+    Block,
+}
+
+impl Waiting {
+    fn name(self) -> &'static str {
+        match self {
+            Waiting::Spin => "spin",
+            Waiting::Block => "block",
+        }
+    }
+
+    fn parse(name: &str) -> Self {
+        if name == "spin" { Waiting::Spin } else { Waiting::Block }
+    }
+
+    /// Ours: the runtime's strategy.
+    fn ours(self) -> Wait {
+        match self {
+            Waiting::Spin => Wait::Spin,
+            Waiting::Block => Wait::Block,
+        }
+    }
+}
+
+/// Polls `poll` until it yields, yielding the CPU between polls (as `Wait::Spin` does), for
+/// at most `WAIT`.
+fn spin<T>(what: &str, mut poll: impl FnMut() -> Option<T>) -> T {
+    let start = Instant::now();
+    loop {
+        if let Some(v) = poll() {
+            return v;
+        }
+        assert!(start.elapsed() < WAIT, "no {what} within {WAIT:?}");
+        std::thread::yield_now();
+    }
+}
 
 /// One device → VE → device exchange, timed.
 trait Exchange {
@@ -57,23 +111,23 @@ trait Exchange {
 // ---------------------------------------------------------------- the VE side ("ours")
 
 /// The VE end of our stack: the runtime's `EnvironmentNode` (inbox, handshake, playout, MMSP
-/// VE half, fig4 VE) on its `Host`, clocked by the device's packets: every datagram that
-/// arrives is followed by one tick, which answers a DeviceState with an EnvironmentForce.
-/// Returns when the device says Bye (or nothing is heard for 10 s).
-fn serve_ours(link: Box<dyn Link + Send>) {
+/// VE half, fig4 VE) on its `Host`, clocked by the device's packets (`Host::run_clocked`, as
+/// `serve --clock device`): each DeviceState is answered by one tick. Returns when the device
+/// says Bye (or after 10 minutes).
+fn serve_ours(link: Box<dyn Link + Send>, waiting: Waiting) {
     let s = Scenario::preset("fig4").expect("preset");
     let world = VirtualEnvironment::<1>::new(&s.environment, s.dt).expect("VE");
     let config =
         EnvironmentNodeConfig { session_id: 2, ..EnvironmentNodeConfig::from_scenario(&s) };
     let node = EnvironmentNode::new(world, config).expect("VE node");
     let mut host = Host::new(node, LinkSpec::custom(link)).expect("VE host");
-    let mut idle = Instant::now();
-    while idle.elapsed() < Duration::from_secs(10) && !host.node().peer_left() {
-        if host.wait_datagram(host.elapsed(), Duration::from_millis(100)).expect("receive") {
-            host.step(host.elapsed()).expect("VE tick");
-            idle = Instant::now();
-        }
-    }
+    host.set_wait(waiting.ours());
+    // A period longer than any wait for the next exchange: no tick of its own clock between.
+    let period = Duration::from_secs(1);
+    host.run_clocked(period, Some(Duration::from_secs(600)), None, |h, _| {
+        if h.node().peer_left() { ControlFlow::Break(()) } else { ControlFlow::Continue(()) }
+    })
+    .expect("VE loop");
     let end = host.elapsed();
     let _ = host.finish(end);
 }
@@ -92,12 +146,13 @@ enum Peer {
 }
 
 impl Ours {
-    fn new(link: Box<dyn Link + Send>, peer: Peer) -> Self {
+    fn new(link: Box<dyn Link + Send>, peer: Peer, waiting: Waiting) -> Self {
         let s = Scenario::preset("fig4").expect("preset");
         let device = SimulatedDevice::<1>::new(&s, DeviceSpec::new(20.0)).expect("device");
         let config = DeviceNodeConfig { session_id: 1, ..DeviceNodeConfig::from_scenario(&s) };
         let node = DeviceNode::new(device, config).expect("device node");
-        let host = Host::new(node, LinkSpec::custom(link)).expect("device host");
+        let mut host = Host::new(node, LinkSpec::custom(link)).expect("device host");
+        host.set_wait(waiting.ours());
         Self { host, peer: Some(peer) }
     }
 }
@@ -137,16 +192,31 @@ impl Exchange for Ours {
 struct BareThreads {
     tx: SyncSender<[u8; REQUEST_LEN]>,
     rx: Receiver<[u8; REPLY_LEN]>,
+    waiting: Waiting,
     thread: Option<JoinHandle<()>>,
     n: u8,
 }
 
+/// Receives from `rx` as `waiting` says; None once the other end is gone.
+fn mpsc_recv<T>(rx: &Receiver<T>, waiting: Waiting) -> Option<T> {
+    match waiting {
+        Waiting::Block => rx.recv().ok(),
+        Waiting::Spin => loop {
+            match rx.try_recv() {
+                Ok(v) => return Some(v),
+                Err(TryRecvError::Disconnected) => return None,
+                Err(TryRecvError::Empty) => std::thread::yield_now(),
+            }
+        },
+    }
+}
+
 impl BareThreads {
-    fn new() -> Self {
+    fn new(waiting: Waiting) -> Self {
         let (tx, peer_rx) = sync_channel::<[u8; REQUEST_LEN]>(16);
         let (peer_tx, rx) = sync_channel::<[u8; REPLY_LEN]>(16);
         let thread = std::thread::spawn(move || {
-            while let Ok(req) = peer_rx.recv() {
+            while let Some(req) = mpsc_recv(&peer_rx, waiting) {
                 if req[0] == QUIT {
                     return;
                 }
@@ -157,7 +227,7 @@ impl BareThreads {
                 }
             }
         });
-        Self { tx, rx, thread: Some(thread), n: 0 }
+        Self { tx, rx, waiting, thread: Some(thread), n: 0 }
     }
 }
 
@@ -167,7 +237,7 @@ impl Exchange for BareThreads {
         let req = [self.n; REQUEST_LEN];
         let start = Instant::now();
         self.tx.send(req).expect("send");
-        let reply = self.rx.recv().expect("recv");
+        let reply = mpsc_recv(&self.rx, self.waiting).expect("recv");
         let d = start.elapsed();
         assert_eq!(reply[0], self.n);
         d
@@ -181,9 +251,24 @@ impl Exchange for BareThreads {
     }
 }
 
+/// A UDP socket connected to `peer` (as our link's is), non-blocking to spin on.
+fn bare_udp_socket(socket: &UdpSocket, peer: SocketAddr, waiting: Waiting) {
+    socket.connect(peer).expect("connect");
+    socket.set_nonblocking(waiting == Waiting::Spin).expect("mode");
+    socket.set_read_timeout(Some(Duration::from_secs(10))).expect("timeout");
+}
+
+/// One datagram into `buf` as `waiting` says.
+fn bare_udp_recv(socket: &UdpSocket, buf: &mut [u8], waiting: Waiting) -> std::io::Result<usize> {
+    match waiting {
+        Waiting::Block => socket.recv(buf),
+        Waiting::Spin => Ok(spin("bare UDP datagram", || socket.recv(buf).ok())),
+    }
+}
+
 struct BareUdp {
     socket: UdpSocket,
-    peer: SocketAddr,
+    waiting: Waiting,
     child: Child,
     n: u8,
 }
@@ -194,9 +279,9 @@ impl Exchange for BareUdp {
         let req = [self.n; REQUEST_LEN];
         let mut buf = [0u8; 256];
         let start = Instant::now();
-        self.socket.send_to(&req, self.peer).expect("send");
+        self.socket.send(&req).expect("send");
         loop {
-            let (len, _) = self.socket.recv_from(&mut buf).expect("recv (timeout?)");
+            let len = bare_udp_recv(&self.socket, &mut buf, self.waiting).expect("recv");
             if len == REPLY_LEN && buf[0] == self.n {
                 return start.elapsed();
             }
@@ -204,20 +289,20 @@ impl Exchange for BareUdp {
     }
 
     fn finish(mut self: Box<Self>) {
-        let _ = self.socket.send_to(&[QUIT; REQUEST_LEN], self.peer);
+        let _ = self.socket.send(&[QUIT; REQUEST_LEN]);
         let _ = self.child.wait();
     }
 }
 
-fn bare_udp_echo(socket: UdpSocket) {
-    socket.set_read_timeout(Some(Duration::from_secs(10))).expect("timeout");
+fn bare_udp_echo(socket: UdpSocket, waiting: Waiting) {
     let mut buf = [0u8; 256];
-    while let Ok((len, from)) = socket.recv_from(&mut buf) {
+    let start = Instant::now();
+    while start.elapsed() < Duration::from_secs(600) {
+        let Ok(len) = bare_udp_recv(&socket, &mut buf, waiting) else { return };
         if buf[0] == QUIT {
             return;
         }
-        let reply = &buf[..REPLY_LEN.min(len)];
-        let _ = socket.send_to(reply, from);
+        let _ = socket.send(&buf[..REPLY_LEN.min(len)]);
     }
 }
 
@@ -227,9 +312,25 @@ type ShmSub<const L: usize> = Subscriber<ipc::Service, [u8; L], ()>;
 struct BareShmPorts<const TX: usize, const RX: usize> {
     publisher: ShmPub<TX>,
     subscriber: ShmSub<RX>,
+    notifier: Notifier<ipc::Service>,
+    listener: Listener<ipc::Service>,
     // Keep services and node alive as long as the ports.
     _services: Vec<Box<dyn std::any::Any>>,
     _node: Node<ipc::Service>,
+}
+
+/// Retries a service open for up to 2 s (the peer may be creating it right now).
+fn retry<T, E: std::fmt::Debug>(what: &str, mut open: impl FnMut() -> Result<T, E>) -> T {
+    let start = Instant::now();
+    loop {
+        match open() {
+            Ok(v) => return v,
+            Err(_) if start.elapsed() < Duration::from_secs(2) => {
+                std::thread::sleep(Duration::from_millis(5))
+            }
+            Err(e) => panic!("open {what}: {e:?}"),
+        }
+    }
 }
 
 fn bare_shm_ports<const TX: usize, const RX: usize>(
@@ -242,40 +343,67 @@ fn bare_shm_ports<const TX: usize, const RX: usize>(
         .signal_handling_mode(SignalHandlingMode::Disabled)
         .create::<ipc::Service>()
         .expect("node");
-    let open = |suffix: &str| ServiceName::new(&format!("{prefix}/{suffix}")).expect("name");
-    let start = Instant::now();
-    let tx_service = loop {
-        match node.service_builder(&open(tx)).publish_subscribe::<[u8; TX]>().open_or_create() {
-            Ok(s) => break s,
-            Err(e) if start.elapsed() < Duration::from_secs(2) => {
-                let _ = e;
-                std::thread::sleep(Duration::from_millis(5));
-            }
-            Err(e) => panic!("open {tx}: {e:?}"),
-        }
-    };
-    let rx_service = loop {
-        match node.service_builder(&open(rx)).publish_subscribe::<[u8; RX]>().open_or_create() {
-            Ok(s) => break s,
-            Err(e) if start.elapsed() < Duration::from_secs(2) => {
-                let _ = e;
-                std::thread::sleep(Duration::from_millis(5));
-            }
-            Err(e) => panic!("open {rx}: {e:?}"),
-        }
-    };
-    let publisher = tx_service.publisher_builder().create().expect("publisher");
-    let subscriber = rx_service.subscriber_builder().create().expect("subscriber");
+    let name = |suffix: &str| ServiceName::new(&format!("{prefix}/{suffix}")).expect("name");
+    let tx_service = retry(tx, || {
+        node.service_builder(&name(tx)).publish_subscribe::<[u8; TX]>().open_or_create()
+    });
+    let rx_service = retry(rx, || {
+        node.service_builder(&name(rx)).publish_subscribe::<[u8; RX]>().open_or_create()
+    });
+    let wake_tx = format!("{tx}/wake");
+    let wake_rx = format!("{rx}/wake");
+    let tx_event =
+        retry(&wake_tx, || node.service_builder(&name(&wake_tx)).event().open_or_create());
+    let rx_event =
+        retry(&wake_rx, || node.service_builder(&name(&wake_rx)).event().open_or_create());
     BareShmPorts {
-        publisher,
-        subscriber,
-        _services: vec![Box::new(tx_service), Box::new(rx_service)],
+        publisher: tx_service.publisher_builder().create().expect("publisher"),
+        subscriber: rx_service.subscriber_builder().create().expect("subscriber"),
+        notifier: tx_event.notifier_builder().create().expect("notifier"),
+        listener: rx_event.listener_builder().create().expect("listener"),
+        _services: vec![
+            Box::new(tx_service),
+            Box::new(rx_service),
+            Box::new(tx_event),
+            Box::new(rx_event),
+        ],
         _node: node,
+    }
+}
+
+impl<const TX: usize, const RX: usize> BareShmPorts<TX, RX> {
+    /// Publishes `payload`; when the peer blocks, wakes it.
+    fn send(&self, payload: [u8; TX], waiting: Waiting) {
+        self.publisher.send_copy(payload).expect("send");
+        if waiting == Waiting::Block {
+            self.notifier.notify().expect("notify");
+        }
+    }
+
+    /// The next sample's payload as `waiting` says (blocking: asleep on the listener until
+    /// notified), or None after 10 s of nothing.
+    fn recv(&self, waiting: Waiting) -> Option<[u8; RX]> {
+        let start = Instant::now();
+        loop {
+            if let Some(sample) = self.subscriber.receive().expect("receive") {
+                return Some(*sample.payload());
+            }
+            if start.elapsed() > Duration::from_secs(10) {
+                return None;
+            }
+            match waiting {
+                Waiting::Spin => std::thread::yield_now(),
+                Waiting::Block => {
+                    self.listener.blocking_wait(|_| {}).expect("wait");
+                }
+            }
+        }
     }
 }
 
 struct BareShm {
     ports: BareShmPorts<REQUEST_LEN, REPLY_LEN>,
+    waiting: Waiting,
     child: Child,
     n: u8,
 }
@@ -284,44 +412,31 @@ impl Exchange for BareShm {
     fn once(&mut self) -> Duration {
         self.n = self.n.wrapping_add(1) % 200;
         let start = Instant::now();
-        self.ports.publisher.send_copy([self.n; REQUEST_LEN]).expect("send");
+        self.ports.send([self.n; REQUEST_LEN], self.waiting);
         loop {
-            if let Some(sample) = self.ports.subscriber.receive().expect("receive") {
-                if sample.payload()[0] == self.n {
-                    return start.elapsed();
-                }
-            } else {
-                std::thread::yield_now();
-                assert!(start.elapsed() < WAIT, "no bare iceoryx2 reply");
+            let reply = self.ports.recv(self.waiting).expect("no bare iceoryx2 reply");
+            if reply[0] == self.n {
+                return start.elapsed();
             }
         }
     }
 
     fn finish(mut self: Box<Self>) {
-        let _ = self.ports.publisher.send_copy([QUIT; REQUEST_LEN]);
+        self.ports.send([QUIT; REQUEST_LEN], self.waiting);
         let _ = self.child.wait();
     }
 }
 
-fn bare_shm_echo(prefix: &str) {
+fn bare_shm_echo(prefix: &str, waiting: Waiting) {
     let ports = bare_shm_ports::<REPLY_LEN, REQUEST_LEN>(prefix, "to_device", "to_ve");
     println!("ready");
-    let mut idle = Instant::now();
-    while idle.elapsed() < Duration::from_secs(10) {
-        match ports.subscriber.receive().expect("receive") {
-            Some(sample) => {
-                idle = Instant::now();
-                let req = *sample.payload();
-                drop(sample);
-                if req[0] == QUIT {
-                    return;
-                }
-                let mut reply = [0u8; REPLY_LEN];
-                reply.copy_from_slice(&req[..REPLY_LEN]);
-                ports.publisher.send_copy(reply).expect("send");
-            }
-            None => std::thread::yield_now(),
+    while let Some(req) = ports.recv(waiting) {
+        if req[0] == QUIT {
+            return;
         }
+        let mut reply = [0u8; REPLY_LEN];
+        reply.copy_from_slice(&req[..REPLY_LEN]);
+        ports.send(reply, waiting);
     }
 }
 
@@ -329,10 +444,11 @@ fn bare_shm_echo(prefix: &str) {
 
 const CHILD: &str = "STEADYHAND_BENCH_CHILD";
 
-fn spawn_child(role: &str, arg: &str) -> (Child, String) {
+fn spawn_child(role: &str, arg: &str, waiting: Waiting) -> (Child, String) {
     let mut child = Command::new(std::env::current_exe().expect("exe"))
         .env(CHILD, role)
         .env("STEADYHAND_BENCH_ARG", arg)
+        .env("STEADYHAND_BENCH_WAIT", waiting.name())
         .stdin(Stdio::null())
         .stdout(Stdio::piped())
         .stderr(Stdio::inherit())
@@ -348,23 +464,25 @@ fn spawn_child(role: &str, arg: &str) -> (Child, String) {
 fn run_child() -> bool {
     let Ok(role) = std::env::var(CHILD) else { return false };
     let arg = std::env::var("STEADYHAND_BENCH_ARG").unwrap_or_default();
+    let waiting = Waiting::parse(&std::env::var("STEADYHAND_BENCH_WAIT").unwrap_or_default());
     match role.as_str() {
         "udp-bare" | "udp-ours" => {
             let socket = UdpSocket::bind("127.0.0.1:0").expect("bind");
             println!("ready {}", socket.local_addr().expect("addr"));
+            let peer: SocketAddr = arg.parse().expect("peer address");
             if role == "udp-bare" {
-                bare_udp_echo(socket);
+                bare_udp_socket(&socket, peer, waiting);
+                bare_udp_echo(socket, waiting);
             } else {
-                let peer: SocketAddr = arg.parse().expect("peer address");
-                serve_ours(Box::new(UdpLink::from_socket(socket, peer).expect("link")));
+                serve_ours(Box::new(UdpLink::from_socket(socket, peer).expect("link")), waiting);
             }
         }
-        "shm-bare" => bare_shm_echo(&arg),
+        "shm-bare" => bare_shm_echo(&arg, waiting),
         "shm-ours" => {
             let link = ShmLinkThreadsafe::with_config(ShmRole::Environment, &ShmConfig::new(&arg))
                 .expect("shm link");
             println!("ready");
-            serve_ours(Box::new(link));
+            serve_ours(Box::new(link), waiting);
         }
         other => panic!("unknown child role {other}"),
     }
@@ -376,44 +494,41 @@ fn run_child() -> bool {
 /// The (bare, ours) exchanges of one transport.
 type Pair = (Box<dyn Exchange>, Box<dyn Exchange>);
 /// A transport's name and how to set up its exchanges.
-type Setup = (&'static str, fn() -> Pair);
+type Setup = (&'static str, fn(Waiting) -> Pair);
 
-fn in_process() -> Pair {
+fn in_process(waiting: Waiting) -> Pair {
     let (device, ve) = InProcessLink::pair();
-    let thread = std::thread::spawn(move || serve_ours(Box::new(ve)));
-    (Box::new(BareThreads::new()), Box::new(Ours::new(Box::new(device), Peer::Thread(thread))))
+    let thread = std::thread::spawn(move || serve_ours(Box::new(ve), waiting));
+    let ours = Ours::new(Box::new(device), Peer::Thread(thread), waiting);
+    (Box::new(BareThreads::new(waiting)), Box::new(ours))
 }
 
-fn udp() -> Pair {
+fn udp(waiting: Waiting) -> Pair {
     let bare_socket = UdpSocket::bind("127.0.0.1:0").expect("bind");
-    bare_socket.set_read_timeout(Some(WAIT)).expect("timeout");
-    let (bare_child, bare_addr) = spawn_child("udp-bare", "");
-    let bare = BareUdp {
-        socket: bare_socket,
-        peer: bare_addr.parse().expect("addr"),
-        child: bare_child,
-        n: 0,
-    };
+    let bare_addr = bare_socket.local_addr().expect("addr").to_string();
+    let (bare_child, bare_peer) = spawn_child("udp-bare", &bare_addr, waiting);
+    bare_udp_socket(&bare_socket, bare_peer.parse().expect("addr"), waiting);
+    let bare = BareUdp { socket: bare_socket, waiting, child: bare_child, n: 0 };
 
     let our_socket = UdpSocket::bind("127.0.0.1:0").expect("bind");
     let our_addr = our_socket.local_addr().expect("addr").to_string();
-    let (our_child, peer) = spawn_child("udp-ours", &our_addr);
+    let (our_child, peer) = spawn_child("udp-ours", &our_addr, waiting);
     let link = UdpLink::from_socket(our_socket, peer.parse().expect("addr")).expect("link");
-    (Box::new(bare), Box::new(Ours::new(Box::new(link), Peer::Process(our_child))))
+    (Box::new(bare), Box::new(Ours::new(Box::new(link), Peer::Process(our_child), waiting)))
 }
 
-fn shm() -> Pair {
-    let prefix = format!("steadyhand-bench-{}", std::process::id());
+fn shm(waiting: Waiting) -> Pair {
+    let prefix = format!("steadyhand-bench-{}-{}", std::process::id(), waiting.name());
     let bare_prefix = format!("{prefix}/bare");
     let ports = bare_shm_ports::<REQUEST_LEN, REPLY_LEN>(&bare_prefix, "to_ve", "to_device");
-    let (bare_child, _) = spawn_child("shm-bare", &bare_prefix);
-    let bare = BareShm { ports, child: bare_child, n: 0 };
+    let (bare_child, _) = spawn_child("shm-bare", &bare_prefix, waiting);
+    let bare = BareShm { ports, waiting, child: bare_child, n: 0 };
 
     let our_prefix = format!("{prefix}/ours");
     let link = ShmLinkThreadsafe::with_config(ShmRole::Device, &ShmConfig::new(&our_prefix))
         .expect("shm link");
-    let (our_child, _) = spawn_child("shm-ours", &our_prefix);
-    (Box::new(bare), Box::new(Ours::new(Box::new(link), Peer::Process(our_child))))
+    let (our_child, _) = spawn_child("shm-ours", &our_prefix, waiting);
+    (Box::new(bare), Box::new(Ours::new(Box::new(link), Peer::Process(our_child), waiting)))
 }
 
 // ---------------------------------------------------------------- measurement
@@ -423,17 +538,12 @@ fn histogram() -> Histogram<u64> {
 }
 
 struct Row {
-    name: &'static str,
+    name: String,
     bare: Histogram<u64>,
     ours: Histogram<u64>,
 }
 
-fn measure(
-    name: &'static str,
-    bare: &mut dyn Exchange,
-    ours: &mut dyn Exchange,
-    blocks: usize,
-) -> Row {
+fn measure(name: String, bare: &mut dyn Exchange, ours: &mut dyn Exchange, blocks: usize) -> Row {
     for _ in 0..500 {
         bare.once();
         ours.once();
@@ -456,8 +566,12 @@ fn us(h: &Histogram<u64>, q: f64) -> f64 {
 
 fn print_table(rows: &[Row]) {
     println!();
-    println!("round trip device -> VE -> device (µs; ratio = ours / bare)");
-    println!("| transport | side | p50 | p99 | p99.9 | max | samples | ratio p50 | ratio p99 |");
+    println!(
+        "round trip device -> VE -> device (µs; ratio = ours / bare, both waiting the same way)"
+    );
+    println!(
+        "| transport, waiting | side | p50 | p99 | p99.9 | max | samples | ratio p50 | ratio p99 |"
+    );
     println!("|---|---|---:|---:|---:|---:|---:|---:|---:|");
     for r in rows {
         for (side, h) in [("bare", &r.bare), ("ours", &r.ours)] {
@@ -490,10 +604,12 @@ fn main() {
     }
     let blocks: usize =
         std::env::var("STEADYHAND_BENCH_RT_BLOCKS").ok().and_then(|v| v.parse().ok()).unwrap_or(10);
+    // `cargo bench --bench round_trip -- FILTER`: the rows whose name contains FILTER.
+    let filter = std::env::args().skip(1).find(|a| !a.starts_with('-'));
     let mut criterion = Criterion::default()
         .sample_size(10)
         .warm_up_time(Duration::from_millis(300))
-        .measurement_time(Duration::from_secs(2))
+        .measurement_time(Duration::from_secs(1))
         .configure_from_args();
     let mut rows = Vec::new();
     let setups: [Setup; 3] = [
@@ -501,16 +617,24 @@ fn main() {
         ("UDP 127.0.0.1 (processes)", udp),
         ("iceoryx2 (processes)", shm),
     ];
-    for (name, setup) in setups {
-        let (mut bare, mut ours) = setup();
-        rows.push(measure(name, &mut *bare, &mut *ours, blocks));
-        let mut g = criterion.benchmark_group(format!("round_trip/{name}"));
-        for (side, ex) in [("bare", &mut bare), ("ours", &mut ours)] {
-            g.bench_function(side, |b| b.iter_custom(|iters| (0..iters).map(|_| ex.once()).sum()));
+    for (transport, setup) in setups {
+        for waiting in [Waiting::Spin, Waiting::Block] {
+            let name = format!("{transport}, {}", waiting.name());
+            if filter.as_ref().is_some_and(|f| !name.contains(f.as_str())) {
+                continue;
+            }
+            let (mut bare, mut ours) = setup(waiting);
+            rows.push(measure(name.clone(), &mut *bare, &mut *ours, blocks));
+            let mut g = criterion.benchmark_group(format!("round_trip/{name}"));
+            for (side, ex) in [("bare", &mut bare), ("ours", &mut ours)] {
+                g.bench_function(side, |b| {
+                    b.iter_custom(|iters| (0..iters).map(|_| ex.once()).sum())
+                });
+            }
+            g.finish();
+            bare.finish();
+            ours.finish();
         }
-        g.finish();
-        bare.finish();
-        ours.finish();
     }
     print_table(&rows);
     criterion.final_summary();

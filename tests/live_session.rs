@@ -523,6 +523,51 @@ fn demo_runs_a_bounded_session_and_reports_it_as_json() {
     }
 }
 
+#[test]
+fn a_device_clocked_ve_steps_once_per_device_state_and_keeps_mmsp_exact() {
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|p| p.into_inner());
+    // fig4 (τ1 = 1 s, τ2 = 0.5 s) with the VE stepped by the device's packets, over sealed UDP
+    // and over iceoryx2: x_h exactly the simulator's and F_e within the tube, as with two
+    // clocks, and one VE step per device state.
+    let dir = scratch("clocked-keys");
+    let (ve_keys, device_keys) = key_options(&dir, 1);
+    let mut udp = udp_addresses();
+    udp.serve.extend(ve_keys);
+    udp.device.extend(device_keys.into_iter().flatten());
+    for (mut ends, name) in [(udp, "clocked-udp"), (shm_ends("clocked"), "clocked-shm")] {
+        ends.serve.extend(strings(&["--clock", "device"]));
+        let (dev, ve) = fig4_session_matches_the_simulator(ends, name);
+        assert_eq!(ve["clock"], "device", "{ve}");
+        assert_eq!(ve["device_clocked_steps"], dev["steps"], "{name}: one VE step per state\n{ve}");
+        assert_eq!(dev["packets"]["emulated_lost"], 0);
+    }
+}
+
+#[test]
+fn a_device_clocked_demo_answers_within_the_device_s_tick() {
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|p| p.into_inner());
+    for transport in ["udp", "shm"] {
+        let args = ["demo", "--transport", transport, "--duration", "3", "--delay", "0"];
+        let mut args = strings(&args);
+        args.extend(strings(&["--clock", "device", "--json"]));
+        let (ok, out, err) = finish(spawn(&args), Duration::from_secs(60));
+        let r = report(ok, &out, &err);
+        assert_eq!(r["bounded"], true, "{r}");
+        assert_eq!(r["ve_clock"], "device", "{r}");
+        assert_eq!(r["ve_device_clocked_steps"], r["steps"], "{transport}: {r}");
+        // Free-running clocks make every answer wait for the device's next tick (a round
+        // trip of at least one period, 1 ms); a VE stepped by the device's packets answers
+        // within the tick in which it was asked.
+        let rtt = r["rtt_ms"]["p50_ms"].as_f64().unwrap();
+        assert!(rtt < 1.0, "{transport}: RTT p50 {rtt} ms, not within the 1 ms tick");
+    }
+    // A shared VE keeps its own clock, and says so.
+    let args = strings(&["demo", "--scenario", "shared-push", "--users", "2", "--clock", "device"]);
+    let (ok, _, err) = finish(spawn(&args), Duration::from_secs(20));
+    assert!(!ok);
+    assert!(err.contains("--clock device: a shared VE keeps its own clock"), "{err}");
+}
+
 /// Mean and standard deviation of `values` over their last `n` entries.
 fn late_stats(values: &[f64], n: usize) -> (f64, f64) {
     let late = &values[values.len() - n..];

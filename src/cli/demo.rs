@@ -17,6 +17,7 @@ use steadyhand::{BoundednessRule, CompensatorKind};
 use super::args;
 use super::device::{DeviceArgs, run_session};
 use super::live::{LiveArgs, Transport};
+use super::serve::Clock;
 use super::sim::parse_compensator;
 use steadyhand::transport::keys::{public_key_path, write_key_pair};
 
@@ -75,6 +76,13 @@ pub struct DemoArgs {
     /// Pin the device's loop to CPU N and the VE's to the next one (CPU 0 after the last).
     #[arg(long, value_name = "N")]
     pub cpu: Option<usize>,
+    /// What steps the VE: own (its pacer) | device (each of the device's state packets,
+    /// answered at once).
+    #[arg(long, value_enum, default_value = "own")]
+    pub clock: super::serve::Clock,
+    /// How both loops wait for datagrams: spin | block | spin-then-block.
+    #[arg(long, value_enum, default_value = "spin-then-block")]
+    pub wait: super::live::WaitArg,
 }
 
 /// Throwaway key pairs for the demo's processes, in a folder only this user may enter,
@@ -173,6 +181,7 @@ impl DemoArgs {
             insecure: self.insecure,
             realtime: self.realtime,
             cpu: self.cpu,
+            wait: self.wait,
         }
     }
 }
@@ -193,7 +202,9 @@ pub fn serve_command(
         .args(["--seed", &(live.seed + 1).to_string()])
         // Outlive the device by a margin; --until-bye ends it as soon as the device is done.
         .args(["--duration", &(args.duration + 30.0).to_string()])
-        .args(["--until-bye", "--json", "--exit-on-stdin-eof"]);
+        .args(["--until-bye", "--json", "--exit-on-stdin-eof"])
+        .args(["--wait", live.wait.name()])
+        .args(["--clock", if args.clock == Clock::Device { "device" } else { "own" }]);
     if let Some(priority) = live.realtime {
         cmd.arg(format!("--realtime={priority}"));
     }
@@ -354,6 +365,9 @@ pub fn run(args: DemoArgs, stop: &AtomicBool) -> Result<(), Box<dyn std::error::
         "link_events": device.link_events,
         "device_realtime": device.realtime,
         "ve_realtime": ve["realtime"],
+        "ve_clock": ve["clock"],
+        "ve_device_clocked_steps": ve["device_clocked_steps"],
+        "wait": device.wait,
         "bounded": bounded,
     });
     if let Some(rec) = &device.recording {
@@ -449,6 +463,11 @@ fn print_report(args: &DemoArgs, r: &Value) {
         "  loop threads             device {} · VE {}",
         mode("device_realtime"),
         mode("ve_realtime")
+    );
+    println!(
+        "  VE clocked by            {} · waiting: {}",
+        if mode("ve_clock") == "device" { "the device's packets" } else { "its own pacer" },
+        mode("wait")
     );
     println!(
         "  peak |F_e|               {:.3} N (operator peak {:.3} N, device peak {:.3} m)",

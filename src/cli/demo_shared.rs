@@ -25,6 +25,11 @@ pub fn run(
     if args.transport != Transport::Udp {
         return Err("--users: a shared demo runs over UDP".into());
     }
+    if args.clock == super::serve::Clock::Device {
+        return Err("--clock device: a shared VE keeps its own clock (one device cannot set \
+                    the pace of the others' world)"
+            .into());
+    }
     let scenario = super::load_scenario(&args.scenario)?;
     if !scenario.is_shared() {
         return Err(format!(

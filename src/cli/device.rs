@@ -163,6 +163,8 @@ pub struct DeviceReport {
     pub bounded: bool,
     /// How the loop thread ran: `normal`, `SCHED_FIFO 50, memory locked`, …
     pub realtime: String,
+    /// How the loop waited for datagrams between ticks.
+    pub wait: String,
     /// The MCAP recording, with `--record`.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub recording: Option<RecordingReport>,
@@ -233,6 +235,8 @@ fn session<const N: usize>(
         .collect();
     let mut rec = TraceWriter::create_if(args.live.trace.as_deref(), header)?;
     let mut host = Host::new(node, args.live.link_spec(Role::Device, scenario, udp)?)?;
+    host.set_wait(args.live.wait.wait());
+    let host_wait = host.wait();
     args.live.warn_if_insecure("device");
     if let Some(path) = &args.live.record {
         host.record(NodeRecorder::create(path, &args.live.session_info("device", scenario)?)?);
@@ -327,6 +331,7 @@ fn session<const N: usize>(
         all_finite,
         bounded: rule.judge(all_finite, peak_recv, peak_f_h, peak_x),
         realtime,
+        wait: host_wait.to_string(),
         recording: finished.recording,
     })
 }

@@ -13,7 +13,7 @@ use steadyhand::runtime::{Pacer, Realtime};
 use steadyhand::transport::keys::{KeyOptions, Protection};
 use steadyhand::transport::{
     DecodeErrorCounts, EmulatorConfig, EmulatorStats, EndpointStats, LinkStats, SecureConfig,
-    ShmRole,
+    ShmRole, Wait,
 };
 use steadyhand::{CompensatorKind, DelayProfile, Scenario};
 
@@ -28,6 +28,38 @@ pub enum Transport {
     Udp,
     /// iceoryx2 shared memory between two processes on this machine.
     Shm,
+}
+
+/// How a live node waits for datagrams (`--wait`): the runtime's [`Wait`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum, Serialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum WaitArg {
+    /// Poll the link the whole wait: the fastest wake-up, a core busy.
+    Spin,
+    /// Sleep in the kernel until a datagram comes: no CPU while waiting.
+    Block,
+    /// Poll for 100 µs after each tick (for the answer to what it sent), then sleep.
+    SpinThenBlock,
+}
+
+impl WaitArg {
+    /// As the runtime takes it.
+    pub fn wait(self) -> Wait {
+        match self {
+            WaitArg::Spin => Wait::Spin,
+            WaitArg::Block => Wait::Block,
+            WaitArg::SpinThenBlock => Wait::default(),
+        }
+    }
+
+    /// Its name on the command line.
+    pub fn name(self) -> &'static str {
+        match self {
+            WaitArg::Spin => "spin",
+            WaitArg::Block => "block",
+            WaitArg::SpinThenBlock => "spin-then-block",
+        }
+    }
 }
 
 /// Options of a live node.
@@ -111,6 +143,9 @@ pub struct LiveArgs {
     /// Pin the loop thread to this CPU.
     #[arg(long, value_name = "N")]
     pub cpu: Option<usize>,
+    /// How the loop waits for datagrams: spin | block | spin-then-block.
+    #[arg(long, value_enum, default_value = "spin-then-block")]
+    pub wait: WaitArg,
 }
 
 /// Which end of the loop a node is.

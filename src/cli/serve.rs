@@ -15,6 +15,17 @@ use steadyhand::{BoundednessRule, Scenario, VirtualEnvironment};
 use super::live::{HandshakeNotices, LiveArgs, PacketReport, Role, columns, print_table, seconds};
 use super::trace::TraceWriter;
 
+/// What steps the VE (`--clock`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Clock {
+    /// Its own pacer at `--rate`.
+    Own,
+    /// The device's state packets: one step as each arrives, answered at once (own clock
+    /// after 1.5 periods of silence). A single user only.
+    Device,
+}
+
 #[derive(Debug, Clone, Args)]
 pub struct ServeArgs {
     #[command(flatten)]
@@ -26,6 +37,10 @@ pub struct ServeArgs {
     /// Use the newest device sample as it is, without smooth playout between arrivals.
     #[arg(long)]
     pub no_smoothing: bool,
+    /// What steps the VE: own (its pacer at --rate) | device (each state packet of the
+    /// device, answered at once; a single user only).
+    #[arg(long, value_enum, default_value = "own")]
+    pub clock: Clock,
     /// A shared scenario: open one iceoryx2 service per user (`{service}/user{i}`) beside the
     /// UDP socket, so devices may come over either.
     #[arg(long)]
@@ -62,6 +77,16 @@ pub struct ServeReport {
     pub bounded: bool,
     /// How the loop thread ran: `normal`, `SCHED_FIFO 50, memory locked`, …
     pub realtime: String,
+    /// What stepped the VE: `own` (its pacer) or `device` (the device's state packets; the
+    /// loop's missed deadlines are then the ticks its own clock made in their absence).
+    pub clock: Clock,
+    /// With `--clock device`: the steps that answered a state packet of the device (the rest
+    /// of `steps`, the loop's missed deadlines, its own clock made while none came). Equal to
+    /// the device's steps when nothing was lost.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub device_clocked_steps: Option<u64>,
+    /// How the loop waited for datagrams.
+    pub wait: String,
     /// The MCAP recording, with `--record`.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub recording: Option<RecordingReport>,
@@ -105,6 +130,8 @@ fn serve<const N: usize>(
     let world = VirtualEnvironment::<N>::new(&scenario.environment, scenario.dt)?;
     let node = EnvironmentNode::new(world, config)?;
     let mut host = Host::new(node, args.live.link_spec(Role::Environment, scenario, None)?)?;
+    host.set_wait(args.live.wait.wait());
+    let host_wait = host.wait();
     if let Some(path) = &args.live.record {
         host.record(NodeRecorder::create(path, &args.live.session_info("ve", scenario)?)?);
     }
@@ -113,8 +140,8 @@ fn serve<const N: usize>(
 
     let mut rec = TraceWriter::create_if(args.live.trace.as_deref(), trace_header(N))?;
     let mut notices = HandshakeNotices::new("--peer-key");
-    let run = host.run(args.live.pacer()?, duration, Some(stop), |host, tick| {
-        let node = host.node();
+    let on_tick = |host: &Host<_>, tick: &EnvironmentTick<N>| {
+        let node: &EnvironmentNode<N> = host.node();
         if let Some(rec) = rec.as_mut() {
             trace_tick(rec, tick);
         }
@@ -124,7 +151,12 @@ fn serve<const N: usize>(
             return ControlFlow::Break(());
         }
         ControlFlow::Continue(())
-    });
+    };
+    let pacer = args.live.pacer()?;
+    let run = match args.clock {
+        Clock::Own => host.run(pacer, duration, Some(stop), on_tick),
+        Clock::Device => host.run_clocked(pacer.period(), duration, Some(stop), on_tick),
+    };
     let stats = host.node().stats();
     // Say Bye, deliver what the emulator holds and close the recording even after a failure.
     let end = host.elapsed();
@@ -156,6 +188,10 @@ fn serve<const N: usize>(
         all_finite: stats.all_finite,
         bounded: stats.all_finite && stats.peak_x_e <= rule.position_limit,
         realtime,
+        clock: args.clock,
+        device_clocked_steps: (args.clock == Clock::Device)
+            .then(|| summary.ticks - summary.missed_deadlines),
+        wait: host_wait.to_string(),
         recording: finished.recording,
     })
 }

@@ -89,6 +89,14 @@ pub fn run(
     scenario: &Scenario,
     stop: &AtomicBool,
 ) -> Result<(), Box<dyn std::error::Error>> {
+    if args.clock == super::serve::Clock::Device {
+        return Err(format!(
+            "--clock device: `{}` is a shared scene, and a shared VE keeps its own clock (one \
+             device cannot set the pace of the others' world)",
+            scenario.name
+        )
+        .into());
+    }
     let report = match (&scenario.world, scenario.dof) {
         (Some(WorldConfig::Rigid(_)), _) => {
             let world = steadyhand::physics::RigidWorld::from_scenario(scenario)?;

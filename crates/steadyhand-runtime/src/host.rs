@@ -15,6 +15,17 @@
 //! 4. the tick, its loop timing and, every [`LINK_EVERY_TICKS`](crate::recording::LINK_EVERY_TICKS)
 //!    ticks, the link counters are recorded.
 //!
+//! Two loops drive the steps:
+//! - [`Host::run`]: paced by its own clock ([`Pacer`]). Between ticks the host waits on its
+//!   link ([`Host::set_wait`]) and hands each datagram to the node as it arrives, stamped
+//!   with its arrival, so a device measures the round trip to the moment the answer came
+//!   rather than to its next tick.
+//! - [`Host::run_clocked`]: clocked by the peer's state packets (`serve --clock device`):
+//!   each state packet the node accepts is followed at once by one tick that answers it, so
+//!   the VE steps exactly as often as the device and its answer goes out within the device's
+//!   tick; after 1.5 periods without one it ticks on its own clock, so a lost packet does not
+//!   stall the world.
+//!
 //! ```
 //! use std::time::Duration;
 //! use steadyhand_core::{Scenario, VirtualEnvironment};
@@ -57,12 +68,12 @@ pub use steadyhand_transport::endpoint::MAX_DRAIN;
 use steadyhand_transport::{
     Clock, Emulated, EmulatorConfig, EmulatorConfigError, EmulatorStats, EndpointStats, Link,
     LinkError, LinkStats, MAX_FRAME_LEN, MAX_PACKET_LEN, Packet, SecureChannel, SecureConfig,
-    SecureLink, UdpLink, encode,
+    SecureLink, UdpLink, Wait, encode,
 };
 use thiserror::Error;
 
 use crate::device::HapticDevice;
-use crate::pacer::{LoopSummary, Pacer};
+use crate::pacer::{ClockedTiming, LoopSummary, Pacer};
 #[cfg(feature = "record")]
 use crate::recording::{NodeRecorder, RecordingReport};
 use crate::{DeviceNode, DeviceTick, EnvironmentNode, EnvironmentTick, NodeError, RttSummary};
@@ -73,6 +84,10 @@ use crate::{DeviceNode, DeviceTick, EnvironmentNode, EnvironmentTick, NodeError,
 /// they are frames, [`steadyhand_transport::secure_link::MAX_OPEN_PER_RECV`] a receive) costs
 /// a tick a bounded time, and a genuine burst behind it is read on the following ticks.
 pub const MAX_UNDECODABLE_PER_TICK: u64 = 64;
+
+/// How many periods [`Host::run_clocked`] waits for the peer's next state packet before it
+/// ticks on its own clock.
+pub const CLOCK_FALLBACK: f64 = 1.5;
 
 /// How long [`Host::finish`] waits, beyond the longest emulated delay and jitter, for held
 /// frames (the Byes) to go out.
@@ -400,6 +415,7 @@ pub struct Host<Nd: Node> {
     rx: [u8; MAX_FRAME_LEN],
     tx: [u8; MAX_PACKET_LEN],
     sends_dropped: u64,
+    wait: Wait,
     #[cfg(feature = "record")]
     recorder: Option<NodeRecorder>,
 }
@@ -417,9 +433,21 @@ impl<Nd: Node> Host<Nd> {
             rx: [0; MAX_FRAME_LEN],
             tx: [0; MAX_PACKET_LEN],
             sends_dropped: 0,
+            wait: Wait::default(),
             #[cfg(feature = "record")]
             recorder: None,
         })
+    }
+
+    /// How the host waits for datagrams ([`Host::wait_datagram`], between the ticks of
+    /// [`Host::run`], for the peer in [`Host::run_clocked`]); [`Wait::default`] unless set.
+    pub fn set_wait(&mut self, wait: Wait) {
+        self.wait = wait;
+    }
+
+    /// How the host waits for datagrams.
+    pub fn wait(&self) -> Wait {
+        self.wait
     }
 
     /// Records the session to `recorder` from now on.
@@ -517,9 +545,16 @@ impl<Nd: Node> Host<Nd> {
 
     /// One tick at node time `now`: receive, tick, transmit, record (module docs).
     pub fn step(&mut self, now: Duration) -> Result<Nd::Tick, HostError> {
+        self.step_receiving(now, true)
+    }
+
+    /// [`Host::step`], taking what waits on the link first only if `receive`.
+    fn step_receiving(&mut self, now: Duration, receive: bool) -> Result<Nd::Tick, HostError> {
         #[cfg(feature = "record")]
         let started = self.recorder.as_mut().map(|r| r.begin_tick(now));
-        self.receive(now)?;
+        if receive {
+            self.receive(now)?;
+        }
         let tick = self.node.tick(now)?;
         self.transmit()?;
         #[cfg(feature = "record")]
@@ -543,7 +578,17 @@ impl<Nd: Node> Host<Nd> {
     /// received frame, stamped `now`); returns whether one came. For a loop clocked by the
     /// peer's packets rather than a pacer: wait, then [`Host::step`].
     pub fn wait_datagram(&mut self, now: Duration, timeout: Duration) -> Result<bool, HostError> {
-        let n = match self.link.recv_timeout(&mut self.rx, timeout) {
+        self.wait_datagram_as(now, timeout, self.wait)
+    }
+
+    /// [`Host::wait_datagram`], waiting as `wait` says.
+    fn wait_datagram_as(
+        &mut self,
+        now: Duration,
+        timeout: Duration,
+        wait: Wait,
+    ) -> Result<bool, HostError> {
+        let n = match self.link.recv_wait(&mut self.rx, timeout, wait) {
             Ok(Some(n)) => n,
             Ok(None) | Err(LinkError::Disconnected) => return Ok(false),
             Err(LinkError::BufferTooSmall { .. }) => return Ok(false),
@@ -595,27 +640,129 @@ impl<Nd: Node> Host<Nd> {
 
     /// Runs [`Host::step`] paced by `pacer` until `duration` (of this loop) has passed, `stop`
     /// is set, or `on_tick` breaks; `on_tick` sees the host after each tick (its node, its
-    /// link's counters). Node time continues from [`Host::elapsed`] at the start. A failing
-    /// step ends the loop with its error.
+    /// link's counters). Node time continues from [`Host::elapsed`] at the start. Between
+    /// ticks the host waits on its link and hands each datagram to the node as it arrives
+    /// (module docs): with [`Wait::SpinThenBlock`] it polls for at most that long after each
+    /// tick (at most a quarter of the period; the answer to what the tick sent comes then),
+    /// then sleeps on the link until the pacer spins for the next tick. A failing step ends
+    /// the loop with its error.
     pub fn run(
         &mut self,
-        pacer: Pacer,
+        mut pacer: Pacer,
         duration: Option<Duration>,
         stop: Option<&AtomicBool>,
         mut on_tick: impl FnMut(&Self, &Nd::Tick) -> ControlFlow<()>,
     ) -> Result<LoopSummary, HostError> {
         let offset = self.elapsed();
+        let origin = pacer.start();
+        let answer_spin = match self.wait {
+            Wait::SpinThenBlock(spin) => spin.min(pacer.period() / 4),
+            Wait::Spin | Wait::Block => Duration::ZERO,
+        };
         let mut failed = None;
-        let summary = crate::pacer::run_with(pacer, duration, stop, |scheduled| {
+        let mut ticked = Instant::now();
+        loop {
+            let scheduled = pacer.wait_with(|left| {
+                if failed.is_some() {
+                    return std::thread::sleep(left);
+                }
+                // Node time of whatever arrives now: the pacer's clock, as the ticks'.
+                let now = offset + origin.elapsed();
+                let spin_left = answer_spin.saturating_sub(ticked.elapsed());
+                let (wait, timeout) = match self.wait {
+                    Wait::SpinThenBlock(_) if !spin_left.is_zero() => {
+                        (Wait::Spin, spin_left.min(left))
+                    }
+                    Wait::SpinThenBlock(_) => (Wait::Block, left),
+                    wait => (wait, left),
+                };
+                if let Err(e) = self.wait_datagram_as(now, timeout, wait) {
+                    failed = Some(e);
+                }
+            });
+            if failed.is_some()
+                || duration.is_some_and(|d| scheduled >= d)
+                || stop.is_some_and(|s| s.load(Ordering::Relaxed))
+            {
+                break;
+            }
             match self.step(offset + scheduled) {
-                Ok(tick) => on_tick(self, &tick),
+                Ok(tick) => {
+                    ticked = Instant::now();
+                    if on_tick(self, &tick).is_break() {
+                        break;
+                    }
+                }
                 Err(e) => {
                     failed = Some(e);
-                    ControlFlow::Break(())
+                    break;
                 }
             }
-        });
-        failed.map_or(Ok(summary), Err)
+        }
+        failed.map_or(Ok(pacer.summary()), Err)
+    }
+
+    /// Runs the node clocked by its peer's state packets (module docs) until `duration` has
+    /// passed, `stop` is set, or `on_tick` breaks: the host waits for datagrams one at a time
+    /// ([`Host::set_wait`]; with [`Wait::SpinThenBlock`] of `s` it sleeps until `s` before
+    /// the next state packet is due and polls from then on) and ticks at once after each that
+    /// the node accepts, without looking for more (each is answered by its own tick), or after
+    /// [`CLOCK_FALLBACK`] periods without one, and every `period` after that until the peer
+    /// speaks again. The summary's period errors are the spacing of the ticks against
+    /// `period`, its missed deadlines the ticks the host's own clock made.
+    pub fn run_clocked(
+        &mut self,
+        period: Duration,
+        duration: Option<Duration>,
+        stop: Option<&AtomicBool>,
+        mut on_tick: impl FnMut(&Self, &Nd::Tick) -> ControlFlow<()>,
+    ) -> Result<LoopSummary, HostError> {
+        if period.is_zero() {
+            return Err(HostError::Node(NodeError::Config("a clocked loop needs a period".into())));
+        }
+        let start = Instant::now();
+        let mut timing = ClockedTiming::new(period);
+        let mut last = start;
+        let mut clocked = true;
+        loop {
+            if duration.is_some_and(|d| start.elapsed() >= d)
+                || stop.is_some_and(|s| s.load(Ordering::Relaxed))
+            {
+                break;
+            }
+            let expected = last + period;
+            let deadline = if clocked { last + period.mul_f64(CLOCK_FALLBACK) } else { expected };
+            clocked = false;
+            loop {
+                let now = Instant::now();
+                if now >= deadline {
+                    break;
+                }
+                let wait = match self.wait {
+                    Wait::SpinThenBlock(spin) if now + spin < expected => {
+                        (Wait::Block, expected - spin - now)
+                    }
+                    Wait::SpinThenBlock(_) => (Wait::Spin, deadline - now),
+                    wait => (wait, deadline - now),
+                };
+                let accepted = self.node.endpoint_stats().state.accepted;
+                let node_now = self.elapsed();
+                if self.wait_datagram_as(node_now, wait.1, wait.0)?
+                    && self.node.endpoint_stats().state.accepted > accepted
+                {
+                    clocked = true;
+                    break;
+                }
+            }
+            let now = Instant::now();
+            timing.tick(now, clocked);
+            last = now;
+            let tick = self.step_receiving(self.elapsed(), false)?;
+            if on_tick(self, &tick).is_break() {
+                break;
+            }
+        }
+        Ok(timing.summary())
     }
 
     /// Ends the session at `now`: the node says Bye, the emulator's held frames (the Byes

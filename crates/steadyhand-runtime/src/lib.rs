@@ -47,7 +47,10 @@ pub use environment_node::{
     EnvironmentHalfFactory, EnvironmentNode, EnvironmentNodeConfig, EnvironmentNodeStats,
     EnvironmentTick,
 };
-pub use host::{Host, HostError, HostReport, LinkSpec, MAX_UNDECODABLE_PER_TICK, Node, Transport};
+pub use host::{
+    CLOCK_FALLBACK, Host, HostError, HostReport, LinkSpec, MAX_UNDECODABLE_PER_TICK, Node,
+    Transport,
+};
 pub use identify::{IdentifyError, NoisySensor, identify_device, identify_simulated};
 pub use pacer::{LoopSummary, Overrun, Pacer};
 pub use realtime::{Realtime, RealtimeError, RealtimeMode};

@@ -143,6 +143,13 @@ impl Pacer {
 
     /// Waits for the next tick and returns its scheduled time since the start.
     pub fn wait(&mut self) -> Duration {
+        self.wait_with(std::thread::sleep)
+    }
+
+    /// [`Pacer::wait`], handing the time before the spin window to `idle` instead of sleeping
+    /// it: `idle(d)` must return within about `d` (a host waits on its link for datagrams
+    /// there), and is called again with what is left if it returns early.
+    pub fn wait_with(&mut self, mut idle: impl FnMut(Duration)) -> Duration {
         loop {
             let now = Instant::now();
             if now >= self.next {
@@ -150,7 +157,7 @@ impl Pacer {
             }
             let left = self.next - now;
             if left > self.spin_window {
-                std::thread::sleep(left - self.spin_window);
+                idle(left - self.spin_window);
             } else {
                 std::hint::spin_loop();
             }
@@ -184,23 +191,69 @@ impl Pacer {
 
     /// The statistics so far.
     pub fn summary(&self) -> LoopSummary {
-        let us = |q: f64| {
-            if self.errors.is_empty() { 0.0 } else { self.errors.value_at_quantile(q) as f64 / 1e3 }
-        };
-        LoopSummary {
-            ticks: self.ticks,
-            rate_hz: 1.0 / self.period.as_secs_f64(),
-            missed_deadlines: self.missed,
-            skipped_ticks: self.skipped,
-            period_error_p50_us: us(0.5),
-            period_error_p99_us: us(0.99),
-            period_error_p999_us: us(0.999),
-            period_error_max_us: if self.errors.is_empty() {
-                0.0
-            } else {
-                self.errors.max() as f64 / 1e3
-            },
+        summary_of(self.ticks, self.period, self.missed, self.skipped, &self.errors)
+    }
+}
+
+/// The timing of a loop clocked by its peer ([`crate::Host::run_clocked`]) as a
+/// [`LoopSummary`]: the spacing of its ticks against the nominal period, and the ticks its own
+/// clock made (as missed deadlines).
+#[derive(Debug)]
+pub(crate) struct ClockedTiming {
+    period: Duration,
+    last: Option<Instant>,
+    ticks: u64,
+    own_clock: u64,
+    errors: Histogram<u64>,
+}
+
+impl ClockedTiming {
+    pub(crate) fn new(period: Duration) -> Self {
+        Self {
+            period,
+            last: None,
+            ticks: 0,
+            own_clock: 0,
+            errors: Histogram::new_with_bounds(1, 60_000_000_000, 3).expect("static bounds"),
         }
+    }
+
+    /// A tick at `now`, clocked by the peer or (not `clocked`) by the loop's own clock.
+    pub(crate) fn tick(&mut self, now: Instant, clocked: bool) {
+        if let Some(prev) = self.last {
+            let err = (now - prev).abs_diff(self.period).as_nanos() as u64;
+            self.errors.saturating_record(err.max(1));
+        }
+        self.last = Some(now);
+        self.ticks += 1;
+        self.own_clock += u64::from(!clocked);
+    }
+
+    pub(crate) fn summary(&self) -> LoopSummary {
+        summary_of(self.ticks, self.period, self.own_clock, 0, &self.errors)
+    }
+}
+
+/// A [`LoopSummary`] of `ticks` at `period` with these period errors (ns).
+fn summary_of(
+    ticks: u64,
+    period: Duration,
+    missed: u64,
+    skipped: u64,
+    errors: &Histogram<u64>,
+) -> LoopSummary {
+    let us = |q: f64| {
+        if errors.is_empty() { 0.0 } else { errors.value_at_quantile(q) as f64 / 1e3 }
+    };
+    LoopSummary {
+        ticks,
+        rate_hz: 1.0 / period.as_secs_f64(),
+        missed_deadlines: missed,
+        skipped_ticks: skipped,
+        period_error_p50_us: us(0.5),
+        period_error_p99_us: us(0.99),
+        period_error_p999_us: us(0.999),
+        period_error_max_us: if errors.is_empty() { 0.0 } else { errors.max() as f64 / 1e3 },
     }
 }
 

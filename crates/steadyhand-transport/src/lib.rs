@@ -51,6 +51,8 @@ pub mod in_process;
 pub mod keys;
 pub mod link;
 pub mod packet;
+#[cfg(unix)]
+mod readable;
 pub mod receiver;
 pub mod replay;
 pub mod samples;
@@ -66,7 +68,7 @@ pub use clock::{Clock, ManualClock, MonotonicClock};
 pub use emulator::{Emulated, EmulatorConfig, EmulatorConfigError, EmulatorStats, Jitter, Loss};
 pub use endpoint::{DecodeErrorCounts, Endpoint, EndpointError, EndpointStats, Inbound, Inbox};
 pub use in_process::InProcessLink;
-pub use link::{Link, LinkError, LinkStats, MAX_FRAME_LEN};
+pub use link::{DEFAULT_SPIN, Link, LinkError, LinkStats, MAX_FRAME_LEN, Wait, spin_until};
 pub use packet::{
     ANY_USER, Body, DecodeError, DeviceState, EncodeError, EnvironmentForce, MAX_DOF,
     MAX_PACKET_LEN, Packet, PacketKind, Refusal, decode, decode_expecting_dof, encode,
@@ -81,6 +83,6 @@ pub use secure::{
 pub use secure_link::SecureLink;
 pub use secure_server::{SealingLink, SecureServer, SharedChannel};
 #[cfg(feature = "shm")]
-pub use shm::{ShmConfig, ShmLink, ShmLinkThreadsafe, ShmRole, WireFrame};
+pub use shm::{ShmConfig, ShmLink, ShmLinkThreadsafe, ShmRole};
 pub use udp::{MAX_SKIPPED_PER_RECV, UdpLink};
 pub use udp_server::{UdpPeerLink, UdpServer};

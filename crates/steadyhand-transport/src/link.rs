@@ -153,12 +153,37 @@ pub trait Link {
     /// is waiting. Never blocks.
     fn try_recv(&mut self, buf: &mut [u8]) -> Result<Option<usize>, LinkError>;
 
-    /// Like [`Link::try_recv`] but waits up to `timeout` for a frame to arrive.
+    /// Like [`Link::try_recv`] but waits up to `timeout` for a frame to arrive, sleeping in
+    /// the kernel ([`Wait::Block`]).
     fn recv_timeout(
         &mut self,
         buf: &mut [u8],
         timeout: Duration,
     ) -> Result<Option<usize>, LinkError>;
+
+    /// Like [`Link::recv_timeout`], waiting as `wait` says: polling [`Link::try_recv`]
+    /// ([`Wait::Spin`]), sleeping ([`Wait::Block`], [`Link::recv_timeout`]), or first the one
+    /// and then the other.
+    fn recv_wait(
+        &mut self,
+        buf: &mut [u8],
+        timeout: Duration,
+        wait: Wait,
+    ) -> Result<Option<usize>, LinkError> {
+        match wait {
+            Wait::Spin => spin_until(timeout, || self.try_recv(buf)),
+            Wait::Block => self.recv_timeout(buf, timeout),
+            Wait::SpinThenBlock(spin) => {
+                if let Some(n) = spin_until(spin.min(timeout), || self.try_recv(buf))? {
+                    return Ok(Some(n));
+                }
+                match timeout.checked_sub(spin) {
+                    Some(left) if !left.is_zero() => self.recv_timeout(buf, left),
+                    _ => Ok(None),
+                }
+            }
+        }
+    }
 
     /// The link's counters.
     fn stats(&self) -> LinkStats;
@@ -181,16 +206,67 @@ impl<L: Link + ?Sized> Link for Box<L> {
         (**self).recv_timeout(buf, timeout)
     }
 
+    fn recv_wait(
+        &mut self,
+        buf: &mut [u8],
+        timeout: Duration,
+        wait: Wait,
+    ) -> Result<Option<usize>, LinkError> {
+        (**self).recv_wait(buf, timeout, wait)
+    }
+
     fn stats(&self) -> LinkStats {
         (**self).stats()
     }
 }
 
-/// Waits for `poll` to yield a frame, spinning (with `yield_now`) for the first
-/// [`SPIN_FOR`] and then sleeping in [`SLEEP_SLICE`] steps, until `timeout` has passed.
-/// Used by links that have no blocking wait of their own.
-#[cfg(feature = "shm")]
-pub(crate) fn poll_until<T>(
+/// How a receiver waits for a frame ([`Link::recv_wait`]).
+///
+/// The choice is a trade of CPU for latency, and benchmarks must make both sides of a
+/// comparison wait the same way (docs/BENCHMARKS.md): on this kind of VM a kernel wake-up
+/// costs 5–70 µs, a poll of a link 0.1–1 µs.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Wait {
+    /// Poll the link until the frame comes or the time is up: the fastest wake-up, a core
+    /// busy for the whole wait.
+    Spin,
+    /// Sleep in the kernel until the frame comes ([`Link::recv_timeout`]: `ppoll` for UDP,
+    /// the iceoryx2 event service, a condition variable in process): no CPU while waiting,
+    /// a kernel wake-up on arrival.
+    Block,
+    /// Poll for at most this long, then sleep: an answer that comes soon (the reply to what
+    /// was just sent) is caught spinning, a long wait costs no CPU.
+    SpinThenBlock(Duration),
+}
+
+impl Default for Wait {
+    /// [`Wait::SpinThenBlock`] of [`DEFAULT_SPIN`].
+    fn default() -> Self {
+        Wait::SpinThenBlock(DEFAULT_SPIN)
+    }
+}
+
+impl std::fmt::Display for Wait {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Wait::Spin => f.write_str("spin"),
+            Wait::Block => f.write_str("block"),
+            Wait::SpinThenBlock(d) => write!(f, "spin {} µs, then block", d.as_micros()),
+        }
+    }
+}
+
+/// How long [`Wait::default`] polls before it sleeps: a reply over shared memory or loopback
+/// comes within this (docs/BENCHMARKS.md, round trip), and at 1 kHz it is a tenth of the
+/// period.
+pub const DEFAULT_SPIN: Duration = Duration::from_micros(100);
+
+/// Polls `poll` until it yields a frame or `timeout` has passed, yielding the CPU between
+/// polls. The yield matters on a machine with few cores: a thread woken on the CPU this one
+/// spins on (the kernel often places the peer there, woken by our own send) would otherwise
+/// wait for the scheduler to preempt the spinner — measured here: half-period stalls of both
+/// loops of a session on two vCPUs, gone with the yield.
+pub fn spin_until<T>(
     timeout: Duration,
     mut poll: impl FnMut() -> Result<Option<T>, LinkError>,
 ) -> Result<Option<T>, LinkError> {
@@ -199,20 +275,9 @@ pub(crate) fn poll_until<T>(
         if let Some(v) = poll()? {
             return Ok(Some(v));
         }
-        let elapsed = start.elapsed();
-        if elapsed >= timeout {
+        if start.elapsed() >= timeout {
             return Ok(None);
         }
-        if elapsed < SPIN_FOR {
-            std::thread::yield_now();
-        } else {
-            std::thread::sleep(SLEEP_SLICE.min(timeout - elapsed));
-        }
+        std::thread::yield_now();
     }
 }
-
-/// How long links without a blocking wait (iceoryx2) busy-poll, yielding the CPU, in
-/// `recv_timeout` before they start sleeping.
-pub const SPIN_FOR: Duration = Duration::from_micros(200);
-/// How long such links sleep between polls after the spin phase.
-pub const SLEEP_SLICE: Duration = Duration::from_micros(50);

@@ -1,17 +1,25 @@
 //! [`ShmLink`]: frames over iceoryx2 publish-subscribe in shared memory, for a device and a
 //! VE on the same host.
 //!
-//! Two services per session, one per direction: `<prefix>/to_ve` (the device publishes, the
-//! environment subscribes) and `<prefix>/to_device` (the reverse). The payload is the
-//! fixed-size [`WireFrame`] (`#[repr(C)]`, [`ZeroCopySend`], type name
-//! `steadyhand::WireFrame`, so separately built binaries agree on it), written straight into
-//! a loaned shared-memory sample (`loan_uninit` → `write_payload` → `send`).
+//! Two publish-subscribe services per session, one per direction: `<prefix>/to_ve` (the
+//! device publishes, the environment subscribes) and `<prefix>/to_device` (the reverse). The
+//! payload is a byte slice of the frame's own length (`publish_subscribe::<[u8]>`, at most
+//! [`MAX_FRAME_LEN`] per publisher): a send loans exactly the frame's bytes and writes them
+//! in place (`loan_slice_uninit` → `write_from_slice` → `send`), a receive copies exactly
+//! those out.
 //!
 //! Service settings (the same on every side, so whichever process comes first creates the
 //! service and the other opens it): subscriber buffer [`ShmConfig::buffer_size`] (64 by
 //! default, against iceoryx2's default of 2), history 0, [`ShmConfig::max_publishers`] and
 //! [`ShmConfig::max_subscribers`] (4 each), and safe overflow on: a subscriber that falls more
 //! than the buffer behind loses the *oldest* frames, which is what newest-wins receivers want.
+//!
+//! Waking: beside each direction an event service `<prefix>/<direction>/wake`. A send notifies
+//! it after publishing; a receiver that waits in the kernel ([`Link::recv_timeout`],
+//! [`crate::Wait::Block`]) listens on it, and makes its listener on the first such wait, so a
+//! receiver that only polls ([`crate::Wait::Spin`]) leaves its peer's notification with
+//! nobody to wake, which costs the sender next to nothing. A wake-up goes through a Unix
+//! datagram socket: tens of µs here, against about 1 µs for a poll (docs/BENCHMARKS.md).
 //!
 //! Restarts: a process killed with SIGKILL leaves its node and ports behind. Creating a
 //! [`ShmLink`] first removes dead nodes (`try_cleanup_dead_nodes`) and then opens or creates
@@ -24,37 +32,25 @@
 //! so frames from a peer that already dropped its link before that receive are lost (a Bye
 //! sent just before exiting, say). Receivers must not rely on any single frame.
 //!
-//! Waiting: iceoryx2 subscribers have no blocking receive, so [`Link::recv_timeout`] busy-polls,
-//! yielding the CPU for the first [`crate::link::SPIN_FOR`] and then sleeping
-//! [`crate::link::SLEEP_SLICE`] between polls. (An event-service wake-up costs tens of µs per
-//! frame here, against about 1 µs for polling; it is not offered yet.)
-//!
 //! `ShmLink` is generic over the iceoryx2 service flavour: the default [`ipc::Service`] gives
 //! `!Send` ports; [`ShmLinkThreadsafe`] uses `ipc_threadsafe::Service` so the link can move
 //! between threads.
 
 use std::time::{Duration, Instant};
 
+use iceoryx2::port::listener::Listener;
+use iceoryx2::port::notifier::Notifier;
 use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::*;
+use iceoryx2::service::builder::event::{EventCreateError, EventOpenError, EventOpenOrCreateError};
 use iceoryx2::service::builder::publish_subscribe::{
     PublishSubscribeCreateError, PublishSubscribeOpenError, PublishSubscribeOpenOrCreateError,
 };
+use iceoryx2::service::port_factory::event::PortFactory as EventFactory;
 use iceoryx2::service::port_factory::publish_subscribe::PortFactory;
 
-use crate::link::{Link, LinkError, LinkStats, MAX_FRAME_LEN, poll_until};
-
-/// The iceoryx2 payload: one frame of up to [`MAX_FRAME_LEN`] bytes.
-#[derive(Debug, Clone, Copy, ZeroCopySend)]
-#[repr(C)]
-#[type_name("steadyhand::WireFrame")]
-pub struct WireFrame {
-    /// Number of valid bytes at the start of `bytes`.
-    pub len: u32,
-    /// The frame, zero-padded.
-    pub bytes: [u8; MAX_FRAME_LEN],
-}
+use crate::link::{Link, LinkError, LinkStats, MAX_FRAME_LEN};
 
 /// Which side of the loop this process is.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -107,10 +103,15 @@ pub const OPEN_RETRY_FOR: Duration = Duration::from_secs(2);
 /// One end of a shared-memory link.
 pub struct ShmLink<S: Service = ipc::Service> {
     // Field order is drop order: ports before their services, services before the node.
-    publisher: Publisher<S, WireFrame, ()>,
-    subscriber: Subscriber<S, WireFrame, ()>,
-    _pub_service: PortFactory<S, WireFrame, ()>,
-    _sub_service: PortFactory<S, WireFrame, ()>,
+    publisher: Publisher<S, [u8], ()>,
+    subscriber: Subscriber<S, [u8], ()>,
+    notifier: Notifier<S>,
+    /// Made on the first blocking wait (module docs).
+    listener: Option<Listener<S>>,
+    _pub_service: PortFactory<S, [u8], ()>,
+    _sub_service: PortFactory<S, [u8], ()>,
+    _notify_service: EventFactory<S>,
+    listen_service: EventFactory<S>,
     node: Node<S>,
     role: ShmRole,
     stats: LinkStats,
@@ -158,6 +159,31 @@ fn is_transient(e: &PublishSubscribeOpenOrCreateError) -> bool {
     }
 }
 
+/// Whether an event service open-or-create failure may go away on a retry.
+fn is_transient_event(e: &EventOpenOrCreateError) -> bool {
+    use EventCreateError as C;
+    use EventOpenError as O;
+    match e {
+        EventOpenOrCreateError::SystemInFlux => true,
+        EventOpenOrCreateError::EventOpenError(o) => matches!(
+            o,
+            O::DoesNotExist
+                | O::InternalFailure
+                | O::ServiceInCorruptedState
+                | O::HangsInCreation
+                | O::IsMarkedForDestruction
+                | O::ExceedsMaxNumberOfNodes
+        ),
+        EventOpenOrCreateError::EventCreateError(c) => matches!(
+            c,
+            C::ServiceInCorruptedState
+                | C::AlreadyExists
+                | C::InternalFailure
+                | C::IsBeingCreatedByAnotherInstance
+        ),
+    }
+}
+
 impl ShmLink<ipc::Service> {
     /// Opens the link for `role` with [`ShmConfig::new`]`(prefix)`.
     pub fn open(role: ShmRole, prefix: &str) -> Result<Self, LinkError> {
@@ -185,18 +211,31 @@ impl<S: Service> ShmLink<S> {
         let (pub_suffix, sub_suffix) = role.directions();
         let pub_service = open_service(&node, config, pub_suffix)?;
         let sub_service = open_service(&node, config, sub_suffix)?;
-        let publisher =
-            pub_service.publisher_builder().create().map_err(|e| shm_err("create publisher", e))?;
+        let notify_service = open_event(&node, config, pub_suffix)?;
+        let listen_service = open_event(&node, config, sub_suffix)?;
+        let publisher = pub_service
+            .publisher_builder()
+            .initial_max_slice_len(MAX_FRAME_LEN)
+            .create()
+            .map_err(|e| shm_err("create publisher", e))?;
         let subscriber = sub_service
             .subscriber_builder()
             .buffer_size(config.buffer_size)
             .create()
             .map_err(|e| shm_err("create subscriber", e))?;
+        let notifier = notify_service
+            .notifier_builder()
+            .create()
+            .map_err(|e| shm_err("create notifier", e))?;
         Ok(ShmLink {
             publisher,
             subscriber,
+            notifier,
+            listener: None,
             _pub_service: pub_service,
             _sub_service: sub_service,
+            _notify_service: notify_service,
+            listen_service,
             node,
             role,
             stats: LinkStats::default(),
@@ -218,14 +257,14 @@ fn open_service<S: Service>(
     node: &Node<S>,
     config: &ShmConfig,
     suffix: &str,
-) -> Result<PortFactory<S, WireFrame, ()>, LinkError> {
+) -> Result<PortFactory<S, [u8], ()>, LinkError> {
     let full = format!("{}/{suffix}", config.prefix);
     let name = ServiceName::new(&full).map_err(|e| shm_err(&format!("service name {full}"), e))?;
     let start = Instant::now();
     loop {
         let result = node
             .service_builder(&name)
-            .publish_subscribe::<WireFrame>()
+            .publish_subscribe::<[u8]>()
             .subscriber_max_buffer_size(config.buffer_size)
             .history_size(0)
             .max_publishers(config.max_publishers)
@@ -243,21 +282,53 @@ fn open_service<S: Service>(
     }
 }
 
-impl<S: Service> Link for ShmLink<S> {
+/// Opens (or creates) the wake-up event service beside direction `suffix`.
+fn open_event<S: Service>(
+    node: &Node<S>,
+    config: &ShmConfig,
+    suffix: &str,
+) -> Result<EventFactory<S>, LinkError> {
+    let full = format!("{}/{suffix}/wake", config.prefix);
+    let name = ServiceName::new(&full).map_err(|e| shm_err(&format!("service name {full}"), e))?;
+    let start = Instant::now();
+    loop {
+        let result = node
+            .service_builder(&name)
+            .event()
+            .max_notifiers(config.max_publishers)
+            .max_listeners(config.max_subscribers)
+            .open_or_create();
+        match result {
+            Ok(service) => return Ok(service),
+            Err(e) if is_transient_event(&e) && start.elapsed() < OPEN_RETRY_FOR => {
+                node.try_cleanup_dead_nodes();
+                std::thread::sleep(Duration::from_millis(10));
+            }
+            Err(e) => return Err(shm_err(&format!("open event service {full}"), e)),
+        }
+    }
+}
+
+impl<S: Service> Link for ShmLink<S>
+where
+    Listener<S>: FileDescriptorBased,
+{
     fn send(&mut self, frame: &[u8]) -> Result<(), LinkError> {
         if frame.len() > MAX_FRAME_LEN {
             self.stats.send_errors += 1;
             return Err(LinkError::FrameTooLarge { len: frame.len(), max: MAX_FRAME_LEN });
         }
-        let mut wire = WireFrame { len: frame.len() as u32, bytes: [0; MAX_FRAME_LEN] };
-        wire.bytes[..frame.len()].copy_from_slice(frame);
         let sent =
-            self.publisher.loan_uninit().map_err(|e| shm_err("loan", e)).and_then(|sample| {
-                sample.write_payload(wire).send().map_err(|e| shm_err("send", e))
-            });
+            self.publisher.loan_slice_uninit(frame.len()).map_err(|e| shm_err("loan", e)).and_then(
+                |sample| sample.write_from_slice(frame).send().map_err(|e| shm_err("send", e)),
+            );
         match sent {
             Ok(_) => {
                 self.stats.sent += 1;
+                // Wakes a peer that waits in the kernel; one that polls has no listener. The
+                // frame is out either way: a failed wake-up only makes a sleeping peer see
+                // it at the end of its wait.
+                let _ = self.notifier.notify();
                 Ok(())
             }
             Err(e) => {
@@ -277,9 +348,10 @@ impl<S: Service> Link for ShmLink<S> {
                     return Err(shm_err("receive", e));
                 }
             };
-            let wire = sample.payload();
-            let len = wire.len as usize;
+            let frame = sample.payload();
+            let len = frame.len();
             if len > MAX_FRAME_LEN {
+                // (A publisher of another build with a larger slice.)
                 self.stats.oversize_dropped += 1;
                 continue;
             }
@@ -287,18 +359,51 @@ impl<S: Service> Link for ShmLink<S> {
                 self.stats.oversize_dropped += 1;
                 return Err(LinkError::BufferTooSmall { needed: len, got: buf.len() });
             }
-            buf[..len].copy_from_slice(&wire.bytes[..len]);
+            buf[..len].copy_from_slice(frame);
             self.stats.received += 1;
             return Ok(Some(len));
         }
     }
 
+    /// Sleeps on the wake-up event between receives (module docs); the listener is made on
+    /// the first call.
     fn recv_timeout(
         &mut self,
         buf: &mut [u8],
         timeout: Duration,
     ) -> Result<Option<usize>, LinkError> {
-        poll_until(timeout, || self.try_recv(buf))
+        // A timeout beyond what an Instant can hold (Duration::MAX) waits a year instead.
+        let deadline = Instant::now()
+            .checked_add(timeout)
+            .unwrap_or_else(|| Instant::now() + Duration::from_secs(365 * 86_400));
+        loop {
+            if let Some(n) = self.try_recv(buf)? {
+                return Ok(Some(n));
+            }
+            let Some(listener) = &self.listener else {
+                // From now on every send of the peer wakes us; look again for a frame sent
+                // before the listener existed.
+                let listener = self
+                    .listen_service
+                    .listener_builder()
+                    .create()
+                    .map_err(|e| shm_err("create listener", e))?;
+                self.listener = Some(listener);
+                continue;
+            };
+            let now = Instant::now();
+            if now >= deadline {
+                return Ok(None);
+            }
+            // Sleep on the listener's socket ourselves: iceoryx2's timed wait sleeps whole
+            // scheduler ticks (module `readable`). Then take every notification pending (a
+            // frame already read leaves at most one early wake-up).
+            // SAFETY: the descriptor belongs to the listener, which outlives this call.
+            let fd = unsafe { listener.file_descriptor().native_handle() };
+            if crate::readable::wait_readable(fd, deadline - now)? {
+                listener.try_wait(|_| {}).map_err(|e| shm_err("wait", e))?;
+            }
+        }
     }
 
     fn stats(&self) -> LinkStats {

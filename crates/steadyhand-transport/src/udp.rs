@@ -15,7 +15,8 @@
 //! [`LinkStats::oversize_dropped`]. [`Link::recv_timeout`] waits for the socket to become
 //! readable in one `ppoll(2)` with the remaining time, the socket staying non-blocking: two
 //! system calls per wait (the wait and the read), where switching the socket to a blocking
-//! read with a timeout and back took four (`wait_readable`; other systems keep that switch).
+//! read with a timeout and back took four, and a read first to see whether something is
+//! there already one more (other systems keep the switch).
 //!
 //! The peer address is checked when the link is made ([`LinkError::InvalidPeer`]): port 0,
 //! an unspecified, broadcast or multicast address, an address of the other family than the
@@ -150,21 +151,11 @@ impl UdpLink {
     #[cfg(target_os = "linux")]
     fn wait_and_read(&mut self, wait: Duration) -> Result<Option<(usize, SocketAddr)>, LinkError> {
         use std::os::fd::AsRawFd;
-        let mut fd = libc::pollfd { fd: self.socket.as_raw_fd(), events: libc::POLLIN, revents: 0 };
-        // A wait beyond time_t (Duration::MAX upstream is capped at a year) cannot occur.
-        let ts = libc::timespec {
-            tv_sec: libc::time_t::try_from(wait.as_secs()).unwrap_or(libc::time_t::MAX),
-            tv_nsec: wait.subsec_nanos() as libc::c_long,
-        };
-        // SAFETY: `fd` is one valid pollfd for a socket this link owns, `ts` a valid timespec,
-        // and a null signal mask leaves the thread's mask as it is.
-        let ready = unsafe { libc::ppoll(&mut fd, 1, &ts, std::ptr::null()) };
-        if ready < 0 {
-            let e = std::io::Error::last_os_error();
-            // A signal ends the wait early; the caller's loop waits again.
-            return if e.kind() == ErrorKind::Interrupted { Ok(None) } else { Err(e.into()) };
+        if crate::readable::wait_readable(self.socket.as_raw_fd(), wait)? {
+            self.read_one()
+        } else {
+            Ok(None)
         }
-        if ready == 0 { Ok(None) } else { self.read_one() }
     }
 
     /// Waits at most `wait` for a datagram and reads it: a blocking read with a timeout, the
@@ -245,7 +236,12 @@ impl Link for UdpLink {
             .checked_add(timeout)
             .unwrap_or_else(|| Instant::now() + Duration::from_secs(365 * 86_400));
         loop {
-            if let Some(len) = self.try_recv(buf)? {
+            // Straight to the wait where it reports what is there already (Linux: `ppoll`
+            // returns at once for a readable socket): a reply is rarely there yet when its
+            // wait begins, and a read that finds nothing is a system call spent.
+            if !cfg!(target_os = "linux")
+                && let Some(len) = self.try_recv(buf)?
+            {
                 return Ok(Some(len));
             }
             let now = Instant::now();

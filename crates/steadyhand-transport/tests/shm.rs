@@ -226,3 +226,52 @@ fn restart_after_a_lone_creator_was_killed() {
     device.send(b"quit").unwrap();
     assert!(second.wait_exit().success());
 }
+
+#[test]
+fn every_way_of_waiting_gets_every_frame_of_a_peer_process() {
+    use steadyhand_transport::Wait;
+    let prefix = unique_prefix("waits");
+    let _peer = Peer::spawn(&prefix);
+    let mut link = ShmLink::open(ShmRole::Device, &prefix).unwrap();
+    let hello = state(1);
+    assert_eq!(echo_once(&mut link, &hello), hello);
+    let mut buf = [0u8; MAX_FRAME_LEN];
+    while link.recv_timeout(&mut buf, Duration::from_millis(20)).unwrap().is_some() {}
+    let waits = [Wait::Spin, Wait::Block, Wait::SpinThenBlock(Duration::from_micros(50))];
+    for (i, wait) in waits.into_iter().enumerate() {
+        for k in 0..100 {
+            let seq = 1000 * (i as u64 + 1) + k;
+            link.send(&state(seq)).unwrap();
+            let n = link.recv_wait(&mut buf, WAIT, wait).unwrap().expect("echo");
+            assert_eq!(decode(&buf[..n]).unwrap().sequence, seq, "{wait}");
+        }
+        assert_eq!(link.recv_wait(&mut buf, Duration::from_millis(5), wait).unwrap(), None);
+    }
+}
+
+#[test]
+fn a_receiver_asleep_on_the_wake_up_event_gets_the_frame_sent_during_its_wait() {
+    let prefix = unique_prefix("wake");
+    let config = ShmConfig::new(&prefix);
+    let mut device = ShmLinkThreadsafe::with_config(ShmRole::Device, &config).unwrap();
+    let mut env = ShmLinkThreadsafe::with_config(ShmRole::Environment, &config).unwrap();
+    let mut buf = [0u8; MAX_FRAME_LEN];
+    // The first wait makes the listener; from then on each send wakes it.
+    assert_eq!(env.recv_timeout(&mut buf, Duration::from_millis(1)).unwrap(), None);
+    let sender = std::thread::spawn(move || {
+        for seq in 0..20 {
+            std::thread::sleep(Duration::from_millis(10));
+            device.send(&state(seq)).unwrap();
+        }
+        device
+    });
+    let started = Instant::now();
+    for seq in 0..20 {
+        // Bounded far above any real wake-up: a wait that slept through the notification
+        // would take the whole 5 s.
+        let n = env.recv_timeout(&mut buf, WAIT).unwrap().expect("woken by the frame");
+        assert_eq!(decode(&buf[..n]).unwrap().sequence, seq);
+    }
+    assert!(started.elapsed() < WAIT, "every frame came within its own wait");
+    drop(sender.join().unwrap());
+}

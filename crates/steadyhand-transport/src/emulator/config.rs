@@ -147,6 +147,15 @@ pub const LIVE_CAPACITY: usize = 1 << 16;
 pub const MAX_LIVE_JITTER: f64 = 10.0;
 
 impl EmulatorConfig {
+    /// Whether it changes nothing: no delay (τ = 0 throughout), jitter, loss or duplication.
+    /// [`super::Emulated`] then hands every frame straight to the wrapped link.
+    pub fn is_transparent(&self) -> bool {
+        self.delay.max_delay() == 0.0
+            && matches!(self.jitter, Jitter::None)
+            && matches!(self.loss, Loss::None)
+            && self.duplicate == 0.0
+    }
+
     /// The emulator of a live node's outgoing link as `serve`, `device` and the Python nodes
     /// set it up from their options: the delay profile, an extra delay uniform in
     /// `[0, jitter]` seconds (0: none; at most [`MAX_LIVE_JITTER`]), each frame lost with

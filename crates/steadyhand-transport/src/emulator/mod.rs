@@ -10,6 +10,11 @@
 //! frames and a constant or causal delay never does. Receiving passes straight through to the
 //! wrapped link.
 //!
+//! A [transparent](EmulatorConfig::is_transparent) configuration (no delay, jitter, loss or
+//! duplication: what a node runs without `--delay`) takes a fast path: every frame goes
+//! straight to the wrapped link, with no copy, no heap and no clock read, and a transient
+//! refusal of the wrapped link is counted as for a held frame.
+//!
 //! To impair both directions, wrap the sending end of each direction (each end of a pair sends
 //! one direction). Held frames live in a fixed number of slots ([`EmulatorConfig::capacity`])
 //! ordered by a binary heap allocated once; a frame that finds every slot taken is dropped and
@@ -34,7 +39,7 @@ pub use config::{
 };
 
 use crate::clock::{Clock, MonotonicClock};
-use crate::link::{Link, LinkError, LinkStats, MAX_FRAME_LEN};
+use crate::link::{Link, LinkError, LinkStats, MAX_FRAME_LEN, Wait, spin_until};
 use model::Model;
 
 /// What the emulator did, counted since creation.
@@ -84,6 +89,8 @@ pub struct Emulated<L: Link, C: Clock = MonotonicClock> {
     stats: EmulatorStats,
     /// The first non-transient error of the wrapped link not yet returned by `send`.
     inner_error: Option<LinkError>,
+    /// The configuration changes nothing: frames go straight through (module docs).
+    transparent: bool,
 }
 
 impl<L: Link, C: Clock> std::fmt::Debug for Emulated<L, C> {
@@ -114,6 +121,7 @@ impl<L: Link, C: Clock> Emulated<L, C> {
         clock: C,
     ) -> Result<Self, EmulatorConfigError> {
         config.validate()?;
+        let transparent = config.is_transparent();
         let capacity = config.capacity;
         let slots =
             (0..capacity).map(|_| Slot { len: 0, index: 0, bytes: [0; MAX_FRAME_LEN] }).collect();
@@ -129,6 +137,7 @@ impl<L: Link, C: Clock> Emulated<L, C> {
             delivered_up_to: 0,
             stats: EmulatorStats::default(),
             inner_error: None,
+            transparent,
         })
     }
 
@@ -170,6 +179,22 @@ impl<L: Link, C: Clock> Emulated<L, C> {
     /// Clock time at which the next held frame is due, if any.
     pub fn next_due(&self) -> Option<Duration> {
         self.queue.peek().map(|Reverse((due, _, _))| Duration::from_nanos(*due))
+    }
+
+    /// [`Link::send`] of a transparent emulator: straight to the wrapped link; a transient
+    /// refusal loses the frame as a held frame's would.
+    fn send_through(&mut self, frame: &[u8]) -> Result<(), LinkError> {
+        self.stats.sent += 1;
+        match self.inner.send(frame) {
+            Ok(()) => {
+                self.stats.delivered += 1;
+                Ok(())
+            }
+            Err(e) => {
+                self.stats.inner_send_errors += 1;
+                if e.is_transient() { Ok(()) } else { Err(e) }
+            }
+        }
     }
 
     /// Hands every frame due by now to the wrapped link; returns how many were delivered.
@@ -232,6 +257,9 @@ impl<L: Link, C: Clock> Link for Emulated<L, C> {
         if frame.len() > MAX_FRAME_LEN {
             return Err(LinkError::FrameTooLarge { len: frame.len(), max: MAX_FRAME_LEN });
         }
+        if self.transparent {
+            return self.send_through(frame);
+        }
         let now = self.clock.now();
         let (now_ns, t) = (nanos(now), now.as_secs_f64());
         let index = self.next_index;
@@ -256,8 +284,26 @@ impl<L: Link, C: Clock> Link for Emulated<L, C> {
     }
 
     fn try_recv(&mut self, buf: &mut [u8]) -> Result<Option<usize>, LinkError> {
-        self.poll();
+        if !self.transparent {
+            self.poll();
+        }
         self.inner.try_recv(buf)
+    }
+
+    fn recv_wait(
+        &mut self,
+        buf: &mut [u8],
+        timeout: Duration,
+        wait: Wait,
+    ) -> Result<Option<usize>, LinkError> {
+        if self.transparent {
+            return self.inner.recv_wait(buf, timeout, wait);
+        }
+        match wait {
+            // Polling releases held frames on every try_recv.
+            Wait::Spin => spin_until(timeout, || self.try_recv(buf)),
+            Wait::Block | Wait::SpinThenBlock(_) => self.recv_timeout(buf, timeout),
+        }
     }
 
     /// Waits in slices that end when the next held frame falls due, so held frames are
@@ -268,6 +314,9 @@ impl<L: Link, C: Clock> Link for Emulated<L, C> {
         buf: &mut [u8],
         timeout: Duration,
     ) -> Result<Option<usize>, LinkError> {
+        if self.transparent {
+            return self.inner.recv_timeout(buf, timeout);
+        }
         let mut waited = Duration::ZERO;
         loop {
             self.poll();
