@@ -15,6 +15,10 @@
 //! - The two-process rows run twice: normal threads, and both nodes with `--realtime`
 //!   (SCHED_FIFO 50, memory locked; the `mode` column is what the device reported). Without
 //!   the privilege for it the real-time rows fail with the system's refusal.
+//! - **VE `--clock device`** (1 kHz, both transports): the same, the VE stepped by each of the
+//!   device's state packets and answering at once; its RTT against the rows above (two
+//!   free-running clocks: the answer waits for the device's next tick) is what the device
+//!   clock removes.
 //!
 //! Each configuration runs `STEADYHAND_BENCH_PACED_S` seconds (default 8; the issue suggests
 //! 30 s for a final number — the default keeps `cargo bench` within ~10 minutes on two cores).
@@ -46,7 +50,7 @@ struct Row {
     p999: f64,
     max: f64,
     missed: u64,
-    rtt_p50_ms: Option<f64>,
+    rtt_p50_us: Option<f64>,
     /// How the loop thread ran, as the node reports it (`normal`, `SCHED_FIFO 50, …`).
     mode: String,
 }
@@ -61,7 +65,7 @@ fn from_summary(transport: &str, s: &pacer::LoopSummary, rtt: Option<f64>) -> Ro
         p999: s.period_error_p999_us,
         max: s.period_error_max_us,
         missed: s.missed_deadlines,
-        rtt_p50_ms: rtt,
+        rtt_p50_us: rtt,
         mode: "normal".to_owned(),
     }
 }
@@ -109,7 +113,7 @@ fn in_process(rate: f64, duration: Duration) -> Row {
     let end = host.elapsed();
     host.finish(end).expect("bye");
     ve.join().expect("VE thread");
-    from_summary("in-process (threads)", &summary, (rtt.count > 0).then_some(rtt.p50_ms))
+    from_summary("in-process (threads)", &summary, (rtt.count > 0).then_some(rtt.p50_ms * 1e3))
 }
 
 fn free_port() -> u16 {
@@ -118,7 +122,8 @@ fn free_port() -> u16 {
 
 /// `steadyhand serve` and `steadyhand device` as two processes (UDP in clear text: the loop's
 /// timing, not the sealing, is measured here; `--bench secure` has that), both with
-/// `--realtime` when `realtime`; the device's report.
+/// `--realtime` when `realtime`, the VE stepped by the device's packets when `clocked`; the
+/// device's report.
 fn two_processes(
     label: &str,
     transport: &str,
@@ -126,6 +131,7 @@ fn two_processes(
     duration: Duration,
     record: bool,
     realtime: bool,
+    clocked: bool,
 ) -> Row {
     let (ve_port, dev_port) = (free_port(), free_port());
     let ve_addr = format!("127.0.0.1:{ve_port}");
@@ -146,6 +152,9 @@ fn two_processes(
     let mut serve = Command::new(BIN);
     serve.arg("serve");
     common(&mut serve);
+    if clocked {
+        serve.args(["--clock", "device"]);
+    }
     serve
         .args(["--bind", &ve_addr, "--peer", &dev_addr, "--until-bye"])
         .args(["--duration", &(duration.as_secs_f64() + 20.0).to_string()])
@@ -188,9 +197,10 @@ fn two_processes(
         p999: f(&l["period_error_p999_us"]),
         max: f(&l["period_error_max_us"]),
         missed: l["missed_deadlines"].as_u64().unwrap_or(0),
-        rtt_p50_ms: report["rtt"]["p50_ms"]
+        rtt_p50_us: report["rtt"]["p50_ms"]
             .as_f64()
-            .filter(|_| report["rtt"]["count"].as_u64() > Some(0)),
+            .filter(|_| report["rtt"]["count"].as_u64() > Some(0))
+            .map(|ms| ms * 1e3),
         mode: report["realtime"].as_str().unwrap_or("?").to_owned(),
     }
 }
@@ -199,7 +209,7 @@ fn print_table(rows: &[Row]) {
     println!();
     println!("paced loop, device node (period error in µs; share = p99.9 / period)");
     println!(
-        "| loop | mode | rate (Hz) | ticks | p50 | p99 | p99.9 | max | missed deadlines | p99.9 share of period | RTT p50 (ms) |"
+        "| loop | mode | rate (Hz) | ticks | p50 | p99 | p99.9 | max | missed deadlines | p99.9 share of period | RTT p50 (µs) |"
     );
     println!("|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|");
     for r in rows {
@@ -216,7 +226,7 @@ fn print_table(rows: &[Row]) {
             r.max,
             r.missed,
             100.0 * r.p999 / period_us,
-            r.rtt_p50_ms.map_or("-".to_owned(), |v| format!("{v:.3}"))
+            r.rtt_p50_us.map_or("-".to_owned(), |v| format!("{v:.1}"))
         );
     }
     println!();
@@ -247,15 +257,24 @@ fn main() {
             // Filter words: `udp`, `shm`, `realtime` (both transports' real-time rows).
             let suffix = if realtime { " realtime" } else { "" };
             if wanted(&format!("udp{suffix}")) {
-                rows.push(two_processes("UDP (processes)", "udp", rate, duration, false, realtime));
+                let label = "UDP (processes)";
+                rows.push(two_processes(label, "udp", rate, duration, false, realtime, false));
             }
             if wanted(&format!("shm{suffix}")) {
                 let label = "iceoryx2 (processes)";
-                rows.push(two_processes(label, "shm", rate, duration, false, realtime));
+                rows.push(two_processes(label, "shm", rate, duration, false, realtime, false));
+            }
+        }
+        if rate == 1000.0 && wanted("clock") {
+            for (label, transport) in
+                [("UDP, VE --clock device", "udp"), ("iceoryx2, VE --clock device", "shm")]
+            {
+                rows.push(two_processes(label, transport, rate, duration, false, false, true));
             }
         }
         if rate == 1000.0 && wanted("record") {
-            rows.push(two_processes("UDP + --record", "udp", rate, duration, true, false));
+            let label = "UDP + --record";
+            rows.push(two_processes(label, "udp", rate, duration, true, false, false));
         }
     }
     print_table(&rows);

@@ -290,6 +290,55 @@ fn attack(start: Duration, stop: &Arc<AtomicBool>) -> Attack {
     a
 }
 
+/// A sealed fig4 session in `dir` between this namespace's fixed addresses: the `serve` and
+/// `device` command lines (the device tracing to the returned CSV) and the device's key
+/// options.
+struct Session {
+    serve: Vec<String>,
+    device: Vec<String>,
+    device_keys: Vec<String>,
+    csv: std::path::PathBuf,
+}
+
+impl Session {
+    fn new(dir: &std::path::Path) -> Self {
+        let (ve_keys, device_keys) = key_options(dir, 1);
+        let device_keys = device_keys.into_iter().flatten().collect::<Vec<_>>();
+        let csv = dir.join("device.csv");
+        let mut serve =
+            strings(&["serve", "--scenario", "fig4", "--duration", "30", "--until-bye"]);
+        serve.extend(strings(&[
+            "--json",
+            "--bind",
+            &VE.to_string(),
+            "--peer",
+            &DEVICE.to_string(),
+        ]));
+        serve.extend(ve_keys);
+        let mut device = strings(&["device", "--scenario", "fig4", "--duration", "6", "--json"]);
+        device.extend(strings(&["--bind", &DEVICE.to_string(), "--peer", &VE.to_string()]));
+        device.extend(device_keys.iter().cloned());
+        device.extend(["--trace".to_owned(), csv.display().to_string()]);
+        Self { serve, device, device_keys, csv }
+    }
+
+    /// The force the device felt (its report `dev`, its trace) is the simulator's, within the
+    /// live tube, and x_h exactly the simulator's (as an unattacked session,
+    /// tests/live_session.rs).
+    fn assert_matches_the_simulator(&self, dev: &serde_json::Value) {
+        let steps = dev["steps"].as_u64().unwrap();
+        let mut scenario = Scenario::preset("fig4").unwrap();
+        scenario.duration = steps as f64 * scenario.dt;
+        let sim = simulate(&scenario, CompensatorKind::Mmsp).unwrap();
+        let live = read_csv(&self.csv);
+        let x_h_err =
+            live["x_h"].iter().zip(&sim.x_h).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
+        assert!(x_h_err < 1e-9, "x_h differs from the simulation by {x_h_err}");
+        let f_err = tube_error(&live["f_e_recv"], &sim.f_e_recv, 50);
+        assert!(f_err < 0.5, "f_e_recv leaves the simulation's tube by {f_err} N: {dev}");
+    }
+}
+
 #[test]
 fn forged_and_replayed_datagrams_from_the_peers_own_address_are_all_dropped() {
     if !inside_own_namespace(
@@ -298,25 +347,14 @@ fn forged_and_replayed_datagrams_from_the_peers_own_address_are_all_dropped() {
         return;
     }
     loopback_up();
-    let dir = scratch("spoofed");
-    let (ve_keys, device_keys) = key_options(&dir, 1);
-    let device_keys = device_keys.into_iter().flatten().collect::<Vec<_>>();
-    let csv = dir.join("device.csv");
-    let mut serve = strings(&["serve", "--scenario", "fig4", "--duration", "30", "--until-bye"]);
-    serve.extend(strings(&["--json", "--bind", &VE.to_string(), "--peer", &DEVICE.to_string()]));
-    serve.extend(ve_keys);
-    let mut device = strings(&["device", "--scenario", "fig4", "--duration", "6", "--json"]);
-    device.extend(strings(&["--bind", &DEVICE.to_string(), "--peer", &VE.to_string()]));
-    device.extend(device_keys.iter().cloned());
-    device.extend(["--trace".to_owned(), csv.display().to_string()]);
-
+    let session = Session::new(&scratch("spoofed"));
     let stop = Arc::new(AtomicBool::new(false));
     let attacker = {
         let stop = Arc::clone(&stop);
         std::thread::spawn(move || attack(Duration::from_millis(2500), &stop))
     };
-    let ve = spawn(&serve);
-    let dev = spawn(&device);
+    let ve = spawn(&session.serve);
+    let dev = spawn(&session.device);
     let (ok, out, err) = finish(dev, Duration::from_secs(60));
     stop.store(true, Ordering::Relaxed);
     let attack = attacker.join().unwrap();
@@ -348,17 +386,7 @@ fn forged_and_replayed_datagrams_from_the_peers_own_address_are_all_dropped() {
     assert!(ve_dropped as f64 >= 0.9 * attack.to_ve as f64, "{ve_dropped} of {}", attack.to_ve);
     assert!(ve["peak_f_e"].as_f64().unwrap() < 20.0, "{ve}");
 
-    // The force the device felt is the simulator's, within the live tube (as an unattacked
-    // session, tests/live_session.rs).
-    let steps = dev["steps"].as_u64().unwrap();
-    let mut scenario = Scenario::preset("fig4").unwrap();
-    scenario.duration = steps as f64 * scenario.dt;
-    let sim = simulate(&scenario, CompensatorKind::Mmsp).unwrap();
-    let live = read_csv(&csv);
-    let x_h_err = live["x_h"].iter().zip(&sim.x_h).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
-    assert!(x_h_err < 1e-9, "x_h differs from the simulation by {x_h_err}");
-    let f_err = tube_error(&live["f_e_recv"], &sim.f_e_recv, 50);
-    assert!(f_err < 0.5, "f_e_recv leaves the simulation's tube by {f_err} N: {dev}");
+    session.assert_matches_the_simulator(&dev);
 
     // The whole captured session played to a device with no VE: its handshake answer is for
     // another first message and its sealed forces for keys this device never had, so it
@@ -366,7 +394,7 @@ fn forged_and_replayed_datagrams_from_the_peers_own_address_are_all_dropped() {
     let mut lone = strings(&["device", "--scenario", "fig4", "--duration", "2", "--json"]);
     lone.extend(strings(&["--bind", &DEVICE.to_string(), "--peer", &VE.to_string()]));
     lone.extend(strings(&["--wait-for-peer", "3"]));
-    lone.extend(device_keys);
+    lone.extend(session.device_keys);
     let lone = spawn(&lone);
     let raw = Raw::open();
     let started = Instant::now();
@@ -413,25 +441,15 @@ fn a_flood_from_a_foreign_address_leaves_the_session_as_it_was() {
         return;
     }
     loopback_up();
-    let dir = scratch("flood");
-    let (ve_keys, device_keys) = key_options(&dir, 1);
-    let csv = dir.join("device.csv");
-    let mut serve = strings(&["serve", "--scenario", "fig4", "--duration", "30", "--until-bye"]);
-    serve.extend(strings(&["--json", "--bind", &VE.to_string(), "--peer", &DEVICE.to_string()]));
-    serve.extend(ve_keys);
-    let mut device = strings(&["device", "--scenario", "fig4", "--duration", "6", "--json"]);
-    device.extend(strings(&["--bind", &DEVICE.to_string(), "--peer", &VE.to_string()]));
-    device.extend(device_keys.into_iter().flatten());
-    device.extend(["--trace".to_owned(), csv.display().to_string()]);
-
+    let session = Session::new(&scratch("flood"));
     let stop = Arc::new(AtomicBool::new(false));
     let flooder = {
         let stop = Arc::clone(&stop);
         let from = SocketAddrV4::new(Ipv4Addr::LOCALHOST, 7999);
         std::thread::spawn(move || flood(from, Duration::from_millis(1500), &stop))
     };
-    let ve = spawn(&serve);
-    let dev = spawn(&device);
+    let ve = spawn(&session.serve);
+    let dev = spawn(&session.device);
     let (ok, out, err) = finish(dev, Duration::from_secs(60));
     stop.store(true, Ordering::Relaxed);
     let (sent, over) = flooder.join().unwrap();
@@ -454,15 +472,5 @@ fn a_flood_from_a_foreign_address_leaves_the_session_as_it_was() {
     assert_eq!(dev["peer_joins"], 1, "{dev}");
     assert_eq!(dev["link_events"], 1, "{dev}");
     assert_eq!(ve["peer_joins"], 1, "{ve}");
-
-    // The force the device felt is the simulator's, within the live tube.
-    let steps = dev["steps"].as_u64().unwrap();
-    let mut scenario = Scenario::preset("fig4").unwrap();
-    scenario.duration = steps as f64 * scenario.dt;
-    let sim = simulate(&scenario, CompensatorKind::Mmsp).unwrap();
-    let live = read_csv(&csv);
-    let x_h_err = live["x_h"].iter().zip(&sim.x_h).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
-    assert!(x_h_err < 1e-9, "x_h differs from the simulation by {x_h_err}");
-    let f_err = tube_error(&live["f_e_recv"], &sim.f_e_recv, 50);
-    assert!(f_err < 0.5, "f_e_recv leaves the simulation's tube by {f_err} N: {dev}");
+    session.assert_matches_the_simulator(&dev);
 }

@@ -116,7 +116,10 @@ def test_sampled_force_equal_to_the_sinusoid_gives_the_same_trace() -> None:
     s = base.copy()
     s.set_force(sig.offset + sig.amplitude * np.sin(2.0 * np.pi * sig.frequency * t + sig.phase))
     trace = sh.simulate(s)
-    np.testing.assert_allclose(trace.f_h, reference.f_h, rtol=0, atol=1e-15)
+    # The simulator advances a sinusoid by rotating (sin, cos) through each step's phase
+    # increment, which agrees with numpy's sin to within a few ulps of the force (1.2e-14 N
+    # over fig4's 20 s here).
+    np.testing.assert_allclose(trace.f_h, reference.f_h, rtol=0, atol=1e-13)
     for name in trace.COLUMNS:
         np.testing.assert_allclose(getattr(trace, name), getattr(reference, name), rtol=0,
                                    atol=1e-9, err_msg=name)

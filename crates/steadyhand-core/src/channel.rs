@@ -42,6 +42,8 @@ struct Pending<T> {
 #[derive(Debug, Clone)]
 pub struct DelayChannel<T> {
     dt: f64,
+    /// The last delay sent with and its step count: a constant delay is divided once.
+    last_delay: (f64, u64),
     pending: VecDeque<Pending<T>>,
     current: Latest<T>,
     superseded: u64,
@@ -71,6 +73,7 @@ impl<T: Copy> DelayChannel<T> {
         let capacity = usize::try_from(in_flight).unwrap_or(usize::MAX).saturating_add(2);
         Ok(Self {
             dt,
+            last_delay: (0.0, 0),
             pending: VecDeque::with_capacity(capacity),
             current: Latest::none(),
             superseded: 0,
@@ -80,7 +83,11 @@ impl<T: Copy> DelayChannel<T> {
     /// Sends `value` at step `step` with delay `delay` seconds. Steps must not decrease
     /// between calls.
     pub fn send(&mut self, step: u64, delay: f64, value: T) {
-        let arrival = step + delay_steps(delay, self.dt);
+        // (Bitwise: a NaN delay never matches and takes `delay_steps`'s answer.)
+        if delay.to_bits() != self.last_delay.0.to_bits() {
+            self.last_delay = (delay, delay_steps(delay, self.dt));
+        }
+        let arrival = step + self.last_delay.1;
         while self.pending.back().is_some_and(|p| p.arrival >= arrival) {
             self.pending.pop_back();
             self.superseded += 1;

@@ -271,24 +271,44 @@ impl<const N: usize> VirtualEnvironment<N> {
         self.coupling_force(x_mr, v_mr)
     }
 
-    /// Backward-Euler velocity update with the walls in `active` held as springs-dampers.
+    /// Backward-Euler velocity update with the walls in `active` held as springs-dampers:
+    /// solves `(s·I + Σ c_i n_i n_iᵀ) ẋ_e⁺ = rhs`, with `s = m + dt (B_c + b_e) + dt² K_c` and
+    /// `c_i = dt (K_i dt + B_i)` for each held wall i (unit normal n_i). In free space that is
+    /// one division, with one wall held the Sherman–Morrison closed form (the matrix is a
+    /// rank-one update of s·I); only two or more walls at once (a corner) take a Cholesky
+    /// factorization. (The simulator runs a million steps a second through here: the closed
+    /// forms are what keep the VE step a few ns.)
     fn solve(&self, x_mr: &Vector<N>, v_mr: &Vector<N>, active: u64) -> Vector<N> {
         let dt = self.dt;
         let CouplingParams { stiffness: kc, damping: bc } = self.coupling;
         let ProbeParams { mass: m, damping: be } = self.probe;
-        let mut a = SMatrix::<f64, N, N>::identity() * (m + dt * (bc + be) + dt * dt * kc);
+        let s = m + dt * (bc + be) + dt * dt * kc;
         let mut rhs = self.v_e * m + (kc * (x_mr - self.x_e) + v_mr * bc) * dt;
-        for (i, w) in self.walls.iter().enumerate() {
-            if active & (1 << i) != 0 {
-                let n = &w.normal;
-                a += n * n.transpose() * (dt * (w.stiffness * dt + w.damping));
-                rhs += n * (w.stiffness * w.depth(&self.x_e) * dt);
-            }
+        let held = || self.walls.iter().enumerate().filter(move |(i, _)| active & (1 << i) != 0);
+        for (_, w) in held() {
+            rhs += w.normal * (w.stiffness * w.depth(&self.x_e) * dt);
         }
-        match a.cholesky() {
-            Some(c) => c.solve(&rhs),
-            // `a` is SPD by construction (m > 0); keep the probe still rather than panic.
-            None => Vector::zeros(),
+        let c = |w: &Wall<N>| dt * (w.stiffness * dt + w.damping);
+        match active.count_ones() {
+            0 => rhs / s,
+            1 => {
+                let (_, w) = held().next().expect("one wall is held");
+                // (s·I + c n nᵀ)⁻¹ = (I − c n nᵀ / (s + c)) / s for a unit normal n.
+                let c = c(w);
+                (rhs - w.normal * (c * w.normal.dot(&rhs) / (s + c))) / s
+            }
+            _ => {
+                let mut a = SMatrix::<f64, N, N>::identity() * s;
+                for (_, w) in held() {
+                    a += w.normal * w.normal.transpose() * c(w);
+                }
+                match a.cholesky() {
+                    Some(c) => c.solve(&rhs),
+                    // `a` is SPD by construction (m > 0); keep the probe still rather than
+                    // panic.
+                    None => Vector::zeros(),
+                }
+            }
         }
     }
 
@@ -317,6 +337,68 @@ mod tests {
                 stiffness: k,
                 damping: 0.0,
             }],
+        }
+    }
+
+    /// The backward-Euler system of `solve`, factored by Cholesky whatever the walls held.
+    fn solve_by_cholesky<const N: usize>(
+        ve: &VirtualEnvironment<N>,
+        x_mr: &Vector<N>,
+        v_mr: &Vector<N>,
+        active: u64,
+    ) -> Vector<N> {
+        let dt = ve.dt;
+        let (kc, bc) = (ve.coupling.stiffness, ve.coupling.damping);
+        let (m, be) = (ve.probe.mass, ve.probe.damping);
+        let mut a = SMatrix::<f64, N, N>::identity() * (m + dt * (bc + be) + dt * dt * kc);
+        let mut rhs = ve.v_e * m + (kc * (x_mr - ve.x_e) + v_mr * bc) * dt;
+        for (i, w) in ve.walls.iter().enumerate() {
+            if active & (1 << i) != 0 {
+                a += w.normal * w.normal.transpose() * (dt * (w.stiffness * dt + w.damping));
+                rhs += w.normal * (w.stiffness * w.depth(&ve.x_e) * dt);
+            }
+        }
+        a.cholesky().unwrap().solve(&rhs)
+    }
+
+    #[test]
+    fn the_closed_form_solves_are_the_factored_system() {
+        let corner = EnvironmentConfig {
+            coupling: CouplingParams { stiffness: 1000.0, damping: 5.0 },
+            probe: ProbeParams { mass: 0.02, damping: 0.1 },
+            walls: vec![
+                WallParams {
+                    position: vec![0.2, 0.0, 0.0],
+                    normal: vec![-1.0, 0.3, 0.0],
+                    stiffness: 3000.0,
+                    damping: 2.0,
+                },
+                WallParams {
+                    position: vec![0.0, 0.15, 0.0],
+                    normal: vec![0.0, -1.0, 0.2],
+                    stiffness: 10_000.0,
+                    damping: 0.0,
+                },
+            ],
+        };
+        let mut ve = VirtualEnvironment::<3>::new(&corner, 0.001).unwrap();
+        ve.x_e = Vector::<3>::new(0.21, 0.16, -0.01);
+        ve.v_e = Vector::<3>::new(0.3, -0.2, 0.05);
+        let (x_mr, v_mr) = (Vector::<3>::new(0.25, 0.2, 0.0), Vector::<3>::new(0.1, 0.0, -0.4));
+        // Free space, each wall alone (the closed forms) and both (Cholesky).
+        for active in [0b00, 0b01, 0b10, 0b11] {
+            let got = ve.solve(&x_mr, &v_mr, active);
+            let want = solve_by_cholesky(&ve, &x_mr, &v_mr, active);
+            assert!((got - want).norm() <= 1e-12 * want.norm(), "{active:b}: {got} vs {want}");
+        }
+        // And in one DOF, where a held wall only adds to the diagonal.
+        let mut ve = VirtualEnvironment::<1>::new(&wall_1d(3000.0), 0.001).unwrap();
+        ve.x_e = Vector::<1>::new(0.203);
+        let (x_mr, v_mr) = (Vector::<1>::new(0.25), Vector::<1>::new(0.5));
+        for active in [0, 1] {
+            let got = ve.solve(&x_mr, &v_mr, active);
+            let want = solve_by_cholesky(&ve, &x_mr, &v_mr, active);
+            assert!((got - want).norm() <= 1e-12 * want.norm(), "{active}: {got} vs {want}");
         }
     }
 

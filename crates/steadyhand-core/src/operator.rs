@@ -6,6 +6,8 @@
 //! `F_h = K_h (x_d − x_m) + B_h (ẋ_d − ẋ_m)`, so the force-input assumption can be stressed:
 //! the operator force then depends on the device motion, i.e. on the fed-back force.
 
+use std::cell::Cell;
+
 use serde::{Deserialize, Serialize};
 
 use crate::environment::check_vector;
@@ -216,6 +218,73 @@ fn axis_or<const N: usize>(v: &Option<Vec<f64>>, default: Vector<N>) -> Vector<N
 #[derive(Debug, Clone)]
 pub struct Operator<const N: usize> {
     kind: OperatorKind<N>,
+    /// The sinusoid of a force operator, advanced by rotation ([`Phasor`]).
+    phasor: Cell<Phasor>,
+}
+
+/// sin θ of a sinusoid whose phase θ = 2π f t + φ advances by the same step from one call to
+/// the next (a fixed-step loop), by rotating (sin θ, cos θ) through that step instead of
+/// calling `sin`: the simulator's steps spend a fifth of their time in `sin` otherwise. Any
+/// other phase is computed directly (and the step learnt anew); so is every
+/// [`Phasor::RESYNC`]th, which keeps the rotation's rounding drift below 1e-13.
+#[derive(Debug, Clone, Copy, Default)]
+struct Phasor {
+    /// The last phase, its sine and cosine; `known` once there is one.
+    theta: f64,
+    sin: f64,
+    cos: f64,
+    known: bool,
+    /// The step from the phase before and its sine and cosine; `stepping` once learnt.
+    step: f64,
+    step_sin: f64,
+    step_cos: f64,
+    stepping: bool,
+    /// Rotations since the last direct evaluation.
+    rotations: u32,
+}
+
+impl Phasor {
+    /// A direct evaluation at least this often.
+    const RESYNC: u32 = 1024;
+    /// How far a phase may lie from the last one plus the step, relative to the phase (and
+    /// at least that many radians), to count as the next: the phase's own rounding is
+    /// 1e-16 of it, so a few thousand times that is still the same step.
+    const SAME_STEP: f64 = 1e-12;
+
+    /// sin θ, and the phasor at θ.
+    fn sin_at(self, theta: f64) -> (f64, Self) {
+        if self.known {
+            let stepped =
+                (theta - (self.theta + self.step)).abs() <= Self::SAME_STEP * theta.abs().max(1.0);
+            if self.stepping && stepped && self.rotations < Self::RESYNC {
+                // sin(θ₀ + δ) = sin θ₀ cos δ + cos θ₀ sin δ, and the cosine alike.
+                let sin = self.sin * self.step_cos + self.cos * self.step_sin;
+                let cos = self.cos * self.step_cos - self.sin * self.step_sin;
+                let next = Self { theta, sin, cos, rotations: self.rotations + 1, ..self };
+                return (sin, next);
+            }
+            if !stepped {
+                // A new step (the first, or the loop changed): learn it.
+                let step = theta - self.theta;
+                let (step_sin, step_cos) = step.sin_cos();
+                let (sin, cos) = theta.sin_cos();
+                let next = Self {
+                    theta,
+                    sin,
+                    cos,
+                    known: true,
+                    step,
+                    step_sin,
+                    step_cos,
+                    stepping: true,
+                    rotations: 0,
+                };
+                return (sin, next);
+            }
+        }
+        let (sin, cos) = theta.sin_cos();
+        (sin, Self { theta, sin, cos, known: true, rotations: 0, ..self })
+    }
 }
 
 #[derive(Debug, Clone)]
@@ -244,12 +313,21 @@ impl<const N: usize> Operator<N> {
                 }
             }
         };
-        Ok(Self { kind })
+        Ok(Self { kind, phasor: Cell::new(Phasor::default()) })
     }
 
     /// F_h at time `t` with the device at (x_m, ẋ_m).
     pub fn force(&self, t: f64, x_m: &Vector<N>, v_m: &Vector<N>) -> Vector<N> {
         match &self.kind {
+            OperatorKind::Force {
+                signal: Signal::Sinusoid { amplitude, frequency, phase, offset },
+                direction,
+            } => {
+                let (sin, phasor) =
+                    self.phasor.get().sin_at(std::f64::consts::TAU * frequency * t + phase);
+                self.phasor.set(phasor);
+                direction * (offset + amplitude * sin)
+            }
             OperatorKind::Force { signal, direction } => direction * signal.value(t),
             OperatorKind::Impedance { k, b, target, direction, origin } => {
                 let x_d = origin + direction * target.value(t);
@@ -263,6 +341,25 @@ impl<const N: usize> Operator<N> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_sinusoid_advanced_by_rotation_stays_the_sinusoid() {
+        // An hour at 1 kHz of a 1 Hz force (phases up to 2.3e4 rad), then times out of step.
+        let config = OperatorConfig::Force {
+            signal: Signal::Sinusoid { amplitude: 1.5, frequency: 1.0, phase: 0.3, offset: 0.5 },
+            direction: None,
+        };
+        let op = Operator::<1>::new(&config).unwrap();
+        let (x, v) = (Vector::<1>::zeros(), Vector::<1>::zeros());
+        let direct = |t: f64| 0.5 + 1.5 * (std::f64::consts::TAU * t + 0.3).sin();
+        let mut worst = 0.0_f64;
+        for k in (0..3_600_000u64).chain([10, 7, 7, 3_000_000, 12]) {
+            let t = k as f64 * 1e-3;
+            worst = worst.max((op.force(t, &x, &v)[0] - direct(t)).abs());
+        }
+        assert!(worst < 1e-10, "the rotation drifted by {worst} N");
+        assert!(op.phasor.get().stepping, "a fixed step is learnt");
+    }
 
     #[test]
     fn signals_evaluate_as_documented() {

@@ -47,6 +47,7 @@ use iceoryx2::service::builder::event::{EventCreateError, EventOpenError, EventO
 use iceoryx2::service::builder::publish_subscribe::{
     PublishSubscribeCreateError, PublishSubscribeOpenError, PublishSubscribeOpenOrCreateError,
 };
+use iceoryx2::service::port_factory::PortFactory as _;
 use iceoryx2::service::port_factory::event::PortFactory as EventFactory;
 use iceoryx2::service::port_factory::publish_subscribe::PortFactory;
 
@@ -110,7 +111,7 @@ pub struct ShmLink<S: Service = ipc::Service> {
     listener: Option<Listener<S>>,
     _pub_service: PortFactory<S, [u8], ()>,
     _sub_service: PortFactory<S, [u8], ()>,
-    _notify_service: EventFactory<S>,
+    notify_service: EventFactory<S>,
     listen_service: EventFactory<S>,
     node: Node<S>,
     role: ShmRole,
@@ -234,7 +235,7 @@ impl<S: Service> ShmLink<S> {
             listener: None,
             _pub_service: pub_service,
             _sub_service: sub_service,
-            _notify_service: notify_service,
+            notify_service,
             listen_service,
             node,
             role,
@@ -325,10 +326,13 @@ where
         match sent {
             Ok(_) => {
                 self.stats.sent += 1;
-                // Wakes a peer that waits in the kernel; one that polls has no listener. The
-                // frame is out either way: a failed wake-up only makes a sleeping peer see
-                // it at the end of its wait.
-                let _ = self.notifier.notify();
+                // Wakes a peer that waits in the kernel; one that only polls has no listener,
+                // and a look at the service's listener count (shared memory) spares the
+                // notification. The frame is out either way: a failed wake-up only makes a
+                // sleeping peer see it at the end of its wait.
+                if self.notify_service.dynamic_config().number_of_listeners() > 0 {
+                    let _ = self.notifier.notify();
+                }
                 Ok(())
             }
             Err(e) => {
