@@ -639,6 +639,17 @@ fn realtime_loops_run_as_asked_or_say_in_one_line_why_not() {
     assert!(err.contains("cannot pin the loop to CPU 100000: no such CPU"), "{err}");
     let err = one_line(&cpu(&["serve", "--insecure", "--duration", "1", "--realtime=0"]));
     assert!(err.contains("--realtime") && err.contains("[1, 99]"), "{err}");
+    // A real-time loop that never sleeps would be throttled by the kernel: refused.
+    let err = one_line(&cpu(&[
+        "device",
+        "--insecure",
+        "--duration",
+        "1",
+        "--realtime",
+        "--wait",
+        "spin",
+    ]));
+    assert!(err.contains("--wait spin with --realtime"), "{err}");
 
     // The demo with both loops in real time, pinned: they run so, and say so, or the system's
     // refusal comes back as one line naming what was refused and how to allow it.

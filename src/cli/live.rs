@@ -166,6 +166,14 @@ impl LiveArgs {
     /// Applies `--realtime` / `--cpu` to the calling thread (the loop's), before anything is
     /// opened; the mode for the report.
     pub fn enter_realtime(&self) -> Result<String, Box<dyn std::error::Error>> {
+        if self.realtime.is_some() && self.wait == WaitArg::Spin {
+            // The kernel stops SCHED_FIFO threads that use more than 95 % of a second
+            // (`sched_rt_runtime_us`), for 50 ms at a time: a haptic loop must never be.
+            return Err("--wait spin with --realtime: a real-time loop that never sleeps is \
+                        throttled by the kernel for 50 ms at a time; use --wait \
+                        spin-then-block or block"
+                .into());
+        }
         Ok(self.realtime().apply()?.to_string())
     }
 
