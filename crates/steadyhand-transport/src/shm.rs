@@ -14,12 +14,14 @@
 //! [`ShmConfig::max_subscribers`] (4 each), and safe overflow on: a subscriber that falls more
 //! than the buffer behind loses the *oldest* frames, which is what newest-wins receivers want.
 //!
-//! Waking: beside each direction an event service `<prefix>/<direction>/wake`. A send notifies
-//! it after publishing; a receiver that waits in the kernel ([`Link::recv_timeout`],
-//! [`crate::Wait::Block`]) listens on it, and makes its listener on the first such wait, so a
-//! receiver that only polls ([`crate::Wait::Spin`]) leaves its peer's notification with
-//! nobody to wake, which costs the sender next to nothing. A wake-up goes through a Unix
-//! datagram socket: tens of µs here, against about 1 µs for a poll (docs/BENCHMARKS.md).
+//! Waking: beside each direction an event service `<prefix>/<direction>/wake`. A receiver that
+//! waits in the kernel ([`Link::recv_timeout`], [`crate::Wait::Block`]) listens on it, and
+//! makes its listener on the first such wait; a send notifies it after publishing if the
+//! service has a listener (a look at its listener count in shared memory), so a peer that
+//! only polls ([`crate::Wait::Spin`]) costs the sender no notification. The listener's
+//! socket is polled with the wait's own timeout (iceoryx2's timed wait sleeps whole scheduler
+//! ticks: 8 ms for 100 µs, measured). A wake-up goes through a Unix datagram socket: tens of
+//! µs here, against about 1 µs for a poll (docs/BENCHMARKS.md).
 //!
 //! Restarts: a process killed with SIGKILL leaves its node and ports behind. Creating a
 //! [`ShmLink`] first removes dead nodes (`try_cleanup_dead_nodes`) and then opens or creates
