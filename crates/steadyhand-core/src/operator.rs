@@ -6,8 +6,6 @@
 //! `F_h = K_h (x_d − x_m) + B_h (ẋ_d − ẋ_m)`, so the force-input assumption can be stressed:
 //! the operator force then depends on the device motion, i.e. on the fed-back force.
 
-use std::cell::Cell;
-
 use serde::{Deserialize, Serialize};
 
 use crate::environment::check_vector;
@@ -219,7 +217,7 @@ fn axis_or<const N: usize>(v: &Option<Vec<f64>>, default: Vector<N>) -> Vector<N
 pub struct Operator<const N: usize> {
     kind: OperatorKind<N>,
     /// The sinusoid of a force operator, advanced by rotation ([`Phasor`]).
-    phasor: Cell<Phasor>,
+    phasor: Phasor,
 }
 
 /// sin θ of a sinusoid whose phase θ = 2π f t + φ advances by the same step from one call to
@@ -313,19 +311,20 @@ impl<const N: usize> Operator<N> {
                 }
             }
         };
-        Ok(Self { kind, phasor: Cell::new(Phasor::default()) })
+        Ok(Self { kind, phasor: Phasor::default() })
     }
 
-    /// F_h at time `t` with the device at (x_m, ẋ_m).
-    pub fn force(&self, t: f64, x_m: &Vector<N>, v_m: &Vector<N>) -> Vector<N> {
+    /// F_h at time `t` with the device at (x_m, ẋ_m). (`&mut`: a sinusoid's phase is advanced
+    /// by rotation from one call to the next.)
+    pub fn force(&mut self, t: f64, x_m: &Vector<N>, v_m: &Vector<N>) -> Vector<N> {
         match &self.kind {
             OperatorKind::Force {
                 signal: Signal::Sinusoid { amplitude, frequency, phase, offset },
                 direction,
             } => {
                 let (sin, phasor) =
-                    self.phasor.get().sin_at(std::f64::consts::TAU * frequency * t + phase);
-                self.phasor.set(phasor);
+                    self.phasor.sin_at(std::f64::consts::TAU * frequency * t + phase);
+                self.phasor = phasor;
                 direction * (offset + amplitude * sin)
             }
             OperatorKind::Force { signal, direction } => direction * signal.value(t),
@@ -349,7 +348,7 @@ mod tests {
             signal: Signal::Sinusoid { amplitude: 1.5, frequency: 1.0, phase: 0.3, offset: 0.5 },
             direction: None,
         };
-        let op = Operator::<1>::new(&config).unwrap();
+        let mut op = Operator::<1>::new(&config).unwrap();
         let (x, v) = (Vector::<1>::zeros(), Vector::<1>::zeros());
         let direct = |t: f64| 0.5 + 1.5 * (std::f64::consts::TAU * t + 0.3).sin();
         let mut worst = 0.0_f64;
@@ -358,7 +357,7 @@ mod tests {
             worst = worst.max((op.force(t, &x, &v)[0] - direct(t)).abs());
         }
         assert!(worst < 1e-10, "the rotation drifted by {worst} N");
-        assert!(op.phasor.get().stepping, "a fixed step is learnt");
+        assert!(op.phasor.stepping, "a fixed step is learnt");
     }
 
     #[test]
@@ -385,6 +384,7 @@ mod tests {
             origin: None,
         })
         .unwrap();
+        let mut op = op;
         let f = op.force(0.0, &Vector::<1>::new(0.05), &Vector::<1>::new(1.0));
         assert!((f[0] - (100.0 * 0.05 - 2.0)).abs() < 1e-12);
     }

@@ -250,7 +250,7 @@ fn tdpa_over_a_bad_network(s: &Scenario) -> TdpaRun {
     let mut device = TdpaDeviceHalf::<1>::new(&p, s.dt).unwrap();
     let mut env = TdpaEnvironmentHalf::<1>::new(&p, s.dt).unwrap();
     let mut plant = MassDamper::<1>::new(s.device, s.dt).unwrap();
-    let operator = Operator::<1>::new(&s.operator).unwrap();
+    let mut operator = Operator::<1>::new(&s.operator).unwrap();
     let mut ve = VirtualEnvironment::<1>::new(&s.environment, s.dt).unwrap();
     let mut forward = LossyChannel::<ForwardSample<1>>::new(1, 0.2, 0.0);
     let mut backward = LossyChannel::<BackwardSample<1>>::new(2, 0.2, 1.0);
