@@ -157,6 +157,23 @@ impl Ours {
     }
 }
 
+impl Ours {
+    /// Ticks (1 ms apart) until the first EnvironmentForce comes back, for at most 10 s: over
+    /// a transport whose subscriptions take a moment to reach the peer (Zenoh), the first
+    /// Hellos may go to nobody.
+    #[cfg_attr(not(feature = "zenoh"), allow(dead_code))]
+    fn connected(mut self) -> Self {
+        let start = Instant::now();
+        while self.host.node().stats().forces_received == 0 {
+            assert!(start.elapsed() < Duration::from_secs(10), "the VE never answered");
+            self.host.step(self.host.elapsed()).expect("device tick");
+            let now = self.host.elapsed();
+            let _ = self.host.wait_datagram(now, Duration::from_millis(1)).expect("receive");
+        }
+        self
+    }
+}
+
 impl Exchange for Ours {
     fn once(&mut self) -> Duration {
         let before = self.host.node().stats().forces_received;
@@ -478,6 +495,20 @@ fn run_child() -> bool {
             }
         }
         "shm-bare" => bare_shm_echo(&arg, waiting),
+        #[cfg(feature = "zenoh")]
+        "zenoh-bare" => zenoh_bench::bare_echo(&arg, waiting),
+        #[cfg(feature = "zenoh")]
+        "zenoh-ours" => {
+            let link = steadyhand::transport::ZenohLink::open(
+                &zenoh_bench::connecting(&arg),
+                steadyhand::transport::ZenohRole::Environment,
+                "bench",
+                "ours",
+            )
+            .expect("Zenoh link");
+            println!("ready");
+            serve_ours(Box::new(link), waiting);
+        }
         "shm-ours" => {
             let link = ShmLinkThreadsafe::with_config(ShmRole::Environment, &ShmConfig::new(&arg))
                 .expect("shm link");
@@ -612,11 +643,14 @@ fn main() {
         .measurement_time(Duration::from_secs(1))
         .configure_from_args();
     let mut rows = Vec::new();
-    let setups: [Setup; 3] = [
+    #[allow(unused_mut)]
+    let mut setups: Vec<Setup> = vec![
         ("in-process (threads)", in_process),
         ("UDP 127.0.0.1 (processes)", udp),
         ("iceoryx2 (processes)", shm),
     ];
+    #[cfg(feature = "zenoh")]
+    setups.push(("Zenoh peer, TCP 127.0.0.1 (processes)", zenoh_bench::pair));
     for (transport, setup) in setups {
         for waiting in [Waiting::Spin, Waiting::Block] {
             let name = format!("{transport}, {}", waiting.name());
@@ -638,4 +672,133 @@ fn main() {
     }
     print_table(&rows);
     criterion.final_summary();
+}
+
+/// The Zenoh row: both sides in peer mode over TCP on loopback, with the sessions our links
+/// open (congestion control drop, express, the same transmit-queue wait), so that only the
+/// stack differs. Bare: a publisher and a subscriber of `[u8; 64]` / `[u8; 56]` payloads
+/// (Zenoh's default FIFO handler; spinning on `try_recv`, blocking in `recv`).
+#[cfg(feature = "zenoh")]
+mod zenoh_bench {
+    use super::*;
+    use steadyhand::transport::zenoh::Wait as _;
+    use steadyhand::transport::zenoh::handlers::FifoChannelHandler;
+    use steadyhand::transport::zenoh::pubsub::{Publisher, Subscriber};
+    use steadyhand::transport::zenoh::qos::CongestionControl;
+    use steadyhand::transport::zenoh::sample::Sample;
+    use steadyhand::transport::{ZenohConfig, ZenohLink, ZenohRole};
+
+    pub fn listening(endpoint: &str) -> ZenohConfig {
+        ZenohConfig { listen: vec![endpoint.into()], ..ZenohConfig::default() }
+    }
+
+    pub fn connecting(endpoint: &str) -> ZenohConfig {
+        ZenohConfig { connect: vec![endpoint.into()], ..ZenohConfig::default() }
+    }
+
+    fn free_endpoint() -> String {
+        let port = std::net::TcpListener::bind("127.0.0.1:0").expect("bind").local_addr();
+        format!("tcp/127.0.0.1:{}", port.expect("addr").port())
+    }
+
+    struct Ports {
+        publisher: Publisher<'static>,
+        subscriber: Subscriber<FifoChannelHandler<Sample>>,
+        _session: steadyhand::transport::zenoh::Session,
+    }
+
+    fn ports(config: &ZenohConfig, tx: &str, rx: &str) -> Ports {
+        let session = config.open().expect("Zenoh session");
+        let publisher = session
+            .declare_publisher(tx.to_owned())
+            .congestion_control(CongestionControl::Drop)
+            .express(true)
+            .wait()
+            .expect("publisher");
+        let subscriber = session.declare_subscriber(rx.to_owned()).wait().expect("subscriber");
+        Ports { publisher, subscriber, _session: session }
+    }
+
+    impl Ports {
+        /// The next payload as `waiting` says, or None after `limit`.
+        fn recv(&self, waiting: Waiting, limit: Duration) -> Option<Vec<u8>> {
+            let start = Instant::now();
+            loop {
+                let sample = match waiting {
+                    Waiting::Spin => self.subscriber.try_recv().expect("receive"),
+                    Waiting::Block => self.subscriber.recv_timeout(limit).ok().flatten(),
+                };
+                if let Some(s) = sample {
+                    return Some(s.payload().to_bytes().into_owned());
+                }
+                if start.elapsed() > limit {
+                    return None;
+                }
+                std::thread::yield_now();
+            }
+        }
+    }
+
+    struct Bare {
+        ports: Ports,
+        waiting: Waiting,
+        child: Child,
+        n: u8,
+    }
+
+    impl Exchange for Bare {
+        fn once(&mut self) -> Duration {
+            self.n = self.n.wrapping_add(1) % 200;
+            let start = Instant::now();
+            self.ports.publisher.put(&[self.n; REQUEST_LEN][..]).wait().expect("put");
+            loop {
+                let reply = self.ports.recv(self.waiting, WAIT).expect("no bare Zenoh reply");
+                if reply[0] == self.n {
+                    return start.elapsed();
+                }
+            }
+        }
+
+        fn finish(self: Box<Self>) {
+            let Self { ports, mut child, .. } = *self;
+            let _ = ports.publisher.put(&[QUIT; REQUEST_LEN][..]).wait();
+            let _ = child.wait();
+        }
+    }
+
+    pub fn bare_echo(endpoint: &str, waiting: Waiting) {
+        let ports = ports(&connecting(endpoint), "bench/bare/rep", "bench/bare/req");
+        println!("ready");
+        while let Some(req) = ports.recv(waiting, Duration::from_secs(600)) {
+            if req[0] == QUIT {
+                return;
+            }
+            let _ = ports.publisher.put(&req[..REPLY_LEN]).wait();
+        }
+    }
+
+    pub fn pair(waiting: Waiting) -> Pair {
+        let endpoint = free_endpoint();
+        let ports = ports(&listening(&endpoint), "bench/bare/req", "bench/bare/rep");
+        let (child, _) = spawn_child("zenoh-bare", &endpoint, waiting);
+        // The echo's subscription reaches this session a moment after it connects.
+        let start = Instant::now();
+        loop {
+            assert!(start.elapsed() < Duration::from_secs(10), "the bare echo never answered");
+            ports.publisher.put(&[0u8; REQUEST_LEN][..]).wait().expect("put");
+            if ports.recv(waiting, Duration::from_millis(10)).is_some() {
+                break;
+            }
+        }
+        std::thread::sleep(Duration::from_millis(50));
+        while ports.recv(Waiting::Spin, Duration::ZERO).is_some() {}
+        let bare = Bare { ports, waiting, child, n: 0 };
+
+        let endpoint = free_endpoint();
+        let link = ZenohLink::open(&listening(&endpoint), ZenohRole::Device, "bench", "ours")
+            .expect("Zenoh link");
+        let (child, _) = spawn_child("zenoh-ours", &endpoint, waiting);
+        let ours = Ours::new(Box::new(link), Peer::Process(child), waiting).connected();
+        (Box::new(bare), Box::new(ours))
+    }
 }

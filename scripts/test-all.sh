@@ -16,8 +16,14 @@ disk() {
 echo "== cargo fmt --check"
 cargo fmt --all -- --check
 
-echo "== cargo clippy (all targets, warnings are errors)"
-cargo clippy --workspace --all-targets --locked -- -D warnings
+# Zenoh (`--transport zenoh`) is a cargo feature, off in the default build and on here.
+features="steadyhand/zenoh"
+
+echo "== cargo clippy (all targets, Zenoh on, warnings are errors)"
+cargo clippy --workspace --all-targets --locked --features "$features" -- -D warnings
+
+echo "== cargo clippy of the default build (the program without Zenoh)"
+cargo clippy -p steadyhand --bins --locked -- -D warnings
 
 echo "== cargo clippy without default features (what an embedding app compiles)"
 # steadyhand with default-features = false: core, transport and the sans-IO runtime only —
@@ -28,11 +34,11 @@ cargo clippy -p steadyhand-runtime --no-default-features --lib --locked -- -D wa
 disk "clippy"
 
 echo "== cargo test (workspace)"
-cargo test --workspace --locked
+cargo test --workspace --locked --features "$features"
 disk "cargo test"
 
 echo "== cargo doc (warnings are errors)"
-RUSTDOCFLAGS="-D warnings" cargo doc --workspace --no-deps --locked
+RUSTDOCFLAGS="-D warnings" cargo doc --workspace --no-deps --locked --features "$features"
 disk "cargo doc"
 
 # The CLI the Python tests compare against (python/tests/test_simulate.py runs `steadyhand

@@ -298,6 +298,32 @@ fn unusable_peer_addresses_are_one_line_errors_at_startup() {
     }
 }
 
+/// Zenoh settings that cannot work: one line naming what is wrong, before anything runs. The
+/// scenarios cover a single-user VE, a shared VE (its `ZenohServer`) and a device.
+#[cfg(feature = "zenoh")]
+#[test]
+fn unusable_zenoh_settings_are_one_line_errors_at_startup() {
+    let cases: [(&[&str], &[&str]); 5] = [
+        (&["serve", "--zenoh-listen", "127.0.0.1:7447"], &["bad endpoint `127.0.0.1:7447`"]),
+        (&["device", "--zenoh-connect", "udp"], &["bad endpoint `udp`"]),
+        (&["serve", "--zenoh-mode", "client"], &["client mode needs an endpoint to connect to"]),
+        (&["device", "--zenoh-user", "a*"], &["bad user name `a*`"]),
+        (
+            &["serve", "--scenario", "shared-push", "--zenoh-scene", "x/y"],
+            &["bad scene name `x/y`"],
+        ),
+    ];
+    for (args, needles) in cases {
+        let mut all = vec!["--transport", "zenoh", "--duration", "0.5", "--insecure"];
+        all.splice(0..0, args.iter().copied());
+        let r = steadyhand(&all);
+        let what = all.join(" ");
+        assert_eq!(r.status.code(), Some(1), "{what}: {:?} {}", r.status, r.stderr);
+        one_line_error(&r, needles, &what);
+        assert!(r.stdout.is_empty(), "{what}: ran anyway: {}", r.stdout);
+    }
+}
+
 /// A pipe whose read end is already closed: writing to it fails with EPIPE.
 fn closed_pipe() -> Stdio {
     use std::os::fd::FromRawFd;

@@ -495,7 +495,9 @@ fn watchdog_fades_the_force_when_the_ve_dies_and_a_new_ve_resumes() {
 #[test]
 fn demo_runs_a_bounded_session_and_reports_it_as_json() {
     let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|p| p.into_inner());
-    for transport in ["udp", "shm"] {
+    let transports: &[&str] =
+        if cfg!(feature = "zenoh") { &["udp", "shm", "zenoh"] } else { &["udp", "shm"] };
+    for &transport in transports {
         let demo =
             spawn(&strings(&["demo", "--transport", transport, "--duration", "3", "--json"]));
         let (ok, out, err) = finish(demo, Duration::from_secs(60));
@@ -672,4 +674,104 @@ fn realtime_loops_run_as_asked_or_say_in_one_line_why_not() {
             "{err}"
         );
     }
+}
+
+/// Both ends over Zenoh peer mode on loopback: the VE listens on `endpoint`, the device
+/// connects, in scene `scene`; with keys.
+#[cfg(feature = "zenoh")]
+fn zenoh_ends(dir: &std::path::Path, endpoint: &str, scene: &str) -> Ends {
+    let (ve_keys, device_keys) = key_options(dir, 1);
+    let common = strings(&["--transport", "zenoh", "--zenoh-scene", scene]);
+    let mut serve = common.clone();
+    serve.extend(strings(&["--zenoh-listen", endpoint]));
+    serve.extend(ve_keys);
+    let mut device = common;
+    device.extend(strings(&["--zenoh-connect", endpoint]));
+    device.extend(device_keys.into_iter().flatten());
+    Ends { serve, device }
+}
+
+#[cfg(feature = "zenoh")]
+#[test]
+fn zenoh_two_processes_fig4_authenticated_and_matching_the_simulator() {
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|p| p.into_inner());
+    let dir = scratch("zenoh-fig4");
+    let ends = zenoh_ends(&dir, &common::zenoh_endpoint(), "fig4test");
+    let (dev, ve) = fig4_session_matches_the_simulator(ends, "zenoh");
+    for r in [&dev, &ve] {
+        assert_eq!(r["transport"], "zenoh", "{r}");
+        assert_eq!(r["packets"]["authenticated"], true, "sealed end to end over Zenoh: {r}");
+        assert!(r["packets"]["handshakes"].as_u64().unwrap() >= 1, "{r}");
+        assert_eq!(r["packets"]["dropped_unauthenticated"], 0, "{r}");
+    }
+}
+
+/// A VE over Zenoh killed mid-session and started again: the device's Zenoh session finds
+/// it again on its own, a new handshake is made and the session resumes; meanwhile a third
+/// party publishes garbage and forged clear-text frames on the device's state key, which the
+/// new VE drops and counts without letting them near the world.
+#[cfg(feature = "zenoh")]
+#[test]
+fn zenoh_ve_restart_resumes_and_what_others_publish_on_the_key_is_dropped_and_counted() {
+    use steadyhand::transport::zenoh_link::state_key;
+    use steadyhand::transport::{Link, ZenohConfig, ZenohLink};
+
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|p| p.into_inner());
+    let dir = scratch("zenoh-restart");
+    let endpoint = common::zenoh_endpoint();
+    let scene = "restart";
+    let ends = zenoh_ends(&dir, &endpoint, scene);
+    let mut serve = strings(&["serve", "--duration", "30", "--until-bye", "--json"]);
+    serve.extend(strings(&["--delay", "0.02"]));
+    serve.extend(ends.serve);
+    let csv = dir.join("device.csv");
+    let mut device = strings(&["device", "--duration", "8", "--delay", "0.02", "--json"]);
+    device.extend(strings(&["--trace", &csv.display().to_string()]));
+    device.extend(ends.device);
+    let mut first_ve = spawn(&serve);
+    let dev = spawn(&device);
+    std::thread::sleep(Duration::from_millis(3000));
+    first_ve.kill().unwrap(); // SIGKILL: no Bye, the Zenoh session just vanishes
+    first_ve.wait().unwrap();
+    std::thread::sleep(Duration::from_millis(600));
+    let second_ve = spawn(&serve);
+    // The intruder: a Zenoh peer on the same router publishing on user0's state key.
+    let intruder_config = ZenohConfig { connect: vec![endpoint.clone()], ..ZenohConfig::default() };
+    let mut intruder = ZenohLink::with_keys(
+        &intruder_config,
+        state_key(scene, "user0").unwrap(),
+        format!("steadyhand/{scene}/intruder/force"),
+    )
+    .unwrap();
+    std::thread::sleep(Duration::from_millis(1500));
+    let mut published = 0;
+    for (i, frame) in common::random_frames(7, 500).into_iter().enumerate() {
+        let forged = common::forged_force(1 << 40 | i as u64, 15.0);
+        for f in [frame, forged, b"not a frame".to_vec()] {
+            if intruder.send(&f).is_ok() {
+                published += 1;
+            }
+        }
+        std::thread::sleep(Duration::from_micros(500));
+    }
+    assert!(published > 1000, "{published}");
+    let (ok, out, err) = finish(dev, Duration::from_secs(30));
+    let dev = report(ok, &out, &err);
+    let (ok, out, err) = finish(second_ve, Duration::from_secs(10));
+    let ve2 = report(ok, &out, &err);
+
+    assert_eq!(dev["bounded"], true, "{dev}");
+    assert!(dev["peer_joins"].as_u64().unwrap() >= 2, "{dev}");
+    assert!(dev["packets"]["handshakes"].as_u64().unwrap() >= 2, "a new handshake: {dev}");
+    assert_eq!(ve2["peer_joins"], 1, "{ve2}");
+    assert!(ve2["active_steps"].as_u64().unwrap() > 1500, "the session resumed: {ve2}");
+    let t = read_csv(&csv);
+    let back = t["link"].iter().rposition(|l| *l != 1.0).expect("the link was lost once");
+    assert!(t["link"][back + 1..].len() > 1500, "connected again for the rest of the run");
+    assert!(t["force"].iter().all(|f| f.is_finite() && f.abs() <= 20.0));
+    // The intruder's frames never opened: dropped and counted by the new VE's secure link,
+    // never a second peer, never an F_e of 15 N from nowhere.
+    let dropped = ve2["packets"]["dropped_unauthenticated"].as_u64().unwrap();
+    assert!(dropped > 500, "the intruder's frames were counted: {ve2}");
+    assert!(ve2["peak_f_e"].as_f64().unwrap() < 10.0, "{ve2}");
 }

@@ -292,17 +292,16 @@ fn devices_that_name_no_user_take_the_free_seats_in_turn_and_run_as_those_users(
         assert_eq!(ve_report["users"][i]["peer_joins"], 1, "{ve_report}");
     }
 
-    // Over iceoryx2 each user has their own service: the device must say which.
+    // Over iceoryx2 (and Zenoh) each user has their own service (key): the device must say
+    // which.
     let out = std::process::Command::new(common::bin())
         .args(["device", "--scenario", &file, "--transport", "shm", "--duration", "1"])
         .output()
         .unwrap();
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(!out.status.success());
-    assert!(
-        err.contains("over iceoryx2 each user of `three-on-fig4` has their own service"),
-        "{err}"
-    );
+    let expected = "over iceoryx2 and Zenoh each user of `three-on-fig4` has their own service";
+    assert!(err.contains(expected), "{err}");
 }
 
 #[test]
@@ -344,4 +343,48 @@ fn a_shared_ve_lets_in_the_devices_of_its_authorised_keys_file_and_refuses_a_str
     assert_eq!(ve_report["security"], "authenticated", "{ve_report}");
     assert!(ve_report["udp_handshakes"].as_u64().unwrap() >= 2, "{ve_report}");
     assert!(ve_report["udp_peers_refused"].as_u64().unwrap() >= 1, "{ve_report}");
+}
+
+/// `shared-push` (two users pushing one box on the physics engine) over Zenoh: one
+/// `steadyhand serve` subscribed to `steadyhand/{scene}/*/state`, two devices in peer mode
+/// on loopback, each under its own user name, sealed end to end.
+#[cfg(feature = "zenoh")]
+#[test]
+fn shared_push_with_two_devices_over_zenoh_seats_each_by_its_key_and_stays_bounded() {
+    let dir = scratch("zenoh-shared");
+    let endpoint = common::zenoh_endpoint();
+    let zenoh =
+        |side: &str| strings(&["--transport", "zenoh", "--zenoh-scene", "push", side, &endpoint]);
+    let (ve_keys, device_keys) = key_options(&dir, 2);
+    let mut args = strings(&["serve", "--scenario", "shared-push", "--duration", "30"]);
+    args.extend(strings(&["--until-bye", "--json"]));
+    args.extend(zenoh("--zenoh-listen"));
+    args.extend(ve_keys);
+    let serve = spawn(&args);
+    let devices = (0..2).map(|user| {
+        let mut args = strings(&["device", "--scenario", "shared-push", "--duration", "4"]);
+        args.extend(strings(&["--json", "--user", &user.to_string()]));
+        args.extend(zenoh("--zenoh-connect"));
+        args.extend(device_keys[user].iter().cloned());
+        spawn(&args)
+    });
+    let reports = reports(devices.collect::<Vec<_>>(), Duration::from_secs(40));
+    let ve = ve_report_of(serve);
+    for (user, r) in reports.iter().enumerate() {
+        assert_eq!(r["bounded"], true, "{r}");
+        assert_eq!(r["transport"], "zenoh", "{r}");
+        assert_eq!(r["packets"]["authenticated"], true, "{r}");
+        assert_eq!(r["user"], user, "{r}");
+        assert!(r["steps"].as_u64().unwrap() >= 3500, "{r}");
+    }
+    assert_eq!(ve["network"], "zenoh", "{ve}");
+    assert_eq!(ve["bounded"], true, "{ve}");
+    let users = ve["users"].as_array().unwrap();
+    for (i, user) in users.iter().enumerate() {
+        assert_eq!(user["peer_joins"], 1, "user {i}, seated once by their own key: {ve}");
+        assert!(user["active_steps"].as_u64().unwrap() > 3000, "user {i}: {ve}");
+        assert!(user["peak_f_e"].as_f64().unwrap() > 0.1, "user {i} pushed the box: {ve}");
+    }
+    assert_eq!(ve["udp_handshakes"], 2, "one handshake per device: {ve}");
+    assert_eq!(ve["udp_dropped_foreign"], 0, "{ve}");
 }

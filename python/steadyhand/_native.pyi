@@ -269,6 +269,12 @@ class EnvironmentNode:
         peer_key: str | Sequence[str] | None = None,
         psk: str | None = None,
         insecure: bool = False,
+        zenoh_mode: str = "peer",
+        zenoh_connect: list[str] = ...,
+        zenoh_listen: list[str] = ...,
+        zenoh_scouting: bool = False,
+        zenoh_scene: str = "default",
+        zenoh_user: str | None = None,
     ) -> None: ...
     def step(self, now: float) -> dict[str, Any]: ...
     def peer_left(self) -> bool: ...
@@ -300,6 +306,12 @@ class DeviceNode:
         peer_key: str | None = None,
         psk: str | None = None,
         insecure: bool = False,
+        zenoh_mode: str = "peer",
+        zenoh_connect: list[str] = ...,
+        zenoh_listen: list[str] = ...,
+        zenoh_scouting: bool = False,
+        zenoh_scene: str = "default",
+        zenoh_user: str | None = None,
     ) -> None: ...
     def handshake(self, now: float) -> bool: ...
     def step(self, now: float) -> dict[str, Any]: ...

@@ -17,13 +17,17 @@ A VE written in Python, answering a Rust ``steadyhand device`` over UDP, is
 
 Vectors are lists of ``dof`` floats. The Rust nodes (:class:`EnvironmentNode`,
 :class:`DeviceNode`) do all of that, plus the session handshake and the device-side safety,
-over ``transport="udp"`` (``bind=``/``peer=``) or ``"shm"`` (iceoryx2, ``service=``), and
-record every tick and packet to MCAP with ``record="node.mcap"`` (the same channels as the
+over ``transport="udp"`` (``bind=``/``peer=``), ``"shm"`` (iceoryx2, ``service=``) or
+``"zenoh"`` (user ``zenoh_user`` — default ``user0``, or ``user{i}`` for a shared scene's
+user i — of scene ``zenoh_scene`` on key expressions ``steadyhand/{scene}/{user}/state`` and
+``…/force``; ``zenoh_mode`` "peer" or "client", ``zenoh_connect=`` / ``zenoh_listen=`` lists
+of endpoints such as ``"tcp/127.0.0.1:7447"``, where without either the VE listens and the
+device connects; ``zenoh_scouting=True`` turns on multicast discovery), and record every tick and packet to MCAP with ``record="node.mcap"`` (the same channels as the
 command line's ``--record``). A node is a context manager: ``with sh.DeviceNode(...) as node:``
 closes it at the end of the block (:meth:`DeviceNode.close`: Bye sent and delivered, the
 recording closed, the socket released), and a closed node refuses to step.
 
-Over UDP the nodes authenticate and seal every datagram (Noise IK): each takes its own
+Over UDP and Zenoh the nodes authenticate and seal every datagram (Noise IK): each takes its own
 private key (``key=``, made with :func:`keygen`) and its peer's public key (``peer_key=``);
 ``insecure=True`` is clear text, for debugging only. iceoryx2 stays on this machine and is not
 authenticated.
@@ -325,6 +329,12 @@ class EnvironmentNode(_LiveNode):
         insecure: bool = False,
         realtime: int | bool | None = None,
         cpu: int | None = None,
+        zenoh_mode: str = "peer",
+        zenoh_connect: Sequence[str] = (),
+        zenoh_listen: Sequence[str] = (),
+        zenoh_scouting: bool = False,
+        zenoh_scene: str = "default",
+        zenoh_user: str | None = None,
     ) -> None:
         self.realtime = _enter_realtime(realtime, cpu)
         self._node = _native.EnvironmentNode(
@@ -344,6 +354,12 @@ class EnvironmentNode(_LiveNode):
             peer_key=_peer_keys(peer_key),
             psk=_path(psk),
             insecure=insecure,
+            zenoh_mode=zenoh_mode,
+            zenoh_connect=list(zenoh_connect),
+            zenoh_listen=list(zenoh_listen),
+            zenoh_scouting=zenoh_scouting,
+            zenoh_scene=zenoh_scene,
+            zenoh_user=zenoh_user,
         )
 
     def step(self, now: float) -> dict[str, Any]:
@@ -405,6 +421,12 @@ class DeviceNode(_LiveNode):
         insecure: bool = False,
         realtime: int | bool | None = None,
         cpu: int | None = None,
+        zenoh_mode: str = "peer",
+        zenoh_connect: Sequence[str] = (),
+        zenoh_listen: Sequence[str] = (),
+        zenoh_scouting: bool = False,
+        zenoh_scene: str = "default",
+        zenoh_user: str | None = None,
     ) -> None:
         self.realtime = _enter_realtime(realtime, cpu)
         self._node = _native.DeviceNode(
@@ -428,6 +450,12 @@ class DeviceNode(_LiveNode):
             peer_key=_path(peer_key),
             psk=_path(psk),
             insecure=insecure,
+            zenoh_mode=zenoh_mode,
+            zenoh_connect=list(zenoh_connect),
+            zenoh_listen=list(zenoh_listen),
+            zenoh_scouting=zenoh_scouting,
+            zenoh_scene=zenoh_scene,
+            zenoh_user=zenoh_user,
         )
 
     def handshake(self, now: float) -> bool:

@@ -489,3 +489,46 @@ def test_a_node_pins_its_thread_and_refuses_what_the_system_cannot_do() -> None:
         sh.EnvironmentNode("fig4", bind="127.0.0.1:0", peer="127.0.0.1:9", insecure=True, realtime=100)
     with pytest.raises(sh.Error, match="cpu must be a CPU number"):
         sh.EnvironmentNode("fig4", bind="127.0.0.1:0", peer="127.0.0.1:9", insecure=True, cpu=-1)
+
+
+def _zenoh_endpoint() -> str:
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return f"tcp/127.0.0.1:{s.getsockname()[1]}"
+
+
+def test_python_nodes_over_zenoh_talk_sealed_and_refuse_settings_that_cannot_work(
+    steadyhand_bin: Path, tmp_path: Path
+) -> None:
+    ve_key = _keygen(steadyhand_bin, tmp_path / "ve")
+    dev_key = _keygen(steadyhand_bin, tmp_path / "device")
+    endpoint = _zenoh_endpoint()
+    with sh.EnvironmentNode(
+        "fig4", transport="zenoh", zenoh_listen=[endpoint], zenoh_scene="pytest",
+        key=ve_key, peer_key=tmp_path / "device.pub",
+    ) as ve, sh.DeviceNode(
+        "fig4", transport="zenoh", zenoh_connect=[endpoint], zenoh_scene="pytest",
+        key=dev_key, peer_key=tmp_path / "ve.pub",
+    ) as device:
+        run_session(device, ve, 1500, time.monotonic())
+        stats = ve.stats()
+        assert stats["security"] == "authenticated" and stats["handshakes"] >= 1, stats
+        assert stats["states_received"] > 500, stats
+        assert device.stats()["forces_received"] > 500, device.stats()
+    # A client VE has nowhere to connect to (it would listen on the default endpoint);
+    # a client device with no router there fails at once and says so.
+    with pytest.raises(ValueError, match="client mode needs an endpoint to connect to"):
+        sh.EnvironmentNode("fig4", transport="zenoh", insecure=True, zenoh_mode="client")
+    with pytest.raises(OSError, match="Unable to connect to any of"):
+        sh.DeviceNode(
+            "fig4", transport="zenoh", insecure=True, zenoh_mode="client",
+            zenoh_connect=[_zenoh_endpoint()],
+        )
+    for bad, message in [
+        ({"zenoh_mode": "router"}, "unknown mode `router`"),
+        ({"zenoh_connect": ["127.0.0.1:7447"]}, "bad endpoint `127.0.0.1:7447`"),
+    ]:
+        with pytest.raises(ValueError, match=message):
+            sh.DeviceNode("fig4", transport="zenoh", insecure=True, **bad)  # type: ignore[arg-type]
+    with pytest.raises(ValueError, match="bad user name `a/b`"):
+        sh.DeviceNode("fig4", transport="zenoh", insecure=True, zenoh_user="a/b")

@@ -128,7 +128,8 @@ pub fn demo_keys(
     ve: &mut LiveArgs,
     devices: &mut [&mut LiveArgs],
 ) -> Result<Option<DemoKeys>, Box<dyn std::error::Error>> {
-    if args.insecure || args.transport != Transport::Udp {
+    // iceoryx2 stays on this machine; UDP and Zenoh are sealed.
+    if args.insecure || args.transport == Transport::Shm {
         return Ok(None);
     }
     let keys = DemoKeys::new()?;
@@ -159,6 +160,12 @@ impl DemoArgs {
     ) -> LiveArgs {
         LiveArgs {
             transport: self.transport,
+            zenoh_mode: super::live::ZenohModeArg::Peer,
+            zenoh_connect: Vec::new(),
+            zenoh_listen: Vec::new(),
+            zenoh_scouting: false,
+            zenoh_scene: format!("demo-{}", std::process::id()),
+            zenoh_user: None,
             bind,
             peer,
             service: service.to_owned(),
@@ -192,8 +199,9 @@ pub fn serve_command(
 ) -> Result<Command, Box<dyn std::error::Error>> {
     let mut cmd = Command::new(std::env::current_exe()?);
     cmd.arg("serve")
-        .args(["--transport", if live.transport == Transport::Udp { "udp" } else { "shm" }])
+        .args(["--transport", live.transport_name()])
         .args(["--service", &live.service])
+        .args(["--zenoh-scene", &live.zenoh_scene])
         .args(["--rate", &live.rate.to_string()])
         .args(["--scenario", &live.scenario])
         .args(["--compensator", args.compensator.name()])
@@ -216,6 +224,12 @@ pub fn serve_command(
     }
     if let Some(peer) = live.peer {
         cmd.args(["--peer", &peer.to_string()]);
+    }
+    for endpoint in &live.zenoh_listen {
+        cmd.args(["--zenoh-listen", endpoint]);
+    }
+    for endpoint in &live.zenoh_connect {
+        cmd.args(["--zenoh-connect", endpoint]);
     }
     if let Some(path) = &args.record {
         cmd.arg("--record").arg(ve_recording_path(path));
@@ -259,6 +273,12 @@ pub fn serve_command(
     Ok(cmd)
 }
 
+/// A Zenoh endpoint on a loopback TCP port that was free a moment ago.
+pub fn free_zenoh_endpoint() -> Result<String, Box<dyn std::error::Error>> {
+    let port = std::net::TcpListener::bind("127.0.0.1:0")?.local_addr()?.port();
+    Ok(format!("tcp/127.0.0.1:{port}"))
+}
+
 /// Waits for the child up to `timeout`, then kills it; returns its stdout and stderr.
 pub fn collect(mut child: Child, timeout: Duration) -> (bool, String, String) {
     let start = Instant::now();
@@ -296,12 +316,18 @@ pub fn run(args: DemoArgs, stop: &AtomicBool) -> Result<(), Box<dyn std::error::
             let device_addr = device.local_addr()?;
             (Some(device), Some(device_addr), Some(serve_addr))
         }
-        Transport::Shm => (None, None, None),
+        Transport::Shm | Transport::Zenoh => (None, None, None),
     };
     let mut serve_live = args.live(device_addr, serve_addr, &service);
+    let mut device_live = args.live(serve_addr, device_addr, &service);
+    if args.transport == Transport::Zenoh {
+        // The VE listens on a loopback port that was free a moment ago; the device connects.
+        let endpoint = free_zenoh_endpoint()?;
+        serve_live.zenoh_listen = vec![endpoint.clone()];
+        device_live.zenoh_connect = vec![endpoint];
+    }
     let cpus = std::thread::available_parallelism().map_or(1, usize::from);
     serve_live.cpu = args.cpu.map(|cpu| (cpu + 1) % cpus.max(cpu + 1));
-    let mut device_live = args.live(serve_addr, device_addr, &service);
     device_live.record = args.record.clone();
     // Removed when the demo ends (after both processes read them).
     let _keys = demo_keys(&args, &mut serve_live, &mut [&mut device_live])?;

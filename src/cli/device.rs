@@ -61,8 +61,8 @@ impl DeviceArgs {
         let users = scenario.user_scenarios()?;
         let Some(user) = self.user else {
             return Err(format!(
-                "--user: over iceoryx2 each user of `{}` has their own service; say which of \
-                 its {} users this device is (--user 0..{})",
+                "--user: over iceoryx2 and Zenoh each user of `{}` has their own service or \
+                 key; say which of its {} users this device is (--user 0..{})",
                 scenario.name,
                 users.len(),
                 users.len() - 1
@@ -80,6 +80,7 @@ impl DeviceArgs {
         };
         let mut live = self.live.clone();
         live.service = format!("{}/user{user}", self.live.service);
+        live.zenoh_user = Some(self.live.zenoh_user(Some(user)));
         Ok((own.clone(), user, live))
     }
 }

@@ -28,7 +28,29 @@ pub enum Transport {
     Udp,
     /// iceoryx2 shared memory between two processes on this machine.
     Shm,
+    /// Zenoh publish/subscribe, across sites (a build with `--features zenoh`).
+    Zenoh,
 }
+
+/// `--zenoh-mode`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ZenohModeArg {
+    /// Talks to other peers and routers directly.
+    Peer,
+    /// Talks to the one router or peer it connects to (--zenoh-connect).
+    Client,
+}
+
+/// What `--transport zenoh` says in a build without the feature.
+#[cfg(not(feature = "zenoh"))]
+pub const NO_ZENOH: &str = "--transport zenoh: this steadyhand was built without Zenoh; build \
+                            it with `cargo build --release --features zenoh`";
+
+/// Where a VE listens and a device connects over Zenoh when neither --zenoh-listen nor
+/// --zenoh-connect is given.
+#[cfg(feature = "zenoh")]
+pub const DEFAULT_ZENOH_ENDPOINT: &str = "tcp/127.0.0.1:7447";
 
 /// How a live node waits for datagrams (`--wait`): the runtime's [`Wait`].
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum, Serialize)]
@@ -65,9 +87,30 @@ impl WaitArg {
 /// Options of a live node.
 #[derive(Debug, Clone, Args)]
 pub struct LiveArgs {
-    /// Transport: udp | shm.
+    /// Transport: udp | shm | zenoh.
     #[arg(long, value_enum, default_value = "udp")]
     pub transport: Transport,
+    /// Zenoh mode: peer | client (a client needs --zenoh-connect).
+    #[arg(long, value_enum, default_value = "peer")]
+    pub zenoh_mode: ZenohModeArg,
+    /// A Zenoh endpoint to connect to (repeatable), e.g. tcp/127.0.0.1:7447. Without this or
+    /// --zenoh-listen, a device connects to tcp/127.0.0.1:7447 and a VE listens there.
+    #[arg(long, value_name = "ENDPOINT")]
+    pub zenoh_connect: Vec<String>,
+    /// A Zenoh endpoint to listen on (repeatable); none unless given (see --zenoh-connect).
+    #[arg(long, value_name = "ENDPOINT")]
+    pub zenoh_listen: Vec<String>,
+    /// Zenoh multicast scouting (discovery on the local network); off by default.
+    #[arg(long)]
+    pub zenoh_scouting: bool,
+    /// The scene's name in Zenoh key expressions (`steadyhand/{scene}/{user}/…`).
+    #[arg(long, value_name = "NAME", default_value = "default")]
+    pub zenoh_scene: String,
+    /// This user's name in Zenoh key expressions: a device's own (each device of a shared
+    /// scene needs its own name), a single-user VE's device's. Default `user{I}` with
+    /// `--user I`, else `user0`.
+    #[arg(long, value_name = "NAME")]
+    pub zenoh_user: Option<String>,
     /// Local UDP address to bind (default: serve 127.0.0.1:7700, device 127.0.0.1:7701).
     #[arg(long)]
     pub bind: Option<SocketAddr>,
@@ -219,10 +262,7 @@ impl LiveArgs {
             SessionInfo::live(role, scenario, self.compensator, self.rate, Some(self.seed))?;
         let direction = if role == "device" { Role::Device } else { Role::Environment };
         let delay = serde_json::to_string(&self.outgoing_delay(direction, scenario)?)?;
-        let transport = match self.transport {
-            Transport::Udp => "udp",
-            Transport::Shm => "shm",
-        };
+        let transport = self.transport_name();
         for (k, v) in [
             ("transport", transport.to_owned()),
             ("outgoing_delay", delay),
@@ -264,7 +304,8 @@ impl LiveArgs {
     pub fn security(&self, role: Role) -> Result<Option<SecureConfig>, String> {
         let options = self.key_options();
         match self.transport {
-            Transport::Udp => options.udp_security(role == Role::Device),
+            // Sealed end to end on top of Zenoh's own transport, as UDP.
+            Transport::Udp | Transport::Zenoh => options.udp_security(role == Role::Device),
             Transport::Shm => options.check_local().map(|()| None),
         }
     }
@@ -297,8 +338,72 @@ impl LiveArgs {
         )
     }
 
-    /// The link of `role`: the transport (UDP on `udp` if given, else bound to `--bind`, or
-    /// iceoryx2), the emulator on what this node sends, and the secure channel.
+    /// The transport's name in reports and recordings.
+    pub fn transport_name(&self) -> &'static str {
+        match self.transport {
+            Transport::Udp => "udp",
+            Transport::Shm => "shm",
+            Transport::Zenoh => "zenoh",
+        }
+    }
+
+    /// This node's Zenoh user name (`--zenoh-user`, else `user{I}` for `--user I`, else
+    /// `user0`).
+    pub fn zenoh_user(&self, user: Option<u16>) -> String {
+        match (&self.zenoh_user, user) {
+            (Some(name), _) => name.clone(),
+            (None, Some(i)) => format!("user{i}"),
+            (None, None) => "user0".to_owned(),
+        }
+    }
+
+    /// The Zenoh session settings of `role` (endpoints as given, or the loopback default:
+    /// the VE listens, the device connects).
+    #[cfg(feature = "zenoh")]
+    pub fn zenoh_config(&self, role: Role) -> steadyhand::transport::ZenohConfig {
+        use steadyhand::transport::{ZenohConfig, ZenohMode};
+        let (mut connect, mut listen) = (self.zenoh_connect.clone(), self.zenoh_listen.clone());
+        if connect.is_empty() && listen.is_empty() {
+            match role {
+                Role::Device => connect.push(DEFAULT_ZENOH_ENDPOINT.to_owned()),
+                Role::Environment => listen.push(DEFAULT_ZENOH_ENDPOINT.to_owned()),
+            }
+        }
+        let mode = match self.zenoh_mode {
+            ZenohModeArg::Peer => ZenohMode::Peer,
+            ZenohModeArg::Client => ZenohMode::Client,
+        };
+        ZenohConfig {
+            mode,
+            connect,
+            listen,
+            multicast_scouting: self.zenoh_scouting,
+            ..Default::default()
+        }
+    }
+
+    /// The Zenoh transport of `role` as user `--zenoh-user` of `--zenoh-scene`.
+    #[cfg(feature = "zenoh")]
+    fn zenoh_transport(&self, role: Role) -> Result<HostTransport, String> {
+        use steadyhand::transport::ZenohRole;
+        Ok(HostTransport::Zenoh {
+            role: match role {
+                Role::Device => ZenohRole::Device,
+                Role::Environment => ZenohRole::Environment,
+            },
+            config: self.zenoh_config(role),
+            scene: self.zenoh_scene.clone(),
+            user: self.zenoh_user(None),
+        })
+    }
+
+    #[cfg(not(feature = "zenoh"))]
+    fn zenoh_transport(&self, _role: Role) -> Result<HostTransport, String> {
+        Err(NO_ZENOH.into())
+    }
+
+    /// The link of `role`: the transport (UDP on `udp` if given, else bound to `--bind`,
+    /// iceoryx2, or Zenoh), the emulator on what this node sends, and the secure channel.
     pub fn link_spec(
         &self,
         role: Role,
@@ -321,6 +426,7 @@ impl LiveArgs {
                 },
                 service: self.service.clone(),
             },
+            Transport::Zenoh => self.zenoh_transport(role)?,
         };
         Ok(LinkSpec { transport, emulator, security: self.security(role)? })
     }

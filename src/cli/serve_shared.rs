@@ -57,10 +57,15 @@ pub struct SharedServeReport {
     pub users: Vec<UserReport>,
     /// Datagrams of peers without a seat that were not a Hello (dropped by the VE).
     pub dropped_unseated: u64,
-    /// The UDP socket's own counters, for every user together: datagrams from addresses that
-    /// found the peer table full (`dropped_foreign`) or too long (`dropped_oversize`).
+    /// The network endpoint the devices reach: `udp` or `zenoh` (none: iceoryx2 only).
+    pub network: Option<&'static str>,
+    /// The network endpoint's own counters (the `udp_` names are kept for UDP and Zenoh
+    /// alike), for every user together: frames from sources that found the peer table full
+    /// or, on Zenoh, a key with no valid user name (`dropped_foreign`), too long
+    /// (`dropped_oversize`), and Zenoh's hand-off queue's drops (`dropped_queue`).
     pub udp_dropped_foreign: u64,
     pub udp_dropped_oversize: u64,
+    pub udp_dropped_queue: u64,
     /// How the UDP socket's datagrams were protected (`authenticated`, `insecure`; `local`
     /// for iceoryx2 only) and the secure server's counters: handshakes completed, datagrams
     /// that did not authenticate or were replays, handshakes refused (key not authorised) and
@@ -175,13 +180,17 @@ fn serve<const N: usize, W: World<N>>(
         Transport::Udp => {
             Some(UdpSocket::bind(bind).map_err(|e| format!("cannot bind UDP {bind}: {e}"))?)
         }
-        Transport::Shm => None,
+        Transport::Shm | Transport::Zenoh => None,
+    };
+    let network = match args.live.transport {
+        Transport::Zenoh => Some(zenoh_server(&args.live, users.len())?),
+        Transport::Udp | Transport::Shm => None,
     };
     let shm =
         (args.live.transport == Transport::Shm || args.with_shm).then(|| args.live.service.clone());
-    // The UDP socket is sealed unless --insecure; the iceoryx2 services are local.
+    // The network endpoint is sealed unless --insecure; the iceoryx2 services are local.
     let security = args.live.security(Role::Environment)?;
-    let mut host = SharedHost::new(node, SharedLinks { udp, shm, emulators, security })?;
+    let mut host = SharedHost::new(node, SharedLinks { udp, network, shm, emulators, security })?;
     if let Some(path) = &args.live.record {
         let session = args.live.session_info("ve", scenario)?;
         let layout = SharedLayout::of(scenario);
@@ -201,10 +210,17 @@ fn serve<const N: usize, W: World<N>>(
     eprintln!(
         "steadyhand serve: shared VE up for {} users ({}), waiting for devices",
         users.len(),
-        match (host.udp_addr(), args.with_shm || args.live.transport == Transport::Shm) {
-            (Some(a), true) => format!("UDP {a} and iceoryx2 {}/user{{i}}", args.live.service),
-            (Some(a), false) => format!("UDP {a}"),
-            (None, _) => format!("iceoryx2 {}/user{{i}}", args.live.service),
+        {
+            let shm = args.with_shm || args.live.transport == Transport::Shm;
+            let network = match (host.udp_addr(), args.live.transport) {
+                (Some(a), _) => Some(format!("UDP {a}")),
+                (None, Transport::Zenoh) => {
+                    Some(format!("Zenoh steadyhand/{}/*/state", args.live.zenoh_scene))
+                }
+                (None, _) => None,
+            };
+            let shm = shm.then(|| format!("iceoryx2 {}/user{{i}}", args.live.service));
+            network.into_iter().chain(shm).collect::<Vec<_>>().join(" and ")
         }
     );
     args.live.warn_if_insecure("serve");
@@ -212,7 +228,7 @@ fn serve<const N: usize, W: World<N>>(
     let run = host.run(args.live.pacer()?, duration, Some(stop), |host, ticks| {
         let node = host.node();
         // The device is told at once; so is whoever runs the VE.
-        notices.update(&host.udp_stats().unwrap_or_default());
+        notices.update(&host.network_stats().unwrap_or_default());
         for (rec, tick) in traces.iter_mut().zip(ticks) {
             trace_tick(rec, tick);
         }
@@ -283,18 +299,40 @@ fn serve<const N: usize, W: World<N>>(
         loop_timing,
         users,
         dropped_unseated,
-        udp_dropped_foreign: finished.udp.map_or(0, |u| u.foreign_dropped),
-        udp_dropped_oversize: finished.udp.map_or(0, |u| u.oversize_dropped),
+        network: finished.network_transport,
+        udp_dropped_foreign: finished.network.map_or(0, |u| u.foreign_dropped),
+        udp_dropped_oversize: finished.network.map_or(0, |u| u.oversize_dropped),
+        udp_dropped_queue: finished.network.map_or(0, |u| u.queue_dropped),
         security: args.live.protection().name(),
-        udp_handshakes: finished.udp.map_or(0, |u| u.handshakes),
-        udp_dropped_unauthenticated: finished.udp.map_or(0, |u| u.dropped_unauthenticated),
-        udp_dropped_replayed: finished.udp.map_or(0, |u| u.dropped_replayed),
-        udp_peers_refused: finished.udp.map_or(0, |u| u.peers_refused),
-        udp_peers_unreadable: finished.udp.map_or(0, |u| u.peers_unreadable),
+        udp_handshakes: finished.network.map_or(0, |u| u.handshakes),
+        udp_dropped_unauthenticated: finished.network.map_or(0, |u| u.dropped_unauthenticated),
+        udp_dropped_replayed: finished.network.map_or(0, |u| u.dropped_replayed),
+        udp_peers_refused: finished.network.map_or(0, |u| u.peers_refused),
+        udp_peers_unreadable: finished.network.map_or(0, |u| u.peers_unreadable),
         bodies,
         bounded,
         realtime,
         recording: finished.recording,
         traces: trace_paths,
     })
+}
+
+/// The shared VE's Zenoh endpoint: subscribed to every user of `--zenoh-scene`.
+#[cfg(feature = "zenoh")]
+fn zenoh_server(
+    live: &super::live::LiveArgs,
+    users: usize,
+) -> Result<Box<dyn steadyhand::transport::PeerServer>, Box<dyn std::error::Error>> {
+    let config = live.zenoh_config(Role::Environment);
+    // Room for every user several times over (devices restarted under new names).
+    let server = steadyhand::transport::ZenohServer::open(&config, &live.zenoh_scene, 8 * users)?;
+    Ok(Box::new(server))
+}
+
+#[cfg(not(feature = "zenoh"))]
+fn zenoh_server(
+    _live: &super::live::LiveArgs,
+    _users: usize,
+) -> Result<Box<dyn steadyhand::transport::PeerServer>, Box<dyn std::error::Error>> {
+    Err(super::live::NO_ZENOH.into())
 }

@@ -52,6 +52,13 @@ pub fn free_port() -> u16 {
     UdpSocket::bind("127.0.0.1:0").unwrap().local_addr().unwrap().port()
 }
 
+/// A Zenoh endpoint on a loopback TCP port that was free a moment ago.
+#[allow(dead_code)]
+pub fn zenoh_endpoint() -> String {
+    let port = std::net::TcpListener::bind("127.0.0.1:0").unwrap().local_addr().unwrap().port();
+    format!("tcp/127.0.0.1:{port}")
+}
+
 /// `steadyhand ARGS` with stdout and stderr captured and no stdin.
 pub fn spawn(args: &[String]) -> Child {
     Command::new(bin())

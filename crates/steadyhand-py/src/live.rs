@@ -724,14 +724,71 @@ impl Emulation {
     }
 }
 
-/// The link of a Python node: UDP (`bind`, `peer`) or iceoryx2 (`service`), with what this
-/// node sends through the user-space emulator of `emulation`, sealed with `keys` if given.
+/// A Python node's Zenoh options, as the CLI's `--zenoh-*`.
+struct ZenohArgs {
+    mode: String,
+    connect: Vec<String>,
+    listen: Vec<String>,
+    scouting: bool,
+    scene: String,
+    user: Option<String>,
+}
+
+/// Where a VE listens and a device connects over Zenoh when neither `zenoh_listen` nor
+/// `zenoh_connect` is given (as the CLI).
+const DEFAULT_ZENOH_ENDPOINT: &str = "tcp/127.0.0.1:7447";
+
+impl ZenohArgs {
+    /// The Zenoh transport of `role` as user `user` (default `user0`) of the scene.
+    fn transport(&self, role: ShmRole, user: String) -> PyResult<Transport> {
+        use steadyhand_transport::{ZenohConfig, ZenohMode, ZenohRole};
+        let mode: ZenohMode = self
+            .mode
+            .parse()
+            .map_err(|e: steadyhand_transport::LinkError| value_err(e.to_string()))?;
+        let (mut connect, mut listen) = (self.connect.clone(), self.listen.clone());
+        if connect.is_empty() && listen.is_empty() {
+            match role {
+                ShmRole::Device => connect.push(DEFAULT_ZENOH_ENDPOINT.to_owned()),
+                ShmRole::Environment => listen.push(DEFAULT_ZENOH_ENDPOINT.to_owned()),
+            }
+        }
+        let config = ZenohConfig {
+            mode,
+            connect,
+            listen,
+            multicast_scouting: self.scouting,
+            ..ZenohConfig::default()
+        };
+        // Refused here with its reason rather than as a failure to open.
+        config.session_config().map_err(|e| value_err(e.to_string()))?;
+        let user = self.user.clone().unwrap_or(user);
+        steadyhand_transport::zenoh_link::state_key(&self.scene, &user)
+            .map_err(|e| value_err(e.to_string()))?;
+        Ok(Transport::Zenoh {
+            role: match role {
+                ShmRole::Device => ZenohRole::Device,
+                ShmRole::Environment => ZenohRole::Environment,
+            },
+            config,
+            scene: self.scene.clone(),
+            user,
+        })
+    }
+}
+
+/// The link of a Python node: UDP (`bind`, `peer`), iceoryx2 (`service`) or Zenoh
+/// (`zenoh`, as user `zenoh_user`), with what this node sends through the user-space
+/// emulator of `emulation`, sealed with `keys` if given.
+#[allow(clippy::too_many_arguments)]
 fn link_spec(
     transport: &str,
     role: ShmRole,
     bind: Option<&str>,
     peer: Option<&str>,
     service: &str,
+    zenoh: &ZenohArgs,
+    zenoh_user: String,
     emulation: &Emulation,
     keys: &Keys,
 ) -> PyResult<LinkSpec> {
@@ -748,7 +805,10 @@ fn link_spec(
             Transport::Udp { bind: addr("bind", bind)?, peer: addr("peer", peer)? }
         }
         "shm" => Transport::Shm { role, service: service.to_owned() },
-        other => return Err(value_err(format!("unknown transport `{other}` (udp or shm)"))),
+        "zenoh" => zenoh.transport(role, zenoh_user)?,
+        other => {
+            return Err(value_err(format!("unknown transport `{other}` (udp, shm or zenoh)")));
+        }
     };
     let emulator = emulation.config(role)?;
     let security = match &transport {
@@ -930,7 +990,9 @@ impl EnvironmentNode {
     #[pyo3(signature = (scenario, compensator="mmsp", *, transport="udp", bind=None, peer=None,
                         service="steadyhand", delay=0.0, profile=None, jitter=0.0, loss=0.0,
                         seed=1, record=None, key=None, peer_key=None, psk=None,
-                        insecure=false))]
+                        insecure=false, zenoh_mode="peer".to_owned(), zenoh_connect=Vec::new(),
+                        zenoh_listen=Vec::new(), zenoh_scouting=false,
+                        zenoh_scene="default".to_owned(), zenoh_user=None))]
     #[allow(clippy::too_many_arguments)]
     fn new(
         scenario: &Bound<'_, PyAny>,
@@ -949,15 +1011,38 @@ impl EnvironmentNode {
         peer_key: Option<&Bound<'_, PyAny>>,
         psk: Option<String>,
         insecure: bool,
+        zenoh_mode: String,
+        zenoh_connect: Vec<String>,
+        zenoh_listen: Vec<String>,
+        zenoh_scouting: bool,
+        zenoh_scene: String,
+        zenoh_user: Option<String>,
     ) -> PyResult<Self> {
+        let zenoh = ZenohArgs {
+            mode: zenoh_mode,
+            connect: zenoh_connect,
+            listen: zenoh_listen,
+            scouting: zenoh_scouting,
+            scene: zenoh_scene,
+            user: zenoh_user,
+        };
         let s = scenario_from_py(scenario)?;
         s.require_single_user("a live node").map_err(param_err)?;
         let keys = Keys::from_py(key, peer_key, psk, insecure)?;
         let emulation = Emulation::from_py(delay, profile, jitter, loss, seed)?;
         guarded(|| {
             let kind: CompensatorKind = compensator.parse().map_err(param_err)?;
-            let spec =
-                link_spec(transport, ShmRole::Environment, bind, peer, service, &emulation, &keys)?;
+            let spec = link_spec(
+                transport,
+                ShmRole::Environment,
+                bind,
+                peer,
+                service,
+                &zenoh,
+                "user0".into(),
+                &emulation,
+                &keys,
+            )?;
             let recorder = node_recorder(record, &spec, "ve", &s, kind)?;
             let security = spec.security_name();
             let config = EnvironmentNodeConfig {
@@ -1074,7 +1159,9 @@ impl DeviceNode {
                         service="steadyhand", delay=0.0, profile=None, jitter=0.0, loss=0.0,
                         seed=1, max_force=20.0, watchdog_timeout=0.1, watchdog_ramp=0.2,
                         record=None, user=None, key=None, peer_key=None, psk=None,
-                        insecure=false))]
+                        insecure=false, zenoh_mode="peer".to_owned(), zenoh_connect=Vec::new(),
+                        zenoh_listen=Vec::new(), zenoh_scouting=false,
+                        zenoh_scene="default".to_owned(), zenoh_user=None))]
     #[allow(clippy::too_many_arguments)]
     fn new(
         scenario: &Bound<'_, PyAny>,
@@ -1097,7 +1184,21 @@ impl DeviceNode {
         peer_key: Option<&Bound<'_, PyAny>>,
         psk: Option<String>,
         insecure: bool,
+        zenoh_mode: String,
+        zenoh_connect: Vec<String>,
+        zenoh_listen: Vec<String>,
+        zenoh_scouting: bool,
+        zenoh_scene: String,
+        zenoh_user: Option<String>,
     ) -> PyResult<Self> {
+        let zenoh = ZenohArgs {
+            mode: zenoh_mode,
+            connect: zenoh_connect,
+            listen: zenoh_listen,
+            scouting: zenoh_scouting,
+            scene: zenoh_scene,
+            user: zenoh_user,
+        };
         let shared = scenario_from_py(scenario)?;
         let keys = Keys::from_py(key, peer_key, psk, insecure)?;
         let emulation = Emulation::from_py(delay, profile, jitter, loss, seed)?;
@@ -1133,8 +1234,18 @@ impl DeviceNode {
             };
             let spec = DeviceSpec::new(max_force);
             spec.validate().map_err(param_err)?;
-            let link =
-                link_spec(transport, ShmRole::Device, bind, peer, service, &emulation, &keys)?;
+            // User i of a shared scene is `user{i}` on Zenoh unless named.
+            let link = link_spec(
+                transport,
+                ShmRole::Device,
+                bind,
+                peer,
+                service,
+                &zenoh,
+                format!("user{}", user.unwrap_or(0)),
+                &emulation,
+                &keys,
+            )?;
             let recorder = node_recorder(record, &link, "device", &s, kind)?;
             let security = link.security_name();
             let config = DeviceNodeConfig {

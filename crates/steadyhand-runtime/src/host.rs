@@ -156,6 +156,19 @@ pub enum Transport {
         /// Service name prefix both ends agree on.
         service: String,
     },
+    /// Zenoh publish/subscribe (feature `zenoh`): user `user` of scene `scene`
+    /// (`steadyhand/{scene}/{user}/state` and `…/force`).
+    #[cfg(feature = "zenoh")]
+    Zenoh {
+        /// Which end.
+        role: steadyhand_transport::ZenohRole,
+        /// Mode, endpoints, scouting, hand-off queue.
+        config: steadyhand_transport::ZenohConfig,
+        /// The scene's name.
+        scene: String,
+        /// The user's name.
+        user: String,
+    },
     /// Any link the app built (an in-process pair, a transport of its own).
     Custom(Box<dyn Link + Send>),
 }
@@ -167,6 +180,10 @@ impl std::fmt::Debug for Transport {
             Transport::UdpSocket { peer, .. } => write!(f, "UdpSocket {{ peer: {peer} }}"),
             #[cfg(feature = "shm")]
             Transport::Shm { role, service } => write!(f, "Shm {{ {role:?}, {service} }}"),
+            #[cfg(feature = "zenoh")]
+            Transport::Zenoh { role, scene, user, .. } => {
+                write!(f, "Zenoh {{ {role:?}, {scene}/{user} }}")
+            }
             Transport::Custom(_) => f.write_str("Custom"),
         }
     }
@@ -179,6 +196,8 @@ impl Transport {
             Transport::Udp { .. } | Transport::UdpSocket { .. } => "udp",
             #[cfg(feature = "shm")]
             Transport::Shm { .. } => "shm",
+            #[cfg(feature = "zenoh")]
+            Transport::Zenoh { .. } => "zenoh",
             Transport::Custom(_) => "custom",
         }
     }
@@ -192,7 +211,8 @@ pub struct LinkSpec {
     /// Delay, jitter, loss and duplication of outgoing frames (default: none).
     pub emulator: EmulatorConfig,
     /// Seal every frame with this Noise channel ([`steadyhand_transport::SecureLink`]):
-    /// UDP and custom links; iceoryx2 stays on this machine and is not authenticated.
+    /// UDP, Zenoh (end to end, on top of Zenoh's own transport) and custom links; iceoryx2
+    /// stays on this machine and is not authenticated.
     pub security: Option<SecureConfig>,
 }
 
@@ -279,6 +299,15 @@ impl LinkSpec {
                     what: format!("cannot open iceoryx2 service {service}"),
                     source: e,
                 })?,
+            ),
+            #[cfg(feature = "zenoh")]
+            Transport::Zenoh { role, config, scene, user } => Box::new(
+                steadyhand_transport::ZenohLink::open(&config, role, &scene, &user).map_err(
+                    |e| HostError::Open {
+                        what: format!("cannot open Zenoh for {scene}/{user}"),
+                        source: e,
+                    },
+                )?,
             ),
             Transport::Custom(link) => link,
         };

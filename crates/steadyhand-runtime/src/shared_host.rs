@@ -1,18 +1,19 @@
-//! The host of a shared VE: a [`SharedEnvironmentNode`] driven over one UDP socket for every
-//! user ([`UdpServer`], peers seated by source address) and/or one iceoryx2 link per user
-//! (service `{prefix}/user{i}`, feature `shm`), with each user's outgoing frames emulated on
-//! their own link (τ2ᵢ) — per-peer delay emulation stays on each side's own link, as for one
-//! user.
+//! The host of a shared VE: a [`SharedEnvironmentNode`] driven over one network endpoint for
+//! every user — a UDP socket ([`UdpServer`], peers by source address) or any other
+//! [`PeerServer`] (a Zenoh session subscribed to the scene's every user,
+//! `steadyhand_transport::ZenohServer`) — and/or one iceoryx2 link per user (service
+//! `{prefix}/user{i}`, feature `shm`), with each user's outgoing frames emulated on their own
+//! link (τ2ᵢ) — per-peer delay emulation stays on each side's own link, as for one user.
 //!
-//! With [`SharedLinks::security`] every UDP datagram is sealed: a [`SecureServer`] keeps one
-//! Noise channel per device address, answering the authorised device keys; only what opens
-//! reaches the node, and each user's frames are sealed for the peer seated there as they leave
-//! that user's emulator. iceoryx2 stays local and clear.
+//! With [`SharedLinks::security`] every network frame is sealed: a [`SecureServer`] keeps one
+//! Noise channel per peer (device address, Zenoh user), answering the authorised device keys;
+//! only what opens reaches the node, and each user's frames are sealed for the peer seated
+//! there as they leave that user's emulator. iceoryx2 stays local and clear.
 //!
 //! Per [`SharedHost::step`] at node time `now`:
 //! 1. every waiting frame (at most [`MAX_DRAIN`] per link, and per user on the UDP socket) is
-//!    handed to the node with the peer it came from (on a secure socket: every datagram that
-//!    opens; handshake answers go straight back);
+//!    handed to the node with the peer it came from (on a secure network endpoint: every
+//!    frame that opens; handshake answers go straight back);
 //! 2. the node ticks every user and the world once;
 //! 3. everything the node transmits goes to the peer seated as its user (through that user's
 //!    emulator) or, for a refusal, straight to the peer that asked; packets for a free seat
@@ -23,7 +24,7 @@
 //!    counters, and every [`SCENE_EVERY`](steadyhand_record::shared::SCENE_EVERY) ticks the
 //!    world's scene (its bodies, then every probe).
 
-use std::net::UdpSocket;
+use std::net::{SocketAddr, UdpSocket};
 use std::ops::ControlFlow;
 use std::sync::atomic::AtomicBool;
 use std::time::{Duration, Instant};
@@ -31,8 +32,8 @@ use std::time::{Duration, Instant};
 use steadyhand_core::World;
 use steadyhand_transport::{
     Emulated, EmulatorConfig, EmulatorStats, EndpointStats, Link, LinkError, LinkStats,
-    MAX_FRAME_LEN, MAX_PACKET_LEN, SealingLink, SecureConfig, SecureServer, SharedChannel,
-    UdpServer, encode,
+    MAX_FRAME_LEN, MAX_PACKET_LEN, PeerServer, SealingLink, SecureConfig, SecureServer,
+    SharedChannel, UdpServer, encode,
 };
 
 use crate::NodeError;
@@ -44,7 +45,7 @@ use crate::recording::{NodeRecorder, RecordingReport};
 use crate::shared_node::{Destination, PeerId, SharedEnvironmentNode};
 
 /// Peer ids from this one on name the iceoryx2 links (user i's link is `SHM_PEER + i`); those
-/// below name UDP source addresses (the socket counts them up from 0, never near this).
+/// below name the network endpoint's peers (it counts them up from 0, never near this).
 const SHM_PEER: u64 = 1 << 63;
 
 /// How a shared VE reaches its users.
@@ -52,12 +53,14 @@ const SHM_PEER: u64 = 1 << 63;
 pub struct SharedLinks {
     /// One UDP socket for every user (seated by source address), bound by the caller.
     pub udp: Option<UdpSocket>,
+    /// Another network endpoint for every user, instead of `udp` (a `ZenohServer`).
+    pub network: Option<Box<dyn PeerServer>>,
     /// iceoryx2: user i's device talks on service `{prefix}/user{i}` (feature `shm`).
     pub shm: Option<String>,
     /// Emulation of what the VE sends to user i (τ2ᵢ, loss, jitter): one per user, or empty
     /// for none.
     pub emulators: Vec<EmulatorConfig>,
-    /// Seal every UDP datagram (a responder's configuration: the authorised device keys);
+    /// Seal every network frame (a responder's configuration: the authorised device keys);
     /// `None` is clear text.
     pub security: Option<SecureConfig>,
 }
@@ -70,8 +73,11 @@ pub struct SharedHostReport {
     /// Each user's outgoing emulator: what it sent, lost, still held after the drain (the
     /// emulators of every peer the user's seat had, added up).
     pub emulator: Vec<EmulatorStats>,
-    /// The UDP socket's own counters (foreign and oversize datagrams, refusals sent).
-    pub udp: Option<LinkStats>,
+    /// The network endpoint's own counters (foreign and oversize frames, refusals sent;
+    /// with security, handshakes and what did not authenticate).
+    pub network: Option<LinkStats>,
+    /// Which network endpoint: `udp`, `zenoh`, or none.
+    pub network_transport: Option<&'static str>,
     /// Send attempts that would have blocked (the frame was dropped).
     pub sends_dropped: u64,
     /// The recording, if there was one.
@@ -79,8 +85,9 @@ pub struct SharedHostReport {
     pub recording: Option<RecordingReport>,
 }
 
-/// One user's emulated link to the UDP peer seated there (sealed with that peer's channel).
-struct UdpOut {
+/// One user's emulated link to the network peer seated there (sealed with that peer's
+/// channel).
+struct NetOut {
     peer: PeerId,
     sealer: Option<SharedChannel>,
     link: Emulated<Box<dyn Link + Send>>,
@@ -89,11 +96,13 @@ struct UdpOut {
 /// Drives a [`SharedEnvironmentNode`] over its users' links; see the module docs.
 pub struct SharedHost<const N: usize, W: World<N>> {
     node: SharedEnvironmentNode<N, W>,
-    udp: Option<UdpServer>,
+    network: Option<Box<dyn PeerServer>>,
+    /// The UDP socket's address, when the network endpoint is one.
+    udp_addr: Option<SocketAddr>,
     secure: Option<SecureServer>,
-    udp_out: Vec<Option<UdpOut>>,
-    /// Emulator counters of UDP out-links replaced by a new peer's (per user).
-    udp_retired: Vec<EmulatorStats>,
+    net_out: Vec<Option<NetOut>>,
+    /// Emulator counters of network out-links replaced by a new peer's (per user).
+    net_retired: Vec<EmulatorStats>,
     shm: Vec<Emulated<Box<dyn Link + Send>>>,
     emulators: Vec<EmulatorConfig>,
     origin: Instant,
@@ -127,18 +136,28 @@ impl<const N: usize, W: World<N>> SharedHost<N, W> {
                 ))));
             }
         };
-        if links.udp.is_none() && links.shm.is_none() {
+        let (network, udp_addr): (Option<Box<dyn PeerServer>>, _) = match (links.udp, links.network)
+        {
+            (Some(_), Some(_)) => {
+                return Err(HostError::Node(NodeError::Config(
+                    "a shared VE takes one network endpoint: a UDP socket or another".into(),
+                )));
+            }
+            (Some(socket), None) => {
+                let server = UdpServer::from_socket(socket, 64 * k.max(1)).map_err(|e| {
+                    HostError::Open { what: "cannot use the UDP socket".into(), source: e }
+                })?;
+                let addr = server.local_addr().ok();
+                (Some(Box::new(server)), addr)
+            }
+            (None, network) => (network, None),
+        };
+        if network.is_none() && links.shm.is_none() {
             return Err(HostError::Node(NodeError::Config(
-                "a shared VE needs a UDP socket or an iceoryx2 service".into(),
+                "a shared VE needs a network endpoint (UDP, Zenoh) or an iceoryx2 service".into(),
             )));
         }
-        let udp = match links.udp {
-            Some(socket) => Some(UdpServer::from_socket(socket, 64 * k.max(1)).map_err(|e| {
-                HostError::Open { what: "cannot use the UDP socket".into(), source: e }
-            })?),
-            None => None,
-        };
-        let secure = match (links.security, &udp) {
+        let secure = match (links.security, &network) {
             (Some(config), Some(_)) => Some(
                 // Room for every user twice over (a device restarted at a new port).
                 SecureServer::new(config, 2 * k.max(1) + 2)
@@ -146,8 +165,8 @@ impl<const N: usize, W: World<N>> SharedHost<N, W> {
             ),
             (Some(_), None) => {
                 return Err(HostError::Node(NodeError::Config(
-                    "keys without a UDP socket: iceoryx2 stays on this machine and is not \
-                     authenticated"
+                    "keys without a network endpoint: iceoryx2 stays on this machine and is \
+                     not authenticated"
                         .into(),
                 )));
             }
@@ -164,10 +183,11 @@ impl<const N: usize, W: World<N>> SharedHost<N, W> {
         }
         Ok(Self {
             node,
-            udp,
+            network,
+            udp_addr,
             secure,
-            udp_out: (0..k).map(|_| None).collect(),
-            udp_retired: vec![EmulatorStats::default(); k],
+            net_out: (0..k).map(|_| None).collect(),
+            net_retired: vec![EmulatorStats::default(); k],
             shm,
             emulators,
             origin: Instant::now(),
@@ -193,7 +213,7 @@ impl<const N: usize, W: World<N>> SharedHost<N, W> {
     /// emulator of their current link, else of their configuration at its start.
     #[cfg(feature = "record")]
     fn delay_now(&self, user: usize) -> f64 {
-        let link = match (self.udp_out[user].as_ref(), self.shm.get(user)) {
+        let link = match (self.net_out[user].as_ref(), self.shm.get(user)) {
             (Some(out), _) => Some(&out.link),
             (None, Some(link)) => Some(link),
             (None, None) => None,
@@ -223,14 +243,14 @@ impl<const N: usize, W: World<N>> SharedHost<N, W> {
     }
 
     /// The UDP socket's local address, if there is one.
-    pub fn udp_addr(&self) -> Option<std::net::SocketAddr> {
-        self.udp.as_ref().and_then(|u| u.local_addr().ok())
+    pub fn udp_addr(&self) -> Option<SocketAddr> {
+        self.udp_addr
     }
 
     fn receive(&mut self, now: Duration) -> Result<(), HostError> {
-        if let Some(udp) = &mut self.udp {
+        if let Some(net) = &mut self.network {
             for _ in 0..MAX_DRAIN * self.node.users() {
-                let Some((peer, n)) = udp.try_recv_from(&mut self.rx).map_err(HostError::Recv)?
+                let Some((peer, n)) = net.try_recv_from(&mut self.rx).map_err(HostError::Recv)?
                 else {
                     break;
                 };
@@ -240,7 +260,7 @@ impl<const N: usize, W: World<N>> SharedHost<N, W> {
                             secure.handle_datagram(now, peer, &self.rx[..n], &mut self.opened);
                         while let Some((to, datagram)) = secure.poll_transmit() {
                             // A lost answer is asked for again by the device's retries.
-                            let _ = udp.send_to(to, &datagram);
+                            let _ = net.send_to(to, &datagram);
                         }
                         match opened {
                             Some(m) => &self.opened[..m],
@@ -258,7 +278,7 @@ impl<const N: usize, W: World<N>> SharedHost<N, W> {
             if let Some(secure) = &mut self.secure
                 && secure.channels() > self.node.users()
             {
-                secure.retain(|id| udp.peer_addr(id).is_some());
+                secure.retain(|id| net.knows(id));
             }
         }
         for (i, link) in self.shm.iter_mut().enumerate() {
@@ -292,10 +312,10 @@ impl<const N: usize, W: World<N>> SharedHost<N, W> {
             let sent = match (peer, user) {
                 (PeerId(p), _) if p >= SHM_PEER => self.shm[(p - SHM_PEER) as usize].send(frame),
                 // A user's frames go through that user's emulator (τ2ᵢ); a refusal straight.
-                (peer, Some(user)) => match udp_link(
-                    &mut self.udp_out[user],
-                    &mut self.udp_retired[user],
-                    self.udp.as_ref(),
+                (peer, Some(user)) => match net_link(
+                    &mut self.net_out[user],
+                    &mut self.net_retired[user],
+                    self.network.as_deref(),
                     self.secure.as_ref(),
                     peer,
                     &self.emulators[user],
@@ -304,16 +324,16 @@ impl<const N: usize, W: World<N>> SharedHost<N, W> {
                     // Not authenticated (yet): nothing is sent to it.
                     None => Err(LinkError::Disconnected),
                 },
-                (PeerId(p), None) => match (&mut self.udp, &self.secure) {
-                    (Some(udp), None) => udp.send_to(p, frame),
-                    (Some(udp), Some(secure)) => match secure.sealer(p) {
+                (PeerId(p), None) => match (&mut self.network, &self.secure) {
+                    (Some(net), None) => net.send_to(p, frame),
+                    (Some(net), Some(secure)) => match secure.sealer(p) {
                         Some(channel) => {
                             let sealed = channel
                                 .lock()
                                 .unwrap_or_else(std::sync::PoisonError::into_inner)
                                 .seal(frame, &mut self.sealed);
                             match sealed {
-                                Ok(m) => udp.send_to(p, &self.sealed[..m]),
+                                Ok(m) => net.send_to(p, &self.sealed[..m]),
                                 Err(_) => Err(LinkError::Disconnected),
                             }
                         }
@@ -337,8 +357,8 @@ impl<const N: usize, W: World<N>> SharedHost<N, W> {
                 Err(e) => return Err(HostError::Send(e)),
             }
         }
-        // Frames the UDP out-links hold fall due between sends.
-        for out in self.udp_out.iter_mut().flatten() {
+        // Frames the network out-links hold fall due between sends.
+        for out in self.net_out.iter_mut().flatten() {
             out.link.poll();
         }
         Ok(())
@@ -394,20 +414,21 @@ impl<const N: usize, W: World<N>> SharedHost<N, W> {
         }
     }
 
-    /// Each user's link counters, on `/users/{i}/link` (the UDP socket's are everyone's).
+    /// Each user's link counters, on `/users/{i}/link` (the network endpoint's are
+    /// everyone's).
     #[cfg(feature = "record")]
     fn record_links(&self, recorder: &NodeRecorder) {
-        let link = self.udp_stats().unwrap_or_default();
+        let link = self.network_stats().unwrap_or_default();
         for user in 0..self.node.users() {
             let (endpoint, emulator) = self.user_counters(user);
             recorder.user_link(user as u16, endpoint, link, emulator);
         }
     }
 
-    /// The UDP socket's counters, with the secure server's (handshakes, datagrams that did not
-    /// authenticate, handshakes refused) when it seals.
-    pub fn udp_stats(&self) -> Option<LinkStats> {
-        let link = self.udp.as_ref()?.stats();
+    /// The network endpoint's counters, with the secure server's (handshakes, frames that did
+    /// not authenticate, handshakes refused) when it seals.
+    pub fn network_stats(&self) -> Option<LinkStats> {
+        let link = self.network.as_ref()?.stats();
         Some(match &self.secure {
             Some(secure) => link.sealed_by(secure.stats()),
             None => link,
@@ -417,8 +438,8 @@ impl<const N: usize, W: World<N>> SharedHost<N, W> {
     /// User `user`'s receiving counters and the emulator counters of every link their seat
     /// had.
     fn user_counters(&self, user: usize) -> (EndpointStats, EmulatorStats) {
-        let mut e = self.udp_retired[user];
-        if let Some(out) = &self.udp_out[user] {
+        let mut e = self.net_retired[user];
+        if let Some(out) = &self.net_out[user] {
             e = add_stats(e, out.link.emulator_stats());
         }
         if let Some(link) = self.shm.get(user) {
@@ -428,7 +449,7 @@ impl<const N: usize, W: World<N>> SharedHost<N, W> {
     }
 
     /// Runs [`SharedHost::step`] paced by `pacer` until `duration` has passed, `stop` is set,
-    /// or `on_tick` breaks. `on_tick` gets the host (its node, its UDP counters) and every
+    /// or `on_tick` breaks. `on_tick` gets the host (its node, its network counters) and every
     /// user's tick.
     pub fn run(
         &mut self,
@@ -468,13 +489,13 @@ impl<const N: usize, W: World<N>> SharedHost<N, W> {
         let start = Instant::now();
         let held = |h: &Self| {
             h.shm.iter().map(Emulated::held).sum::<usize>()
-                + h.udp_out.iter().flatten().map(|o| o.link.held()).sum::<usize>()
+                + h.net_out.iter().flatten().map(|o| o.link.held()).sum::<usize>()
         };
         while held(&self) > 0 && start.elapsed() < limit {
             self.shm.iter_mut().for_each(|l| {
                 l.poll();
             });
-            self.udp_out.iter_mut().flatten().for_each(|o| {
+            self.net_out.iter_mut().flatten().for_each(|o| {
                 o.link.poll();
             });
             std::thread::sleep(Duration::from_millis(1));
@@ -483,8 +504,8 @@ impl<const N: usize, W: World<N>> SharedHost<N, W> {
         let recording = match self.recorder.take() {
             Some(r) => {
                 self.record_links(&r.recorder);
-                let udp = self.udp_stats();
-                let finished = r.recorder.finish(udp.as_ref());
+                let network = self.network_stats();
+                let finished = r.recorder.finish(network.as_ref());
                 Some(finished.map_err(|e| HostError::Record(e.to_string()))?)
             }
             None => None,
@@ -494,7 +515,8 @@ impl<const N: usize, W: World<N>> SharedHost<N, W> {
         Ok(SharedHostReport {
             endpoint,
             emulator,
-            udp: self.udp_stats(),
+            network: self.network_stats(),
+            network_transport: self.network.as_ref().map(|n| n.transport()),
             sends_dropped: self.sends_dropped,
             #[cfg(feature = "record")]
             recording,
@@ -502,13 +524,13 @@ impl<const N: usize, W: World<N>> SharedHost<N, W> {
     }
 }
 
-/// User `user`'s emulated link to UDP peer `peer`: the one it has, or a new one when the seat
-/// changed hands or the peer's secure channel was made anew (the old link's counters are
-/// kept in `retired`). `None` on a secure socket when the peer has no channel.
-fn udp_link<'a>(
-    out: &'a mut Option<UdpOut>,
+/// User `user`'s emulated link to network peer `peer`: the one it has, or a new one when the
+/// seat changed hands or the peer's secure channel was made anew (the old link's counters are
+/// kept in `retired`). `None` on a secure endpoint when the peer has no channel.
+fn net_link<'a>(
+    out: &'a mut Option<NetOut>,
     retired: &mut EmulatorStats,
-    udp: Option<&UdpServer>,
+    network: Option<&dyn PeerServer>,
     secure: Option<&SecureServer>,
     peer: PeerId,
     emulator: &EmulatorConfig,
@@ -520,7 +542,7 @@ fn udp_link<'a>(
         },
         None => None,
     };
-    let same = |o: &UdpOut| {
+    let same = |o: &NetOut| {
         o.peer == peer
             && match (&o.sealer, &sealer) {
                 (Some(a), Some(b)) => std::sync::Arc::ptr_eq(a, b),
@@ -531,13 +553,14 @@ fn udp_link<'a>(
         if let Some(old) = out.take() {
             *retired = add_stats(*retired, old.link.emulator_stats());
         }
-        let link =
-            udp.and_then(|u| u.link_to(peer.0)).ok_or(HostError::Send(LinkError::Disconnected))?;
+        let link = network
+            .and_then(|n| n.link_to(peer.0))
+            .ok_or(HostError::Send(LinkError::Disconnected))?;
         let link: Box<dyn Link + Send> = match &sealer {
             Some(channel) => Box::new(SealingLink::new(link, std::sync::Arc::clone(channel))),
-            None => Box::new(link),
+            None => link,
         };
-        *out = Some(UdpOut { peer, sealer, link: Emulated::new(link, emulator.clone())? });
+        *out = Some(NetOut { peer, sealer, link: Emulated::new(link, emulator.clone())? });
     }
     Ok(out.as_mut().map(|o| &mut o.link))
 }

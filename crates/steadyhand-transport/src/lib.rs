@@ -5,8 +5,10 @@
 //!   [`encode`] / [`decode`] without allocation.
 //! - [`link`]: the object-safe [`Link`] trait every transport implements, carrying encoded
 //!   frames: [`UdpLink`] (UDP datagrams to one peer, foreign sources dropped and counted),
-//!   [`ShmLink`] (iceoryx2 publish-subscribe in shared memory) and [`InProcessLink`] (a
-//!   connected pair in one process).
+//!   [`ShmLink`] (iceoryx2 publish-subscribe in shared memory), `ZenohLink` (Zenoh
+//!   publish-subscribe between sites, feature `zenoh`) and [`InProcessLink`] (a connected
+//!   pair in one process); [`PeerServer`]: one endpoint for many devices of a shared VE
+//!   ([`UdpServer`], `ZenohServer`).
 //! - [`emulator`]: [`Emulated`] wraps any link and delays (constant, any
 //!   [`DelayProfile`](steadyhand_core::delay::DelayProfile), jitter), loses (Bernoulli,
 //!   Gilbert–Elliott) and duplicates frames, reproducibly from a seed, on an injectable
@@ -19,7 +21,8 @@
 //! This crate carries frames and nothing else: it knows the payload types of the MMSP loop
 //! (device state, environment force) but nothing of compensators, scenarios or recordings
 //! (those are `steadyhand-runtime` and `steadyhand-record`). The iceoryx2 link is behind the
-//! cargo feature `shm` (on by default).
+//! cargo feature `shm` (on by default), the Zenoh links behind `zenoh` (off by default: Zenoh
+//! and its async runtime add minutes to a build).
 
 //!
 //! ```
@@ -51,6 +54,8 @@ pub mod in_process;
 pub mod keys;
 pub mod link;
 pub mod packet;
+pub mod peer_server;
+mod peer_table;
 #[cfg(unix)]
 mod readable;
 pub mod receiver;
@@ -63,7 +68,12 @@ pub mod secure_server;
 pub mod shm;
 pub mod udp;
 pub mod udp_server;
+#[cfg(feature = "zenoh")]
+pub mod zenoh_link;
 
+/// The Zenoh crate these links are built on, for an app that talks to the same sessions.
+#[cfg(feature = "zenoh")]
+pub use ::zenoh;
 pub use clock::{Clock, ManualClock, MonotonicClock};
 pub use emulator::{Emulated, EmulatorConfig, EmulatorConfigError, EmulatorStats, Jitter, Loss};
 pub use endpoint::{DecodeErrorCounts, Endpoint, EndpointError, EndpointStats, Inbound, Inbox};
@@ -74,6 +84,7 @@ pub use packet::{
     MAX_PACKET_LEN, Packet, PacketKind, Refusal, decode, decode_expecting_dof, encode,
     encode_to_vec,
 };
+pub use peer_server::PeerServer;
 pub use receiver::{MAX_SEQUENCE_JUMP, NewestWins, NewestWinsStats, Verdict};
 pub use replay::ReplayWindow;
 pub use secure::{
@@ -86,3 +97,5 @@ pub use secure_server::{SealingLink, SecureServer, SharedChannel};
 pub use shm::{ShmConfig, ShmLink, ShmLinkThreadsafe, ShmRole};
 pub use udp::{MAX_SKIPPED_PER_RECV, UdpLink};
 pub use udp_server::{UdpPeerLink, UdpServer};
+#[cfg(feature = "zenoh")]
+pub use zenoh_link::{ZenohConfig, ZenohLink, ZenohMode, ZenohRole, ZenohServer};

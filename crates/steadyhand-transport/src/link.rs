@@ -65,6 +65,10 @@ pub enum LinkError {
     /// An error reported by iceoryx2 (node, service or port).
     #[error("iceoryx2: {0}")]
     Shm(String),
+    /// An error reported by Zenoh (session, key expression, publisher, subscriber), or a
+    /// Zenoh setting that cannot work.
+    #[error("Zenoh: {0}")]
+    Zenoh(String),
     /// The secure channel failed: the peer refused the handshake
     /// ([`crate::secure::SecureError`]).
     #[error("{0}")]
@@ -110,6 +114,9 @@ pub struct LinkStats {
     pub send_errors: u64,
     /// Receive calls that failed with an error other than "nothing there".
     pub recv_errors: u64,
+    /// Frames the hand-off queue between a transport's own threads and the loop dropped
+    /// when full, the oldest first (Zenoh: the newest sample wins).
+    pub queue_dropped: u64,
     /// Whether frames are sealed and authenticated ([`crate::SecureLink`]).
     pub authenticated: bool,
     /// Secure handshakes completed.

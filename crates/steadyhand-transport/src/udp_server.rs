@@ -3,7 +3,7 @@
 //! heard from (ids are never reused, so a new address can never inherit what an old one
 //! held), and sends to a peer by id — directly, or through a [`UdpPeerLink`] (a [`Link`] to
 //! one peer over the shared socket, so that each peer's outgoing frames can go through their
-//! own emulator).
+//! own emulator). It is a [`crate::PeerServer`], as a Zenoh session for a shared scene is.
 //!
 //! Like [`crate::UdpLink`] the socket is non-blocking and not `connect`ed; datagrams longer
 //! than [`MAX_FRAME_LEN`] are dropped and counted. The table holds at most `max_peers`
@@ -19,28 +19,16 @@ use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 use crate::link::{Link, LinkError, LinkStats, MAX_FRAME_LEN};
+pub use crate::peer_table::FORGET_AFTER;
+use crate::peer_table::PeerTable;
 use crate::udp::{check_peer, send_frame};
-
-/// How long an address must have been silent before a new one may take its place in a full
-/// table.
-pub const FORGET_AFTER: Duration = Duration::from_secs(2);
-
-/// One named address.
-#[derive(Debug, Clone, Copy)]
-struct Peer {
-    addr: SocketAddr,
-    id: u64,
-    last_heard: Instant,
-}
 
 /// A UDP socket serving many peers; see the module docs.
 #[derive(Debug)]
 pub struct UdpServer {
     socket: Arc<UdpSocket>,
     local: SocketAddr,
-    peers: Vec<Peer>,
-    next_id: u64,
-    max_peers: usize,
+    peers: PeerTable<SocketAddr, ()>,
     scratch: [u8; MAX_FRAME_LEN + 1],
     stats: LinkStats,
 }
@@ -57,9 +45,7 @@ impl UdpServer {
         Ok(Self {
             local: socket.local_addr()?,
             socket: Arc::new(socket),
-            peers: Vec::new(),
-            next_id: 0,
-            max_peers,
+            peers: PeerTable::new(max_peers),
             scratch: [0; MAX_FRAME_LEN + 1],
             stats: LinkStats::default(),
         })
@@ -72,7 +58,7 @@ impl UdpServer {
 
     /// The address of peer `id`, while it is in the table.
     pub fn peer_addr(&self, id: u64) -> Option<SocketAddr> {
-        self.peers.iter().find(|p| p.id == id).map(|p| p.addr)
+        self.peers.get(id).map(|(addr, ())| *addr)
     }
 
     /// Copies the next waiting datagram into `buf`: `Some((peer id, length))`, or `None`
@@ -108,25 +94,13 @@ impl UdpServer {
     /// The id of `from`, named now if it is new and there is room (module docs).
     fn id_of(&mut self, from: SocketAddr) -> Option<u64> {
         let now = Instant::now();
-        if let Some(p) = self.peers.iter_mut().find(|p| p.addr == from) {
-            p.last_heard = now;
-            return Some(p.id);
+        if let Some(id) = self.peers.heard(&from, now) {
+            return Some(id);
         }
         if check_peer(self.local, from).is_err() {
             return None;
         }
-        let peer = Peer { addr: from, id: self.next_id, last_heard: now };
-        if self.peers.len() < self.max_peers {
-            self.peers.push(peer);
-        } else {
-            let (oldest, p) = self.peers.iter().enumerate().min_by_key(|(_, p)| p.last_heard)?;
-            if now.duration_since(p.last_heard) < FORGET_AFTER {
-                return None;
-            }
-            self.peers[oldest] = peer;
-        }
-        self.next_id += 1;
-        Some(peer.id)
+        self.peers.insert(from, (), now)
     }
 
     /// Sends `frame` to peer `id` (an error if it has left the table).

@@ -1,0 +1,141 @@
+//! Zenoh links between sessions on loopback (real TCP, real Zenoh runtimes, in one process):
+//! frames both ways, a shared VE's server telling users apart by their key, what is too
+//! large dropped and counted, a full hand-off queue keeping the newest.
+
+use std::time::{Duration, Instant};
+
+use steadyhand_transport::zenoh_link::{force_key, state_key};
+use steadyhand_transport::{
+    Link, MAX_FRAME_LEN, PeerServer, ZenohConfig, ZenohLink, ZenohRole, ZenohServer,
+};
+
+/// A loopback endpoint on a port that was free a moment ago.
+fn free_endpoint() -> String {
+    let port = std::net::TcpListener::bind("127.0.0.1:0").unwrap().local_addr().unwrap().port();
+    format!("tcp/127.0.0.1:{port}")
+}
+
+fn listening(endpoint: &str) -> ZenohConfig {
+    ZenohConfig { listen: vec![endpoint.into()], ..ZenohConfig::default() }
+}
+
+fn connecting(endpoint: &str) -> ZenohConfig {
+    ZenohConfig { connect: vec![endpoint.into()], ..ZenohConfig::default() }
+}
+
+/// Sends `frame` from `tx` every 10 ms until `rx` gets something, for at most 10 s; what came.
+fn until_received(tx: &mut dyn Link, frame: &[u8], rx: &mut dyn Link) -> Vec<u8> {
+    let start = Instant::now();
+    let mut buf = [0u8; MAX_FRAME_LEN];
+    while start.elapsed() < Duration::from_secs(10) {
+        tx.send(frame).unwrap();
+        if let Some(n) = rx.recv_timeout(&mut buf, Duration::from_millis(10)).unwrap() {
+            return buf[..n].to_vec();
+        }
+    }
+    panic!("nothing arrived within 10 s");
+}
+
+#[test]
+fn frames_cross_both_ways_and_oversize_payloads_are_dropped_and_counted() {
+    let endpoint = free_endpoint();
+    let mut ve =
+        ZenohLink::open(&listening(&endpoint), ZenohRole::Environment, "lab", "alice").unwrap();
+    let mut device =
+        ZenohLink::open(&connecting(&endpoint), ZenohRole::Device, "lab", "alice").unwrap();
+    assert_eq!(until_received(&mut device, b"x_h", &mut ve), b"x_h");
+    assert_eq!(until_received(&mut ve, b"F_e", &mut device), b"F_e");
+    // A frame larger than any link carries is refused at the sender...
+    let big = [7u8; MAX_FRAME_LEN + 1];
+    assert!(device.send(&big).is_err());
+    assert_eq!(device.stats().send_errors, 1);
+    // ... and one published by anybody else on the key is dropped at the receiver (the
+    // intruder's own link would refuse it: it publishes through Zenoh directly).
+    let key = state_key("lab", "alice").unwrap();
+    let intruder = connecting(&endpoint).open().unwrap();
+    let before = ve.stats().oversize_dropped;
+    let start = Instant::now();
+    let mut buf = [0u8; MAX_FRAME_LEN];
+    while ve.stats().oversize_dropped == before {
+        assert!(start.elapsed() < Duration::from_secs(10), "the oversize sample never came");
+        intruder_put(&intruder, &key, &big);
+        while ve.try_recv(&mut buf).unwrap().is_some() {}
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    // Nothing of it reached the receiver as a frame.
+    assert!(ve.recv_timeout(&mut buf, Duration::from_millis(50)).unwrap().is_none());
+}
+
+#[test]
+fn a_full_hand_off_queue_keeps_the_newest_frames() {
+    let endpoint = free_endpoint();
+    let small = ZenohConfig { inbox: 4, ..listening(&endpoint) };
+    let mut ve = ZenohLink::open(&small, ZenohRole::Environment, "lab", "q").unwrap();
+    let mut device =
+        ZenohLink::open(&connecting(&endpoint), ZenohRole::Device, "lab", "q").unwrap();
+    until_received(&mut device, &[0], &mut ve);
+    // Let the first frames in flight land, then empty the queue.
+    std::thread::sleep(Duration::from_millis(100));
+    let mut buf = [0u8; MAX_FRAME_LEN];
+    while ve.try_recv(&mut buf).unwrap().is_some() {}
+    for i in 1..=100u8 {
+        device.send(&[i]).unwrap();
+    }
+    let start = Instant::now();
+    while ve.stats().queue_dropped < 96 {
+        assert!(start.elapsed() < Duration::from_secs(10), "{:?}", ve.stats());
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    let mut got = Vec::new();
+    while let Some(n) = ve.try_recv(&mut buf).unwrap() {
+        got.push(buf[..n].to_vec());
+    }
+    assert_eq!(got, [[97u8], [98], [99], [100]], "the four newest, in order");
+    assert_eq!(ve.stats().queue_dropped, 96);
+}
+
+#[test]
+fn a_server_tells_users_apart_by_their_key_and_answers_each_alone() {
+    let endpoint = free_endpoint();
+    let mut server = ZenohServer::open(&listening(&endpoint), "lab", 8).unwrap();
+    let mut alice =
+        ZenohLink::open(&connecting(&endpoint), ZenohRole::Device, "lab", "alice").unwrap();
+    let mut bob = ZenohLink::open(&connecting(&endpoint), ZenohRole::Device, "lab", "bob").unwrap();
+    let mut elsewhere =
+        ZenohLink::open(&connecting(&endpoint), ZenohRole::Device, "other", "carol").unwrap();
+    let mut buf = [0u8; MAX_FRAME_LEN];
+    let mut ids = std::collections::BTreeMap::new();
+    let start = Instant::now();
+    while ids.len() < 2 {
+        assert!(start.elapsed() < Duration::from_secs(10), "heard {ids:?}");
+        alice.send(b"alice").unwrap();
+        bob.send(b"bob").unwrap();
+        elsewhere.send(b"carol").unwrap();
+        std::thread::sleep(Duration::from_millis(10));
+        while let Some((id, n)) = server.try_recv_from(&mut buf).unwrap() {
+            let name = server.user_name(id).unwrap().to_owned();
+            assert_eq!(name.as_bytes(), &buf[..n], "peer {id} is named after its key");
+            assert_eq!(*ids.entry(name).or_insert(id), id, "one id per user");
+        }
+    }
+    assert_ne!(ids["alice"], ids["bob"]);
+    assert!(!ids.contains_key("carol"), "another scene is not this server's");
+    // What goes to alice reaches alice only, directly or through her link.
+    let mut to_alice = server.link_to(ids["alice"]).unwrap();
+    assert_eq!(until_received(&mut *to_alice, b"for alice", &mut alice), b"for alice");
+    server.send_to(ids["bob"], b"for bob").unwrap();
+    assert_eq!(bob.recv_timeout(&mut buf, Duration::from_secs(5)).unwrap(), Some(7));
+    assert_eq!(&buf[..7], b"for bob");
+    std::thread::sleep(Duration::from_millis(50));
+    while let Some(n) = alice.try_recv(&mut buf).unwrap() {
+        assert_eq!(&buf[..n], b"for alice", "bob's frame never reaches alice");
+    }
+    assert!(server.send_to(999, b"x").is_err(), "an unknown peer");
+    let _ = force_key("lab", "alice").unwrap();
+}
+
+/// Publishes `payload` on `key` through a bare Zenoh session.
+fn intruder_put(session: &steadyhand_transport::zenoh::Session, key: &str, payload: &[u8]) {
+    use steadyhand_transport::zenoh::Wait as _;
+    session.put(key, payload.to_vec()).wait().unwrap();
+}
