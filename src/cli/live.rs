@@ -47,10 +47,14 @@ pub enum ZenohModeArg {
 pub const NO_ZENOH: &str = "--transport zenoh: this steadyhand was built without Zenoh; build \
                             it with `cargo build --release --features zenoh`";
 
-/// Where a VE listens and a device connects over Zenoh when neither --zenoh-listen nor
-/// --zenoh-connect is given.
+/// The Zenoh end of `role`.
 #[cfg(feature = "zenoh")]
-pub const DEFAULT_ZENOH_ENDPOINT: &str = "tcp/127.0.0.1:7447";
+fn zenoh_role(role: Role) -> steadyhand::transport::ZenohRole {
+    match role {
+        Role::Device => steadyhand::transport::ZenohRole::Device,
+        Role::Environment => steadyhand::transport::ZenohRole::Environment,
+    }
+}
 
 /// How a live node waits for datagrams (`--wait`): the runtime's [`Wait`].
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum, Serialize)]
@@ -362,35 +366,25 @@ impl LiveArgs {
     #[cfg(feature = "zenoh")]
     pub fn zenoh_config(&self, role: Role) -> steadyhand::transport::ZenohConfig {
         use steadyhand::transport::{ZenohConfig, ZenohMode};
-        let (mut connect, mut listen) = (self.zenoh_connect.clone(), self.zenoh_listen.clone());
-        if connect.is_empty() && listen.is_empty() {
-            match role {
-                Role::Device => connect.push(DEFAULT_ZENOH_ENDPOINT.to_owned()),
-                Role::Environment => listen.push(DEFAULT_ZENOH_ENDPOINT.to_owned()),
-            }
-        }
         let mode = match self.zenoh_mode {
             ZenohModeArg::Peer => ZenohMode::Peer,
             ZenohModeArg::Client => ZenohMode::Client,
         };
         ZenohConfig {
             mode,
-            connect,
-            listen,
+            connect: self.zenoh_connect.clone(),
+            listen: self.zenoh_listen.clone(),
             multicast_scouting: self.zenoh_scouting,
             ..Default::default()
         }
+        .or_loopback(zenoh_role(role))
     }
 
     /// The Zenoh transport of `role` as user `--zenoh-user` of `--zenoh-scene`.
     #[cfg(feature = "zenoh")]
     fn zenoh_transport(&self, role: Role) -> Result<HostTransport, String> {
-        use steadyhand::transport::ZenohRole;
         Ok(HostTransport::Zenoh {
-            role: match role {
-                Role::Device => ZenohRole::Device,
-                Role::Environment => ZenohRole::Environment,
-            },
+            role: zenoh_role(role),
             config: self.zenoh_config(role),
             scene: self.zenoh_scene.clone(),
             user: self.zenoh_user(None),

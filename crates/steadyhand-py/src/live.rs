@@ -734,10 +734,6 @@ struct ZenohArgs {
     user: Option<String>,
 }
 
-/// Where a VE listens and a device connects over Zenoh when neither `zenoh_listen` nor
-/// `zenoh_connect` is given (as the CLI).
-const DEFAULT_ZENOH_ENDPOINT: &str = "tcp/127.0.0.1:7447";
-
 impl ZenohArgs {
     /// The Zenoh transport of `role` as user `user` (default `user0`) of the scene.
     fn transport(&self, role: ShmRole, user: String) -> PyResult<Transport> {
@@ -746,34 +742,25 @@ impl ZenohArgs {
             .mode
             .parse()
             .map_err(|e: steadyhand_transport::LinkError| value_err(e.to_string()))?;
-        let (mut connect, mut listen) = (self.connect.clone(), self.listen.clone());
-        if connect.is_empty() && listen.is_empty() {
-            match role {
-                ShmRole::Device => connect.push(DEFAULT_ZENOH_ENDPOINT.to_owned()),
-                ShmRole::Environment => listen.push(DEFAULT_ZENOH_ENDPOINT.to_owned()),
-            }
-        }
+        let role = match role {
+            ShmRole::Device => ZenohRole::Device,
+            ShmRole::Environment => ZenohRole::Environment,
+        };
+        // Without endpoints, as the CLI: the VE listens on loopback, the device connects.
         let config = ZenohConfig {
             mode,
-            connect,
-            listen,
+            connect: self.connect.clone(),
+            listen: self.listen.clone(),
             multicast_scouting: self.scouting,
             ..ZenohConfig::default()
-        };
+        }
+        .or_loopback(role);
         // Refused here with its reason rather than as a failure to open.
         config.session_config().map_err(|e| value_err(e.to_string()))?;
         let user = self.user.clone().unwrap_or(user);
         steadyhand_transport::zenoh_link::state_key(&self.scene, &user)
             .map_err(|e| value_err(e.to_string()))?;
-        Ok(Transport::Zenoh {
-            role: match role {
-                ShmRole::Device => ZenohRole::Device,
-                ShmRole::Environment => ZenohRole::Environment,
-            },
-            config,
-            scene: self.scene.clone(),
-            user,
-        })
+        Ok(Transport::Zenoh { role, config, scene: self.scene.clone(), user })
     }
 }
 

@@ -53,6 +53,10 @@ pub const KEY_PREFIX: &str = "steadyhand";
 /// The longest scene or user name, in bytes.
 pub const MAX_NAME_LEN: usize = 64;
 
+/// Where a VE listens and a device connects when no endpoint is given
+/// ([`ZenohConfig::or_loopback`]).
+pub const DEFAULT_ENDPOINT: &str = "tcp/127.0.0.1:7447";
+
 /// Frames a hand-off queue holds by default (64 ms of a 1 kHz stream).
 pub const DEFAULT_INBOX: usize = 64;
 
@@ -135,6 +139,19 @@ fn json_strings(items: &[String]) -> String {
 }
 
 impl ZenohConfig {
+    /// These settings, or, when they name no endpoint at all, the loopback default for
+    /// `role`: the VE listens on [`DEFAULT_ENDPOINT`] and the device connects to it.
+    pub fn or_loopback(mut self, role: ZenohRole) -> Self {
+        if self.connect.is_empty() && self.listen.is_empty() {
+            let endpoints = match role {
+                ZenohRole::Device => &mut self.connect,
+                ZenohRole::Environment => &mut self.listen,
+            };
+            endpoints.push(DEFAULT_ENDPOINT.to_owned());
+        }
+        self
+    }
+
     /// Zenoh's configuration for these settings, checked: every endpoint parses, a client
     /// has somewhere to connect to, the queue size is in range.
     pub fn session_config(&self) -> Result<zenoh::Config, LinkError> {
@@ -663,6 +680,15 @@ mod tests {
             assert!(c.session_config().unwrap_err().to_string().contains("hand-off queue"));
         }
         assert!("router".parse::<ZenohMode>().is_err());
+        // No endpoint at all: the VE listens on loopback and the device connects there;
+        // endpoints that are given are kept as they are.
+        let none = ZenohConfig::default();
+        let ve = none.clone().or_loopback(ZenohRole::Environment);
+        assert_eq!((ve.listen, ve.connect), (vec![DEFAULT_ENDPOINT.to_owned()], vec![]));
+        let device = none.or_loopback(ZenohRole::Device);
+        assert_eq!((device.listen, device.connect), (vec![], vec![DEFAULT_ENDPOINT.to_owned()]));
+        let given = ZenohConfig { listen: vec!["tcp/127.0.0.1:9".into()], ..Default::default() };
+        assert_eq!(given.clone().or_loopback(ZenohRole::Device), given);
         let ok = ZenohConfig {
             connect: vec!["tcp/127.0.0.1:7447".into()],
             listen: vec!["tcp/127.0.0.1:0".into()],
