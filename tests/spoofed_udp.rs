@@ -272,10 +272,15 @@ fn attack(start: Duration, stop: &Arc<AtomicBool>) -> Attack {
             break;
         }
     }
-    // The session's own sealed datagrams, played back: each was opened once already.
+    // The session's own sealed datagrams, played back: each was opened once already. The
+    // latest 2000, so that they are of the channel in use: with fig4's delays the device may
+    // handshake twice at the start (its first answer comes after its retry), and datagrams
+    // of a channel it has left no longer authenticate at all (counted as such, not as
+    // replays).
     let replay: Vec<Vec<u8>> = {
         let c = captured.lock().unwrap();
-        c.iter().filter(|d| d.first() == Some(&3)).take(2000).cloned().collect()
+        let data: Vec<&Vec<u8>> = c.iter().filter(|d| d.first() == Some(&3)).collect();
+        data[data.len().saturating_sub(2000)..].iter().map(|d| d.to_vec()).collect()
     };
     for (i, d) in replay.iter().enumerate() {
         raw.send(VE, DEVICE, d);

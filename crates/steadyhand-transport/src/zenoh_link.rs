@@ -13,9 +13,8 @@
 //!
 //! **Never blocking the loop.** Zenoh runs its own async runtime. What arrives is copied by
 //! Zenoh's thread into a bounded hand-off queue ([`ZenohConfig::inbox`] frames,
-//! preallocated); when it is full the *oldest* frame is
-//! dropped and counted ([`LinkStats::queue_dropped`]): the newest sample wins, as every
-//! receiver here wants. The loop only takes from the queue (a lock held for one copy) and
+//! preallocated); when it is full the *oldest* frame is dropped and counted
+//! ([`LinkStats::queue_dropped`]): the newest sample wins, as every receiver here wants. The loop only takes from the queue (a lock held for one copy) and
 //! waits on its condition variable ([`crate::Wait::Block`]). Sending publishes with
 //! congestion control *drop* and express (not batched), and waits at most
 //! [`WAIT_BEFORE_DROP_US`] for room in Zenoh's transmit queue before the frame is dropped
