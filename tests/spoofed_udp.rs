@@ -43,6 +43,11 @@ fn inside_own_namespace(name: &str) -> bool {
     if std::env::var_os(INSIDE).is_some() {
         return true;
     }
+    // One at a time: each runs two 1 kHz loops and an attacker (the flood, a core's worth)
+    // on CI's two cores; side by side, the loops fell behind and the replays came after the
+    // device had ended.
+    static ONE_AT_A_TIME: std::sync::Mutex<()> = std::sync::Mutex::new(());
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|p| p.into_inner());
     use std::os::unix::process::CommandExt;
     // SAFETY: geteuid/getegid cannot fail.
     let (uid, gid) = unsafe { (libc::geteuid(), libc::getegid()) };
