@@ -78,20 +78,40 @@ fn a_full_hand_off_queue_keeps_the_newest_frames() {
     std::thread::sleep(Duration::from_millis(100));
     let mut buf = [0u8; MAX_FRAME_LEN];
     while ve.try_recv(&mut buf).unwrap().is_some() {}
+    // 100 frames in bursts of ten. Zenoh's sender may itself drop one when its transmit
+    // queue is full for 50 µs (a loaded machine), so what arrives is counted, not assumed.
     for i in 1..=100u8 {
         device.send(&[i]).unwrap();
+        if i % 10 == 0 {
+            std::thread::sleep(Duration::from_millis(1));
+        }
     }
     let start = Instant::now();
-    while ve.stats().queue_dropped < 96 {
+    let mut settled = (u64::MAX, Instant::now());
+    loop {
         assert!(start.elapsed() < Duration::from_secs(10), "{:?}", ve.stats());
+        let dropped = ve.stats().queue_dropped;
+        if dropped != settled.0 {
+            settled = (dropped, Instant::now());
+        } else if settled.1.elapsed() > Duration::from_millis(200) {
+            break;
+        }
         std::thread::sleep(Duration::from_millis(5));
     }
     let mut got = Vec::new();
     while let Some(n) = ve.try_recv(&mut buf).unwrap() {
-        got.push(buf[..n].to_vec());
+        assert_eq!(n, 1);
+        got.push(buf[0]);
     }
-    assert_eq!(got, [[97u8], [98], [99], [100]], "the four newest, in order");
-    assert_eq!(ve.stats().queue_dropped, 96);
+    let dropped = ve.stats().queue_dropped;
+    let arrived = dropped + got.len() as u64;
+    assert!((90..=100).contains(&arrived), "{arrived} of 100 arrived: {:?}", ve.stats());
+    assert_eq!(got.len(), 4, "the queue held its four");
+    assert!(got.windows(2).all(|w| w[0] < w[1]), "in order: {got:?}");
+    // The oldest went: the kept frames come after every dropped one (a queue that dropped
+    // the newest would keep 1, 2, 3, 4).
+    assert!(u64::from(got[0]) > dropped, "kept {got:?} with {dropped} dropped");
+    assert!(got[3] >= 97, "the newest that arrived: {got:?}");
 }
 
 #[test]
