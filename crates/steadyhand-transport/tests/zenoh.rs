@@ -78,8 +78,9 @@ fn a_full_hand_off_queue_keeps_the_newest_frames() {
     std::thread::sleep(Duration::from_millis(100));
     let mut buf = [0u8; MAX_FRAME_LEN];
     while ve.try_recv(&mut buf).unwrap().is_some() {}
-    // 100 frames in bursts of ten. Zenoh's sender may itself drop one when its transmit
-    // queue is full for 50 µs (a loaded machine), so what arrives is counted, not assumed.
+    // 100 frames in bursts of ten. Zenoh's sender may itself drop some when its transmit
+    // queue is full for 50 µs (a loaded machine: once the last burst), so what arrives is
+    // counted, not assumed.
     for i in 1..=100u8 {
         device.send(&[i]).unwrap();
         if i % 10 == 0 {
@@ -111,7 +112,6 @@ fn a_full_hand_off_queue_keeps_the_newest_frames() {
     // The oldest went: the kept frames come after every dropped one (a queue that dropped
     // the newest would keep 1, 2, 3, 4).
     assert!(u64::from(got[0]) > dropped, "kept {got:?} with {dropped} dropped");
-    assert!(got[3] >= 97, "the newest that arrived: {got:?}");
 }
 
 #[test]
