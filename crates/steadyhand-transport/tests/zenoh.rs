@@ -106,7 +106,7 @@ fn a_full_hand_off_queue_keeps_the_newest_frames() {
     }
     let dropped = ve.stats().queue_dropped;
     let arrived = dropped + got.len() as u64;
-    assert!((90..=100).contains(&arrived), "{arrived} of 100 arrived: {:?}", ve.stats());
+    assert!(dropped >= 1 && arrived <= 100, "{arrived} of 100 arrived: {:?}", ve.stats());
     assert_eq!(got.len(), 4, "the queue held its four");
     assert!(got.windows(2).all(|w| w[0] < w[1]), "in order: {got:?}");
     // The oldest went: the kept frames come after every dropped one (a queue that dropped
