@@ -31,6 +31,7 @@
 pub mod analysis;
 pub mod arm;
 pub mod channel;
+mod column_pool;
 pub mod compare;
 pub mod compensator;
 pub mod delay;
@@ -55,7 +56,7 @@ pub mod world_config;
 
 pub use compensator::{
     BackwardSample, BaselineParams, CompensatorKind, CompensatorParams, DeviceCommand, DeviceHalf,
-    EnvironmentHalf, ForwardSample, Latest, MmspDeviceHalf, MmspEnvironmentHalf,
+    EnvironmentHalf, ForwardSample, HalvesVisitor, Latest, MmspDeviceHalf, MmspEnvironmentHalf,
     SmithEnvironmentHalf, SmithParams, TdpaDeviceHalf, TdpaEnvironmentHalf, TdpaParams,
     UncompensatedDeviceHalf, UncompensatedEnvironmentHalf, WaveDeviceHalf, WaveEnvironmentHalf,
     WaveParams,

@@ -19,7 +19,7 @@ use crate::arm::Plant;
 use crate::channel::DelayChannel;
 use crate::compensator::{
     BackwardSample, BoxedDeviceHalf, BoxedEnvironmentHalf, CompensatorKind, DeviceCommand,
-    DeviceHalf, EnvironmentHalf, ForwardSample,
+    DeviceHalf, EnvironmentHalf, ForwardSample, HalvesVisitor,
 };
 use crate::delay::DelayProfile;
 use crate::environment::VirtualEnvironment;
@@ -274,9 +274,17 @@ impl<const N: usize, D: DeviceHalf<N>, E: EnvironmentHalf<N>> Simulator<N, D, E>
             self.scenario.environment.walls.clone(),
             steps,
         );
-        for _ in 0..steps {
-            let row = self.step();
-            push_row(&mut trace, &row);
+        // Rows are stepped into a small batch and then appended column by column
+        // ([`push_rows`]): one length update per column and batch instead of per row.
+        let mut batch = [Row::zero(); ROW_BATCH];
+        let mut left = steps;
+        while left > 0 {
+            let n = left.min(ROW_BATCH);
+            for row in &mut batch[..n] {
+                *row = self.step();
+            }
+            push_rows(&mut trace, &batch[..n]);
+            left -= n;
         }
         trace
     }
@@ -292,36 +300,60 @@ impl<const N: usize, D: DeviceHalf<N>, E: EnvironmentHalf<N>> Simulator<N, D, E>
     }
 }
 
+/// Rows [`Simulator::run`] steps before appending them to the trace.
+const ROW_BATCH: usize = 64;
+
 /// Appends one row to a trace of the same DOF.
 pub fn push_row<const N: usize>(trace: &mut Trace, row: &Row<N>) {
-    trace.t.push(row.t);
-    for (col, v) in [
-        (&mut trace.f_h, &row.f_h),
-        (&mut trace.x_m, &row.x_m),
-        (&mut trace.v_m, &row.v_m),
-        (&mut trace.x_h, &row.x_h),
-        (&mut trace.v_h, &row.v_h),
-        (&mut trace.x_mr, &row.x_mr),
-        (&mut trace.v_mr, &row.v_mr),
-        (&mut trace.x_e, &row.x_e),
-        (&mut trace.v_e, &row.v_e),
-        (&mut trace.f_e, &row.f_e),
-        (&mut trace.f_e_recv, &row.f_e_recv),
-    ] {
-        col.extend_from_slice(v.as_slice());
-    }
-    trace.tau1.push(row.tau1);
-    trace.tau2.push(row.tau2);
-    if let Some(hand) = row.hand {
-        trace.hand.push(hand);
-    }
+    push_rows(trace, std::slice::from_ref(row));
+}
+
+/// Appends rows to a trace of the same DOF, one column at a time: each column grows once, by
+/// an iterator of known length, so the copy is a tight loop without a capacity check per value.
+pub fn push_rows<const N: usize>(trace: &mut Trace, rows: &[Row<N>]) {
+    let scalar = |column: &mut Vec<f64>, value: fn(&Row<N>) -> f64| {
+        column.extend(rows.iter().map(value));
+    };
+    scalar(&mut trace.t, |r| r.t);
+    scalar(&mut trace.tau1, |r| r.tau1);
+    scalar(&mut trace.tau2, |r| r.tau2);
+    let vector = |column: &mut Vec<f64>, value: fn(&Row<N>) -> &Vector<N>| {
+        column.extend((0..rows.len() * N).map(|j| value(&rows[j / N])[j % N]));
+    };
+    vector(&mut trace.f_h, |r| &r.f_h);
+    vector(&mut trace.x_m, |r| &r.x_m);
+    vector(&mut trace.v_m, |r| &r.v_m);
+    vector(&mut trace.x_h, |r| &r.x_h);
+    vector(&mut trace.v_h, |r| &r.v_h);
+    vector(&mut trace.x_mr, |r| &r.x_mr);
+    vector(&mut trace.v_mr, |r| &r.v_mr);
+    vector(&mut trace.x_e, |r| &r.x_e);
+    vector(&mut trace.v_e, |r| &r.v_e);
+    vector(&mut trace.f_e, |r| &r.f_e);
+    vector(&mut trace.f_e_recv, |r| &r.f_e_recv);
+    trace.hand.extend(rows.iter().filter_map(|r| r.hand));
 }
 
 fn simulate_n<const N: usize>(
     scenario: &Scenario,
     kind: CompensatorKind,
 ) -> Result<Trace, ParamError> {
-    Ok(Simulator::<N>::with_compensator(scenario, kind)?.run())
+    /// Runs the scenario with the halves it is given, compiled for their types.
+    struct Run<'a>(&'a Scenario);
+
+    impl<const N: usize> HalvesVisitor<N> for Run<'_> {
+        type Output = Result<Trace, ParamError>;
+
+        fn visit<D, E>(self, device: D, environment: E) -> Self::Output
+        where
+            D: DeviceHalf<N> + Send + 'static,
+            E: EnvironmentHalf<N> + Send + 'static,
+        {
+            Ok(Simulator::<N, D, E>::new(self.0, device, environment)?.run())
+        }
+    }
+
+    kind.with_halves::<N, _>(&scenario.compensator_params(), scenario.dt, Run(scenario))?
 }
 
 /// Simulates the single-user `scenario` with compensator `kind` for its whole duration,

@@ -7,6 +7,7 @@
 use std::io::{self, BufRead, Write};
 
 use crate::analysis::HandImpedance;
+use crate::column_pool;
 use crate::environment::WallParams;
 use crate::error::ParamError;
 use crate::world::ProbeContact;
@@ -73,9 +74,12 @@ pub struct Trace {
 
 impl Trace {
     /// An empty trace with room for `steps` rows.
+    /// The columns reuse storage that traces dropped earlier on this thread left behind
+    /// (module `column_pool`): memory already mapped, so a sweep of runs does not take a page
+    /// fault for every 4 KiB it writes.
     pub fn with_capacity(dof: usize, dt: f64, walls: Vec<WallParams>, steps: usize) -> Self {
-        let v = || Vec::with_capacity(steps * dof);
-        let s = || Vec::with_capacity(steps);
+        let v = || column_pool::take(steps * dof);
+        let s = || column_pool::take(steps);
         Self {
             dof,
             dt,
@@ -266,6 +270,17 @@ impl Trace {
             _ => 0.0,
         };
         Ok(trace)
+    }
+}
+
+impl Drop for Trace {
+    /// Leaves the columns' storage to the next trace of this thread (module `column_pool`).
+    fn drop(&mut self) {
+        for name in COLUMNS {
+            if let Some(column) = self.column_mut(name) {
+                column_pool::give(std::mem::take(column));
+            }
+        }
     }
 }
 

@@ -328,6 +328,35 @@ impl CompensatorKind {
         }
     }
 
+    /// Builds this kind's two halves for steps of `dt` seconds, the pair that
+    /// [`CompensatorKind::device_half`] and [`CompensatorKind::environment_half`] box, and
+    /// hands them to `visitor` as their own types: code generic over the halves (the
+    /// simulator's whole run, [`crate::sim::simulate`]) is then compiled for each pair, with
+    /// no virtual call per step. (`tests/sim_dispatch.rs` holds the tables to each other.)
+    pub fn with_halves<const N: usize, V: HalvesVisitor<N>>(
+        self,
+        params: &CompensatorParams,
+        dt: f64,
+        visitor: V,
+    ) -> Result<V::Output, ParamError> {
+        params.validate()?;
+        let uncompensated = || UncompensatedDeviceHalf::new(params.alpha);
+        Ok(match self {
+            CompensatorKind::None => {
+                visitor.visit(uncompensated(), UncompensatedEnvironmentHalf::new())
+            }
+            CompensatorKind::Smith => {
+                visitor.visit(uncompensated(), SmithEnvironmentHalf::new(params, dt)?)
+            }
+            CompensatorKind::Wave => visitor
+                .visit(WaveDeviceHalf::new(params, dt)?, WaveEnvironmentHalf::new(params, dt)?),
+            CompensatorKind::Tdpa => visitor
+                .visit(TdpaDeviceHalf::new(params, dt)?, TdpaEnvironmentHalf::new(params, dt)?),
+            CompensatorKind::Mmsp => visitor
+                .visit(MmspDeviceHalf::new(params, dt)?, MmspEnvironmentHalf::new(params, dt)?),
+        })
+    }
+
     /// Builds this kind's device half for steps of `dt` seconds.
     pub fn device_half<const N: usize>(
         self,
@@ -360,6 +389,19 @@ impl CompensatorKind {
             CompensatorKind::Mmsp => Box::new(MmspEnvironmentHalf::new(params, dt)?),
         })
     }
+}
+
+/// What to do with a compensator's pair of halves, whatever their types
+/// ([`CompensatorKind::with_halves`]).
+pub trait HalvesVisitor<const N: usize> {
+    /// What the visit returns.
+    type Output;
+
+    /// Takes the device half and the VE half of one compensator.
+    fn visit<D, E>(self, device: D, environment: E) -> Self::Output
+    where
+        D: DeviceHalf<N> + Send + 'static,
+        E: EnvironmentHalf<N> + Send + 'static;
 }
 
 impl fmt::Display for CompensatorKind {
