@@ -77,9 +77,19 @@ pub struct WallParams {
 impl WallParams {
     /// How far `x` lies inside the wall (m); ≤ 0 means free space. `x` has one entry per DOF.
     pub fn penetration(&self, x: &[f64]) -> f64 {
-        let norm = self.normal.iter().map(|n| n * n).sum::<f64>().sqrt();
+        self.penetration_given_norm(x, self.normal_norm())
+    }
+
+    /// ‖normal‖, what [`WallParams::penetration`] divides by.
+    pub fn normal_norm(&self) -> f64 {
+        self.normal.iter().map(|n| n * n).sum::<f64>().sqrt()
+    }
+
+    /// [`WallParams::penetration`] with ‖normal‖ computed once beforehand
+    /// ([`WallParams::normal_norm`]): for a loop over a whole trace.
+    pub fn penetration_given_norm(&self, x: &[f64], normal_norm: f64) -> f64 {
         -self.normal.iter().zip(x).zip(&self.position).map(|((n, x), p)| n * (x - p)).sum::<f64>()
-            / norm
+            / normal_norm
     }
 }
 

@@ -122,7 +122,36 @@ pub struct Metrics {
 }
 
 fn norm(v: &[f64]) -> f64 {
-    v.iter().map(|x| x * x).sum::<f64>().sqrt()
+    squared(v).sqrt()
+}
+
+/// ‖v‖².
+fn squared(v: &[f64]) -> f64 {
+    v.iter().map(|x| x * x).sum::<f64>()
+}
+
+/// A delay's step count ([`delay_steps`]), recomputed only when the delay changes: a
+/// constant delay is divided once per trace, not once per step.
+struct StepCount {
+    dt: f64,
+    last: Option<(u64, usize)>,
+}
+
+impl StepCount {
+    fn new(dt: f64) -> Self {
+        Self { dt, last: None }
+    }
+
+    fn of(&mut self, delay: f64) -> usize {
+        match self.last {
+            Some((bits, steps)) if bits == delay.to_bits() => steps,
+            _ => {
+                let steps = delay_steps(delay, self.dt) as usize;
+                self.last = Some((delay.to_bits(), steps));
+                steps
+            }
+        }
+    }
 }
 
 fn distance(a: &[f64], b: &[f64]) -> f64 {
@@ -180,34 +209,38 @@ impl Metrics {
         .iter()
         .all(|c| c.iter().all(|v| v.is_finite()));
 
+        // Peaks of squared norms, the square root taken once at the end (the same values:
+        // √ is monotone); each wall's ‖normal‖ and each delay's step count computed once,
+        // not per step.
         let (mut peak_f_e, mut peak_f_h, mut peak_x_m, mut peak_x_e) =
             (0.0f64, 0.0f64, 0.0f64, 0.0f64);
         let (mut peak_pen, mut contact, mut disc_sq, mut disc_max, mut ferr_sq) =
             (0.0f64, 0usize, 0.0, 0.0f64, 0.0);
         let mut energy = 0.0;
         let mut free = FreeMotion::default();
-        let mut felt = FeltStiffness::default();
+        let mut felt = FeltStiffness::new(&trace.walls);
+        let (mut tau1_steps, mut tau2_steps) = (StepCount::new(trace.dt), StepCount::new(trace.dt));
         for k in 0..steps {
             let s = k * n..(k + 1) * n;
-            peak_f_e = peak_f_e.max(norm(&trace.f_e[s.clone()]));
-            peak_f_h = peak_f_h.max(norm(&trace.f_h[s.clone()]));
-            peak_x_m = peak_x_m.max(norm(&trace.x_m[s.clone()]));
-            peak_x_e = peak_x_e.max(norm(&trace.x_e[s.clone()]));
+            peak_f_e = peak_f_e.max(squared(&trace.f_e[s.clone()]));
+            peak_f_h = peak_f_h.max(squared(&trace.f_h[s.clone()]));
+            peak_x_m = peak_x_m.max(squared(&trace.x_m[s.clone()]));
+            peak_x_e = peak_x_e.max(squared(&trace.x_e[s.clone()]));
             energy += (dot(&trace.f_e[s.clone()], &trace.v_mr[s.clone()])
                 - dot(&trace.f_e_recv[s.clone()], &trace.v_m[s.clone()]))
                 * trace.dt;
             let x_e = &trace.x_e[s.clone()];
-            let (touching, pen) = trace.contact_at(k);
+            let (touching, pen) = trace.contact_given_norms(k, felt.normal_norms.iter().copied());
             peak_pen = peak_pen.max(pen);
             let f_felt = &trace.f_e_recv[s.clone()];
-            free.add(k, touching, delay_steps(trace.tau2[k], trace.dt) as usize, norm(f_felt));
+            free.add(k, touching, tau2_steps.of(trace.tau2[k]), norm(f_felt));
             felt.add(&trace.walls, &trace.x_m[s.clone()], f_felt);
             if touching {
                 contact += 1;
                 let d = distance(&trace.x_m[s.clone()], x_e);
                 disc_sq += d * d;
                 disc_max = disc_max.max(d);
-                let back = delay_steps(trace.tau1[k], trace.dt) as usize;
+                let back = tau1_steps.of(trace.tau1[k]);
                 let e = match k.checked_sub(back) {
                     Some(j) => distance(&trace.f_h[j * n..(j + 1) * n], &trace.f_e[s.clone()]),
                     None => norm(&trace.f_e[s.clone()]),
@@ -215,6 +248,8 @@ impl Metrics {
                 ferr_sq += e * e;
             }
         }
+        let (peak_f_e, peak_f_h) = (peak_f_e.sqrt(), peak_f_h.sqrt());
+        let (peak_x_m, peak_x_e) = (peak_x_m.sqrt(), peak_x_e.sqrt());
         let rms = |sq: f64| if contact > 0 { (sq / contact as f64).sqrt() } else { 0.0 };
         let force_ratio = peak_f_e / peak_f_h.max(rule.force_floor);
         let bounded = rule.judge(all_finite, peak_f_e, peak_f_h, peak_x_m.max(peak_x_e));
@@ -264,23 +299,30 @@ impl FreeMotion {
 }
 
 /// Accumulates the least-squares fit of felt normal force against device penetration.
-#[derive(Debug, Default)]
+#[derive(Debug)]
 struct FeltStiffness {
+    /// Each wall's ‖normal‖, in the order of the trace's walls.
+    normal_norms: Vec<f64>,
     d_f: f64,
     d_d: f64,
     d_d_k: f64,
 }
 
 impl FeltStiffness {
+    fn new(walls: &[crate::environment::WallParams]) -> Self {
+        let normal_norms = walls.iter().map(|w| w.normal_norm()).collect();
+        Self { normal_norms, d_f: 0.0, d_d: 0.0, d_d_k: 0.0 }
+    }
+
     /// One step: the walls, the device position x_m and the felt force f_e_recv.
     fn add(&mut self, walls: &[crate::environment::WallParams], x_m: &[f64], felt: &[f64]) {
         let deepest = walls
             .iter()
-            .map(|w| (w.penetration(x_m), w))
-            .filter(|(d, _)| *d > 0.0)
+            .zip(&self.normal_norms)
+            .map(|(w, &n)| (w.penetration_given_norm(x_m, n), w, n))
+            .filter(|(d, _, _)| *d > 0.0)
             .max_by(|a, b| a.0.total_cmp(&b.0));
-        if let Some((d, w)) = deepest {
-            let n = norm(&w.normal);
+        if let Some((d, w, n)) = deepest {
             // The device is pushed with −f_e_recv; its component along the outward normal.
             let f_n = -dot(&w.normal, felt) / n;
             self.d_f += d * f_n;

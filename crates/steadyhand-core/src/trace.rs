@@ -112,12 +112,27 @@ impl Trace {
     /// contact where it recorded one ([`Trace::contacts`]), else the deepest penetration of
     /// x_e into the walls.
     pub fn contact_at(&self, k: usize) -> (bool, f64) {
+        self.contact_given_norms(k, self.walls.iter().map(WallParams::normal_norm))
+    }
+
+    /// [`Trace::contact_at`] with each wall's ‖normal‖ given (in the order of `walls`),
+    /// for a loop over every step that computes them once.
+    pub(crate) fn contact_given_norms(
+        &self,
+        k: usize,
+        normal_norms: impl IntoIterator<Item = f64>,
+    ) -> (bool, f64) {
         match self.contacts.get(k) {
             Some(c) => (c.touching, c.depth),
             None => {
                 let n = self.dof.max(1);
                 let x_e = &self.x_e[k * n..(k + 1) * n];
-                let depth = self.walls.iter().map(|w| w.penetration(x_e)).fold(0.0, f64::max);
+                let depth = self
+                    .walls
+                    .iter()
+                    .zip(normal_norms)
+                    .map(|(w, norm)| w.penetration_given_norm(x_e, norm))
+                    .fold(0.0, f64::max);
                 (depth > 0.0, depth)
             }
         }
