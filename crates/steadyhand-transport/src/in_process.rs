@@ -1,7 +1,10 @@
 //! [`InProcessLink`]: two connected ends inside one process, for tests and the simulator.
 //!
 //! Each direction is a bounded queue of fixed-size slots allocated up front, guarded by a
-//! mutex, with a condition variable for [`Link::recv_timeout`]. Sending to a full queue fails
+//! mutex, with a condition variable for [`Link::recv_timeout`]. A send wakes the peer only
+//! when it is asleep in that wait (the queue counts its sleepers under the same lock): a
+//! condition variable's notification is a system call even with nobody waiting, and a peer
+//! that polls ([`crate::Wait::Spin`]) would pay it on every frame. Sending to a full queue fails
 //! with [`LinkError::WouldBlock`] (like a full socket buffer). The ends are `Send`, so each may
 //! live on its own thread. Once one end is dropped, the other end's sends fail with
 //! [`LinkError::Disconnected`], and so do its receives once the queue is drained.
@@ -24,6 +27,8 @@ struct Queue {
     frames: VecDeque<Slot>,
     capacity: usize,
     closed: bool,
+    /// Receivers asleep in [`Link::recv_timeout`] on this queue.
+    sleepers: usize,
 }
 
 struct Channel {
@@ -38,6 +43,7 @@ impl Channel {
                 frames: VecDeque::with_capacity(capacity),
                 capacity,
                 closed: false,
+                sleepers: 0,
             }),
             ready: Condvar::new(),
         })
@@ -130,8 +136,11 @@ impl Link for InProcessLink {
         let mut slot = Slot { len: frame.len(), bytes: [0; MAX_FRAME_LEN] };
         slot.bytes[..frame.len()].copy_from_slice(frame);
         q.frames.push_back(slot);
+        let asleep = q.sleepers > 0;
         drop(q);
-        self.tx.ready.notify_one();
+        if asleep {
+            self.tx.ready.notify_one();
+        }
         self.stats.sent += 1;
         Ok(())
     }
@@ -156,7 +165,11 @@ impl Link for InProcessLink {
             if now >= deadline {
                 return Ok(None);
             }
+            // (Counted under the lock the sender pushes under: a frame sent after this sees
+            // the sleeper and notifies; the wait releases the lock atomically.)
+            q.sleepers += 1;
             q = self.rx.ready.wait_timeout(q, deadline - now).unwrap_or_else(|e| e.into_inner()).0;
+            q.sleepers -= 1;
         }
         take(&mut self.stats, &mut q, buf)
     }
