@@ -15,8 +15,9 @@ use std::cell::RefCell;
 /// Columns the pool keeps at most (a 6-DOF trace has 14; two traces' worth and then some).
 pub const MAX_COLUMNS: usize = 64;
 
-/// Bytes of column capacity the pool keeps at most per thread.
-pub const MAX_BYTES: usize = 64 << 20;
+/// Bytes of column capacity the pool keeps at most per thread: three fig4 traces' worth and
+/// more, and still little on a machine of many threads that each ran a sweep's share.
+pub const MAX_BYTES: usize = 8 << 20;
 
 #[derive(Default)]
 struct Pool {

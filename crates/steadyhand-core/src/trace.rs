@@ -74,6 +74,7 @@ pub struct Trace {
 
 impl Trace {
     /// An empty trace with room for `steps` rows.
+    ///
     /// The columns reuse storage that traces dropped earlier on this thread left behind
     /// (module `column_pool`): memory already mapped, so a sweep of runs does not take a page
     /// fault for every 4 KiB it writes.
