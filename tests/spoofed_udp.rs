@@ -5,7 +5,7 @@
 //! one: as root, as CI is, a new network namespace; otherwise a user namespace with one, where
 //! the raw socket is allowed too), on its loopback only.
 //!
-//! The attacks, from 1 s into the session for 4 s, at the device (from the VE's address) and
+//! The attacks, from 2.5 s into the 9 s session for about 3.5 s, at the device (from the VE's address) and
 //! at the VE (from the device's): forged forces far ahead in sequence, one with the last
 //! sequence number, Hellos of new sessions, device states, a 15 N force then 3000 of 10⁵ N,
 //! 20 000 random frames with a valid checksum, forged sealed datagrams, and the session's own
@@ -287,7 +287,12 @@ fn attack(start: Duration, stop: &Arc<AtomicBool>) -> Attack {
         let data: Vec<&Vec<u8>> = c.iter().filter(|d| d.first() == Some(&3)).collect();
         data[data.len().saturating_sub(2000)..].iter().map(|d| d.to_vec()).collect()
     };
+    // (Only while the device runs: a replay sent after it ended reaches nobody, and is not
+    // counted.)
     for (i, d) in replay.iter().enumerate() {
+        if stop.load(Ordering::Relaxed) {
+            break;
+        }
         raw.send(VE, DEVICE, d);
         a.replayed_to_device += 1;
         if i % 8 == 7 {
@@ -325,7 +330,11 @@ impl Session {
             &DEVICE.to_string(),
         ]));
         serve.extend(ve_keys);
-        let mut device = strings(&["device", "--scenario", "fig4", "--duration", "6", "--json"]);
+        // 9 s: the attack starts 2.5 s in and sends 8 datagrams a millisecond at most, about
+        // 3.4 s of forgeries and replays even when it gets the cores it asks for; on two
+        // loaded cores its sleeps run long, and the replays must still reach a running
+        // device.
+        let mut device = strings(&["device", "--scenario", "fig4", "--duration", "9", "--json"]);
         device.extend(strings(&["--bind", &DEVICE.to_string(), "--peer", &VE.to_string()]));
         device.extend(device_keys.iter().cloned());
         device.extend(["--trace".to_owned(), csv.display().to_string()]);
