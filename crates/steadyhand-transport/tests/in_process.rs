@@ -74,26 +74,30 @@ fn recv_timeout_wakes_on_a_frame_from_another_thread_and_times_out_otherwise() {
 #[test]
 fn a_sleeping_receiver_is_woken_by_every_frame_it_waits_for() {
     // A send notifies only a receiver asleep in recv_timeout: 2000 ping-pongs between two
-    // threads that both sleep for every frame. A missed wake-up would leave one of them
-    // asleep for its whole 20 s wait; all of them together take well under that.
-    let (mut a, mut b) = InProcessLink::pair();
-    let wait = Duration::from_secs(20);
-    let start = std::time::Instant::now();
-    let echo = std::thread::spawn(move || {
+    // threads that both sleep for every frame, each wait an hour long. A missed wake-up
+    // leaves one of them asleep, and the exchange never finishes (a hang bound, as in
+    // tests/emulator.rs: nothing here is timed).
+    let (done_tx, done) = std::sync::mpsc::channel();
+    std::thread::spawn(move || {
+        let (mut a, mut b) = InProcessLink::pair();
+        let wait = Duration::from_secs(3600);
+        let echo = std::thread::spawn(move || {
+            let mut buf = [0u8; 8];
+            for i in 0..2000u32 {
+                let n = b.recv_timeout(&mut buf, wait).unwrap().expect("ping within the wait");
+                assert_eq!(&buf[..n], &i.to_le_bytes());
+                b.send(&buf[..n]).unwrap();
+            }
+            b
+        });
         let mut buf = [0u8; 8];
         for i in 0..2000u32 {
-            let n = b.recv_timeout(&mut buf, wait).unwrap().expect("ping within the wait");
+            a.send(&i.to_le_bytes()).unwrap();
+            let n = a.recv_timeout(&mut buf, wait).unwrap().expect("pong within the wait");
             assert_eq!(&buf[..n], &i.to_le_bytes());
-            b.send(&buf[..n]).unwrap();
         }
-        b
+        drop(echo.join().unwrap());
+        let _ = done_tx.send(());
     });
-    let mut buf = [0u8; 8];
-    for i in 0..2000u32 {
-        a.send(&i.to_le_bytes()).unwrap();
-        let n = a.recv_timeout(&mut buf, wait).unwrap().expect("pong within the wait");
-        assert_eq!(&buf[..n], &i.to_le_bytes());
-    }
-    drop(echo.join().unwrap());
-    assert!(start.elapsed() < wait, "a wake-up was missed: {:?}", start.elapsed());
+    done.recv_timeout(Duration::from_secs(60)).expect("a wake-up was missed: the exchange hung");
 }
