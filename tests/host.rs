@@ -1,6 +1,7 @@
 //! The runtime's host: what it does at the edges of a session, over real links (in-process
 //! pairs and UDP on 127.0.0.1), with the emulator in between.
 
+use std::ops::ControlFlow;
 use std::time::Duration;
 
 use steadyhand::runtime::{
@@ -115,4 +116,56 @@ fn garbage_from_the_peer_costs_a_tick_a_bounded_number_of_frames() {
     ve.step(ms(4)).unwrap();
     assert_eq!(undecodable(&ve), 200, "the rest, and nothing left behind");
     assert_eq!(ve.node().endpoint_stats().frames_received, 200);
+}
+
+#[test]
+fn a_device_clocked_ve_steps_once_per_device_tick_when_the_device_stalls_and_catches_up() {
+    // The device runs 300 ticks at 1 kHz, stalls 40 ms, makes up the 40 ticks in a burst (as
+    // its pacer does), and runs 300 more. The VE, clocked by its states, ticks on its own
+    // clock through the stall; the burst's states, which those ticks stood in for, are taken
+    // in without ticks of their own, so the world is stepped once per device tick in all
+    // rather than 40 ticks ahead of the device for the rest of the session.
+    let (mut dev, mut ve) = pair(0.0);
+    let (summary, active) = std::thread::scope(|scope| {
+        // 60 s: a hang bound, not a timing check; the VE ends on the device's Bye.
+        let ve_loop = scope.spawn(|| {
+            let mut active = 0u64;
+            let summary = ve.run_clocked(ms(1), Some(Duration::from_secs(60)), None, |h, tick| {
+                active += u64::from(tick.active);
+                if h.node().peer_left() {
+                    ControlFlow::Break(())
+                } else {
+                    ControlFlow::Continue(())
+                }
+            });
+            (summary.unwrap(), active)
+        });
+        dev.wait_for_peer(Duration::from_secs(60), None).unwrap();
+        let mut k = 0;
+        let mut run = |ticks: u64, sleep: bool| {
+            for _ in 0..ticks {
+                dev.step(ms(k)).unwrap();
+                k += 1;
+                if sleep {
+                    std::thread::sleep(ms(1));
+                }
+            }
+        };
+        run(300, true);
+        std::thread::sleep(ms(40));
+        run(40, false);
+        run(300, true);
+        assert_eq!(dev.node().stats().steps, 640);
+        let end = dev.elapsed();
+        dev.finish(end).unwrap();
+        ve_loop.join().unwrap()
+    });
+    assert!(summary.skipped_ticks >= 20, "own ticks stood in for the stall's states: {summary:?}");
+    assert!(summary.skipped_ticks <= summary.missed_deadlines, "{summary:?}");
+    let clocked = summary.ticks - summary.missed_deadlines;
+    let states = ve.node().endpoint_stats().state;
+    assert_eq!(states.skipped, 0, "nothing is lost in process");
+    assert_eq!(clocked + summary.skipped_ticks, states.accepted, "{summary:?}");
+    // The own-clock ticks after the last state (before the Bye came) are not made up.
+    assert!(active.abs_diff(640) <= 2, "{active} VE steps for 640 device ticks: {summary:?}");
 }

@@ -12,7 +12,7 @@ use common::{
     finish, free_port, key_options, read_csv, report, reports, scratch, spawn, strings, tube_error,
 };
 
-use steadyhand::{CompensatorKind, Scenario, simulate};
+use steadyhand::{CompensatorKind, MassDamper, Scenario, Vector, simulate};
 
 static ONE_AT_A_TIME: Mutex<()> = Mutex::new(());
 
@@ -104,16 +104,32 @@ fn fig4_session_matches_the_simulator(
     let x_h_err = live["x_h"].iter().zip(&sim.x_h).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
     assert!(x_h_err < 1e-9, "x_h differs from the simulation by {x_h_err}");
 
+    // Eq. (4) tick by tick, however the packets were timed: the device moved under F_h plus
+    // the commanded force, and x_h − x_m is the model copy (M̂, B̂) driven by the force that
+    // had arrived, α F_e(t − τ2) (`f_e_recv`).
+    let mut plant = MassDamper::<1>::new(scenario.device, scenario.dt).unwrap();
+    let mut copy = MassDamper::<1>::new(scenario.model.mass_damper(), scenario.dt).unwrap();
+    let positions = live["x_m"].iter().zip(&live["x_h"]);
+    let forces = live["f_h"].iter().zip(&live["force"]).zip(&live["f_e_recv"]);
+    for (k, ((x_m, x_h), ((f_h, force), f_e_recv))) in positions.zip(forces).enumerate() {
+        let x_c = x_h - x_m;
+        assert!((x_m - plant.x[0]).abs() < 1e-9, "tick {k}: x_m {x_m}, the plant's {}", plant.x[0]);
+        assert!((x_c - copy.x[0]).abs() < 1e-9, "tick {k}: x_h − x_m {x_c}, x_c {}", copy.x[0]);
+        plant.step(&Vector::<1>::new(f_h + force));
+        copy.step(&Vector::<1>::new(*f_e_recv));
+    }
+
     // What comes back depends on when packets arrive on two free-running clocks: compare
     // within a ±50-tick tube, 95 % of the ticks. Stated tolerance: 0.5 N on F_e (a tenth of its
-    // peak), 5 mm on x_m and x_mr. On an idle machine the deviation is below 0.2 N; on a
-    // loaded one, late ticks are caught up in bursts, and the VE's smooth playout needs a few
-    // ticks to lock on again after each.
+    // peak), 5 mm on x_mr. On an idle machine the deviation is below 0.2 N; on a loaded one,
+    // late ticks are caught up in bursts, and the VE's smooth playout needs a few ticks to
+    // lock on again after each. x_m is not held to a tube: it is x_h − x_c (above), and x_c
+    // integrates F_e, so a burst during contact leaves it offset for good by the impulse it
+    // moved over B̂ (on a CI machine that stalled the loops for up to 58 ms, x_m ended 7 mm
+    // from the simulation with F_e inside its tube).
     let f_err = tube_error(&live["f_e_recv"], &sim.f_e_recv, 50);
     let timing = format!("device loop {}\nVE loop {}", dev_report["loop"], ve_report["loop"]);
     assert!(f_err < 0.5, "f_e_recv leaves the simulation's tube by {f_err} N\n{timing}");
-    let x_err = tube_error(&live["x_m"], &sim.x_m, 50);
-    assert!(x_err < 0.005, "x_m leaves the simulation's tube by {x_err} m\n{timing}");
     let sim_peak = sim.f_e_recv.iter().fold(0.0f64, |m, f| m.max(f.abs()));
     assert!(sim_peak > 1.0, "the session includes a real wall contact");
 
@@ -525,6 +541,29 @@ fn demo_runs_a_bounded_session_and_reports_it_as_json() {
     }
 }
 
+/// A device-clocked VE's account of `steps` device ticks: every one is a VE step of its own
+/// (`clocked`), or one the VE's own clock made while the device was silent (a stalled device
+/// catches up in a burst; the loop's `skipped_ticks`), or a state that never reached the VE
+/// (one that fell a whole receive buffer, iceoryx2's 64 frames, behind; `states_skipped`).
+fn every_device_tick_is_a_ve_step(
+    name: &str,
+    steps: u64,
+    clocked: &serde_json::Value,
+    ve_loop: &serde_json::Value,
+    ve_packets: &serde_json::Value,
+) {
+    let count = |v: &serde_json::Value| v.as_u64().unwrap_or_else(|| panic!("{name}: {v}"));
+    let (clocked, stood_in) = (count(clocked), count(&ve_loop["skipped_ticks"]));
+    let never_used = count(&ve_packets["states_skipped"]);
+    assert_eq!(
+        clocked + stood_in + never_used,
+        steps,
+        "{name}: VE steps {clocked} clocked, {stood_in} on its own clock, {never_used} states \
+         never used, for {steps} device ticks\n{ve_loop}\n{ve_packets}"
+    );
+    assert!(never_used * 100 < steps, "{name}: {never_used} of {steps} states never used");
+}
+
 #[test]
 fn a_device_clocked_ve_steps_once_per_device_state_and_keeps_mmsp_exact() {
     let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|p| p.into_inner());
@@ -540,7 +579,16 @@ fn a_device_clocked_ve_steps_once_per_device_state_and_keeps_mmsp_exact() {
         ends.serve.extend(strings(&["--clock", "device"]));
         let (dev, ve) = fig4_session_matches_the_simulator(ends, name);
         assert_eq!(ve["clock"], "device", "{ve}");
-        assert_eq!(ve["device_clocked_steps"], dev["steps"], "{name}: one VE step per state\n{ve}");
+        let steps = dev["steps"].as_u64().unwrap();
+        every_device_tick_is_a_ve_step(
+            name,
+            steps,
+            &ve["device_clocked_steps"],
+            &ve["loop"],
+            &ve["packets"],
+        );
+        let active = ve["active_steps"].as_u64().unwrap();
+        assert!(active.abs_diff(steps) <= 2, "{name}: {active} VE steps for {steps} device ticks");
         assert_eq!(dev["packets"]["emulated_lost"], 0);
     }
 }
@@ -556,7 +604,9 @@ fn a_device_clocked_demo_answers_within_the_device_s_tick() {
         let r = report(ok, &out, &err);
         assert_eq!(r["bounded"], true, "{r}");
         assert_eq!(r["ve_clock"], "device", "{r}");
-        assert_eq!(r["ve_device_clocked_steps"], r["steps"], "{transport}: {r}");
+        let steps = r["steps"].as_u64().unwrap();
+        let clocked = &r["ve_device_clocked_steps"];
+        every_device_tick_is_a_ve_step(transport, steps, clocked, &r["ve_loop"], &r["ve_packets"]);
         // Free-running clocks make every answer wait for the device's next tick (a round
         // trip of at least one period, 1 ms); a VE stepped by the device's packets answers
         // within the tick in which it was asked.

@@ -449,6 +449,7 @@ fn print_report(args: &DemoArgs, r: &Value) {
         ("stale (newest wins)", "dropped_stale"),
         ("duplicate", "dropped_duplicate"),
         ("too far ahead", "dropped_too_far"),
+        ("never used (skipped)", "states_skipped"),
     ] {
         println!("    {label:<22} {:>11} {:>16}", t(&dev[key]), t(&ve[key]));
     }

@@ -457,6 +457,9 @@ pub struct PacketReport {
     pub dropped_duplicate: u64,
     /// State packets more than 2²⁰ ahead of the newest (forged or corrupt).
     pub dropped_too_far: u64,
+    /// State packets never used: sequence numbers an accepted one jumped over (lost on the
+    /// way, overwritten in a full receive buffer, or arriving after a newer one).
+    pub states_skipped: u64,
     /// Hellos of another session ignored while the running one was alive (stray or forged).
     pub hellos_ignored: u64,
     /// How the datagrams were protected: `authenticated` (sealed, Noise IK), `insecure`
@@ -503,6 +506,7 @@ impl PacketReport {
             dropped_stale: endpoint.state.stale,
             dropped_duplicate: endpoint.state.duplicate,
             dropped_too_far: endpoint.state.too_far,
+            states_skipped: endpoint.state.skipped,
             hellos_ignored: endpoint.hellos_ignored,
             security: protection.name(),
             authenticated: link.authenticated,

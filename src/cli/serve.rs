@@ -81,8 +81,9 @@ pub struct ServeReport {
     /// loop's missed deadlines are then the ticks its own clock made in their absence).
     pub clock: Clock,
     /// With `--clock device`: the steps that answered a state packet of the device (the rest
-    /// of `steps`, the loop's missed deadlines, its own clock made while none came). Equal to
-    /// the device's steps when nothing was lost.
+    /// of `steps`, the loop's missed deadlines, its own clock made while none came). With the
+    /// loop's skipped ticks (states those own steps stood in for) and the states never used
+    /// (`packets.states_skipped`), the device's steps.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub device_clocked_steps: Option<u64>,
     /// How the loop waited for datagrams.

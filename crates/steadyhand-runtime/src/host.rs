@@ -24,7 +24,9 @@
 //!   each state packet the node accepts is followed at once by one tick that answers it, so
 //!   the VE steps exactly as often as the device and its answer goes out within the device's
 //!   tick; after 1.5 periods without one it ticks on its own clock, so a lost packet does not
-//!   stall the world.
+//!   stall the world, and the states that come after such ticks are taken in without ticks
+//!   of their own, so a peer that stalls and catches up in a burst leaves the world's step
+//!   count at its own.
 //!
 //! ```
 //! use std::time::Duration;
@@ -88,6 +90,10 @@ pub const MAX_UNDECODABLE_PER_TICK: u64 = 64;
 /// How many periods [`Host::run_clocked`] waits for the peer's next state packet before it
 /// ticks on its own clock.
 pub const CLOCK_FALLBACK: f64 = 1.5;
+
+/// The most ticks [`Host::run_clocked`]'s own clock makes for a silent peer that the peer's
+/// next states still make up (100 ms at 1 kHz); a longer silence is a gap in the session.
+pub const CLOCK_CATCH_UP: u64 = 100;
 
 /// How long [`Host::finish`] waits, beyond the longest emulated delay and jitter, for held
 /// frames (the Byes) to go out.
@@ -737,8 +743,18 @@ impl<Nd: Node> Host<Nd> {
     /// the next state packet is due and polls from then on) and ticks at once after each that
     /// the node accepts, without looking for more (each is answered by its own tick), or after
     /// [`CLOCK_FALLBACK`] periods without one, and every `period` after that until the peer
-    /// speaks again. The summary's period errors are the spacing of the ticks against
-    /// `period`, its missed deadlines the ticks the host's own clock made.
+    /// speaks again.
+    ///
+    /// The ticks its own clock made stand in for the peer's: the states that come after them
+    /// (a peer that stalled catches up in a burst) are taken in without a tick of their own,
+    /// as many as the own clock made, so the loop steps once per peer tick in all — the peer's
+    /// ticks counted by its sequence numbers, so a state lost on the way is not made up twice.
+    /// A silence of more than [`CLOCK_CATCH_UP`] own ticks is a gap, not a stall: the next
+    /// state is answered at once, and the world's time runs on from where it is.
+    ///
+    /// The summary's period errors are the spacing of the ticks against `period`, its missed
+    /// deadlines the ticks the host's own clock made, and its skipped ticks the peer's states
+    /// they stood in for.
     pub fn run_clocked(
         &mut self,
         period: Duration,
@@ -753,6 +769,15 @@ impl<Nd: Node> Host<Nd> {
         let mut timing = ClockedTiming::new(period);
         let mut last = start;
         let mut clocked = true;
+        // The peer's ticks as its state packets' sequence numbers count them, and the own
+        // clock's ticks since the peer's first state not yet matched by one of them.
+        let peer_ticks = |host: &Self| {
+            let state = host.node.endpoint_stats().state;
+            state.accepted + state.skipped
+        };
+        let first = peer_ticks(self);
+        let mut seen = first;
+        let mut ahead = 0u64;
         loop {
             if duration.is_some_and(|d| start.elapsed() >= d)
                 || stop.is_some_and(|s| s.load(Ordering::Relaxed))
@@ -762,6 +787,7 @@ impl<Nd: Node> Host<Nd> {
             let expected = last + period;
             let deadline = if clocked { last + period.mul_f64(CLOCK_FALLBACK) } else { expected };
             clocked = false;
+            let mut caught_up = false;
             loop {
                 let now = Instant::now();
                 if now >= deadline {
@@ -774,16 +800,36 @@ impl<Nd: Node> Host<Nd> {
                     Wait::SpinThenBlock(_) => (Wait::Spin, deadline - now),
                     wait => (wait, deadline - now),
                 };
-                let accepted = self.node.endpoint_stats().state.accepted;
                 let node_now = self.elapsed();
-                if self.wait_datagram_as(node_now, wait.1, wait.0)?
-                    && self.node.endpoint_stats().state.accepted > accepted
-                {
-                    clocked = true;
-                    break;
+                if !self.wait_datagram_as(node_now, wait.1, wait.0)? {
+                    continue;
                 }
+                let peer = peer_ticks(self);
+                if peer == seen {
+                    continue;
+                }
+                let new = peer - seen;
+                seen = peer;
+                if ahead > CLOCK_CATCH_UP {
+                    ahead = 0;
+                }
+                if ahead >= new {
+                    ahead -= new;
+                    caught_up = true;
+                } else {
+                    ahead = 0;
+                    clocked = true;
+                }
+                break;
             }
             let now = Instant::now();
+            if caught_up {
+                // The own clock already stepped for this state: the peer spoke, no tick.
+                timing.skip();
+                (last, clocked) = (now, true);
+                continue;
+            }
+            ahead += u64::from(!clocked && seen > first);
             timing.tick(now, clocked);
             last = now;
             let tick = self.step_receiving(self.elapsed(), false)?;

@@ -67,7 +67,8 @@ pub struct LoopSummary {
     /// Ticks that started more than a period late (run late in a catch-up burst, or
     /// skipped).
     pub missed_deadlines: u64,
-    /// Of those, ticks not run at all.
+    /// Of those, ticks not run at all: skipped by a paced loop to catch up, or, in a loop
+    /// clocked by its peer, the peer's states its own clock's ticks stood in for.
     pub skipped_ticks: u64,
     /// Median period error (µs).
     pub period_error_p50_us: f64,
@@ -204,6 +205,8 @@ pub(crate) struct ClockedTiming {
     last: Option<Instant>,
     ticks: u64,
     own_clock: u64,
+    /// Peer states taken in without a tick: an own-clock tick stood in for each.
+    stood_in: u64,
     errors: Histogram<u64>,
 }
 
@@ -214,6 +217,7 @@ impl ClockedTiming {
             last: None,
             ticks: 0,
             own_clock: 0,
+            stood_in: 0,
             errors: Histogram::new_with_bounds(1, 60_000_000_000, 3).expect("static bounds"),
         }
     }
@@ -229,8 +233,13 @@ impl ClockedTiming {
         self.own_clock += u64::from(!clocked);
     }
 
+    /// A peer state that an own-clock tick already stood in for: no tick.
+    pub(crate) fn skip(&mut self) {
+        self.stood_in += 1;
+    }
+
     pub(crate) fn summary(&self) -> LoopSummary {
-        summary_of(self.ticks, self.period, self.own_clock, 0, &self.errors)
+        summary_of(self.ticks, self.period, self.own_clock, self.stood_in, &self.errors)
     }
 }
 

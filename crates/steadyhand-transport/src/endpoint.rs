@@ -215,9 +215,11 @@ impl Inbox {
                 return Inbound::Control(packet);
             }
         };
+        let newest = filter.last_accepted();
         match filter.offer(packet.sequence) {
             Verdict::Accepted => {
                 self.stats.state.accepted += 1;
+                self.stats.state.skipped += newest.map_or(0, |n| packet.sequence - n - 1);
                 self.peer_sent_ns = Some(self.peer_sent_ns.unwrap_or(0).max(packet.sent_ns));
                 Inbound::State(packet)
             }

@@ -41,6 +41,10 @@ pub struct NewestWinsStats {
     pub duplicate: u64,
     /// Packets dropped as more than [`MAX_SEQUENCE_JUMP`] beyond the newest.
     pub too_far: u64,
+    /// Sequence numbers an accepted packet jumped over: packets lost on the way, overwritten
+    /// in a full receive buffer, or arriving after a newer one (then counted stale too). Not
+    /// counted before the first accepted packet, nor across a [`NewestWins::reset`].
+    pub skipped: u64,
 }
 
 /// Accepts strictly increasing sequence numbers only.
@@ -71,7 +75,8 @@ impl NewestWins {
                 self.stats.too_far += 1;
                 Verdict::TooFar
             }
-            _ => {
+            last => {
+                self.stats.skipped += last.map_or(0, |last| sequence - last - 1);
                 self.last = Some(sequence);
                 self.stats.accepted += 1;
                 Verdict::Accepted

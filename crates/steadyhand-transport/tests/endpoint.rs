@@ -32,10 +32,13 @@ fn newest_wins_counts_stale_and_duplicates_separately() {
     );
     let s = f.stats();
     assert_eq!((s.accepted, s.stale, s.duplicate), (4, 3, 2));
+    assert_eq!(s.skipped, 2, "5 jumped over 3 and 4 (3 came late, and was stale)");
     assert_eq!(f.last_accepted(), Some(6));
     f.reset();
     assert_eq!(f.offer(0), Accepted);
-    assert_eq!(f.stats().accepted, 5);
+    assert_eq!((f.stats().accepted, f.stats().skipped), (5, 2), "no gap across a reset");
+    assert_eq!(f.offer(10), Accepted);
+    assert_eq!(f.stats().skipped, 11);
 }
 
 fn endpoints() -> (Endpoint, Endpoint) {
@@ -55,6 +58,7 @@ fn endpoint_returns_the_newest_state_and_keeps_every_control_packet() {
     assert_eq!(rx.poll().unwrap(), Some(state(5)));
     let s = rx.stats();
     assert_eq!((s.state.accepted, s.state.stale, s.state.duplicate), (2, 2, 1));
+    assert_eq!(s.state.skipped, 1, "5 jumped over 4, which came after it");
     assert_eq!(s.control_received, 2);
     assert_eq!(rx.pop_control().map(|p| p.sequence), Some(1));
     assert_eq!(rx.pop_control().map(|p| p.body), Some(Body::Heartbeat));

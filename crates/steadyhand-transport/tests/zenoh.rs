@@ -54,10 +54,13 @@ fn frames_cross_both_ways_and_oversize_payloads_are_dropped_and_counted() {
     let key = state_key("lab", "alice").unwrap();
     let intruder = connecting(&endpoint).open().unwrap();
     let before = ve.stats().oversize_dropped;
-    let start = Instant::now();
     let mut buf = [0u8; MAX_FRAME_LEN];
-    while ve.stats().oversize_dropped == before {
-        assert!(start.elapsed() < Duration::from_secs(10), "the oversize sample never came");
+    // A hang bound: 1000 tries, 10 ms apart.
+    for tries in 0.. {
+        if ve.stats().oversize_dropped > before {
+            break;
+        }
+        assert!(tries < 1000, "the oversize sample never came");
         intruder_put(&intruder, &key, &big);
         while ve.try_recv(&mut buf).unwrap().is_some() {}
         std::thread::sleep(Duration::from_millis(10));
@@ -87,10 +90,10 @@ fn a_full_hand_off_queue_keeps_the_newest_frames() {
             std::thread::sleep(Duration::from_millis(1));
         }
     }
-    let start = Instant::now();
     let mut settled = (u64::MAX, Instant::now());
-    loop {
-        assert!(start.elapsed() < Duration::from_secs(10), "{:?}", ve.stats());
+    // A hang bound: 2000 looks, 5 ms apart.
+    for looks in 0.. {
+        assert!(looks < 2000, "the counter never settled: {:?}", ve.stats());
         let dropped = ve.stats().queue_dropped;
         if dropped != settled.0 {
             settled = (dropped, Instant::now());
@@ -125,9 +128,12 @@ fn a_server_tells_users_apart_by_their_key_and_answers_each_alone() {
         ZenohLink::open(&connecting(&endpoint), ZenohRole::Device, "other", "carol").unwrap();
     let mut buf = [0u8; MAX_FRAME_LEN];
     let mut ids = std::collections::BTreeMap::new();
-    let start = Instant::now();
-    while ids.len() < 2 {
-        assert!(start.elapsed() < Duration::from_secs(10), "heard {ids:?}");
+    // A hang bound: 1000 rounds, 10 ms apart.
+    for rounds in 0.. {
+        if ids.len() >= 2 {
+            break;
+        }
+        assert!(rounds < 1000, "heard {ids:?}");
         alice.send(b"alice").unwrap();
         bob.send(b"bob").unwrap();
         elsewhere.send(b"carol").unwrap();
