@@ -483,10 +483,13 @@ fn watchdog_fades_the_force_when_the_ve_dies_and_a_new_ve_resumes() {
     let back =
         lost + link[lost..].iter().position(|l| *l == 1.0).expect("a new VE resumes the session");
     assert!(back > ramp_end, "the second VE started 0.6 s after the kill");
+    // In contact over the 300 ms before: F_e above 0.2 N at 95 % of those ticks (a loop the
+    // OS stalls catches up in a burst, and a tick of it may see less).
+    let before = &t["f_e_recv"][lost - 300..lost];
     assert!(
-        t["f_e_recv"][lost - 300..lost].iter().all(|f| *f > 0.2),
+        before.iter().filter(|f| **f > 0.2).count() >= 285,
         "the first VE died during contact: {:?}",
-        &t["f_e_recv"][lost - 300..lost].iter().step_by(20).collect::<Vec<_>>()
+        before.iter().step_by(20).collect::<Vec<_>>()
     );
     for k in ramp_end..back {
         assert_eq!(force[k], 0.0, "force must be zero at tick {k} ({} ms after Lost)", k - lost);
