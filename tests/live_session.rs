@@ -5,6 +5,7 @@
 mod common;
 
 use std::net::UdpSocket;
+use std::path::PathBuf;
 use std::sync::Mutex;
 use std::time::{Duration, Instant};
 
@@ -52,14 +53,17 @@ fn shm_ends(name: &str) -> Ends {
     }
 }
 
-/// A fig4 session (τ1 = 1 s, τ2 = 0.5 s, 6 s of device time at 1 kHz) compared with the
-/// simulator.
-/// Runs fig4 over `ends` and checks it against the simulator; returns the device's and the
-/// VE's reports.
-fn fig4_session_matches_the_simulator(
-    ends: Ends,
+/// The longest stall of a loop (ms) that the loops make up: the device's pacer catches up
+/// 100 ticks, a device-clocked VE `CLOCK_CATCH_UP`. After a longer one the device has skipped
+/// ticks and the VE has run on, and the session is no longer the simulator's.
+const MADE_UP_STALL_MS: f64 = 100.0;
+
+/// A fig4 session (τ1 = 1 s, τ2 = 0.5 s, 6 s of device time at 1 kHz) over `ends`: the
+/// device's and the VE's reports and traces.
+fn fig4_session(
+    ends: &Ends,
     name: &str,
-) -> (serde_json::Value, serde_json::Value) {
+) -> (serde_json::Value, serde_json::Value, PathBuf, PathBuf) {
     let dir = scratch(name);
     let (ve_csv, dev_csv) = (dir.join("ve.csv"), dir.join("device.csv"));
     let mut serve = strings(&[
@@ -73,18 +77,38 @@ fn fig4_session_matches_the_simulator(
         "--trace",
     ]);
     serve.push(ve_csv.display().to_string());
-    serve.extend(ends.serve);
+    serve.extend(ends.serve.iter().cloned());
     let mut device =
         strings(&["device", "--scenario", "fig4", "--duration", "6", "--json", "--trace"]);
     device.push(dev_csv.display().to_string());
-    device.extend(ends.device);
+    device.extend(ends.device.iter().cloned());
 
     let ve = spawn(&serve);
     let dev = spawn(&device);
     let (ok, out, err) = finish(dev, Duration::from_secs(40));
     let dev_report = report(ok, &out, &err);
     let (ok, out, err) = finish(ve, Duration::from_secs(10));
-    let ve_report = report(ok, &out, &err);
+    (dev_report, report(ok, &out, &err), dev_csv, ve_csv)
+}
+
+/// Runs fig4 over `ends` and checks it against the simulator; returns the device's and the
+/// VE's reports. A session in which the OS stopped a loop for longer than the loops make up
+/// ([`MADE_UP_STALL_MS`]; seen on CI: 310 ms) is run once more, and says so; the second is
+/// checked whatever happened in it.
+fn fig4_session_matches_the_simulator(
+    ends: Ends,
+    name: &str,
+) -> (serde_json::Value, serde_json::Value) {
+    let longest_stall_ms = |r: &serde_json::Value| {
+        r["loop"]["period_error_max_us"].as_f64().expect("a loop report") / 1e3
+    };
+    let mut session = fig4_session(&ends, name);
+    let stall = longest_stall_ms(&session.0).max(longest_stall_ms(&session.1));
+    if stall >= MADE_UP_STALL_MS {
+        eprintln!("{name}: a loop stalled for {stall:.0} ms; running the session again");
+        session = fig4_session(&ends, &format!("{name}-again"));
+    }
+    let (dev_report, ve_report, dev_csv, ve_csv) = session;
 
     assert_eq!(dev_report["bounded"], true, "{dev_report}");
     assert_eq!(ve_report["bounded"], true, "{ve_report}");
