@@ -53,10 +53,17 @@ fn shm_ends(name: &str) -> Ends {
     }
 }
 
-/// The longest stall of a loop (ms) that the loops make up: the device's pacer catches up
-/// 100 ticks, a device-clocked VE `CLOCK_CATCH_UP`. After a longer one the device has skipped
-/// ticks and the VE has run on, and the session is no longer the simulator's.
-const MADE_UP_STALL_MS: f64 = 100.0;
+/// The longest stall of a loop (ms, in fig4's 1 ms ticks) that the loops make up: the
+/// device's pacer catches up `Overrun::default()`'s burst, a device-clocked VE
+/// `CLOCK_CATCH_UP` ticks (100 each). After a longer one the device has skipped ticks and the
+/// VE has run on, and the session is no longer the simulator's.
+fn made_up_stall_ms() -> f64 {
+    use steadyhand::runtime::{CLOCK_CATCH_UP, Overrun};
+    let Overrun::CatchUp { max_burst } = Overrun::default() else {
+        panic!("the device's pacer catches up by default")
+    };
+    u64::from(max_burst).min(CLOCK_CATCH_UP) as f64
+}
 
 /// A fig4 session (τ1 = 1 s, τ2 = 0.5 s, 6 s of device time at 1 kHz) over `ends`: the
 /// device's and the VE's reports and traces.
@@ -93,7 +100,7 @@ fn fig4_session(
 
 /// Runs fig4 over `ends` and checks it against the simulator; returns the device's and the
 /// VE's reports. A session in which the OS stopped a loop for longer than the loops make up
-/// ([`MADE_UP_STALL_MS`]; seen on CI: 310 ms) is run once more, and says so; the second is
+/// ([`made_up_stall_ms`]; a clean-clone CI run saw 310 ms) is run once more, and says so; the second is
 /// checked whatever happened in it.
 fn fig4_session_matches_the_simulator(
     ends: Ends,
@@ -104,7 +111,7 @@ fn fig4_session_matches_the_simulator(
     };
     let mut session = fig4_session(&ends, name);
     let stall = longest_stall_ms(&session.0).max(longest_stall_ms(&session.1));
-    if stall >= MADE_UP_STALL_MS {
+    if stall >= made_up_stall_ms() {
         eprintln!("{name}: a loop stalled for {stall:.0} ms; running the session again");
         session = fig4_session(&ends, &format!("{name}-again"));
     }
