@@ -110,7 +110,17 @@ impl DelayProfile {
 
     /// τ(t) in seconds for a sample sent at time `t` (seconds). Never negative for a valid
     /// profile.
+    #[inline]
     pub fn at(&self, t: f64) -> f64 {
+        match self {
+            DelayProfile::Constant { delay } => *delay,
+            _ => self.varying_at(t),
+        }
+    }
+
+    /// [`DelayProfile::at`] for the profiles that vary (kept out of line: a constant delay is
+    /// the common case of a simulator step).
+    fn varying_at(&self, t: f64) -> f64 {
         match self {
             DelayProfile::Constant { delay } => *delay,
             DelayProfile::PiecewiseLinear { points } => interpolate(points, t),

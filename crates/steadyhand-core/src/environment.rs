@@ -162,12 +162,35 @@ struct Wall<const N: usize> {
     normal: Vector<N>,
     stiffness: f64,
     damping: f64,
+    /// K_e·dt: the wall's spring in the backward-Euler right-hand side, per metre of depth.
+    stiffness_dt: f64,
+    /// c = dt (K_e dt + B_e): what holding the wall adds to the system matrix along n nᵀ.
+    hold: f64,
+    /// `(s·I + c n nᵀ)⁻¹ = (I − c n nᵀ / (s + c)) / s` (Sherman–Morrison, unit n): the
+    /// solve with this wall alone held, a constant of the VE.
+    alone: SMatrix<f64, N, N>,
 }
 
 impl<const N: usize> Wall<N> {
     fn depth(&self, x: &Vector<N>) -> f64 {
         -self.normal.dot(&(x - self.point))
     }
+}
+
+/// The constants of the backward-Euler velocity update in free space,
+/// `s·ẋ_e⁺ = m ẋ_e + K_c dt (x_mr − x_e) + B_c dt ẋ_mr`, computed once per VE: the step is a
+/// chain of dependent operations from one tick to the next, and a division in it costs as
+/// much as the rest of the solve.
+#[derive(Debug, Clone, Copy)]
+struct System {
+    /// s = m + dt (B_c + b_e) + dt² K_c.
+    s: f64,
+    /// 1/s.
+    inv_s: f64,
+    /// K_c·dt.
+    coupling_stiffness_dt: f64,
+    /// B_c·dt.
+    coupling_damping_dt: f64,
 }
 
 /// The running VE: probe state plus walls, stepped once per tick with the reference.
@@ -177,6 +200,8 @@ pub struct VirtualEnvironment<const N: usize> {
     probe: ProbeParams,
     walls: Vec<Wall<N>>,
     dt: f64,
+    /// The backward-Euler system's constants ([`VirtualEnvironment::solve`]).
+    system: System,
     /// Probe position x_e (m).
     pub x_e: Vector<N>,
     /// Probe velocity ẋ_e (m/s).
@@ -190,16 +215,33 @@ impl<const N: usize> VirtualEnvironment<N> {
     pub fn new(config: &EnvironmentConfig, dt: f64) -> Result<Self, ParamError> {
         positive("dt", dt)?;
         config.validate("environment", N)?;
+        let CouplingParams { stiffness: kc, damping: bc } = config.coupling;
+        let ProbeParams { mass: m, damping: be } = config.probe;
+        let s = m + dt * (bc + be) + dt * dt * kc;
+        let system = System {
+            s,
+            inv_s: 1.0 / s,
+            coupling_stiffness_dt: kc * dt,
+            coupling_damping_dt: bc * dt,
+        };
         let walls = config
             .walls
             .iter()
             .map(|w| {
                 let normal = Vector::<N>::from_column_slice(&w.normal);
+                let normal = normal / normal.norm();
+                let hold = dt * (w.stiffness * dt + w.damping);
+                let alone = (SMatrix::<f64, N, N>::identity()
+                    - normal * normal.transpose() * (hold / (s + hold)))
+                    / s;
                 Wall {
                     point: Vector::<N>::from_column_slice(&w.position),
-                    normal: normal / normal.norm(),
+                    normal,
                     stiffness: w.stiffness,
                     damping: w.damping,
+                    stiffness_dt: w.stiffness * dt,
+                    hold,
+                    alone,
                 }
             })
             .collect();
@@ -208,6 +250,7 @@ impl<const N: usize> VirtualEnvironment<N> {
             probe: config.probe,
             walls,
             dt,
+            system,
             x_e: Vector::zeros(),
             v_e: Vector::zeros(),
             wall_force: Vector::zeros(),
@@ -241,6 +284,10 @@ impl<const N: usize> VirtualEnvironment<N> {
 
     /// One VE tick: moves the probe under the coupling to (x_mr, ẋ_mr) and the walls, and
     /// returns the coupling force F_e.
+    // Always inlined: the simulator's step is a chain of dependent operations through the
+    // VE, and the call (its arguments and the probe state through memory) cost a tenth of
+    // a whole run.
+    #[inline(always)]
     pub fn step(&mut self, x_mr: &Vector<N>, v_mr: &Vector<N>) -> Vector<N> {
         let dt = self.dt;
         let predicted = self.x_e + self.v_e * dt;
@@ -252,18 +299,26 @@ impl<const N: usize> VirtualEnvironment<N> {
         }
         let mut v_next = self.solve(x_mr, v_mr, active);
         // Active-set refinement: a wall that would pull, or that the probe has left, is
-        // dropped; one newly penetrated is added. Converges in a couple of passes.
+        // dropped; one newly penetrated is added. Converges in a couple of passes; the pass
+        // that finds nothing to change has each held wall's push at the new state already.
+        let mut settled = None;
         for _ in 0..4 {
             let x_next = self.x_e + v_next * dt;
             let mut refined = 0u64;
+            let mut wall_force = Vector::zeros();
             for (i, w) in self.walls.iter().enumerate() {
                 let depth = w.depth(&x_next);
                 let push = w.stiffness * depth - w.damping * w.normal.dot(&v_next);
-                if depth > 0.0 && (active & (1 << i) == 0 || push >= 0.0) {
+                let held = active & (1 << i) != 0;
+                if depth > 0.0 && (!held || push >= 0.0) {
                     refined |= 1 << i;
+                    if held {
+                        wall_force += w.normal * push;
+                    }
                 }
             }
             if refined == active {
+                settled = Some(wall_force);
                 break;
             }
             active = refined;
@@ -271,54 +326,56 @@ impl<const N: usize> VirtualEnvironment<N> {
         }
         self.v_e = v_next;
         self.x_e += v_next * dt;
-        self.wall_force = Vector::zeros();
+        self.wall_force = settled.unwrap_or_else(|| self.held_wall_force(active));
+        self.coupling_force(x_mr, v_mr)
+    }
+
+    /// The force of the walls in `active` on the probe at its state: each pushes along its
+    /// normal with `K_e d − B_e n·ẋ_e`, never pulls.
+    fn held_wall_force(&self, active: u64) -> Vector<N> {
+        let mut force = Vector::zeros();
         for (i, w) in self.walls.iter().enumerate() {
             if active & (1 << i) != 0 {
                 let push = w.stiffness * w.depth(&self.x_e) - w.damping * w.normal.dot(&self.v_e);
-                self.wall_force += w.normal * push.max(0.0);
+                force += w.normal * push.max(0.0);
             }
         }
-        self.coupling_force(x_mr, v_mr)
+        force
     }
 
     /// Backward-Euler velocity update with the walls in `active` held as springs-dampers:
     /// solves `(s·I + Σ c_i n_i n_iᵀ) ẋ_e⁺ = rhs`, with `s = m + dt (B_c + b_e) + dt² K_c` and
     /// `c_i = dt (K_i dt + B_i)` for each held wall i (unit normal n_i). In free space that is
-    /// one division, with one wall held the Sherman–Morrison closed form (the matrix is a
-    /// rank-one update of s·I); only two or more walls at once (a corner) take a Cholesky
-    /// factorization. (The simulator runs a million steps a second through here: the closed
-    /// forms are what keep the VE step a few ns.)
+    /// a product with 1/s, with one wall held a product with that wall's constant inverse
+    /// (the matrix is a rank-one update of s·I, inverted once by Sherman–Morrison when the VE
+    /// is built); only two or more walls at once (a corner) take a Cholesky factorization.
+    /// (The simulator runs ten million steps a second through here: the constant inverses
+    /// keep divisions out of the chain from one step to the next.)
+    #[inline]
     fn solve(&self, x_mr: &Vector<N>, v_mr: &Vector<N>, active: u64) -> Vector<N> {
-        let dt = self.dt;
-        let CouplingParams { stiffness: kc, damping: bc } = self.coupling;
-        let ProbeParams { mass: m, damping: be } = self.probe;
-        let s = m + dt * (bc + be) + dt * dt * kc;
-        let mut rhs = self.v_e * m + (kc * (x_mr - self.x_e) + v_mr * bc) * dt;
+        let System { s, inv_s, coupling_stiffness_dt, coupling_damping_dt } = self.system;
+        let mut rhs = self.v_e * self.probe.mass
+            + (x_mr - self.x_e) * coupling_stiffness_dt
+            + v_mr * coupling_damping_dt;
+        if active == 0 {
+            return rhs * inv_s;
+        }
         let held = || self.walls.iter().enumerate().filter(move |(i, _)| active & (1 << i) != 0);
         for (_, w) in held() {
-            rhs += w.normal * (w.stiffness * w.depth(&self.x_e) * dt);
+            rhs += w.normal * (w.stiffness_dt * w.depth(&self.x_e));
         }
-        let c = |w: &Wall<N>| dt * (w.stiffness * dt + w.damping);
-        match active.count_ones() {
-            0 => rhs / s,
-            1 => {
-                let (_, w) = held().next().expect("one wall is held");
-                // (s·I + c n nᵀ)⁻¹ = (I − c n nᵀ / (s + c)) / s for a unit normal n.
-                let c = c(w);
-                (rhs - w.normal * (c * w.normal.dot(&rhs) / (s + c))) / s
-            }
-            _ => {
-                let mut a = SMatrix::<f64, N, N>::identity() * s;
-                for (_, w) in held() {
-                    a += w.normal * w.normal.transpose() * c(w);
-                }
-                match a.cholesky() {
-                    Some(c) => c.solve(&rhs),
-                    // `a` is SPD by construction (m > 0); keep the probe still rather than
-                    // panic.
-                    None => Vector::zeros(),
-                }
-            }
+        if active.is_power_of_two() {
+            let w = &self.walls[active.trailing_zeros() as usize];
+            return w.alone * rhs;
+        }
+        let mut a = SMatrix::<f64, N, N>::identity() * s;
+        for (_, w) in held() {
+            a += w.normal * w.normal.transpose() * w.hold;
+        }
+        match a.cholesky() {
+            Some(c) => c.solve(&rhs),
+            // `a` is SPD by construction (m > 0); keep the probe still rather than panic.
+            None => Vector::zeros(),
         }
     }
 

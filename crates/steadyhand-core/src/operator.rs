@@ -316,6 +316,7 @@ impl<const N: usize> Operator<N> {
 
     /// F_h at time `t` with the device at (x_m, ẋ_m). (`&mut`: a sinusoid's phase is advanced
     /// by rotation from one call to the next.)
+    #[inline]
     pub fn force(&mut self, t: f64, x_m: &Vector<N>, v_m: &Vector<N>) -> Vector<N> {
         match &self.kind {
             OperatorKind::Force {
