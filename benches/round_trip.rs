@@ -10,8 +10,8 @@
 //!   `serve --clock device` runs): it waits for the datagram, ticks its `EnvironmentNode`
 //!   (decode, newest wins, playout, MMSP VE half, one fig4 VE step) and sends the
 //!   EnvironmentForce (56 bytes) back. Both hosts wait with `Wait::Spin` or `Wait::Block`.
-//!   Over iceoryx2 ours uses the thread-safe `ipc_threadsafe` service (the host's links are
-//!   `Send`), woken by its event service when blocking.
+//!   Both hosts are `LocalHost`s, as the CLI's are: over iceoryx2 their ports are the plain
+//!   `ipc` service's (thread-bound, no locks), woken by its event service when blocking.
 //! - **bare**: the same two messages (64 bytes there, 56 back) through the plain transport,
 //!   with no encode, decode or VE work: `std::sync::mpsc` between threads (`try_recv` polled,
 //!   or `recv`), `std::net::UdpSocket` connected (non-blocking `recv` polled, or a blocking
@@ -48,12 +48,10 @@ use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::*;
 use steadyhand::runtime::{
-    DeviceNode, DeviceNodeConfig, DeviceSpec, EnvironmentNode, EnvironmentNodeConfig, Host,
-    LinkSpec, SimulatedDevice,
+    DeviceNode, DeviceNodeConfig, DeviceSpec, EnvironmentNode, EnvironmentNodeConfig, LinkSpec,
+    LocalHost, SimulatedDevice, Transport,
 };
-use steadyhand::transport::{
-    InProcessLink, Link, ShmConfig, ShmLinkThreadsafe, ShmRole, UdpLink, Wait,
-};
+use steadyhand::transport::{InProcessLink, ShmRole, UdpLink, Wait};
 use steadyhand::{Scenario, VirtualEnvironment};
 
 const REQUEST_LEN: usize = 64;
@@ -114,13 +112,17 @@ trait Exchange {
 /// VE half, fig4 VE) on its `Host`, clocked by the device's packets (`Host::run_clocked`, as
 /// `serve --clock device`): each DeviceState is answered by one tick. Returns when the device
 /// says Bye (or after 10 minutes).
-fn serve_ours(link: Box<dyn Link + Send>, waiting: Waiting) {
+fn serve_ours(link: LinkSpec, waiting: Waiting, ready: bool) {
     let s = Scenario::preset("fig4").expect("preset");
     let world = VirtualEnvironment::<1>::new(&s.environment, s.dt).expect("VE");
     let config =
         EnvironmentNodeConfig { session_id: 2, ..EnvironmentNodeConfig::from_scenario(&s) };
     let node = EnvironmentNode::new(world, config).expect("VE node");
-    let mut host = Host::new(node, LinkSpec::custom(link)).expect("VE host");
+    let mut host = LocalHost::new_local(node, link).expect("VE host");
+    if ready {
+        // The parent waits for this line: the link is open.
+        println!("ready");
+    }
     host.set_wait(waiting.ours());
     // A period longer than any wait for the next exchange: no tick of its own clock between.
     let period = Duration::from_secs(1);
@@ -136,7 +138,7 @@ fn serve_ours(link: Box<dyn Link + Send>, waiting: Waiting) {
 /// half, watchdog, force limiter) on its `Host`. One exchange is one device tick (which sends
 /// x_h) and the wait for the EnvironmentForce it causes.
 struct Ours {
-    host: Host<DeviceNode<1, SimulatedDevice<1>>>,
+    host: LocalHost<DeviceNode<1, SimulatedDevice<1>>>,
     peer: Option<Peer>,
 }
 
@@ -146,14 +148,19 @@ enum Peer {
 }
 
 impl Ours {
-    fn new(link: Box<dyn Link + Send>, peer: Peer, waiting: Waiting) -> Self {
+    fn new(link: LinkSpec, peer: Peer, waiting: Waiting) -> Self {
+        Self { peer: Some(peer), ..Self::open(link, waiting) }
+    }
+
+    /// The device end before its peer is known.
+    fn open(link: LinkSpec, waiting: Waiting) -> Self {
         let s = Scenario::preset("fig4").expect("preset");
         let device = SimulatedDevice::<1>::new(&s, DeviceSpec::new(20.0)).expect("device");
         let config = DeviceNodeConfig { session_id: 1, ..DeviceNodeConfig::from_scenario(&s) };
         let node = DeviceNode::new(device, config).expect("device node");
-        let mut host = Host::new(node, LinkSpec::custom(link)).expect("device host");
+        let mut host = LocalHost::new_local(node, link).expect("device host");
         host.set_wait(waiting.ours());
-        Self { host, peer: Some(peer) }
+        Self { host, peer: None }
     }
 }
 
@@ -491,7 +498,8 @@ fn run_child() -> bool {
                 bare_udp_socket(&socket, peer, waiting);
                 bare_udp_echo(socket, waiting);
             } else {
-                serve_ours(Box::new(UdpLink::from_socket(socket, peer).expect("link")), waiting);
+                let link = UdpLink::from_socket(socket, peer).expect("link");
+                serve_ours(LinkSpec::custom(Box::new(link)), waiting, false);
             }
         }
         "shm-bare" => bare_shm_echo(&arg, waiting),
@@ -507,13 +515,10 @@ fn run_child() -> bool {
             )
             .expect("Zenoh link");
             println!("ready");
-            serve_ours(Box::new(link), waiting);
+            serve_ours(LinkSpec::custom(Box::new(link)), waiting, false);
         }
         "shm-ours" => {
-            let link = ShmLinkThreadsafe::with_config(ShmRole::Environment, &ShmConfig::new(&arg))
-                .expect("shm link");
-            println!("ready");
-            serve_ours(Box::new(link), waiting);
+            serve_ours(shm_spec(ShmRole::Environment, &arg), waiting, true);
         }
         other => panic!("unknown child role {other}"),
     }
@@ -529,8 +534,9 @@ type Setup = (&'static str, fn(Waiting) -> Pair);
 
 fn in_process(waiting: Waiting) -> Pair {
     let (device, ve) = InProcessLink::pair();
-    let thread = std::thread::spawn(move || serve_ours(Box::new(ve), waiting));
-    let ours = Ours::new(Box::new(device), Peer::Thread(thread), waiting);
+    let thread =
+        std::thread::spawn(move || serve_ours(LinkSpec::custom(Box::new(ve)), waiting, false));
+    let ours = Ours::new(LinkSpec::custom(Box::new(device)), Peer::Thread(thread), waiting);
     (Box::new(BareThreads::new(waiting)), Box::new(ours))
 }
 
@@ -545,7 +551,8 @@ fn udp(waiting: Waiting) -> Pair {
     let our_addr = our_socket.local_addr().expect("addr").to_string();
     let (our_child, peer) = spawn_child("udp-ours", &our_addr, waiting);
     let link = UdpLink::from_socket(our_socket, peer.parse().expect("addr")).expect("link");
-    (Box::new(bare), Box::new(Ours::new(Box::new(link), Peer::Process(our_child), waiting)))
+    let link = LinkSpec::custom(Box::new(link));
+    (Box::new(bare), Box::new(Ours::new(link, Peer::Process(our_child), waiting)))
 }
 
 fn shm(waiting: Waiting) -> Pair {
@@ -556,10 +563,19 @@ fn shm(waiting: Waiting) -> Pair {
     let bare = BareShm { ports, waiting, child: bare_child, n: 0 };
 
     let our_prefix = format!("{prefix}/ours");
-    let link = ShmLinkThreadsafe::with_config(ShmRole::Device, &ShmConfig::new(&our_prefix))
-        .expect("shm link");
+    let mut ours = Ours::open(shm_spec(ShmRole::Device, &our_prefix), waiting);
     let (our_child, _) = spawn_child("shm-ours", &our_prefix, waiting);
-    (Box::new(bare), Box::new(Ours::new(Box::new(link), Peer::Process(our_child), waiting)))
+    ours.peer = Some(Peer::Process(our_child));
+    (Box::new(bare), Box::new(ours))
+}
+
+/// Our iceoryx2 link for `role` on services under `prefix`, as `--transport shm` opens it.
+fn shm_spec(role: ShmRole, prefix: &str) -> LinkSpec {
+    LinkSpec {
+        transport: Transport::Shm { role, service: prefix.into() },
+        emulator: Default::default(),
+        security: None,
+    }
 }
 
 // ---------------------------------------------------------------- measurement
@@ -798,7 +814,8 @@ mod zenoh_bench {
         let link = ZenohLink::open(&listening(&endpoint), ZenohRole::Device, "bench", "ours")
             .expect("Zenoh link");
         let (child, _) = spawn_child("zenoh-ours", &endpoint, waiting);
-        let ours = Ours::new(Box::new(link), Peer::Process(child), waiting).connected();
+        let link = LinkSpec::custom(Box::new(link));
+        let ours = Ours::new(link, Peer::Process(child), waiting).connected();
         (Box::new(bare), Box::new(ours))
     }
 }

@@ -1,14 +1,14 @@
 //! The runtime's host: what it does at the edges of a session, over real links (in-process
-//! pairs and UDP on 127.0.0.1), with the emulator in between.
+//! pairs, UDP on 127.0.0.1 and iceoryx2), with the emulator in between.
 
 use std::ops::ControlFlow;
 use std::time::Duration;
 
 use steadyhand::runtime::{
     DeviceNode, DeviceNodeConfig, DeviceSpec, EnvironmentNode, EnvironmentNodeConfig, Host,
-    HostError, LinkSpec, SimulatedDevice,
+    HostError, LinkSpec, LocalHost, SimulatedDevice, Transport,
 };
-use steadyhand::transport::{EmulatorConfig, InProcessLink};
+use steadyhand::transport::{EmulatorConfig, InProcessLink, SecureConfig, ShmRole, StaticKeys};
 use steadyhand::{DelayProfile, Scenario, VirtualEnvironment};
 
 type DeviceHost = Host<DeviceNode<1, SimulatedDevice<1>>>;
@@ -168,4 +168,64 @@ fn a_device_clocked_ve_steps_once_per_device_tick_when_the_device_stalls_and_cat
     assert_eq!(clocked + summary.skipped_ticks, states.accepted, "{summary:?}");
     // The own-clock ticks after the last state (before the Bye came) are not made up.
     assert!(active.abs_diff(640) <= 2, "{active} VE steps for 640 device ticks: {summary:?}");
+}
+
+/// Our iceoryx2 link for `role` on the services under `prefix`, as `--transport shm` opens it.
+fn shm_spec(role: ShmRole, prefix: &str) -> LinkSpec {
+    LinkSpec {
+        transport: Transport::Shm { role, service: prefix.into() },
+        emulator: EmulatorConfig::default(),
+        security: None,
+    }
+}
+
+#[test]
+fn over_iceoryx2_a_host_moved_to_its_thread_and_a_local_host_answer_every_tick() {
+    // The VE is a `Host::new` (thread-safe iceoryx2 ports), built here and moved to the
+    // thread that runs it; the device a `LocalHost` (the plain `ipc` ports, as the CLI
+    // builds them) on this thread. Each of the device's 300 ticks is answered by one force.
+    let s = Scenario::preset("fig4").unwrap();
+    let prefix = format!("steadyhand-test-host-{}", std::process::id());
+    let world = VirtualEnvironment::<1>::new(&s.environment, s.dt).unwrap();
+    let node = EnvironmentNode::new(world, EnvironmentNodeConfig::from_scenario(&s)).unwrap();
+    let mut ve = Host::new(node, shm_spec(ShmRole::Environment, &prefix)).unwrap();
+    let device = SimulatedDevice::<1>::new(&s, DeviceSpec::new(20.0)).unwrap();
+    let node = DeviceNode::new(device, DeviceNodeConfig::from_scenario(&s)).unwrap();
+    let mut dev = LocalHost::new_local(node, shm_spec(ShmRole::Device, &prefix)).unwrap();
+    assert_eq!((ve.transport(), dev.transport()), ("shm", "shm"));
+    let ve_loop = std::thread::spawn(move || {
+        // 60 s: a hang bound; the VE ends on the device's Bye.
+        let summary = ve.run_clocked(ms(1), Some(Duration::from_secs(60)), None, |h, _| {
+            if h.node().peer_left() { ControlFlow::Break(()) } else { ControlFlow::Continue(()) }
+        });
+        (summary.unwrap(), ve.node().stats().peer_byes)
+    });
+    dev.wait_for_peer(Duration::from_secs(60), None).unwrap();
+    let answered_before = dev.node().stats().forces_received;
+    for tick in 0..300 {
+        let before = dev.node().stats().forces_received;
+        dev.step(dev.elapsed()).unwrap();
+        // Each wait a hang bound of 2 s, not a timing check.
+        while dev.node().stats().forces_received == before {
+            let now = dev.elapsed();
+            assert!(dev.wait_datagram(now, Duration::from_secs(2)).unwrap(), "tick {tick}");
+        }
+    }
+    assert_eq!(dev.node().stats().forces_received - answered_before, 300);
+    let end = dev.elapsed();
+    dev.finish(end).unwrap();
+    let (summary, byes) = ve_loop.join().unwrap();
+    assert_eq!(byes, 1, "the VE saw the device leave");
+    assert!(summary.ticks >= 300, "{summary:?}");
+}
+
+#[test]
+fn keys_with_iceoryx2_are_refused_by_either_host() {
+    let keys = StaticKeys::generate().unwrap();
+    let security = || SecureConfig::initiator(keys.clone(), keys.public);
+    let spec = || shm_spec(ShmRole::Device, "steadyhand-test-keys").with_security(security());
+    for error in [spec().open().err(), spec().open_local().err()] {
+        let message = error.expect("refused").to_string();
+        assert!(message.contains("not authenticated"), "{message}");
+    }
 }

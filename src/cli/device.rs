@@ -10,7 +10,7 @@ use clap::Args;
 use indicatif::ProgressBar;
 use serde::Serialize;
 use steadyhand::runtime::{
-    DeviceNode, DeviceNodeConfig, DeviceSpec, Host, HostError, LoopSummary, NodeRecorder,
+    DeviceNode, DeviceNodeConfig, DeviceSpec, HostError, LocalHost, LoopSummary, NodeRecorder,
     RecordingReport, RttSummary, SimulatedDevice, WatchdogConfig, ask_for_seat, new_session_id,
 };
 use steadyhand::transport::{ANY_USER, Link, SecureChannel, SecureLink, UdpLink};
@@ -235,7 +235,7 @@ fn session<const N: usize>(
         .chain(columns(&["gain", "link"], 1))
         .collect();
     let mut rec = TraceWriter::create_if(args.live.trace.as_deref(), header)?;
-    let mut host = Host::new(node, args.live.link_spec(Role::Device, scenario, udp)?)?;
+    let mut host = LocalHost::new_local(node, args.live.link_spec(Role::Device, scenario, udp)?)?;
     host.set_wait(args.live.wait.wait());
     let host_wait = host.wait();
     args.live.warn_if_insecure("device");

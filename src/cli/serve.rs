@@ -7,7 +7,7 @@ use std::sync::atomic::AtomicBool;
 use clap::Args;
 use serde::Serialize;
 use steadyhand::runtime::{
-    EnvironmentNode, EnvironmentNodeConfig, EnvironmentTick, Host, LoopSummary, NodeRecorder,
+    EnvironmentNode, EnvironmentNodeConfig, EnvironmentTick, LocalHost, LoopSummary, NodeRecorder,
     RecordingReport,
 };
 use steadyhand::{BoundednessRule, Scenario, VirtualEnvironment};
@@ -130,7 +130,8 @@ fn serve<const N: usize>(
     };
     let world = VirtualEnvironment::<N>::new(&scenario.environment, scenario.dt)?;
     let node = EnvironmentNode::new(world, config)?;
-    let mut host = Host::new(node, args.live.link_spec(Role::Environment, scenario, None)?)?;
+    let mut host =
+        LocalHost::new_local(node, args.live.link_spec(Role::Environment, scenario, None)?)?;
     host.set_wait(args.live.wait.wait());
     let host_wait = host.wait();
     if let Some(path) = &args.live.record {
@@ -141,7 +142,7 @@ fn serve<const N: usize>(
 
     let mut rec = TraceWriter::create_if(args.live.trace.as_deref(), trace_header(N))?;
     let mut notices = HandshakeNotices::new("--peer-key");
-    let on_tick = |host: &Host<_>, tick: &EnvironmentTick<N>| {
+    let on_tick = |host: &LocalHost<_>, tick: &EnvironmentTick<N>| {
         let node: &EnvironmentNode<N> = host.node();
         if let Some(rec) = rec.as_mut() {
             trace_tick(rec, tick);

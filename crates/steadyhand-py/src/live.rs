@@ -20,8 +20,8 @@ use steadyhand_core::{
 use steadyhand_record::SessionInfo;
 use steadyhand_runtime::{
     DeviceNode as RsDeviceNode, DeviceNodeConfig, DeviceSpec, EnvironmentNode as RsEnvironmentNode,
-    EnvironmentNodeConfig, Host, HostError, HostReport, LinkSpec, Node, NodeError, NodeRecorder,
-    SimulatedDevice, Transport, WatchdogConfig,
+    EnvironmentNodeConfig, HostError, HostReport, LinkSpec, LocalHost, Node, NodeError,
+    NodeRecorder, SimulatedDevice, Transport, WatchdogConfig,
 };
 use steadyhand_transport::keys::KeyOptions;
 use steadyhand_transport::{
@@ -911,8 +911,12 @@ fn node_stats<'py, T: serde::Serialize>(
 }
 
 /// Builds a node's host and starts its recording.
-fn host<Nd: Node>(node: Nd, spec: LinkSpec, recorder: Option<NodeRecorder>) -> PyResult<Host<Nd>> {
-    let mut host = Host::new(node, spec).map_err(host_err)?;
+fn host<Nd: Node>(
+    node: Nd,
+    spec: LinkSpec,
+    recorder: Option<NodeRecorder>,
+) -> PyResult<LocalHost<Nd>> {
+    let mut host = LocalHost::new_local(node, spec).map_err(host_err)?;
     if let Some(r) = recorder {
         host.record(r);
     }
@@ -928,12 +932,12 @@ fn live<H>(host: &mut Option<H>) -> PyResult<&mut H> {
 }
 
 enum EnvHostN {
-    D1(Host<RsEnvironmentNode<1>>),
-    D2(Host<RsEnvironmentNode<2>>),
-    D3(Host<RsEnvironmentNode<3>>),
-    D4(Host<RsEnvironmentNode<4>>),
-    D5(Host<RsEnvironmentNode<5>>),
-    D6(Host<RsEnvironmentNode<6>>),
+    D1(LocalHost<RsEnvironmentNode<1>>),
+    D2(LocalHost<RsEnvironmentNode<2>>),
+    D3(LocalHost<RsEnvironmentNode<3>>),
+    D4(LocalHost<RsEnvironmentNode<4>>),
+    D5(LocalHost<RsEnvironmentNode<5>>),
+    D6(LocalHost<RsEnvironmentNode<6>>),
 }
 
 fn make_env_host<const N: usize>(
@@ -941,7 +945,7 @@ fn make_env_host<const N: usize>(
     config: EnvironmentNodeConfig,
     spec: LinkSpec,
     recorder: Option<NodeRecorder>,
-) -> PyResult<Host<RsEnvironmentNode<N>>> {
+) -> PyResult<LocalHost<RsEnvironmentNode<N>>> {
     let world = RsVirtualEnvironment::<N>::new(&s.environment, s.dt).map_err(param_err)?;
     let node = RsEnvironmentNode::new(world, config).map_err(|e| value_err(e.to_string()))?;
     host(node, spec, recorder)
@@ -1104,12 +1108,12 @@ impl EnvironmentNode {
 }
 
 enum DevHostN {
-    D1(Host<RsDeviceNode<1, SimulatedDevice<1>>>),
-    D2(Host<RsDeviceNode<2, SimulatedDevice<2>>>),
-    D3(Host<RsDeviceNode<3, SimulatedDevice<3>>>),
-    D4(Host<RsDeviceNode<4, SimulatedDevice<4>>>),
-    D5(Host<RsDeviceNode<5, SimulatedDevice<5>>>),
-    D6(Host<RsDeviceNode<6, SimulatedDevice<6>>>),
+    D1(LocalHost<RsDeviceNode<1, SimulatedDevice<1>>>),
+    D2(LocalHost<RsDeviceNode<2, SimulatedDevice<2>>>),
+    D3(LocalHost<RsDeviceNode<3, SimulatedDevice<3>>>),
+    D4(LocalHost<RsDeviceNode<4, SimulatedDevice<4>>>),
+    D5(LocalHost<RsDeviceNode<5, SimulatedDevice<5>>>),
+    D6(LocalHost<RsDeviceNode<6, SimulatedDevice<6>>>),
 }
 
 fn make_dev_host<const N: usize>(
@@ -1118,7 +1122,7 @@ fn make_dev_host<const N: usize>(
     spec: DeviceSpec,
     link: LinkSpec,
     recorder: Option<NodeRecorder>,
-) -> PyResult<Host<RsDeviceNode<N, SimulatedDevice<N>>>> {
+) -> PyResult<LocalHost<RsDeviceNode<N, SimulatedDevice<N>>>> {
     let device = SimulatedDevice::<N>::new(s, spec).map_err(param_err)?;
     let node = RsDeviceNode::new(device, config).map_err(|e| value_err(e.to_string()))?;
     host(node, link, recorder)

@@ -278,8 +278,33 @@ impl LinkSpec {
         }
     }
 
-    /// Opens the transport and wraps it in the emulator.
-    pub fn open(self) -> Result<Emulated<Box<dyn Link + Send>>, HostError> {
+    /// Opens the transport and wraps it in the emulator: a link that may move to another
+    /// thread (over iceoryx2 the thread-safe `ipc_threadsafe` ports), what [`Host::new`] runs
+    /// over.
+    pub fn open(mut self) -> Result<Emulated<Box<dyn Link + Send>>, HostError> {
+        let emulator = std::mem::take(&mut self.emulator);
+        Ok(Emulated::new(self.sealed()?, emulator)?)
+    }
+
+    /// Opens the transport and wraps it in the emulator, for a link that stays on this
+    /// thread: over iceoryx2 its ports are the plain `ipc` service's, which take no locks (a
+    /// round trip about a microsecond shorter, docs/BENCHMARKS.md) and cannot move to
+    /// another thread; every other transport is the one [`LinkSpec::open`] opens. What
+    /// [`Host::new_local`] runs over.
+    pub fn open_local(mut self) -> Result<Emulated<Box<dyn Link>>, HostError> {
+        let emulator = std::mem::take(&mut self.emulator);
+        #[cfg(feature = "shm")]
+        if let Transport::Shm { role, service } = &self.transport {
+            refuse_keys_over_shm(&self.security)?;
+            let link = steadyhand_transport::ShmLink::open(*role, service)
+                .map_err(|e| shm_open_error(service, e))?;
+            return Ok(Emulated::new(Box::new(link) as Box<dyn Link>, emulator)?);
+        }
+        Ok(Emulated::new(self.sealed()? as Box<dyn Link>, emulator)?)
+    }
+
+    /// The transport, opened and sealed by the channel of `security` if there is one.
+    fn sealed(self) -> Result<Box<dyn Link + Send>, HostError> {
         let shm = self.transport.name() == "shm";
         let inner: Box<dyn Link + Send> = match self.transport {
             Transport::Udp { bind, peer } => {
@@ -301,10 +326,7 @@ impl LinkSpec {
                     role,
                     &steadyhand_transport::ShmConfig::new(&service),
                 )
-                .map_err(|e| HostError::Open {
-                    what: format!("cannot open iceoryx2 service {service}"),
-                    source: e,
-                })?,
+                .map_err(|e| shm_open_error(&service, e))?,
             ),
             #[cfg(feature = "zenoh")]
             Transport::Zenoh { role, config, scene, user } => Box::new(
@@ -317,23 +339,36 @@ impl LinkSpec {
             ),
             Transport::Custom(link) => link,
         };
-        let inner: Box<dyn Link + Send> = match (self.security, shm) {
-            (Some(_), true) => {
-                return Err(HostError::Node(NodeError::Config(
-                    "iceoryx2 stays on this machine and is not authenticated: no keys with \
-                     --transport shm"
-                        .into(),
-                )));
-            }
-            (Some(security), false) => {
+        if shm {
+            refuse_keys_over_shm(&self.security)?;
+        }
+        Ok(match self.security {
+            Some(security) => {
                 let channel = SecureChannel::new(security)
                     .map_err(|e| HostError::Node(NodeError::Config(e.to_string())))?;
                 Box::new(SecureLink::new(inner, channel))
             }
-            (None, _) => inner,
-        };
-        Ok(Emulated::new(inner, self.emulator)?)
+            None => inner,
+        })
     }
+}
+
+/// Keys with iceoryx2 are a mistake to say, not to ignore.
+fn refuse_keys_over_shm(security: &Option<SecureConfig>) -> Result<(), HostError> {
+    match security {
+        Some(_) => Err(HostError::Node(NodeError::Config(
+            "iceoryx2 stays on this machine and is not authenticated: no keys with \
+             --transport shm"
+                .into(),
+        ))),
+        None => Ok(()),
+    }
+}
+
+/// The error of an iceoryx2 service that did not open.
+#[cfg(feature = "shm")]
+fn shm_open_error(service: &str, source: LinkError) -> HostError {
+    HostError::Open { what: format!("cannot open iceoryx2 service {service}"), source }
 }
 
 /// A sans-IO node the host can drive: the device and VE nodes implement it.
@@ -442,9 +477,13 @@ pub struct HostReport {
 }
 
 /// Drives one sans-IO node over a link; see the module docs.
-pub struct Host<Nd: Node> {
+///
+/// `L` is the link under the emulator: by default one that may move to another thread with
+/// the host ([`Host::new`]); a [`LocalHost`] ([`Host::new_local`]) stays on the thread that
+/// built it, and over iceoryx2 runs on ports that take no locks.
+pub struct Host<Nd: Node, L: Link = Box<dyn Link + Send>> {
     node: Nd,
-    link: Emulated<Box<dyn Link + Send>>,
+    link: Emulated<L>,
     transport: &'static str,
     origin: Instant,
     rx: [u8; MAX_FRAME_LEN],
@@ -455,12 +494,32 @@ pub struct Host<Nd: Node> {
     recorder: Option<NodeRecorder>,
 }
 
+/// A [`Host`] whose link stays on the thread that built it ([`LinkSpec::open_local`]).
+pub type LocalHost<Nd> = Host<Nd, Box<dyn Link>>;
+
 impl<Nd: Node> Host<Nd> {
-    /// Opens `spec` for `node`. Node time starts now ([`Host::elapsed`]).
+    /// Opens `spec` for `node` ([`LinkSpec::open`]): the host may move to another thread.
+    /// Node time starts now ([`Host::elapsed`]).
     pub fn new(node: Nd, spec: LinkSpec) -> Result<Self, HostError> {
         let transport = spec.transport.name();
-        let link = spec.open()?;
-        Ok(Self {
+        Ok(Self::over(node, spec.open()?, transport))
+    }
+}
+
+impl<Nd: Node> LocalHost<Nd> {
+    /// Opens `spec` for `node` on a link that stays on this thread ([`LinkSpec::open_local`]),
+    /// for a host that runs where it was built, as the CLI's and the Python nodes' do. Node
+    /// time starts now ([`Host::elapsed`]).
+    pub fn new_local(node: Nd, spec: LinkSpec) -> Result<Self, HostError> {
+        let transport = spec.transport.name();
+        Ok(Self::over(node, spec.open_local()?, transport))
+    }
+}
+
+impl<Nd: Node, L: Link> Host<Nd, L> {
+    /// `node` over the opened `link` of transport `transport`.
+    fn over(node: Nd, link: Emulated<L>, transport: &'static str) -> Self {
+        Self {
             node,
             link,
             transport,
@@ -471,7 +530,7 @@ impl<Nd: Node> Host<Nd> {
             wait: Wait::default(),
             #[cfg(feature = "record")]
             recorder: None,
-        })
+        }
     }
 
     /// How the host waits for datagrams ([`Host::wait_datagram`], between the ticks of
