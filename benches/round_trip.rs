@@ -124,8 +124,9 @@ fn serve_ours(link: LinkSpec, waiting: Waiting, ready: bool) {
         println!("ready");
     }
     host.set_wait(waiting.ours());
-    // A period longer than any wait for the next exchange: no tick of its own clock between.
-    let period = Duration::from_secs(1);
+    // A period longer than any pause between exchanges (criterion's analysis between two
+    // groups takes seconds): no tick of its own clock in the bench.
+    let period = Duration::from_secs(60);
     host.run_clocked(period, Some(Duration::from_secs(600)), None, |h, _| {
         if h.node().peer_left() { ControlFlow::Break(()) } else { ControlFlow::Continue(()) }
     })

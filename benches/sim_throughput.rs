@@ -26,6 +26,9 @@ fn three_dof() -> Scenario {
 fn whole_run(c: &mut Criterion) {
     let s = Scenario::preset("fig4").expect("preset");
     let mut g = c.benchmark_group("simulate_fig4_20s");
+    // Twice the samples and time of the other groups: a run is 1 ms, and on shared cores a
+    // few slow samples move the mean of ten.
+    g.sample_size(20).measurement_time(Duration::from_secs(2));
     g.throughput(Throughput::Elements(s.steps() as u64));
     for kind in CompensatorKind::ALL {
         g.bench_function(kind.name(), |b| {

@@ -170,6 +170,50 @@ fn a_device_clocked_ve_steps_once_per_device_tick_when_the_device_stalls_and_cat
     assert!(active.abs_diff(640) <= 2, "{active} VE steps for 640 device ticks: {summary:?}");
 }
 
+#[test]
+fn a_device_clocked_ve_answers_a_lock_step_device_after_a_pause_without_waiting_each_time() {
+    // A device that sends a state and waits for its answer before the next (a driver stepping
+    // in lock step, as the round-trip bench does) pauses 50 ms: the VE ticks on its own clock
+    // meanwhile. Its first state afterwards is taken in without a tick (the VE cannot tell a
+    // pause from a stall yet); the own clock's next tick answers it, and that ends the making
+    // up: every state after it is answered at once. (Before, each of the ~48 own ticks of the
+    // pause swallowed one state in turn, and each of those exchanges waited 1.5 periods.)
+    let (mut dev, mut ve) = pair(0.0);
+    let summary = std::thread::scope(|scope| {
+        // 60 s: a hang bound, not a timing check; the VE ends on the device's Bye.
+        let ve_loop = scope.spawn(|| {
+            ve.run_clocked(ms(1), Some(Duration::from_secs(60)), None, |h, _| {
+                if h.node().peer_left() {
+                    ControlFlow::Break(())
+                } else {
+                    ControlFlow::Continue(())
+                }
+            })
+        });
+        dev.wait_for_peer(Duration::from_secs(60), None).unwrap();
+        let mut exchange = |count: u64| {
+            for i in 0..count {
+                let before = dev.node().stats().forces_received;
+                dev.step(dev.elapsed()).unwrap();
+                // Each wait a hang bound of 2 s, not a timing check.
+                while dev.node().stats().forces_received == before {
+                    let now = dev.elapsed();
+                    assert!(dev.wait_datagram(now, Duration::from_secs(2)).unwrap(), "{i}");
+                }
+            }
+        };
+        exchange(20);
+        std::thread::sleep(ms(50));
+        exchange(100);
+        let end = dev.elapsed();
+        dev.finish(end).unwrap();
+        ve_loop.join().unwrap().unwrap()
+    });
+    assert!(summary.missed_deadlines >= 10, "the VE ticked on its own in the pause: {summary:?}");
+    // One state after the pause (a few more if the OS stopped a loop for 1.5 ms in between).
+    assert!((1..10).contains(&summary.skipped_ticks), "{summary:?}");
+}
+
 /// Our iceoryx2 link for `role` on the services under `prefix`, as `--transport shm` opens it.
 fn shm_spec(role: ShmRole, prefix: &str) -> LinkSpec {
     LinkSpec {
