@@ -124,9 +124,11 @@ fn serve_ours(link: LinkSpec, waiting: Waiting, ready: bool) {
         println!("ready");
     }
     host.set_wait(waiting.ours());
-    // A period longer than any pause between exchanges (criterion's analysis between two
-    // groups takes seconds): no tick of its own clock in the bench.
-    let period = Duration::from_secs(60);
+    // A period longer than any wait for an answer: the VE ticks on its own clock only in a
+    // pause of the device's (criterion's analysis between two groups), and then once (the
+    // exchange after it waits 1.5 periods, in criterion's warm-up). Not much longer: after
+    // the device's Bye the VE ends at its next tick, 1.5 periods later.
+    let period = Duration::from_secs(1);
     host.run_clocked(period, Some(Duration::from_secs(600)), None, |h, _| {
         if h.node().peer_left() { ControlFlow::Break(()) } else { ControlFlow::Continue(()) }
     })
