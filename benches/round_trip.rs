@@ -49,7 +49,7 @@ use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::*;
 use steadyhand::runtime::{
     DeviceNode, DeviceNodeConfig, DeviceSpec, EnvironmentNode, EnvironmentNodeConfig, LinkSpec,
-    LocalHost, SimulatedDevice, Transport,
+    LocalHost, SimulatedDevice,
 };
 use steadyhand::transport::{InProcessLink, ShmRole, UdpLink, Wait};
 use steadyhand::{Scenario, VirtualEnvironment};
@@ -521,7 +521,7 @@ fn run_child() -> bool {
             serve_ours(LinkSpec::custom(Box::new(link)), waiting, false);
         }
         "shm-ours" => {
-            serve_ours(shm_spec(ShmRole::Environment, &arg), waiting, true);
+            serve_ours(LinkSpec::shm(ShmRole::Environment, &arg), waiting, true);
         }
         other => panic!("unknown child role {other}"),
     }
@@ -566,19 +566,10 @@ fn shm(waiting: Waiting) -> Pair {
     let bare = BareShm { ports, waiting, child: bare_child, n: 0 };
 
     let our_prefix = format!("{prefix}/ours");
-    let mut ours = Ours::open(shm_spec(ShmRole::Device, &our_prefix), waiting);
+    let mut ours = Ours::open(LinkSpec::shm(ShmRole::Device, &our_prefix), waiting);
     let (our_child, _) = spawn_child("shm-ours", &our_prefix, waiting);
     ours.peer = Some(Peer::Process(our_child));
     (Box::new(bare), Box::new(ours))
-}
-
-/// Our iceoryx2 link for `role` on services under `prefix`, as `--transport shm` opens it.
-fn shm_spec(role: ShmRole, prefix: &str) -> LinkSpec {
-    LinkSpec {
-        transport: Transport::Shm { role, service: prefix.into() },
-        emulator: Default::default(),
-        security: None,
-    }
 }
 
 // ---------------------------------------------------------------- measurement

@@ -6,7 +6,7 @@ use std::time::Duration;
 
 use steadyhand::runtime::{
     DeviceNode, DeviceNodeConfig, DeviceSpec, EnvironmentNode, EnvironmentNodeConfig, Host,
-    HostError, LinkSpec, LocalHost, SimulatedDevice, Transport,
+    HostError, LinkSpec, LocalHost, SimulatedDevice,
 };
 use steadyhand::transport::{EmulatorConfig, InProcessLink, SecureConfig, ShmRole, StaticKeys};
 use steadyhand::{DelayProfile, Scenario, VirtualEnvironment};
@@ -214,15 +214,6 @@ fn a_device_clocked_ve_answers_a_lock_step_device_after_a_pause_without_waiting_
     assert!((1..10).contains(&summary.skipped_ticks), "{summary:?}");
 }
 
-/// Our iceoryx2 link for `role` on the services under `prefix`, as `--transport shm` opens it.
-fn shm_spec(role: ShmRole, prefix: &str) -> LinkSpec {
-    LinkSpec {
-        transport: Transport::Shm { role, service: prefix.into() },
-        emulator: EmulatorConfig::default(),
-        security: None,
-    }
-}
-
 #[test]
 fn over_iceoryx2_a_host_moved_to_its_thread_and_a_local_host_answer_every_tick() {
     // The VE is a `Host::new` (thread-safe iceoryx2 ports), built here and moved to the
@@ -232,10 +223,10 @@ fn over_iceoryx2_a_host_moved_to_its_thread_and_a_local_host_answer_every_tick()
     let prefix = format!("steadyhand-test-host-{}", std::process::id());
     let world = VirtualEnvironment::<1>::new(&s.environment, s.dt).unwrap();
     let node = EnvironmentNode::new(world, EnvironmentNodeConfig::from_scenario(&s)).unwrap();
-    let mut ve = Host::new(node, shm_spec(ShmRole::Environment, &prefix)).unwrap();
+    let mut ve = Host::new(node, LinkSpec::shm(ShmRole::Environment, &prefix)).unwrap();
     let device = SimulatedDevice::<1>::new(&s, DeviceSpec::new(20.0)).unwrap();
     let node = DeviceNode::new(device, DeviceNodeConfig::from_scenario(&s)).unwrap();
-    let mut dev = LocalHost::new_local(node, shm_spec(ShmRole::Device, &prefix)).unwrap();
+    let mut dev = LocalHost::new_local(node, LinkSpec::shm(ShmRole::Device, &prefix)).unwrap();
     assert_eq!((ve.transport(), dev.transport()), ("shm", "shm"));
     let ve_loop = std::thread::spawn(move || {
         // 60 s: a hang bound; the VE ends on the device's Bye.
@@ -267,7 +258,7 @@ fn over_iceoryx2_a_host_moved_to_its_thread_and_a_local_host_answer_every_tick()
 fn keys_with_iceoryx2_are_refused_by_either_host() {
     let keys = StaticKeys::generate().unwrap();
     let security = || SecureConfig::initiator(keys.clone(), keys.public);
-    let spec = || shm_spec(ShmRole::Device, "steadyhand-test-keys").with_security(security());
+    let spec = || LinkSpec::shm(ShmRole::Device, "steadyhand-test-keys").with_security(security());
     for error in [spec().open().err(), spec().open_local().err()] {
         let message = error.expect("refused").to_string();
         assert!(message.contains("not authenticated"), "{message}");

@@ -245,6 +245,17 @@ impl LinkSpec {
         }
     }
 
+    /// iceoryx2 shared memory for `role` on the services under `service`, no emulation (and
+    /// no keys: the link stays on this machine).
+    #[cfg(feature = "shm")]
+    pub fn shm(role: steadyhand_transport::ShmRole, service: &str) -> Self {
+        Self {
+            transport: Transport::Shm { role, service: service.into() },
+            emulator: EmulatorConfig::default(),
+            security: None,
+        }
+    }
+
     /// An app's own link, no emulation.
     pub fn custom(link: Box<dyn Link + Send>) -> Self {
         Self {
