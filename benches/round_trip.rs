@@ -36,6 +36,8 @@ use std::io::{BufRead, BufReader};
 use std::net::{SocketAddr, UdpSocket};
 use std::ops::ControlFlow;
 use std::process::{Child, Command, Stdio};
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::mpsc::{Receiver, SyncSender, TryRecvError, sync_channel};
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
@@ -112,7 +114,7 @@ trait Exchange {
 /// VE half, fig4 VE) on its `Host`, clocked by the device's packets (`Host::run_clocked`, as
 /// `serve --clock device`): each DeviceState is answered by one tick. Returns when the device
 /// says Bye (or after 10 minutes).
-fn serve_ours(link: LinkSpec, waiting: Waiting, ready: bool) {
+fn serve_ours(link: LinkSpec, waiting: Waiting, ready: bool, stop: Option<&AtomicBool>) {
     let s = Scenario::preset("fig4").expect("preset");
     let world = VirtualEnvironment::<1>::new(&s.environment, s.dt).expect("VE");
     let config =
@@ -124,12 +126,13 @@ fn serve_ours(link: LinkSpec, waiting: Waiting, ready: bool) {
         println!("ready");
     }
     host.set_wait(waiting.ours());
-    // A period longer than any wait for an answer: the VE ticks on its own clock only in a
-    // pause of the device's (criterion's analysis between two groups), and then once (the
-    // exchange after it waits 1.5 periods, in criterion's warm-up). Not much longer: after
-    // the device's Bye the VE ends at its next tick, 1.5 periods later.
-    let period = Duration::from_secs(1);
-    host.run_clocked(period, Some(Duration::from_secs(600)), None, |h, _| {
+    // A period longer than any pause of the device's (criterion's analysis between two
+    // groups takes seconds): the VE never ticks on its own clock. (After such a pause a
+    // device that waits for each answer would find each of its states taken in without one
+    // until the own clock's next tick, `Host::run_clocked`.) The row ends with `stop` (a
+    // thread) or by killing the process, not at the tick 1.5 periods after the Bye.
+    let period = Duration::from_secs(60);
+    host.run_clocked(period, Some(Duration::from_secs(600)), stop, |h, _| {
         if h.node().peer_left() { ControlFlow::Break(()) } else { ControlFlow::Continue(()) }
     })
     .expect("VE loop");
@@ -146,7 +149,8 @@ struct Ours {
 }
 
 enum Peer {
-    Thread(JoinHandle<()>),
+    /// The VE's thread and what stops it.
+    Thread(JoinHandle<()>, Arc<AtomicBool>),
     Process(Child),
 }
 
@@ -205,8 +209,12 @@ impl Exchange for Ours {
         let end = host.elapsed();
         host.finish(end).expect("bye");
         match peer.take() {
-            Some(Peer::Thread(t)) => t.join().expect("VE thread"),
+            Some(Peer::Thread(t, stop)) => {
+                stop.store(true, Ordering::Relaxed);
+                t.join().expect("VE thread")
+            }
             Some(Peer::Process(mut c)) => {
+                let _ = c.kill();
                 let _ = c.wait();
             }
             None => {}
@@ -502,7 +510,7 @@ fn run_child() -> bool {
                 bare_udp_echo(socket, waiting);
             } else {
                 let link = UdpLink::from_socket(socket, peer).expect("link");
-                serve_ours(LinkSpec::custom(Box::new(link)), waiting, false);
+                serve_ours(LinkSpec::custom(Box::new(link)), waiting, false, None);
             }
         }
         "shm-bare" => bare_shm_echo(&arg, waiting),
@@ -518,10 +526,10 @@ fn run_child() -> bool {
             )
             .expect("Zenoh link");
             println!("ready");
-            serve_ours(LinkSpec::custom(Box::new(link)), waiting, false);
+            serve_ours(LinkSpec::custom(Box::new(link)), waiting, false, None);
         }
         "shm-ours" => {
-            serve_ours(LinkSpec::shm(ShmRole::Environment, &arg), waiting, true);
+            serve_ours(LinkSpec::shm(ShmRole::Environment, &arg), waiting, true, None);
         }
         other => panic!("unknown child role {other}"),
     }
@@ -537,9 +545,12 @@ type Setup = (&'static str, fn(Waiting) -> Pair);
 
 fn in_process(waiting: Waiting) -> Pair {
     let (device, ve) = InProcessLink::pair();
-    let thread =
-        std::thread::spawn(move || serve_ours(LinkSpec::custom(Box::new(ve)), waiting, false));
-    let ours = Ours::new(LinkSpec::custom(Box::new(device)), Peer::Thread(thread), waiting);
+    let stop = Arc::new(AtomicBool::new(false));
+    let ve_stop = stop.clone();
+    let thread = std::thread::spawn(move || {
+        serve_ours(LinkSpec::custom(Box::new(ve)), waiting, false, Some(&ve_stop))
+    });
+    let ours = Ours::new(LinkSpec::custom(Box::new(device)), Peer::Thread(thread, stop), waiting);
     (Box::new(BareThreads::new(waiting)), Box::new(ours))
 }
 

@@ -160,7 +160,9 @@ fn a_device_clocked_ve_steps_once_per_device_tick_when_the_device_stalls_and_cat
         dev.finish(end).unwrap();
         ve_loop.join().unwrap()
     });
-    assert!(summary.skipped_ticks >= 20, "own ticks stood in for the stall's states: {summary:?}");
+    // (How many own ticks the 40 ms make depends on how often the OS lets the VE's thread
+    // run: 10–16 on two loaded cores, 38 on idle ones.)
+    assert!(summary.skipped_ticks >= 5, "own ticks stood in for the stall's states: {summary:?}");
     assert!(summary.skipped_ticks <= summary.missed_deadlines, "{summary:?}");
     let clocked = summary.ticks - summary.missed_deadlines;
     let states = ve.node().endpoint_stats().state;
@@ -171,47 +173,41 @@ fn a_device_clocked_ve_steps_once_per_device_tick_when_the_device_stalls_and_cat
 }
 
 #[test]
-fn a_device_clocked_ve_answers_a_lock_step_device_after_a_pause_without_waiting_each_time() {
-    // A device that sends a state and waits for its answer before the next (a driver stepping
-    // in lock step, as the round-trip bench does) pauses 50 ms: the VE ticks on its own clock
-    // meanwhile. Its first state afterwards is taken in without a tick (the VE cannot tell a
-    // pause from a stall yet); the own clock's next tick answers it, and that ends the making
-    // up: every state after it is answered at once. (Before, each of the ~48 own ticks of the
-    // pause swallowed one state in turn, and each of those exchanges waited 1.5 periods.)
+fn a_device_clocked_ve_stops_while_it_waits_for_the_next_state() {
+    // The VE's period is 1 s: after the device's last state it waits 1.5 s for the next
+    // before ticking on its own clock. Told to stop meanwhile, it ends in that wait: the
+    // last state's answer is its last tick.
     let (mut dev, mut ve) = pair(0.0);
-    let summary = std::thread::scope(|scope| {
-        // 60 s: a hang bound, not a timing check; the VE ends on the device's Bye.
+    let stop = std::sync::atomic::AtomicBool::new(false);
+    let states_at_each_tick = std::thread::scope(|scope| {
+        // 60 s: a hang bound, not a timing check.
         let ve_loop = scope.spawn(|| {
-            ve.run_clocked(ms(1), Some(Duration::from_secs(60)), None, |h, _| {
-                if h.node().peer_left() {
-                    ControlFlow::Break(())
-                } else {
+            let mut states = Vec::new();
+            let summary =
+                ve.run_clocked(ms(1000), Some(Duration::from_secs(60)), Some(&stop), |h, _| {
+                    states.push(h.node().endpoint_stats().state.accepted);
                     ControlFlow::Continue(())
-                }
-            })
+                });
+            summary.unwrap();
+            states
         });
         dev.wait_for_peer(Duration::from_secs(60), None).unwrap();
-        let mut exchange = |count: u64| {
-            for i in 0..count {
-                let before = dev.node().stats().forces_received;
-                dev.step(dev.elapsed()).unwrap();
-                // Each wait a hang bound of 2 s, not a timing check.
-                while dev.node().stats().forces_received == before {
-                    let now = dev.elapsed();
-                    assert!(dev.wait_datagram(now, Duration::from_secs(2)).unwrap(), "{i}");
-                }
+        for i in 0..20 {
+            let before = dev.node().stats().forces_received;
+            dev.step(dev.elapsed()).unwrap();
+            // Each wait a hang bound of 2 s, not a timing check.
+            while dev.node().stats().forces_received == before {
+                let now = dev.elapsed();
+                assert!(dev.wait_datagram(now, Duration::from_secs(2)).unwrap(), "{i}");
             }
-        };
-        exchange(20);
-        std::thread::sleep(ms(50));
-        exchange(100);
-        let end = dev.elapsed();
-        dev.finish(end).unwrap();
-        ve_loop.join().unwrap().unwrap()
+        }
+        stop.store(true, std::sync::atomic::Ordering::Relaxed);
+        ve_loop.join().unwrap()
     });
-    assert!(summary.missed_deadlines >= 10, "the VE ticked on its own in the pause: {summary:?}");
-    // One state after the pause (a few more if the OS stopped a loop for 1.5 ms in between).
-    assert!((1..10).contains(&summary.skipped_ticks), "{summary:?}");
+    let last = ve.node().endpoint_stats().state.accepted;
+    assert_eq!(last, 20);
+    let after_the_last = states_at_each_tick.iter().filter(|&&n| n == last).count();
+    assert_eq!(after_the_last, 1, "no tick after the last state: {states_at_each_tick:?}");
 }
 
 #[test]

@@ -820,11 +820,10 @@ impl<Nd: Node, L: Link> Host<Nd, L> {
     /// as many as the own clock made, so the loop steps once per peer tick in all — the peer's
     /// ticks counted by its sequence numbers, so a state lost on the way is not made up twice.
     /// A silence of more than [`CLOCK_CATCH_UP`] own ticks is a gap, not a stall: the next
-    /// state is answered at once, and the world's time runs on from where it is. So is a
-    /// silence after a state taken in that way: the peer is waiting for its answer (a driver
-    /// that steps in lock step with the VE, after a pause) rather than catching up, and the
-    /// own clock's tick that answers it ends the making up; such a peer waits 1.5 periods for
-    /// one answer after a pause, instead of for every answer from then on.
+    /// state is answered at once, and the world's time runs on from where it is. (A peer that
+    /// waits for each answer before its next state, rather than keeping its own pace, is not
+    /// what this loop is for: after a pause of more than 1.5 periods each of its states would
+    /// be taken in without an answer until the own clock's next tick.)
     ///
     /// The summary's period errors are the spacing of the ticks against `period`, its missed
     /// deadlines the ticks the host's own clock made, and its skipped ticks the peer's states
@@ -852,10 +851,6 @@ impl<Nd: Node, L: Link> Host<Nd, L> {
         let first = peer_ticks(self);
         let mut seen = first;
         let mut ahead = 0u64;
-        // States taken in without a tick since the last one that had its own: a silence
-        // that follows one is a peer waiting for the answer to it (a lock-step driver, not a
-        // pacer catching up), and the own clock's next tick is that answer.
-        let mut owed = 0u64;
         loop {
             if duration.is_some_and(|d| start.elapsed() >= d)
                 || stop.is_some_and(|s| s.load(Ordering::Relaxed))
@@ -868,6 +863,10 @@ impl<Nd: Node, L: Link> Host<Nd, L> {
             let mut caught_up = false;
             loop {
                 let now = Instant::now();
+                if stop.is_some_and(|s| s.load(Ordering::Relaxed)) {
+                    // Now, not after the wait for the next state (up to 1.5 periods).
+                    return Ok(timing.summary());
+                }
                 if now >= deadline {
                     break;
                 }
@@ -893,10 +892,9 @@ impl<Nd: Node, L: Link> Host<Nd, L> {
                 }
                 if ahead >= new {
                     ahead -= new;
-                    owed += new;
                     caught_up = true;
                 } else {
-                    (ahead, owed) = (0, 0);
+                    ahead = 0;
                     clocked = true;
                 }
                 break;
@@ -908,13 +906,7 @@ impl<Nd: Node, L: Link> Host<Nd, L> {
                 (last, clocked) = (now, true);
                 continue;
             }
-            if !clocked && owed > 0 {
-                // The peer waits for the answer to a state it was not given one for: this tick
-                // is that answer, and the own clock is not ahead of the peer after all.
-                (ahead, owed) = (0, 0);
-            } else {
-                ahead += u64::from(!clocked && seen > first);
-            }
+            ahead += u64::from(!clocked && seen > first);
             timing.tick(now, clocked);
             last = now;
             let tick = self.step_receiving(self.elapsed(), false)?;
