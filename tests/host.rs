@@ -8,7 +8,9 @@ use steadyhand::runtime::{
     DeviceNode, DeviceNodeConfig, DeviceSpec, EnvironmentNode, EnvironmentNodeConfig, Host,
     HostError, LinkSpec, LocalHost, SimulatedDevice,
 };
-use steadyhand::transport::{EmulatorConfig, InProcessLink, SecureConfig, ShmRole, StaticKeys};
+use steadyhand::transport::{
+    EmulatorConfig, InProcessLink, Link, SecureConfig, ShmRole, StaticKeys,
+};
 use steadyhand::{DelayProfile, Scenario, VirtualEnvironment};
 
 type DeviceHost = Host<DeviceNode<1, SimulatedDevice<1>>>;
@@ -28,6 +30,22 @@ fn pair(device_delay: f64) -> (DeviceHost, VeHost) {
     let node = EnvironmentNode::new(world, EnvironmentNodeConfig::from_scenario(&s)).unwrap();
     let ve = Host::new(node, LinkSpec::custom(Box::new(b)));
     (dev.unwrap(), ve.unwrap())
+}
+
+/// `ticks` device ticks, each followed by the wait for the force that answers it.
+fn tick_and_wait_for_each_answer<L: Link>(
+    dev: &mut Host<DeviceNode<1, SimulatedDevice<1>>, L>,
+    ticks: u64,
+) {
+    for tick in 0..ticks {
+        let before = dev.node().stats().forces_received;
+        dev.step(dev.elapsed()).unwrap();
+        // Each wait a hang bound of 2 s, not a timing check.
+        while dev.node().stats().forces_received == before {
+            let now = dev.elapsed();
+            assert!(dev.wait_datagram(now, Duration::from_secs(2)).unwrap(), "tick {tick}");
+        }
+    }
 }
 
 fn ms(k: u64) -> Duration {
@@ -192,15 +210,7 @@ fn a_device_clocked_ve_stops_while_it_waits_for_the_next_state() {
             states
         });
         dev.wait_for_peer(Duration::from_secs(60), None).unwrap();
-        for i in 0..20 {
-            let before = dev.node().stats().forces_received;
-            dev.step(dev.elapsed()).unwrap();
-            // Each wait a hang bound of 2 s, not a timing check.
-            while dev.node().stats().forces_received == before {
-                let now = dev.elapsed();
-                assert!(dev.wait_datagram(now, Duration::from_secs(2)).unwrap(), "{i}");
-            }
-        }
+        tick_and_wait_for_each_answer(&mut dev, 20);
         stop.store(true, std::sync::atomic::Ordering::Relaxed);
         ve_loop.join().unwrap()
     });
@@ -214,7 +224,8 @@ fn a_device_clocked_ve_stops_while_it_waits_for_the_next_state() {
 fn over_iceoryx2_a_host_moved_to_its_thread_and_a_local_host_answer_every_tick() {
     // The VE is a `Host::new` (thread-safe iceoryx2 ports), built here and moved to the
     // thread that runs it; the device a `LocalHost` (the plain `ipc` ports, as the CLI
-    // builds them) on this thread. Each of the device's 300 ticks is answered by one force.
+    // builds them) on this thread. Each of the device's 300 ticks is answered (one more
+    // force comes where the OS held a tick for 1.5 ms and the VE's own clock ticked).
     let s = Scenario::preset("fig4").unwrap();
     let prefix = format!("steadyhand-test-host-{}", std::process::id());
     let world = VirtualEnvironment::<1>::new(&s.environment, s.dt).unwrap();
@@ -232,17 +243,7 @@ fn over_iceoryx2_a_host_moved_to_its_thread_and_a_local_host_answer_every_tick()
         (summary.unwrap(), ve.node().stats().peer_byes)
     });
     dev.wait_for_peer(Duration::from_secs(60), None).unwrap();
-    let answered_before = dev.node().stats().forces_received;
-    for tick in 0..300 {
-        let before = dev.node().stats().forces_received;
-        dev.step(dev.elapsed()).unwrap();
-        // Each wait a hang bound of 2 s, not a timing check.
-        while dev.node().stats().forces_received == before {
-            let now = dev.elapsed();
-            assert!(dev.wait_datagram(now, Duration::from_secs(2)).unwrap(), "tick {tick}");
-        }
-    }
-    assert_eq!(dev.node().stats().forces_received - answered_before, 300);
+    tick_and_wait_for_each_answer(&mut dev, 300);
     let end = dev.elapsed();
     dev.finish(end).unwrap();
     let (summary, byes) = ve_loop.join().unwrap();
