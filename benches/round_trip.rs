@@ -112,8 +112,8 @@ trait Exchange {
 
 /// The VE end of our stack: the runtime's `EnvironmentNode` (inbox, handshake, playout, MMSP
 /// VE half, fig4 VE) on its `Host`, clocked by the device's packets (`Host::run_clocked`, as
-/// `serve --clock device`): each DeviceState is answered by one tick. Returns when the device
-/// says Bye (or after 10 minutes).
+/// `serve --clock device`): each DeviceState is answered by one tick. Returns when `stop` is
+/// set, at the first tick after the device's Bye, or after 10 minutes.
 fn serve_ours(link: LinkSpec, waiting: Waiting, ready: bool, stop: Option<&AtomicBool>) {
     let s = Scenario::preset("fig4").expect("preset");
     let world = VirtualEnvironment::<1>::new(&s.environment, s.dt).expect("VE");
