@@ -105,7 +105,22 @@ fn spin<T>(what: &str, mut poll: impl FnMut() -> Option<T>) -> T {
 /// One device → VE → device exchange, timed.
 trait Exchange {
     fn once(&mut self) -> Duration;
+    /// Stops (`held`) or resumes the peer process while the row's other pair is measured:
+    /// with both pairs spinning, three spinners would take turns on two cores, and which side
+    /// shares a core with the idle one changed the ratios of one build by a third from run to
+    /// run. Peers on threads (in process) and Zenoh's (their runtimes' threads time out on a
+    /// stopped peer) keep running.
+    fn hold_peer(&mut self, _held: bool) {}
     fn finish(self: Box<Self>);
+}
+
+/// SIGSTOP / SIGCONT to `child` (see [`Exchange::hold_peer`]).
+fn hold(child: &Child, held: bool) {
+    let signal = if held { libc::SIGSTOP } else { libc::SIGCONT };
+    let pid = libc::pid_t::try_from(child.id()).expect("pid");
+    // SAFETY: kill(2) with a child's pid and a valid signal touches no memory of ours.
+    let r = unsafe { libc::kill(pid, signal) };
+    assert_eq!(r, 0, "signal the peer process: {}", std::io::Error::last_os_error());
 }
 
 // ---------------------------------------------------------------- the VE side ("ours")
@@ -204,6 +219,12 @@ impl Exchange for Ours {
         }
     }
 
+    fn hold_peer(&mut self, held: bool) {
+        if let Some(Peer::Process(child)) = &self.peer {
+            hold(child, held);
+        }
+    }
+
     fn finish(self: Box<Self>) {
         let Self { host, mut peer } = *self;
         let end = host.elapsed();
@@ -296,7 +317,13 @@ fn bare_udp_socket(socket: &UdpSocket, peer: SocketAddr, waiting: Waiting) {
 /// One datagram into `buf` as `waiting` says.
 fn bare_udp_recv(socket: &UdpSocket, buf: &mut [u8], waiting: Waiting) -> std::io::Result<usize> {
     match waiting {
-        Waiting::Block => socket.recv(buf),
+        // A stop and resume (`Exchange::hold_peer`) ends a read with a timeout early (EINTR).
+        Waiting::Block => loop {
+            match socket.recv(buf) {
+                Err(e) if e.kind() == std::io::ErrorKind::Interrupted => continue,
+                read => return read,
+            }
+        },
         Waiting::Spin => Ok(spin("bare UDP datagram", || socket.recv(buf).ok())),
     }
 }
@@ -321,6 +348,10 @@ impl Exchange for BareUdp {
                 return start.elapsed();
             }
         }
+    }
+
+    fn hold_peer(&mut self, held: bool) {
+        hold(&self.child, held);
     }
 
     fn finish(mut self: Box<Self>) {
@@ -429,7 +460,9 @@ impl<const TX: usize, const RX: usize> BareShmPorts<TX, RX> {
             match waiting {
                 Waiting::Spin => std::thread::yield_now(),
                 Waiting::Block => {
-                    self.listener.blocking_wait(|_| {}).expect("wait");
+                    // A stop and resume (`Exchange::hold_peer`) ends the wait early, with an
+                    // error; the loop looks again, for at most 10 s.
+                    let _ = self.listener.blocking_wait(|_| {});
                 }
             }
         }
@@ -454,6 +487,10 @@ impl Exchange for BareShm {
                 return start.elapsed();
             }
         }
+    }
+
+    fn hold_peer(&mut self, held: bool) {
+        hold(&self.child, held);
     }
 
     fn finish(mut self: Box<Self>) {
@@ -602,14 +639,28 @@ fn measure(name: String, bare: &mut dyn Exchange, ours: &mut dyn Exchange, block
     }
     let (mut hb, mut ho) = (histogram(), histogram());
     for _ in 0..blocks {
+        alone(bare, ours);
         for _ in 0..1000 {
             hb.saturating_record(bare.once().as_nanos() as u64);
         }
+        alone(ours, bare);
         for _ in 0..1000 {
             ho.saturating_record(ours.once().as_nanos() as u64);
         }
     }
+    bare.hold_peer(false);
+    ours.hold_peer(false);
     Row { name, bare: hb, ours: ho }
+}
+
+/// Holds `other`'s peer and resumes `ex`'s ([`Exchange::hold_peer`]); the first exchanges
+/// after the resume (a peer woken from its stop) are not measured.
+fn alone(ex: &mut dyn Exchange, other: &mut dyn Exchange) {
+    other.hold_peer(true);
+    ex.hold_peer(false);
+    for _ in 0..50 {
+        ex.once();
+    }
 }
 
 fn us(h: &Histogram<u64>, q: f64) -> f64 {
@@ -681,12 +732,17 @@ fn main() {
             let (mut bare, mut ours) = setup(waiting);
             rows.push(measure(name.clone(), &mut *bare, &mut *ours, blocks));
             let mut g = criterion.benchmark_group(format!("round_trip/{name}"));
-            for (side, ex) in [("bare", &mut bare), ("ours", &mut ours)] {
-                g.bench_function(side, |b| {
-                    b.iter_custom(|iters| (0..iters).map(|_| ex.once()).sum())
-                });
-            }
+            alone(&mut *bare, &mut *ours);
+            g.bench_function("bare", |b| {
+                b.iter_custom(|iters| (0..iters).map(|_| bare.once()).sum())
+            });
+            alone(&mut *ours, &mut *bare);
+            g.bench_function("ours", |b| {
+                b.iter_custom(|iters| (0..iters).map(|_| ours.once()).sum())
+            });
             g.finish();
+            bare.hold_peer(false);
+            ours.hold_peer(false);
             bare.finish();
             ours.finish();
         }

@@ -4,7 +4,7 @@ use std::time::Duration;
 
 use steadyhand::runtime::{EnvironmentNode, EnvironmentNodeConfig};
 use steadyhand::transport::{Body, DeviceState, Packet, encode_to_vec};
-use steadyhand::{Scenario, VirtualEnvironment};
+use steadyhand::{Scenario, VirtualEnvironment, World};
 
 fn frame(seq: u64, body: Body) -> Vec<u8> {
     encode_to_vec(&Packet { dof: 1, sequence: seq, sent_ns: seq, echo_ns: 0, body }).unwrap()
@@ -222,4 +222,45 @@ fn a_state_with_an_implausible_hand_estimate_is_dropped_and_counted() {
     ve.handle_datagram(ms(3), &with_hand(4, 800.0, 1e9)).unwrap();
     let stats = ve.stats();
     assert_eq!((stats.states_received, stats.states_rejected), (1, 2), "{stats:?}");
+}
+
+/// The EnvironmentForces the node has queued, in order.
+fn forces_sent(ve: &mut EnvironmentNode<1>) -> Vec<(u64, f64)> {
+    std::iter::from_fn(|| ve.poll_transmit())
+        .filter_map(|p| match p.body {
+            Body::EnvironmentForce(f) => Some((p.sequence, f.f[0])),
+            _ => None,
+        })
+        .collect()
+}
+
+#[test]
+fn a_repeated_reply_is_the_last_force_in_a_new_packet_and_steps_nothing() {
+    let mut ve = node();
+    ve.handle_datagram(ms(0), &hello(1, 5)).unwrap();
+    assert!(!ve.repeat_reply(ms(0)), "nothing to repeat before the first active tick");
+    // The device presses into the wall (at 0.2 m): F_e is not zero.
+    let mut last = 0.0;
+    for k in 0..200u64 {
+        ve.handle_datagram(ms(k), &state(k + 2, 0.19 + k as f64 * 1e-4, 0.1)).unwrap();
+        last = ve.tick(ms(k)).unwrap().f_e[0];
+    }
+    assert!(last.abs() > 1e-3, "F_e = {last}");
+    let sent = forces_sent(&mut ve);
+    let (seq, f) = *sent.last().unwrap();
+    assert_eq!(f, last);
+    let (steps, probe) = (ve.stats().steps, ve.world().probe(0));
+    // A state the world was already stepped for: answered, without a step.
+    ve.handle_datagram(ms(200), &state(300, 0.25, 0.1)).unwrap();
+    assert!(ve.repeat_reply(ms(200)));
+    let again = forces_sent(&mut ve);
+    assert_eq!(again.len(), 1);
+    assert!(again[0].0 > seq, "a packet of its own: {again:?} after {seq}");
+    assert_eq!(again[0].1, last, "the same F_e");
+    assert_eq!((ve.stats().steps, ve.world().probe(0)), (steps, probe), "the world did not move");
+    assert_eq!(ve.stats().replies_repeated, 1);
+    // Once closed, nothing more.
+    ve.close(ms(201));
+    assert!(!ve.repeat_reply(ms(201)));
+    assert_eq!(ve.stats().replies_repeated, 1);
 }

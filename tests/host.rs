@@ -191,6 +191,46 @@ fn a_device_clocked_ve_steps_once_per_device_tick_when_the_device_stalls_and_cat
 }
 
 #[test]
+fn a_device_clocked_ve_answers_a_lock_step_device_after_a_pause() {
+    // The VE's period is 50 ms. The device waits for each answer before its next tick; it
+    // runs 10 ticks so, pauses 200 ms (the VE ticks on its own clock at 75, 125 and 175 ms),
+    // and runs 30 more. The states after the pause, which those own ticks stood in for, are
+    // taken in without a tick but answered with the last force again; without that answer
+    // the device would wait for an own tick (75 ms) at each of its 30 states.
+    let (mut dev, mut ve) = pair(0.0);
+    let (summary, active) = std::thread::scope(|scope| {
+        // 60 s: a hang bound, not a timing check; the VE ends on the device's Bye.
+        let ve_loop = scope.spawn(|| {
+            let mut active = 0u64;
+            let summary = ve.run_clocked(ms(50), Some(Duration::from_secs(60)), None, |h, tick| {
+                active += u64::from(tick.active);
+                if h.node().peer_left() {
+                    ControlFlow::Break(())
+                } else {
+                    ControlFlow::Continue(())
+                }
+            });
+            (summary.unwrap(), active)
+        });
+        dev.wait_for_peer(Duration::from_secs(60), None).unwrap();
+        tick_and_wait_for_each_answer(&mut dev, 10);
+        std::thread::sleep(ms(200));
+        tick_and_wait_for_each_answer(&mut dev, 30);
+        let end = dev.elapsed();
+        dev.finish(end).unwrap();
+        ve_loop.join().unwrap()
+    });
+    let stats = ve.node().stats();
+    assert!(summary.skipped_ticks >= 1, "own ticks stood in for states: {summary:?}");
+    assert_eq!(stats.replies_repeated, summary.skipped_ticks, "each answered: {summary:?}");
+    // 3 or 4 in the pause, a few more where the OS held a thread for 75 ms; 30 without the
+    // repeated answers (and, before the device's first state, none that count).
+    assert!(summary.missed_deadlines <= 10, "own ticks: {summary:?}");
+    // The world stepped once per device tick (its own ticks standing in for some).
+    assert!(active.abs_diff(40) <= 2, "{active} VE steps for 40 device ticks: {summary:?}");
+}
+
+#[test]
 fn a_device_clocked_ve_stops_while_it_waits_for_the_next_state() {
     // The VE's period is 1 s: after the device's last state it waits 1.5 s for the next
     // before ticking on its own clock. Told to stop meanwhile, it ends in that wait: the

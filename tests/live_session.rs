@@ -621,6 +621,8 @@ fn a_device_clocked_ve_steps_once_per_device_state_and_keeps_mmsp_exact() {
             &ve["loop"],
             &ve["packets"],
         );
+        // Each state an own step stood in for was answered with the last force again.
+        assert_eq!(ve["replies_repeated"], ve["loop"]["skipped_ticks"], "{name}: {ve}");
         let active = ve["active_steps"].as_u64().unwrap();
         assert!(active.abs_diff(steps) <= 2, "{name}: {active} VE steps for {steps} device ticks");
         assert_eq!(dev["packets"]["emulated_lost"], 0);
@@ -641,6 +643,7 @@ fn a_device_clocked_demo_answers_within_the_device_s_tick() {
         let steps = r["steps"].as_u64().unwrap();
         let clocked = &r["ve_device_clocked_steps"];
         every_device_tick_is_a_ve_step(transport, steps, clocked, &r["ve_loop"], &r["ve_packets"]);
+        assert_eq!(r["ve_replies_repeated"], r["ve_loop"]["skipped_ticks"], "{transport}: {r}");
         // Free-running clocks make every answer wait for the device's next tick (a round
         // trip of at least one period, 1 ms); a VE stepped by the device's packets answers
         // within the tick in which it was asked.

@@ -393,6 +393,7 @@ pub fn run(args: DemoArgs, stop: &AtomicBool) -> Result<(), Box<dyn std::error::
         "ve_realtime": ve["realtime"],
         "ve_clock": ve["clock"],
         "ve_device_clocked_steps": ve["device_clocked_steps"],
+        "ve_replies_repeated": ve["replies_repeated"],
         "wait": device.wait,
         "bounded": bounded,
     });

@@ -86,6 +86,11 @@ pub struct ServeReport {
     /// (`packets.states_skipped`), the device's steps.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub device_clocked_steps: Option<u64>,
+    /// With `--clock device`: the answers to the states an own step stood in for (the last
+    /// F_e sent again without a step, one per skipped tick), so that a device that waits for
+    /// each answer gets one.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub replies_repeated: Option<u64>,
     /// How the loop waited for datagrams.
     pub wait: String,
     /// The MCAP recording, with `--record`.
@@ -193,6 +198,7 @@ fn serve<const N: usize>(
         clock: args.clock,
         device_clocked_steps: (args.clock == Clock::Device)
             .then(|| summary.ticks - summary.missed_deadlines),
+        replies_repeated: (args.clock == Clock::Device).then_some(stats.replies_repeated),
         wait: host_wait.to_string(),
         recording: finished.recording,
     })

@@ -173,6 +173,8 @@ pub struct EnvironmentNodeStats {
     pub peer_byes: u64,
     /// DeviceState samples dropped as implausibly large.
     pub states_rejected: u64,
+    /// EnvironmentForces sent again without a tick ([`EnvironmentNode::repeat_reply`]).
+    pub replies_repeated: u64,
     /// Times the world and the half were reset because their state became non-finite.
     pub resets: u64,
     /// Largest ‖F_e‖ sent (N).
@@ -192,6 +194,7 @@ impl Default for EnvironmentNodeStats {
             peer_joins: 0,
             peer_byes: 0,
             states_rejected: 0,
+            replies_repeated: 0,
             resets: 0,
             peak_f_e: 0.0,
             peak_x_e: 0.0,
@@ -268,6 +271,15 @@ impl<const N: usize, W: World<N>> EnvironmentNode<N, W> {
             world.recover();
         }
         tick
+    }
+
+    /// Queues the last tick's EnvironmentForce again (the same F_e in a new packet) without
+    /// stepping the world: how a device-clocked loop answers a DeviceState that a tick of its
+    /// own clock already stood in for (`Host::run_clocked`), so that a device that waits for
+    /// each answer gets one. Whether there was one to repeat (not before the session's first
+    /// active tick, nor once closed).
+    pub fn repeat_reply(&mut self, now: Duration) -> bool {
+        self.port.repeat_reply(now)
     }
 
     /// The next packet to send, if any.

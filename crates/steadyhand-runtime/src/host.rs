@@ -404,6 +404,10 @@ pub trait Node {
     fn rtt(&self) -> Option<RttSummary> {
         None
     }
+    /// Answers the peer's newest state without a tick, where the node answers states (the VE:
+    /// [`EnvironmentNode::repeat_reply`]); for [`Host::run_clocked`], when a tick of its own
+    /// clock already stood in for that state. Nothing by default.
+    fn repeat_reply(&mut self, _now: Duration) {}
     /// Records one tick (`delay`: the emulator's current outgoing delay, s).
     #[cfg(feature = "record")]
     fn record_tick(&self, tick: &Self::Tick, recorder: &NodeRecorder, delay: f64);
@@ -464,6 +468,9 @@ impl<const N: usize, W: World<N>> Node for EnvironmentNode<N, W> {
     }
     fn endpoint_stats(&self) -> EndpointStats {
         EnvironmentNode::endpoint_stats(self)
+    }
+    fn repeat_reply(&mut self, now: Duration) {
+        EnvironmentNode::repeat_reply(self, now);
     }
     #[cfg(feature = "record")]
     fn record_tick(&self, tick: &EnvironmentTick<N>, recorder: &NodeRecorder, delay: f64) {
@@ -820,10 +827,11 @@ impl<Nd: Node, L: Link> Host<Nd, L> {
     /// as many as the own clock made, so the loop steps once per peer tick in all — the peer's
     /// ticks counted by its sequence numbers, so a state lost on the way is not made up twice.
     /// A silence of more than [`CLOCK_CATCH_UP`] own ticks is a gap, not a stall: the next
-    /// state is answered at once, and the world's time runs on from where it is. (A peer that
-    /// waits for each answer before its next state, rather than keeping its own pace, is not
-    /// what this loop is for: after a pause of more than 1.5 periods each of its states would
-    /// be taken in without an answer until the own clock's next tick.)
+    /// state is answered at once, and the world's time runs on from where it is. A state taken
+    /// in without a tick is still answered, with the last tick's force again
+    /// ([`Node::repeat_reply`]; the world has not moved since): a peer that waits for each
+    /// answer before its next state (a lock-step driver) would otherwise, after a pause of
+    /// more than 1.5 periods, wait for the own clock's next tick for every state, for good.
     ///
     /// The summary's period errors are the spacing of the ticks against `period`, its missed
     /// deadlines the ticks the host's own clock made, and its skipped ticks the peer's states
@@ -901,9 +909,15 @@ impl<Nd: Node, L: Link> Host<Nd, L> {
             }
             let now = Instant::now();
             if caught_up {
-                // The own clock already stepped for this state: the peer spoke, no tick.
+                // The own clock already stepped for this state: the peer spoke, no tick. It
+                // is answered all the same (the last tick's force again), or a peer that
+                // waits for each answer would wait for the own clock's next tick, and after
+                // it the same again, for good.
                 timing.skip();
                 (last, clocked) = (now, true);
+                let node_now = self.elapsed();
+                self.node.repeat_reply(node_now);
+                self.transmit()?;
                 continue;
             }
             ahead += u64::from(!clocked && seen > first);

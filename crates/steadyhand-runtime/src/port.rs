@@ -58,6 +58,9 @@ pub(crate) struct DevicePort<const N: usize> {
     /// The first sample of the session waits here for the tick that places the probe.
     starting: bool,
     last_heard: Option<Duration>,
+    /// The reply of this session's last active tick (F_e and the half's energy), for
+    /// [`DevicePort::repeat_reply`].
+    last_reply: Option<EnvironmentForce>,
     stats: EnvironmentNodeStats,
 }
 
@@ -83,6 +86,7 @@ impl<const N: usize> DevicePort<N> {
             latest: None,
             starting: false,
             last_heard: None,
+            last_reply: None,
             stats: EnvironmentNodeStats::default(),
         })
     }
@@ -98,6 +102,7 @@ impl<const N: usize> DevicePort<N> {
         world.reset_port(self.index);
         self.latest = None;
         self.starting = false;
+        self.last_reply = None;
         Ok(())
     }
 
@@ -261,13 +266,29 @@ impl<const N: usize> DevicePort<N> {
             f_e = Vector::zeros();
             reply = BackwardSample { f: f_e, energy: 0.0 };
         }
-        self.connection.send(now, Body::EnvironmentForce(EnvironmentForce::from(&reply)));
+        let reply = EnvironmentForce::from(&reply);
+        self.last_reply = Some(reply);
+        self.connection.send(now, Body::EnvironmentForce(reply));
         let (x_e, v_e) = world.probe(self.index);
         self.stats.active_steps += 1;
         self.stats.peak_f_e = self.stats.peak_f_e.max(f_e.norm());
         self.stats.peak_x_e = self.stats.peak_x_e.max(x_e.norm());
         let (x_mr, v_mr) = reference;
         Ok(EnvironmentTick { now, active: true, x_mr, v_mr, x_e, v_e, f_e })
+    }
+
+    /// Queues the last active tick's reply again, without a tick: the answer to a state the
+    /// world was already stepped for (a device-clocked loop's own tick stood in for it, see
+    /// `Host::run_clocked`). A new packet (its own sequence number, echoing the newest state),
+    /// the same F_e: the world has not moved since. Whether there was a reply to repeat (none
+    /// before the session's first active tick, after a reset or once closed).
+    pub(crate) fn repeat_reply(&mut self, now: Duration) -> bool {
+        let Some(reply) = self.last_reply.filter(|_| !self.connection.is_closed()) else {
+            return false;
+        };
+        self.connection.send(now, Body::EnvironmentForce(reply));
+        self.stats.replies_repeated += 1;
+        true
     }
 
     /// The tick of a port without a device sample: the probe as it is, no force.
