@@ -215,26 +215,13 @@ impl Inbox {
                 return Inbound::Control(packet);
             }
         };
-        let newest = filter.last_accepted();
+        // (The filters count their verdicts; `stats` adds the two up.)
         match filter.offer(packet.sequence) {
             Verdict::Accepted => {
-                self.stats.state.accepted += 1;
-                self.stats.state.skipped += newest.map_or(0, |n| packet.sequence - n - 1);
                 self.peer_sent_ns = Some(self.peer_sent_ns.unwrap_or(0).max(packet.sent_ns));
                 Inbound::State(packet)
             }
-            Verdict::Stale => {
-                self.stats.state.stale += 1;
-                Inbound::Dropped
-            }
-            Verdict::Duplicate => {
-                self.stats.state.duplicate += 1;
-                Inbound::Dropped
-            }
-            Verdict::TooFar => {
-                self.stats.state.too_far += 1;
-                Inbound::Dropped
-            }
+            Verdict::Stale | Verdict::Duplicate | Verdict::TooFar => Inbound::Dropped,
         }
     }
 
@@ -287,7 +274,8 @@ impl Inbox {
 
     /// The counters.
     pub fn stats(&self) -> EndpointStats {
-        self.stats
+        let state = self.device_state.stats() + self.environment_force.stats();
+        EndpointStats { state, ..self.stats }
     }
 }
 

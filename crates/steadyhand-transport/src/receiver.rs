@@ -47,6 +47,21 @@ pub struct NewestWinsStats {
     pub skipped: u64,
 }
 
+impl std::ops::Add for NewestWinsStats {
+    type Output = Self;
+
+    /// The counters of two filters together (an inbox's two state kinds).
+    fn add(self, other: Self) -> Self {
+        Self {
+            accepted: self.accepted + other.accepted,
+            stale: self.stale + other.stale,
+            duplicate: self.duplicate + other.duplicate,
+            too_far: self.too_far + other.too_far,
+            skipped: self.skipped + other.skipped,
+        }
+    }
+}
+
 /// Accepts strictly increasing sequence numbers only.
 #[derive(Debug, Clone, Default)]
 pub struct NewestWins {
