@@ -84,7 +84,7 @@ pub use packet::{
     MAX_PACKET_LEN, Packet, PacketKind, Refusal, decode, decode_expecting_dof, encode,
     encode_to_vec,
 };
-pub use peer_server::PeerServer;
+pub use peer_server::{PeerLink, PeerSend, PeerServer};
 pub use receiver::{MAX_SEQUENCE_JUMP, NewestWins, NewestWinsStats, Verdict};
 pub use replay::ReplayWindow;
 pub use secure::{
@@ -96,6 +96,6 @@ pub use secure_server::{SealingLink, SecureServer, SharedChannel};
 #[cfg(feature = "shm")]
 pub use shm::{ShmConfig, ShmLink, ShmLinkThreadsafe, ShmRole};
 pub use udp::{MAX_SKIPPED_PER_RECV, UdpLink};
-pub use udp_server::{UdpPeerLink, UdpServer};
+pub use udp_server::{UdpPeer, UdpPeerLink, UdpServer};
 #[cfg(feature = "zenoh")]
 pub use zenoh_link::{ZenohConfig, ZenohLink, ZenohMode, ZenohRole, ZenohServer};

@@ -5,6 +5,8 @@
 //! `zenoh`). The shared VE's host reads for everyone through it, seals per peer on top
 //! ([`crate::SecureServer`]) and sends each user's frames through a [`Link`] to that peer.
 
+use std::time::Duration;
+
 use crate::link::{Link, LinkError, LinkStats};
 
 /// A many-peer transport endpoint; see the module docs.
@@ -28,6 +30,56 @@ pub trait PeerServer: Send + std::fmt::Debug {
 
     /// The transport's name in reports: `udp`, `zenoh`.
     fn transport(&self) -> &'static str;
+}
+
+/// Where a [`PeerLink`] sends: one address on a server's socket, one user's Zenoh publisher.
+pub trait PeerSend: Send + std::fmt::Debug {
+    /// Sends one frame to the peer, counting it (sent or failed) in `stats`.
+    fn send_counted(&self, frame: &[u8], stats: &mut LinkStats) -> Result<(), LinkError>;
+}
+
+/// A [`Link`] to one peer of a [`PeerServer`] ([`PeerServer::link_to`]): it sends through `T`
+/// and receives nothing, since the server reads for every peer.
+#[derive(Debug)]
+pub struct PeerLink<T> {
+    to: T,
+    stats: LinkStats,
+}
+
+impl<T> PeerLink<T> {
+    /// A link sending through `to`, with counters of its own.
+    pub(crate) fn new(to: T) -> Self {
+        Self { to, stats: LinkStats::default() }
+    }
+
+    /// Where it sends.
+    pub(crate) fn to(&self) -> &T {
+        &self.to
+    }
+}
+
+impl<T: PeerSend> Link for PeerLink<T> {
+    fn send(&mut self, frame: &[u8]) -> Result<(), LinkError> {
+        self.to.send_counted(frame, &mut self.stats)
+    }
+
+    /// Nothing: the server receives for every peer.
+    fn try_recv(&mut self, _buf: &mut [u8]) -> Result<Option<usize>, LinkError> {
+        Ok(None)
+    }
+
+    /// Nothing, at once (the server receives for every peer; waiting here would stall it).
+    fn recv_timeout(
+        &mut self,
+        _buf: &mut [u8],
+        _timeout: Duration,
+    ) -> Result<Option<usize>, LinkError> {
+        Ok(None)
+    }
+
+    fn stats(&self) -> LinkStats {
+        self.stats
+    }
 }
 
 impl PeerServer for crate::UdpServer {

@@ -1,9 +1,9 @@
 //! [`UdpServer`]: one UDP socket for a VE that serves several devices (a shared scene): it
 //! receives from any source address, names each new one with a peer id the first time it is
 //! heard from (ids are never reused, so a new address can never inherit what an old one
-//! held), and sends to a peer by id — directly, or through a [`UdpPeerLink`] (a [`Link`] to
-//! one peer over the shared socket, so that each peer's outgoing frames can go through their
-//! own emulator). It is a [`crate::PeerServer`], as a Zenoh session for a shared scene is.
+//! held), and sends to a peer by id — directly, or through a [`UdpPeerLink`] (a
+//! [`Link`](crate::Link) to one peer over the shared socket, so that each peer's outgoing
+//! frames can go through their own emulator). It is a [`crate::PeerServer`], as a Zenoh session for a shared scene is.
 //!
 //! Like [`crate::UdpLink`] the socket is non-blocking and not `connect`ed; datagrams longer
 //! than [`MAX_FRAME_LEN`] are dropped and counted. The table holds at most `max_peers`
@@ -16,9 +16,10 @@
 use std::io::ErrorKind;
 use std::net::{SocketAddr, ToSocketAddrs, UdpSocket};
 use std::sync::Arc;
-use std::time::{Duration, Instant};
+use std::time::Instant;
 
-use crate::link::{Link, LinkError, LinkStats, MAX_FRAME_LEN};
+use crate::link::{LinkError, LinkStats, MAX_FRAME_LEN};
+use crate::peer_server::{PeerLink, PeerSend};
 pub use crate::peer_table::FORGET_AFTER;
 use crate::peer_table::PeerTable;
 use crate::udp::{check_peer, send_frame};
@@ -114,11 +115,11 @@ impl UdpServer {
         r
     }
 
-    /// A [`Link`] to peer `id` over this socket: it sends to that peer and receives
-    /// nothing (the server reads for everyone with [`UdpServer::try_recv_from`]).
+    /// A [`Link`](crate::Link) to peer `id` over this socket: it sends to that peer and
+    /// receives nothing (the server reads for everyone with [`UdpServer::try_recv_from`]).
     pub fn link_to(&self, id: u64) -> Option<UdpPeerLink> {
         let peer = self.peer_addr(id)?;
-        Some(UdpPeerLink { socket: Arc::clone(&self.socket), peer, stats: LinkStats::default() })
+        Some(PeerLink::new(UdpPeer { socket: Arc::clone(&self.socket), peer }))
     }
 
     /// Counters of what the server read and sent itself (a [`UdpPeerLink`] counts its own).
@@ -127,46 +128,30 @@ impl UdpServer {
     }
 }
 
-/// A [`Link`] to one peer of a [`UdpServer`], over its socket; sends only.
+/// The server's socket and one peer's address: what a [`UdpPeerLink`] sends through.
 #[derive(Debug)]
-pub struct UdpPeerLink {
+pub struct UdpPeer {
     socket: Arc<UdpSocket>,
     peer: SocketAddr,
-    stats: LinkStats,
 }
+
+impl PeerSend for UdpPeer {
+    fn send_counted(&self, frame: &[u8], stats: &mut LinkStats) -> Result<(), LinkError> {
+        let r = send_frame(&self.socket, self.peer, frame);
+        match r {
+            Ok(()) => stats.sent += 1,
+            Err(_) => stats.send_errors += 1,
+        }
+        r
+    }
+}
+
+/// A [`Link`](crate::Link) to one peer of a [`UdpServer`], over its socket; sends only.
+pub type UdpPeerLink = PeerLink<UdpPeer>;
 
 impl UdpPeerLink {
     /// The peer's address.
     pub fn peer_addr(&self) -> SocketAddr {
-        self.peer
-    }
-}
-
-impl Link for UdpPeerLink {
-    fn send(&mut self, frame: &[u8]) -> Result<(), LinkError> {
-        let r = send_frame(&self.socket, self.peer, frame);
-        match r {
-            Ok(()) => self.stats.sent += 1,
-            Err(_) => self.stats.send_errors += 1,
-        }
-        r
-    }
-
-    /// Nothing: the server receives for every peer.
-    fn try_recv(&mut self, _buf: &mut [u8]) -> Result<Option<usize>, LinkError> {
-        Ok(None)
-    }
-
-    /// Nothing, at once (the server receives for every peer; waiting here would stall it).
-    fn recv_timeout(
-        &mut self,
-        _buf: &mut [u8],
-        _timeout: Duration,
-    ) -> Result<Option<usize>, LinkError> {
-        Ok(None)
-    }
-
-    fn stats(&self) -> LinkStats {
-        self.stats
+        self.to().peer
     }
 }

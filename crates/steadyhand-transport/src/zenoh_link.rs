@@ -44,6 +44,7 @@ use zenoh::qos::CongestionControl;
 use zenoh::sample::Sample;
 
 use crate::link::{Link, LinkError, LinkStats, MAX_FRAME_LEN};
+use crate::peer_server::{PeerLink, PeerSend};
 use crate::peer_table::PeerTable;
 
 /// The first chunk of every steadyhand key expression.
@@ -593,7 +594,7 @@ impl crate::PeerServer for ZenohServer {
 
     fn link_to(&self, id: u64) -> Option<Box<dyn Link + Send>> {
         let publisher = Arc::clone(self.peers.get(id)?.1);
-        Some(Box::new(ZenohPeerLink { publisher, stats: LinkStats::default() }))
+        Some(Box::new(PeerLink::new(ZenohPeer(publisher))))
     }
 
     fn knows(&self, id: u64) -> bool {
@@ -609,34 +610,13 @@ impl crate::PeerServer for ZenohServer {
     }
 }
 
-/// A [`Link`] to one user of a [`ZenohServer`]: publishes on its force key, receives
-/// nothing (the server reads for everyone).
-struct ZenohPeerLink {
-    publisher: Arc<Publisher<'static>>,
-    stats: LinkStats,
-}
+/// One user's force publisher: what the [`ZenohServer`]'s link to that user sends through.
+#[derive(Debug)]
+struct ZenohPeer(Arc<Publisher<'static>>);
 
-impl Link for ZenohPeerLink {
-    fn send(&mut self, frame: &[u8]) -> Result<(), LinkError> {
-        publish(&self.publisher, frame, &mut self.stats)
-    }
-
-    /// Nothing: the server receives for every peer.
-    fn try_recv(&mut self, _buf: &mut [u8]) -> Result<Option<usize>, LinkError> {
-        Ok(None)
-    }
-
-    /// Nothing, at once (waiting here would stall the server).
-    fn recv_timeout(
-        &mut self,
-        _buf: &mut [u8],
-        _timeout: Duration,
-    ) -> Result<Option<usize>, LinkError> {
-        Ok(None)
-    }
-
-    fn stats(&self) -> LinkStats {
-        self.stats
+impl PeerSend for ZenohPeer {
+    fn send_counted(&self, frame: &[u8], stats: &mut LinkStats) -> Result<(), LinkError> {
+        publish(&self.0, frame, stats)
     }
 }
 
