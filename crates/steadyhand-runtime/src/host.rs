@@ -75,7 +75,8 @@ use steadyhand_transport::{
 use thiserror::Error;
 
 use crate::device::HapticDevice;
-use crate::pacer::{ClockedTiming, LoopSummary, Pacer};
+use crate::pacer::{LoopSummary, Pacer};
+use crate::peer_clock::{Next, PeerClock};
 #[cfg(feature = "record")]
 use crate::recording::{NodeRecorder, RecordingReport};
 use crate::{DeviceNode, DeviceTick, EnvironmentNode, EnvironmentTick, NodeError, RttSummary};
@@ -835,7 +836,8 @@ impl<Nd: Node, L: Link> Host<Nd, L> {
     ///
     /// The summary's period errors are the spacing of the ticks against `period`, its missed
     /// deadlines the ticks the host's own clock made, and its skipped ticks the peer's states
-    /// they stood in for.
+    /// they stood in for. (The rules are the crate's `PeerClock`, a state machine tested on
+    /// explicit instants; this loop waits and does what it says.)
     pub fn run_clocked(
         &mut self,
         period: Duration,
@@ -847,36 +849,27 @@ impl<Nd: Node, L: Link> Host<Nd, L> {
             return Err(HostError::Node(NodeError::Config("a clocked loop needs a period".into())));
         }
         let start = Instant::now();
-        let mut timing = ClockedTiming::new(period);
-        let mut last = start;
-        let mut clocked = true;
-        // The peer's ticks as its state packets' sequence numbers count them, and the own
-        // clock's ticks since the peer's first state not yet matched by one of them.
+        // The peer's ticks as its state packets' sequence numbers count them.
         let peer_ticks = |host: &Self| {
             let state = host.node.endpoint_stats().state;
             state.accepted + state.skipped
         };
-        let first = peer_ticks(self);
-        let mut seen = first;
-        let mut ahead = 0u64;
+        let mut clock = PeerClock::new(period, start, peer_ticks(self));
         loop {
             if duration.is_some_and(|d| start.elapsed() >= d)
                 || stop.is_some_and(|s| s.load(Ordering::Relaxed))
             {
                 break;
             }
-            let expected = last + period;
-            let deadline = if clocked { last + period.mul_f64(CLOCK_FALLBACK) } else { expected };
-            clocked = false;
-            let mut caught_up = false;
-            loop {
+            let (expected, deadline) = (clock.expected(), clock.deadline());
+            let next = loop {
                 let now = Instant::now();
                 if stop.is_some_and(|s| s.load(Ordering::Relaxed)) {
                     // Now, not after the wait for the next state (up to 1.5 periods).
-                    return Ok(timing.summary());
+                    return Ok(clock.summary());
                 }
                 if now >= deadline {
-                    break;
+                    break clock.on_silence(now);
                 }
                 let wait = match self.wait {
                     Wait::SpinThenBlock(spin) if now + spin < expected => {
@@ -886,49 +879,29 @@ impl<Nd: Node, L: Link> Host<Nd, L> {
                     wait => (wait, deadline - now),
                 };
                 let node_now = self.elapsed();
-                if !self.wait_datagram_as(node_now, wait.1, wait.0)? {
-                    continue;
+                if self.wait_datagram_as(node_now, wait.1, wait.0)? {
+                    match clock.on_datagram(Instant::now(), peer_ticks(self)) {
+                        Next::Wait => {}
+                        next => break next,
+                    }
                 }
-                let peer = peer_ticks(self);
-                if peer == seen {
-                    continue;
-                }
-                let new = peer - seen;
-                seen = peer;
-                if ahead > CLOCK_CATCH_UP {
-                    ahead = 0;
-                }
-                if ahead >= new {
-                    ahead -= new;
-                    caught_up = true;
-                } else {
-                    ahead = 0;
-                    clocked = true;
-                }
-                break;
-            }
-            let now = Instant::now();
-            if caught_up {
-                // The own clock already stepped for this state: the peer spoke, no tick. It
-                // is answered all the same (the last tick's force again), or a peer that
-                // waits for each answer would wait for the own clock's next tick, and after
-                // it the same again, for good.
-                timing.skip();
-                (last, clocked) = (now, true);
+            };
+            if next == Next::Answer {
+                // The own clock already stepped for this state: no tick. It is answered all
+                // the same (the last tick's force again), or a peer that waits for each
+                // answer would wait for the own clock's next tick, and after it the same
+                // again, for good.
                 let node_now = self.elapsed();
                 self.node.repeat_reply(node_now);
                 self.transmit()?;
                 continue;
             }
-            ahead += u64::from(!clocked && seen > first);
-            timing.tick(now, clocked);
-            last = now;
             let tick = self.step_receiving(self.elapsed(), false)?;
             if on_tick(self, &tick).is_break() {
                 break;
             }
         }
-        Ok(timing.summary())
+        Ok(clock.summary())
     }
 
     /// Ends the session at `now`: the node says Bye, the emulator's held frames (the Byes

@@ -23,6 +23,7 @@ pub mod environment_node;
 pub mod host;
 pub mod identify;
 pub mod pacer;
+mod peer_clock;
 mod port;
 pub mod realtime;
 #[cfg(feature = "record")]
