@@ -25,7 +25,8 @@
 //! Each exchange is measured in alternating blocks of ours and bare (so drift on a shared
 //! machine hits both alike), every round trip recorded in an `hdrhistogram`; the table gives
 //! p50/p99/p99.9/max and the ratio ours/bare per waiting strategy. Then criterion measures the
-//! mean of each.
+//! mean of each. While one pair is measured the other pair's peer process is stopped
+//! ([`Exchange::hold_peer`]), so that no idle spinner takes turns on the cores.
 //!
 //! `cargo bench --bench round_trip`; `STEADYHAND_BENCH_RT_BLOCKS` (default 10 blocks of 1000
 //! round trips per side) sizes the table run; `cargo bench --bench round_trip -- UDP` runs
