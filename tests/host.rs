@@ -6,7 +6,7 @@ use std::time::Duration;
 
 use steadyhand::runtime::{
     DeviceNode, DeviceNodeConfig, DeviceSpec, EnvironmentNode, EnvironmentNodeConfig, Host,
-    HostError, LinkSpec, LocalHost, SimulatedDevice,
+    HostError, LinkSpec, LocalHost, LoopSummary, SimulatedDevice,
 };
 use steadyhand::transport::{
     EmulatorConfig, InProcessLink, Link, SecureConfig, ShmRole, StaticKeys,
@@ -46,6 +46,17 @@ fn tick_and_wait_for_each_answer<L: Link>(
             assert!(dev.wait_datagram(now, Duration::from_secs(2)).unwrap(), "tick {tick}");
         }
     }
+}
+
+/// The VE clocked by the device's states (`run_clocked` at `period`) until the device's
+/// Bye: its loop summary and its active steps. (60 s: a hang bound, not a timing check.)
+fn clocked_until_bye(ve: &mut VeHost, period: Duration) -> (LoopSummary, u64) {
+    let mut active = 0u64;
+    let summary = ve.run_clocked(period, Some(Duration::from_secs(60)), None, |h, tick| {
+        active += u64::from(tick.active);
+        if h.node().peer_left() { ControlFlow::Break(()) } else { ControlFlow::Continue(()) }
+    });
+    (summary.unwrap(), active)
 }
 
 fn ms(k: u64) -> Duration {
@@ -145,19 +156,7 @@ fn a_device_clocked_ve_steps_once_per_device_tick_when_the_device_stalls_and_cat
     // rather than 40 ticks ahead of the device for the rest of the session.
     let (mut dev, mut ve) = pair(0.0);
     let (summary, active) = std::thread::scope(|scope| {
-        // 60 s: a hang bound, not a timing check; the VE ends on the device's Bye.
-        let ve_loop = scope.spawn(|| {
-            let mut active = 0u64;
-            let summary = ve.run_clocked(ms(1), Some(Duration::from_secs(60)), None, |h, tick| {
-                active += u64::from(tick.active);
-                if h.node().peer_left() {
-                    ControlFlow::Break(())
-                } else {
-                    ControlFlow::Continue(())
-                }
-            });
-            (summary.unwrap(), active)
-        });
+        let ve_loop = scope.spawn(|| clocked_until_bye(&mut ve, ms(1)));
         dev.wait_for_peer(Duration::from_secs(60), None).unwrap();
         let mut k = 0;
         let mut run = |ticks: u64, sleep: bool| {
@@ -199,19 +198,7 @@ fn a_device_clocked_ve_answers_a_lock_step_device_after_a_pause() {
     // the device would wait for an own tick (75 ms) at each of its 30 states.
     let (mut dev, mut ve) = pair(0.0);
     let (summary, active) = std::thread::scope(|scope| {
-        // 60 s: a hang bound, not a timing check; the VE ends on the device's Bye.
-        let ve_loop = scope.spawn(|| {
-            let mut active = 0u64;
-            let summary = ve.run_clocked(ms(50), Some(Duration::from_secs(60)), None, |h, tick| {
-                active += u64::from(tick.active);
-                if h.node().peer_left() {
-                    ControlFlow::Break(())
-                } else {
-                    ControlFlow::Continue(())
-                }
-            });
-            (summary.unwrap(), active)
-        });
+        let ve_loop = scope.spawn(|| clocked_until_bye(&mut ve, ms(50)));
         dev.wait_for_peer(Duration::from_secs(60), None).unwrap();
         tick_and_wait_for_each_answer(&mut dev, 10);
         std::thread::sleep(ms(200));
