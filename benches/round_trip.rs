@@ -109,8 +109,8 @@ trait Exchange {
     /// Stops (`held`) or resumes the peer process while the row's other pair is measured:
     /// with both pairs spinning, three spinners would take turns on two cores, and which side
     /// shares a core with the idle one changed the ratios of one build by a third from run to
-    /// run. Peers on threads (in process) and Zenoh's (their runtimes' threads time out on a
-    /// stopped peer) keep running.
+    /// run. Peers on threads (in process) and Zenoh's keep running (a Zenoh session has
+    /// runtime threads and lease timers of its own; stopping one was not tried).
     fn hold_peer(&mut self, _held: bool) {}
     fn finish(self: Box<Self>);
 }
