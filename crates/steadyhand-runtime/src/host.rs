@@ -856,9 +856,8 @@ impl<Nd: Node, L: Link> Host<Nd, L> {
         };
         let mut clock = PeerClock::new(period, start, peer_ticks(self));
         loop {
-            if duration.is_some_and(|d| start.elapsed() >= d)
-                || stop.is_some_and(|s| s.load(Ordering::Relaxed))
-            {
+            // (`stop` is looked at in the wait below, before anything else.)
+            if duration.is_some_and(|d| start.elapsed() >= d) {
                 break;
             }
             let (expected, deadline) = (clock.expected(), clock.deadline());
