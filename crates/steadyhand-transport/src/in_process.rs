@@ -9,7 +9,6 @@
 //! live on its own thread. Once one end is dropped, the other end's sends fail with
 //! [`LinkError::Disconnected`], and so do its receives once the queue is drained.
 
-use std::collections::VecDeque;
 use std::sync::{Arc, Condvar, Mutex, MutexGuard};
 use std::time::{Duration, Instant};
 
@@ -18,17 +17,66 @@ use crate::link::{Link, LinkError, LinkStats, MAX_FRAME_LEN};
 /// Queue capacity of [`InProcessLink::pair`], in frames per direction.
 pub const DEFAULT_CAPACITY: usize = 1024;
 
-struct Slot {
-    len: usize,
-    bytes: [u8; MAX_FRAME_LEN],
-}
-
+/// A bounded queue of frames, written in place: every slot is allocated when the link is made
+/// (zeroed pages the system maps on first use), and a frame is copied once into its slot and
+/// once out of it.
 struct Queue {
-    frames: VecDeque<Slot>,
-    capacity: usize,
+    /// The slots' bytes; a frame fills the front of its slot.
+    bytes: Vec<[u8; MAX_FRAME_LEN]>,
+    /// Each slot's frame length.
+    lens: Vec<usize>,
+    /// The oldest frame's slot.
+    head: usize,
+    /// Frames waiting.
+    len: usize,
     closed: bool,
     /// Receivers asleep in [`Link::recv_timeout`] on this queue.
     sleepers: usize,
+}
+
+impl Queue {
+    fn new(capacity: usize) -> Self {
+        Queue {
+            bytes: vec![[0; MAX_FRAME_LEN]; capacity],
+            lens: vec![0; capacity],
+            head: 0,
+            len: 0,
+            closed: false,
+            sleepers: 0,
+        }
+    }
+
+    fn capacity(&self) -> usize {
+        self.lens.len()
+    }
+
+    /// Queues `frame` (at most [`MAX_FRAME_LEN`] bytes); false if the queue is full.
+    fn push(&mut self, frame: &[u8]) -> bool {
+        if self.len == self.capacity() {
+            return false;
+        }
+        let slot = wrap(self.head + self.len, self.capacity());
+        self.bytes[slot][..frame.len()].copy_from_slice(frame);
+        self.lens[slot] = frame.len();
+        self.len += 1;
+        true
+    }
+
+    /// The oldest frame, if any: its slot and length, not yet taken ([`Queue::pop`]).
+    fn front(&self) -> Option<(&[u8; MAX_FRAME_LEN], usize)> {
+        (self.len > 0).then(|| (&self.bytes[self.head], self.lens[self.head]))
+    }
+
+    /// Drops the oldest frame (there is one).
+    fn pop(&mut self) {
+        self.head = wrap(self.head + 1, self.capacity());
+        self.len -= 1;
+    }
+}
+
+/// `index` (less than twice `capacity`) as a slot: a compare where `%` would divide.
+fn wrap(index: usize, capacity: usize) -> usize {
+    if index >= capacity { index - capacity } else { index }
 }
 
 struct Channel {
@@ -38,15 +86,7 @@ struct Channel {
 
 impl Channel {
     fn new(capacity: usize) -> Arc<Self> {
-        Arc::new(Channel {
-            queue: Mutex::new(Queue {
-                frames: VecDeque::with_capacity(capacity),
-                capacity,
-                closed: false,
-                sleepers: 0,
-            }),
-            ready: Condvar::new(),
-        })
+        Arc::new(Channel { queue: Mutex::new(Queue::new(capacity)), ready: Condvar::new() })
     }
 
     fn lock(&self) -> MutexGuard<'_, Queue> {
@@ -94,21 +134,24 @@ impl InProcessLink {
 
     /// Frames waiting to be received by this end.
     pub fn pending(&self) -> usize {
-        self.rx.lock().frames.len()
+        self.rx.lock().len
     }
 }
 
 fn take(stats: &mut LinkStats, q: &mut Queue, buf: &mut [u8]) -> Result<Option<usize>, LinkError> {
-    let Some(slot) = q.frames.pop_front() else {
+    let Some((bytes, len)) = q.front() else {
         return if q.closed { Err(LinkError::Disconnected) } else { Ok(None) };
     };
-    if slot.len > buf.len() {
+    let taken = if len > buf.len() {
         stats.oversize_dropped += 1;
-        return Err(LinkError::BufferTooSmall { needed: slot.len, got: buf.len() });
-    }
-    buf[..slot.len].copy_from_slice(&slot.bytes[..slot.len]);
-    stats.received += 1;
-    Ok(Some(slot.len))
+        Err(LinkError::BufferTooSmall { needed: len, got: buf.len() })
+    } else {
+        buf[..len].copy_from_slice(&bytes[..len]);
+        stats.received += 1;
+        Ok(Some(len))
+    };
+    q.pop();
+    taken
 }
 
 impl Drop for InProcessLink {
@@ -129,13 +172,10 @@ impl Link for InProcessLink {
             self.stats.send_errors += 1;
             return Err(LinkError::Disconnected);
         }
-        if q.frames.len() >= q.capacity {
+        if !q.push(frame) {
             self.stats.send_errors += 1;
             return Err(LinkError::WouldBlock);
         }
-        let mut slot = Slot { len: frame.len(), bytes: [0; MAX_FRAME_LEN] };
-        slot.bytes[..frame.len()].copy_from_slice(frame);
-        q.frames.push_back(slot);
         let asleep = q.sleepers > 0;
         drop(q);
         if asleep {
@@ -160,7 +200,7 @@ impl Link for InProcessLink {
             .checked_add(timeout)
             .unwrap_or_else(|| Instant::now() + Duration::from_secs(365 * 86_400));
         let mut q = self.rx.lock();
-        while q.frames.is_empty() && !q.closed {
+        while q.len == 0 && !q.closed {
             let now = Instant::now();
             if now >= deadline {
                 return Ok(None);

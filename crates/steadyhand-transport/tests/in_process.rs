@@ -36,6 +36,37 @@ fn full_queue_would_block_and_oversize_is_refused() {
 }
 
 #[test]
+fn a_small_queue_reuses_its_slots_in_order_with_each_frames_own_length() {
+    // Capacity 3, filled and drained in turns that start at every slot: each frame comes out
+    // whole, in order, with its own length (a longer frame's tail left in a reused slot must
+    // not show), and a full queue refuses one more at every starting slot.
+    let (mut a, mut b) = InProcessLink::pair_with_capacity(3);
+    let mut buf = [0u8; MAX_FRAME_LEN];
+    let mut next = 0u8;
+    let mut expected = 0u8;
+    // Full bursts start at slots 0, 1, 2 and 1.
+    for burst in [3, 1, 3, 1, 3, 2, 3] {
+        for _ in 0..burst {
+            let len = 1 + usize::from(next % 5) * 50;
+            a.send(&vec![next; len]).unwrap();
+            next += 1;
+        }
+        if burst == 3 {
+            assert!(matches!(a.send(b"one too many"), Err(LinkError::WouldBlock)));
+        }
+        assert_eq!(b.pending(), burst);
+        for _ in 0..burst {
+            let len = 1 + usize::from(expected % 5) * 50;
+            assert_eq!(b.try_recv(&mut buf).unwrap(), Some(len));
+            assert!(buf[..len].iter().all(|&x| x == expected), "frame {expected}");
+            expected += 1;
+        }
+        assert_eq!(b.try_recv(&mut buf).unwrap(), None);
+    }
+    assert_eq!((b.stats().received, u64::from(next)), (u64::from(expected), 16));
+}
+
+#[test]
 fn a_dropped_peer_disconnects_after_the_queue_drains() {
     let (mut a, mut b) = InProcessLink::pair();
     a.send(b"last words").unwrap();
