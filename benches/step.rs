@@ -1,6 +1,7 @@
 //! Per-step costs: each compensator half (every [`CompensatorKind::ALL`], so kinds added later
-//! are measured too), the VE, the plant, packet encode/decode, the network emulator, and one
-//! recorder `try_record`.
+//! are measured too), the VE, the plant, packet encode/decode, the network emulator, one
+//! recorder `try_record`, and the whole work of both nodes on their hosts for one round trip
+//! (beside the same link operations alone).
 //!
 //! `cargo bench --bench step`. See docs/BENCHMARKS.md.
 
@@ -9,6 +10,10 @@ use std::time::Duration;
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use steadyhand::record::{DeviceRecord, DofVec, Record, Recorder, RecorderConfig, SessionInfo};
+use steadyhand::runtime::{
+    DeviceNode, DeviceNodeConfig, DeviceSpec, EnvironmentNode, EnvironmentNodeConfig, LinkSpec,
+    LocalHost, SimulatedDevice,
+};
 use steadyhand::transport::{
     Body, DeviceState, Emulated, EmulatorConfig, InProcessLink, Link, ManualClock, Packet, decode,
     encode,
@@ -163,12 +168,60 @@ fn recorder(c: &mut Criterion) {
     let _ = std::fs::remove_file(&path);
 }
 
+/// Both nodes on their hosts in lock step on one thread, over an in-process link: the device's
+/// host steps (reads its empty link, ticks the fig4 device, the MMSP device half, the watchdog
+/// and the force limiter, sends x_h), the VE's host steps (reads the DeviceState, ticks its
+/// node: checks, newest wins, playout, MMSP VE half, one fig4 VE step; sends F_e, then finds
+/// its link empty), and the device's host takes the answer. Beside it, the same link operations
+/// alone (two sends, two frames read, two empty reads): the difference is the CPU our stack
+/// adds to every round trip, whatever the transport, and no wait is in either.
+fn round_trip_work(c: &mut Criterion) {
+    let mut g = c.benchmark_group("round_trip_work");
+    let s = fig4();
+    let (a, b) = InProcessLink::pair();
+    let device = SimulatedDevice::<1>::new(&s, DeviceSpec::new(20.0)).expect("device");
+    let config = DeviceNodeConfig { session_id: 1, ..DeviceNodeConfig::from_scenario(&s) };
+    let node = DeviceNode::new(device, config).expect("device node");
+    let mut dev = LocalHost::new_local(node, LinkSpec::custom(Box::new(a))).expect("device host");
+    let world = VirtualEnvironment::<1>::new(&s.environment, s.dt).expect("VE");
+    let config =
+        EnvironmentNodeConfig { session_id: 2, ..EnvironmentNodeConfig::from_scenario(&s) };
+    let node = EnvironmentNode::new(world, config).expect("VE node");
+    let mut ve = LocalHost::new_local(node, LinkSpec::custom(Box::new(b))).expect("VE host");
+    let mut now = Duration::ZERO;
+    let mut exchange = || {
+        now += Duration::from_millis(1);
+        dev.step(now).expect("device step");
+        ve.step(now).expect("VE step");
+        assert!(dev.wait_datagram(now, Duration::from_secs(1)).expect("receive"), "no answer");
+    };
+    // The handshake and the playout's start, so that every measured exchange is a session's.
+    for _ in 0..200 {
+        exchange();
+    }
+    g.bench_function("both_nodes_1dof", |b| b.iter(&mut exchange));
+    let (mut x, mut y) = InProcessLink::pair();
+    let (state, force) = ([1u8; 64], [2u8; 56]);
+    let mut buf = [0u8; 256];
+    g.bench_function("link_alone", |b| {
+        b.iter(|| {
+            assert!(x.try_recv(&mut buf).expect("recv").is_none());
+            x.send(black_box(&state)).expect("send");
+            assert!(y.try_recv(&mut buf).expect("recv").is_some());
+            y.send(black_box(&force)).expect("send");
+            assert!(y.try_recv(&mut buf).expect("recv").is_none());
+            assert!(x.try_recv(&mut buf).expect("recv").is_some());
+        })
+    });
+    g.finish();
+}
+
 criterion_group! {
     name = benches;
     config = Criterion::default()
         .sample_size(20)
         .warm_up_time(Duration::from_millis(300))
         .measurement_time(Duration::from_secs(1));
-    targets = compensator_halves, ve_and_plant, packets, emulator, recorder
+    targets = compensator_halves, ve_and_plant, packets, emulator, recorder, round_trip_work
 }
 criterion_main!(benches);
