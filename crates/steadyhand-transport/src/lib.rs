@@ -47,6 +47,7 @@
 //! ```
 #![deny(missing_docs)]
 
+mod checksum;
 pub mod clock;
 pub mod emulator;
 pub mod endpoint;

@@ -520,7 +520,7 @@ pub fn encode(packet: &Packet, out: &mut [u8]) -> Result<usize, EncodeError> {
             w.f64(e.energy)?;
         }
     }
-    let crc = crc32c::crc32c(&w.buf[..w.pos]);
+    let crc = crate::checksum::crc32c(&w.buf[..w.pos]);
     w.bytes(&crc.to_le_bytes());
     Ok(w.pos)
 }
@@ -605,7 +605,7 @@ pub fn decode(bytes: &[u8]) -> Result<Packet, DecodeError> {
         bytes[body_end + 2],
         bytes[body_end + 3],
     ]);
-    let computed = crc32c::crc32c(&bytes[..body_end]);
+    let computed = crate::checksum::crc32c(&bytes[..body_end]);
     if stored != computed {
         return Err(DecodeError::BadChecksum { stored, computed });
     }
