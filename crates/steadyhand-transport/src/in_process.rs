@@ -1,4 +1,5 @@
-//! [`InProcessLink`]: two connected ends inside one process, for tests and the simulator.
+//! [`InProcessLink`]: two connected ends inside one process, for tests, benches and apps that
+//! run both nodes on threads of one process.
 //!
 //! Each direction is a bounded queue of fixed-size slots allocated up front, guarded by a
 //! mutex, with a condition variable for [`Link::recv_timeout`]. A send wakes the peer only
