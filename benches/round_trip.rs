@@ -6,7 +6,8 @@
 //! - **ours**: the runtime's nodes on its `Host`, as the CLI runs them. One exchange is one
 //!   device tick — the `DeviceNode` steps the simulated fig4 device and the MMSP device half
 //!   and sends x_h as a 1-DOF DeviceState (64 bytes) — and the wait for the answer
-//!   (`Host::wait_datagram`). The VE side is a device-clocked VE (`Host::run_clocked`, what
+//!   (`Host::wait_datagram` until `DeviceNode::answered`): lock step, so the tick does not
+//!   read the link first (docs/ARCHITECTURE.md). The VE side is a device-clocked VE (`Host::run_clocked`, what
 //!   `serve --clock device` runs): it waits for the datagram, ticks its `EnvironmentNode`
 //!   (decode, newest wins, playout, MMSP VE half, one fig4 VE step) and sends the
 //!   EnvironmentForce (56 bytes) back. Both hosts wait with `Wait::Spin` or `Wait::Block`.
@@ -206,7 +207,6 @@ impl Ours {
 
 impl Exchange for Ours {
     fn once(&mut self) -> Duration {
-        let before = self.host.node().stats().forces_received;
         let start = Instant::now();
         self.host.step(self.host.elapsed()).expect("device tick");
         loop {
@@ -214,7 +214,7 @@ impl Exchange for Ours {
             if !self.host.wait_datagram(now, WAIT).expect("receive") {
                 panic!("no reply from the VE within {WAIT:?}");
             }
-            if self.host.node().stats().forces_received > before {
+            if self.host.node().answered() {
                 return start.elapsed();
             }
         }

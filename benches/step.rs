@@ -169,12 +169,13 @@ fn recorder(c: &mut Criterion) {
 }
 
 /// Both nodes on their hosts in lock step on one thread, over an in-process link: the device's
-/// host steps (reads its empty link, ticks the fig4 device, the MMSP device half, the watchdog
-/// and the force limiter, sends x_h), the VE's host steps (reads the DeviceState, ticks its
-/// node: checks, newest wins, playout, MMSP VE half, one fig4 VE step; sends F_e, then finds
-/// its link empty), and the device's host takes the answer. Beside it, the same link operations
-/// alone (two sends, two frames read, two empty reads): the difference is the CPU our stack
-/// adds to every round trip, whatever the transport, and no wait is in either.
+/// host steps (right after the answer it took, so without reading its link first: docs/
+/// ARCHITECTURE.md; ticks the fig4 device, the MMSP device half, the watchdog and the force
+/// limiter, sends x_h), the VE's host steps (reads the DeviceState, ticks its node: checks,
+/// newest wins, playout, MMSP VE half, one fig4 VE step; sends F_e, then finds its link
+/// empty), and the device's host takes the answer. Beside it, the same link operations alone
+/// (two sends, two frames read, one empty read): the difference is the CPU our stack adds to
+/// every round trip, whatever the transport, and no wait is in either.
 fn round_trip_work(c: &mut Criterion) {
     let mut g = c.benchmark_group("round_trip_work");
     let s = fig4();
@@ -189,23 +190,24 @@ fn round_trip_work(c: &mut Criterion) {
     let node = EnvironmentNode::new(world, config).expect("VE node");
     let mut ve = LocalHost::new_local(node, LinkSpec::custom(Box::new(b))).expect("VE host");
     let mut now = Duration::ZERO;
+    // Whether the device took the answer to the state it sent.
     let mut exchange = || {
         now += Duration::from_millis(1);
         dev.step(now).expect("device step");
         ve.step(now).expect("VE step");
         assert!(dev.wait_datagram(now, Duration::from_secs(1)).expect("receive"), "no answer");
+        dev.node().answered()
     };
     // The handshake and the playout's start, so that every measured exchange is a session's.
     for _ in 0..200 {
         exchange();
     }
-    g.bench_function("both_nodes_1dof", |b| b.iter(&mut exchange));
+    g.bench_function("both_nodes_1dof", |b| b.iter(|| assert!(exchange(), "not the answer")));
     let (mut x, mut y) = InProcessLink::pair();
     let (state, force) = ([1u8; 64], [2u8; 56]);
     let mut buf = [0u8; 256];
     g.bench_function("link_alone", |b| {
         b.iter(|| {
-            assert!(x.try_recv(&mut buf).expect("recv").is_none());
             x.send(black_box(&state)).expect("send");
             assert!(y.try_recv(&mut buf).expect("recv").is_some());
             y.send(black_box(&force)).expect("send");

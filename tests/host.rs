@@ -6,7 +6,7 @@ use std::time::Duration;
 
 use steadyhand::runtime::{
     DeviceNode, DeviceNodeConfig, DeviceSpec, EnvironmentNode, EnvironmentNodeConfig, Host,
-    HostError, LinkSpec, LocalHost, LoopSummary, SimulatedDevice,
+    HostError, LOCK_STEP_WINDOW, LinkSpec, LocalHost, LoopSummary, SimulatedDevice,
 };
 use steadyhand::transport::{
     EmulatorConfig, InProcessLink, Link, SecureConfig, ShmRole, StaticKeys,
@@ -32,20 +32,37 @@ fn pair(device_delay: f64) -> (DeviceHost, VeHost) {
     (dev.unwrap(), ve.unwrap())
 }
 
-/// `ticks` device ticks, each followed by the wait for the force that answers it.
+/// `ticks` device ticks, each followed by the wait for the force that answers it (lock
+/// step: `DeviceNode::answered`).
 fn tick_and_wait_for_each_answer<L: Link>(
     dev: &mut Host<DeviceNode<1, SimulatedDevice<1>>, L>,
     ticks: u64,
 ) {
     for tick in 0..ticks {
-        let before = dev.node().stats().forces_received;
         dev.step(dev.elapsed()).unwrap();
-        // Each wait a hang bound of 2 s, not a timing check.
-        while dev.node().stats().forces_received == before {
-            let now = dev.elapsed();
-            assert!(dev.wait_datagram(now, Duration::from_secs(2)).unwrap(), "tick {tick}");
-        }
+        wait_for_the_answer(dev, tick);
     }
+}
+
+/// Waits until the device took the answer to its newest state.
+fn wait_for_the_answer<L: Link>(dev: &mut Host<DeviceNode<1, SimulatedDevice<1>>, L>, tick: u64) {
+    while !dev.node().answered() {
+        // Each wait a hang bound of 2 s, not a timing check.
+        let now = dev.elapsed();
+        assert!(dev.wait_datagram(now, Duration::from_secs(2)).unwrap(), "tick {tick}");
+    }
+}
+
+/// Hello and answer on one thread until each host knows the other.
+fn handshake(dev: &mut DeviceHost, ve: &mut VeHost) {
+    for _ in 0..1000 {
+        let known = dev.handshake(dev.elapsed()).unwrap() & ve.handshake(ve.elapsed()).unwrap();
+        if known {
+            return;
+        }
+        std::thread::sleep(Duration::from_micros(100));
+    }
+    panic!("no handshake in 1000 rounds");
 }
 
 /// The VE clocked by the device's states (`run_clocked` at `period`) until the device's
@@ -287,4 +304,58 @@ fn keys_with_iceoryx2_are_refused_by_either_host() {
         let message = error.expect("refused").to_string();
         assert!(message.contains("not authenticated"), "{message}");
     }
+}
+
+#[test]
+fn in_lock_step_the_tick_right_after_the_answer_leaves_the_link_to_the_next_wait() {
+    // A lock-step device ticks right after the wait that handed it the answer to its newest
+    // state, so its host does not read the link first (over UDP a read that finds nothing is
+    // a system call, ~1 µs of a round trip of a few): a frame that came in between (here a
+    // second force of the VE's) is the next wait's. After a pause longer than
+    // LOCK_STEP_WINDOW, or after a wait that handed over something else, the step reads.
+    let (mut dev, mut ve) = pair(0.0);
+    handshake(&mut dev, &mut ve);
+    let received = |d: &DeviceHost| d.node().endpoint_stats().frames_received;
+    let (mut left_unread, rounds) = (0u64, 20);
+    for round in 0..rounds {
+        dev.step(dev.elapsed()).unwrap();
+        ve.step(ve.elapsed()).unwrap(); // takes the state and answers it
+        wait_for_the_answer(&mut dev, round);
+        ve.step(ve.elapsed()).unwrap(); // one more force
+        let before = received(&dev);
+        dev.step(dev.elapsed()).unwrap();
+        left_unread += u64::from(received(&dev) == before);
+        ve.step(ve.elapsed()).unwrap();
+        // The force left on the link comes first and is not the answer: the wait goes on.
+        wait_for_the_answer(&mut dev, round);
+    }
+    // (A thread the OS holds for more than the window between the wait and the step reads;
+    // on loaded cores that happens now and then.)
+    assert!(left_unread >= rounds * 3 / 4, "{left_unread} of {rounds} lock-step ticks");
+
+    for round in 0..5 {
+        ve.step(ve.elapsed()).unwrap(); // a force after the answer
+        std::thread::sleep(LOCK_STEP_WINDOW * 20);
+        let before = received(&dev);
+        dev.step(dev.elapsed()).unwrap();
+        assert_eq!(received(&dev), before + 1, "round {round}: a paused driver's tick reads");
+        ve.step(ve.elapsed()).unwrap();
+        wait_for_the_answer(&mut dev, round);
+    }
+
+    // With 20 ms on the way to the VE, the force a wait hands over answers the state before
+    // the device's newest: not the answer, and the step after it reads.
+    let (mut dev, mut ve) = pair(0.020);
+    handshake(&mut dev, &mut ve);
+    dev.step(dev.elapsed()).unwrap();
+    std::thread::sleep(Duration::from_millis(25));
+    // (The emulator lets the first state go at this step's read; the second is held.)
+    dev.step(dev.elapsed()).unwrap();
+    ve.step(ve.elapsed()).unwrap();
+    assert!(dev.wait_datagram(dev.elapsed(), Duration::from_secs(2)).unwrap());
+    assert!(!dev.node().answered(), "the state is still on its way");
+    ve.step(ve.elapsed()).unwrap();
+    let before = received(&dev);
+    dev.step(dev.elapsed()).unwrap();
+    assert_eq!(received(&dev), before + 1, "a tick after a force that is not the answer reads");
 }

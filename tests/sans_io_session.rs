@@ -245,3 +245,71 @@ fn a_ve_that_says_bye_and_is_replaced_during_contact_brings_the_force_back_smoot
         (5400..5600).map(|k| (restarted.x_e[k] - steady.x_e[k]).abs()).fold(0.0f64, f64::max);
     assert!(worst < 0.01, "the new VE's probe is {worst} m off");
 }
+
+/// Everything `poll` hands out, encoded as it would go on the wire.
+fn frames(mut poll: impl FnMut() -> Option<steadyhand::transport::Packet>) -> Vec<Vec<u8>> {
+    std::iter::from_fn(|| poll().map(|p| steadyhand::transport::encode_to_vec(&p).unwrap()))
+        .collect()
+}
+
+#[test]
+fn the_device_knows_when_the_last_frame_it_took_answered_its_newest_state() {
+    // `answered` is what a lock-step driver waits for, and what lets its host skip the read
+    // before the next tick: only a force that echoes the newest state's timestamp, taken in
+    // last, with no tick since.
+    let s = Scenario::preset("fig4").unwrap();
+    let mut dev = device(&s, WatchdogConfig::default());
+    let mut env = ve(&s, 2);
+    let mut k = 0;
+    while !(dev.peer_known() && env.peer_known()) {
+        assert!(k < 50, "no handshake in 50 ticks");
+        dev.tick(ms(k)).unwrap();
+        for f in frames(|| dev.poll_transmit()) {
+            env.handle_datagram(ms(k), &f).unwrap();
+        }
+        env.tick(ms(k)).unwrap();
+        for f in frames(|| env.poll_transmit()) {
+            dev.handle_datagram(ms(k), &f).unwrap();
+        }
+        k += 1;
+    }
+    // State k goes out; the VE ticks once before it arrives (a force echoing state k-1) and
+    // once after (the answer).
+    dev.tick(ms(k)).unwrap();
+    assert!(!dev.answered(), "nothing came since the tick");
+    let state = frames(|| dev.poll_transmit());
+    env.tick(ms(k)).unwrap();
+    let before_it = frames(|| env.poll_transmit());
+    for f in &state {
+        env.handle_datagram(ms(k), f).unwrap();
+    }
+    env.tick(ms(k)).unwrap();
+    let answer = frames(|| env.poll_transmit());
+    assert_eq!((before_it.len(), answer.len()), (1, 1));
+
+    dev.handle_datagram(ms(k), &before_it[0]).unwrap();
+    assert!(!dev.answered(), "a force computed before the VE had state {k}");
+    dev.handle_datagram(ms(k), &answer[0]).unwrap();
+    assert!(dev.answered(), "the answer to state {k}");
+    dev.handle_datagram(ms(k), &answer[0]).unwrap();
+    assert!(!dev.answered(), "a duplicate of it is dropped (newest wins): not an answer");
+    dev.handle_datagram(ms(k), &answer[0][..10]).unwrap();
+    assert!(!dev.answered(), "a truncated frame is none");
+    dev.tick(ms(k + 1)).unwrap();
+    assert!(!dev.answered(), "a tick sends a newer state");
+
+    // Two ticks at the same instant: an echo of their timestamp does not say which it answers.
+    let forces = dev.stats().forces_received;
+    dev.tick(ms(k + 1)).unwrap();
+    let states = frames(|| dev.poll_transmit());
+    assert_eq!(states.len(), 2);
+    for f in &states {
+        env.handle_datagram(ms(k + 1), f).unwrap();
+    }
+    env.tick(ms(k + 1)).unwrap();
+    for f in frames(|| env.poll_transmit()) {
+        dev.handle_datagram(ms(k + 1), &f).unwrap();
+    }
+    assert_eq!(dev.stats().forces_received, forces + 1, "the force was taken in");
+    assert!(!dev.answered(), "the same stamp twice");
+}

@@ -161,6 +161,13 @@ pub struct DeviceNode<const N: usize, D: HapticDevice<N>> {
     limiter: ForceLimiter,
     max_plausible_force: f64,
     rtt: Histogram<u64>,
+    /// `sent_ns` of the newest DeviceState sent (None before the first).
+    newest_state_ns: Option<u64>,
+    /// The newest state's `sent_ns` was the one before's too (ticks at the same `now`): an
+    /// echo of it does not say which state it answers.
+    newest_stamp_repeated: bool,
+    /// The last frame handled was a force answering the newest state ([`DeviceNode::answered`]).
+    answered: bool,
     stats: DeviceNodeStats,
 }
 
@@ -210,6 +217,9 @@ impl<const N: usize, D: HapticDevice<N>> DeviceNode<N, D> {
             half_outlived_peer: false,
             watchdog: Watchdog::new(config.watchdog),
             rtt: Histogram::new_with_bounds(1, 600_000_000_000, 3).expect("static bounds"),
+            newest_state_ns: None,
+            newest_stamp_repeated: false,
+            answered: false,
             stats: DeviceNodeStats::default(),
             config,
         })
@@ -229,6 +239,7 @@ impl<const N: usize, D: HapticDevice<N>> DeviceNode<N, D> {
     }
 
     fn handle_received(&mut self, now: Duration, received: Received) -> Result<(), NodeError> {
+        self.answered = false;
         match received {
             Received::State(p) => {
                 if let Body::EnvironmentForce(f) = p.body {
@@ -247,6 +258,9 @@ impl<const N: usize, D: HapticDevice<N>> DeviceNode<N, D> {
                     self.latest.arrive(sample);
                     self.stats.forces_received += 1;
                     self.watchdog.heard(now);
+                    // The VE echoes the newest `sent_ns` it took: ours, if it had our newest.
+                    self.answered =
+                        !self.newest_stamp_repeated && self.newest_state_ns == Some(p.echo_ns);
                     let now_ns = u64::try_from(now.as_nanos()).unwrap_or(u64::MAX);
                     if p.echo_ns > 0 && now_ns > p.echo_ns {
                         self.rtt.saturating_record(now_ns - p.echo_ns);
@@ -298,6 +312,7 @@ impl<const N: usize, D: HapticDevice<N>> DeviceNode<N, D> {
         if self.connection.is_closed() {
             return Err(NodeError::Closed);
         }
+        self.answered = false;
         self.connection.poll(now);
         let (gain, event) = self.watchdog.update(now);
         if event.is_some() {
@@ -329,6 +344,10 @@ impl<const N: usize, D: HapticDevice<N>> DeviceNode<N, D> {
             && sample.energy.is_finite()
         {
             self.connection.send(now, Body::DeviceState(sample.into()));
+            // (The same stamp as the packet's `sent_ns`, Session::packet.)
+            let sent_ns = u64::try_from(now.as_nanos()).unwrap_or(u64::MAX);
+            self.newest_stamp_repeated = self.newest_state_ns == Some(sent_ns);
+            self.newest_state_ns = Some(sent_ns);
         } else {
             // The model state overflowed (absurd but plausible forces for a long time): start
             // the model over rather than stop the loop or send garbage.
@@ -409,6 +428,16 @@ impl<const N: usize, D: HapticDevice<N>> DeviceNode<N, D> {
     /// Counts a packet handed to the link (the host calls it for each transmit it sent).
     pub fn count_sent(&mut self) {
         self.connection.count_sent();
+    }
+
+    /// Whether the last frame handled was the VE's force answering the newest state this node
+    /// sent (its `echo_ns` is that state's `sent_ns`: the VE had our newest x_h when it
+    /// computed it), with no tick since. A driver that waits for each answer before its next
+    /// tick (lock step) waits until this holds: a frame that came before the answer (a force
+    /// the VE's own clock sent while this node was paused, a duplicate) is not the answer,
+    /// and taking it for one would leave the driver a tick behind from then on.
+    pub fn answered(&self) -> bool {
+        self.answered
     }
 
     /// Round trip device → VE → device, from the echoed timestamps.

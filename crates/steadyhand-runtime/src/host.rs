@@ -8,7 +8,10 @@
 //!
 //! Per [`Host::step`] at node time `now`:
 //! 1. every frame waiting on the link (at most [`MAX_DRAIN`]) is recorded on `/packets/rx`
-//!    and handed to the node;
+//!    and handed to the node — except in lock step, where a driver waits for each answer
+//!    ([`Host::wait_datagram`] until [`DeviceNode::answered`]) and steps at once: the
+//!    answer was the last frame on the link, and a read that finds nothing costs a system
+//!    call (about 1 µs over UDP on a VM) of a round trip of a few;
 //! 2. the node ticks;
 //! 3. everything the node transmits is encoded, recorded on `/packets/tx` and sent through
 //!    the emulator (which delays what this node sends);
@@ -95,6 +98,13 @@ pub const CLOCK_FALLBACK: f64 = 1.5;
 /// The most ticks [`Host::run_clocked`]'s own clock makes for a silent peer that the peer's
 /// next states still make up (100 ms at 1 kHz); a longer silence is a gap in the session.
 pub const CLOCK_CATCH_UP: u64 = 100;
+
+/// How soon after the wait that handed over the answer to the node's newest state
+/// ([`Node::answered`]) a [`Host::step`] ticks without reading the link first: a lock-step
+/// driver steps microseconds after its answer, and a pause long enough for the peer to send
+/// something of its own in between (a device-clocked VE's own tick comes after 1.5 periods:
+/// 150 µs at 10 kHz) ends the lock step, so that the step reads what the pause left.
+pub const LOCK_STEP_WINDOW: Duration = Duration::from_micros(50);
 
 /// How long [`Host::finish`] waits, beyond the longest emulated delay and jitter, for held
 /// frames (the Byes) to go out.
@@ -405,6 +415,12 @@ pub trait Node {
     fn rtt(&self) -> Option<RttSummary> {
         None
     }
+    /// Whether the last frame handled was the peer's answer to the newest state this node
+    /// sent, with no tick since (the device: [`DeviceNode::answered`]); for
+    /// [`Host::step`]'s lock-step read. False by default.
+    fn answered(&self) -> bool {
+        false
+    }
     /// Answers the peer's newest state without a tick, where the node answers states (the VE:
     /// [`EnvironmentNode::repeat_reply`]); for [`Host::run_clocked`], when a tick of its own
     /// clock already stood in for that state. Nothing by default.
@@ -439,6 +455,9 @@ impl<const N: usize, D: HapticDevice<N>> Node for DeviceNode<N, D> {
     }
     fn rtt(&self) -> Option<RttSummary> {
         Some(DeviceNode::rtt(self))
+    }
+    fn answered(&self) -> bool {
+        DeviceNode::answered(self)
     }
     #[cfg(feature = "record")]
     fn record_tick(&self, tick: &DeviceTick<N>, recorder: &NodeRecorder, delay: f64) {
@@ -509,6 +528,9 @@ pub struct Host<Nd: Node, L: Link = Box<dyn Link + Send>> {
     tx: [u8; MAX_PACKET_LEN],
     sends_dropped: u64,
     wait: Wait,
+    /// When a wait last handed the node a datagram after which it was [`Node::answered`]
+    /// (cleared by every tick and every other read): [`Host::step`]'s lock-step read.
+    answered_at: Option<Instant>,
     #[cfg(feature = "record")]
     recorder: Option<NodeRecorder>,
 }
@@ -547,6 +569,7 @@ impl<Nd: Node, L: Link> Host<Nd, L> {
             tx: [0; MAX_PACKET_LEN],
             sends_dropped: 0,
             wait: Wait::default(),
+            answered_at: None,
             #[cfg(feature = "record")]
             recorder: None,
         }
@@ -607,6 +630,7 @@ impl<Nd: Node, L: Link> Host<Nd, L> {
     /// Hands every waiting frame to the node, until [`MAX_UNDECODABLE_PER_TICK`] of them
     /// failed to decode (the rest wait for the next tick).
     fn receive(&mut self, now: Duration) -> Result<(), HostError> {
+        self.answered_at = None;
         let undecodable_before = self.node.endpoint_stats().decode_errors.total();
         for _ in 0..MAX_DRAIN {
             let n = match self.link.try_recv(&mut self.rx) {
@@ -656,13 +680,19 @@ impl<Nd: Node, L: Link> Host<Nd, L> {
         Ok(())
     }
 
-    /// One tick at node time `now`: receive, tick, transmit, record (module docs).
+    /// One tick at node time `now`: receive, tick, transmit, record (module docs). In lock
+    /// step — right after a [`Host::wait_datagram`] that handed over the answer to what the
+    /// node sent last, within [`LOCK_STEP_WINDOW`] — the link is not read first: the answer
+    /// was the last frame there, and what came after it is read by the next wait or step.
     pub fn step(&mut self, now: Duration) -> Result<Nd::Tick, HostError> {
-        self.step_receiving(now, true)
+        let lock_step = self.answered_at.is_some_and(|at| at.elapsed() <= LOCK_STEP_WINDOW)
+            && self.node.answered();
+        self.step_receiving(now, !lock_step)
     }
 
     /// [`Host::step`], taking what waits on the link first only if `receive`.
     fn step_receiving(&mut self, now: Duration, receive: bool) -> Result<Nd::Tick, HostError> {
+        self.answered_at = None;
         #[cfg(feature = "record")]
         let started = self.recorder.as_mut().map(|r| r.begin_tick(now));
         if receive {
@@ -713,6 +743,7 @@ impl<Nd: Node, L: Link> Host<Nd, L> {
             r.frame_received(&self.rx[..n]);
         }
         self.node.handle_datagram(now, &self.rx[..n])?;
+        self.answered_at = self.node.answered().then(Instant::now);
         Ok(true)
     }
 
@@ -799,7 +830,8 @@ impl<Nd: Node, L: Link> Host<Nd, L> {
             {
                 break;
             }
-            match self.step(offset + scheduled) {
+            // (Always reading first: the pacer's last spin before the tick reads nothing.)
+            match self.step_receiving(offset + scheduled, true) {
                 Ok(tick) => {
                     ticked = Instant::now();
                     if on_tick(self, &tick).is_break() {

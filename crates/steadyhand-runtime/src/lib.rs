@@ -49,8 +49,8 @@ pub use environment_node::{
     EnvironmentTick,
 };
 pub use host::{
-    CLOCK_CATCH_UP, CLOCK_FALLBACK, Host, HostError, HostReport, LinkSpec, LocalHost,
-    MAX_UNDECODABLE_PER_TICK, Node, Transport,
+    CLOCK_CATCH_UP, CLOCK_FALLBACK, Host, HostError, HostReport, LOCK_STEP_WINDOW, LinkSpec,
+    LocalHost, MAX_UNDECODABLE_PER_TICK, Node, Transport,
 };
 pub use identify::{IdentifyError, NoisySensor, identify_device, identify_simulated};
 pub use pacer::{LoopSummary, Overrun, Pacer};
