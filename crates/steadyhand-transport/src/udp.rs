@@ -1,6 +1,6 @@
 //! [`UdpLink`]: frames as UDP datagrams between one local socket and one configured peer.
 //!
-//! The socket is non-blocking and `connect`ed to the peer, so the kernel itself drops every
+//! The socket is `connect`ed to the peer, so the kernel itself drops every
 //! datagram whose source is not exactly the peer (IP and port) before it reaches the socket's
 //! buffer: a flood from another address cannot crowd the peer's datagrams out of that buffer
 //! (measured: a one-core flood of 300 000 datagrams a second from elsewhere lost half of an
@@ -12,11 +12,18 @@
 //! the peer's own address are the peer's as far as UDP can tell; only the seal
 //! ([`crate::SecureLink`]) tells them apart. Datagrams longer than [`MAX_FRAME_LEN`] are
 //! dropped and counted in
-//! [`LinkStats::oversize_dropped`]. [`Link::recv_timeout`] waits for the socket to become
-//! readable in one `ppoll(2)` with the remaining time, the socket staying non-blocking: two
-//! system calls per wait (the wait and the read), where switching the socket to a blocking
-//! read with a timeout and back took four, and a read first to see whether something is
-//! there already one more (other systems keep the switch).
+//! [`LinkStats::oversize_dropped`].
+//!
+//! Waiting: the socket stays in blocking mode with one read timeout, [`READ_TIMEOUT`], set
+//! when the link is made, and every read or send that must not wait says so itself
+//! (`MSG_DONTWAIT`), so no wait switches a mode or sets a timeout. [`Link::recv_timeout`]
+//! sleeps in blocking reads while more than [`READ_TIMEOUT`] + [`TIMEOUT_ROUNDING`] of it is
+//! left: one system call per datagram, as a plain blocking socket's. The kernel rounds a
+//! read timeout up to its scheduler tick (4 ms here), too coarse for the rest of the wait, so
+//! the last part waits for the socket to become readable in one `ppoll(2)` with the
+//! remaining time, µs-exact, and then reads: two system calls. The waits of a paced 1 kHz
+//! loop are all of that second kind; a lock-step driver's wait for its answer, or a VE's wait
+//! for a device that is silent, the first.
 //!
 //! The peer address is checked when the link is made ([`LinkError::InvalidPeer`]): port 0,
 //! an unspecified, broadcast or multicast address, an address of the other family than the
@@ -25,10 +32,22 @@
 //! [`LinkError::Send`] naming the peer.
 
 use std::io::ErrorKind;
+use std::mem::MaybeUninit;
 use std::net::{IpAddr, SocketAddr, ToSocketAddrs, UdpSocket};
 use std::time::{Duration, Instant};
 
+use socket2::{SockAddr, SockRef};
+
 use crate::link::{Link, LinkError, LinkStats, MAX_FRAME_LEN};
+
+/// The read timeout a [`UdpLink`]'s socket keeps (`SO_RCVTIMEO`, set once): how long one
+/// blocking read of a long wait sleeps at most before the wait looks at its deadline again.
+pub const READ_TIMEOUT: Duration = Duration::from_millis(20);
+
+/// The most a kernel rounds a read timeout up by: one scheduler tick at 100 Hz, the coarsest
+/// Linux has. A wait reads blocking only while more than [`READ_TIMEOUT`] plus this is left,
+/// so that no blocking read ends after the wait's deadline.
+pub const TIMEOUT_ROUNDING: Duration = Duration::from_millis(10);
 
 /// Most datagrams one [`UdpLink`] receive reads looking for the peer's, dropping those from
 /// another address (or too long), before it gives up until the next call.
@@ -52,8 +71,9 @@ impl UdpLink {
         Self::from_socket(UdpSocket::bind(local)?, peer)
     }
 
-    /// Wraps an already bound socket (it is switched to non-blocking mode); fails with
-    /// [`LinkError::InvalidPeer`] if `peer` cannot be reached from it.
+    /// Wraps an already bound socket (it is switched to blocking mode with the read timeout
+    /// [`READ_TIMEOUT`]; module docs); fails with [`LinkError::InvalidPeer`] if `peer` cannot
+    /// be reached from it.
     pub fn from_socket(socket: UdpSocket, peer: SocketAddr) -> Result<Self, LinkError> {
         let mut link = Self::unconnected(socket, peer)?;
         link.connected = link.socket.connect(peer).is_ok();
@@ -66,7 +86,8 @@ impl UdpLink {
     /// elsewhere can then crowd the peer's datagrams out of the socket's buffer.
     pub fn unconnected(socket: UdpSocket, peer: SocketAddr) -> Result<Self, LinkError> {
         check_peer(socket.local_addr()?, peer)?;
-        socket.set_nonblocking(true)?;
+        socket.set_nonblocking(false)?;
+        socket.set_read_timeout(Some(READ_TIMEOUT))?;
         Ok(UdpLink {
             socket,
             peer,
@@ -125,17 +146,37 @@ impl UdpLink {
         Ok(Some(n))
     }
 
-    /// Reads one datagram; `Ok(None)` on would-block / timeout. A connected socket holds
-    /// the peer's datagrams only.
-    fn read_one(&mut self) -> Result<Option<(usize, SocketAddr)>, LinkError> {
+    /// Reads one datagram, without waiting (`Read::Now`) or in a blocking read of at most
+    /// [`READ_TIMEOUT`] (`Read::UpToReadTimeout`); `Ok(None)` if none was there or came (or
+    /// a signal ended the wait). A connected socket holds the peer's datagrams only.
+    fn read_one(&mut self, wait: Read) -> Result<Option<(usize, SocketAddr)>, LinkError> {
+        let flags = match wait {
+            Read::Now => libc::MSG_DONTWAIT,
+            Read::UpToReadTimeout => 0,
+        };
+        let socket = SockRef::from(&self.socket);
+        // SAFETY: the kernel only writes initialized bytes into the buffer, and `u8` and
+        // `MaybeUninit<u8>` have one layout; nothing here de-initializes a byte.
+        let scratch =
+            unsafe { &mut *(&mut self.scratch[..] as *mut [u8] as *mut [MaybeUninit<u8>]) };
         let read = if self.connected {
-            self.socket.recv(&mut self.scratch).map(|n| (n, self.peer))
+            socket.recv_with_flags(scratch, flags).map(|n| (n, self.peer))
         } else {
-            self.socket.recv_from(&mut self.scratch)
+            // (A datagram from a socket of another family is foreign: it cannot be the peer.)
+            socket.recv_from_with_flags(scratch, flags).map(|(n, from)| {
+                (n, from.as_socket().unwrap_or(SocketAddr::from(([0, 0, 0, 0], 0))))
+            })
         };
         match read {
             Ok(v) => Ok(Some(v)),
-            Err(e) if matches!(e.kind(), ErrorKind::WouldBlock | ErrorKind::TimedOut) => Ok(None),
+            Err(e)
+                if matches!(
+                    e.kind(),
+                    ErrorKind::WouldBlock | ErrorKind::TimedOut | ErrorKind::Interrupted
+                ) =>
+            {
+                Ok(None)
+            }
             // A previous send to a closed port (ICMP unreachable) surfaces here on Linux; it
             // says nothing about this read.
             Err(e) if e.kind() == ErrorKind::ConnectionRefused => Ok(None),
@@ -146,28 +187,26 @@ impl UdpLink {
         }
     }
 
-    /// Waits at most `wait` for a datagram and reads it: `ppoll(2)` on the non-blocking socket,
-    /// then one read (Linux); `Ok(None)` if none came.
-    #[cfg(target_os = "linux")]
+    /// Waits at most `wait` for a datagram and reads it: `ppoll(2)` on the socket (`poll(2)`
+    /// in whole milliseconds elsewhere), then one read that does not wait; `Ok(None)` if none
+    /// came.
     fn wait_and_read(&mut self, wait: Duration) -> Result<Option<(usize, SocketAddr)>, LinkError> {
         use std::os::fd::AsRawFd;
         if crate::readable::wait_readable(self.socket.as_raw_fd(), wait)? {
-            self.read_one()
+            self.read_one(Read::Now)
         } else {
             Ok(None)
         }
     }
+}
 
-    /// Waits at most `wait` for a datagram and reads it: a blocking read with a timeout, the
-    /// socket switched back to non-blocking afterwards; `Ok(None)` if none came.
-    #[cfg(not(target_os = "linux"))]
-    fn wait_and_read(&mut self, wait: Duration) -> Result<Option<(usize, SocketAddr)>, LinkError> {
-        self.socket.set_nonblocking(false)?;
-        let set = self.socket.set_read_timeout(Some(wait));
-        let r = set.map_err(LinkError::from).and_then(|()| self.read_one());
-        self.socket.set_nonblocking(true)?;
-        r
-    }
+/// How [`UdpLink::read_one`] reads.
+#[derive(Clone, Copy)]
+enum Read {
+    /// What is there, if anything (`MSG_DONTWAIT`).
+    Now,
+    /// A blocking read, which the socket's read timeout ends.
+    UpToReadTimeout,
 }
 
 /// Rejects a peer address that a socket bound to `local` can never exchange datagrams with.
@@ -201,10 +240,16 @@ pub fn check_peer(local: SocketAddr, peer: SocketAddr) -> Result<(), LinkError> 
 
 impl Link for UdpLink {
     fn send(&mut self, frame: &[u8]) -> Result<(), LinkError> {
+        // (`MSG_DONTWAIT`: the socket itself is blocking, module docs; a full buffer is
+        // WouldBlock, transient.)
+        let socket = SockRef::from(&self.socket);
         let r = if self.connected {
-            send_connected(&self.socket, self.peer, frame)
+            send_with(self.peer, frame, || socket.send_with_flags(frame, libc::MSG_DONTWAIT))
         } else {
-            send_frame(&self.socket, self.peer, frame)
+            let to = SockAddr::from(self.peer);
+            send_with(self.peer, frame, || {
+                socket.send_to_with_flags(frame, &to, libc::MSG_DONTWAIT)
+            })
         };
         match r {
             Ok(()) => self.stats.sent += 1,
@@ -218,7 +263,7 @@ impl Link for UdpLink {
     /// buffer, where the kernel drops what does not fit).
     fn try_recv(&mut self, buf: &mut [u8]) -> Result<Option<usize>, LinkError> {
         for _ in 0..MAX_SKIPPED_PER_RECV {
-            let Some((n, from)) = self.read_one()? else { break };
+            let Some((n, from)) = self.read_one(Read::Now)? else { break };
             if let Some(len) = self.accept(n, from, buf)? {
                 return Ok(Some(len));
             }
@@ -248,9 +293,15 @@ impl Link for UdpLink {
             if now >= deadline {
                 return Ok(None);
             }
-            // A zero read timeout means "block forever" to the OS; never pass one.
-            let wait = (deadline - now).max(Duration::from_micros(1));
-            if let Some((n, from)) = self.wait_and_read(wait)?
+            let left = deadline - now;
+            let read = if left > READ_TIMEOUT + TIMEOUT_ROUNDING {
+                // One system call, which returns with the datagram (module docs).
+                self.read_one(Read::UpToReadTimeout)?
+            } else {
+                // A zero timeout means "block forever" to the OS; never pass one.
+                self.wait_and_read(left.max(Duration::from_micros(1)))?
+            };
+            if let Some((n, from)) = read
                 && let Some(len) = self.accept(n, from, buf)?
             {
                 return Ok(Some(len));
@@ -271,11 +322,6 @@ pub(crate) fn send_frame(
     frame: &[u8],
 ) -> Result<(), LinkError> {
     send_with(peer, frame, || socket.send_to(frame, peer))
-}
-
-/// [`send_frame`] on a socket connected to `peer`.
-fn send_connected(socket: &UdpSocket, peer: SocketAddr, frame: &[u8]) -> Result<(), LinkError> {
-    send_with(peer, frame, || socket.send(frame))
 }
 
 fn send_with(

@@ -4,7 +4,7 @@ use std::net::{SocketAddr, UdpSocket};
 use std::time::{Duration, Instant};
 
 use steadyhand_transport::packet::{Body, EnvironmentForce, Packet, encode_to_vec};
-use steadyhand_transport::udp::check_peer;
+use steadyhand_transport::udp::{READ_TIMEOUT, TIMEOUT_ROUNDING, check_peer};
 use steadyhand_transport::{Endpoint, Link, LinkError, MAX_FRAME_LEN, UdpLink};
 
 const WAIT: Duration = Duration::from_secs(2);
@@ -80,8 +80,8 @@ fn recv_timeout_waits_for_a_late_datagram_and_ends_when_nothing_comes() {
     });
     assert_eq!(got, Some(4));
     drop(sender.join().unwrap());
-    // It ends with None when nothing comes, and the socket is non-blocking again afterwards:
-    // a socket left blocking would hang in try_recv.
+    // It ends with None when nothing comes, and try_recv after it does not wait (the socket
+    // is a blocking one; a read that must not wait says so).
     let got = returns_within(Duration::from_secs(5), move || {
         let mut a = a;
         let mut buf = [0u8; 64];
@@ -92,9 +92,40 @@ fn recv_timeout_waits_for_a_late_datagram_and_ends_when_nothing_comes() {
 }
 
 #[test]
+fn a_wait_longer_than_the_read_timeout_catches_a_datagram_late_in_it_and_ends_on_time() {
+    // A wait sleeps in blocking reads of at most READ_TIMEOUT while more than that plus
+    // TIMEOUT_ROUNDING is left, then in ppoll: a datagram after several of those reads is
+    // caught, and a wait that nothing ends returns at its deadline, not before.
+    assert!(READ_TIMEOUT * 4 < Duration::from_millis(90), "the datagram comes reads later");
+    let (mut a, mut b) = linked_pair();
+    let sender = std::thread::spawn(move || {
+        std::thread::sleep(Duration::from_millis(90));
+        b.send(b"after several reads").unwrap();
+        b
+    });
+    let (mut a, got) = returns_within(Duration::from_secs(10), move || {
+        let mut buf = [0u8; 64];
+        let got = a.recv_timeout(&mut buf, Duration::from_secs(5)).unwrap();
+        (a, got.map(|n| buf[..n].to_vec()))
+    });
+    assert_eq!(got.as_deref(), Some(&b"after several reads"[..]));
+    let mut b = sender.join().unwrap();
+    for wait in [READ_TIMEOUT + TIMEOUT_ROUNDING, Duration::from_millis(100)] {
+        let start = Instant::now();
+        let mut buf = [0u8; 64];
+        assert_eq!(a.recv_timeout(&mut buf, wait).unwrap(), None);
+        assert!(start.elapsed() >= wait, "a {wait:?} wait ended after {:?}", start.elapsed());
+    }
+    // Reads and sends that must not wait do not, though the socket is a blocking one.
+    let mut buf = [0u8; 64];
+    assert_eq!(returns_within(Duration::from_secs(5), move || a.try_recv(&mut buf).unwrap()), None);
+    b.send(b"still").unwrap();
+}
+
+#[test]
 fn a_stranger_s_datagram_during_a_wait_does_not_end_it() {
-    // The wait is on the socket (ppoll): a foreign datagram wakes an unconnected link, is
-    // dropped and counted, and the wait goes on for the peer's.
+    // The wait is on the socket (a blocking read): a foreign datagram wakes an unconnected
+    // link, is dropped and counted, and the wait goes on for the peer's.
     let (a, mut b) = unconnected_pair();
     let target = b.local_addr().unwrap();
     let (intruder, _) = socket();
