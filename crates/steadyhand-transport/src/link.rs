@@ -237,9 +237,10 @@ pub enum Wait {
     /// Poll the link until the frame comes or the time is up: the fastest wake-up, a core
     /// busy for the whole wait.
     Spin,
-    /// Sleep in the kernel until the frame comes ([`Link::recv_timeout`]: `ppoll` for UDP,
-    /// the iceoryx2 event service, a condition variable in process): no CPU while waiting,
-    /// a kernel wake-up on arrival.
+    /// Sleep in the kernel until the frame comes ([`Link::recv_timeout`]: for UDP a
+    /// blocking read while a long wait has more than 30 ms left and `ppoll` for the rest, the
+    /// iceoryx2 event service, a condition variable in process): no CPU while waiting, a
+    /// kernel wake-up on arrival.
     Block,
     /// Poll for at most this long, then sleep: an answer that comes soon (the reply to what
     /// was just sent) is caught spinning, a long wait costs no CPU.

@@ -281,9 +281,10 @@ impl Link for UdpLink {
             .checked_add(timeout)
             .unwrap_or_else(|| Instant::now() + Duration::from_secs(365 * 86_400));
         loop {
-            // Straight to the wait where it reports what is there already (Linux: `ppoll`
-            // returns at once for a readable socket): a reply is rarely there yet when its
-            // wait begins, and a read that finds nothing is a system call spent.
+            // Straight to the wait where it reports what is there already (a blocking read,
+            // and on Linux `ppoll`, return at once for a readable socket): a reply is rarely
+            // there yet when its wait begins, and a read that finds nothing is a system call
+            // spent.
             if !cfg!(target_os = "linux")
                 && let Some(len) = self.try_recv(buf)?
             {
