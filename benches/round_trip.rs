@@ -6,7 +6,7 @@
 //! - **ours**: the runtime's nodes on its `Host`, as the CLI runs them. One exchange is one
 //!   device tick — the `DeviceNode` steps the simulated fig4 device and the MMSP device half
 //!   and sends x_h as a 1-DOF DeviceState (64 bytes) — and the wait for the answer
-//!   (`Host::wait_datagram` until `DeviceNode::answered`): lock step, so the tick does not
+//!   (`Host::wait_answer`: until `DeviceNode::answered`): lock step, so the tick does not
 //!   read the link first (docs/ARCHITECTURE.md). The VE side is a device-clocked VE (`Host::run_clocked`, what
 //!   `serve --clock device` runs): it waits for the datagram, ticks its `EnvironmentNode`
 //!   (decode, newest wins, playout, MMSP VE half, one fig4 VE step) and sends the
@@ -209,15 +209,8 @@ impl Exchange for Ours {
     fn once(&mut self) -> Duration {
         let start = Instant::now();
         self.host.step(self.host.elapsed()).expect("device tick");
-        loop {
-            let now = self.host.elapsed();
-            if !self.host.wait_datagram(now, WAIT).expect("receive") {
-                panic!("no reply from the VE within {WAIT:?}");
-            }
-            if self.host.node().answered() {
-                return start.elapsed();
-            }
-        }
+        assert!(self.host.wait_answer(WAIT).expect("receive"), "no answer within {WAIT:?}");
+        start.elapsed()
     }
 
     fn hold_peer(&mut self, held: bool) {

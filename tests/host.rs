@@ -44,13 +44,10 @@ fn tick_and_wait_for_each_answer<L: Link>(
     }
 }
 
-/// Waits until the device took the answer to its newest state.
+/// Waits until the device took the answer to its newest state (`Host::wait_answer`; 2 s: a
+/// hang bound, not a timing check).
 fn wait_for_the_answer<L: Link>(dev: &mut Host<DeviceNode<1, SimulatedDevice<1>>, L>, tick: u64) {
-    while !dev.node().answered() {
-        // Each wait a hang bound of 2 s, not a timing check.
-        let now = dev.elapsed();
-        assert!(dev.wait_datagram(now, Duration::from_secs(2)).unwrap(), "tick {tick}");
-    }
+    assert!(dev.wait_answer(Duration::from_secs(2)).unwrap(), "tick {tick}");
 }
 
 /// Hello and answer on one thread until each host knows the other.
@@ -320,8 +317,8 @@ fn in_lock_step_the_tick_right_after_the_answer_leaves_the_link_to_the_next_wait
     for round in 0..rounds {
         dev.step(dev.elapsed()).unwrap();
         ve.step(ve.elapsed()).unwrap(); // takes the state and answers it
+        ve.step(ve.elapsed()).unwrap(); // one more force, behind the answer on the link
         wait_for_the_answer(&mut dev, round);
-        ve.step(ve.elapsed()).unwrap(); // one more force
         let before = received(&dev);
         dev.step(dev.elapsed()).unwrap();
         left_unread += u64::from(received(&dev) == before);
@@ -358,4 +355,39 @@ fn in_lock_step_the_tick_right_after_the_answer_leaves_the_link_to_the_next_wait
     let before = received(&dev);
     dev.step(dev.elapsed()).unwrap();
     assert_eq!(received(&dev), before + 1, "a tick after a force that is not the answer reads");
+}
+
+#[test]
+fn a_lock_step_wait_for_an_answer_that_never_comes_ends_at_its_deadline() {
+    // Two ticks at the same instant: the VE's answer echoes a timestamp that does not say
+    // which state it answers, so no force counts as the answer, as for a state lost on the
+    // way. The VE's own clock (5 ms period) keeps sending forces meanwhile; each ends one
+    // wait for a datagram, and only the whole wait's deadline ends `wait_answer`.
+    let (mut dev, mut ve) = pair(0.0);
+    let stop = std::sync::atomic::AtomicBool::new(false);
+    std::thread::scope(|scope| {
+        let ve_loop = scope.spawn(|| {
+            // 60 s: a hang bound; the VE ends when told.
+            ve.run_clocked(ms(5), Some(Duration::from_secs(60)), Some(&stop), |_, _| {
+                ControlFlow::Continue(())
+            })
+            .unwrap()
+        });
+        dev.wait_for_peer(Duration::from_secs(60), None).unwrap();
+        tick_and_wait_for_each_answer(&mut dev, 5);
+        let now = dev.elapsed();
+        dev.step(now).unwrap();
+        dev.step(now).unwrap();
+        let (before, start) = (dev.node().stats().forces_received, std::time::Instant::now());
+        assert!(!dev.wait_answer(Duration::from_millis(200)).unwrap(), "no answer to count");
+        // (A hang bound: the VE's loop would keep a wait per datagram going for 60 s.)
+        let waited = start.elapsed();
+        assert!(waited < Duration::from_secs(10), "a 200 ms wait took {waited:?}");
+        let during = dev.node().stats().forces_received - before;
+        assert!(during >= 2, "the VE's forces kept coming ({during}) and did not end the wait");
+        // The next tick has a stamp of its own, and its answer counts again.
+        tick_and_wait_for_each_answer(&mut dev, 1);
+        stop.store(true, std::sync::atomic::Ordering::Relaxed);
+        ve_loop.join().unwrap();
+    });
 }

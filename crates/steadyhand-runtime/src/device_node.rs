@@ -435,7 +435,8 @@ impl<const N: usize, D: HapticDevice<N>> DeviceNode<N, D> {
     /// computed it), with no tick since. A driver that waits for each answer before its next
     /// tick (lock step) waits until this holds: a frame that came before the answer (a force
     /// the VE's own clock sent while this node was paused, a duplicate) is not the answer,
-    /// and taking it for one would leave the driver a tick behind from then on.
+    /// and taking it for one would leave the driver a tick behind from then on. A state lost
+    /// on the way is never answered: bound the whole wait (`Host::wait_answer`).
     pub fn answered(&self) -> bool {
         self.answered
     }

@@ -9,7 +9,7 @@
 //! Per [`Host::step`] at node time `now`:
 //! 1. every frame waiting on the link (at most [`MAX_DRAIN`]) is recorded on `/packets/rx`
 //!    and handed to the node — except in lock step, where a driver waits for each answer
-//!    ([`Host::wait_datagram`] until [`DeviceNode::answered`]) and steps at once: the
+//!    ([`Host::wait_answer`]: until [`DeviceNode::answered`]) and steps at once: the
 //!    answer was the last frame on the link, and a read that finds nothing costs a system
 //!    call (about 1 µs over UDP on a VM) of a round trip of a few;
 //! 2. the node ticks;
@@ -158,7 +158,8 @@ pub enum Transport {
         peer: SocketAddr,
     },
     /// UDP datagrams to `peer` over a socket the caller already bound (e.g. to learn its
-    /// port before starting the peer).
+    /// port before starting the peer). The link sets the socket's blocking mode and read
+    /// timeout ([`UdpLink::from_socket`]); a clone the caller keeps shares them.
     UdpSocket {
         /// The bound socket.
         socket: UdpSocket,
@@ -681,8 +682,9 @@ impl<Nd: Node, L: Link> Host<Nd, L> {
     }
 
     /// One tick at node time `now`: receive, tick, transmit, record (module docs). In lock
-    /// step — right after a [`Host::wait_datagram`] that handed over the answer to what the
-    /// node sent last, within [`LOCK_STEP_WINDOW`] — the link is not read first: the answer
+    /// step — right after a wait ([`Host::wait_answer`], [`Host::wait_datagram`]) that handed
+    /// over the answer to what the node sent last, within [`LOCK_STEP_WINDOW`] — the link is
+    /// not read first: the answer
     /// was the last frame there, and what came after it is read by the next wait or step.
     pub fn step(&mut self, now: Duration) -> Result<Nd::Tick, HostError> {
         let lock_step = self.answered_at.is_some_and(|at| at.elapsed() <= LOCK_STEP_WINDOW)
@@ -744,6 +746,28 @@ impl<Nd: Node, L: Link> Host<Nd, L> {
         }
         self.node.handle_datagram(now, &self.rx[..n])?;
         self.answered_at = self.node.answered().then(Instant::now);
+        Ok(true)
+    }
+
+    /// Waits until the node took the answer to its newest state ([`Node::answered`]: for
+    /// [`DeviceNode::answered`]), handing it every datagram that comes first, for at most
+    /// `timeout` in all; whether the answer came. A lock-step driver's wait, then
+    /// [`Host::step`]. One deadline bounds the whole wait: a state lost on the way is never
+    /// answered, while the peer's own clock may keep sending forces (each a datagram, none the
+    /// answer), so a wait per datagram would never end.
+    pub fn wait_answer(&mut self, timeout: Duration) -> Result<bool, HostError> {
+        // A timeout beyond what an Instant can hold (Duration::MAX) waits a year instead.
+        let deadline = Instant::now()
+            .checked_add(timeout)
+            .unwrap_or_else(|| Instant::now() + Duration::from_secs(365 * 86_400));
+        while !self.node.answered() {
+            let left = deadline.saturating_duration_since(Instant::now());
+            if left.is_zero() {
+                return Ok(false);
+            }
+            let now = self.elapsed();
+            self.wait_datagram(now, left)?;
+        }
         Ok(true)
     }
 

@@ -73,7 +73,9 @@ impl UdpLink {
 
     /// Wraps an already bound socket (it is switched to blocking mode with the read timeout
     /// [`READ_TIMEOUT`]; module docs); fails with [`LinkError::InvalidPeer`] if `peer` cannot
-    /// be reached from it.
+    /// be reached from it. The mode and the timeout belong to the socket, so a clone of it
+    /// (`try_clone`) shares them: one that takes the timeout away (`set_read_timeout(None)`)
+    /// or makes the socket non-blocking changes this link's waits too.
     pub fn from_socket(socket: UdpSocket, peer: SocketAddr) -> Result<Self, LinkError> {
         let mut link = Self::unconnected(socket, peer)?;
         link.connected = link.socket.connect(peer).is_ok();
@@ -317,6 +319,8 @@ impl Link for UdpLink {
 
 /// Sends `frame` from `socket` to `peer`: a frame longer than [`MAX_FRAME_LEN`] is refused, a
 /// full socket buffer is [`LinkError::WouldBlock`] (transient), anything else names the peer.
+/// For a non-blocking socket (the [`crate::UdpServer`]'s): on a blocking one it could wait
+/// for buffer space, which is why [`UdpLink`] sends with `MSG_DONTWAIT` instead.
 pub(crate) fn send_frame(
     socket: &UdpSocket,
     peer: SocketAddr,

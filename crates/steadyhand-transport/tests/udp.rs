@@ -92,34 +92,63 @@ fn recv_timeout_waits_for_a_late_datagram_and_ends_when_nothing_comes() {
 }
 
 #[test]
-fn a_wait_longer_than_the_read_timeout_catches_a_datagram_late_in_it_and_ends_on_time() {
+fn a_wait_longer_than_the_read_timeout_sleeps_catches_a_datagram_late_in_it_and_ends_on_time() {
     // A wait sleeps in blocking reads of at most READ_TIMEOUT while more than that plus
     // TIMEOUT_ROUNDING is left, then in ppoll: a datagram after several of those reads is
-    // caught, and a wait that nothing ends returns at its deadline, not before.
+    // caught, the wait slept rather than polled (a socket left non-blocking would spin
+    // through it), and a wait that nothing ends returns at its deadline, not before.
     assert!(READ_TIMEOUT * 4 < Duration::from_millis(90), "the datagram comes reads later");
-    let (mut a, mut b) = linked_pair();
+    let (a, mut b) = linked_pair();
     let sender = std::thread::spawn(move || {
         std::thread::sleep(Duration::from_millis(90));
         b.send(b"after several reads").unwrap();
         b
     });
-    let (mut a, got) = returns_within(Duration::from_secs(10), move || {
+    let (mut a, got, cpu) = returns_within(Duration::from_secs(10), move || {
+        let mut a = a;
         let mut buf = [0u8; 64];
+        let cpu = thread_cpu_time();
         let got = a.recv_timeout(&mut buf, Duration::from_secs(5)).unwrap();
-        (a, got.map(|n| buf[..n].to_vec()))
+        (a, got.map(|n| buf[..n].to_vec()), thread_cpu_time() - cpu)
     });
     assert_eq!(got.as_deref(), Some(&b"after several reads"[..]));
-    let mut b = sender.join().unwrap();
+    // (90 ms of waiting; a poll loop would have spent about all of it on the CPU.)
+    assert!(cpu < Duration::from_millis(30), "the wait used {cpu:?} of CPU");
+    drop(sender.join().unwrap());
     for wait in [READ_TIMEOUT + TIMEOUT_ROUNDING, Duration::from_millis(100)] {
-        let start = Instant::now();
-        let mut buf = [0u8; 64];
-        assert_eq!(a.recv_timeout(&mut buf, wait).unwrap(), None);
-        assert!(start.elapsed() >= wait, "a {wait:?} wait ended after {:?}", start.elapsed());
+        let (link, elapsed, got) = returns_within(Duration::from_secs(10), move || {
+            let start = Instant::now();
+            let mut buf = [0u8; 64];
+            let got = a.recv_timeout(&mut buf, wait).unwrap();
+            (a, start.elapsed(), got)
+        });
+        a = link;
+        assert_eq!(got, None);
+        assert!(elapsed >= wait, "a {wait:?} wait ended after {elapsed:?}");
     }
-    // Reads and sends that must not wait do not, though the socket is a blocking one.
-    let mut buf = [0u8; 64];
-    assert_eq!(returns_within(Duration::from_secs(5), move || a.try_recv(&mut buf).unwrap()), None);
-    b.send(b"still").unwrap();
+    // A read that must not wait does not, though the socket is a blocking one with a
+    // 20 ms read timeout (the quickest of five, so that a preempted one does not count).
+    let quickest = returns_within(Duration::from_secs(10), move || {
+        let mut buf = [0u8; 64];
+        (0..5)
+            .map(|_| {
+                let start = Instant::now();
+                assert_eq!(a.try_recv(&mut buf).unwrap(), None);
+                start.elapsed()
+            })
+            .min()
+            .unwrap()
+    });
+    assert!(quickest < READ_TIMEOUT / 2, "try_recv took {quickest:?}");
+}
+
+/// CPU time this thread has used.
+fn thread_cpu_time() -> Duration {
+    let mut ts = libc::timespec { tv_sec: 0, tv_nsec: 0 };
+    // SAFETY: `ts` is a valid timespec to write to.
+    let r = unsafe { libc::clock_gettime(libc::CLOCK_THREAD_CPUTIME_ID, &mut ts) };
+    assert_eq!(r, 0, "clock_gettime: {}", std::io::Error::last_os_error());
+    Duration::new(ts.tv_sec as u64, ts.tv_nsec as u32)
 }
 
 #[test]
