@@ -349,7 +349,9 @@ fn in_lock_step_the_tick_right_after_the_answer_leaves_the_link_to_the_next_wait
     // (The emulator lets the first state go at this step's read; the second is held.)
     dev.step(dev.elapsed()).unwrap();
     ve.step(ve.elapsed()).unwrap();
-    assert!(dev.wait_datagram(dev.elapsed(), Duration::from_secs(2)).unwrap());
+    // (2 s: a hang bound.)
+    let now = dev.elapsed();
+    assert!(dev.wait_datagram(now, Duration::from_secs(2)).unwrap(), "the VE's force came");
     assert!(!dev.node().answered(), "the state is still on its way");
     ve.step(ve.elapsed()).unwrap();
     let before = received(&dev);
