@@ -723,7 +723,12 @@ impl<Nd: Node, L: Link> Host<Nd, L> {
     /// received frame, stamped `now`); returns whether one came. For a loop clocked by the
     /// peer's packets rather than a pacer: wait, then [`Host::step`].
     pub fn wait_datagram(&mut self, now: Duration, timeout: Duration) -> Result<bool, HostError> {
-        self.wait_datagram_as(now, timeout, self.wait)
+        let came = self.wait_datagram_as(now, timeout, self.wait)?;
+        if came {
+            // (Here, not in the waits of `run`, whose ticks always read first.)
+            self.answered_at = self.node.answered().then(Instant::now);
+        }
+        Ok(came)
     }
 
     /// [`Host::wait_datagram`], waiting as `wait` says.
@@ -745,7 +750,6 @@ impl<Nd: Node, L: Link> Host<Nd, L> {
             r.frame_received(&self.rx[..n]);
         }
         self.node.handle_datagram(now, &self.rx[..n])?;
-        self.answered_at = self.node.answered().then(Instant::now);
         Ok(true)
     }
 
@@ -756,10 +760,7 @@ impl<Nd: Node, L: Link> Host<Nd, L> {
     /// answered, while the peer's own clock may keep sending forces (each a datagram, none the
     /// answer), so a wait per datagram would never end.
     pub fn wait_answer(&mut self, timeout: Duration) -> Result<bool, HostError> {
-        // A timeout beyond what an Instant can hold (Duration::MAX) waits a year instead.
-        let deadline = Instant::now()
-            .checked_add(timeout)
-            .unwrap_or_else(|| Instant::now() + Duration::from_secs(365 * 86_400));
+        let deadline = steadyhand_transport::link::deadline_after(timeout);
         while !self.node.answered() {
             let left = deadline.saturating_duration_since(Instant::now());
             if left.is_zero() {

@@ -196,10 +196,7 @@ impl Link for InProcessLink {
         buf: &mut [u8],
         timeout: Duration,
     ) -> Result<Option<usize>, LinkError> {
-        // A timeout beyond what an Instant can hold (Duration::MAX) waits a year instead.
-        let deadline = Instant::now()
-            .checked_add(timeout)
-            .unwrap_or_else(|| Instant::now() + Duration::from_secs(365 * 86_400));
+        let deadline = crate::link::deadline_after(timeout);
         let mut q = self.rx.lock();
         while q.len == 0 && !q.closed {
             let now = Instant::now();

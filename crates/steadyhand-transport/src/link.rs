@@ -269,6 +269,13 @@ impl std::fmt::Display for Wait {
 /// period.
 pub const DEFAULT_SPIN: Duration = Duration::from_micros(100);
 
+/// The instant `timeout` from now: the deadline of a wait.
+pub fn deadline_after(timeout: Duration) -> std::time::Instant {
+    let now = std::time::Instant::now();
+    // A timeout beyond what an Instant can hold (Duration::MAX) waits a year instead.
+    now.checked_add(timeout).unwrap_or_else(|| now + Duration::from_secs(365 * 86_400))
+}
+
 /// Polls `poll` until it yields a frame or `timeout` has passed, yielding the CPU between
 /// polls. The yield matters on a machine with few cores: a thread woken on the CPU this one
 /// spins on (the kernel often places the peer there, woken by our own send) would otherwise

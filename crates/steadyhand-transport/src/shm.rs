@@ -378,10 +378,7 @@ where
         buf: &mut [u8],
         timeout: Duration,
     ) -> Result<Option<usize>, LinkError> {
-        // A timeout beyond what an Instant can hold (Duration::MAX) waits a year instead.
-        let deadline = Instant::now()
-            .checked_add(timeout)
-            .unwrap_or_else(|| Instant::now() + Duration::from_secs(365 * 86_400));
+        let deadline = crate::link::deadline_after(timeout);
         loop {
             if let Some(n) = self.try_recv(buf)? {
                 return Ok(Some(n));

@@ -278,10 +278,7 @@ impl Link for UdpLink {
         buf: &mut [u8],
         timeout: Duration,
     ) -> Result<Option<usize>, LinkError> {
-        // A timeout beyond what an Instant can hold (Duration::MAX) waits a year instead.
-        let deadline = Instant::now()
-            .checked_add(timeout)
-            .unwrap_or_else(|| Instant::now() + Duration::from_secs(365 * 86_400));
+        let deadline = crate::link::deadline_after(timeout);
         loop {
             // Straight to the wait where it reports what is there already (a blocking read,
             // and on Linux `ppoll`, return at once for a readable socket): a reply is rarely
