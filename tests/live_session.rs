@@ -210,9 +210,10 @@ fn udp_two_processes_with_keys_are_authenticated_and_still_match_the_simulator()
     for r in [&dev, &ve] {
         assert_eq!(r["packets"]["authenticated"], true, "{r}");
         assert_eq!(r["packets"]["security"], "authenticated", "{r}");
-        // (With 0.5 s each way the device hears nothing for 1 s at the start and handshakes
-        // again after 0.5 s of it; nothing in flight is lost to that.)
-        assert!(r["packets"]["handshakes"].as_u64().unwrap() >= 1, "{r}");
+        // One handshake: with 0.5 s each way, emulated above the channel, the device hears
+        // its first data a second after it (FIRST_DATA_WITHIN, docs/ARCHITECTURE.md), and a
+        // running session is never silent for REHANDSHAKE_AFTER.
+        assert_eq!(r["packets"]["handshakes"], 1, "{r}");
         assert_eq!(r["packets"]["dropped_unauthenticated"], 0, "{r}");
     }
 }

@@ -83,4 +83,8 @@ impl<L: Link, C: Clock> Link for TapLink<L, C> {
     fn stats(&self) -> LinkStats {
         self.inner.stats()
     }
+
+    fn closing(&mut self) {
+        self.inner.closing()
+    }
 }

@@ -762,12 +762,13 @@ impl<Nd: Node, L: Link> Host<Nd, L> {
     pub fn wait_answer(&mut self, timeout: Duration) -> Result<bool, HostError> {
         let deadline = steadyhand_transport::link::deadline_after(timeout);
         while !self.node.answered() {
-            let left = deadline.saturating_duration_since(Instant::now());
+            // One clock read for both the time left and the node time.
+            let now = Instant::now();
+            let left = deadline.saturating_duration_since(now);
             if left.is_zero() {
                 return Ok(false);
             }
-            let now = self.elapsed();
-            self.wait_datagram(now, left)?;
+            self.wait_datagram(now.saturating_duration_since(self.origin), left)?;
         }
         Ok(true)
     }
@@ -918,14 +919,16 @@ impl<Nd: Node, L: Link> Host<Nd, L> {
                 break;
             }
             let (expected, deadline) = (clock.expected(), clock.deadline());
-            let next = loop {
+            // What comes next, and when that was known (the tick's node time): one clock read
+            // between the state's arrival and the tick that answers it.
+            let (next, at) = loop {
                 let now = Instant::now();
                 if stop.is_some_and(|s| s.load(Ordering::Relaxed)) {
                     // Now, not after the wait for the next state (up to 1.5 periods).
                     return Ok(clock.summary());
                 }
                 if now >= deadline {
-                    break clock.on_silence(now);
+                    break (clock.on_silence(now), now);
                 }
                 let wait = match self.wait {
                     Wait::SpinThenBlock(spin) if now + spin < expected => {
@@ -934,25 +937,26 @@ impl<Nd: Node, L: Link> Host<Nd, L> {
                     Wait::SpinThenBlock(_) => (Wait::Spin, deadline - now),
                     wait => (wait, deadline - now),
                 };
-                let node_now = self.elapsed();
+                let node_now = now.saturating_duration_since(self.origin);
                 if self.wait_datagram_as(node_now, wait.1, wait.0)? {
-                    match clock.on_datagram(Instant::now(), peer_ticks(self)) {
+                    let arrived = Instant::now();
+                    match clock.on_datagram(arrived, peer_ticks(self)) {
                         Next::Wait => {}
-                        next => break next,
+                        next => break (next, arrived),
                     }
                 }
             };
+            let node_now = at.saturating_duration_since(self.origin);
             if next == Next::Answer {
                 // The own clock already stepped for this state: no tick. It is answered all
                 // the same (the last tick's force again), or a peer that waits for each
                 // answer would wait for the own clock's next tick, and after it the same
                 // again, for good.
-                let node_now = self.elapsed();
                 self.node.repeat_reply(node_now);
                 self.transmit()?;
                 continue;
             }
-            let tick = self.step_receiving(self.elapsed(), false)?;
+            let tick = self.step_receiving(node_now, false)?;
             if on_tick(self, &tick).is_break() {
                 break;
             }
@@ -960,8 +964,9 @@ impl<Nd: Node, L: Link> Host<Nd, L> {
         Ok(clock.summary())
     }
 
-    /// Ends the session at `now`: the node says Bye, the emulator's held frames (the Byes
-    /// among them) are delivered — waiting at most the largest emulated delay plus
+    /// Ends the session at `now`: the node says Bye, the link is told it is closing
+    /// ([`Link::closing`]: a secure link starts no handshake now), the emulator's held frames
+    /// (the Byes among them) are delivered — waiting at most the largest emulated delay plus
     /// [`DRAIN_MARGIN`] — and the recording is closed.
     pub fn finish(mut self, now: Duration) -> Result<HostReport, HostError> {
         #[cfg(feature = "record")]
@@ -971,6 +976,9 @@ impl<Nd: Node, L: Link> Host<Nd, L> {
         // Whatever fails here, the Byes still go out, the emulator is drained and the recording
         // is closed; the first error is returned afterwards.
         let closed = self.node.close(now).map_err(HostError::from);
+        // (Nothing is read from here on, so a secure link would soon hear nothing and start a
+        // handshake that nobody finishes.)
+        self.link.closing();
         let sent = self.transmit();
         self.drain();
         #[cfg(feature = "record")]

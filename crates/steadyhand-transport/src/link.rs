@@ -194,6 +194,13 @@ pub trait Link {
 
     /// The link's counters.
     fn stats(&self) -> LinkStats;
+
+    /// The session over this link is ending: what is queued or held (the Byes among them)
+    /// still goes out, but nothing new starts. A [`crate::SecureLink`] starts no new
+    /// handshake from now on: a closing device that reads nothing more while its last
+    /// frames drain would otherwise take its own deafness for a VE that lost its keys. A
+    /// wrapper passes it on to the link it wraps.
+    fn closing(&mut self) {}
 }
 
 impl<L: Link + ?Sized> Link for Box<L> {
@@ -224,6 +231,10 @@ impl<L: Link + ?Sized> Link for Box<L> {
 
     fn stats(&self) -> LinkStats {
         (**self).stats()
+    }
+
+    fn closing(&mut self) {
+        (**self).closing()
     }
 }
 
@@ -285,11 +296,13 @@ pub fn spin_until<T>(
     timeout: Duration,
     mut poll: impl FnMut() -> Result<Option<T>, LinkError>,
 ) -> Result<Option<T>, LinkError> {
-    let start = std::time::Instant::now();
+    // The clock is read from the first miss on: a frame already there costs no clock read.
+    let mut start = None;
     loop {
         if let Some(v) = poll()? {
             return Ok(Some(v));
         }
+        let start = *start.get_or_insert_with(std::time::Instant::now);
         if start.elapsed() >= timeout {
             return Ok(None);
         }

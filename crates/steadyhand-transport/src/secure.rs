@@ -15,7 +15,10 @@
 //! handshake replayed later starts nothing (as in WireGuard). The initiator repeats its first
 //! message every [`HANDSHAKE_RETRY`] until the answer comes (the responder answers a repeat with
 //! its stored answer), and starts a new handshake when it has heard nothing authenticated for
-//! [`REHANDSHAKE_AFTER`] (the VE restarted and lost its keys).
+//! [`REHANDSHAKE_AFTER`] (the VE restarted and lost its keys). A session that has opened no
+//! data frame yet waits longer ([`FIRST_DATA_WITHIN`], or longer still after a slow
+//! handshake): its first data is a round trip of the session protocol away, which on a path
+//! of seconds-long delays (the paper's) is longer than [`REHANDSHAKE_AFTER`].
 //!
 //! # Datagrams
 //!
@@ -58,6 +61,15 @@ pub const SEAL_OVERHEAD: usize = 1 + 8 + 16;
 pub const HANDSHAKE_RETRY: Duration = Duration::from_millis(100);
 /// An initiator that heard nothing authenticated for this long starts a new handshake.
 pub const REHANDSHAKE_AFTER: Duration = Duration::from_millis(500);
+/// How long an initiator's new session may wait for its first data frame before it starts
+/// a new handshake: this, or [`REHANDSHAKE_AFTER`] plus twice the handshake's round trip if
+/// that is longer (a handshake answered after more than 1.25 s). The responder just proved
+/// it holds the keys, so a restart is unlikely this early, while the first data may be a
+/// round trip of the session protocol away (the device's Hello there, the VE's answer back:
+/// up to τ1 + τ2, which the network emulator, above the channel, adds to data but not to the
+/// handshake). Waiting longer only delays the recovery from that unlikely restart; the
+/// device's watchdog keeps the force at zero meanwhile.
+pub const FIRST_DATA_WITHIN: Duration = Duration::from_secs(3);
 /// Refusals in a row (a Reject, or an answer that does not authenticate) that end a pending
 /// handshake. Both come unauthenticated, so one could be forged: a single one only makes the
 /// initiator try again, while a responder that really refuses says so to every retry (three
@@ -222,7 +234,10 @@ impl std::ops::AddAssign for SecureStats {
 struct Pending {
     state: HandshakeState,
     init: Vec<u8>,
+    /// When `init` was last sent.
     sent_at: Duration,
+    /// When this attempt sent `init` first: its answer is at most `now - started_at` away.
+    started_at: Duration,
     /// This attempt's ephemeral private key and clock: what rebuilds `state` exactly as it
     /// was after writing `init` when an answer that does not authenticate has spent it.
     ephemeral: [u8; KEY_LEN],
@@ -261,6 +276,11 @@ struct Established {
     /// Whether the peer is known to hold these keys: always for the initiator (it read the
     /// answer); for the responder once a datagram opened with them.
     confirmed: bool,
+    /// Whether a data frame opened with these keys.
+    opened_data: bool,
+    /// The silence after the handshake, before the first data frame, that makes an
+    /// initiator's session stale ([`FIRST_DATA_WITHIN`]).
+    first_data_within: Duration,
 }
 
 impl Established {
@@ -269,8 +289,26 @@ impl Established {
         peer: [u8; KEY_LEN],
         now: Duration,
         confirmed: bool,
+        first_data_within: Duration,
     ) -> Self {
-        Self { state, peer, send_nonce: 0, replay: ReplayWindow::new(), last_heard: now, confirmed }
+        Self {
+            state,
+            peer,
+            send_nonce: 0,
+            replay: ReplayWindow::new(),
+            last_heard: now,
+            confirmed,
+            opened_data: false,
+            first_data_within,
+        }
+    }
+
+    /// Whether an initiator should start a new handshake at `now`: it heard nothing with
+    /// these keys for [`REHANDSHAKE_AFTER`], or, before their first data frame, for
+    /// `first_data_within`.
+    fn is_stale(&self, now: Duration) -> bool {
+        let silence = if self.opened_data { REHANDSHAKE_AFTER } else { self.first_data_within };
+        now.saturating_sub(self.last_heard) >= silence
     }
 }
 
@@ -371,15 +409,13 @@ impl SecureChannel {
 
     /// The timers at node time `now`: an initiator starts its handshake, repeats a pending
     /// first message every [`HANDSHAKE_RETRY`], and starts over when it has heard nothing
-    /// authenticated for [`REHANDSHAKE_AFTER`].
+    /// authenticated for [`REHANDSHAKE_AFTER`] ([`FIRST_DATA_WITHIN`] before the session's
+    /// first data frame).
     pub fn poll(&mut self, now: Duration) -> Result<(), SecureError> {
         if !matches!(self.config.role, Role::Initiator { .. }) {
             return Ok(());
         }
-        let stale = self
-            .established
-            .as_ref()
-            .is_some_and(|e| now.saturating_sub(e.last_heard) >= REHANDSHAKE_AFTER);
+        let stale = self.established.as_ref().is_some_and(|e| e.is_stale(now));
         match &mut self.pending {
             Some(p) if now.saturating_sub(p.sent_at) >= HANDSHAKE_RETRY => {
                 p.sent_at = now;
@@ -397,7 +433,8 @@ impl SecureChannel {
         let timestamp = wall_clock_ns();
         let (state, init) = Pending::write(&self.config, &ephemeral, timestamp)?;
         self.outbox.push_back(init.clone());
-        self.pending = Some(Pending { state, init, sent_at: now, ephemeral, timestamp });
+        self.pending =
+            Some(Pending { state, init, sent_at: now, started_at: now, ephemeral, timestamp });
         Ok(())
     }
 
@@ -503,6 +540,7 @@ impl SecureChannel {
             match open_with(e, nonce, datagram, out) {
                 Opened::Frame(n) => {
                     e.last_heard = now;
+                    e.opened_data = true;
                     if current {
                         // The peer has the new keys: the old ones can go.
                         e.confirmed = true;
@@ -576,7 +614,8 @@ impl SecureChannel {
             response: response.clone(),
         });
         self.outbox.push_back(response);
-        let old = self.established.replace(Established::new(transport, peer, now, false));
+        let session = Established::new(transport, peer, now, false, FIRST_DATA_WITHIN);
+        let old = self.established.replace(session);
         // (A session its initiator never confirmed is not worth keeping.)
         self.previous = old.filter(|o| o.confirmed && o.peer == peer);
         self.stats.handshakes += 1;
@@ -631,7 +670,11 @@ impl SecureChannel {
         self.refusals = 0;
         let Role::Initiator { responder } = self.config.role else { return Ok(None) };
         let transport = pending.state.into_stateless_transport_mode().map_err(noise)?;
-        let old = self.established.replace(Established::new(transport, responder, now, true));
+        // (A slow answer means a long path: the first data is as far away again, twice.)
+        let round_trip = now.saturating_sub(pending.started_at);
+        let first_data_within = FIRST_DATA_WITHIN.max(REHANDSHAKE_AFTER + 2 * round_trip);
+        let session = Established::new(transport, responder, now, true, first_data_within);
+        let old = self.established.replace(session);
         // Kept to open what the responder still seals with it until it hears us on the new.
         self.previous = old;
         self.stats.handshakes += 1;

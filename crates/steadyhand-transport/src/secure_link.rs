@@ -6,7 +6,8 @@
 //! whenever the link is used, and a frame offered before the handshake finished is dropped and
 //! counted (`dropped_before_handshake`), as a datagram lost on the way would be — the session
 //! protocol above repeats what matters. A refused handshake fails the call with
-//! [`LinkError::Secure`] (not transient: the keys are wrong).
+//! [`LinkError::Secure`] (not transient: the keys are wrong). After [`Link::closing`] the
+//! timers stop: no retry, no new handshake; frames still go out under the keys there are.
 
 use std::time::{Duration, Instant};
 
@@ -26,6 +27,8 @@ pub struct SecureLink<L: Link, C: Clock = MonotonicClock> {
     rx: [u8; MAX_FRAME_LEN],
     tx: [u8; MAX_FRAME_LEN],
     dropped_before_handshake: u64,
+    /// [`Link::closing`] was called: the channel's timers no longer run.
+    closing: bool,
 }
 
 impl<L: Link, C: Clock> std::fmt::Debug for SecureLink<L, C> {
@@ -51,6 +54,7 @@ impl<L: Link, C: Clock> SecureLink<L, C> {
             rx: [0; MAX_FRAME_LEN],
             tx: [0; MAX_FRAME_LEN],
             dropped_before_handshake: 0,
+            closing: false,
         }
     }
 
@@ -74,9 +78,11 @@ impl<L: Link, C: Clock> SecureLink<L, C> {
         &self.inner
     }
 
-    /// Runs the channel's timers and sends what it wants sent.
+    /// Runs the channel's timers (until [`Link::closing`]) and sends what it wants sent.
     fn pump(&mut self) -> Result<(), LinkError> {
-        self.channel.poll(self.clock.now())?;
+        if !self.closing {
+            self.channel.poll(self.clock.now())?;
+        }
         self.flush()
     }
 
@@ -154,5 +160,10 @@ impl<L: Link, C: Clock> Link for SecureLink<L, C> {
 
     fn stats(&self) -> LinkStats {
         self.inner.stats().sealed_by(self.channel.stats())
+    }
+
+    fn closing(&mut self) {
+        self.closing = true;
+        self.inner.closing();
     }
 }

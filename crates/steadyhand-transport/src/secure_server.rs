@@ -236,6 +236,10 @@ impl<L: Link> Link for SealingLink<L> {
         Ok(None)
     }
 
+    fn closing(&mut self) {
+        self.inner.closing()
+    }
+
     fn stats(&self) -> LinkStats {
         let s = self.inner.stats();
         LinkStats { send_errors: s.send_errors + self.unsealed, ..s }

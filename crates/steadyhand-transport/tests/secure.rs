@@ -5,9 +5,10 @@
 use std::time::{Duration, Instant};
 
 use steadyhand_transport::secure::{
-    REFUSALS_TO_FAIL, RejectReason, Role, SecureChannel, SecureConfig, StaticKeys,
+    FIRST_DATA_WITHIN, REFUSALS_TO_FAIL, REHANDSHAKE_AFTER, RejectReason, Role, SecureChannel,
+    SecureConfig, StaticKeys,
 };
-use steadyhand_transport::{InProcessLink, Link, LinkError, SecureLink, UdpLink};
+use steadyhand_transport::{InProcessLink, Link, LinkError, ManualClock, SecureLink, UdpLink};
 
 fn keys() -> StaticKeys {
     StaticKeys::generate().unwrap()
@@ -51,6 +52,13 @@ fn handshake(d: &mut SecureChannel, v: &mut SecureChannel) {
     deliver(d, v, ms(1));
     deliver(v, d, ms(2));
     assert!(d.is_established() && v.is_established());
+}
+
+/// A handshake, then the VE's first data frame, opened by the device at 3 ms: a session past
+/// its start, which [`REHANDSHAKE_AFTER`] of silence makes stale.
+fn session(d: &mut SecureChannel, v: &mut SecureChannel) {
+    handshake(d, v);
+    assert_eq!(open(d, &seal(v, b"first")), Some(b"first".to_vec()));
 }
 
 fn seal(ch: &mut SecureChannel, frame: &[u8]) -> Vec<u8> {
@@ -223,7 +231,7 @@ fn a_forged_answer_during_a_re_handshake_does_not_desynchronise_the_ends() {
     // device re-handshakes used to start a new attempt, so that every genuine answer came one
     // attempt late, forever, and data stopped both ways.
     let (mut d, mut v, ..) = pair();
-    handshake(&mut d, &mut v);
+    session(&mut d, &mut v);
     let mut out = [0u8; 256];
     let sealed = seal(&mut d, b"a");
     assert!(open(&mut v, &sealed).is_some());
@@ -303,13 +311,47 @@ fn a_wrong_ve_key_or_psk_is_refused_as_unreadable() {
 #[test]
 fn a_reject_cannot_end_an_established_session() {
     let (mut d, mut v, ..) = pair();
-    handshake(&mut d, &mut v);
+    session(&mut d, &mut v);
     // The device re-handshakes after silence; a forged Reject arrives meanwhile.
     d.poll(ms(600)).unwrap();
     assert!(d.poll_transmit().is_some(), "a new first message after 500 ms of silence");
     let mut out = [0u8; 256];
     assert_eq!(d.handle_datagram(ms(601), &[4, 1], &mut out).unwrap(), None);
     assert!(d.is_established(), "still established");
+}
+
+/// A session over secure links on one manual clock; after the device read the VE's data, it
+/// reads nothing for 600 ms (its last frames draining), is told it is closing if `closing`,
+/// and sends once more. What the VE opened of that, and the handshakes it answered.
+fn last_send_after_silence(closing: bool) -> (Option<Vec<u8>>, u64) {
+    let (d, v, ..) = pair();
+    let (a, b) = InProcessLink::pair();
+    let clock = ManualClock::new();
+    let mut dev = SecureLink::with_clock(a, d, clock.clone());
+    let mut ve = SecureLink::with_clock(b, v, clock.clone());
+    let mut buf = [0u8; 256];
+    dev.send(b"before the handshake").unwrap();
+    assert_eq!(ve.try_recv(&mut buf).unwrap(), None, "the first message, answered");
+    assert_eq!(dev.try_recv(&mut buf).unwrap(), None, "the answer");
+    dev.send(b"state").unwrap();
+    assert_eq!(ve.try_recv(&mut buf).unwrap(), Some(5));
+    ve.send(b"force").unwrap();
+    assert_eq!(dev.try_recv(&mut buf).unwrap(), Some(5));
+    clock.advance(ms(600));
+    if closing {
+        dev.closing();
+    }
+    dev.send(b"bye").unwrap();
+    let got = ve.try_recv(&mut buf).unwrap().map(|n| buf[..n].to_vec());
+    (got, ve.secure_stats().handshakes)
+}
+
+#[test]
+fn a_closing_device_starts_no_handshake_while_its_last_frames_go_out() {
+    // Host::finish stops reading while the emulator drains: without `closing`, that silence
+    // looks like a VE that lost its keys, and the VE answers a handshake nobody finishes.
+    assert_eq!(last_send_after_silence(false), (Some(b"bye".to_vec()), 2), "deaf: a new handshake");
+    assert_eq!(last_send_after_silence(true), (Some(b"bye".to_vec()), 1), "closing: none");
 }
 
 /// The ends of a secure link pair over `a` and `b`, device first.
@@ -397,7 +439,7 @@ fn a_refused_secure_link_fails_within_a_few_retries_with_the_reason() {
 #[test]
 fn after_the_ve_restarts_the_device_handshakes_again_once_it_heard_nothing_for_500_ms() {
     let (mut d, mut v, device, ve) = pair();
-    handshake(&mut d, &mut v);
+    session(&mut d, &mut v);
     // The VE process restarts: same keys, no session.
     let mut v2 = SecureChannel::new(SecureConfig {
         local: ve,
@@ -406,19 +448,55 @@ fn after_the_ve_restarts_the_device_handshakes_again_once_it_heard_nothing_for_5
     })
     .unwrap();
     assert_eq!(open(&mut v2, &seal(&mut d, b"old keys")), None, "the old session is gone");
-    d.poll(ms(400)).unwrap();
-    assert!(d.poll_transmit().is_none(), "heard from within 500 ms: no new handshake yet");
+    // Last heard at 3 ms.
     d.poll(ms(502)).unwrap();
-    deliver(&mut d, &mut v2, ms(503));
-    deliver(&mut v2, &mut d, ms(504));
+    assert!(d.poll_transmit().is_none(), "heard from within 500 ms: no new handshake yet");
+    d.poll(ms(503)).unwrap();
+    deliver(&mut d, &mut v2, ms(504));
+    deliver(&mut v2, &mut d, ms(505));
     assert_eq!(open(&mut v2, &seal(&mut d, b"new keys")), Some(b"new keys".to_vec()));
     assert_eq!(d.stats().handshakes, 2);
 }
 
 #[test]
-fn a_re_handshake_loses_nothing_in_flight_either_way() {
+fn a_new_session_waits_longer_for_its_first_data_than_a_running_one_for_the_next() {
+    // Over a path of seconds-long delays the first data is a round trip of the session
+    // protocol away, which a handshake through a network emulator above the channel did not
+    // see: the device must not take that silence for a VE that lost its keys.
     let (mut d, mut v, ..) = pair();
     handshake(&mut d, &mut v);
+    assert!(FIRST_DATA_WITHIN > REHANDSHAKE_AFTER);
+    let established = ms(2);
+    d.poll(established + FIRST_DATA_WITHIN - ms(1)).unwrap();
+    assert!(d.poll_transmit().is_none(), "no data yet, but within FIRST_DATA_WITHIN");
+    d.poll(established + FIRST_DATA_WITHIN).unwrap();
+    assert!(d.poll_transmit().is_some(), "still no data: a new handshake");
+    // Once data came, the next silence is REHANDSHAKE_AFTER long.
+    let (mut d, mut v, ..) = pair();
+    session(&mut d, &mut v);
+    d.poll(ms(3) + REHANDSHAKE_AFTER - ms(1)).unwrap();
+    assert!(d.poll_transmit().is_none());
+    d.poll(ms(3) + REHANDSHAKE_AFTER).unwrap();
+    assert!(d.poll_transmit().is_some(), "a new handshake after REHANDSHAKE_AFTER of silence");
+    // A handshake answered after 2 s (a long path): twice that again, and REHANDSHAKE_AFTER.
+    let (mut d, mut v, ..) = pair();
+    d.poll(ms(0)).unwrap();
+    deliver(&mut d, &mut v, ms(1000));
+    deliver(&mut v, &mut d, ms(2000));
+    assert!(d.is_established());
+    let first_data_within = REHANDSHAKE_AFTER + ms(4000);
+    assert!(first_data_within > FIRST_DATA_WITHIN);
+    d.poll(ms(2000) + first_data_within - ms(1)).unwrap();
+    assert!(d.poll_transmit().is_none(), "within twice the handshake's round trip");
+    d.poll(ms(2000) + first_data_within).unwrap();
+    assert!(d.poll_transmit().is_some());
+    assert_eq!(d.stats().handshakes, 1);
+}
+
+#[test]
+fn a_re_handshake_loses_nothing_in_flight_either_way() {
+    let (mut d, mut v, ..) = pair();
+    session(&mut d, &mut v);
     assert_eq!(open(&mut v, &seal(&mut d, b"confirm")), Some(b"confirm".to_vec()));
     // Silence: the device starts a new handshake; the VE answers and switches, but the device
     // has not read the answer yet: both still seal with the old keys meanwhile.

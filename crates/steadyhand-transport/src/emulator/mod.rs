@@ -341,4 +341,8 @@ impl<L: Link, C: Clock> Link for Emulated<L, C> {
     fn stats(&self) -> LinkStats {
         self.inner.stats()
     }
+
+    fn closing(&mut self) {
+        self.inner.closing()
+    }
 }
