@@ -59,6 +59,9 @@ impl Link for Tap {
     fn stats(&self) -> LinkStats {
         self.inner.stats()
     }
+    fn closing(&mut self) {
+        self.inner.closing()
+    }
 }
 
 /// The attacker's hands on one end: what to inject and what was heard.

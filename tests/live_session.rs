@@ -207,13 +207,24 @@ fn udp_two_processes_with_keys_are_authenticated_and_still_match_the_simulator()
     ends.serve.extend(strings(&["--key", &ve_key, "--peer-key", &format!("{dev_key}.pub")]));
     ends.device.extend(strings(&["--key", &dev_key, "--peer-key", &format!("{ve_key}.pub")]));
     let (dev, ve) = fig4_session_matches_the_simulator(ends, "udp-keys");
+    // A loop the OS stopped for REHANDSHAKE_AFTER left its peer in silence that long: a new
+    // handshake is then what should happen.
+    let stall_ms = |r: &serde_json::Value| r["loop"]["period_error_max_us"].as_f64().unwrap() / 1e3;
+    let stalled = stall_ms(&dev).max(stall_ms(&ve)) >= 500.0;
     for r in [&dev, &ve] {
         assert_eq!(r["packets"]["authenticated"], true, "{r}");
         assert_eq!(r["packets"]["security"], "authenticated", "{r}");
-        // One handshake: with 0.5 s each way, emulated above the channel, the device hears
-        // its first data a second after it (FIRST_DATA_WITHIN, docs/ARCHITECTURE.md), and a
-        // running session is never silent for REHANDSHAKE_AFTER.
-        assert_eq!(r["packets"]["handshakes"], 1, "{r}");
+        // One handshake: with τ1 = 1 s and τ2 = 0.5 s, emulated above the channel, the device
+        // hears its first data 1.5 s after it (within FIRST_DATA_WITHIN, docs/ARCHITECTURE.md),
+        // a running session is never silent for REHANDSHAKE_AFTER, and the device's host
+        // starts none while it finishes (`Link::closing`).
+        let handshakes = r["packets"]["handshakes"].as_u64().unwrap();
+        if stalled {
+            eprintln!("udp-keys: a loop stalled for 500 ms or more; {handshakes} handshake(s)");
+            assert!(handshakes >= 1, "{r}");
+        } else {
+            assert_eq!(handshakes, 1, "{r}");
+        }
         assert_eq!(r["packets"]["dropped_unauthenticated"], 0, "{r}");
     }
 }

@@ -16,8 +16,8 @@
 //! message every [`HANDSHAKE_RETRY`] until the answer comes (the responder answers a repeat with
 //! its stored answer), and starts a new handshake when it has heard nothing authenticated for
 //! [`REHANDSHAKE_AFTER`] (the VE restarted and lost its keys). A session that has opened no
-//! data frame yet waits longer ([`FIRST_DATA_WITHIN`], or longer still after a slow
-//! handshake): its first data is a round trip of the session protocol away, which on a path
+//! data frame yet waits longer ([`FIRST_DATA_WITHIN`], doubled for each session in a row that
+//! heard none): its first data is a round trip of the session protocol away, which on a path
 //! of seconds-long delays (the paper's) is longer than [`REHANDSHAKE_AFTER`].
 //!
 //! # Datagrams
@@ -59,17 +59,23 @@ pub const KEY_LEN: usize = 32;
 pub const SEAL_OVERHEAD: usize = 1 + 8 + 16;
 /// How often a pending first message is repeated.
 pub const HANDSHAKE_RETRY: Duration = Duration::from_millis(100);
-/// An initiator that heard nothing authenticated for this long starts a new handshake.
+/// An initiator whose session has carried data and then heard nothing authenticated for
+/// this long starts a new handshake (before the first data: [`FIRST_DATA_WITHIN`]).
 pub const REHANDSHAKE_AFTER: Duration = Duration::from_millis(500);
 /// How long an initiator's new session may wait for its first data frame before it starts
-/// a new handshake: this, or [`REHANDSHAKE_AFTER`] plus twice the handshake's round trip if
-/// that is longer (a handshake answered after more than 1.25 s). The responder just proved
-/// it holds the keys, so a restart is unlikely this early, while the first data may be a
-/// round trip of the session protocol away (the device's Hello there, the VE's answer back:
-/// up to τ1 + τ2, which the network emulator, above the channel, adds to data but not to the
-/// handshake). Waiting longer only delays the recovery from that unlikely restart; the
-/// device's watchdog keeps the force at zero meanwhile.
+/// a new handshake; doubled for each session in a row that went silent before its first data,
+/// up to [`FIRST_DATA_DOUBLINGS`] times (3, 6, 12, 24 s). The responder just proved it holds
+/// the keys, so a restart is unlikely this early, while the first data is a round trip of the
+/// session protocol away (the device's Hello there, the VE's answer back: τ1 + τ2, which the
+/// network emulator, above the channel, adds to data but not to the handshake; the presets'
+/// reach 2.25 s). A longer path costs a few handshakes that lose nothing, the doubling keeping
+/// them few; the handshake's own round trip cannot say how long the path is, since the first
+/// message is repeated every [`HANDSHAKE_RETRY`] (to a VE not up yet, say) and every copy is
+/// the same. Waiting longer only delays the recovery from that unlikely restart; the device's
+/// watchdog keeps the force at zero meanwhile.
 pub const FIRST_DATA_WITHIN: Duration = Duration::from_secs(3);
+/// How many times [`FIRST_DATA_WITHIN`] doubles at most.
+pub const FIRST_DATA_DOUBLINGS: u32 = 3;
 /// Refusals in a row (a Reject, or an answer that does not authenticate) that end a pending
 /// handshake. Both come unauthenticated, so one could be forged: a single one only makes the
 /// initiator try again, while a responder that really refuses says so to every retry (three
@@ -236,8 +242,6 @@ struct Pending {
     init: Vec<u8>,
     /// When `init` was last sent.
     sent_at: Duration,
-    /// When this attempt sent `init` first: its answer is at most `now - started_at` away.
-    started_at: Duration,
     /// This attempt's ephemeral private key and clock: what rebuilds `state` exactly as it
     /// was after writing `init` when an answer that does not authenticate has spent it.
     ephemeral: [u8; KEY_LEN],
@@ -279,7 +283,7 @@ struct Established {
     /// Whether a data frame opened with these keys.
     opened_data: bool,
     /// The silence after the handshake, before the first data frame, that makes an
-    /// initiator's session stale ([`FIRST_DATA_WITHIN`]).
+    /// initiator's session stale ([`FIRST_DATA_WITHIN`], doubled per silent session before).
     first_data_within: Duration,
 }
 
@@ -355,6 +359,9 @@ pub struct SecureChannel {
     last_reject: Option<Duration>,
     /// Refusals heard in a row while the handshake is pending ([`REFUSALS_TO_FAIL`]).
     refusals: u32,
+    /// An initiator's sessions in a row that went stale before their first data frame (at
+    /// most [`FIRST_DATA_DOUBLINGS`]): the next one waits `FIRST_DATA_WITHIN · 2^this`.
+    silent_sessions: u32,
     stats: SecureStats,
 }
 
@@ -383,6 +390,7 @@ impl SecureChannel {
             outbox: VecDeque::new(),
             last_reject: None,
             refusals: 0,
+            silent_sessions: 0,
             stats: SecureStats::default(),
         })
     }
@@ -409,13 +417,20 @@ impl SecureChannel {
 
     /// The timers at node time `now`: an initiator starts its handshake, repeats a pending
     /// first message every [`HANDSHAKE_RETRY`], and starts over when it has heard nothing
-    /// authenticated for [`REHANDSHAKE_AFTER`] ([`FIRST_DATA_WITHIN`] before the session's
-    /// first data frame).
+    /// authenticated for [`REHANDSHAKE_AFTER`] ([`FIRST_DATA_WITHIN`], or a multiple of it,
+    /// before the session's first data frame).
     pub fn poll(&mut self, now: Duration) -> Result<(), SecureError> {
         if !matches!(self.config.role, Role::Initiator { .. }) {
             return Ok(());
         }
         let stale = self.established.as_ref().is_some_and(|e| e.is_stale(now));
+        if stale
+            && self.pending.is_none()
+            && self.established.as_ref().is_some_and(|e| !e.opened_data)
+        {
+            // The path may be longer than the window: the next session waits twice as long.
+            self.silent_sessions = (self.silent_sessions + 1).min(FIRST_DATA_DOUBLINGS);
+        }
         match &mut self.pending {
             Some(p) if now.saturating_sub(p.sent_at) >= HANDSHAKE_RETRY => {
                 p.sent_at = now;
@@ -433,8 +448,7 @@ impl SecureChannel {
         let timestamp = wall_clock_ns();
         let (state, init) = Pending::write(&self.config, &ephemeral, timestamp)?;
         self.outbox.push_back(init.clone());
-        self.pending =
-            Some(Pending { state, init, sent_at: now, started_at: now, ephemeral, timestamp });
+        self.pending = Some(Pending { state, init, sent_at: now, ephemeral, timestamp });
         Ok(())
     }
 
@@ -542,6 +556,7 @@ impl SecureChannel {
                     e.last_heard = now;
                     e.opened_data = true;
                     if current {
+                        self.silent_sessions = 0;
                         // The peer has the new keys: the old ones can go.
                         e.confirmed = true;
                         self.previous = None;
@@ -670,9 +685,7 @@ impl SecureChannel {
         self.refusals = 0;
         let Role::Initiator { responder } = self.config.role else { return Ok(None) };
         let transport = pending.state.into_stateless_transport_mode().map_err(noise)?;
-        // (A slow answer means a long path: the first data is as far away again, twice.)
-        let round_trip = now.saturating_sub(pending.started_at);
-        let first_data_within = FIRST_DATA_WITHIN.max(REHANDSHAKE_AFTER + 2 * round_trip);
+        let first_data_within = FIRST_DATA_WITHIN * (1 << self.silent_sessions);
         let session = Established::new(transport, responder, now, true, first_data_within);
         let old = self.established.replace(session);
         // Kept to open what the responder still seals with it until it hears us on the new.

@@ -5,8 +5,8 @@
 use std::time::{Duration, Instant};
 
 use steadyhand_transport::secure::{
-    FIRST_DATA_WITHIN, REFUSALS_TO_FAIL, REHANDSHAKE_AFTER, RejectReason, Role, SecureChannel,
-    SecureConfig, StaticKeys,
+    FIRST_DATA_DOUBLINGS, FIRST_DATA_WITHIN, REFUSALS_TO_FAIL, REHANDSHAKE_AFTER, RejectReason,
+    Role, SecureChannel, SecureConfig, StaticKeys,
 };
 use steadyhand_transport::{InProcessLink, Link, LinkError, ManualClock, SecureLink, UdpLink};
 
@@ -478,19 +478,40 @@ fn a_new_session_waits_longer_for_its_first_data_than_a_running_one_for_the_next
     assert!(d.poll_transmit().is_none());
     d.poll(ms(3) + REHANDSHAKE_AFTER).unwrap();
     assert!(d.poll_transmit().is_some(), "a new handshake after REHANDSHAKE_AFTER of silence");
-    // A handshake answered after 2 s (a long path): twice that again, and REHANDSHAKE_AFTER.
-    let (mut d, mut v, ..) = pair();
-    d.poll(ms(0)).unwrap();
-    deliver(&mut d, &mut v, ms(1000));
-    deliver(&mut v, &mut d, ms(2000));
-    assert!(d.is_established());
-    let first_data_within = REHANDSHAKE_AFTER + ms(4000);
-    assert!(first_data_within > FIRST_DATA_WITHIN);
-    d.poll(ms(2000) + first_data_within - ms(1)).unwrap();
-    assert!(d.poll_transmit().is_none(), "within twice the handshake's round trip");
-    d.poll(ms(2000) + first_data_within).unwrap();
-    assert!(d.poll_transmit().is_some());
     assert_eq!(d.stats().handshakes, 1);
+}
+
+#[test]
+fn each_session_in_a_row_without_data_waits_twice_as_long_for_it() {
+    // A path longer than FIRST_DATA_WITHIN (`--delay 5`): a few handshakes, not one every 3 s.
+    let (mut d, mut v, ..) = pair();
+    let mut out = [0u8; 256];
+    // Times out after `window` without data: the new handshake, answered at once (the
+    // emulator does not delay it). Returns when the next session started.
+    let mut times_out = |d: &mut SecureChannel, v: &mut SecureChannel, at, window| {
+        d.poll(at + window - ms(1)).unwrap();
+        assert!(d.poll_transmit().is_none(), "{window:?} after {at:?}: not yet");
+        let at = at + window;
+        d.poll(at).unwrap();
+        let init = d.poll_transmit().expect("a new handshake");
+        assert_eq!(v.handle_datagram(at, &init, &mut out).unwrap(), None);
+        deliver(v, d, at);
+        at
+    };
+    handshake(&mut d, &mut v);
+    let mut at = ms(2);
+    assert_eq!(FIRST_DATA_DOUBLINGS, 3);
+    for doubling in [1, 2, 4, 8, 8] {
+        at = times_out(&mut d, &mut v, at, FIRST_DATA_WITHIN * doubling);
+    }
+    assert_eq!(d.stats().handshakes, 6);
+    // Data at last: the path works. After a silence of REHANDSHAKE_AFTER (the VE restarted,
+    // say), the next session waits FIRST_DATA_WITHIN again.
+    let mut out = [0u8; 256];
+    let data = seal(&mut v, b"at last");
+    assert_eq!(d.handle_datagram(at, &data, &mut out).unwrap(), Some(7));
+    at = times_out(&mut d, &mut v, at, REHANDSHAKE_AFTER);
+    times_out(&mut d, &mut v, at, FIRST_DATA_WITHIN);
 }
 
 #[test]
