@@ -98,6 +98,11 @@ fn fig4_session(
     (dev_report, report(ok, &out, &err), dev_csv, ve_csv)
 }
 
+/// The longest stall of a report's loop (ms): its largest period error.
+fn longest_stall_ms(report: &serde_json::Value) -> f64 {
+    report["loop"]["period_error_max_us"].as_f64().expect("a loop report") / 1e3
+}
+
 /// Runs fig4 over `ends` and checks it against the simulator; returns the device's and the
 /// VE's reports. A session in which the OS stopped a loop for longer than the loops make up
 /// ([`made_up_stall_ms`]; a clean-clone CI run saw 310 ms) is run once more, and says so; the second is
@@ -106,9 +111,6 @@ fn fig4_session_matches_the_simulator(
     ends: Ends,
     name: &str,
 ) -> (serde_json::Value, serde_json::Value) {
-    let longest_stall_ms = |r: &serde_json::Value| {
-        r["loop"]["period_error_max_us"].as_f64().expect("a loop report") / 1e3
-    };
     let mut session = fig4_session(&ends, name);
     let stall = longest_stall_ms(&session.0).max(longest_stall_ms(&session.1));
     if stall >= made_up_stall_ms() {
@@ -209,8 +211,7 @@ fn udp_two_processes_with_keys_are_authenticated_and_still_match_the_simulator()
     let (dev, ve) = fig4_session_matches_the_simulator(ends, "udp-keys");
     // A loop the OS stopped for REHANDSHAKE_AFTER left its peer in silence that long: a new
     // handshake is then what should happen.
-    let stall_ms = |r: &serde_json::Value| r["loop"]["period_error_max_us"].as_f64().unwrap() / 1e3;
-    let stalled = stall_ms(&dev).max(stall_ms(&ve)) >= 500.0;
+    let stalled = longest_stall_ms(&dev).max(longest_stall_ms(&ve)) >= 500.0;
     for r in [&dev, &ve] {
         assert_eq!(r["packets"]["authenticated"], true, "{r}");
         assert_eq!(r["packets"]["security"], "authenticated", "{r}");

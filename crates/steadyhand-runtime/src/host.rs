@@ -598,6 +598,11 @@ impl<Nd: Node, L: Link> Host<Nd, L> {
         self.origin.elapsed()
     }
 
+    /// The node time of `at`, a clock reading already made.
+    fn node_time(&self, at: Instant) -> Duration {
+        at.saturating_duration_since(self.origin)
+    }
+
     /// The transport's name ("udp", "shm", "custom").
     pub fn transport(&self) -> &'static str {
         self.transport
@@ -768,7 +773,7 @@ impl<Nd: Node, L: Link> Host<Nd, L> {
             if left.is_zero() {
                 return Ok(false);
             }
-            self.wait_datagram(now.saturating_duration_since(self.origin), left)?;
+            self.wait_datagram(self.node_time(now), left)?;
         }
         Ok(true)
     }
@@ -937,7 +942,7 @@ impl<Nd: Node, L: Link> Host<Nd, L> {
                     Wait::SpinThenBlock(_) => (Wait::Spin, deadline - now),
                     wait => (wait, deadline - now),
                 };
-                let node_now = now.saturating_duration_since(self.origin);
+                let node_now = self.node_time(now);
                 if self.wait_datagram_as(node_now, wait.1, wait.0)? {
                     let arrived = Instant::now();
                     match clock.on_datagram(arrived, peer_ticks(self)) {
@@ -946,7 +951,7 @@ impl<Nd: Node, L: Link> Host<Nd, L> {
                     }
                 }
             };
-            let node_now = at.saturating_duration_since(self.origin);
+            let node_now = self.node_time(at);
             if next == Next::Answer {
                 // The own clock already stepped for this state: no tick. It is answered all
                 // the same (the last tick's force again), or a peer that waits for each

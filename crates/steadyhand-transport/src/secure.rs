@@ -282,9 +282,6 @@ struct Established {
     confirmed: bool,
     /// Whether a data frame opened with these keys.
     opened_data: bool,
-    /// The silence after the handshake, before the first data frame, that makes an
-    /// initiator's session stale ([`FIRST_DATA_WITHIN`], doubled per silent session before).
-    first_data_within: Duration,
 }
 
 impl Established {
@@ -293,7 +290,6 @@ impl Established {
         peer: [u8; KEY_LEN],
         now: Duration,
         confirmed: bool,
-        first_data_within: Duration,
     ) -> Self {
         Self {
             state,
@@ -303,15 +299,14 @@ impl Established {
             last_heard: now,
             confirmed,
             opened_data: false,
-            first_data_within,
         }
     }
 
     /// Whether an initiator should start a new handshake at `now`: it heard nothing with
     /// these keys for [`REHANDSHAKE_AFTER`], or, before their first data frame, for
     /// `first_data_within`.
-    fn is_stale(&self, now: Duration) -> bool {
-        let silence = if self.opened_data { REHANDSHAKE_AFTER } else { self.first_data_within };
+    fn is_stale(&self, now: Duration, first_data_within: Duration) -> bool {
+        let silence = if self.opened_data { REHANDSHAKE_AFTER } else { first_data_within };
         now.saturating_sub(self.last_heard) >= silence
     }
 }
@@ -423,21 +418,22 @@ impl SecureChannel {
         if !matches!(self.config.role, Role::Initiator { .. }) {
             return Ok(());
         }
-        let stale = self.established.as_ref().is_some_and(|e| e.is_stale(now));
-        if stale
-            && self.pending.is_none()
-            && self.established.as_ref().is_some_and(|e| !e.opened_data)
-        {
-            // The path may be longer than the window: the next session waits twice as long.
-            self.silent_sessions = (self.silent_sessions + 1).min(FIRST_DATA_DOUBLINGS);
-        }
+        let first_data_within = FIRST_DATA_WITHIN * (1 << self.silent_sessions);
+        let stale = self.established.as_ref().is_some_and(|e| e.is_stale(now, first_data_within));
         match &mut self.pending {
             Some(p) if now.saturating_sub(p.sent_at) >= HANDSHAKE_RETRY => {
                 p.sent_at = now;
                 self.outbox.push_back(p.init.clone());
             }
             Some(_) => {}
-            None if self.established.is_none() || stale => self.start_handshake(now)?,
+            None if self.established.is_none() || stale => {
+                if self.established.as_ref().is_some_and(|e| !e.opened_data) {
+                    // Stale before its first data: the path may be longer than the window,
+                    // so the next session waits twice as long.
+                    self.silent_sessions = (self.silent_sessions + 1).min(FIRST_DATA_DOUBLINGS);
+                }
+                self.start_handshake(now)?
+            }
             None => {}
         }
         Ok(())
@@ -629,8 +625,7 @@ impl SecureChannel {
             response: response.clone(),
         });
         self.outbox.push_back(response);
-        let session = Established::new(transport, peer, now, false, FIRST_DATA_WITHIN);
-        let old = self.established.replace(session);
+        let old = self.established.replace(Established::new(transport, peer, now, false));
         // (A session its initiator never confirmed is not worth keeping.)
         self.previous = old.filter(|o| o.confirmed && o.peer == peer);
         self.stats.handshakes += 1;
@@ -685,9 +680,7 @@ impl SecureChannel {
         self.refusals = 0;
         let Role::Initiator { responder } = self.config.role else { return Ok(None) };
         let transport = pending.state.into_stateless_transport_mode().map_err(noise)?;
-        let first_data_within = FIRST_DATA_WITHIN * (1 << self.silent_sessions);
-        let session = Established::new(transport, responder, now, true, first_data_within);
-        let old = self.established.replace(session);
+        let old = self.established.replace(Established::new(transport, responder, now, true));
         // Kept to open what the responder still seals with it until it hears us on the new.
         self.previous = old;
         self.stats.handshakes += 1;
