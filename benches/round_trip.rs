@@ -32,7 +32,10 @@
 //! `cargo bench --bench round_trip`; `STEADYHAND_BENCH_RT_BLOCKS` (default 10 blocks of 1000
 //! round trips per side) sizes the table run; `cargo bench --bench round_trip -- UDP` runs
 //! only the rows whose name contains `UDP` (likewise `iceoryx2`, `in-process`, `spin`,
-//! `block`). See docs/BENCHMARKS.md.
+//! `block`). `STEADYHAND_BENCH_RT_BARE_WORK_NS` (default 0) makes both bare sides spin that
+//! many ns before each of their sends, a stand-in for work of that size in the turnaround:
+//! how far a bare round trip moves with it, against what ours adds (docs/BENCHMARKS.md, the
+//! iceoryx2 spinning row). See docs/BENCHMARKS.md.
 
 use std::io::{BufRead, BufReader};
 use std::net::{SocketAddr, UdpSocket};
@@ -87,6 +90,22 @@ impl Waiting {
         match self {
             Waiting::Spin => Wait::Spin,
             Waiting::Block => Wait::Block,
+        }
+    }
+}
+
+/// Spins for `STEADYHAND_BENCH_RT_BARE_WORK_NS` (read once; 0 if unset), before each bare send.
+fn bare_work() {
+    static WORK: std::sync::OnceLock<Duration> = std::sync::OnceLock::new();
+    let work = *WORK.get_or_init(|| {
+        let ns = std::env::var("STEADYHAND_BENCH_RT_BARE_WORK_NS")
+            .map(|v| v.parse().expect("STEADYHAND_BENCH_RT_BARE_WORK_NS: a whole number of ns"));
+        Duration::from_nanos(ns.unwrap_or(0))
+    });
+    if !work.is_zero() {
+        let start = Instant::now();
+        while start.elapsed() < work {
+            std::hint::spin_loop();
         }
     }
 }
@@ -272,6 +291,7 @@ impl BareThreads {
                 }
                 let mut reply = [0u8; REPLY_LEN];
                 reply.copy_from_slice(&req[..REPLY_LEN]);
+                bare_work();
                 if peer_tx.send(reply).is_err() {
                     return;
                 }
@@ -286,6 +306,7 @@ impl Exchange for BareThreads {
         self.n = self.n.wrapping_add(1) % 200;
         let req = [self.n; REQUEST_LEN];
         let start = Instant::now();
+        bare_work();
         self.tx.send(req).expect("send");
         let reply = mpsc_recv(&self.rx, self.waiting).expect("recv");
         let d = start.elapsed();
@@ -335,6 +356,7 @@ impl Exchange for BareUdp {
         let req = [self.n; REQUEST_LEN];
         let mut buf = [0u8; 256];
         let start = Instant::now();
+        bare_work();
         self.socket.send(&req).expect("send");
         loop {
             let len = bare_udp_recv(&self.socket, &mut buf, self.waiting).expect("recv");
@@ -362,6 +384,7 @@ fn bare_udp_echo(socket: UdpSocket, waiting: Waiting) {
         if buf[0] == QUIT {
             return;
         }
+        bare_work();
         let _ = socket.send(&buf[..REPLY_LEN.min(len)]);
     }
 }
@@ -474,6 +497,7 @@ impl Exchange for BareShm {
     fn once(&mut self) -> Duration {
         self.n = self.n.wrapping_add(1) % 200;
         let start = Instant::now();
+        bare_work();
         self.ports.send([self.n; REQUEST_LEN], self.waiting);
         loop {
             let reply = self.ports.recv(self.waiting).expect("no bare iceoryx2 reply");
@@ -502,6 +526,7 @@ fn bare_shm_echo(prefix: &str, waiting: Waiting) {
         }
         let mut reply = [0u8; REPLY_LEN];
         reply.copy_from_slice(&req[..REPLY_LEN]);
+        bare_work();
         ports.send(reply, waiting);
     }
 }
@@ -821,6 +846,7 @@ mod zenoh_bench {
         fn once(&mut self) -> Duration {
             self.n = self.n.wrapping_add(1) % 200;
             let start = Instant::now();
+            super::bare_work();
             self.ports.publisher.put(&[self.n; REQUEST_LEN][..]).wait().expect("put");
             loop {
                 let reply = self.ports.recv(self.waiting, WAIT).expect("no bare Zenoh reply");
@@ -844,6 +870,7 @@ mod zenoh_bench {
             if req[0] == QUIT {
                 return;
             }
+            super::bare_work();
             let _ = ports.publisher.put(&req[..REPLY_LEN]).wait();
         }
     }
