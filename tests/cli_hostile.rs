@@ -117,9 +117,11 @@ fn one_line_error(r: &Run, needles: &[&str], what: &str) {
 fn out_of_range_numbers_are_refused_with_one_line_naming_the_option_and_exit_2() {
     // (arguments, the option the message must name, the range it must state)
     let cases: &[(&[&str], &str, &str)] = &[
-        (&["device", "--duration", "1e300"], "'--duration <S>'", "[0, 31536000] s"),
-        (&["serve", "--duration", "nan"], "'--duration <S>'", "[0, 31536000] s"),
-        (&["demo", "--duration", "1e300"], "'--duration <S>'", "[0, 3600] s"),
+        (&["device", "--duration", "1e300"], "'--duration <S>'", "(0, 31536000] s"),
+        (&["serve", "--duration", "nan"], "'--duration <S>'", "(0, 31536000] s"),
+        (&["serve", "--duration", "0"], "'--duration <S>'", "(0, 31536000] s"),
+        (&["demo", "--duration", "1e300"], "'--duration <S>'", "(0, 3600] s"),
+        (&["demo", "--duration", "0"], "'--duration <S>'", "(0, 3600] s"),
         (&["sim", "fig4", "--duration", "1e300"], "'--duration <S>'", "(0, 3600] s"),
         (&["compare", "fig4", "--duration", "0"], "'--duration <S>'", "(0, 3600] s"),
         (&["device", "--wait-for-peer", "1e300"], "'--wait-for-peer ", "[0, 86400] s"),
@@ -172,7 +174,7 @@ fn out_of_range_numbers_are_refused_with_one_line_naming_the_option_and_exit_2()
     let r = steadyhand(&["device", "--duration", "1e300"]);
     assert_eq!(
         r.stderr.trim_end(),
-        "error: invalid value '1e300' for '--duration <S>': must be in [0, 31536000] s"
+        "error: invalid value '1e300' for '--duration <S>': must be in (0, 31536000] s"
     );
 }
 

@@ -77,6 +77,14 @@ fn bad_data_and_bad_excitations_are_one_line_errors() {
     let long = Excitation { duration: 3600.0, ..Excitation::default() };
     let err = identify_device(&mut sim, &long, 1e-6).unwrap_err().to_string();
     assert!(err.contains("at most 10000000") && !err.contains('\n'), "{err}");
+    // Above half the sampling rate a sine reads as a slower one.
+    let fast = Excitation { f_max: 600.0, ..Excitation::default() };
+    let err = identify_device(&mut sim, &fast, 0.001).unwrap_err().to_string();
+    assert_eq!(
+        err,
+        "excitation.f_max: 600 Hz is above 500 Hz, half the rate of dt = 0.001 s (the Nyquist \
+         frequency)"
+    );
     let v = vec![0.0; 100];
     let err = fit(0.001, 1, &v, &v).unwrap_err().to_string();
     assert!(err.contains("did not move the device"), "{err}");
@@ -109,6 +117,27 @@ fn arm2s_constant_model_is_what_identify_measures_at_its_home_pose() {
     let mut arm = SimulatedDevice::<2>::new(&s, DeviceSpec::new(20.0)).unwrap();
     let excitation = Excitation { amplitude: 0.5, f_min: 2.0, ..Excitation::default() };
     let id = identify_device(&mut arm, &excitation, s.dt).unwrap();
+    // What the arm's equations say it must be, whatever any run printed: pooled over the two
+    // axes, each a diagonal element of the Cartesian mass Λ(q) = (J M⁻¹ Jᵀ)⁻¹ and damping
+    // D(q) = J⁻ᵀ diag(b) J⁻¹ at home, so between their eigenvalues.
+    let p = s.arm.unwrap();
+    let (light, heavy) = p.apparent_mass_range(p.home);
+    assert!(light < id.mass && id.mass < heavy, "M̂ {} outside [{light}, {heavy}] kg", id.mass);
+    let [[a, b], [c, d]] = p.jacobian(p.home);
+    let det = a * d - b * c;
+    let inv = [[d / det, -b / det], [-c / det, a / det]];
+    let damping = |i: usize, j: usize| {
+        (0..2).map(|k| inv[k][i] * p.joint_friction[k] * inv[k][j]).sum::<f64>()
+    };
+    let (dxx, dxy, dyy) = (damping(0, 0), damping(0, 1), damping(1, 1));
+    let spread = ((dxx - dyy).powi(2) / 4.0 + dxy * dxy).sqrt();
+    let (least, most) = ((dxx + dyy) / 2.0 - spread, (dxx + dyy) / 2.0 + spread);
+    assert!(
+        least < id.friction && id.friction < most,
+        "B̂ {} outside [{least}, {most}]",
+        id.friction
+    );
+    // And the preset's constant is that measurement, to the digits it was written with.
     let model = steadyhand::presets::arm::IDENTIFIED;
     assert!((id.mass / model.mass - 1.0).abs() < 0.01, "M̂ {} vs {}", id.mass, model.mass);
     assert!((id.friction / model.friction - 1.0).abs() < 0.01, "B̂ {}", id.friction);

@@ -17,6 +17,7 @@ use steadyhand::{CompensatorKind, MassDamper, Scenario, Vector, simulate};
 
 static ONE_AT_A_TIME: Mutex<()> = Mutex::new(());
 
+#[derive(Clone)]
 struct Ends {
     serve: Vec<String>,
     device: Vec<String>,
@@ -208,10 +209,19 @@ fn udp_two_processes_with_keys_are_authenticated_and_still_match_the_simulator()
     let mut ends = udp_addresses();
     ends.serve.extend(strings(&["--key", &ve_key, "--peer-key", &format!("{dev_key}.pub")]));
     ends.device.extend(strings(&["--key", &dev_key, "--peer-key", &format!("{ve_key}.pub")]));
-    let (dev, ve) = fig4_session_matches_the_simulator(ends, "udp-keys");
-    // A loop the OS stopped for REHANDSHAKE_AFTER left its peer in silence that long: a new
-    // handshake is then what should happen.
-    let stalled = longest_stall_ms(&dev).max(longest_stall_ms(&ve)) >= 500.0;
+    // A loop the OS stopped for REHANDSHAKE_AFTER (500 ms) left its peer in silence that
+    // long, and a new handshake is then what should happen: such a session says nothing of
+    // the count, so it is run again (twice at most) rather than let off with more.
+    let mut attempt = 0;
+    let (dev, ve) = loop {
+        let (dev, ve) = fig4_session_matches_the_simulator(ends.clone(), "udp-keys");
+        let stall = longest_stall_ms(&dev).max(longest_stall_ms(&ve));
+        if stall < 500.0 || attempt == 2 {
+            break (dev, ve);
+        }
+        eprintln!("udp-keys: a loop stalled for {stall:.0} ms; running the session again");
+        attempt += 1;
+    };
     for r in [&dev, &ve] {
         assert_eq!(r["packets"]["authenticated"], true, "{r}");
         assert_eq!(r["packets"]["security"], "authenticated", "{r}");
@@ -219,13 +229,7 @@ fn udp_two_processes_with_keys_are_authenticated_and_still_match_the_simulator()
         // hears its first data 1.5 s after it (within FIRST_DATA_WITHIN, docs/ARCHITECTURE.md),
         // a running session is never silent for REHANDSHAKE_AFTER, and the device's host
         // starts none while it finishes (`Link::closing`).
-        let handshakes = r["packets"]["handshakes"].as_u64().unwrap();
-        if stalled {
-            eprintln!("udp-keys: a loop stalled for 500 ms or more; {handshakes} handshake(s)");
-            assert!(handshakes >= 1, "{r}");
-        } else {
-            assert_eq!(handshakes, 1, "{r}");
-        }
+        assert_eq!(r["packets"]["handshakes"], 1, "{r}");
         assert_eq!(r["packets"]["dropped_unauthenticated"], 0, "{r}");
     }
 }
@@ -657,11 +661,16 @@ fn a_device_clocked_demo_answers_within_the_device_s_tick() {
         let clocked = &r["ve_device_clocked_steps"];
         every_device_tick_is_a_ve_step(transport, steps, clocked, &r["ve_loop"], &r["ve_packets"]);
         assert_eq!(r["ve_replies_repeated"], r["ve_loop"]["skipped_ticks"], "{transport}: {r}");
-        // Free-running clocks make every answer wait for the device's next tick (a round
-        // trip of at least one period, 1 ms); a VE stepped by the device's packets answers
-        // within the tick in which it was asked.
-        let rtt = r["rtt_ms"]["p50_ms"].as_f64().unwrap();
-        assert!(rtt < 1.0, "{transport}: RTT p50 {rtt} ms, not within the 1 ms tick");
+        // A VE stepped by the device's packets answers within the tick in which it was
+        // asked: the device's next tick finds the force that echoes its state already there
+        // (counted, not timed; its round trip is the round-trip bench's). Some may miss it
+        // where the OS held a process back for a tick.
+        let answered = r["ticks_answered"].as_u64().unwrap();
+        assert!(
+            answered * 10 >= steps * 9,
+            "{transport}: {answered} of {steps} ticks found their answer (RTT {})",
+            r["rtt_ms"]
+        );
     }
     // A shared VE keeps its own clock, and says so.
     let args = strings(&["demo", "--scenario", "shared-push", "--users", "2", "--clock", "device"]);

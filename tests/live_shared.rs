@@ -283,11 +283,19 @@ fn devices_that_name_no_user_take_the_free_seats_in_turn_and_run_as_those_users(
 
     // Seats in turn; each device ran as its user: the round trip it measured is that user's
     // τ1ᵢ (emulated by the device) plus τ2ᵢ (by the VE): 40, 70 and 20 ms.
-    for (i, (r, round_trip_ms)) in reports.iter().zip([40.0, 70.0, 20.0]).enumerate() {
+    let round_trips = [40.0, 70.0, 20.0];
+    for (i, (r, round_trip_ms)) in reports.iter().zip(round_trips).enumerate() {
         assert_eq!(r["user"], i, "{r}");
         assert_eq!(r["bounded"], true, "{r}");
+        // Never shorter than the emulated delays, and nearer this user's than any other's
+        // (which user's delays it ran, not how fast the machine is).
         let p50 = r["rtt"]["p50_ms"].as_f64().unwrap();
-        assert!((p50 - round_trip_ms).abs() < 5.0, "user {i}: RTT p50 {p50} ms");
+        assert!(p50 >= round_trip_ms - 0.5, "user {i}: RTT p50 {p50} ms");
+        let nearest = round_trips
+            .iter()
+            .min_by(|a, b| (p50 - **a).abs().total_cmp(&(p50 - **b).abs()))
+            .unwrap();
+        assert_eq!(*nearest, round_trip_ms, "user {i}: RTT p50 {p50} ms");
         // Asking for the seat and running in it were one session at the VE.
         assert_eq!(ve_report["users"][i]["peer_joins"], 1, "{ve_report}");
     }

@@ -295,8 +295,11 @@ fn the_device_knows_when_the_last_frame_it_took_answered_its_newest_state() {
     assert!(!dev.answered(), "a duplicate of it is dropped (newest wins): not an answer");
     dev.handle_datagram(ms(k), &answer[0][..10]).unwrap();
     assert!(!dev.answered(), "a truncated frame is none");
+    let ticks_answered = dev.stats().ticks_answered;
     dev.tick(ms(k + 1)).unwrap();
     assert!(!dev.answered(), "a tick sends a newer state");
+    // That tick began with state k's answer taken (the frames after it do not undo that).
+    assert_eq!(dev.stats().ticks_answered, ticks_answered + 1);
 
     // Two ticks at the same instant: an echo of their timestamp does not say which it answers.
     let forces = dev.stats().forces_received;
@@ -312,4 +315,7 @@ fn the_device_knows_when_the_last_frame_it_took_answered_its_newest_state() {
     }
     assert_eq!(dev.stats().forces_received, forces + 1, "the force was taken in");
     assert!(!dev.answered(), "the same stamp twice");
+    // The state of tick k + 1 had no answer before the second tick, nor did that one's.
+    dev.tick(ms(k + 2)).unwrap();
+    assert_eq!(dev.stats().ticks_answered, ticks_answered + 1, "no tick began answered since");
 }

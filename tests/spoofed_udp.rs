@@ -478,7 +478,10 @@ fn a_flood_from_a_foreign_address_leaves_the_session_as_it_was() {
 
     let rate = sent as f64 / over.as_secs_f64();
     eprintln!("flood: {sent} datagrams in {over:?} ({rate:.0}/s)\ndevice: {dev}");
-    assert!(sent > 100_000, "the flood ran: {sent} datagrams");
+    // What makes it a flood: it outnumbered the session's own datagrams (1 kHz each way)
+    // fivefold while it lasted, however fast this machine sends.
+    assert!(rate > 5.0 * 2_000.0, "not a flood: {sent} datagrams in {over:?}");
+    assert!(over > Duration::from_millis(500), "the flood overlapped the session: {over:?}");
     let p = &dev["packets"];
     // The device's socket is connected to the VE: the kernel drops the flood before the
     // socket's buffer (none of it read, none counted here), so it crowds out none of the VE's

@@ -100,7 +100,7 @@ def test_other_invalid_values_name_their_field() -> None:
         r"^operator\.signal\.amplitude = 1e308 N is outside the plausible range \[-1e4, 1e4\] N$": (
             lambda s: setattr(s.operator.signal, "amplitude", 1e308)
         ),
-        r"^device\.mass = 5e3 kg is outside the plausible range \(0, 1e3\] kg$": (
+        r"^device\.mass = 5e3 kg is outside the plausible range \[1e-6, 1e3\] kg$": (
             lambda s: setattr(s.device, "mass", 5000.0)
         ),
     }
@@ -248,8 +248,67 @@ def test_the_longest_delay_at_the_finest_step_runs_in_the_memory_of_its_run() ->
         ("watchdog_timeout", -1.0, r"^watchdog_timeout must be a non-negative number of seconds \(got -1\)$"),
         ("watchdog_ramp", float("nan"), r"^watchdog_ramp must be a non-negative number of seconds \(got NaN\)$"),
         ("max_force", -5.0, r"max_force"),
+        # A limit far above any device's is no limit: the CLI's range, (0, 1000] N.
+        ("max_force", 1e300, r"^device\.max_force = 1e300 N is outside the plausible range \(0, 1e3\] N$"),
+        # A zero timeout would call the link lost between any two packets.
+        ("watchdog_timeout", 0.0, r"^watchdog\.timeout: must be in \[1 ms, 60 s\] \(got 0 s\)$"),
+        ("watchdog_ramp", 61.0, r"^watchdog\.ramp: must be in \[0 ms, 60 s\] \(got 61 s\)$"),
     ],
 )
 def test_a_bad_device_option_is_named(option: str, value: float, message: str) -> None:
     with pytest.raises(sh.Error, match=message):
         sh.DeviceNode("fig4", bind="127.0.0.1:0", peer="127.0.0.1:9", insecure=True, **{option: value})
+
+
+@pytest.mark.parametrize(
+    ("make", "message"),
+    [
+        # α ≤ 0 turns the fed-back force off or around (here it flipped its sign).
+        (lambda: sh.DeviceHalf("mmsp", mass=0.2, friction=3.0, alpha=-1.0), r"^alpha = -1 is outside the plausible range \(0, 100\]$"),
+        (lambda: sh.EnvironmentHalf("mmsp", mass=0.2, friction=3.0, alpha=1e300), r"^alpha = 1e300 is outside"),
+        (lambda: sh.DeviceHalf("mmsp", mass=1e300, friction=3.0), r"^model\.mass = 1e300 kg is outside the plausible range \[1e-6, 1e3\] kg$"),
+        (lambda: sh.DeviceHalf("tdpa", mass=0.2, friction=1e300), r"^model\.friction = 1e300 N·s/m is outside"),
+        (lambda: sh.EnvironmentHalf("mmsp", mass=0.2, friction=3.0, dt=1e300), r"^dt = 1e300 s is outside"),
+    ],
+)
+def test_a_compensator_half_takes_what_a_scenario_would(make: Any, message: str) -> None:
+    with pytest.raises(sh.Error, match=message):
+        make()
+
+
+def test_a_half_s_and_a_ve_s_inputs_are_finite_and_plausible() -> None:
+    device = sh.DeviceHalf("mmsp", mass=0.2, friction=3.0)
+    with pytest.raises(sh.Error, match=r"^energy must be finite \(got NaN\)$"):
+        device.step([0.0], [0.0], [1.0], energy=float("nan"))
+    with pytest.raises(sh.Error, match=r"^x_m\[0\] = 1e300 m is outside the plausible range \[-100, 100\] m$"):
+        device.step([1e300], [0.0], [1.0])
+    with pytest.raises(sh.Error, match=r"^f_e\[0\] = 1e300 N is outside"):
+        device.step([0.0], [0.0], [1e300])
+    ve_half = sh.EnvironmentHalf("mmsp", mass=0.2, friction=3.0)
+    with pytest.raises(sh.Error, match=r"^energy must be finite \(got inf\)$"):
+        ve_half.reference([0.0], [0.0], energy=float("inf"))
+    with pytest.raises(sh.Error, match=r"^f_e\[0\] = -1e300 N is outside"):
+        ve_half.feedback([-1e300])
+    ve = sh.VirtualEnvironment("fig4")
+    with pytest.raises(sh.Error, match=r"^x_mr\[0\] = 1e300 m is outside"):
+        ve.step([1e300], [0.0])
+    # In range, each still steps.
+    assert ve.step([0.0], [0.0]) == [0.0]
+    assert len(device.step([0.01], [0.0], [1.0])) == 4
+
+
+@pytest.mark.parametrize(
+    ("call", "message"),
+    [
+        (lambda: sh.identify("fig4", max_force=1e300), r"device\.max_force = 1e300 N is outside"),
+        (lambda: sh.margins("fig4", mass_ratios=[1e300]), r"mass_ratios\[0\] = 1e300 is outside the plausible range \[0.001, 1e3\]"),
+        (lambda: sh.workspace_map("arm2", reaches=[1e300], angles=[0.0]), r"workspace\.reaches\[0\] = 1e300 m is outside"),
+        (lambda: sh.EnvironmentNode("fig4", bind="127.0.0.1:0", peer="127.0.0.1:9", insecure=True, delay=1e300),
+         r"emulator delay: a one-way delay of up to 1e300 s; a live node's is at most 60 s"),
+        (lambda: sh.DeviceNode("fig4", bind="127.0.0.1:0", peer="127.0.0.1:9", key="k", peer_key="0" * 64),
+         r"a key of all zeros is a placeholder, not a key"),
+    ],
+)
+def test_the_python_api_holds_values_to_the_cli_s_ranges(call: Any, message: str) -> None:
+    with pytest.raises(sh.Error, match=message):
+        call()

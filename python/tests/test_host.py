@@ -72,8 +72,9 @@ def test_finish_delivers_the_held_bye_and_the_recording_has_the_emulator_counter
     assert links[-1]["authenticated"] == 1 and links[-1]["handshakes"] >= 1, links[-1]
     assert links[-1]["dropped_unauthenticated"] == 0, links[-1]
     assert len(held) >= 4, held
-    # (At least 20: the Python loop runs well above 100 Hz even on a loaded machine.)
-    assert max(held) > 20, f"the emulator held nothing? {held}"
+    # Frames were in flight while the session ran: as many as the loop sent in 0.2 s, which
+    # depends on how fast this machine runs it, so only "some" is asserted.
+    assert max(held) > 0, f"the emulator held nothing? {held}"
     assert held[-1] == 0, "the final /link record comes after the drain"
 
     # A finished node refuses to tick, and keeps its final counters.

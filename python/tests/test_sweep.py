@@ -76,9 +76,17 @@ def test_stability_map_mmsp_versus_none() -> None:
     assert not none.bounded[1:, :].any(), "without compensation the delayed contact is unstable"
 
 
-def test_progress_true_works_with_or_without_tqdm() -> None:
+def test_progress_true_draws_a_tqdm_bar_when_tqdm_is_installed(
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    # tqdm is in the test extras, so this fails where they are missing; the line drawn
+    # without tqdm is `test_progress_without_tqdm_is_one_plain_line_on_stderr`'s.
+    import tqdm  # noqa: F401
     result = sh.sweep(_base(), progress=True, duration=[0.5, 1.0])
-    assert result.shape == (2,)
+    assert result.shape == (2,) and bool(result.bounded.all())
+    # tqdm writes to stderr; its last state names the sweep and both runs done.
+    err = capsys.readouterr().err
+    assert "sweep" in err and "2/2" in err, err
 
 
 def test_no_axes_is_a_single_run() -> None:

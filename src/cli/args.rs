@@ -3,21 +3,24 @@
 //! Each option's allowed range is a named constant below, documented once; the parser of an
 //! option rejects anything outside it (NaN and infinities included) with a message naming the
 //! range, which clap prints as one line, `error: invalid value '1e300' for '--duration <S>':
-//! must be in [0, 31536000] s`, exiting with status 2. The ranges are what the rest of the
+//! must be in (0, 31536000] s`, exiting with status 2. The ranges are what the rest of the
 //! program can honour, not physical truths: a rate the pacer can keep, durations a
 //! `std::time::Duration` and the trace can hold, delays the emulator's slots can hold at the
 //! default rate.
+
+use steadyhand::runtime::WatchdogConfig;
 
 /// `--rate` (Hz) of `serve`, `device` and `demo`: the pacer spins to within µs, so 100 kHz is
 /// the most a loop can mean; below 1 Hz a tick would outlast any interactive session and a
 /// signal would wait a whole period to be seen.
 pub const RATE_HZ: (f64, f64) = (1.0, 100_000.0);
 
-/// `--duration` (s) of `serve` and `device`: up to a year (the trace is streamed to its file
+/// `--duration` (s) of `serve` and `device`: positive (a run of no ticks reports on nothing),
+/// up to a year (the trace is streamed to its file
 /// and the recording flushed every second, so nothing grows with the duration in memory).
 pub const LIVE_DURATION_S: (f64, f64) = (0.0, 365.0 * 86_400.0);
 
-/// `--duration` (s) of `demo`: up to an hour (its `serve` child runs 30 s longer).
+/// `--duration` (s) of `demo`: positive, up to an hour (its `serve` child runs 30 s longer).
 pub const DEMO_DURATION_S: (f64, f64) = (0.0, 3_600.0);
 
 /// `--duration` (s) of `sim` and `compare`: positive, up to an hour of simulated time (the
@@ -29,7 +32,7 @@ pub const WAIT_FOR_PEER_S: (f64, f64) = (0.0, 86_400.0);
 
 /// `--delay` (s) of `serve`, `device` and `demo`, one direction: up to a minute, which at the
 /// default 1 kHz the emulator's 65 536 slots hold (a longer delay would overflow them).
-pub const ONE_WAY_DELAY_S: (f64, f64) = (0.0, 60.0);
+pub const ONE_WAY_DELAY_S: (f64, f64) = (0.0, steadyhand::transport::emulator::MAX_LIVE_DELAY);
 
 /// `--delay-estimate` of `sim`/`compare`/`margins` and `margins --delay` (s): a round trip
 /// τ1 + τ2, so two one-way delays.
@@ -41,14 +44,20 @@ pub const JITTER_S: (f64, f64) = (0.0, steadyhand::transport::emulator::MAX_LIVE
 /// `--loss`: a probability.
 pub const LOSS: (f64, f64) = (0.0, 1.0);
 
-/// `device --max-force` (N): positive; haptic devices render tens of newtons.
-pub const MAX_FORCE_N: (f64, f64) = (0.0, 1_000.0);
+/// `device --max-force` (N): the runtime's `device::MAX_FORCE` (positive, at most 1000 N;
+/// haptic devices render tens of newtons), which the Python nodes hold to as well.
+pub const MAX_FORCE_N: (f64, f64) =
+    (steadyhand::runtime::device::MAX_FORCE.min, steadyhand::runtime::device::MAX_FORCE.max);
 
-/// `device --watchdog-timeout-ms` (ms): at least 1 ms of silence, at most a minute.
-pub const WATCHDOG_TIMEOUT_MS: (u64, u64) = (1, 60_000);
+/// `device --watchdog-timeout-ms` (ms): `WatchdogConfig::MIN_TIMEOUT` (1 ms of silence) to
+/// `MAX_TIMEOUT` (a minute), as `WatchdogConfig::validate` holds every node to.
+pub const WATCHDOG_TIMEOUT_MS: (u64, u64) = (
+    WatchdogConfig::MIN_TIMEOUT.as_millis() as u64,
+    WatchdogConfig::MAX_TIMEOUT.as_millis() as u64,
+);
 
-/// `device --watchdog-ramp-ms` (ms): 0 (a step) to a minute.
-pub const WATCHDOG_RAMP_MS: (u64, u64) = (0, 60_000);
+/// `device --watchdog-ramp-ms` (ms): 0 (a step) to `WatchdogConfig::MAX_RAMP` (a minute).
+pub const WATCHDOG_RAMP_MS: (u64, u64) = (0, WatchdogConfig::MAX_RAMP.as_millis() as u64);
 
 /// `--seed`: up to 2⁵³ − 1, so the seed recorded in JSON metadata reads back exactly in any
 /// JSON reader, and the demo's `seed + 1` for its VE cannot overflow.
@@ -57,8 +66,10 @@ pub const SEED: (u64, u64) = (0, (1 << 53) - 1);
 /// `margins --order`: the core's delay approximations accept orders 1 to 16.
 pub const ORDER: (usize, usize) = (1, 16);
 
-/// LOW and HIGH of `margins --mass-ratios` / `--friction-ratios` (model over true value).
-pub const MODEL_RATIO: (f64, f64) = (1e-3, 1e3);
+/// LOW and HIGH of `margins --mass-ratios` / `--friction-ratios` (model over true value): the
+/// core's `analysis::RATIO`, which every stability map holds its ratios to.
+pub const MODEL_RATIO: (f64, f64) =
+    (steadyhand::analysis::RATIO.min, steadyhand::analysis::RATIO.max);
 
 /// COUNT of `margins --mass-ratios` / `--friction-ratios`: grid points per axis.
 pub const RATIO_COUNT: (usize, usize) = (1, 1_000);
@@ -100,12 +111,12 @@ pub fn rate(s: &str) -> Result<f64, String> {
 
 /// `serve`/`device --duration`, see [`LIVE_DURATION_S`].
 pub fn live_duration(s: &str) -> Result<f64, String> {
-    real(s, LIVE_DURATION_S, false, " s")
+    real(s, LIVE_DURATION_S, true, " s")
 }
 
 /// `demo --duration`, see [`DEMO_DURATION_S`].
 pub fn demo_duration(s: &str) -> Result<f64, String> {
-    real(s, DEMO_DURATION_S, false, " s")
+    real(s, DEMO_DURATION_S, true, " s")
 }
 
 /// `sim`/`compare --duration`, see [`SIM_DURATION_S`].
@@ -194,8 +205,9 @@ pub fn realtime_priority(s: &str) -> Result<u8, String> {
     integer(s, REALTIME_PRIORITY, "")
 }
 
-/// Reach of a workspace map's poses (m).
-pub const REACH_M: (f64, f64) = (1e-3, 100.0);
+/// Reach of a workspace map's poses (m): the core's `workspace::REACH`.
+pub const REACH_M: (f64, f64) =
+    (steadyhand::workspace::REACH.min, steadyhand::workspace::REACH.max);
 /// Angle of a workspace map's poses (degrees).
 pub const ANGLE_DEG: (f64, f64) = (-360.0, 360.0);
 /// Poses along one axis of a workspace map.
@@ -238,9 +250,9 @@ mod tests {
             let e = rate(bad).unwrap_err();
             assert!(e.contains("[1, 100000] Hz"), "{bad}: {e}");
         }
-        assert_eq!(live_duration("0"), Ok(0.0));
+        assert!(live_duration("0").unwrap_err().contains("(0, 31536000] s"));
         assert_eq!(live_duration("1e7"), Ok(1e7));
-        assert!(live_duration("1e300").unwrap_err().contains("[0, 31536000] s"));
+        assert!(live_duration("1e300").unwrap_err().contains("(0, 31536000] s"));
         assert!(live_duration("-0.1").is_err());
         assert!(sim_duration("0").unwrap_err().contains("(0, 3600] s"));
         assert_eq!(loss("1"), Ok(1.0));

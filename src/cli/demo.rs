@@ -382,6 +382,7 @@ pub fn run(args: DemoArgs, stop: &AtomicBool) -> Result<(), Box<dyn std::error::
         "device_packets": device.packets,
         "ve_packets": ve["packets"],
         "rtt_ms": device.rtt,
+        "ticks_answered": device.ticks_answered,
         "device_loop": device.loop_timing,
         "ve_loop": ve["loop"],
         "peak_f_e": peak_f_e,

@@ -160,6 +160,8 @@ pub struct DeviceReport {
     pub forces_non_finite: u64,
     pub forces_rejected: u64,
     pub compensator_resets: u64,
+    /// Ticks that began with the VE's answer to the tick before's state (DeviceNodeStats).
+    pub ticks_answered: u64,
     pub all_finite: bool,
     pub bounded: bool,
     /// How the loop thread ran: `normal`, `SCHED_FIFO 50, memory locked`, …
@@ -329,6 +331,7 @@ fn session<const N: usize>(
         forces_non_finite: stats.forces_non_finite,
         forces_rejected: stats.forces_rejected,
         compensator_resets: stats.compensator_resets,
+        ticks_answered: stats.ticks_answered,
         all_finite,
         bounded: rule.judge(all_finite, peak_recv, peak_f_h, peak_x),
         realtime,

@@ -25,18 +25,31 @@ use crate::model::Vector;
 #[serde(deny_unknown_fields)]
 pub struct ArmParams {
     /// Link lengths l₁, l₂ (m), each > 0.
+    #[serde(deserialize_with = "one_per_link")]
     pub lengths: [f64; 2],
     /// Link masses m₁, m₂ (kg), each > 0 (uniform rods).
+    #[serde(deserialize_with = "one_per_link")]
     pub masses: [f64; 2],
     /// Point mass of the handle at the tip (kg), ≥ 0.
     #[serde(default)]
     pub handle_mass: f64,
     /// Viscous friction of each joint b₁, b₂ (N·m·s/rad), ≥ 0.
-    #[serde(default)]
+    #[serde(default, deserialize_with = "one_per_link")]
     pub joint_friction: [f64; 2],
     /// Joint angles q₁, q₂ (rad) of the home pose, where x_m = 0; q₂ away from 0 and π (a
     /// stretched or folded arm is singular).
+    #[serde(deserialize_with = "one_per_link")]
     pub home: [f64; 2],
+}
+
+/// One number per link or joint, exactly two: serde's arrays take the first two of a longer
+/// list and drop the rest unread (a third link length, or a negative third friction, would
+/// have been ignored without a word).
+fn one_per_link<'de, D: serde::Deserializer<'de>>(d: D) -> Result<[f64; 2], D::Error> {
+    let values = Vec::<f64>::deserialize(d)?;
+    <[f64; 2]>::try_from(values.as_slice()).map_err(|_| {
+        serde::de::Error::invalid_length(values.len(), &"two numbers, one per link of the arm")
+    })
 }
 
 /// |sin q₂| below this is too close to the singular stretched / folded arm.

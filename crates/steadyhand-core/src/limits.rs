@@ -22,7 +22,7 @@
 //! | [`DURATION`] | (0, 1e6] s | `duration` |
 //! | [`DT`] | [1e-6, 1] s | `dt` |
 //! | [`ALPHA`] | (0, 100] | `alpha` |
-//! | [`MASS`] | (0, 1e3] kg | `device.mass`, `model.mass`, `environment.probe.mass`, `arm.masses[i]` |
+//! | [`MASS`] | [1e-6, 1e3] kg | `device.mass`, `model.mass`, `environment.probe.mass`, `arm.masses[i]` |
 //! | [`MASS_OR_NONE`] | [0, 1e3] kg | `arm.handle_mass` |
 //! | [`JOINT_DAMPING`] | [0, 1e4] N·m·s/rad | `arm.joint_friction[i]` |
 //! | [`LENGTH`] | (0, 100] m | `arm.lengths[i]`, a rigid world's sizes |
@@ -142,8 +142,10 @@ pub const DT: PlausibleRange = PlausibleRange::closed(1e-6, 1.0, "s");
 /// α, the gain on the fed-back force (1 in the paper); 0 would feed back no force at all, so
 /// the operator would feel nothing the compensator does.
 pub const ALPHA: PlausibleRange = PlausibleRange::above(0.0, 100.0, "");
-/// Masses: device, model, probe (the paper's device: 0.2 kg).
-pub const MASS: PlausibleRange = PlausibleRange::above(0.0, 1e3, "kg");
+/// Masses: device, model, probe, arm links, world bodies (the paper's device: 0.2 kg). From
+/// 1 mg: a mass near zero is not lighter, it is a division by nothing (1e-300 kg made every
+/// force an infinite acceleration and a run of NaN).
+pub const MASS: PlausibleRange = PlausibleRange::closed(1e-6, 1e3, "kg");
 /// Viscous friction and damping (the paper's device: 3 N·s/m).
 pub const DAMPING: PlausibleRange = PlausibleRange::closed(0.0, 1e5, "N·s/m");
 /// Stiffness of walls, the virtual coupling and an impedance hand (devices render 10³–10⁴).
@@ -351,7 +353,7 @@ mod tests {
     #[test]
     fn ranges_format_as_in_messages() {
         assert_eq!(FORCE.to_string(), "[-1e4, 1e4] N");
-        assert_eq!(MASS.to_string(), "(0, 1e3] kg");
+        assert_eq!(MASS.to_string(), "[1e-6, 1e3] kg");
         assert_eq!(DT.to_string(), "[1e-6, 1] s");
         assert_eq!(ALPHA.to_string(), "(0, 100]");
         assert_eq!(FORCE.quantity(1e308), "1e308 N");

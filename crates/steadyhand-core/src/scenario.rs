@@ -135,6 +135,17 @@ impl Scenario {
                 reason: format!("{steps:.3e} steps exceed the limit of {MAX_STEPS}"),
             });
         }
+        if self.steps() == 0 {
+            // (A run of no steps has nothing to judge: it would report `bounded` of nothing.)
+            return Err(ParamError::Invalid {
+                field: "duration".into(),
+                reason: format!(
+                    "{} is less than half a step (dt = {}): the run would have no steps",
+                    crate::limits::DURATION.quantity(self.duration),
+                    crate::limits::DT.quantity(self.dt)
+                ),
+            });
+        }
         finite("alpha", self.alpha)?;
         self.device.validate("device")?;
         if let Some(arm) = &self.arm {

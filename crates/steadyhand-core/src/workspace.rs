@@ -10,6 +10,7 @@
 use serde::{Deserialize, Serialize};
 
 use crate::error::ParamError;
+use crate::limits::PlausibleRange;
 use crate::metrics::Metrics;
 use crate::verdict::{self, Judgement};
 use crate::{CompensatorKind, Scenario, simulate};
@@ -68,6 +69,11 @@ impl WorkspaceMap {
     }
 }
 
+/// The reach of a workspace map's poses, handle from shoulder: a millimetre to 100 m (an
+/// arm's links are at most 100 m, `limits::LENGTH`). `workspace --reaches` and the Python
+/// `workspace_map` take this range.
+pub const REACH: PlausibleRange = PlausibleRange::closed(1e-3, 100.0, "m");
+
 /// Runs `scenario` (which must have an `[arm]`) with `kind` from the home pose at every
 /// (reach, angle) of the grid and judges each run. At most 10 000 poses.
 pub fn workspace_map(
@@ -93,6 +99,7 @@ pub fn workspace_map(
     if let Some(r) = reaches.iter().find(|r| !(r.is_finite() && **r > 0.0)) {
         return Err(invalid("workspace.reaches", &format!("{r} is not a positive distance")));
     }
+    REACH.check_all("workspace.reaches", reaches)?;
     if let Some(a) =
         angles.iter().find(|a| !(a.is_finite() && a.abs() <= 2.0 * std::f64::consts::PI))
     {

@@ -93,9 +93,19 @@ fn a_scenario_on_the_arm_is_checked_like_any_other() {
         let err = s.validate().unwrap_err().to_string();
         assert!(err.contains(field) && !err.contains('\n'), "{field}: {err}");
     }
-    // Through TOML: the table round-trips.
+    // Through TOML: the table round-trips, and a list with a third link is refused, not cut
+    // down to two.
     let s = Scenario::preset("arm2").unwrap();
-    assert_eq!(Scenario::from_toml_str(&s.to_toml_string().unwrap()).unwrap(), s);
+    let text = s.to_toml_string().unwrap();
+    assert_eq!(Scenario::from_toml_str(&text).unwrap(), s);
+    for key in ["lengths", "masses", "joint_friction", "home"] {
+        let table = text.split("[arm]").nth(1).expect("an [arm] table");
+        let line = table.lines().find(|l| l.starts_with(&format!("{key} ="))).expect(key);
+        let longer = text.replacen(line, &line.replacen(']', ", -5.0]", 1), 1);
+        let err = Scenario::from_toml_str(&longer).unwrap_err().to_string();
+        assert!(err.contains("invalid length 3") && err.contains("one per link"), "{key}: {err}");
+        assert!(!err.contains('\n'), "{key}: {err}");
+    }
 }
 
 #[test]

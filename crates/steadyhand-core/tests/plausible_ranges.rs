@@ -56,7 +56,12 @@ fn masses_must_be_positive_and_plausible() {
     s.device.mass = -0.2;
     assert_eq!(message(&s), "device.mass must be positive and finite (got -0.2)");
     s.device.mass = 5e3;
-    assert_eq!(message(&s), "device.mass = 5e3 kg is outside the plausible range (0, 1e3] kg");
+    assert_eq!(message(&s), "device.mass = 5e3 kg is outside the plausible range [1e-6, 1e3] kg");
+    s.device.mass = 1e-300;
+    assert_eq!(
+        message(&s),
+        "device.mass = 1e-300 kg is outside the plausible range [1e-6, 1e3] kg"
+    );
     s.device.mass = 1e3;
     s.model.mass = 1e3;
     s.validate().expect("the upper end is included");
@@ -158,4 +163,20 @@ fn fig4_3dof_is_fig4_turned_onto_the_diagonal() {
     back.operator = one.operator.clone();
     back.environment.walls = one.environment.walls.clone();
     assert_eq!(back, one);
+}
+
+#[test]
+fn a_duration_shorter_than_half_a_step_is_refused_as_a_run_of_no_steps() {
+    let mut s = fig4();
+    s.duration = 1e-300;
+    assert_eq!(
+        message(&s),
+        "duration: 1e-300 s is less than half a step (dt = 0.001 s): the run would have no steps"
+    );
+    s.duration = 0.0004;
+    assert!(message(&s).contains("the run would have no steps"));
+    // Half a step rounds to one: the shortest run there is.
+    s.duration = 0.0005;
+    s.validate().expect("one step");
+    assert_eq!(s.steps(), 1);
 }

@@ -13,6 +13,7 @@ use pyo3::prelude::*;
 use pyo3::types::{PyBytes, PyDict};
 use steadyhand_core::analysis::HandImpedance;
 use steadyhand_core::compensator::{BoxedDeviceHalf, BoxedEnvironmentHalf};
+use steadyhand_core::limits::{self, PlausibleRange};
 use steadyhand_core::{
     BackwardSample, CompensatorKind, CompensatorParams, DelayProfile, ForwardSample, Latest,
     MAX_DOF, MassDamperParams, Vector, VirtualEnvironment as RsVirtualEnvironment,
@@ -45,14 +46,26 @@ fn value_err(msg: String) -> PyErr {
 }
 
 /// Checks a Python vector: `dof` finite components.
-fn vector<const N: usize>(field: &str, v: &[f64]) -> PyResult<Vector<N>> {
+/// `v` as a vector of `N` finite components, each in `range` (the plausible range of its
+/// kind, `steadyhand_core::limits`: a 1e300 m position is a unit slip, not a state).
+fn vector<const N: usize>(field: &str, v: &[f64], range: PlausibleRange) -> PyResult<Vector<N>> {
     if v.len() != N {
         return Err(value_err(format!("{field} has {} components, expected {N}", v.len())));
     }
     if let Some(i) = v.iter().position(|x| !x.is_finite()) {
         return Err(value_err(format!("{field}[{i}] must be finite (got {})", v[i])));
     }
+    range.check_all(field, v).map_err(param_err)?;
     Ok(Vector::<N>::from_column_slice(v))
+}
+
+/// A sample's energy value: any finite number.
+fn energy(value: f64) -> PyResult<f64> {
+    if value.is_finite() {
+        Ok(value)
+    } else {
+        Err(value_err(format!("energy must be finite (got {value})")))
+    }
 }
 
 fn padded(field: &str, v: Option<Vec<f64>>, dof: usize) -> PyResult<[f64; MAX_DOF]> {
@@ -342,6 +355,17 @@ fn half_setup(
     let model = MassDamperParams::new(mass, friction).map_err(|e| param_err(rename(e)))?;
     let params = CompensatorParams::new(model, alpha);
     params.validate().map_err(param_err)?;
+    // What a scenario's values are held to (`steadyhand_core::limits`): these come from a
+    // user as a scenario's do, and α ≤ 0 would turn the feedback off or around.
+    let checks = [
+        (limits::MASS, "model.mass", mass),
+        (limits::DAMPING, "model.friction", friction),
+        (limits::ALPHA, "alpha", alpha),
+        (limits::DT, "dt", dt),
+    ];
+    for (range, field, value) in checks {
+        range.check(field, value).map_err(param_err)?;
+    }
     Ok((kind, params, dof, dt))
 }
 
@@ -388,12 +412,14 @@ fn device_step<const N: usize>(
     x_m: &[f64],
     v_m: &[f64],
     f: Option<&[f64]>,
-    energy: f64,
+    e: f64,
 ) -> PyResult<DeviceStepOut> {
-    let x = vector::<N>("x_m", x_m)?;
-    let v = vector::<N>("v_m", v_m)?;
+    let x = vector::<N>("x_m", x_m, limits::POSITION)?;
+    let v = vector::<N>("v_m", v_m, limits::SPEED)?;
     let received = match f {
-        Some(f) => Some(BackwardSample { f: vector::<N>("f_e", f)?, energy }),
+        Some(f) => {
+            Some(BackwardSample { f: vector::<N>("f_e", f, limits::FORCE)?, energy: energy(e)? })
+        }
         None => None,
     };
     let received = match received {
@@ -482,13 +508,13 @@ fn env_reference<const N: usize>(
     half: &mut BoxedEnvironmentHalf<N>,
     x: Option<&[f64]>,
     v: Option<&[f64]>,
-    energy: f64,
+    e: f64,
 ) -> PyResult<(Vec<f64>, Vec<f64>)> {
     let sample = match (x, v) {
         (Some(x), Some(v)) => Some(ForwardSample {
-            x: vector::<N>("x_h", x)?,
-            v: vector::<N>("v_h", v)?,
-            energy,
+            x: vector::<N>("x_h", x, limits::POSITION)?,
+            v: vector::<N>("v_h", v, limits::SPEED)?,
+            energy: energy(e)?,
             hand: None,
         }),
         (None, None) => None,
@@ -506,7 +532,7 @@ fn env_feedback<const N: usize>(
     half: &mut BoxedEnvironmentHalf<N>,
     f_e: &[f64],
 ) -> PyResult<(Vec<f64>, f64)> {
-    let reply = half.feedback(&vector::<N>("f_e", f_e)?);
+    let reply = half.feedback(&vector::<N>("f_e", f_e, limits::FORCE)?);
     Ok((reply.f.as_slice().to_vec(), reply.energy))
 }
 
@@ -590,7 +616,9 @@ fn ve_step<const N: usize>(
     x: &[f64],
     v: &[f64],
 ) -> PyResult<Vec<f64>> {
-    let f = ve.step(&vector::<N>("x_mr", x)?, &vector::<N>("v_mr", v)?);
+    let (x, v) =
+        (vector::<N>("x_mr", x, limits::POSITION)?, vector::<N>("v_mr", v, limits::SPEED)?);
+    let f = ve.step(&x, &v);
     Ok(f.as_slice().to_vec())
 }
 

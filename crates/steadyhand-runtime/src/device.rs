@@ -9,6 +9,7 @@
 use std::fmt;
 
 use steadyhand_core::arm::Plant;
+use steadyhand_core::limits::PlausibleRange;
 use steadyhand_core::{Operator, ParamError, Scenario, Vector};
 
 /// What the hardware can do. A node never commands more than `max_force`, and drops force
@@ -24,13 +25,18 @@ pub struct DeviceSpec {
 /// renders — the limiter clamps that — but not for orders of magnitude more).
 pub const PLAUSIBLE_FORCE_FACTOR: f64 = 100.0;
 
+/// The force limits a device may be given (N): positive, and at most 1000 N — haptic devices
+/// render tens of newtons, and a limit far above any device's is no limit at all (1e300 N
+/// would let every force through). `device --max-force` and the Python nodes take this range.
+pub const MAX_FORCE: PlausibleRange = PlausibleRange::above(0.0, 1e3, "N");
+
 impl DeviceSpec {
     /// A device that may render up to `max_force` newtons.
     pub fn new(max_force: f64) -> Self {
         Self { max_force }
     }
 
-    /// Checks that the limit is positive and finite.
+    /// Checks that the limit is positive, finite and in [`MAX_FORCE`].
     pub fn validate(&self) -> Result<(), ParamError> {
         if !(self.max_force.is_finite() && self.max_force > 0.0) {
             return Err(ParamError::NotPositive {
@@ -38,7 +44,7 @@ impl DeviceSpec {
                 value: self.max_force,
             });
         }
-        Ok(())
+        MAX_FORCE.check("device.max_force", self.max_force)
     }
 
     /// The largest ‖F_e‖ a node accepts from the VE (N): [`PLAUSIBLE_FORCE_FACTOR`] × `max_force`.

@@ -137,6 +137,11 @@ pub struct DeviceNodeStats {
     pub forces_rejected: u64,
     /// Times the device half was reset because its output became non-finite.
     pub compensator_resets: u64,
+    /// Ticks that began with the VE's answer to the state the tick before sent already taken
+    /// (a force echoing that state's `sent_ns`): the VE answered within the device's tick. A
+    /// VE stepped by the device's packets over a path shorter than a tick answers nearly
+    /// every one.
+    pub ticks_answered: u64,
 }
 
 /// Builds a fresh device half (at start, after a VE restart, after a non-finite state).
@@ -168,6 +173,9 @@ pub struct DeviceNode<const N: usize, D: HapticDevice<N>> {
     newest_stamp_repeated: bool,
     /// The last frame handled was a force answering the newest state ([`DeviceNode::answered`]).
     answered: bool,
+    /// A force answering the newest state was taken since the last tick (later frames do not
+    /// clear it): [`DeviceNodeStats::ticks_answered`].
+    answer_taken: bool,
     stats: DeviceNodeStats,
 }
 
@@ -189,6 +197,7 @@ impl<const N: usize, D: HapticDevice<N>> DeviceNode<N, D> {
         make_half: DeviceHalfFactory<N>,
     ) -> Result<Self, NodeError> {
         device.spec().validate()?;
+        config.watchdog.validate()?;
         if !(config.rate_hz.is_finite() && config.rate_hz > 0.0) {
             return Err(
                 ParamError::NotPositive { field: "rate_hz".into(), value: config.rate_hz }.into()
@@ -220,6 +229,7 @@ impl<const N: usize, D: HapticDevice<N>> DeviceNode<N, D> {
             newest_state_ns: None,
             newest_stamp_repeated: false,
             answered: false,
+            answer_taken: false,
             stats: DeviceNodeStats::default(),
             config,
         })
@@ -261,6 +271,7 @@ impl<const N: usize, D: HapticDevice<N>> DeviceNode<N, D> {
                     // The VE echoes the newest `sent_ns` it took: ours, if it had our newest.
                     self.answered =
                         !self.newest_stamp_repeated && self.newest_state_ns == Some(p.echo_ns);
+                    self.answer_taken |= self.answered;
                     let now_ns = u64::try_from(now.as_nanos()).unwrap_or(u64::MAX);
                     if p.echo_ns > 0 && now_ns > p.echo_ns {
                         self.rtt.saturating_record(now_ns - p.echo_ns);
@@ -312,7 +323,11 @@ impl<const N: usize, D: HapticDevice<N>> DeviceNode<N, D> {
         if self.connection.is_closed() {
             return Err(NodeError::Closed);
         }
+        if self.answer_taken {
+            self.stats.ticks_answered += 1;
+        }
         self.answered = false;
+        self.answer_taken = false;
         self.connection.poll(now);
         let (gain, event) = self.watchdog.update(now);
         if event.is_some() {

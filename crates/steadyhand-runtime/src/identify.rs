@@ -38,6 +38,20 @@ pub fn identify_device<const N: usize, D: HapticDevice<N>>(
             steadyhand_core::ParamError::NotPositive { field: "dt".into(), value: dt }.into()
         );
     }
+    let nyquist = 0.5 / dt;
+    if excitation.f_max > nyquist {
+        // Sampled every dt, a sine above half the rate reads as a slower one (aliasing), and
+        // the fit would take it for what the device did at that frequency.
+        return Err(steadyhand_core::ParamError::Invalid {
+            field: "excitation.f_max".into(),
+            reason: format!(
+                "{} Hz is above {nyquist} Hz, half the rate of dt = {dt} s (the Nyquist \
+                 frequency)",
+                excitation.f_max
+            ),
+        }
+        .into());
+    }
     let mut excitation = *excitation;
     excitation.amplitude = excitation.amplitude.min(device.spec().max_force / (N as f64).sqrt());
     let steps = (excitation.duration / dt).round();

@@ -3,7 +3,7 @@
 
 use std::time::Duration;
 
-use steadyhand_core::Vector;
+use steadyhand_core::{ParamError, Vector};
 
 /// Clamps commanded forces to a norm limit and replaces non-finite ones with zero.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -62,6 +62,38 @@ pub struct WatchdogConfig {
 impl Default for WatchdogConfig {
     fn default() -> Self {
         Self { timeout: Duration::from_millis(100), ramp: Duration::from_millis(200) }
+    }
+}
+
+impl WatchdogConfig {
+    /// The shortest timeout: one tick of a 1 kHz loop. A zero timeout would call the link
+    /// lost between any two packets, and fade the force out for good.
+    pub const MIN_TIMEOUT: Duration = Duration::from_millis(1);
+    /// The longest timeout, and the longest ramp: a minute. Longer, a device would go on
+    /// pushing with the last force long after its VE went silent.
+    pub const MAX_TIMEOUT: Duration = Duration::from_secs(60);
+    /// The longest ramp ([`WatchdogConfig::MAX_TIMEOUT`]'s reason); 0 is a step.
+    pub const MAX_RAMP: Duration = Self::MAX_TIMEOUT;
+
+    /// Checks the timeout is in [`WatchdogConfig::MIN_TIMEOUT`, `MAX_TIMEOUT`] and the ramp
+    /// at most [`WatchdogConfig::MAX_RAMP`].
+    pub fn validate(&self) -> Result<(), ParamError> {
+        let range = |field: &str, value: Duration, (lo, hi): (Duration, Duration)| {
+            if value < lo || value > hi {
+                return Err(ParamError::Invalid {
+                    field: field.into(),
+                    reason: format!(
+                        "must be in [{} ms, {} s] (got {} s)",
+                        lo.as_millis(),
+                        hi.as_secs(),
+                        value.as_secs_f64()
+                    ),
+                });
+            }
+            Ok(())
+        };
+        range("watchdog.timeout", self.timeout, (Self::MIN_TIMEOUT, Self::MAX_TIMEOUT))?;
+        range("watchdog.ramp", self.ramp, (Duration::ZERO, Self::MAX_RAMP))
     }
 }
 
@@ -216,6 +248,20 @@ mod tests {
         assert!(huge.iter().all(|c| c.is_finite()) && (huge.norm() - 5.0).abs() < 1e-9);
         assert_eq!(l.limit(&Vector::<1>::new(2.0)), Vector::<1>::new(2.0));
         assert_eq!((l.clamped, l.non_finite), (2, 1));
+    }
+
+    #[test]
+    fn watchdog_timings_outside_their_ranges_are_refused_naming_the_field() {
+        let ok = WatchdogConfig::default();
+        assert!(ok.validate().is_ok());
+        let zero = WatchdogConfig { timeout: Duration::ZERO, ..ok };
+        let err = zero.validate().unwrap_err().to_string();
+        assert_eq!(err, "watchdog.timeout: must be in [1 ms, 60 s] (got 0 s)");
+        let long = WatchdogConfig { ramp: Duration::from_secs(61), ..ok };
+        let err = long.validate().unwrap_err().to_string();
+        assert_eq!(err, "watchdog.ramp: must be in [0 ms, 60 s] (got 61 s)");
+        let step = WatchdogConfig { ramp: Duration::ZERO, ..ok };
+        assert!(step.validate().is_ok(), "a zero ramp is a step, allowed");
     }
 
     #[test]

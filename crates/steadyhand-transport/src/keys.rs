@@ -67,6 +67,10 @@ pub fn read_psk(path: &Path) -> Result<[u8; KEY_LEN], String> {
 fn read_secret(path: &Path, what: &str) -> Result<[u8; KEY_LEN], String> {
     let meta = std::fs::metadata(path)
         .map_err(|e| format!("cannot read {what} {}: {e}", path.display()))?;
+    if !meta.is_file() {
+        // (Before the mode check, whose advice to chmod a directory would be wrong.)
+        return Err(format!("{what} {} is not a file", path.display()));
+    }
     #[cfg(unix)]
     {
         use std::os::unix::fs::PermissionsExt;
@@ -212,6 +216,21 @@ impl KeyOptions {
             (Some(key), false) => key,
         };
         let local = read_private_key(key)?;
+        // A node that named itself, or its own private key file, as its peer.
+        for (i, peer_key) in peer_keys.iter().enumerate() {
+            let given = match self.peer_keys.get(i) {
+                Some(arg) => format!("--peer-key {arg}"),
+                None => "--authorized-keys".to_owned(),
+            };
+            if *peer_key == local.public {
+                return Err(format!("{given}: that is this node's own public key, not its peer's"));
+            }
+            if *peer_key == local.private {
+                return Err(format!(
+                    "{given}: that is this node's private key (--key); give the peer's public key"
+                ));
+            }
+        }
         let role = match (initiator, peer_keys.as_slice()) {
             (true, [responder]) => Role::Initiator { responder: *responder },
             (true, _) => return Err("--peer-key: a device has one VE (give one key)".into()),

@@ -398,6 +398,21 @@ fn invalid_configurations_are_rejected() {
     ));
 }
 
+#[test]
+fn a_live_node_s_emulator_takes_delays_up_to_a_minute() {
+    use steadyhand_transport::emulator::MAX_LIVE_DELAY;
+    let live = |delay: f64| {
+        EmulatorConfig::live(DelayProfile::constant(delay).expect("a delay"), 0.0, 0.0, 1)
+    };
+    assert!(live(MAX_LIVE_DELAY).is_ok(), "the upper end is included");
+    let err = live(1e300).unwrap_err().to_string();
+    assert_eq!(
+        err,
+        "emulator delay: a one-way delay of up to 1e300 s; a live node's is at most 60 s"
+    );
+    assert!(live(60.001).is_err());
+}
+
 /// A link whose sends fail with the errors it is given, in turn.
 struct Refusing(Vec<steadyhand_transport::LinkError>);
 

@@ -108,3 +108,43 @@ fn without_keys_udp_is_refused_unless_insecure_and_keys_with_insecure_are_a_mist
     let device = KeyOptions { authorized_keys: Some(dir.join("ve.pub")), ..keyed.clone() };
     assert!(device.udp_security(true).unwrap_err().starts_with("--authorized-keys is the VE's"));
 }
+
+#[test]
+fn a_key_of_zeros_and_a_node_named_as_its_own_peer_are_refused() {
+    use steadyhand_transport::keys::KeyOptions;
+    let zeros = "0".repeat(64);
+    let e = read_public_key(&zeros).unwrap_err();
+    assert!(e.ends_with("a key of all zeros is a placeholder, not a key"), "{e}");
+
+    let dir = scratch("self");
+    let ve = dir.join("ve");
+    write_key_pair(&ve).unwrap();
+    let own = |peer: PathBuf| KeyOptions {
+        key: Some(ve.clone()),
+        peer_keys: vec![peer.display().to_string()],
+        ..KeyOptions::default()
+    };
+    let e = own(public_key_path(&ve)).udp_security(false).unwrap_err();
+    assert!(e.ends_with("that is this node's own public key, not its peer's"), "{e}");
+    assert!(e.starts_with("--peer-key "), "{e}");
+    // The private key file itself given as the peer's key (`--peer-key ve`, not `ve.pub`).
+    let e = own(ve.clone()).udp_security(true).unwrap_err();
+    assert!(
+        e.ends_with("that is this node's private key (--key); give the peer's public key"),
+        "{e}"
+    );
+    // Through the VE's list of devices too.
+    let list = dir.join("devices");
+    std::fs::write(&list, std::fs::read_to_string(public_key_path(&ve)).unwrap()).unwrap();
+    let listed =
+        KeyOptions { key: Some(ve.clone()), authorized_keys: Some(list), ..KeyOptions::default() };
+    let e = listed.udp_security(false).unwrap_err();
+    assert!(e.starts_with("--authorized-keys: that is this node's own public key"), "{e}");
+}
+
+#[test]
+fn a_directory_given_as_a_key_is_not_a_file_and_no_chmod_is_advised() {
+    let dir = scratch("dir");
+    let e = read_private_key(&dir).unwrap_err();
+    assert_eq!(e, format!("private key {} is not a file", dir.display()));
+}

@@ -145,6 +145,9 @@ fn jitter_finite(field: &'static str, value: f64) -> Result<(), EmulatorConfigEr
 pub const LIVE_CAPACITY: usize = 1 << 16;
 /// Largest jitter a live node's emulator takes (s): more than 10 s is not jitter.
 pub const MAX_LIVE_JITTER: f64 = 10.0;
+/// Longest one-way delay a live node's emulator takes (s): what [`LIVE_CAPACITY`] holds of a
+/// 1 kHz stream, and a scenario's longest delay (`steadyhand_core::limits::DELAY`).
+pub const MAX_LIVE_DELAY: f64 = 60.0;
 
 impl EmulatorConfig {
     /// Whether it changes nothing: no delay (τ = 0 throughout), jitter, loss or duplication.
@@ -158,7 +161,8 @@ impl EmulatorConfig {
 
     /// The emulator of a live node's outgoing link as `serve`, `device` and the Python nodes
     /// set it up from their options: the delay profile, an extra delay uniform in
-    /// `[0, jitter]` seconds (0: none; at most [`MAX_LIVE_JITTER`]), each frame lost with
+    /// `[0, jitter]` seconds (0: none; at most [`MAX_LIVE_JITTER`]; the delay at most
+    /// [`MAX_LIVE_DELAY`]), each frame lost with
     /// probability `loss`, the generator seeded with `seed`, room for [`LIVE_CAPACITY`]
     /// frames. Validated.
     pub fn live(
@@ -169,6 +173,13 @@ impl EmulatorConfig {
     ) -> Result<Self, EmulatorConfigError> {
         if !(0.0..=MAX_LIVE_JITTER).contains(&jitter) {
             return Err(EmulatorConfigError::Jitter { field: "high", value: jitter });
+        }
+        delay.validate("delay").map_err(|e| EmulatorConfigError::Delay(e.to_string()))?;
+        if delay.max_delay() > MAX_LIVE_DELAY {
+            return Err(EmulatorConfigError::Delay(format!(
+                "a one-way delay of up to {}; a live node's is at most {MAX_LIVE_DELAY} s",
+                steadyhand_core::limits::DELAY.quantity(delay.max_delay())
+            )));
         }
         let config = EmulatorConfig {
             delay,

@@ -35,7 +35,7 @@ use std::time::Duration;
 
 pub use config::{
     DEFAULT_CAPACITY, EmulatorConfig, EmulatorConfigError, Jitter, LIVE_CAPACITY, Loss,
-    MAX_LIVE_JITTER,
+    MAX_LIVE_DELAY, MAX_LIVE_JITTER,
 };
 
 use crate::clock::{Clock, MonotonicClock};
