@@ -468,3 +468,13 @@ fn the_demo_stops_its_child_and_ends_on_sigterm_and_sigint() {
         assert_ends(child, "demo stopped by a signal");
     }
 }
+
+#[cfg(target_os = "linux")]
+#[test]
+fn a_csv_the_disk_has_no_room_for_is_an_error_naming_the_file() {
+    // One step's CSV fits in the writer's buffer: its write fails only at the last flush,
+    // which a dropped buffer would have swallowed (exit 0, nothing written).
+    let r = steadyhand(&["sim", "fig4", "--duration", "0.001", "--csv", "/dev/full"]);
+    assert_eq!(r.status.code(), Some(1), "{}", r.stderr);
+    one_line_error(&r, &["cannot write /dev/full", "No space left on device"], "sim --csv");
+}

@@ -70,6 +70,20 @@ fn a_recorded_simulation_inspects_back_to_the_librarys_metrics_and_csv() {
 }
 
 #[test]
+fn a_recording_cut_short_says_so_and_what_it_cannot_tell() {
+    let dir = tempdir("cut");
+    let (whole, cut) = (dir.join("whole.mcap"), dir.join("cut.mcap"));
+    ok(&steadyhand(&["sim", "fig4", "--duration", "1", "--record", whole.to_str().unwrap()]));
+    // The first 3000 bytes: the session's records, none of the recorder's counters.
+    std::fs::write(&cut, &std::fs::read(&whole).unwrap()[..3000]).unwrap();
+    let out = ok(&steadyhand(&["inspect", cut.to_str().unwrap()])).stdout.clone();
+    let text = String::from_utf8(out).unwrap();
+    assert!(text.contains("not finished (read up to: "), "{text}");
+    assert!(text.contains("dropped      unknown (the recording does not say)"), "{text}");
+    assert!(!text.contains("null"), "{text}");
+}
+
+#[test]
 fn inspect_refuses_what_is_not_a_recording() {
     let dir = tempdir("bad");
     let junk = dir.join("junk.mcap");

@@ -312,3 +312,17 @@ def test_a_half_s_and_a_ve_s_inputs_are_finite_and_plausible() -> None:
 def test_the_python_api_holds_values_to_the_cli_s_ranges(call: Any, message: str) -> None:
     with pytest.raises(sh.Error, match=message):
         call()
+
+
+def test_node_time_never_goes_back() -> None:
+    ve = sh.EnvironmentNode("fig4", bind="127.0.0.1:0", peer="127.0.0.1:9", insecure=True)
+    ve.step(1.0)
+    ve.step(1.0)  # the same instant again is allowed
+    with pytest.raises(sh.Error, match=r"^now = 0\.5 s is before the last call's 1 s: node time never goes back$"):
+        ve.step(0.5)
+    ve.step(1.001)  # and the node goes on from there
+    with pytest.raises(sh.Error, match="never goes back"):
+        ve.finish(0.0)
+    assert ve.finish(1.002) is None
+    with pytest.raises(sh.Error, match="closed"):
+        ve.step(1.003)

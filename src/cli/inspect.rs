@@ -236,7 +236,11 @@ fn print_report(r: &Value, metrics: Option<&Metrics>) {
     {
         println!("  time range   {a:.3} – {b:.3} s ({:.3} s), {} messages", b - a, r["messages"]);
     }
-    println!("  dropped      {} records (recorder queue full)", r["dropped_records"]);
+    match r["dropped_records"].as_u64() {
+        Some(n) => println!("  dropped      {n} records (recorder queue full)"),
+        // (A recording cut off before its recorder's counters says nothing of them.)
+        None => println!("  dropped      unknown (the recording does not say)"),
+    }
     for (topic, kinds) in r["packets"].as_object().into_iter().flatten() {
         let list: Vec<String> =
             kinds.as_object().into_iter().flatten().map(|(k, n)| format!("{k} {n}")).collect();
@@ -273,10 +277,12 @@ fn print_summary(summary: &serde_json::Map<String, Value>) {
     }
 }
 
-/// A JSON value for the table: floats with 4 decimals, the rest as JSON.
+/// A JSON value for the table: floats with 4 decimals, what the recording does not hold
+/// (null) as `unknown`, the rest as JSON.
 fn number(v: &Value) -> String {
     match v.as_f64() {
         Some(f) if v.is_f64() => format!("{f:.4}"),
+        _ if v.is_null() => "unknown".to_owned(),
         _ => v.to_string(),
     }
 }

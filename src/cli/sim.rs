@@ -62,7 +62,9 @@ pub fn run(args: SimArgs) -> Result<(), Box<dyn std::error::Error>> {
     if let Some(path) = &args.csv {
         let file =
             File::create(path).map_err(|e| format!("cannot create {}: {e}", path.display()))?;
-        trace.write_csv(BufWriter::new(file))?;
+        trace
+            .write_csv(BufWriter::new(file))
+            .map_err(|e| format!("cannot write {}: {e}", path.display()))?;
     }
     if let Some(path) = &args.record {
         let session = SessionInfo::simulation(&scenario, args.compensator)?;
@@ -103,7 +105,9 @@ fn run_shared(args: &SimArgs, scenario: &Scenario) -> Result<(), Box<dyn std::er
             let path = super::trace::user_path(path, name);
             let file = File::create(&path)
                 .map_err(|e| format!("cannot create {}: {e}", path.display()))?;
-            trace.write_csv(BufWriter::new(file))?;
+            trace
+                .write_csv(BufWriter::new(file))
+                .map_err(|e| format!("cannot write {}: {e}", path.display()))?;
         }
     }
     let metrics: Vec<Metrics> = run.users.iter().map(Metrics::of).collect();

@@ -249,7 +249,9 @@ impl Trace {
             }
             writeln!(w, "{line}")?;
         }
-        Ok(())
+        // (A buffered writer's last block would otherwise be written on drop, where an error
+        // such as a full disk is lost.)
+        w.flush()
     }
 
     /// Reads a CSV written by [`Trace::write_csv`] back (metadata: `dt` from the first two

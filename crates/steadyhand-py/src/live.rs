@@ -45,8 +45,7 @@ fn value_err(msg: String) -> PyErr {
     Error::new_err(msg)
 }
 
-/// Checks a Python vector: `dof` finite components.
-/// `v` as a vector of `N` finite components, each in `range` (the plausible range of its
+/// A Python vector `v` as `N` finite components, each in `range` (the plausible range of its
 /// kind, `steadyhand_core::limits`: a 1e300 m position is a unit slip, not a state).
 fn vector<const N: usize>(field: &str, v: &[f64], range: PlausibleRange) -> PyResult<Vector<N>> {
     if v.len() != N {
@@ -898,6 +897,29 @@ fn seconds(name: &str, value: f64) -> PyResult<Duration> {
     }
 }
 
+/// A node's time as its caller gives it: never before the last call's (a sans-IO node's
+/// watchdog, playout and timestamps all count on that), checked like every other argument.
+#[derive(Default)]
+struct NodeClock {
+    last: Option<(Duration, f64)>,
+}
+
+impl NodeClock {
+    /// `now` (s) as node time, if it is not before the last one.
+    fn at(&mut self, now: f64) -> PyResult<Duration> {
+        let at = seconds("now", now)?;
+        if let Some((last, given)) = self.last
+            && at < last
+        {
+            return Err(value_err(format!(
+                "now = {now} s is before the last call's {given} s: node time never goes back"
+            )));
+        }
+        self.last = Some((at, now));
+        Ok(at)
+    }
+}
+
 fn stats_dict<'py, T: serde::Serialize>(
     py: Python<'py>,
     stats: &T,
@@ -991,6 +1013,7 @@ pub struct EnvironmentNode {
     final_peer_left: bool,
     /// How its datagrams are protected ([`LinkSpec::security_name`]).
     security: &'static str,
+    clock: NodeClock,
 }
 
 /// Calls `$body` with the live host of a node enum as `$h`.
@@ -1072,6 +1095,7 @@ impl EnvironmentNode {
                 host: Some(build_dof!(EnvHostN, s.dof, make_env_host(&s, config, spec, recorder))),
                 final_stats: None,
                 final_peer_left: false,
+                clock: NodeClock::default(),
                 security,
             })
         })
@@ -1079,7 +1103,7 @@ impl EnvironmentNode {
 
     /// One tick at node time `now` (s, monotonic). Returns a dict: active, x_mr, x_e, f_e.
     fn step<'py>(&mut self, py: Python<'py>, now: f64) -> PyResult<Bound<'py, PyDict>> {
-        let now = seconds("now", now)?;
+        let now = self.clock.at(now)?;
         guarded(|| {
             let out = PyDict::new(py);
             with_host!(EnvHostN, self.host, h => {
@@ -1123,7 +1147,7 @@ impl EnvironmentNode {
     /// the emulated delay plus 0.5 s) and closes the recording; returns
     /// `{path, written, dropped}` when recording, else None. The node ticks no more.
     fn finish<'py>(&mut self, py: Python<'py>, now: f64) -> PyResult<Option<Bound<'py, PyDict>>> {
-        let now = seconds("now", now)?;
+        let now = self.clock.at(now)?;
         let host = self.host.take().ok_or_else(|| value_err(CLOSED.into()))?;
         per_dof!(EnvHostN, host, h => {
             let stats = node_stats(py, &h.node().stats(), self.security, &h.link_stats())?;
@@ -1166,6 +1190,7 @@ pub struct DeviceNode {
     final_stats: Option<Py<PyDict>>,
     /// How its datagrams are protected ([`LinkSpec::security_name`]).
     security: &'static str,
+    clock: NodeClock,
 }
 
 #[pymethods]
@@ -1281,6 +1306,7 @@ impl DeviceNode {
                 )),
                 final_stats: None,
                 security,
+                clock: NodeClock::default(),
             })
         })
     }
@@ -1292,14 +1318,14 @@ impl DeviceNode {
 
     /// Runs the handshake only; True once the VE has answered.
     fn handshake(&mut self, now: f64) -> PyResult<bool> {
-        let now = seconds("now", now)?;
+        let now = self.clock.at(now)?;
         guarded(|| Ok(with_host!(DevHostN, self.host, h => h.handshake(now).map_err(host_err)?)))
     }
 
     /// One tick at node time `now` (s). Returns a dict: x_m, x_h, f_e_recv (α F_e(t − τ2)),
     /// force, gain, link.
     fn step<'py>(&mut self, py: Python<'py>, now: f64) -> PyResult<Bound<'py, PyDict>> {
-        let now = seconds("now", now)?;
+        let now = self.clock.at(now)?;
         guarded(|| {
             let out = PyDict::new(py);
             with_host!(DevHostN, self.host, h => {
@@ -1332,7 +1358,7 @@ impl DeviceNode {
     /// holds (waiting at most the emulated delay plus 0.5 s) and closes the recording; returns
     /// `{path, written, dropped}` when recording, else None. The node ticks no more.
     fn finish<'py>(&mut self, py: Python<'py>, now: f64) -> PyResult<Option<Bound<'py, PyDict>>> {
-        let now = seconds("now", now)?;
+        let now = self.clock.at(now)?;
         let host = self.host.take().ok_or_else(|| value_err(CLOSED.into()))?;
         per_dof!(DevHostN, host, h => {
             let stats = node_stats(py, &h.node().stats(), self.security, &h.link_stats())?;
