@@ -82,8 +82,8 @@ fn bad_data_and_bad_excitations_are_one_line_errors() {
     let err = identify_device(&mut sim, &fast, 0.001).unwrap_err().to_string();
     assert_eq!(
         err,
-        "excitation.f_max: 600 Hz is above 500 Hz, half the rate of dt = 0.001 s (the Nyquist \
-         frequency)"
+        "excitation.f_max: 600 Hz is not below 500 Hz, half the rate of dt = 0.001 s (the \
+         Nyquist frequency)"
     );
     let v = vec![0.0; 100];
     let err = fit(0.001, 1, &v, &v).unwrap_err().to_string();

@@ -338,10 +338,10 @@ def test_python_nodes_with_a_pre_shared_key_talk_and_another_one_is_unreadable(
         return device, ve
 
     device, ve = pair(psk_a, psk_a)
-    run_session(device, ve, 500, time.monotonic())
+    now = run_session(device, ve, 500, time.monotonic())
     assert ve.stats()["states_received"] > 250 and ve.stats()["handshakes"] >= 1, ve.stats()
-    device.finish(1.0)
-    ve.finish(1.0)
+    device.finish(now)
+    ve.finish(now)
 
     device, ve = pair(psk_b, psk_a)
     with pytest.raises(OSError, match="could not read our handshake .wrong --peer-key, or another --psk"):
@@ -350,6 +350,11 @@ def test_python_nodes_with_a_pre_shared_key_talk_and_another_one_is_unreadable(
             ve.step(k * 0.001)
             time.sleep(0.0002)
     assert ve.stats()["peers_unreadable"] >= 1 and ve.stats()["handshakes"] == 0, ve.stats()
+    # The refused handshake did not move the device's time on: it still finishes at the time
+    # of the last call that went through, as a `with` block's exit does.
+    device.close()
+    ve.close()
+    assert device.closed and ve.closed
 
     psk_b.chmod(0o644)
     with pytest.raises(sh.Error, match="refusing to read pre-shared key .* mode 0644"):
@@ -429,6 +434,8 @@ def test_run_paced_calls_back_on_the_schedule_until_told_to_stop() -> None:
         sh.run_paced(lambda now: 1 / 0)
     with pytest.raises(sh.Error, match=r"^rate: must be in \[1, 1000000\] Hz \(got 0\)$"):
         sh.run_paced(lambda now: False, 0.0)
+    with pytest.raises(sh.Error, match=r"^duration must be positive \(got 0 s\)$"):
+        sh.run_paced(lambda now: True, 1000.0, duration=0.0)
     with pytest.raises(TypeError, match="callback must be callable"):
         sh.run_paced(3)  # type: ignore[arg-type]
 

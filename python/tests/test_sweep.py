@@ -84,9 +84,10 @@ def test_progress_true_draws_a_tqdm_bar_when_tqdm_is_installed(
     import tqdm  # noqa: F401
     result = sh.sweep(_base(), progress=True, duration=[0.5, 1.0])
     assert result.shape == (2,) and bool(result.bounded.all())
-    # tqdm writes to stderr; its last state names the sweep and both runs done.
+    # tqdm writes to stderr; its last state names the sweep, both runs done and the rate in
+    # its own unit (`run/s`), which the plain line without tqdm does not print.
     err = capsys.readouterr().err
-    assert "sweep" in err and "2/2" in err, err
+    assert "sweep" in err and "2/2" in err and "run/s" in err, err
 
 
 def test_no_axes_is_a_single_run() -> None:

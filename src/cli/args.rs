@@ -67,9 +67,9 @@ pub const SEED: (u64, u64) = (0, (1 << 53) - 1);
 pub const ORDER: (usize, usize) = (1, 16);
 
 /// LOW and HIGH of `margins --mass-ratios` / `--friction-ratios` (model over true value): the
-/// core's `analysis::RATIO`, which every stability map holds its ratios to.
+/// core's `analysis::MODEL_RATIO`, which every stability map holds its ratios to.
 pub const MODEL_RATIO: (f64, f64) =
-    (steadyhand::analysis::RATIO.min, steadyhand::analysis::RATIO.max);
+    (steadyhand::analysis::MODEL_RATIO.min, steadyhand::analysis::MODEL_RATIO.max);
 
 /// COUNT of `margins --mass-ratios` / `--friction-ratios`: grid points per axis.
 pub const RATIO_COUNT: (usize, usize) = (1, 1_000);

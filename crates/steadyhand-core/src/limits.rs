@@ -14,15 +14,17 @@
 //! The ranges are wide on purpose (a haptic device renders 1–50 N and 10³–10⁴ N/m; the ranges
 //! allow several orders of magnitude more) and every built-in preset lies well inside them.
 //! The library's constructors ([`MassDamperParams::new`](crate::MassDamperParams::new),
-//! [`VirtualEnvironment::new`](crate::VirtualEnvironment::new), …) do not apply them: only
-//! scenarios, which come from files and users, do.
+//! [`VirtualEnvironment::new`](crate::VirtualEnvironment::new), …) do not apply them:
+//! scenarios, which come from files and users, do, and so do the other places that take a
+//! user's numbers straight in (the Python compensator halves, stability and workspace maps,
+//! a device's limits in the runtime).
 //!
 //! | range | values | fields |
 //! |---|---|---|
 //! | [`DURATION`] | (0, 1e6] s | `duration` |
 //! | [`DT`] | [1e-6, 1] s | `dt` |
 //! | [`ALPHA`] | (0, 100] | `alpha` |
-//! | [`MASS`] | [1e-6, 1e3] kg | `device.mass`, `model.mass`, `environment.probe.mass`, `arm.masses[i]` |
+//! | [`MASS`] | [1e-6, 1e3] kg | `device.mass`, `model.mass`, `environment.probe.mass`, `arm.masses[i]`, a rigid world's body masses |
 //! | [`MASS_OR_NONE`] | [0, 1e3] kg | `arm.handle_mass` |
 //! | [`JOINT_DAMPING`] | [0, 1e4] N·m·s/rad | `arm.joint_friction[i]` |
 //! | [`LENGTH`] | (0, 100] m | `arm.lengths[i]`, a rigid world's sizes |

@@ -135,17 +135,6 @@ impl Scenario {
                 reason: format!("{steps:.3e} steps exceed the limit of {MAX_STEPS}"),
             });
         }
-        if self.steps() == 0 {
-            // (A run of no steps has nothing to judge: it would report `bounded` of nothing.)
-            return Err(ParamError::Invalid {
-                field: "duration".into(),
-                reason: format!(
-                    "{} is less than half a step (dt = {}): the run would have no steps",
-                    crate::limits::DURATION.quantity(self.duration),
-                    crate::limits::DT.quantity(self.dt)
-                ),
-            });
-        }
         finite("alpha", self.alpha)?;
         self.device.validate("device")?;
         if let Some(arm) = &self.arm {
@@ -164,6 +153,19 @@ impl Scenario {
         self.delays.tau2.validate("delays.tau2")?;
         self.baselines.validate("baselines")?;
         crate::limits::check_scenario(self)?;
+        // (After the ranges, so that a dt out of its range is named as such, not as a
+        // duration too short for it.)
+        if self.steps() == 0 {
+            // A run of no steps has nothing to judge: it would report `bounded` of nothing.
+            return Err(ParamError::Invalid {
+                field: "duration".into(),
+                reason: format!(
+                    "{} is less than half a step (dt = {}): the run would have no steps",
+                    crate::limits::DURATION.quantity(self.duration),
+                    crate::limits::DT.quantity(self.dt)
+                ),
+            });
+        }
         self.validate_shared()
     }
 

@@ -69,9 +69,9 @@ impl WorkspaceMap {
     }
 }
 
-/// The reach of a workspace map's poses, handle from shoulder: a millimetre to 100 m (an
-/// arm's links are at most 100 m, `limits::LENGTH`). `workspace --reaches` and the Python
-/// `workspace_map` take this range.
+/// The reach of a workspace map's poses, handle from shoulder: a millimetre to 100 m, far
+/// beyond any haptic arm (a pose out of the arm's reach is reported as such, not refused).
+/// `workspace --reaches` and the Python `workspace_map` take this range.
 pub const REACH: PlausibleRange = PlausibleRange::closed(1e-3, 100.0, "m");
 
 /// Runs `scenario` (which must have an `[arm]`) with `kind` from the home pose at every

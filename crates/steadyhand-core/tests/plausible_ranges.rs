@@ -179,4 +179,8 @@ fn a_duration_shorter_than_half_a_step_is_refused_as_a_run_of_no_steps() {
     s.duration = 0.0005;
     s.validate().expect("one step");
     assert_eq!(s.steps(), 1);
+    // A dt out of its range is named as such, not as a duration too short for it.
+    s.duration = 2.0;
+    s.dt = 5.0;
+    assert_eq!(message(&s), "dt = 5 s is outside the plausible range [1e-6, 1] s");
 }

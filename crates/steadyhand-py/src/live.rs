@@ -905,8 +905,8 @@ struct NodeClock {
 }
 
 impl NodeClock {
-    /// `now` (s) as node time, if it is not before the last one.
-    fn at(&mut self, now: f64) -> PyResult<Duration> {
+    /// `now` (s) as node time, if it is not before the last call that went through.
+    fn at(&self, now: f64) -> PyResult<Duration> {
         let at = seconds("now", now)?;
         if let Some((last, given)) = self.last
             && at < last
@@ -915,8 +915,17 @@ impl NodeClock {
                 "now = {now} s is before the last call's {given} s: node time never goes back"
             )));
         }
-        self.last = Some((at, now));
         Ok(at)
+    }
+
+    /// `call` at node time `now` ([`NodeClock::at`]); `now` becomes the last time only if it
+    /// succeeds, so that a tick that failed (a refused handshake, say) does not keep the node
+    /// from being finished at the time of the last one that did.
+    fn run<T>(&mut self, now: f64, call: impl FnOnce(Duration) -> PyResult<T>) -> PyResult<T> {
+        let at = self.at(now)?;
+        let out = call(at)?;
+        self.last = Some((at, now));
+        Ok(out)
     }
 }
 
@@ -1103,17 +1112,18 @@ impl EnvironmentNode {
 
     /// One tick at node time `now` (s, monotonic). Returns a dict: active, x_mr, x_e, f_e.
     fn step<'py>(&mut self, py: Python<'py>, now: f64) -> PyResult<Bound<'py, PyDict>> {
-        let now = self.clock.at(now)?;
-        guarded(|| {
-            let out = PyDict::new(py);
-            with_host!(EnvHostN, self.host, h => {
-                let t = h.step(now).map_err(host_err)?;
-                out.set_item("active", t.active)?;
-                out.set_item("x_mr", t.x_mr.as_slice().to_vec())?;
-                out.set_item("x_e", t.x_e.as_slice().to_vec())?;
-                out.set_item("f_e", t.f_e.as_slice().to_vec())?;
-            });
-            Ok(out)
+        self.clock.run(now, |now| {
+            guarded(|| {
+                let out = PyDict::new(py);
+                with_host!(EnvHostN, self.host, h => {
+                    let t = h.step(now).map_err(host_err)?;
+                    out.set_item("active", t.active)?;
+                    out.set_item("x_mr", t.x_mr.as_slice().to_vec())?;
+                    out.set_item("x_e", t.x_e.as_slice().to_vec())?;
+                    out.set_item("f_e", t.f_e.as_slice().to_vec())?;
+                });
+                Ok(out)
+            })
         })
     }
 
@@ -1276,6 +1286,7 @@ impl DeviceNode {
                 timeout: seconds("watchdog_timeout", watchdog_timeout)?,
                 ramp: seconds("watchdog_ramp", watchdog_ramp)?,
             };
+            watchdog.validate().map_err(param_err)?;
             let spec = DeviceSpec::new(max_force);
             spec.validate().map_err(param_err)?;
             // User i of a shared scene is `user{i}` on Zenoh unless named.
@@ -1318,26 +1329,30 @@ impl DeviceNode {
 
     /// Runs the handshake only; True once the VE has answered.
     fn handshake(&mut self, now: f64) -> PyResult<bool> {
-        let now = self.clock.at(now)?;
-        guarded(|| Ok(with_host!(DevHostN, self.host, h => h.handshake(now).map_err(host_err)?)))
+        self.clock.run(now, |now| {
+            guarded(|| {
+                Ok(with_host!(DevHostN, self.host, h => h.handshake(now).map_err(host_err)?))
+            })
+        })
     }
 
     /// One tick at node time `now` (s). Returns a dict: x_m, x_h, f_e_recv (α F_e(t − τ2)),
     /// force, gain, link.
     fn step<'py>(&mut self, py: Python<'py>, now: f64) -> PyResult<Bound<'py, PyDict>> {
-        let now = self.clock.at(now)?;
-        guarded(|| {
-            let out = PyDict::new(py);
-            with_host!(DevHostN, self.host, h => {
-                let t = h.step(now).map_err(host_err)?;
-                out.set_item("x_m", t.x_m.as_slice().to_vec())?;
-                out.set_item("x_h", t.x_h.as_slice().to_vec())?;
-                out.set_item("f_e_recv", t.f_e_recv.as_slice().to_vec())?;
-                out.set_item("force", t.force.as_slice().to_vec())?;
-                out.set_item("gain", t.gain)?;
-                out.set_item("link", t.link.as_str())?;
-            });
-            Ok(out)
+        self.clock.run(now, |now| {
+            guarded(|| {
+                let out = PyDict::new(py);
+                with_host!(DevHostN, self.host, h => {
+                    let t = h.step(now).map_err(host_err)?;
+                    out.set_item("x_m", t.x_m.as_slice().to_vec())?;
+                    out.set_item("x_h", t.x_h.as_slice().to_vec())?;
+                    out.set_item("f_e_recv", t.f_e_recv.as_slice().to_vec())?;
+                    out.set_item("force", t.force.as_slice().to_vec())?;
+                    out.set_item("gain", t.gain)?;
+                    out.set_item("link", t.link.as_str())?;
+                });
+                Ok(out)
+            })
         })
     }
 
@@ -1389,6 +1404,10 @@ pub fn run_paced<'py>(
         ));
     }
     let duration = duration.map(|d| seconds("duration", d)).transpose()?;
+    if duration.is_some_and(|d| d.is_zero()) {
+        // (As the CLI's `--duration`: a loop of no ticks reports on nothing.)
+        return Err(value_err("duration must be positive (got 0 s)".into()));
+    }
     let mut pacer = steadyhand_runtime::Pacer::new(rate_hz).map_err(param_err)?;
     loop {
         let now = py.detach(|| pacer.wait());

@@ -39,13 +39,14 @@ pub fn identify_device<const N: usize, D: HapticDevice<N>>(
         );
     }
     let nyquist = 0.5 / dt;
-    if excitation.f_max > nyquist {
+    if excitation.f_max >= nyquist {
         // Sampled every dt, a sine above half the rate reads as a slower one (aliasing), and
-        // the fit would take it for what the device did at that frequency.
+        // the fit would take it for what the device did at that frequency; one at exactly
+        // half the rate may sample to nothing at all.
         return Err(steadyhand_core::ParamError::Invalid {
             field: "excitation.f_max".into(),
             reason: format!(
-                "{} Hz is above {nyquist} Hz, half the rate of dt = {dt} s (the Nyquist \
+                "{} Hz is not below {nyquist} Hz, half the rate of dt = {dt} s (the Nyquist \
                  frequency)",
                 excitation.f_max
             ),

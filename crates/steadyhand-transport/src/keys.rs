@@ -67,9 +67,10 @@ pub fn read_psk(path: &Path) -> Result<[u8; KEY_LEN], String> {
 fn read_secret(path: &Path, what: &str) -> Result<[u8; KEY_LEN], String> {
     let meta = std::fs::metadata(path)
         .map_err(|e| format!("cannot read {what} {}: {e}", path.display()))?;
-    if !meta.is_file() {
-        // (Before the mode check, whose advice to chmod a directory would be wrong.)
-        return Err(format!("{what} {} is not a file", path.display()));
+    if meta.is_dir() {
+        // (Before the mode check, whose advice to chmod a directory would be wrong. A pipe,
+        // `--psk <(pass show psk)`, is read as a file is.)
+        return Err(format!("{what} {} is a directory, not a key file", path.display()));
     }
     #[cfg(unix)]
     {

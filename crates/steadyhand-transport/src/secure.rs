@@ -874,8 +874,8 @@ pub fn key_from_hex(text: &str) -> Result<[u8; KEY_LEN], String> {
         *o = u8::from_str_radix(&text[2 * i..2 * i + 2], 16).expect("checked hex");
     }
     if out == [0; KEY_LEN] {
-        // A placeholder, not a key: as a public key it is a point of order one, with which
-        // every Diffie-Hellman result is zero and known to anyone.
+        // A placeholder, not a key: as a public key it is a point of small order (u = 0),
+        // with which every Diffie-Hellman result is zero and known to anyone.
         return Err("a key of all zeros is a placeholder, not a key".into());
     }
     Ok(out)

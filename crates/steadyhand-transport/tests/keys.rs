@@ -143,8 +143,8 @@ fn a_key_of_zeros_and_a_node_named_as_its_own_peer_are_refused() {
 }
 
 #[test]
-fn a_directory_given_as_a_key_is_not_a_file_and_no_chmod_is_advised() {
+fn a_directory_given_as_a_key_is_named_as_one_and_no_chmod_is_advised() {
     let dir = scratch("dir");
     let e = read_private_key(&dir).unwrap_err();
-    assert_eq!(e, format!("private key {} is not a file", dir.display()));
+    assert_eq!(e, format!("private key {} is a directory, not a key file", dir.display()));
 }

@@ -22,4 +22,4 @@ pub mod stability;
 pub use linear_loop::{HandImpedance, LinearEnvironment, LinearLoop};
 pub use pade::{DelayApproximation, pade_coefficients};
 pub use poly::Poly;
-pub use stability::{LoopStability, MapAxes, RATIO, StabilityMap, log_space};
+pub use stability::{LoopStability, MODEL_RATIO, MapAxes, StabilityMap, log_space};

@@ -126,7 +126,7 @@ pub const MAX_MAP_POINTS: usize = 250_000;
 /// A map's ratios of estimate over true value (m̂/m, b̂/b, K̂_h/K_h, B̂_h/B_h): a thousandth
 /// to a thousand times. Beyond, the loop's polynomial overflows rather than says anything
 /// (`margins --mass-ratios` and the Python `margins` take this range).
-pub const RATIO: PlausibleRange = PlausibleRange::closed(1e-3, 1e3, "");
+pub const MODEL_RATIO: PlausibleRange = PlausibleRange::closed(1e-3, 1e3, "");
 
 impl StabilityMap {
     /// Computes the map of `kind` for `base` over model errors: rows m̂/m (`mass_ratios`),
@@ -171,8 +171,8 @@ impl StabilityMap {
         for (j, r) in columns.iter().enumerate() {
             positive(&format!("{column_name}[{j}]"), *r)?;
         }
-        RATIO.check_all(row_name, rows)?;
-        RATIO.check_all(column_name, columns)?;
+        MODEL_RATIO.check_all(row_name, rows)?;
+        MODEL_RATIO.check_all(column_name, columns)?;
         let points = rows.len().saturating_mul(columns.len());
         if points == 0 || points > MAX_MAP_POINTS {
             return Err(ParamError::Invalid {

@@ -145,9 +145,9 @@ fn jitter_finite(field: &'static str, value: f64) -> Result<(), EmulatorConfigEr
 pub const LIVE_CAPACITY: usize = 1 << 16;
 /// Largest jitter a live node's emulator takes (s): more than 10 s is not jitter.
 pub const MAX_LIVE_JITTER: f64 = 10.0;
-/// Longest one-way delay a live node's emulator takes (s): what [`LIVE_CAPACITY`] holds of a
-/// 1 kHz stream, and a scenario's longest delay (`steadyhand_core::limits::DELAY`).
-pub const MAX_LIVE_DELAY: f64 = 60.0;
+/// Longest one-way delay a live node's emulator takes (s): a scenario's longest delay
+/// (`steadyhand_core::limits::DELAY`), about what [`LIVE_CAPACITY`] holds of a 1 kHz stream.
+pub const MAX_LIVE_DELAY: f64 = steadyhand_core::limits::DELAY.max;
 
 impl EmulatorConfig {
     /// Whether it changes nothing: no delay (τ = 0 throughout), jitter, loss or duplication.
