@@ -970,11 +970,14 @@ fn node_stats<'py, T: serde::Serialize>(
 }
 
 /// Builds a node's host and starts its recording.
+/// The host of `node` over `spec`, recording to what `record` creates: called once the node
+/// is built, so that arguments the node refuses leave no recording file behind.
 fn host<Nd: Node>(
     node: Nd,
     spec: LinkSpec,
-    recorder: Option<NodeRecorder>,
+    record: impl FnOnce(&LinkSpec) -> PyResult<Option<NodeRecorder>>,
 ) -> PyResult<LocalHost<Nd>> {
+    let recorder = record(&spec)?;
     let mut host = LocalHost::new_local(node, spec).map_err(host_err)?;
     if let Some(r) = recorder {
         host.record(r);
@@ -1003,11 +1006,11 @@ fn make_env_host<const N: usize>(
     s: &steadyhand_core::Scenario,
     config: EnvironmentNodeConfig,
     spec: LinkSpec,
-    recorder: Option<NodeRecorder>,
+    record: impl FnOnce(&LinkSpec) -> PyResult<Option<NodeRecorder>>,
 ) -> PyResult<LocalHost<RsEnvironmentNode<N>>> {
     let world = RsVirtualEnvironment::<N>::new(&s.environment, s.dt).map_err(param_err)?;
     let node = RsEnvironmentNode::new(world, config).map_err(|e| value_err(e.to_string()))?;
-    host(node, spec, recorder)
+    host(node, spec, record)
 }
 
 /// The VE-side runtime node (Rust's `EnvironmentNode` driven by the runtime's `Host`): the
@@ -1094,14 +1097,19 @@ impl EnvironmentNode {
                 &emulation,
                 &keys,
             )?;
-            let recorder = node_recorder(record, &spec, "ve", &s, kind)?;
             let security = spec.security_name();
             let config = EnvironmentNodeConfig {
                 compensator: kind,
                 ..EnvironmentNodeConfig::from_scenario(&s)
             };
             Ok(Self {
-                host: Some(build_dof!(EnvHostN, s.dof, make_env_host(&s, config, spec, recorder))),
+                host: Some(build_dof!(
+                    EnvHostN,
+                    s.dof,
+                    make_env_host(&s, config, spec, |spec| node_recorder(
+                        record, spec, "ve", &s, kind
+                    ))
+                )),
                 final_stats: None,
                 final_peer_left: false,
                 clock: NodeClock::default(),
@@ -1183,11 +1191,11 @@ fn make_dev_host<const N: usize>(
     config: DeviceNodeConfig,
     spec: DeviceSpec,
     link: LinkSpec,
-    recorder: Option<NodeRecorder>,
+    record: impl FnOnce(&LinkSpec) -> PyResult<Option<NodeRecorder>>,
 ) -> PyResult<LocalHost<RsDeviceNode<N, SimulatedDevice<N>>>> {
     let device = SimulatedDevice::<N>::new(s, spec).map_err(param_err)?;
     let node = RsDeviceNode::new(device, config).map_err(|e| value_err(e.to_string()))?;
-    host(node, link, recorder)
+    host(node, link, record)
 }
 
 /// The device-side runtime node (Rust's `DeviceNode` driven by the runtime's `Host`) with the
@@ -1286,7 +1294,6 @@ impl DeviceNode {
                 timeout: seconds("watchdog_timeout", watchdog_timeout)?,
                 ramp: seconds("watchdog_ramp", watchdog_ramp)?,
             };
-            watchdog.validate().map_err(param_err)?;
             let spec = DeviceSpec::new(max_force);
             spec.validate().map_err(param_err)?;
             // User i of a shared scene is `user{i}` on Zenoh unless named.
@@ -1301,7 +1308,6 @@ impl DeviceNode {
                 &emulation,
                 &keys,
             )?;
-            let recorder = node_recorder(record, &link, "device", &s, kind)?;
             let security = link.security_name();
             let config = DeviceNodeConfig {
                 compensator: kind,
@@ -1313,7 +1319,9 @@ impl DeviceNode {
                 host: Some(build_dof!(
                     DevHostN,
                     s.dof,
-                    make_dev_host(&s, config, spec, link, recorder)
+                    make_dev_host(&s, config, spec, link, |link| {
+                        node_recorder(record, link, "device", &s, kind)
+                    })
                 )),
                 final_stats: None,
                 security,

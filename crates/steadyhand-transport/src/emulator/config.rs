@@ -174,7 +174,7 @@ impl EmulatorConfig {
         if !(0.0..=MAX_LIVE_JITTER).contains(&jitter) {
             return Err(EmulatorConfigError::Jitter { field: "high", value: jitter });
         }
-        delay.validate("delay").map_err(|e| EmulatorConfigError::Delay(e.to_string()))?;
+        // (A delay that is not even valid fails `validate` below.)
         if delay.max_delay() > MAX_LIVE_DELAY {
             return Err(EmulatorConfigError::Delay(format!(
                 "a one-way delay of up to {}; a live node's is at most {MAX_LIVE_DELAY} s",
