@@ -86,13 +86,19 @@ fn in_process(rate: f64, duration: Duration) -> Row {
     let ve = std::thread::spawn(move || {
         let s = scenario(rate);
         let world = VirtualEnvironment::<1>::new(&s.environment, s.dt).expect("VE");
-        let config =
-            EnvironmentNodeConfig { session_id: 2, ..EnvironmentNodeConfig::from_scenario(&s) };
+        let config = EnvironmentNodeConfig {
+            session_id: 2,
+            ..EnvironmentNodeConfig::from_scenario(&s).unwrap()
+        };
         let node = EnvironmentNode::new(world, config).expect("VE node");
         let mut host = Host::new(node, LinkSpec::custom(Box::new(ve_link))).expect("VE host");
         let pacer = Pacer::new(rate).expect("pacer");
         host.run(pacer, Some(duration + Duration::from_secs(5)), None, |host, _| {
-            if host.node().peer_left() { ControlFlow::Break(()) } else { ControlFlow::Continue(()) }
+            if host.node().peers_left() {
+                ControlFlow::Break(())
+            } else {
+                ControlFlow::Continue(())
+            }
         })
         .expect("VE loop");
         let end = host.elapsed();

@@ -153,8 +153,10 @@ fn hold(child: &Child, held: bool) {
 fn serve_ours(link: LinkSpec, waiting: Waiting, ready: bool, stop: Option<&AtomicBool>) {
     let s = Scenario::preset("fig4").expect("preset");
     let world = VirtualEnvironment::<1>::new(&s.environment, s.dt).expect("VE");
-    let config =
-        EnvironmentNodeConfig { session_id: 2, ..EnvironmentNodeConfig::from_scenario(&s) };
+    let config = EnvironmentNodeConfig {
+        session_id: 2,
+        ..EnvironmentNodeConfig::from_scenario(&s).unwrap()
+    };
     let node = EnvironmentNode::new(world, config).expect("VE node");
     let mut host = LocalHost::new_local(node, link).expect("VE host");
     if ready {
@@ -169,7 +171,7 @@ fn serve_ours(link: LinkSpec, waiting: Waiting, ready: bool, stop: Option<&Atomi
     // thread) or by killing the process, not at the tick 1.5 periods after the Bye.
     let period = Duration::from_secs(60);
     host.run_clocked(period, Some(Duration::from_secs(600)), stop, |h, _| {
-        if h.node().peer_left() { ControlFlow::Break(()) } else { ControlFlow::Continue(()) }
+        if h.node().peers_left() { ControlFlow::Break(()) } else { ControlFlow::Continue(()) }
     })
     .expect("VE loop");
     let end = host.elapsed();
@@ -217,8 +219,7 @@ impl Ours {
         while self.host.node().stats().forces_received == 0 {
             assert!(start.elapsed() < Duration::from_secs(10), "the VE never answered");
             self.host.step(self.host.elapsed()).expect("device tick");
-            let now = self.host.elapsed();
-            let _ = self.host.wait_datagram(now, Duration::from_millis(1)).expect("receive");
+            let _ = self.host.wait_datagram(Duration::from_millis(1)).expect("receive");
         }
         self
     }

@@ -185,17 +185,18 @@ fn round_trip_work(c: &mut Criterion) {
     let node = DeviceNode::new(device, config).expect("device node");
     let mut dev = LocalHost::new_local(node, LinkSpec::custom(Box::new(a))).expect("device host");
     let world = VirtualEnvironment::<1>::new(&s.environment, s.dt).expect("VE");
-    let config =
-        EnvironmentNodeConfig { session_id: 2, ..EnvironmentNodeConfig::from_scenario(&s) };
+    let config = EnvironmentNodeConfig {
+        session_id: 2,
+        ..EnvironmentNodeConfig::from_scenario(&s).unwrap()
+    };
     let node = EnvironmentNode::new(world, config).expect("VE node");
     let mut ve = LocalHost::new_local(node, LinkSpec::custom(Box::new(b))).expect("VE host");
-    let mut now = Duration::ZERO;
-    // Whether the device took the answer to the state it sent.
+    // Whether the device took the answer to the state it sent (each host's node time its
+    // own clock's, as a wait stamps what arrives with it).
     let mut exchange = || {
-        now += Duration::from_millis(1);
-        dev.step(now).expect("device step");
-        ve.step(now).expect("VE step");
-        assert!(dev.wait_datagram(now, Duration::from_secs(1)).expect("receive"), "no answer");
+        dev.step(dev.elapsed()).expect("device step");
+        ve.step(ve.elapsed()).expect("VE step");
+        assert!(dev.wait_datagram(Duration::from_secs(1)).expect("receive"), "no answer");
         dev.node().answered()
     };
     // The handshake and the playout's start, so that every measured exchange is a session's.

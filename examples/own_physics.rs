@@ -100,7 +100,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
 
     let ve_node = EnvironmentNode::new(
         SpringWall { x: 0.0, v: 0.0 },
-        EnvironmentNodeConfig::from_scenario(&scenario),
+        EnvironmentNodeConfig::from_scenario(&scenario)?,
     )?;
     // Each end's static key pair (an app would read them with `steadyhand::transport::keys`):
     // the VE lets in this device's key, the device talks to this VE's.
@@ -128,9 +128,10 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             Pacer::new(1000.0).map_err(|e| e.to_string())?,
             Some(Duration::from_secs(8)),
             None,
-            |host, tick| {
-                peak = peak.max(tick.f_e[0].abs());
-                let left = host.node().peer_left();
+            |host, ticks| {
+                // (One user: the VE's tick of its one seat.)
+                peak = peak.max(ticks[0].f_e[0].abs());
+                let left = host.node().peers_left();
                 if left { ControlFlow::Break(()) } else { ControlFlow::Continue(()) }
             },
         )
@@ -153,7 +154,10 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     println!(
         "device at x_m = {:.4} m pressing the app's wall at 0.1 m with {:.3} N (hand: 1 N); \
          VE peak F_e {ve_peak:.3} N; {} packets sent, {} received",
-        last.x_m[0], -last.force[0], report.endpoint.packets_sent, report.endpoint.frames_received
+        last.x_m[0],
+        -last.force[0],
+        report.endpoint[0].packets_sent,
+        report.endpoint[0].frames_received
     );
     Ok(())
 }

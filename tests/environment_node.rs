@@ -19,8 +19,10 @@ fn state(seq: u64, x: f64, v: f64) -> Vec<u8> {
 
 fn node() -> EnvironmentNode<1> {
     let scenario = Scenario::preset("fig4").unwrap();
-    let config =
-        EnvironmentNodeConfig { session_id: 11, ..EnvironmentNodeConfig::from_scenario(&scenario) };
+    let config = EnvironmentNodeConfig {
+        session_id: 11,
+        ..EnvironmentNodeConfig::from_scenario(&scenario).unwrap()
+    };
     let world = VirtualEnvironment::new(&scenario.environment, scenario.dt).unwrap();
     EnvironmentNode::new(world, config).unwrap()
 }
@@ -36,29 +38,30 @@ fn ms(k: u64) -> Duration {
 #[test]
 fn a_session_ending_mid_contact_does_not_kick_the_probe() {
     let mut ve = node();
-    ve.handle_datagram(ms(0), &hello(1, 5)).unwrap();
+    ve.handle_user_datagram(ms(0), 0, &hello(1, 5)).unwrap();
     // The device's free motion x_h runs far past the wall at 0.2 m, as it does under MMSP.
     let mut seq = 1;
     let mut peak: f64 = 0.0;
     for k in 0..3000u64 {
         seq += 1;
         let x_h = (k as f64 * 0.0003).min(0.7);
-        ve.handle_datagram(ms(k), &state(seq, x_h, 0.3)).unwrap();
+        ve.handle_user_datagram(ms(k), 0, &state(seq, x_h, 0.3)).unwrap();
         if k == 2999 {
             // The last state and the Bye arrive together.
-            ve.handle_datagram(ms(k), &frame(seq + 1, Body::Bye { session_id: 5 })).unwrap();
+            ve.handle_user_datagram(ms(k), 0, &frame(seq + 1, Body::Bye { session_id: 5 }))
+                .unwrap();
         }
-        let tick = ve.tick(ms(k)).unwrap();
+        let tick = ve.tick(ms(k)).unwrap()[0];
         peak = peak.max(tick.f_e[0].abs());
         if k == 2999 {
             assert!(!tick.active, "the ended session's last state is not a new session");
         }
     }
-    assert!(ve.peer_left());
+    assert!(ve.peers_left());
     assert!(peak < 50.0, "F_e peaked at {peak} N");
     // A late state of the ended session starts nothing.
-    ve.handle_datagram(ms(3000), &state(seq + 2, 0.7, 0.3)).unwrap();
-    assert!(!ve.tick(ms(3000)).unwrap().active);
+    ve.handle_user_datagram(ms(3000), 0, &state(seq + 2, 0.7, 0.3)).unwrap();
+    assert!(!ve.tick(ms(3000)).unwrap()[0].active);
 }
 
 #[test]
@@ -67,9 +70,9 @@ fn a_new_session_inside_the_wall_starts_on_the_surface_with_a_relaxed_coupling()
     // zero instead of starting at K_c times the penetration (what a restarted VE would
     // otherwise throw at a user pressing on the wall).
     let mut ve = node();
-    ve.handle_datagram(ms(0), &hello(1, 9)).unwrap();
-    ve.handle_datagram(ms(0), &state(2, 0.5, 0.0)).unwrap();
-    let tick = ve.tick(ms(0)).unwrap();
+    ve.handle_user_datagram(ms(0), 0, &hello(1, 9)).unwrap();
+    ve.handle_user_datagram(ms(0), 0, &state(2, 0.5, 0.0)).unwrap();
+    let tick = ve.tick(ms(0)).unwrap()[0];
     assert!(tick.active);
     assert!((tick.x_e[0] - 0.2).abs() < 1e-3, "probe on the surface, at {}", tick.x_e[0]);
     assert!(tick.f_e[0].abs() < 1e-9, "coupling relaxed, F_e = {}", tick.f_e[0]);
@@ -79,8 +82,9 @@ fn a_new_session_inside_the_wall_starts_on_the_surface_with_a_relaxed_coupling()
     // and F_e settles there smoothly, with no kick on the way.
     let (mut last, mut peak) = (0.0, 0.0f64);
     for k in 1..200u64 {
-        ve.handle_datagram(ms(k), &state(2 + k, 0.5 + 0.05 * k as f64 * 1e-3, 0.05)).unwrap();
-        last = ve.tick(ms(k)).unwrap().f_e[0];
+        ve.handle_user_datagram(ms(k), 0, &state(2 + k, 0.5 + 0.05 * k as f64 * 1e-3, 0.05))
+            .unwrap();
+        last = ve.tick(ms(k)).unwrap()[0].f_e[0];
         peak = peak.max(last.abs());
     }
     assert!(last > 0.1 && last < 0.2, "F_e = {last}");
@@ -92,13 +96,13 @@ fn a_new_session_inside_the_wall_starts_on_the_surface_with_a_relaxed_coupling()
     let scenario = Scenario::preset("fig4").unwrap();
     let config = EnvironmentNodeConfig {
         compensator: steadyhand::CompensatorKind::None,
-        ..EnvironmentNodeConfig::from_scenario(&scenario)
+        ..EnvironmentNodeConfig::from_scenario(&scenario).unwrap()
     };
     let world = VirtualEnvironment::new(&scenario.environment, scenario.dt).unwrap();
     let mut plain = EnvironmentNode::<1>::new(world, config).unwrap();
-    plain.handle_datagram(ms(0), &hello(1, 9)).unwrap();
-    plain.handle_datagram(ms(0), &state(2, 0.5, 0.0)).unwrap();
-    let tick = plain.tick(ms(0)).unwrap();
+    plain.handle_user_datagram(ms(0), 0, &hello(1, 9)).unwrap();
+    plain.handle_user_datagram(ms(0), 0, &state(2, 0.5, 0.0)).unwrap();
+    let tick = plain.tick(ms(0)).unwrap()[0];
     assert!(tick.x_e[0] > 0.2 && tick.x_e[0] < 0.21, "probe at {}", tick.x_e[0]);
     assert!(tick.f_e[0] > 200.0 && tick.f_e[0] < 1000.0 * 0.31, "{}", tick.f_e[0]);
 }
@@ -109,7 +113,7 @@ fn playout_node(smooth: bool) -> EnvironmentNode<1> {
     let config = EnvironmentNodeConfig {
         compensator: steadyhand::CompensatorKind::None,
         smooth_playout: smooth,
-        ..EnvironmentNodeConfig::from_scenario(&scenario)
+        ..EnvironmentNodeConfig::from_scenario(&scenario).unwrap()
     };
     let world = VirtualEnvironment::new(&scenario.environment, scenario.dt).unwrap();
     EnvironmentNode::new(world, config).unwrap()
@@ -119,15 +123,15 @@ fn playout_node(smooth: bool) -> EnvironmentNode<1> {
 /// samples before tick k; returns x_mr per tick.
 fn play(smooth: bool, arrivals: &[u64], ticks: u64) -> Vec<f64> {
     let mut ve = playout_node(smooth);
-    ve.handle_datagram(ms(0), &hello(1, 3)).unwrap();
+    ve.handle_user_datagram(ms(0), 0, &hello(1, 3)).unwrap();
     let mut seq = 1;
     let mut out = Vec::new();
     for k in 0..ticks {
         for _ in 0..arrivals[(k as usize) % arrivals.len()] {
             seq += 1;
-            ve.handle_datagram(ms(k), &state(seq, 0.1 * seq as f64 * 1e-3, 0.1)).unwrap();
+            ve.handle_user_datagram(ms(k), 0, &state(seq, 0.1 * seq as f64 * 1e-3, 0.1)).unwrap();
         }
-        out.push(ve.tick(ms(k)).unwrap().x_mr[0]);
+        out.push(ve.tick(ms(k)).unwrap()[0].x_mr[0]);
     }
     out
 }
@@ -174,32 +178,39 @@ fn playout_extrapolates_a_silent_link_then_holds() {
 #[test]
 fn a_device_restart_resets_the_session() {
     let mut ve = node();
-    ve.handle_datagram(ms(0), &hello(1, 21)).unwrap();
+    ve.handle_user_datagram(ms(0), 0, &hello(1, 21)).unwrap();
     for k in 0..500u64 {
-        ve.handle_datagram(ms(k), &state(k + 2, 0.25, 0.0)).unwrap();
+        ve.handle_user_datagram(ms(k), 0, &state(k + 2, 0.25, 0.0)).unwrap();
         ve.tick(ms(k)).unwrap();
         while ve.poll_transmit().is_some() {}
     }
     assert!(ve.world().x_e[0] > 0.19, "in contact");
     // A Hello of another session while the device still speaks is a stray: ignored.
-    ve.handle_datagram(ms(500), &hello(1, 22)).unwrap();
+    ve.handle_user_datagram(ms(500), 0, &hello(1, 22)).unwrap();
     assert!(ve.poll_transmit().is_none(), "no answer to a stray Hello");
-    assert_eq!(ve.stats().peer_joins, 1);
+    assert_eq!(ve.stats(0).unwrap().peer_joins, 1);
     // The device restarts: silent for the takeover time, then a new session id, sequence
     // numbers from 1 again, in free space.
     let back = 499 + steadyhand::runtime::connection::TAKEOVER_SILENCE.as_millis() as u64;
-    ve.handle_datagram(ms(back), &hello(1, 22)).unwrap();
+    ve.handle_user_datagram(ms(back), 0, &hello(1, 22)).unwrap();
     // The new device is answered at once, before anything else is sent.
-    assert!(matches!(ve.poll_transmit().map(|p| p.body), Some(Body::Hello { session_id: 11, .. })));
-    ve.handle_datagram(ms(back), &state(2, 0.05, 0.0)).unwrap();
-    let tick = ve.tick(ms(back)).unwrap();
+    assert!(matches!(
+        ve.poll_transmit().map(|(_, p)| p.body),
+        Some(Body::Hello { session_id: 11, .. })
+    ));
+    ve.handle_user_datagram(ms(back), 0, &state(2, 0.05, 0.0)).unwrap();
+    let tick = ve.tick(ms(back)).unwrap()[0];
     assert!(tick.active && (tick.x_e[0] - 0.05).abs() < 1e-3, "fresh probe at {}", tick.x_e[0]);
     assert!(tick.f_e[0].abs() < 1e-6, "the old contact is gone: {}", tick.f_e[0]);
-    let stats = ve.stats();
+    let stats = ve.stats(0).unwrap();
     assert_eq!(stats.peer_joins, 2);
-    assert_eq!(ve.endpoint_stats().state.stale, 0, "the new numbering was not judged stale");
+    assert_eq!(
+        ve.endpoint_stats(0).unwrap().state.stale,
+        0,
+        "the new numbering was not judged stale"
+    );
     // The tick's reply is a force, echoing the new device's timestamp.
-    let reply = ve.poll_transmit().expect("a reply");
+    let (_, reply) = ve.poll_transmit().expect("a reply");
     assert!(matches!(reply.body, Body::EnvironmentForce(_)) && reply.echo_ns == 2);
 }
 
@@ -216,18 +227,18 @@ fn a_state_with_an_implausible_hand_estimate_is_dropped_and_counted() {
         frame(seq, Body::DeviceState(s))
     };
     let mut ve = node();
-    ve.handle_datagram(ms(0), &hello(1, 5)).unwrap();
-    ve.handle_datagram(ms(1), &with_hand(2, 800.0, 4.0)).unwrap();
-    ve.handle_datagram(ms(2), &with_hand(3, 1e300, 4.0)).unwrap();
-    ve.handle_datagram(ms(3), &with_hand(4, 800.0, 1e9)).unwrap();
-    let stats = ve.stats();
+    ve.handle_user_datagram(ms(0), 0, &hello(1, 5)).unwrap();
+    ve.handle_user_datagram(ms(1), 0, &with_hand(2, 800.0, 4.0)).unwrap();
+    ve.handle_user_datagram(ms(2), 0, &with_hand(3, 1e300, 4.0)).unwrap();
+    ve.handle_user_datagram(ms(3), 0, &with_hand(4, 800.0, 1e9)).unwrap();
+    let stats = ve.stats(0).unwrap();
     assert_eq!((stats.states_received, stats.states_rejected), (1, 2), "{stats:?}");
 }
 
 /// The EnvironmentForces the node has queued, in order.
 fn forces_sent(ve: &mut EnvironmentNode<1>) -> Vec<(u64, f64)> {
     std::iter::from_fn(|| ve.poll_transmit())
-        .filter_map(|p| match p.body {
+        .filter_map(|(_, p)| match p.body {
             Body::EnvironmentForce(f) => Some((p.sequence, f.f[0])),
             _ => None,
         })
@@ -237,30 +248,34 @@ fn forces_sent(ve: &mut EnvironmentNode<1>) -> Vec<(u64, f64)> {
 #[test]
 fn a_repeated_reply_is_the_last_force_in_a_new_packet_and_steps_nothing() {
     let mut ve = node();
-    ve.handle_datagram(ms(0), &hello(1, 5)).unwrap();
-    assert!(!ve.repeat_reply(ms(0)), "nothing to repeat before the first active tick");
+    ve.handle_user_datagram(ms(0), 0, &hello(1, 5)).unwrap();
+    assert!(!ve.repeat_reply(ms(0), 0), "nothing to repeat before the first active tick");
     // The device presses into the wall (at 0.2 m): F_e is not zero.
     let mut last = 0.0;
     for k in 0..200u64 {
-        ve.handle_datagram(ms(k), &state(k + 2, 0.19 + k as f64 * 1e-4, 0.1)).unwrap();
-        last = ve.tick(ms(k)).unwrap().f_e[0];
+        ve.handle_user_datagram(ms(k), 0, &state(k + 2, 0.19 + k as f64 * 1e-4, 0.1)).unwrap();
+        last = ve.tick(ms(k)).unwrap()[0].f_e[0];
     }
     assert!(last.abs() > 1e-3, "F_e = {last}");
     let sent = forces_sent(&mut ve);
     let (seq, f) = *sent.last().unwrap();
     assert_eq!(f, last);
-    let (steps, probe) = (ve.stats().steps, ve.world().probe(0));
+    let (steps, probe) = (ve.stats(0).unwrap().steps, ve.world().probe(0));
     // A state the world was already stepped for: answered, without a step.
-    ve.handle_datagram(ms(200), &state(300, 0.25, 0.1)).unwrap();
-    assert!(ve.repeat_reply(ms(200)));
+    ve.handle_user_datagram(ms(200), 0, &state(300, 0.25, 0.1)).unwrap();
+    assert!(ve.repeat_reply(ms(200), 0));
     let again = forces_sent(&mut ve);
     assert_eq!(again.len(), 1);
     assert!(again[0].0 > seq, "a packet of its own: {again:?} after {seq}");
     assert_eq!(again[0].1, last, "the same F_e");
-    assert_eq!((ve.stats().steps, ve.world().probe(0)), (steps, probe), "the world did not move");
-    assert_eq!(ve.stats().replies_repeated, 1);
+    assert_eq!(
+        (ve.stats(0).unwrap().steps, ve.world().probe(0)),
+        (steps, probe),
+        "the world did not move"
+    );
+    assert_eq!(ve.stats(0).unwrap().replies_repeated, 1);
     // Once closed, nothing more.
     ve.close(ms(201));
-    assert!(!ve.repeat_reply(ms(201)));
-    assert_eq!(ve.stats().replies_repeated, 1);
+    assert!(!ve.repeat_reply(ms(201), 0));
+    assert_eq!(ve.stats(0).unwrap().replies_repeated, 1);
 }

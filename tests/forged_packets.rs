@@ -46,8 +46,10 @@ fn run(forged: impl Fn(u64) -> Vec<Vec<u8>>) -> Run {
     let s = Scenario::preset("fig4").unwrap();
     let mut device = device(&s);
     let world = VirtualEnvironment::<1>::new(&s.environment, s.dt).unwrap();
-    let config =
-        EnvironmentNodeConfig { session_id: 2, ..EnvironmentNodeConfig::from_scenario(&s) };
+    let config = EnvironmentNodeConfig {
+        session_id: 2,
+        ..EnvironmentNodeConfig::from_scenario(&s).unwrap()
+    };
     let mut ve = EnvironmentNode::new(world, config).unwrap();
     let (mut forward, mut backward) = (Wire::default(), Wire::default());
     let mut out = Run {
@@ -71,10 +73,10 @@ fn run(forged: impl Fn(u64) -> Vec<Vec<u8>>) -> Run {
             forward.send(k + DELAY, &p);
         }
         for frame in forward.due(k) {
-            ve.handle_datagram(ms(k), &frame).unwrap();
+            ve.handle_user_datagram(ms(k), 0, &frame).unwrap();
         }
-        out.f_e.push(ve.tick(ms(k)).unwrap().f_e[0]);
-        while let Some(p) = ve.poll_transmit() {
+        out.f_e.push(ve.tick(ms(k)).unwrap()[0].f_e[0]);
+        while let Some((_, p)) = ve.poll_transmit() {
             backward.send(k + DELAY, &p);
         }
     }

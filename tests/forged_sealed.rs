@@ -169,8 +169,10 @@ fn run(attack: bool, keys: &Keys) -> Run {
     let ve_link = SecureLink::new(tap(b, &at_ve), v.unwrap());
     let mut device = device_host(&s, keys.device_link(tap(a, &at_device)));
     let world = VirtualEnvironment::<1>::new(&s.environment, s.dt).unwrap();
-    let config =
-        EnvironmentNodeConfig { session_id: 2, ..EnvironmentNodeConfig::from_scenario(&s) };
+    let config = EnvironmentNodeConfig {
+        session_id: 2,
+        ..EnvironmentNodeConfig::from_scenario(&s).unwrap()
+    };
     let node = EnvironmentNode::new(world, config).unwrap();
     let mut ve = Host::new(node, LinkSpec::custom(Box::new(ve_link))).unwrap();
 
@@ -191,10 +193,10 @@ fn run(attack: bool, keys: &Keys) -> Run {
         out.f_e_recv.push(tick.f_e_recv[0]);
         out.clamped += usize::from(tick.force[0].abs() >= MAX_FORCE);
         out.not_connected += usize::from(k > 200 && tick.link != LinkState::Connected);
-        out.f_e.push(ve.step(ms(k)).unwrap().f_e[0]);
+        out.f_e.push(ve.step(ms(k)).unwrap()[0].f_e[0]);
     }
     out.device_joins = device.node().stats().peer_joins;
-    out.ve_joins = ve.node().stats().peer_joins;
+    out.ve_joins = ve.node().stats(0).unwrap().peer_joins;
     out.device_link = device.link_stats();
     out.ve_link = ve.link_stats();
     out.heard_by_device = at_device.heard.lock().unwrap().clone();

@@ -1,15 +1,16 @@
-//! The runtime's host: what it does at the edges of a session, over real links (in-process
-//! pairs, UDP on 127.0.0.1 and iceoryx2), with the emulator in between.
+//! The runtime's host over real links (in-process pairs, UDP on 127.0.0.1 and iceoryx2) in
+//! real time: what it does at the edges of a session, and smoke tests of the loops whose
+//! rules `tests/host_clock.rs` runs on a manual clock.
 
 use std::ops::ControlFlow;
 use std::time::Duration;
 
 use steadyhand::runtime::{
     DeviceNode, DeviceNodeConfig, DeviceSpec, EnvironmentNode, EnvironmentNodeConfig, Host,
-    HostError, LOCK_STEP_WINDOW, LinkSpec, LocalHost, LoopSummary, SimulatedDevice,
+    HostError, LinkSpec, LocalHost, SimulatedDevice,
 };
 use steadyhand::transport::{
-    EmulatorConfig, InProcessLink, Link, SecureConfig, ShmRole, StaticKeys,
+    EmulatorConfig, InProcessLink, PeerServer, SecureConfig, ShmRole, StaticKeys,
 };
 use steadyhand::{DelayProfile, Scenario, VirtualEnvironment};
 
@@ -27,15 +28,16 @@ fn pair(device_delay: f64) -> (DeviceHost, VeHost) {
     let node = DeviceNode::new(device, DeviceNodeConfig::from_scenario(&s)).unwrap();
     let dev = Host::new(node, LinkSpec::custom(Box::new(a)).with_emulator(delayed(device_delay)));
     let world = VirtualEnvironment::new(&s.environment, s.dt).unwrap();
-    let node = EnvironmentNode::new(world, EnvironmentNodeConfig::from_scenario(&s)).unwrap();
+    let node =
+        EnvironmentNode::new(world, EnvironmentNodeConfig::from_scenario(&s).unwrap()).unwrap();
     let ve = Host::new(node, LinkSpec::custom(Box::new(b)));
     (dev.unwrap(), ve.unwrap())
 }
 
 /// `ticks` device ticks, each followed by the wait for the force that answers it (lock
 /// step: `DeviceNode::answered`).
-fn tick_and_wait_for_each_answer<L: Link>(
-    dev: &mut Host<DeviceNode<1, SimulatedDevice<1>>, L>,
+fn tick_and_wait_for_each_answer<S: PeerServer + ?Sized>(
+    dev: &mut Host<DeviceNode<1, SimulatedDevice<1>>, S>,
     ticks: u64,
 ) {
     for tick in 0..ticks {
@@ -46,62 +48,15 @@ fn tick_and_wait_for_each_answer<L: Link>(
 
 /// Waits until the device took the answer to its newest state (`Host::wait_answer`; 2 s: a
 /// hang bound, not a timing check).
-fn wait_for_the_answer<L: Link>(dev: &mut Host<DeviceNode<1, SimulatedDevice<1>>, L>, tick: u64) {
+fn wait_for_the_answer<S: PeerServer + ?Sized>(
+    dev: &mut Host<DeviceNode<1, SimulatedDevice<1>>, S>,
+    tick: u64,
+) {
     assert!(dev.wait_answer(Duration::from_secs(2)).unwrap(), "tick {tick}");
-}
-
-/// Hello and answer on one thread until each host knows the other.
-fn handshake(dev: &mut DeviceHost, ve: &mut VeHost) {
-    for _ in 0..1000 {
-        let known = dev.handshake(dev.elapsed()).unwrap() & ve.handshake(ve.elapsed()).unwrap();
-        if known {
-            return;
-        }
-        std::thread::sleep(Duration::from_micros(100));
-    }
-    panic!("no handshake in 1000 rounds");
-}
-
-/// The VE clocked by the device's states (`run_clocked` at `period`) until the device's
-/// Bye: its loop summary and its active steps. (60 s: a hang bound, not a timing check.)
-fn clocked_until_bye(ve: &mut VeHost, period: Duration) -> (LoopSummary, u64) {
-    let mut active = 0u64;
-    let summary = ve.run_clocked(period, Some(Duration::from_secs(60)), None, |h, tick| {
-        active += u64::from(tick.active);
-        if h.node().peer_left() { ControlFlow::Break(()) } else { ControlFlow::Continue(()) }
-    });
-    (summary.unwrap(), active)
 }
 
 fn ms(k: u64) -> Duration {
     Duration::from_millis(k)
-}
-
-#[test]
-fn finish_delivers_the_byes_the_emulator_still_holds() {
-    // Everything the device sends is held 150 ms; nobody steps the device after finish().
-    let (mut dev, mut ve) = pair(0.15);
-    for k in 0..400 {
-        dev.step(ms(k)).unwrap();
-        ve.step(ms(k)).unwrap();
-        std::thread::sleep(Duration::from_micros(500));
-    }
-    assert!(dev.emulator_stats().held > 0, "frames in flight before the end");
-    let report = dev.finish(ms(400)).unwrap();
-    assert_eq!(report.emulator.held, 0, "finish() waited for the held frames");
-    assert_eq!(report.emulator.delivered, report.emulator.sent, "{:?}", report.emulator);
-    // The device end is gone now; its Byes are in the VE's queue.
-    let tick = ve.step(ms(401)).expect("a peer that left is silence, not an error");
-    assert!(!tick.active);
-    assert!(ve.node().peer_left(), "the VE saw the Bye");
-    assert_eq!(ve.node().stats().peer_byes, 1);
-    // And the VE goes on ticking (its Hellos are lost, as datagrams to a host that left).
-    for k in 402..600 {
-        ve.step(ms(k)).unwrap();
-    }
-    let end = ve.elapsed();
-    let report = ve.finish(end).unwrap();
-    assert!(report.sends_dropped > 0, "what went to the vanished peer is counted");
 }
 
 #[test]
@@ -128,7 +83,8 @@ fn a_port_in_use_is_an_open_error_naming_it() {
     let addr = taken.local_addr().unwrap();
     let s = Scenario::preset("fig4").unwrap();
     let world = VirtualEnvironment::<1>::new(&s.environment, s.dt).unwrap();
-    let node = EnvironmentNode::new(world, EnvironmentNodeConfig::from_scenario(&s)).unwrap();
+    let node =
+        EnvironmentNode::new(world, EnvironmentNodeConfig::from_scenario(&s).unwrap()).unwrap();
     let err = Host::new(node, LinkSpec::udp_insecure(addr, "127.0.0.1:9".parse().unwrap()))
         .err()
         .unwrap();
@@ -146,89 +102,20 @@ fn garbage_from_the_peer_costs_a_tick_a_bounded_number_of_frames() {
     let s = Scenario::preset("fig4").unwrap();
     let (mut attacker, b) = InProcessLink::pair();
     let world = VirtualEnvironment::new(&s.environment, s.dt).unwrap();
-    let node = EnvironmentNode::new(world, EnvironmentNodeConfig::from_scenario(&s)).unwrap();
+    let node =
+        EnvironmentNode::new(world, EnvironmentNodeConfig::from_scenario(&s).unwrap()).unwrap();
     let mut ve: VeHost = Host::new(node, LinkSpec::custom(Box::new(b))).unwrap();
     for i in 0..200u8 {
         attacker.send(&[i; 40]).unwrap();
     }
-    let undecodable = |ve: &VeHost| ve.node().endpoint_stats().decode_errors.total();
+    let undecodable = |ve: &VeHost| ve.node().endpoint_stats(0).unwrap().decode_errors.total();
     for tick in 1..=3 {
         ve.step(ms(tick)).unwrap();
         assert_eq!(undecodable(&ve), tick * MAX_UNDECODABLE_PER_TICK, "tick {tick}");
     }
     ve.step(ms(4)).unwrap();
     assert_eq!(undecodable(&ve), 200, "the rest, and nothing left behind");
-    assert_eq!(ve.node().endpoint_stats().frames_received, 200);
-}
-
-#[test]
-fn a_device_clocked_ve_steps_once_per_device_tick_when_the_device_stalls_and_catches_up() {
-    // The device runs 300 ticks at 1 kHz, stalls 40 ms, makes up the 40 ticks in a burst (as
-    // its pacer does), and runs 300 more. The VE, clocked by its states, ticks on its own
-    // clock through the stall; the burst's states, which those ticks stood in for, are taken
-    // in without ticks of their own, so the world is stepped once per device tick in all
-    // rather than 40 ticks ahead of the device for the rest of the session.
-    let (mut dev, mut ve) = pair(0.0);
-    let (summary, active) = std::thread::scope(|scope| {
-        let ve_loop = scope.spawn(|| clocked_until_bye(&mut ve, ms(1)));
-        dev.wait_for_peer(Duration::from_secs(60), None).unwrap();
-        let mut k = 0;
-        let mut run = |ticks: u64, sleep: bool| {
-            for _ in 0..ticks {
-                dev.step(ms(k)).unwrap();
-                k += 1;
-                if sleep {
-                    std::thread::sleep(ms(1));
-                }
-            }
-        };
-        run(300, true);
-        std::thread::sleep(ms(40));
-        run(40, false);
-        run(300, true);
-        assert_eq!(dev.node().stats().steps, 640);
-        let end = dev.elapsed();
-        dev.finish(end).unwrap();
-        ve_loop.join().unwrap()
-    });
-    // (How many own ticks the 40 ms make depends on how often the OS lets the VE's thread
-    // run: 10–16 on two loaded cores, 38 on idle ones.)
-    assert!(summary.skipped_ticks >= 5, "own ticks stood in for the stall's states: {summary:?}");
-    assert!(summary.skipped_ticks <= summary.missed_deadlines, "{summary:?}");
-    let clocked = summary.ticks - summary.missed_deadlines;
-    let states = ve.node().endpoint_stats().state;
-    assert_eq!(states.skipped, 0, "nothing is lost in process");
-    assert_eq!(clocked + summary.skipped_ticks, states.accepted, "{summary:?}");
-    // The own-clock ticks after the last state (before the Bye came) are not made up.
-    assert!(active.abs_diff(640) <= 2, "{active} VE steps for 640 device ticks: {summary:?}");
-}
-
-#[test]
-fn a_device_clocked_ve_answers_a_lock_step_device_after_a_pause() {
-    // The VE's period is 50 ms. The device waits for each answer before its next tick; it
-    // runs 10 ticks so, pauses 200 ms (the VE ticks on its own clock at 75, 125 and 175 ms),
-    // and runs 30 more. The states after the pause, which those own ticks stood in for, are
-    // taken in without a tick but answered with the last force again; without that answer
-    // the device would wait for an own tick (75 ms) at each of its 30 states.
-    let (mut dev, mut ve) = pair(0.0);
-    let (summary, active) = std::thread::scope(|scope| {
-        let ve_loop = scope.spawn(|| clocked_until_bye(&mut ve, ms(50)));
-        dev.wait_for_peer(Duration::from_secs(60), None).unwrap();
-        tick_and_wait_for_each_answer(&mut dev, 10);
-        std::thread::sleep(ms(200));
-        tick_and_wait_for_each_answer(&mut dev, 30);
-        let end = dev.elapsed();
-        dev.finish(end).unwrap();
-        ve_loop.join().unwrap()
-    });
-    let stats = ve.node().stats();
-    assert!(summary.skipped_ticks >= 1, "own ticks stood in for states: {summary:?}");
-    assert_eq!(stats.replies_repeated, summary.skipped_ticks, "each answered: {summary:?}");
-    // 3 or 4 in the pause, a few more where the OS held a thread for 75 ms; 30 without the
-    // repeated answers (and, before the device's first state, none that count).
-    assert!(summary.missed_deadlines <= 10, "own ticks: {summary:?}");
-    // The world stepped once per device tick (its own ticks standing in for some).
-    assert!(active.abs_diff(40) <= 2, "{active} VE steps for 40 device ticks: {summary:?}");
+    assert_eq!(ve.node().endpoint_stats(0).unwrap().frames_received, 200);
 }
 
 #[test]
@@ -244,7 +131,7 @@ fn a_device_clocked_ve_stops_while_it_waits_for_the_next_state() {
             let mut states = Vec::new();
             let summary =
                 ve.run_clocked(ms(1000), Some(Duration::from_secs(60)), Some(&stop), |h, _| {
-                    states.push(h.node().endpoint_stats().state.accepted);
+                    states.push(h.node().endpoint_stats(0).unwrap().state.accepted);
                     ControlFlow::Continue(())
                 });
             summary.unwrap();
@@ -255,7 +142,7 @@ fn a_device_clocked_ve_stops_while_it_waits_for_the_next_state() {
         stop.store(true, std::sync::atomic::Ordering::Relaxed);
         ve_loop.join().unwrap()
     });
-    let last = ve.node().endpoint_stats().state.accepted;
+    let last = ve.node().endpoint_stats(0).unwrap().state.accepted;
     assert_eq!(last, 20);
     let after_the_last = states_at_each_tick.iter().filter(|&&n| n == last).count();
     assert_eq!(after_the_last, 1, "no tick after the last state: {states_at_each_tick:?}");
@@ -270,7 +157,8 @@ fn over_iceoryx2_a_host_moved_to_its_thread_and_a_local_host_answer_every_tick()
     let s = Scenario::preset("fig4").unwrap();
     let prefix = format!("steadyhand-test-host-{}", std::process::id());
     let world = VirtualEnvironment::<1>::new(&s.environment, s.dt).unwrap();
-    let node = EnvironmentNode::new(world, EnvironmentNodeConfig::from_scenario(&s)).unwrap();
+    let node =
+        EnvironmentNode::new(world, EnvironmentNodeConfig::from_scenario(&s).unwrap()).unwrap();
     let mut ve = Host::new(node, LinkSpec::shm(ShmRole::Environment, &prefix)).unwrap();
     let device = SimulatedDevice::<1>::new(&s, DeviceSpec::new(20.0)).unwrap();
     let node = DeviceNode::new(device, DeviceNodeConfig::from_scenario(&s)).unwrap();
@@ -279,9 +167,9 @@ fn over_iceoryx2_a_host_moved_to_its_thread_and_a_local_host_answer_every_tick()
     let ve_loop = std::thread::spawn(move || {
         // 60 s: a hang bound; the VE ends on the device's Bye.
         let summary = ve.run_clocked(ms(1), Some(Duration::from_secs(60)), None, |h, _| {
-            if h.node().peer_left() { ControlFlow::Break(()) } else { ControlFlow::Continue(()) }
+            if h.node().peers_left() { ControlFlow::Break(()) } else { ControlFlow::Continue(()) }
         });
-        (summary.unwrap(), ve.node().stats().peer_byes)
+        (summary.unwrap(), ve.node().stats(0).unwrap().peer_byes)
     });
     dev.wait_for_peer(Duration::from_secs(60), None).unwrap();
     tick_and_wait_for_each_answer(&mut dev, 300);
@@ -297,66 +185,16 @@ fn keys_with_iceoryx2_are_refused_by_either_host() {
     let keys = StaticKeys::generate().unwrap();
     let security = || SecureConfig::initiator(keys.clone(), keys.public);
     let spec = || LinkSpec::shm(ShmRole::Device, "steadyhand-test-keys").with_security(security());
-    for error in [spec().open().err(), spec().open_local().err()] {
+    let s = Scenario::preset("fig4").unwrap();
+    let node = || {
+        let device = SimulatedDevice::<1>::new(&s, DeviceSpec::new(20.0)).unwrap();
+        DeviceNode::new(device, DeviceNodeConfig::from_scenario(&s)).unwrap()
+    };
+    let errors = [Host::new(node(), spec()).err(), LocalHost::new_local(node(), spec()).err()];
+    for error in errors {
         let message = error.expect("refused").to_string();
         assert!(message.contains("not authenticated"), "{message}");
     }
-}
-
-#[test]
-fn in_lock_step_the_tick_right_after_the_answer_leaves_the_link_to_the_next_wait() {
-    // A lock-step device ticks right after the wait that handed it the answer to its newest
-    // state, so its host does not read the link first (over UDP a read that finds nothing is
-    // a system call, ~1 µs of a round trip of a few): a frame that came in between (here a
-    // second force of the VE's) is the next wait's. After a pause longer than
-    // LOCK_STEP_WINDOW, or after a wait that handed over something else, the step reads.
-    let (mut dev, mut ve) = pair(0.0);
-    handshake(&mut dev, &mut ve);
-    let received = |d: &DeviceHost| d.node().endpoint_stats().frames_received;
-    let (mut left_unread, rounds) = (0u64, 20);
-    for round in 0..rounds {
-        dev.step(dev.elapsed()).unwrap();
-        ve.step(ve.elapsed()).unwrap(); // takes the state and answers it
-        ve.step(ve.elapsed()).unwrap(); // one more force, behind the answer on the link
-        wait_for_the_answer(&mut dev, round);
-        let before = received(&dev);
-        dev.step(dev.elapsed()).unwrap();
-        left_unread += u64::from(received(&dev) == before);
-        ve.step(ve.elapsed()).unwrap();
-        // The force left on the link comes first and is not the answer: the wait goes on.
-        wait_for_the_answer(&mut dev, round);
-    }
-    // (A thread the OS holds for more than the window between the wait and the step reads;
-    // on loaded cores that happens now and then.)
-    assert!(left_unread >= rounds * 3 / 4, "{left_unread} of {rounds} lock-step ticks");
-
-    for round in 0..5 {
-        ve.step(ve.elapsed()).unwrap(); // a force after the answer
-        std::thread::sleep(LOCK_STEP_WINDOW * 20);
-        let before = received(&dev);
-        dev.step(dev.elapsed()).unwrap();
-        assert_eq!(received(&dev), before + 1, "round {round}: a paused driver's tick reads");
-        ve.step(ve.elapsed()).unwrap();
-        wait_for_the_answer(&mut dev, round);
-    }
-
-    // With 20 ms on the way to the VE, the force a wait hands over answers the state before
-    // the device's newest: not the answer, and the step after it reads.
-    let (mut dev, mut ve) = pair(0.020);
-    handshake(&mut dev, &mut ve);
-    dev.step(dev.elapsed()).unwrap();
-    std::thread::sleep(Duration::from_millis(25));
-    // (The emulator lets the first state go at this step's read; the second is held.)
-    dev.step(dev.elapsed()).unwrap();
-    ve.step(ve.elapsed()).unwrap();
-    // (2 s: a hang bound.)
-    let now = dev.elapsed();
-    assert!(dev.wait_datagram(now, Duration::from_secs(2)).unwrap(), "the VE's force came");
-    assert!(!dev.node().answered(), "the state is still on its way");
-    ve.step(ve.elapsed()).unwrap();
-    let before = received(&dev);
-    dev.step(dev.elapsed()).unwrap();
-    assert_eq!(received(&dev), before + 1, "a tick after a force that is not the answer reads");
 }
 
 #[test]
@@ -392,4 +230,38 @@ fn a_lock_step_wait_for_an_answer_that_never_comes_ends_at_its_deadline() {
         stop.store(true, std::sync::atomic::Ordering::Relaxed);
         ve_loop.join().unwrap();
     });
+}
+
+#[test]
+fn garbage_to_a_shared_ve_costs_a_tick_a_bounded_number_of_frames_too() {
+    use steadyhand::ProbeWorld;
+    use steadyhand::runtime::{MAX_UNDECODABLE_PER_TICK, Transport};
+    // A VE of two users on one clear-text UDP socket: 200 undecodable datagrams from one
+    // address (spoofed clear text looks so) are taken 64 a tick, as by one user's VE.
+    let s = Scenario::preset("fig4").unwrap();
+    let world = ProbeWorld::<1>::new(&s.environment, s.dt, 2).unwrap();
+    let node =
+        EnvironmentNode::new(world, EnvironmentNodeConfig::from_scenario(&s).unwrap()).unwrap();
+    let socket = std::net::UdpSocket::bind("127.0.0.1:0").unwrap();
+    let addr = socket.local_addr().unwrap();
+    let spec = LinkSpec::new(Transport::UdpServerSocket { socket });
+    let mut ve = Host::new(node, spec).unwrap();
+    let attacker = std::net::UdpSocket::bind("127.0.0.1:0").unwrap();
+    for i in 0..200u8 {
+        attacker.send_to(&[i; 40], addr).unwrap();
+    }
+    // (The kernel hands them over as they come: wait, bounded, until all 200 are there.)
+    let start = std::time::Instant::now();
+    let (mut tick, mut seen) = (0, 0);
+    while seen < 200 {
+        assert!(start.elapsed() < Duration::from_secs(10), "{seen} of 200 arrived");
+        tick += 1;
+        ve.step(ms(tick)).unwrap();
+        let now = ve.node().undecodable();
+        assert!(now - seen <= MAX_UNDECODABLE_PER_TICK, "tick {tick} took {}", now - seen);
+        seen = now;
+        std::thread::sleep(Duration::from_millis(1));
+    }
+    assert!(tick >= 4, "200 frames take at least four ticks ({tick})");
+    assert_eq!(ve.node().unseated_dropped(), 200, "nobody was seated");
 }

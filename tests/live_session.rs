@@ -572,14 +572,17 @@ fn demo_runs_a_bounded_session_and_reports_it_as_json() {
         assert_eq!(r["bounded"], true, "{r}");
         assert_eq!(r["transport"], transport);
         assert_eq!(r["delays"], "fig5-both");
-        let steps = r["steps"].as_u64().unwrap();
+        // One device: the report's one row.
+        let device = &r["users"][0];
+        assert_eq!(r["users"].as_array().map(Vec::len), Some(1), "{r}");
+        let steps = device["steps"].as_u64().unwrap();
         assert!((2900..=3100).contains(&steps), "{steps} steps in 3 s at 1 kHz");
         // Both directions carried traffic and every packet the VE got came from the device.
-        assert!(r["device_packets"]["sent"].as_u64().unwrap() >= steps);
+        assert!(device["device_packets"]["sent"].as_u64().unwrap() >= steps);
         assert!(r["ve_packets"]["received"].as_u64().unwrap() > 1000);
         assert_eq!(r["ve_packets"]["dropped_foreign"], 0);
         // The RTT is what the emulator imposes: τ1 + τ2 of fig5-both is at least 0.75 s.
-        let rtt = r["rtt_ms"]["p50_ms"].as_f64().unwrap();
+        let rtt = device["rtt_ms"]["p50_ms"].as_f64().unwrap();
         assert!((750.0..2300.0).contains(&rtt), "RTT p50 {rtt} ms");
         for key in [
             "period_error_p50_us",
@@ -587,7 +590,7 @@ fn demo_runs_a_bounded_session_and_reports_it_as_json() {
             "period_error_p999_us",
             "period_error_max_us",
         ] {
-            assert!(r["device_loop"][key].as_f64().is_some(), "{key} missing: {r}");
+            assert!(device["device_loop"][key].as_f64().is_some(), "{key} missing: {r}");
         }
     }
 }
@@ -657,7 +660,8 @@ fn a_device_clocked_demo_answers_within_the_device_s_tick() {
         let r = report(ok, &out, &err);
         assert_eq!(r["bounded"], true, "{r}");
         assert_eq!(r["ve_clock"], "device", "{r}");
-        let steps = r["steps"].as_u64().unwrap();
+        let device = &r["users"][0];
+        let steps = device["steps"].as_u64().unwrap();
         let clocked = &r["ve_device_clocked_steps"];
         every_device_tick_is_a_ve_step(transport, steps, clocked, &r["ve_loop"], &r["ve_packets"]);
         assert_eq!(r["ve_replies_repeated"], r["ve_loop"]["skipped_ticks"], "{transport}: {r}");
@@ -665,11 +669,11 @@ fn a_device_clocked_demo_answers_within_the_device_s_tick() {
         // asked: the device's next tick finds the force that echoes its state already there
         // (counted, not timed; its round trip is the round-trip bench's). Some may miss it
         // where the OS held a process back for a tick.
-        let answered = r["ticks_answered"].as_u64().unwrap();
+        let answered = device["ticks_answered"].as_u64().unwrap();
         assert!(
             answered * 10 >= steps * 9,
             "{transport}: {answered} of {steps} ticks found their answer (RTT {})",
-            r["rtt_ms"]
+            device["rtt_ms"]
         );
     }
     // A shared VE keeps its own clock, and says so.
@@ -769,11 +773,11 @@ fn realtime_loops_run_as_asked_or_say_in_one_line_why_not() {
     if ok {
         let r = report(ok, &out, &err);
         let cpus = std::thread::available_parallelism().map_or(1, usize::from);
-        assert_eq!(r["device_realtime"], "SCHED_FIFO 50, memory locked, CPU 0", "{r}");
+        assert_eq!(r["users"][0]["device_realtime"], "SCHED_FIFO 50, memory locked, CPU 0", "{r}");
         let ve_cpu = if cpus > 1 { 1 } else { 0 };
         assert_eq!(r["ve_realtime"], format!("SCHED_FIFO 50, memory locked, CPU {ve_cpu}"), "{r}");
         assert_eq!(r["bounded"], true, "{r}");
-        assert!(r["steps"].as_u64().unwrap() >= 1900, "{r}");
+        assert!(r["users"][0]["steps"].as_u64().unwrap() >= 1900, "{r}");
     } else {
         let err = err.trim();
         assert_eq!(err.lines().count(), 1, "{err}");

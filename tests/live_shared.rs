@@ -348,9 +348,12 @@ fn a_shared_ve_lets_in_the_devices_of_its_authorised_keys_file_and_refuses_a_str
         assert_eq!(ve_report["users"][i]["peer_joins"], 1, "{ve_report}");
     }
     assert_eq!(ve_report["users"][2]["peer_joins"], 0, "the stranger's seat stayed free");
-    assert_eq!(ve_report["security"], "authenticated", "{ve_report}");
-    assert!(ve_report["udp_handshakes"].as_u64().unwrap() >= 2, "{ve_report}");
-    assert!(ve_report["udp_peers_refused"].as_u64().unwrap() >= 1, "{ve_report}");
+    let packets = &ve_report["packets"];
+    assert_eq!(packets["security"], "authenticated", "{ve_report}");
+    assert!(packets["handshakes"].as_u64().unwrap() >= 2, "{ve_report}");
+    assert!(packets["peers_refused"].as_u64().unwrap() >= 1, "{ve_report}");
+    // Each user's own packets say nothing of the endpoint's security: that is the VE's.
+    assert!(ve_report["users"][0]["packets"].get("security").is_none(), "{ve_report}");
 }
 
 /// `shared-push` (two users pushing one box on the physics engine) over Zenoh: one
@@ -385,7 +388,7 @@ fn shared_push_with_two_devices_over_zenoh_seats_each_by_its_key_and_stays_bound
         assert_eq!(r["user"], user, "{r}");
         assert!(r["steps"].as_u64().unwrap() >= 3500, "{r}");
     }
-    assert_eq!(ve["network"], "zenoh", "{ve}");
+    assert_eq!(ve["transport"], "zenoh", "{ve}");
     assert_eq!(ve["bounded"], true, "{ve}");
     let users = ve["users"].as_array().unwrap();
     for (i, user) in users.iter().enumerate() {
@@ -393,6 +396,6 @@ fn shared_push_with_two_devices_over_zenoh_seats_each_by_its_key_and_stays_bound
         assert!(user["active_steps"].as_u64().unwrap() > 3000, "user {i}: {ve}");
         assert!(user["peak_f_e"].as_f64().unwrap() > 0.1, "user {i} pushed the box: {ve}");
     }
-    assert_eq!(ve["udp_handshakes"], 2, "one handshake per device: {ve}");
-    assert_eq!(ve["udp_dropped_foreign"], 0, "{ve}");
+    assert_eq!(ve["packets"]["handshakes"], 2, "one handshake per device: {ve}");
+    assert_eq!(ve["packets"]["dropped_foreign"], 0, "{ve}");
 }

@@ -33,6 +33,8 @@ fn demo_records_both_nodes_and_their_packets_match() {
     let report: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
     let ve_path = dir.join("demo.ve.mcap");
     assert_eq!(report["recordings"]["ve"]["path"].as_str().unwrap(), ve_path.to_str().unwrap());
+    let device_path = report["recordings"]["devices"][0]["path"].as_str();
+    assert_eq!(device_path, path.to_str(), "{report}");
 
     let device = Recording::read(&path).unwrap();
     let ve = Recording::read(&ve_path).unwrap();
@@ -65,7 +67,7 @@ fn demo_records_both_nodes_and_their_packets_match() {
     assert!(text.contains("security authenticated · transport udp"), "{text}");
 
     // The device records every tick it reports, on each per-tick topic.
-    let steps = report["steps"].as_u64().unwrap() as usize;
+    let steps = report["users"][0]["steps"].as_u64().unwrap() as usize;
     for topic in [schema::DEVICE, schema::FORCES, schema::DELAYS, schema::LOOP] {
         assert_eq!(device.tables[topic].len(), steps, "{topic}");
     }

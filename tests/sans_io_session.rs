@@ -24,7 +24,8 @@ fn device(s: &Scenario, watchdog: WatchdogConfig) -> DeviceNode<1, SimulatedDevi
 
 fn ve(s: &Scenario, session_id: u64) -> EnvironmentNode<1> {
     let world = VirtualEnvironment::new(&s.environment, s.dt).unwrap();
-    let config = EnvironmentNodeConfig { session_id, ..EnvironmentNodeConfig::from_scenario(s) };
+    let config =
+        EnvironmentNodeConfig { session_id, ..EnvironmentNodeConfig::from_scenario(s).unwrap() };
     EnvironmentNode::new(world, config).unwrap()
 }
 
@@ -70,7 +71,7 @@ impl Session {
         if self.ve.as_ref().map(|(id, _)| *id) != ve_id {
             if let (true, Some((_, old))) = (self.graceful, self.ve.as_mut()) {
                 old.close(ms(k));
-                while let Some(p) = old.poll_transmit() {
+                while let Some((_, p)) = old.poll_transmit() {
                     self.backward.send(k + self.d2, &p);
                 }
             }
@@ -79,10 +80,10 @@ impl Session {
         let arrived = self.forward.due(k);
         let Some((_, node)) = self.ve.as_mut() else { return (dev, None) };
         for frame in arrived {
-            node.handle_datagram(ms(k), &frame).unwrap();
+            node.handle_user_datagram(ms(k), 0, &frame).unwrap();
         }
-        let env = node.tick(ms(k)).unwrap();
-        while let Some(p) = node.poll_transmit() {
+        let env = node.tick(ms(k)).unwrap()[0];
+        while let Some((_, p)) = node.poll_transmit() {
             self.backward.send(k + self.d2, &p);
         }
         (dev, Some(env))
@@ -261,14 +262,14 @@ fn the_device_knows_when_the_last_frame_it_took_answered_its_newest_state() {
     let mut dev = device(&s, WatchdogConfig::default());
     let mut env = ve(&s, 2);
     let mut k = 0;
-    while !(dev.peer_known() && env.peer_known()) {
+    while !(dev.peer_known() && env.peer_known(0)) {
         assert!(k < 50, "no handshake in 50 ticks");
         dev.tick(ms(k)).unwrap();
         for f in frames(|| dev.poll_transmit()) {
-            env.handle_datagram(ms(k), &f).unwrap();
+            env.handle_user_datagram(ms(k), 0, &f).unwrap();
         }
         env.tick(ms(k)).unwrap();
-        for f in frames(|| env.poll_transmit()) {
+        for f in frames(|| env.poll_transmit().map(|(_, p)| p)) {
             dev.handle_datagram(ms(k), &f).unwrap();
         }
         k += 1;
@@ -279,12 +280,12 @@ fn the_device_knows_when_the_last_frame_it_took_answered_its_newest_state() {
     assert!(!dev.answered(), "nothing came since the tick");
     let state = frames(|| dev.poll_transmit());
     env.tick(ms(k)).unwrap();
-    let before_it = frames(|| env.poll_transmit());
+    let before_it = frames(|| env.poll_transmit().map(|(_, p)| p));
     for f in &state {
-        env.handle_datagram(ms(k), f).unwrap();
+        env.handle_user_datagram(ms(k), 0, f).unwrap();
     }
     env.tick(ms(k)).unwrap();
-    let answer = frames(|| env.poll_transmit());
+    let answer = frames(|| env.poll_transmit().map(|(_, p)| p));
     assert_eq!((before_it.len(), answer.len()), (1, 1));
 
     dev.handle_datagram(ms(k), &before_it[0]).unwrap();
@@ -307,10 +308,10 @@ fn the_device_knows_when_the_last_frame_it_took_answered_its_newest_state() {
     let states = frames(|| dev.poll_transmit());
     assert_eq!(states.len(), 2);
     for f in &states {
-        env.handle_datagram(ms(k + 1), f).unwrap();
+        env.handle_user_datagram(ms(k + 1), 0, f).unwrap();
     }
     env.tick(ms(k + 1)).unwrap();
-    for f in frames(|| env.poll_transmit()) {
+    for f in frames(|| env.poll_transmit().map(|(_, p)| p)) {
         dev.handle_datagram(ms(k + 1), &f).unwrap();
     }
     assert_eq!(dev.stats().forces_received, forces + 1, "the force was taken in");

@@ -1,4 +1,4 @@
-//! A shared VE on a manual clock: two sans-IO device nodes and one `SharedEnvironmentNode`
+//! A shared VE on a manual clock: two sans-IO device nodes and one `EnvironmentNode`
 //! over a probe world, joined by deterministic wires with each user's own delays. Each user's
 //! loop is theirs alone; users leave (Bye or silence) and rejoin without touching the others.
 
@@ -8,8 +8,7 @@ use common::{Wire, ms};
 
 use steadyhand::runtime::{
     Destination, DeviceNode, DeviceNodeConfig, DeviceSpec, DeviceTick, EnvironmentNode,
-    EnvironmentNodeConfig, NodeError, PeerId, SharedEnvironmentNode, SharedEnvironmentNodeConfig,
-    SimulatedDevice,
+    EnvironmentNodeConfig, NodeError, PeerId, SimulatedDevice,
 };
 use steadyhand::transport::{ANY_USER, Body, Refusal, encode_to_vec};
 use steadyhand::{ProbeWorld, Scenario, VirtualEnvironment};
@@ -65,13 +64,15 @@ fn run_shared(
     delays: [(u64, u64); 2],
     steps: u64,
     plan: impl Fn(usize, u64) -> Plan,
-) -> (Vec<Vec<Option<DeviceTick<1>>>>, SharedEnvironmentNode<1, ProbeWorld<1>>) {
+) -> (Vec<Vec<Option<DeviceTick<1>>>>, EnvironmentNode<1, ProbeWorld<1>>) {
     let s = &scenarios[0];
     let world = ProbeWorld::<1>::new(&s.environment, s.dt, 2).unwrap();
-    let config =
-        EnvironmentNodeConfig { session_id: 100, ..EnvironmentNodeConfig::from_scenario(s) };
+    let config = EnvironmentNodeConfig {
+        session_id: 100,
+        ..EnvironmentNodeConfig::from_scenario(s).unwrap()
+    };
     let mut ve =
-        SharedEnvironmentNode::new(world, SharedEnvironmentNodeConfig::new(config)).unwrap();
+        EnvironmentNode::new(world, EnvironmentNodeConfig { park_silent: true, ..config }).unwrap();
     let mut users: Vec<User> = delays
         .iter()
         .map(|&(d1, d2)| User {
@@ -121,12 +122,12 @@ fn run_shared(
             };
             out[i].push(tick);
             for frame in u.forward.due(k) {
-                ve.handle_datagram(ms(k), i, &frame).unwrap();
+                ve.handle_user_datagram(ms(k), i, &frame).unwrap();
             }
         }
         ve.tick(ms(k)).unwrap();
         while let Some((to, p)) = ve.poll_transmit() {
-            let Destination::User(i) = to else { panic!("a refusal: {p:?}") };
+            let Destination::Seat(i) = to else { panic!("a refusal: {p:?}") };
             if plan(i, k) != Plan::Mute {
                 let u = &mut users[i];
                 u.backward.send(k + u.d2, &p);
@@ -139,8 +140,10 @@ fn run_shared(
 /// The same user alone with a single-user VE node, for comparison.
 fn run_alone(s: &Scenario, (d1, d2): (u64, u64), steps: u64) -> Vec<DeviceTick<1>> {
     let world = VirtualEnvironment::<1>::new(&s.environment, s.dt).unwrap();
-    let config =
-        EnvironmentNodeConfig { session_id: 100, ..EnvironmentNodeConfig::from_scenario(s) };
+    let config = EnvironmentNodeConfig {
+        session_id: 100,
+        ..EnvironmentNodeConfig::from_scenario(s).unwrap()
+    };
     let mut ve = EnvironmentNode::new(world, config).unwrap();
     let mut dev = device(s, 1);
     let (mut forward, mut backward) = (Wire::default(), Wire::default());
@@ -154,10 +157,10 @@ fn run_alone(s: &Scenario, (d1, d2): (u64, u64), steps: u64) -> Vec<DeviceTick<1
             forward.send(k + d1, &p);
         }
         for frame in forward.due(k) {
-            ve.handle_datagram(ms(k), &frame).unwrap();
+            ve.handle_user_datagram(ms(k), 0, &frame).unwrap();
         }
         ve.tick(ms(k)).unwrap();
-        while let Some(p) = ve.poll_transmit() {
+        while let Some((_, p)) = ve.poll_transmit() {
             backward.send(k + d2, &p);
         }
     }
@@ -205,8 +208,8 @@ fn a_user_who_leaves_and_rejoins_leaves_the_other_untouched() {
     // User 0 feels exactly what they felt when user 1 stayed: no jolt, not even a bit.
     assert_eq!(f_e_recv(&ours[0]), f_e_recv(&base[0]));
     // User 1 was parked twice (Bye, then silence) and joined twice.
-    let parked = ve.user_stats(1).unwrap();
-    assert_eq!((parked.parked, parked.silent), (2, 1), "{parked:?}");
+    let parked = ve.stats(1).unwrap();
+    assert_eq!((parked.parked, parked.parked_silent), (2, 1), "{parked:?}");
     let stats = ve.stats(1).unwrap();
     assert_eq!((stats.peer_joins, stats.peer_byes), (2, 1), "{stats:?}");
     assert!(ve.is_active(1) && ve.peer_known(1));
@@ -218,7 +221,7 @@ fn a_user_who_leaves_and_rejoins_leaves_the_other_untouched() {
         let peak = first.iter().fold(0.0_f64, |m, f| m.max(f.abs()));
         assert!(peak < 1.5, "rejoin at {start} ms: first 300 ms peak {peak} N");
     }
-    assert_eq!(ve.user_stats(0).unwrap().parked, 0);
+    assert_eq!(ve.stats(0).unwrap().parked, 0);
 }
 
 #[test]
@@ -226,31 +229,37 @@ fn a_datagram_for_a_user_the_world_has_not_is_refused() {
     let scenarios = users(1.0);
     let s = &scenarios[0];
     let world = ProbeWorld::<1>::new(&s.environment, s.dt, 2).unwrap();
-    let config = SharedEnvironmentNodeConfig::new(EnvironmentNodeConfig::from_scenario(s));
-    let mut ve = SharedEnvironmentNode::new(world, config).unwrap();
+    let config = EnvironmentNodeConfig {
+        park_silent: true,
+        ..EnvironmentNodeConfig::from_scenario(s).unwrap()
+    };
+    let mut ve = EnvironmentNode::new(world, config).unwrap();
     let mut dev = device(s, 1);
     dev.tick(ms(0)).unwrap();
     let hello = encode_to_vec(&dev.poll_transmit().unwrap()).unwrap();
-    let err = ve.handle_datagram(ms(0), 2, &hello).unwrap_err();
+    let err = ve.handle_user_datagram(ms(0), 2, &hello).unwrap_err();
     assert!(matches!(err, NodeError::UnknownUser { user: 2, users: 2 }), "{err}");
     assert_eq!(err.to_string(), "no user 2: the world serves 2 users (0..1)");
     // Nothing happened to the users it has.
     assert!(!ve.peer_known(0) && !ve.peer_known(1));
-    ve.handle_datagram(ms(0), 1, &hello).unwrap();
+    ve.handle_user_datagram(ms(0), 1, &hello).unwrap();
     assert!(ve.peer_known(1) && !ve.peer_known(0));
 }
 
 /// A shared VE for `users` users that seats its peers itself.
-fn seating_ve(s: &Scenario, users: usize) -> SharedEnvironmentNode<1, ProbeWorld<1>> {
+fn seating_ve(s: &Scenario, users: usize) -> EnvironmentNode<1, ProbeWorld<1>> {
     let world = ProbeWorld::<1>::new(&s.environment, s.dt, users).unwrap();
-    let config = SharedEnvironmentNodeConfig::new(EnvironmentNodeConfig::from_scenario(s));
-    SharedEnvironmentNode::new(world, config).unwrap()
+    let config = EnvironmentNodeConfig {
+        park_silent: true,
+        ..EnvironmentNodeConfig::from_scenario(s).unwrap()
+    };
+    EnvironmentNode::new(world, config).unwrap()
 }
 
 /// Runs `devices` (peer i is `PeerId(i)`) against `ve` for `ticks` ms with no delay; returns
 /// each device's first error, if any.
 fn seat_devices(
-    ve: &mut SharedEnvironmentNode<1, ProbeWorld<1>>,
+    ve: &mut EnvironmentNode<1, ProbeWorld<1>>,
     devices: &mut [DeviceNode<1, SimulatedDevice<1>>],
     ticks: u64,
 ) -> Vec<Option<NodeError>> {
@@ -272,8 +281,7 @@ fn seat_devices(
             }
             dev.tick(ms(k)).unwrap();
             while let Some(p) = dev.poll_transmit() {
-                ve.handle_datagram_from(ms(k), PeerId(i as u64), &encode_to_vec(&p).unwrap())
-                    .unwrap();
+                ve.handle_datagram(ms(k), PeerId(i as u64), &encode_to_vec(&p).unwrap()).unwrap();
             }
         }
         ve.tick(ms(k)).unwrap();
@@ -330,11 +338,11 @@ fn asking_for_a_taken_or_missing_user_is_refused_and_a_bye_frees_the_seat() {
         echo_ns: 0,
         body: Body::Hello { session_id: 10, rate_hz: 1000.0, user: 0, users: 0 },
     };
-    ve.handle_datagram_from(ms(300), PeerId(0), &encode_to_vec(&hello).unwrap()).unwrap();
+    ve.handle_datagram(ms(300), PeerId(0), &encode_to_vec(&hello).unwrap()).unwrap();
     let refusal = std::iter::from_fn(|| ve.poll_transmit())
         .find(|(_, p)| matches!(p.body, Body::Refused { .. }))
         .expect("refused");
-    assert_eq!(refusal.0, Destination::User(1));
+    assert_eq!(refusal.0, Destination::Seat(1));
     assert!(matches!(
         refusal.1.body,
         Body::Refused { session_id: 10, user: 0, reason: Refusal::OtherUser, .. }
@@ -348,12 +356,12 @@ fn asking_for_a_taken_or_missing_user_is_refused_and_a_bye_frees_the_seat() {
     .unwrap();
     let dropped = ve.unseated_dropped();
     assert!(dropped > 0, "the refused devices' first samples came before their refusal");
-    ve.handle_datagram_from(ms(300), PeerId(9), &state).unwrap();
+    ve.handle_datagram(ms(300), PeerId(9), &state).unwrap();
     assert_eq!(ve.unseated_dropped(), dropped + 1);
     // Peer 0's device says Bye: user 1 is free again, and a newcomer gets it.
     devices[0].close(ms(301)).unwrap();
     while let Some(p) = devices[0].poll_transmit() {
-        ve.handle_datagram_from(ms(301), PeerId(0), &encode_to_vec(&p).unwrap()).unwrap();
+        ve.handle_datagram(ms(301), PeerId(0), &encode_to_vec(&p).unwrap()).unwrap();
     }
     assert_eq!(ve.seat(1), None);
     let mut newcomer = vec![device_asking(s, 20, 1)];
@@ -387,10 +395,7 @@ fn hello_frame(session_id: u64, user: u16) -> Vec<u8> {
 }
 
 /// The refusals queued for `peer`, as (session id, reason).
-fn refusals_for(
-    ve: &mut SharedEnvironmentNode<1, ProbeWorld<1>>,
-    peer: PeerId,
-) -> Vec<(u64, Refusal)> {
+fn refusals_for(ve: &mut EnvironmentNode<1, ProbeWorld<1>>, peer: PeerId) -> Vec<(u64, Refusal)> {
     std::iter::from_fn(|| ve.poll_transmit())
         .filter_map(|(to, p)| match (to, p.body) {
             (Destination::Peer(q), Body::Refused { session_id, reason, .. }) if q == peer => {
@@ -406,18 +411,18 @@ fn a_seat_whose_peer_only_said_hello_is_free_again_after_the_silence_timeout() {
     let s = &users(1.0)[0];
     let mut ve = seating_ve(s, 1);
     // Peer 0 says Hello for user 0 and then nothing (a script, or a device that died).
-    ve.handle_datagram_from(ms(0), PeerId(0), &hello_frame(10, 0)).unwrap();
+    ve.handle_datagram(ms(0), PeerId(0), &hello_frame(10, 0)).unwrap();
     assert_eq!(ve.seat(0), Some(PeerId(0)));
     // Within the timeout the seat is still theirs…
-    ve.handle_datagram_from(ms(400), PeerId(1), &hello_frame(20, 0)).unwrap();
+    ve.handle_datagram(ms(400), PeerId(1), &hello_frame(20, 0)).unwrap();
     assert_eq!(refusals_for(&mut ve, PeerId(1)), [(20, Refusal::Taken)]);
     // …after it, a newcomer gets it, and the old peer is told when it speaks again.
-    ve.handle_datagram_from(ms(600), PeerId(1), &hello_frame(20, 0)).unwrap();
+    ve.handle_datagram(ms(600), PeerId(1), &hello_frame(20, 0)).unwrap();
     assert_eq!(ve.seat(0), Some(PeerId(1)));
-    ve.handle_datagram_from(ms(700), PeerId(0), &state_frame()).unwrap();
+    ve.handle_datagram(ms(700), PeerId(0), &state_frame()).unwrap();
     assert_eq!(refusals_for(&mut ve, PeerId(0)), [(10, Refusal::Taken)]);
     // Told at most once per Hello interval, however fast it streams.
-    ve.handle_datagram_from(ms(701), PeerId(0), &state_frame()).unwrap();
+    ve.handle_datagram(ms(701), PeerId(0), &state_frame()).unwrap();
     assert!(refusals_for(&mut ve, PeerId(0)).is_empty());
 }
 
@@ -425,13 +430,13 @@ fn a_seat_whose_peer_only_said_hello_is_free_again_after_the_silence_timeout() {
 fn a_device_restarted_at_the_same_address_as_another_user_gets_that_user() {
     let s = &users(1.0)[0];
     let mut ve = seating_ve(s, 2);
-    ve.handle_datagram_from(ms(0), PeerId(0), &hello_frame(10, 1)).unwrap();
+    ve.handle_datagram(ms(0), PeerId(0), &hello_frame(10, 1)).unwrap();
     assert_eq!((ve.seat(0), ve.seat(1)), (None, Some(PeerId(0))));
     // The same address, a new session (the device restarted without a Bye), now user 0.
-    ve.handle_datagram_from(ms(50), PeerId(0), &hello_frame(30, 0)).unwrap();
+    ve.handle_datagram(ms(50), PeerId(0), &hello_frame(30, 0)).unwrap();
     assert_eq!((ve.seat(0), ve.seat(1)), (Some(PeerId(0)), None), "the old seat is given up");
     assert!(refusals_for(&mut ve, PeerId(0)).is_empty());
-    assert_eq!(ve.user_stats(1).unwrap().parked, 1);
+    assert_eq!(ve.stats(1).unwrap().parked, 1);
 }
 
 #[test]
@@ -456,8 +461,7 @@ fn a_device_whose_seat_went_to_another_while_its_link_was_down_ends_with_the_rea
                 a.tick(ms(k)).unwrap();
                 while let Some(p) = a.poll_transmit() {
                     if !a_down {
-                        ve.handle_datagram_from(ms(k), PeerId(0), &encode_to_vec(&p).unwrap())
-                            .unwrap();
+                        ve.handle_datagram(ms(k), PeerId(0), &encode_to_vec(&p).unwrap()).unwrap();
                     }
                 }
             }
@@ -468,7 +472,7 @@ fn a_device_whose_seat_went_to_another_while_its_link_was_down_ends_with_the_rea
             }
             b.tick(ms(k)).unwrap();
             while let Some(p) = b.poll_transmit() {
-                ve.handle_datagram_from(ms(k), PeerId(1), &encode_to_vec(&p).unwrap()).unwrap();
+                ve.handle_datagram(ms(k), PeerId(1), &encode_to_vec(&p).unwrap()).unwrap();
             }
         }
         ve.tick(ms(k)).unwrap();
@@ -502,7 +506,7 @@ fn a_device_of_another_dof_is_told_why_in_its_own_dof() {
     .unwrap();
     dev.tick(ms(0)).unwrap();
     let hello = encode_to_vec(&dev.poll_transmit().unwrap()).unwrap();
-    ve.handle_datagram_from(ms(0), PeerId(3), &hello).unwrap();
+    ve.handle_datagram(ms(0), PeerId(3), &hello).unwrap();
     assert_eq!((ve.seat(0), ve.seat(1)), (None, None));
     let (to, refusal) = ve.poll_transmit().expect("a refusal");
     assert_eq!(to, Destination::Peer(PeerId(3)));

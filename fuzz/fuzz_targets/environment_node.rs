@@ -1,6 +1,7 @@
-//! Fuzz target `environment_node`: an [`EnvironmentNode`] (the sans-IO VE side: handshake,
-//! newest-wins device state, plausibility checks, smooth playout, non-finite guard, the MMSP
-//! VE half) over fig4's wall, fed the op stream of the input (`steadyhand_fuzz` docs):
+//! Fuzz target `environment_node`: an [`EnvironmentNode`] of one user (the sans-IO VE side:
+//! handshake, newest-wins device state, plausibility checks, smooth playout, non-finite guard,
+//! the MMSP VE half) over fig4's wall, its device the peer bound to its seat (as over one
+//! link), fed the op stream of the input (`steadyhand_fuzz` docs):
 //! datagrams raw, CRC-repaired or built from fields (as frames, or already decoded through
 //! `handle_packet`, which lets NaN and ∞ in), ticks at a monotone `now`, the handshake timer
 //! and a close. The first byte picks 1 or 3 DOF.
@@ -18,7 +19,7 @@ use std::sync::OnceLock;
 use libfuzzer_sys::fuzz_target;
 use steadyhand_core::{Scenario, Vector, VirtualEnvironment};
 use steadyhand_fuzz::{Input, Op, Ops, VE_SESSION, repair_crc};
-use steadyhand_runtime::{EnvironmentNode, EnvironmentNodeConfig, NodeError};
+use steadyhand_runtime::{EnvironmentNode, EnvironmentNodeConfig, NodeError, PeerId};
 use steadyhand_transport::encode_to_vec;
 
 fn finite<const N: usize>(v: &Vector<N>) -> bool {
@@ -38,7 +39,7 @@ fn setup<const N: usize>(scenario: &str) -> (VirtualEnvironment<N>, EnvironmentN
         VirtualEnvironment::<N>::new(&scenario.environment, scenario.dt).expect("the preset's VE");
     let config = EnvironmentNodeConfig {
         session_id: VE_SESSION,
-        ..EnvironmentNodeConfig::from_scenario(&scenario)
+        ..EnvironmentNodeConfig::from_scenario(&scenario).unwrap()
     };
     (world, config)
 }
@@ -58,13 +59,15 @@ fn run<const N: usize>(
     (world, config): &(VirtualEnvironment<N>, EnvironmentNodeConfig),
     input: Input<'_>,
 ) {
-    let mut node = EnvironmentNode::new(world.clone(), *config).expect("the preset's node");
+    let mut node = EnvironmentNode::new(world.clone(), config.clone()).expect("the preset's node");
+    const DEVICE: PeerId = PeerId(0);
+    node.bind_peer(DEVICE, 0);
     let mut closed = false;
     let mut ops = Ops::new(input, N as u8);
     while let Some(op) = ops.next() {
         let now = ops.now();
         match op {
-            Op::Tick(_) => match node.tick(now) {
+            Op::Tick(_) => match node.tick(now).map(|ticks| ticks[0]) {
                 Ok(t) => {
                     assert!(finite(&t.f_e), "non-finite F_e: {t:?}");
                     assert!(finite(&t.x_mr) && finite(&t.v_mr), "non-finite reference: {t:?}");
@@ -75,17 +78,17 @@ fn run<const N: usize>(
                 Err(e) => panic!("tick failed: {e}"),
             },
             Op::Wait(_) => {}
-            Op::Raw { bytes, .. } => handled(node.handle_datagram(now, bytes)),
+            Op::Raw { bytes, .. } => handled(node.handle_datagram(now, DEVICE, bytes)),
             Op::Repaired { bytes, .. } => {
                 let mut frame = bytes.to_vec();
                 repair_crc(&mut frame);
-                handled(node.handle_datagram(now, &frame));
+                handled(node.handle_datagram(now, DEVICE, &frame));
             }
             Op::Packet { packet, .. } => match encode_to_vec(&packet) {
-                Ok(frame) => handled(node.handle_datagram(now, &frame)),
-                Err(_) => handled(node.handle_packet(now, packet)),
+                Ok(frame) => handled(node.handle_datagram(now, DEVICE, &frame)),
+                Err(_) => handled(node.handle_user_packet(now, 0, packet)),
             },
-            Op::Decoded { packet, .. } => handled(node.handle_packet(now, packet)),
+            Op::Decoded { packet, .. } => handled(node.handle_user_packet(now, 0, packet)),
             Op::Control(_) => {
                 node.handshake(now);
             }
@@ -94,14 +97,15 @@ fn run<const N: usize>(
                 closed = true;
             }
         }
-        while let Some(p) = node.poll_transmit() {
+        while let Some((to, p)) = node.poll_transmit() {
+            assert_eq!(node.peer_for(to), Some(DEVICE), "one user's VE sends to its device");
             assert_eq!(usize::from(p.dof), N);
             if let Err(e) = encode_to_vec(&p) {
                 panic!("the node queued a packet that does not encode ({e}): {p:?}");
             }
         }
     }
-    assert!(node.stats().peak_f_e.is_finite());
+    assert!(node.stats(0).is_some_and(|s| s.peak_f_e.is_finite()));
 }
 
 fuzz_target!(|data: &[u8]| {

@@ -1,11 +1,11 @@
-//! Fuzz target `shared_node`: a [`SharedEnvironmentNode`] (the VE of a shared scene: K users'
+//! Fuzz target `shared_node`: an [`EnvironmentNode`] of K users (the VE of a shared scene: K users'
 //! ports in one world, seats given to peers by their Hellos, parking on Bye or silence,
 //! takeover after a restart, refusals) over a [`ProbeWorld`] of 2 or 3 users among fig4's
 //! walls, fed the op stream of the input (`steadyhand_fuzz` docs).
 //!
 //! A datagram op's route byte says who sent it: with bit 7 set, peer `route & 3` on a shared
-//! socket (`handle_datagram_from`, seats decided by the node); otherwise user `route & 7` on
-//! its own link (`handle_datagram`; users beyond K must be refused with `UnknownUser`). A
+//! socket (`handle_datagram`, seats decided by the node); otherwise user `route & 7` on its
+//! own link (`handle_user_datagram`; users beyond K must be refused with `UnknownUser`). A
 //! Control op binds a peer to a user (`bind_peer`, as a user's iceoryx2 service is). The
 //! first byte picks 1 or 3 DOF and the number of users.
 //!
@@ -23,10 +23,7 @@ use std::sync::OnceLock;
 use libfuzzer_sys::fuzz_target;
 use steadyhand_core::{ProbeWorld, Scenario, Vector};
 use steadyhand_fuzz::{Input, Op, Ops, VE_SESSION, repair_crc};
-use steadyhand_runtime::{
-    Destination, EnvironmentNodeConfig, NodeError, PeerId, SharedEnvironmentNode,
-    SharedEnvironmentNodeConfig,
-};
+use steadyhand_runtime::{Destination, EnvironmentNode, EnvironmentNodeConfig, NodeError, PeerId};
 use steadyhand_transport::{Packet, encode_to_vec};
 
 /// Peers are `PeerId(0..PEERS)`.
@@ -37,7 +34,7 @@ fn finite<const N: usize>(v: &Vector<N>) -> bool {
 }
 
 struct Run<const N: usize> {
-    node: SharedEnvironmentNode<N, ProbeWorld<N>>,
+    node: EnvironmentNode<N, ProbeWorld<N>>,
     users: usize,
     closed: bool,
 }
@@ -46,19 +43,19 @@ impl<const N: usize> Run<N> {
     fn datagram(&mut self, now: std::time::Duration, route: u8, frame: &[u8]) {
         if route & 0x80 != 0 {
             let peer = PeerId(u64::from(route) % PEERS);
-            if let Err(e) = self.node.handle_datagram_from(now, peer, frame) {
-                panic!("handle_datagram_from failed: {e}");
+            if let Err(e) = self.node.handle_datagram(now, peer, frame) {
+                panic!("handle_datagram failed: {e}");
             }
         } else {
             let user = usize::from(route & 7);
-            let result = self.node.handle_datagram(now, user, frame);
+            let result = self.node.handle_user_datagram(now, user, frame);
             self.user_result(user, result);
         }
     }
 
     fn packet(&mut self, now: std::time::Duration, route: u8, packet: Packet) {
         let user = usize::from(route & 7);
-        let result = self.node.handle_packet(now, user, packet);
+        let result = self.node.handle_user_packet(now, user, packet);
         self.user_result(user, result);
     }
 
@@ -91,7 +88,7 @@ impl<const N: usize> Run<N> {
     fn drain(&mut self) {
         while let Some((to, p)) = self.node.poll_transmit() {
             match to {
-                Destination::User(u) => assert!(u < self.users, "a packet for user {u}"),
+                Destination::Seat(u) => assert!(u < self.users, "a packet for user {u}"),
                 Destination::Peer(PeerId(p)) => assert!(p < PEERS, "a packet for peer {p}"),
             }
             if let Err(e) = encode_to_vec(&p) {
@@ -109,7 +106,7 @@ fn setup<const N: usize>(scenario: &str) -> ([ProbeWorld<N>; 2], EnvironmentNode
     };
     let port = EnvironmentNodeConfig {
         session_id: VE_SESSION,
-        ..EnvironmentNodeConfig::from_scenario(&scenario)
+        ..EnvironmentNodeConfig::from_scenario(&scenario).unwrap()
     };
     ([world(2), world(3)], port)
 }
@@ -131,8 +128,9 @@ fn run<const N: usize>(
     input: Input<'_>,
 ) {
     let world = worlds[users - 2].clone();
-    let node = SharedEnvironmentNode::new(world, SharedEnvironmentNodeConfig::new(*port))
-        .expect("the preset's node");
+    let node =
+        EnvironmentNode::new(world, EnvironmentNodeConfig { park_silent: true, ..port.clone() })
+            .expect("the preset's node");
     let mut run = Run { node, users, closed: false };
     let mut ops = Ops::new(input, N as u8);
     while let Some(op) = ops.next() {

@@ -11,13 +11,14 @@ use indicatif::ProgressBar;
 use serde::Serialize;
 use steadyhand::runtime::{
     DeviceNode, DeviceNodeConfig, DeviceSpec, HostError, LocalHost, LoopSummary, NodeRecorder,
-    RecordingReport, RttSummary, SimulatedDevice, WatchdogConfig, ask_for_seat, new_session_id,
+    PacketReport, RecordingReport, RttSummary, SimulatedDevice, WatchdogConfig, ask_for_seat,
+    new_session_id,
 };
 use steadyhand::transport::{ANY_USER, Link, SecureChannel, SecureLink, UdpLink};
 use steadyhand::{BoundednessRule, Scenario};
 
 use super::args;
-use super::live::{LiveArgs, PacketReport, Role, Transport, columns, print_table, seconds};
+use super::live::{LiveArgs, Role, Transport, columns, print_table, seconds};
 use super::trace::TraceWriter;
 
 #[derive(Debug, Clone, Args)]
@@ -237,7 +238,8 @@ fn session<const N: usize>(
         .chain(columns(&["gain", "link"], 1))
         .collect();
     let mut rec = TraceWriter::create_if(args.live.trace.as_deref(), header)?;
-    let mut host = LocalHost::new_local(node, args.live.link_spec(Role::Device, scenario, udp)?)?;
+    let spec = args.live.link_spec(Role::Device, scenario, udp, false)?;
+    let mut host = LocalHost::new_local(node, spec)?;
     host.set_wait(args.live.wait.wait());
     let host_wait = host.wait();
     args.live.warn_if_insecure("device");
@@ -313,12 +315,7 @@ fn session<const N: usize>(
         compensator: args.live.compensator.to_string(),
         scenario: scenario.name.clone(),
         steps: stats.steps,
-        packets: PacketReport::new(
-            finished.endpoint,
-            finished.link,
-            finished.emulator,
-            args.live.protection(),
-        ),
+        packets: finished.packets(),
         rtt,
         loop_timing: summary,
         peak_f_e_recv: peak_recv,

@@ -11,10 +11,7 @@ use steadyhand::record::SessionInfo;
 use steadyhand::runtime::host::{LinkSpec, Transport as HostTransport};
 use steadyhand::runtime::{Pacer, Realtime};
 use steadyhand::transport::keys::{KeyOptions, Protection};
-use steadyhand::transport::{
-    DecodeErrorCounts, EmulatorConfig, EmulatorStats, EndpointStats, LinkStats, SecureConfig,
-    ShmRole, Wait,
-};
+use steadyhand::transport::{EmulatorConfig, LinkStats, SecureConfig, ShmRole, Wait};
 use steadyhand::{CompensatorKind, DelayProfile, Scenario};
 
 use super::args;
@@ -380,142 +377,81 @@ impl LiveArgs {
         .or_loopback(zenoh_role(role))
     }
 
-    /// The Zenoh transport of `role` as user `--zenoh-user` of `--zenoh-scene`.
+    /// The Zenoh transport of `role` as user `--zenoh-user` of `--zenoh-scene`; a shared
+    /// scene's VE subscribes to every user of the scene.
     #[cfg(feature = "zenoh")]
-    fn zenoh_transport(&self, role: Role) -> Result<HostTransport, String> {
-        Ok(HostTransport::Zenoh {
-            role: zenoh_role(role),
-            config: self.zenoh_config(role),
-            scene: self.zenoh_scene.clone(),
-            user: self.zenoh_user(None),
+    fn zenoh_transport(&self, role: Role, shared: bool) -> Result<HostTransport, String> {
+        let config = self.zenoh_config(role);
+        Ok(match (role, shared) {
+            (Role::Environment, true) => {
+                HostTransport::ZenohServer { config, scene: self.zenoh_scene.clone() }
+            }
+            _ => HostTransport::Zenoh {
+                role: zenoh_role(role),
+                config,
+                scene: self.zenoh_scene.clone(),
+                user: self.zenoh_user(None),
+            },
         })
     }
 
     #[cfg(not(feature = "zenoh"))]
-    fn zenoh_transport(&self, _role: Role) -> Result<HostTransport, String> {
+    fn zenoh_transport(&self, _role: Role, _shared: bool) -> Result<HostTransport, String> {
         Err(NO_ZENOH.into())
     }
 
-    /// The link of `role`: the transport (UDP on `udp` if given, else bound to `--bind`,
-    /// iceoryx2, or Zenoh), the emulator on what this node sends, and the secure channel.
+    /// The link of `role` for `scenario`: the transport (UDP on `udp` if given, else bound to
+    /// `--bind`; iceoryx2; Zenoh) — for a shared scene's VE one socket, one Zenoh session or
+    /// one iceoryx2 service per user for every user, with `with_shm` per-user services
+    /// beside the socket — the emulator on what this node sends (a shared VE: each user's
+    /// own τ2ᵢ, and their own random stream), and the secure channel.
     pub fn link_spec(
         &self,
         role: Role,
         scenario: &Scenario,
         udp: Option<std::net::UdpSocket>,
+        with_shm: bool,
     ) -> Result<LinkSpec, Box<dyn std::error::Error>> {
-        let emulator = self.emulator(role, scenario)?;
-        let transport = match self.transport {
-            Transport::Udp => {
+        // A shared scene's VE serves every user; its devices each run one user's scenario.
+        let shared = role == Role::Environment && scenario.is_shared();
+        let emulators = if shared {
+            scenario
+                .user_scenarios()?
+                .iter()
+                .enumerate()
+                .map(|(i, user)| {
+                    self.emulator(role, user)
+                        .map(|e| EmulatorConfig { seed: e.seed.wrapping_add(i as u64), ..e })
+                })
+                .collect::<Result<Vec<_>, _>>()?
+        } else {
+            vec![self.emulator(role, scenario)?]
+        };
+        let transport = match (self.transport, shared) {
+            (Transport::Udp, false) => {
                 let (bind, peer) = self.udp_addresses(role);
                 match udp {
                     Some(socket) => HostTransport::UdpSocket { socket, peer },
                     None => HostTransport::Udp { bind, peer },
                 }
             }
-            Transport::Shm => HostTransport::Shm {
+            (Transport::Udp, true) => match udp {
+                Some(socket) => HostTransport::UdpServerSocket { socket },
+                None => HostTransport::UdpServer { bind: self.udp_addresses(role).0 },
+            },
+            (Transport::Shm, false) => HostTransport::Shm {
                 role: match role {
                     Role::Device => ShmRole::Device,
                     Role::Environment => ShmRole::Environment,
                 },
                 service: self.service.clone(),
             },
-            Transport::Zenoh => self.zenoh_transport(role)?,
+            (Transport::Shm, true) => HostTransport::ShmUsers { service: self.service.clone() },
+            (Transport::Zenoh, shared) => self.zenoh_transport(role, shared)?,
         };
-        Ok(LinkSpec { transport, emulator, security: self.security(role)? })
-    }
-}
-
-/// Packet counters of one node, by cause, for the final report.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
-pub struct PacketReport {
-    /// Packets this node sent.
-    pub sent: u64,
-    /// Frames this node received (valid or not).
-    pub received: u64,
-    /// Outgoing packets the emulator lost on purpose.
-    pub emulated_lost: u64,
-    /// Outgoing packets the emulator delivered out of order.
-    pub emulated_reordered: u64,
-    /// Datagrams from an address other than the peer.
-    pub dropped_foreign: u64,
-    /// Oversize frames.
-    pub dropped_oversize: u64,
-    /// Frames that failed to decode (all causes).
-    pub dropped_decode: u64,
-    /// …of which bad checksum.
-    pub dropped_bad_checksum: u64,
-    /// …of which a NaN/Inf value.
-    pub dropped_non_finite: u64,
-    /// …of which malformed (truncated, magic, version, kind, length).
-    pub dropped_malformed: u64,
-    /// …of which the wrong DOF.
-    pub dropped_dof_mismatch: u64,
-    /// State packets older than one already used (newest wins).
-    pub dropped_stale: u64,
-    /// State packets repeating the last one used.
-    pub dropped_duplicate: u64,
-    /// State packets more than 2²⁰ ahead of the newest (forged or corrupt).
-    pub dropped_too_far: u64,
-    /// State packets never used: sequence numbers an accepted one jumped over (lost on the
-    /// way, overwritten in a full receive buffer, or arriving after a newer one).
-    pub states_skipped: u64,
-    /// Hellos of another session ignored while the running one was alive (stray or forged).
-    pub hellos_ignored: u64,
-    /// How the datagrams were protected: `authenticated` (sealed, Noise IK), `insecure`
-    /// (`--insecure`: clear text, anyone who can send from the peer's address speaks for it)
-    /// or `local` (iceoryx2 on this machine).
-    pub security: &'static str,
-    /// Whether the datagrams were sealed and authenticated.
-    pub authenticated: bool,
-    /// Secure handshakes completed.
-    pub handshakes: u64,
-    /// Datagrams that did not authenticate.
-    pub dropped_unauthenticated: u64,
-    /// Datagrams replayed.
-    pub dropped_replayed: u64,
-    /// Handshakes refused: the peer's key is not authorised.
-    pub peers_refused: u64,
-    /// Handshakes that could not be read: the peer holds another key for us, or another
-    /// pre-shared key.
-    pub peers_unreadable: u64,
-}
-
-impl PacketReport {
-    /// The report from an endpoint's, its link's and its emulator's counters, on a link
-    /// protected as `protection` says.
-    pub fn new(
-        endpoint: EndpointStats,
-        link: LinkStats,
-        emulator: EmulatorStats,
-        protection: Protection,
-    ) -> Self {
-        let d: DecodeErrorCounts = endpoint.decode_errors;
-        Self {
-            sent: endpoint.packets_sent,
-            received: endpoint.frames_received,
-            emulated_lost: emulator.lost,
-            emulated_reordered: emulator.reordered,
-            dropped_foreign: link.foreign_dropped,
-            dropped_oversize: link.oversize_dropped,
-            dropped_decode: d.total(),
-            dropped_bad_checksum: d.bad_checksum,
-            dropped_non_finite: d.non_finite,
-            dropped_malformed: d.malformed(),
-            dropped_dof_mismatch: d.dof_mismatch,
-            dropped_stale: endpoint.state.stale,
-            dropped_duplicate: endpoint.state.duplicate,
-            dropped_too_far: endpoint.state.too_far,
-            states_skipped: endpoint.state.skipped,
-            hellos_ignored: endpoint.hellos_ignored,
-            security: protection.name(),
-            authenticated: link.authenticated,
-            handshakes: link.handshakes,
-            dropped_unauthenticated: link.dropped_unauthenticated,
-            dropped_replayed: link.dropped_replayed,
-            peers_refused: link.peers_refused,
-            peers_unreadable: link.peers_unreadable,
-        }
+        let shm_users =
+            (shared && with_shm && self.transport != Transport::Shm).then(|| self.service.clone());
+        Ok(LinkSpec { transport, shm_users, emulators, security: self.security(role)? })
     }
 }
 

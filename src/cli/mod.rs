@@ -3,7 +3,6 @@
 mod args;
 mod compare;
 mod demo;
-mod demo_shared;
 mod device;
 mod identify;
 mod inspect;
@@ -12,7 +11,6 @@ mod live;
 mod margins;
 mod presets;
 mod serve;
-mod serve_shared;
 mod sim;
 mod trace;
 mod workspace;

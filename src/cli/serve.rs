@@ -1,19 +1,38 @@
-//! `steadyhand serve`: the VE node — the compensator's VE half and the scenario's virtual
-//! environment — answering a device node over a real link.
+//! `steadyhand serve`: the VE node — each user's compensator VE half and the scenario's
+//! world — answering its devices over a real link. One user's scenario is a VE of one user
+//! over a link to one device; a shared one (`[[users]]` / `[world]`) is one VE for K users in
+//! one world, over one UDP socket (devices seated by source address, `device --user I`), one
+//! Zenoh session for the scene, or one iceoryx2 service per user, and with `--with-shm` per-user
+//! iceoryx2 services beside the socket. Each user's outgoing frames are emulated with that
+//! user's τ2ᵢ (or `--delay`). `--record` writes each user's signals (a shared scene's under
+//! `/users/{i}/`, with a rigid world's scene on `/scene`); `--trace FILE.csv` one CSV per
+//! user of a shared scene, `FILE.{name}.csv`.
+//!
+//! The report (`--json`) has one shape for one user and for many: the session's totals at the
+//! top (`steps` are the loop's ticks; `active_steps`, `peer_joins`, `peer_byes`,
+//! `states_rejected` and `resets` every user's added up; `peak_f_e`, `peak_x_e` the largest;
+//! `packets` every user's packets added up with the endpoint's counters, `security` and the
+//! handshakes among them) and one row per user in `users`. A shared VE's report before this
+//! shape named the endpoint's counters `udp_dropped_foreign`, `udp_handshakes`, … and its
+//! endpoint `network`: they are `packets.dropped_foreign`, `packets.handshakes`, … and
+//! `transport` now, and a user's `packets` hold that user's own counters only.
 
 use std::ops::ControlFlow;
+use std::path::PathBuf;
 use std::sync::atomic::AtomicBool;
 
 use clap::Args;
 use serde::Serialize;
+use serde_json::{Value, json};
 use steadyhand::runtime::{
     EnvironmentNode, EnvironmentNodeConfig, EnvironmentTick, LocalHost, LoopSummary, NodeRecorder,
-    RecordingReport,
+    PacketReport, RecordingReport, SeatPackets,
 };
-use steadyhand::{BoundednessRule, Scenario, VirtualEnvironment};
+use steadyhand::world_config::WorldConfig;
+use steadyhand::{BoundednessRule, ProbeWorld, Scenario, VirtualEnvironment, World};
 
-use super::live::{HandshakeNotices, LiveArgs, PacketReport, Role, columns, print_table, seconds};
-use super::trace::TraceWriter;
+use super::live::{HandshakeNotices, LiveArgs, Role, Transport, columns, print_table, seconds};
+use super::trace::{TraceWriter, user_path};
 
 /// What steps the VE (`--clock`).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum, Serialize)]
@@ -30,8 +49,7 @@ pub enum Clock {
 pub struct ServeArgs {
     #[command(flatten)]
     pub live: LiveArgs,
-    /// Exit when the device ends its session with Bye (a shared VE: when every user who came
-    /// has).
+    /// Exit when every device that came has ended its session with Bye.
     #[arg(long)]
     pub until_bye: bool,
     /// Use the newest device sample as it is, without smooth playout between arrivals.
@@ -42,7 +60,7 @@ pub struct ServeArgs {
     #[arg(long, value_enum, default_value = "own")]
     pub clock: Clock,
     /// A shared scenario: open one iceoryx2 service per user (`{service}/user{i}`) beside the
-    /// UDP socket, so devices may come over either.
+    /// UDP socket or Zenoh session, so devices may come over either.
     #[arg(long)]
     pub with_shm: bool,
     /// Stop (as on SIGTERM) when stdin reaches end of file: the demo holds the other end of
@@ -51,30 +69,59 @@ pub struct ServeArgs {
     pub exit_on_stdin_eof: bool,
 }
 
-/// The VE node's final report.
+/// One user's part of the VE's report.
+#[derive(Debug, Clone, Serialize)]
+pub struct UserReport {
+    pub user: usize,
+    pub name: String,
+    pub steps: u64,
+    pub active_steps: u64,
+    pub peer_joins: u64,
+    pub peer_byes: u64,
+    /// Times the user's probe was parked (Bye, seat given up, silence), and of those for
+    /// silence.
+    pub parked: u64,
+    pub parked_silent: u64,
+    pub states_rejected: u64,
+    pub resets: u64,
+    pub peak_f_e: f64,
+    pub peak_x_e: f64,
+    pub all_finite: bool,
+    /// This user's own packets (the endpoint's counters are the report's `packets`).
+    pub packets: SeatPackets,
+}
+
+/// The VE node's final report (module docs: one shape for one user and many).
 #[derive(Debug, Clone, Serialize)]
 pub struct ServeReport {
     pub role: &'static str,
     pub transport: super::live::Transport,
     pub compensator: String,
     pub scenario: String,
+    /// `probes` (the scenario's walls, a probe per user) or `rigid`.
+    pub world: &'static str,
+    /// The loop's ticks.
     pub steps: u64,
+    /// Every user's active ticks added up.
     pub active_steps: u64,
     pub packets: PacketReport,
     #[serde(rename = "loop")]
     pub loop_timing: LoopSummary,
-    /// Largest ‖F_e‖ computed and sent (N).
+    /// Largest ‖F_e‖ computed and sent to any user (N).
     pub peak_f_e: f64,
-    /// Largest ‖x_e‖ (m).
+    /// Largest ‖x_e‖ of any user's probe (m).
     pub peak_x_e: f64,
     pub peer_joins: u64,
     pub peer_byes: u64,
     pub states_rejected: u64,
     pub resets: u64,
     pub all_finite: bool,
-    /// Everything finite and the probe within the position limit (the VE alone cannot see
+    /// Everything finite and every probe within the position limit (the VE alone cannot see
     /// the operator force; the device and the demo judge the force ratio).
     pub bounded: bool,
+    pub users: Vec<UserReport>,
+    /// Datagrams of peers without a seat that were not a Hello (dropped by the VE).
+    pub dropped_unseated: u64,
     /// How the loop thread ran: `normal`, `SCHED_FIFO 50, memory locked`, …
     pub realtime: String,
     /// What stepped the VE: `own` (its pacer) or `device` (the device's state packets; the
@@ -93,25 +140,39 @@ pub struct ServeReport {
     pub replies_repeated: Option<u64>,
     /// How the loop waited for datagrams.
     pub wait: String,
+    /// What the world holds at the end (bodies, target, energy books of a rigid world).
+    pub bodies: Value,
     /// The MCAP recording, with `--record`.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub recording: Option<RecordingReport>,
+    /// The CSV traces, with `--trace`.
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub traces: Vec<PathBuf>,
 }
 
 pub fn run(args: ServeArgs, stop: &AtomicBool) -> Result<(), Box<dyn std::error::Error>> {
     let scenario = args.live.load_scenario()?;
-    if scenario.is_shared() {
-        return super::serve_shared::run(&args, &scenario, stop);
+    if args.clock == Clock::Device && scenario.is_shared() {
+        return Err(format!(
+            "--clock device: `{}` is a shared scene, and a shared VE keeps its own clock (one \
+             device cannot set the pace of the others' world)",
+            scenario.name
+        )
+        .into());
     }
-    let report = match scenario.dof {
-        1 => serve::<1>(&args, &scenario, stop),
-        2 => serve::<2>(&args, &scenario, stop),
-        3 => serve::<3>(&args, &scenario, stop),
-        4 => serve::<4>(&args, &scenario, stop),
-        5 => serve::<5>(&args, &scenario, stop),
-        6 => serve::<6>(&args, &scenario, stop),
-        n => Err(format!("unsupported DOF {n}").into()),
-    }?;
+    let report = match (&scenario.world, scenario.dof) {
+        (Some(WorldConfig::Rigid(_)), _) => {
+            let world = steadyhand::physics::RigidWorld::from_scenario(&scenario)?;
+            serve::<3, _>(&args, &scenario, world, stop, rigid_summary)?
+        }
+        (_, 1) => probes::<1>(&args, &scenario, stop)?,
+        (_, 2) => probes::<2>(&args, &scenario, stop)?,
+        (_, 3) => probes::<3>(&args, &scenario, stop)?,
+        (_, 4) => probes::<4>(&args, &scenario, stop)?,
+        (_, 5) => probes::<5>(&args, &scenario, stop)?,
+        (_, 6) => probes::<6>(&args, &scenario, stop)?,
+        (_, n) => return Err(format!("unsupported DOF {n}").into()),
+    };
     if args.live.json {
         println!("{}", serde_json::to_string(&report)?);
     } else {
@@ -120,10 +181,45 @@ pub fn run(args: ServeArgs, stop: &AtomicBool) -> Result<(), Box<dyn std::error:
     Ok(())
 }
 
-fn serve<const N: usize>(
+/// The scenario's walls with one probe per user: one user's VE, or K probes among them.
+fn probes<const N: usize>(
     args: &ServeArgs,
     scenario: &Scenario,
     stop: &AtomicBool,
+) -> Result<ServeReport, Box<dyn std::error::Error>> {
+    fn no_bodies<W>(_: &W) -> Value {
+        Value::Null
+    }
+    if scenario.is_shared() {
+        let world =
+            ProbeWorld::<N>::new(&scenario.environment, scenario.dt, scenario.user_count())?;
+        serve::<N, _>(args, scenario, world, stop, no_bodies)
+    } else {
+        let world = VirtualEnvironment::<N>::new(&scenario.environment, scenario.dt)?;
+        serve::<N, _>(args, scenario, world, stop, no_bodies)
+    }
+}
+
+fn rigid_summary(world: &steadyhand::physics::RigidWorld) -> Value {
+    let bodies: Vec<Value> =
+        world.bodies().map(|b| json!({ "name": b.name, "position": b.position })).collect();
+    let e = world.energy();
+    json!({
+        "bodies": bodies,
+        "target_distance": world.target_distance(),
+        "energy_entered": e.total_entered(),
+        "energy_stored": e.stored(),
+        "energy_generated_max": e.generated_max(),
+        "energy_burst_max": e.burst_max(),
+    })
+}
+
+fn serve<const N: usize, W: World<N>>(
+    args: &ServeArgs,
+    scenario: &Scenario,
+    world: W,
+    stop: &AtomicBool,
+    summary: impl Fn(&W) -> Value,
 ) -> Result<ServeReport, Box<dyn std::error::Error>> {
     let duration = seconds("duration", args.live.duration)?;
     let realtime = args.live.enter_realtime()?;
@@ -131,30 +227,63 @@ fn serve<const N: usize>(
         compensator: args.live.compensator,
         rate_hz: args.live.rate,
         smooth_playout: !args.no_smoothing,
-        ..EnvironmentNodeConfig::from_scenario(scenario)
+        ..EnvironmentNodeConfig::from_scenario(scenario)?
     };
-    let world = VirtualEnvironment::<N>::new(&scenario.environment, scenario.dt)?;
     let node = EnvironmentNode::new(world, config)?;
-    let mut host =
-        LocalHost::new_local(node, args.live.link_spec(Role::Environment, scenario, None)?)?;
+    let users = node.users();
+    let spec = args.live.link_spec(Role::Environment, scenario, None, args.with_shm)?;
+    let mut host = LocalHost::new_local(node, spec)?;
     host.set_wait(args.live.wait.wait());
     let host_wait = host.wait();
     if let Some(path) = &args.live.record {
-        host.record(NodeRecorder::create(path, &args.live.session_info("ve", scenario)?)?);
+        let session = args.live.session_info("ve", scenario)?;
+        let recorder = if scenario.is_shared() {
+            let layout = steadyhand::record::SharedLayout::of(scenario);
+            NodeRecorder::create_shared(path, &session, &layout)?
+        } else {
+            NodeRecorder::create(path, &session)?
+        };
+        host.record(recorder);
     }
-    eprintln!("steadyhand serve: VE node up ({:?}), waiting for a device", args.live.transport);
+    // One CSV per user of a shared scene (`FILE.{name}.csv`), created before the loop so a
+    // bad path fails first.
+    let names = scenario.user_names();
+    let trace_paths: Vec<PathBuf> = match &args.live.trace {
+        Some(path) if scenario.is_shared() => names.iter().map(|n| user_path(path, n)).collect(),
+        Some(path) => vec![path.clone()],
+        None => Vec::new(),
+    };
+    let mut traces = trace_paths
+        .iter()
+        .map(|p| TraceWriter::create(p, trace_header(N)))
+        .collect::<Result<Vec<_>, _>>()?;
+    eprintln!("steadyhand serve: VE up for {} ({}), waiting for devices", who(users), {
+        let network = match args.live.transport {
+            Transport::Udp if scenario.is_shared() => {
+                Some(format!("UDP {}", args.live.udp_addresses(Role::Environment).0))
+            }
+            Transport::Udp => Some("UDP".to_owned()),
+            Transport::Zenoh => Some(format!("Zenoh steadyhand/{}/*", args.live.zenoh_scene)),
+            Transport::Shm => None,
+        };
+        let shm = (args.live.transport == Transport::Shm || args.with_shm).then(|| {
+            if scenario.is_shared() {
+                format!("iceoryx2 {}/user{{i}}", args.live.service)
+            } else {
+                format!("iceoryx2 {}", args.live.service)
+            }
+        });
+        network.into_iter().chain(shm).collect::<Vec<_>>().join(" and ")
+    });
     args.live.warn_if_insecure("serve");
-
-    let mut rec = TraceWriter::create_if(args.live.trace.as_deref(), trace_header(N))?;
-    let mut notices = HandshakeNotices::new("--peer-key");
-    let on_tick = |host: &LocalHost<_>, tick: &EnvironmentTick<N>| {
-        let node: &EnvironmentNode<N> = host.node();
-        if let Some(rec) = rec.as_mut() {
-            trace_tick(rec, tick);
-        }
+    let mut notices = HandshakeNotices::new("--peer-key / --authorized-keys");
+    let on_tick = |host: &LocalHost<EnvironmentNode<N, W>>, ticks: &[EnvironmentTick<N>]| {
         // The device is told at once; so is whoever runs the VE.
         notices.update(&host.link_stats());
-        if args.until_bye && node.peer_left() {
+        for (rec, tick) in traces.iter_mut().zip(ticks) {
+            trace_tick(rec, tick);
+        }
+        if args.until_bye && host.node().peers_left() {
             return ControlFlow::Break(());
         }
         ControlFlow::Continue(())
@@ -164,44 +293,79 @@ fn serve<const N: usize>(
         Clock::Own => host.run(pacer, duration, Some(stop), on_tick),
         Clock::Device => host.run_clocked(pacer.period(), duration, Some(stop), on_tick),
     };
-    let stats = host.node().stats();
+    let node = host.node();
+    let stats: Vec<_> = (0..users).map(|i| node.stats(i).unwrap_or_default()).collect();
+    let dropped_unseated = node.unseated_dropped();
+    let bodies = summary(node.world());
     // Say Bye, deliver what the emulator holds and close the recording even after a failure.
     let end = host.elapsed();
     let finished = host.finish(end);
-    let summary = run?;
+    let loop_timing = run?;
     let finished = finished?;
-    TraceWriter::finish_if(rec)?;
+    for rec in traces {
+        rec.finish()?;
+    }
     let rule = BoundednessRule::default();
+    let rows: Vec<UserReport> = stats
+        .iter()
+        .enumerate()
+        .map(|(i, s)| UserReport {
+            user: i,
+            name: names.get(i).cloned().unwrap_or_else(|| format!("user{i}")),
+            steps: s.steps,
+            active_steps: s.active_steps,
+            peer_joins: s.peer_joins,
+            peer_byes: s.peer_byes,
+            parked: s.parked,
+            parked_silent: s.parked_silent,
+            states_rejected: s.states_rejected,
+            resets: s.resets,
+            peak_f_e: s.peak_f_e,
+            peak_x_e: s.peak_x_e,
+            all_finite: s.all_finite,
+            packets: finished.seat_packets(i),
+        })
+        .collect();
+    let sum = |f: fn(&UserReport) -> u64| rows.iter().map(f).sum::<u64>();
+    let peak = |f: fn(&UserReport) -> f64| rows.iter().map(f).fold(0.0, f64::max);
+    let all_finite = rows.iter().all(|u| u.all_finite);
+    let peak_x_e = peak(|u| u.peak_x_e);
+    let replies_repeated = stats.iter().map(|s| s.replies_repeated).sum();
     Ok(ServeReport {
         role: "ve",
         transport: args.live.transport,
         compensator: args.live.compensator.to_string(),
         scenario: scenario.name.clone(),
-        steps: stats.steps,
-        active_steps: stats.active_steps,
-        packets: PacketReport::new(
-            finished.endpoint,
-            finished.link,
-            finished.emulator,
-            args.live.protection(),
-        ),
-        loop_timing: summary,
-        peak_f_e: stats.peak_f_e,
-        peak_x_e: stats.peak_x_e,
-        peer_joins: stats.peer_joins,
-        peer_byes: stats.peer_byes,
-        states_rejected: stats.states_rejected,
-        resets: stats.resets,
-        all_finite: stats.all_finite,
-        bounded: stats.all_finite && stats.peak_x_e <= rule.position_limit,
+        world: scenario.world.as_ref().map_or("probes", |w| w.kind()),
+        steps: stats.first().map_or(0, |s| s.steps),
+        active_steps: sum(|u| u.active_steps),
+        packets: finished.packets(),
+        loop_timing,
+        peak_f_e: peak(|u| u.peak_f_e),
+        peak_x_e,
+        peer_joins: sum(|u| u.peer_joins),
+        peer_byes: sum(|u| u.peer_byes),
+        states_rejected: sum(|u| u.states_rejected),
+        resets: sum(|u| u.resets),
+        all_finite,
+        bounded: all_finite && peak_x_e <= rule.position_limit,
+        users: rows,
+        dropped_unseated,
         realtime,
         clock: args.clock,
         device_clocked_steps: (args.clock == Clock::Device)
-            .then(|| summary.ticks - summary.missed_deadlines),
-        replies_repeated: (args.clock == Clock::Device).then_some(stats.replies_repeated),
+            .then(|| loop_timing.ticks - loop_timing.missed_deadlines),
+        replies_repeated: (args.clock == Clock::Device).then_some(replies_repeated),
         wait: host_wait.to_string(),
+        bodies,
         recording: finished.recording,
+        traces: trace_paths,
     })
+}
+
+/// "1 user" / "K users".
+fn who(users: usize) -> String {
+    if users == 1 { "1 user".to_owned() } else { format!("{users} users") }
 }
 
 /// The columns of a VE's `--trace`: node time, then x_mr, ẋ_mr, x_e, ẋ_e and F_e.

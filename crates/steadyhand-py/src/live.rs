@@ -830,7 +830,7 @@ fn link_spec(
         _ => keys.0.udp_security(matches!(role, ShmRole::Device)),
     }
     .map_err(key_err)?;
-    Ok(LinkSpec { transport, emulator, security })
+    Ok(LinkSpec { transport, shm_users: None, emulators: vec![emulator], security })
 }
 
 /// A host error as a Python exception: opening or using the link is an `OSError`, a VE
@@ -856,7 +856,8 @@ fn node_recorder(
     kind: CompensatorKind,
 ) -> PyResult<Option<NodeRecorder>> {
     let Some(path) = path else { return Ok(None) };
-    let emulator = &spec.emulator;
+    let default = EmulatorConfig::default();
+    let emulator = spec.emulators.first().unwrap_or(&default);
     let mut info = SessionInfo::live(role, s, kind, 1.0 / s.dt, Some(emulator.seed))
         .map_err(|e| value_err(e.to_string()))?;
     // How the session's datagrams were protected; `/link` counts the handshakes. The
@@ -1100,7 +1101,7 @@ impl EnvironmentNode {
             let security = spec.security_name();
             let config = EnvironmentNodeConfig {
                 compensator: kind,
-                ..EnvironmentNodeConfig::from_scenario(&s)
+                ..EnvironmentNodeConfig::from_scenario(&s).map_err(|e| value_err(e.to_string()))?
             };
             Ok(Self {
                 host: Some(build_dof!(
@@ -1124,7 +1125,7 @@ impl EnvironmentNode {
             guarded(|| {
                 let out = PyDict::new(py);
                 with_host!(EnvHostN, self.host, h => {
-                    let t = h.step(now).map_err(host_err)?;
+                    let t = &h.step(now).map_err(host_err)?[0];
                     out.set_item("active", t.active)?;
                     out.set_item("x_mr", t.x_mr.as_slice().to_vec())?;
                     out.set_item("x_e", t.x_e.as_slice().to_vec())?;
@@ -1145,7 +1146,7 @@ impl EnvironmentNode {
         if self.host.is_none() {
             return Ok(self.final_peer_left);
         }
-        Ok(with_host!(EnvHostN, self.host, h => h.node().peer_left()))
+        Ok(with_host!(EnvHostN, self.host, h => h.node().peers_left()))
     }
 
     /// Node counters (steps, states received, peak F_e, …); after `finish`, the final ones.
@@ -1157,7 +1158,7 @@ impl EnvironmentNode {
         }
         let security = self.security;
         with_host!(EnvHostN, self.host, h => {
-            node_stats(py, &h.node().stats(), security, &h.link_stats())
+            node_stats(py, &h.node().stats(0).unwrap_or_default(), security, &h.link_stats())
         })
     }
 
@@ -1168,9 +1169,10 @@ impl EnvironmentNode {
         let now = self.clock.at(now)?;
         let host = self.host.take().ok_or_else(|| value_err(CLOSED.into()))?;
         per_dof!(EnvHostN, host, h => {
-            let stats = node_stats(py, &h.node().stats(), self.security, &h.link_stats())?;
+            let node_s = h.node().stats(0).unwrap_or_default();
+            let stats = node_stats(py, &node_s, self.security, &h.link_stats())?;
             self.final_stats = Some(stats.unbind());
-            self.final_peer_left = h.node().peer_left();
+            self.final_peer_left = h.node().peers_left();
             let report = h.finish(now).map_err(host_err)?;
             recording_dict(py, &report)
         })

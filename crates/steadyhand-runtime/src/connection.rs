@@ -18,6 +18,8 @@ pub enum Received {
     Peer(PeerEvent),
     /// Nothing for the node (dropped, or a control packet without news).
     Nothing,
+    /// Not a valid frame (dropped and counted).
+    Undecodable,
 }
 
 /// How long a running peer session must have been silent (no state packet accepted) before
@@ -89,6 +91,7 @@ impl Connection {
                 }
             }
             Inbound::Dropped => Received::Nothing,
+            Inbound::Undecodable => Received::Undecodable,
         }
     }
 

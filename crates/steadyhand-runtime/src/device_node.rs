@@ -44,6 +44,7 @@ use steadyhand_transport::{ANY_USER, Body, EndpointStats, Packet};
 
 use crate::connection::{Connection, Received};
 use crate::device::HapticDevice;
+use crate::node::{Destination, Node, PeerId};
 use crate::safety::{ForceLimiter, LinkEvent, LinkState, Watchdog, WatchdogConfig};
 use crate::session::{PeerEvent, new_session_id};
 use crate::{NodeError, RttSummary};
@@ -177,6 +178,10 @@ pub struct DeviceNode<const N: usize, D: HapticDevice<N>> {
     /// clear it): [`DeviceNodeStats::ticks_answered`].
     answer_taken: bool,
     stats: DeviceNodeStats,
+    /// The last tick (for a host: [`Node::last_tick`]).
+    last_tick: DeviceTick<N>,
+    /// The peer its VE is (as a host names it: a single-peer link's is peer 0).
+    peer: PeerId,
 }
 
 impl<const N: usize, D: HapticDevice<N>> DeviceNode<N, D> {
@@ -231,6 +236,21 @@ impl<const N: usize, D: HapticDevice<N>> DeviceNode<N, D> {
             answered: false,
             answer_taken: false,
             stats: DeviceNodeStats::default(),
+            last_tick: DeviceTick {
+                now: Duration::ZERO,
+                tick: 0,
+                x_m: Vector::zeros(),
+                v_m: Vector::zeros(),
+                f_h: None,
+                x_h: Vector::zeros(),
+                v_h: Vector::zeros(),
+                f_e_recv: Vector::zeros(),
+                force: Vector::zeros(),
+                gain: 0.0,
+                link: LinkState::Waiting,
+                event: None,
+            },
+            peer: PeerId(0),
             config,
         })
     }
@@ -305,7 +325,7 @@ impl<const N: usize, D: HapticDevice<N>> DeviceNode<N, D> {
                 }
                 return Err(NodeError::Refused(reason.describe(user, users)));
             }
-            Received::Nothing => {}
+            Received::Nothing | Received::Undecodable => {}
         }
         Ok(())
     }
@@ -375,7 +395,7 @@ impl<const N: usize, D: HapticDevice<N>> DeviceNode<N, D> {
             self.stats.forces_clamped += 1;
         }
         self.stats.forces_non_finite = self.limiter.non_finite;
-        Ok(DeviceTick {
+        self.last_tick = DeviceTick {
             now,
             tick,
             x_m: reading.x,
@@ -388,7 +408,8 @@ impl<const N: usize, D: HapticDevice<N>> DeviceNode<N, D> {
             gain,
             link: self.watchdog.state(),
             event,
-        })
+        };
+        Ok(self.last_tick)
     }
 
     /// The next packet to send, if any.
@@ -459,5 +480,82 @@ impl<const N: usize, D: HapticDevice<N>> DeviceNode<N, D> {
     /// Round trip device → VE → device, from the echoed timestamps.
     pub fn rtt(&self) -> RttSummary {
         RttSummary::of(&self.rtt)
+    }
+}
+
+impl<const N: usize, D: HapticDevice<N>> Node for DeviceNode<N, D> {
+    type Tick = DeviceTick<N>;
+
+    /// A datagram from its VE's peer (anything from another is not its VE's, and dropped).
+    fn handle_datagram(
+        &mut self,
+        now: Duration,
+        from: PeerId,
+        frame: &[u8],
+    ) -> Result<(), NodeError> {
+        if from != self.peer {
+            return Ok(());
+        }
+        DeviceNode::handle_datagram(self, now, frame)
+    }
+
+    fn handshake(&mut self, now: Duration) -> bool {
+        DeviceNode::handshake(self, now)
+    }
+
+    fn tick(&mut self, now: Duration) -> Result<(), NodeError> {
+        DeviceNode::tick(self, now).map(drop)
+    }
+
+    fn last_tick(&self) -> &DeviceTick<N> {
+        &self.last_tick
+    }
+
+    /// Everything goes to its one seat, the VE.
+    fn poll_transmit(&mut self) -> Option<(Destination, Packet)> {
+        DeviceNode::poll_transmit(self).map(|p| (Destination::Seat(0), p))
+    }
+
+    fn peer_for(&self, to: Destination) -> Option<PeerId> {
+        match to {
+            Destination::Seat(0) => Some(self.peer),
+            Destination::Seat(_) => None,
+            Destination::Peer(peer) => Some(peer),
+        }
+    }
+
+    fn count_sent(&mut self, _to: Destination) {
+        DeviceNode::count_sent(self);
+    }
+
+    fn bind_peer(&mut self, peer: PeerId, seat: usize) {
+        if seat == 0 {
+            self.peer = peer;
+        }
+    }
+
+    fn close(&mut self, now: Duration) -> Result<(), NodeError> {
+        DeviceNode::close(self, now)
+    }
+
+    fn seats(&self) -> usize {
+        1
+    }
+
+    fn endpoint_stats(&self, _seat: usize) -> EndpointStats {
+        DeviceNode::endpoint_stats(self)
+    }
+
+    fn rtt(&self) -> Option<RttSummary> {
+        Some(DeviceNode::rtt(self))
+    }
+
+    fn answered(&self) -> bool {
+        DeviceNode::answered(self)
+    }
+
+    #[cfg(feature = "record")]
+    fn record_tick(&self, recorder: &crate::recording::NodeRecorder, delay: &dyn Fn(usize) -> f64) {
+        recorder.device_tick(&self.last_tick, self.config.dt(), delay(0));
     }
 }

@@ -1,35 +1,39 @@
-//! The one host driver: builds the link stack from a [`LinkSpec`] (transport → emulator →
-//! packet tap → node), feeds the sans-IO node what arrives, sends what it transmits, paces it,
-//! records it, drains the emulator at the end and reports.
+//! The host: builds a node's endpoint from a [`LinkSpec`] (transport → keys → one
+//! [`PeerServer`], each seat's emulated network), feeds the sans-IO node what arrives with the
+//! peer it came from, sends what it transmits where it names, paces it, records it, drains
+//! the emulation at the end and reports. One host for every node and transport: a device, a
+//! VE of one user over one link, a shared VE of K users over one socket, a Zenoh session or
+//! per-user iceoryx2 services.
 //!
 //! The `serve`, `device` and `demo` commands, the Python nodes and the benches all run their
 //! nodes through [`Host`]; an app with its own loop and link can skip it and call the node's
 //! `handle_datagram` / `tick` / `poll_transmit` itself.
 //!
 //! Per [`Host::step`] at node time `now`:
-//! 1. every frame waiting on the link (at most [`MAX_DRAIN`]) is recorded on `/packets/rx`
-//!    and handed to the node — except in lock step, where a driver waits for each answer
-//!    ([`Host::wait_answer`]: until [`DeviceNode::answered`]) and steps at once: the
+//! 1. every frame waiting on the endpoint (at most [`MAX_DRAIN`] per seat, and at most
+//!    [`MAX_UNDECODABLE_PER_TICK`] that fail to decode) is recorded on `/packets/rx` and
+//!    handed to the node with its peer — except in lock step, where a driver waits for each
+//!    answer ([`Host::wait_answer`]: until [`DeviceNode::answered`]) and steps at once: the
 //!    answer was the last frame on the link, and a read that finds nothing costs a system
 //!    call (about 1 µs over UDP on a VM) of a round trip of a few;
 //! 2. the node ticks;
-//! 3. everything the node transmits is encoded, recorded on `/packets/tx` and sent through
-//!    the emulator (which delays what this node sends);
+//! 3. everything the node transmits is encoded, recorded on `/packets/tx` and sent to the
+//!    peer it names: to a seat through that seat's emulated network (a device's τ1, a VE's
+//!    user i's τ2ᵢ), a refusal straight; a seat nobody holds is sent nothing;
 //! 4. the tick, its loop timing and, every [`LINK_EVERY_TICKS`](crate::recording::LINK_EVERY_TICKS)
-//!    ticks, the link counters are recorded.
+//!    ticks, each seat's link counters are recorded.
 //!
 //! Two loops drive the steps:
 //! - [`Host::run`]: paced by its own clock ([`Pacer`]). Between ticks the host waits on its
-//!   link ([`Host::set_wait`]) and hands each datagram to the node as it arrives, stamped
-//!   with its arrival, so a device measures the round trip to the moment the answer came
-//!   rather than to its next tick.
-//! - [`Host::run_clocked`]: clocked by the peer's state packets (`serve --clock device`):
-//!   each state packet the node accepts is followed at once by one tick that answers it, so
-//!   the VE steps exactly as often as the device and its answer goes out within the device's
-//!   tick; after 1.5 periods without one it ticks on its own clock, so a lost packet does not
-//!   stall the world, and the states that come after such ticks are taken in without ticks
-//!   of their own, so a peer that stalls and catches up in a burst leaves the world's step
-//!   count at its own.
+//!   endpoint ([`Host::set_wait`]) and hands each datagram to the node as it arrives, stamped
+//!   with its arrival (a clock read after the wait), so a device measures the round trip to
+//!   the moment the answer came rather than to its next tick.
+//! - [`Host::run_clocked`]: clocked by the peer's state packets (`serve --clock device`, one
+//!   user only): the rule is [`PeerClock`](crate::peer_clock)'s, written out in its module.
+//!
+//! The host reads every time, and does every wait, through its [`HostClock`]: on a
+//! [`ManualClock`](steadyhand_transport::ManualClock) ([`Host::with_clock`]) its rules run
+//! deterministically in tests.
 //!
 //! ```
 //! use std::time::Duration;
@@ -47,8 +51,9 @@
 //!     LinkSpec::custom(Box::new(a)),
 //! ).unwrap();
 //! let world = VirtualEnvironment::<1>::new(&s.environment, s.dt).unwrap();
+//! let config = EnvironmentNodeConfig::from_scenario(&s).unwrap();
 //! let mut ve = Host::new(
-//!     EnvironmentNode::new(world, EnvironmentNodeConfig::from_scenario(&s)).unwrap(),
+//!     EnvironmentNode::new(world, config).unwrap(),
 //!     LinkSpec::custom(Box::new(b)),
 //! ).unwrap();
 //! for k in 0..100 {
@@ -56,48 +61,44 @@
 //!     dev.step(now).unwrap();
 //!     ve.step(now).unwrap();
 //! }
-//! assert!(dev.node().peer_known() && ve.node().peer_known());
+//! assert!(dev.node().peer_known() && ve.node().peer_known(0));
 //! let report = dev.finish(Duration::from_millis(100)).unwrap();
-//! assert!(report.endpoint.frames_received > 90);
+//! assert!(report.endpoint[0].frames_received > 90);
 //! ```
 
-use std::net::{SocketAddr, UdpSocket};
 use std::ops::ControlFlow;
 use std::sync::atomic::{AtomicBool, Ordering};
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
-use steadyhand_core::World;
-/// Most frames one [`Host::step`] takes from the link (the same limit as the transport's
-/// `Endpoint`), so a flood cannot stall the loop.
+/// Most frames one [`Host::step`] takes from the endpoint per seat (the same limit as the
+/// transport's `Endpoint`), so a flood cannot stall the loop.
 pub use steadyhand_transport::endpoint::MAX_DRAIN;
 use steadyhand_transport::{
-    Clock, Emulated, EmulatorConfig, EmulatorConfigError, EmulatorStats, EndpointStats, Link,
-    LinkError, LinkStats, MAX_FRAME_LEN, MAX_PACKET_LEN, Packet, SecureChannel, SecureConfig,
-    SecureLink, UdpLink, Wait, encode,
+    DelayLine, EmulatorConfigError, EmulatorStats, EndpointStats, LinkError, LinkStats,
+    MAX_FRAME_LEN, MAX_PACKET_LEN, MonotonicClock, PeerServer, Wait, encode,
 };
 use thiserror::Error;
 
-use crate::device::HapticDevice;
+#[allow(unused_imports)] // (Named in the docs.)
+use crate::DeviceNode;
+use crate::NodeError;
+use crate::clock::{HostClock, VIRTUAL_POLL};
+use crate::link_spec::Opened;
+pub use crate::link_spec::{LinkSpec, Transport};
+use crate::node::{Destination, Node, PeerId};
 use crate::pacer::{LoopSummary, Pacer};
+pub use crate::peer_clock::{CLOCK_CATCH_UP, CLOCK_FALLBACK};
 use crate::peer_clock::{Next, PeerClock};
 #[cfg(feature = "record")]
 use crate::recording::{NodeRecorder, RecordingReport};
-use crate::{DeviceNode, DeviceTick, EnvironmentNode, EnvironmentTick, NodeError, RttSummary};
+use crate::report::{PacketReport, SeatPackets};
 
-/// Most frames that fail to decode one [`Host::step`] takes from the link before it leaves
-/// the rest for the next tick: garbage from the peer's own address (spoofed, with
-/// `--insecure`, where nothing seals the datagrams; a sealed link drops forgeries before
+/// Most frames that fail to decode one [`Host::step`] takes from the endpoint before it
+/// leaves the rest for the next tick: garbage from a peer's own address (spoofed, with
+/// `--insecure`, where nothing seals the datagrams; a sealed endpoint drops forgeries before
 /// they are frames, [`steadyhand_transport::secure_link::MAX_OPEN_PER_RECV`] a receive) costs
 /// a tick a bounded time, and a genuine burst behind it is read on the following ticks.
 pub const MAX_UNDECODABLE_PER_TICK: u64 = 64;
-
-/// How many periods [`Host::run_clocked`] waits for the peer's next state packet before it
-/// ticks on its own clock.
-pub const CLOCK_FALLBACK: f64 = 1.5;
-
-/// The most ticks [`Host::run_clocked`]'s own clock makes for a silent peer that the peer's
-/// next states still make up (100 ms at 1 kHz); a longer silence is a gap in the session.
-pub const CLOCK_CATCH_UP: u64 = 100;
 
 /// How soon after the wait that handed over the answer to the node's newest state
 /// ([`Node::answered`]) a [`Host::step`] ticks without reading the link first: a lock-step
@@ -148,424 +149,123 @@ pub enum HostError {
     Record(String),
 }
 
-/// Which transport carries the frames.
-pub enum Transport {
-    /// UDP datagrams to `peer` from a socket bound to `bind`.
-    Udp {
-        /// Local address.
-        bind: SocketAddr,
-        /// The peer; datagrams from any other source are dropped and counted.
-        peer: SocketAddr,
-    },
-    /// UDP datagrams to `peer` over a socket the caller already bound (e.g. to learn its
-    /// port before starting the peer). The link sets the socket's blocking mode and read
-    /// timeout ([`UdpLink::from_socket`]); a clone the caller keeps shares them.
-    UdpSocket {
-        /// The bound socket.
-        socket: UdpSocket,
-        /// The peer.
-        peer: SocketAddr,
-    },
-    /// iceoryx2 shared memory on this machine (feature `shm`).
-    #[cfg(feature = "shm")]
-    Shm {
-        /// Which end.
-        role: steadyhand_transport::ShmRole,
-        /// Service name prefix both ends agree on.
-        service: String,
-    },
-    /// Zenoh publish/subscribe (feature `zenoh`): user `user` of scene `scene`
-    /// (`steadyhand/{scene}/{user}/state` and `…/force`).
-    #[cfg(feature = "zenoh")]
-    Zenoh {
-        /// Which end.
-        role: steadyhand_transport::ZenohRole,
-        /// Mode, endpoints, scouting, hand-off queue.
-        config: steadyhand_transport::ZenohConfig,
-        /// The scene's name.
-        scene: String,
-        /// The user's name.
-        user: String,
-    },
-    /// Any link the app built (an in-process pair, a transport of its own).
-    Custom(Box<dyn Link + Send>),
-}
-
-impl std::fmt::Debug for Transport {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        match self {
-            Transport::Udp { bind, peer } => write!(f, "Udp {{ bind: {bind}, peer: {peer} }}"),
-            Transport::UdpSocket { peer, .. } => write!(f, "UdpSocket {{ peer: {peer} }}"),
-            #[cfg(feature = "shm")]
-            Transport::Shm { role, service } => write!(f, "Shm {{ {role:?}, {service} }}"),
-            #[cfg(feature = "zenoh")]
-            Transport::Zenoh { role, scene, user, .. } => {
-                write!(f, "Zenoh {{ {role:?}, {scene}/{user} }}")
-            }
-            Transport::Custom(_) => f.write_str("Custom"),
-        }
-    }
-}
-
-impl Transport {
-    /// Its name in reports and recordings.
-    pub fn name(&self) -> &'static str {
-        match self {
-            Transport::Udp { .. } | Transport::UdpSocket { .. } => "udp",
-            #[cfg(feature = "shm")]
-            Transport::Shm { .. } => "shm",
-            #[cfg(feature = "zenoh")]
-            Transport::Zenoh { .. } => "zenoh",
-            Transport::Custom(_) => "custom",
-        }
-    }
-}
-
-/// A transport and the network emulation applied to what this node sends over it.
-#[derive(Debug)]
-pub struct LinkSpec {
-    /// The transport.
-    pub transport: Transport,
-    /// Delay, jitter, loss and duplication of outgoing frames (default: none).
-    pub emulator: EmulatorConfig,
-    /// Seal every frame with this Noise channel ([`steadyhand_transport::SecureLink`]):
-    /// UDP, Zenoh (end to end, on top of Zenoh's own transport) and custom links; iceoryx2
-    /// stays on this machine and is not authenticated.
-    pub security: Option<SecureConfig>,
-}
-
-impl LinkSpec {
-    /// UDP from `bind` to `peer`, every datagram sealed and authenticated by a channel of
-    /// `security` (a device initiates to its VE's key; a VE answers the devices it lets in),
-    /// no emulation.
-    pub fn udp(bind: SocketAddr, peer: SocketAddr, security: SecureConfig) -> Self {
-        Self {
-            transport: Transport::Udp { bind, peer },
-            emulator: EmulatorConfig::default(),
-            security: Some(security),
-        }
-    }
-
-    /// Clear-text UDP from `bind` to `peer`, no emulation: for debugging only, since anyone
-    /// who can send from the peer's address can then push the device (the CLI's
-    /// `--insecure`).
-    pub fn udp_insecure(bind: SocketAddr, peer: SocketAddr) -> Self {
-        Self {
-            transport: Transport::Udp { bind, peer },
-            emulator: EmulatorConfig::default(),
-            security: None,
-        }
-    }
-
-    /// iceoryx2 shared memory for `role` on the services under `service`, no emulation (and
-    /// no keys: the link stays on this machine).
-    #[cfg(feature = "shm")]
-    pub fn shm(role: steadyhand_transport::ShmRole, service: &str) -> Self {
-        Self {
-            transport: Transport::Shm { role, service: service.into() },
-            emulator: EmulatorConfig::default(),
-            security: None,
-        }
-    }
-
-    /// An app's own link, no emulation.
-    pub fn custom(link: Box<dyn Link + Send>) -> Self {
-        Self {
-            transport: Transport::Custom(link),
-            emulator: EmulatorConfig::default(),
-            security: None,
-        }
-    }
-
-    /// The same transport with every frame sealed by a channel of `security`.
-    pub fn with_security(mut self, security: SecureConfig) -> Self {
-        self.security = Some(security);
-        self
-    }
-
-    /// The same transport with `emulator` applied to outgoing frames.
-    pub fn with_emulator(mut self, emulator: EmulatorConfig) -> Self {
-        self.emulator = emulator;
-        self
-    }
-
-    /// How the frames will be protected, as reports and recordings name it: `authenticated`
-    /// (sealed), `local` (iceoryx2), `insecure` (clear text on a network), `custom` (an app's
-    /// own link, as the app protects it).
-    pub fn security_name(&self) -> &'static str {
-        match (&self.security, self.transport.name()) {
-            (Some(_), _) => "authenticated",
-            (None, "shm") => "local",
-            (None, "custom") => "custom",
-            (None, _) => "insecure",
-        }
-    }
-
-    /// Opens the transport and wraps it in the emulator: a link that may move to another
-    /// thread (over iceoryx2 the thread-safe `ipc_threadsafe` ports), what [`Host::new`] runs
-    /// over.
-    pub fn open(mut self) -> Result<Emulated<Box<dyn Link + Send>>, HostError> {
-        let emulator = std::mem::take(&mut self.emulator);
-        Ok(Emulated::new(self.sealed()?, emulator)?)
-    }
-
-    /// Opens the transport and wraps it in the emulator, for a link that stays on this
-    /// thread: over iceoryx2 its ports are the plain `ipc` service's, which take no locks (a
-    /// round trip about a microsecond shorter, docs/BENCHMARKS.md) and cannot move to
-    /// another thread; every other transport is the one [`LinkSpec::open`] opens. What
-    /// [`Host::new_local`] runs over.
-    pub fn open_local(mut self) -> Result<Emulated<Box<dyn Link>>, HostError> {
-        let emulator = std::mem::take(&mut self.emulator);
-        #[cfg(feature = "shm")]
-        if let Transport::Shm { role, service } = &self.transport {
-            refuse_keys_over_shm(&self.security)?;
-            let link = steadyhand_transport::ShmLink::open(*role, service)
-                .map_err(|e| shm_open_error(service, e))?;
-            return Ok(Emulated::new(Box::new(link) as Box<dyn Link>, emulator)?);
-        }
-        Ok(Emulated::new(self.sealed()? as Box<dyn Link>, emulator)?)
-    }
-
-    /// The transport, opened and sealed by the channel of `security` if there is one.
-    fn sealed(self) -> Result<Box<dyn Link + Send>, HostError> {
-        let shm = self.transport.name() == "shm";
-        let inner: Box<dyn Link + Send> = match self.transport {
-            Transport::Udp { bind, peer } => {
-                Box::new(UdpLink::bind(bind, peer).map_err(|e| match e {
-                    // Names the address and what is wrong with it already.
-                    LinkError::InvalidPeer { .. } => HostError::Link(e),
-                    e => HostError::Open { what: format!("cannot bind UDP {bind}"), source: e },
-                })?)
-            }
-            Transport::UdpSocket { socket, peer } => {
-                Box::new(UdpLink::from_socket(socket, peer).map_err(|e| match e {
-                    LinkError::InvalidPeer { .. } => HostError::Link(e),
-                    e => HostError::Open { what: "cannot use the UDP socket".into(), source: e },
-                })?)
-            }
-            #[cfg(feature = "shm")]
-            Transport::Shm { role, service } => Box::new(
-                steadyhand_transport::ShmLinkThreadsafe::with_config(
-                    role,
-                    &steadyhand_transport::ShmConfig::new(&service),
-                )
-                .map_err(|e| shm_open_error(&service, e))?,
-            ),
-            #[cfg(feature = "zenoh")]
-            Transport::Zenoh { role, config, scene, user } => Box::new(
-                steadyhand_transport::ZenohLink::open(&config, role, &scene, &user).map_err(
-                    |e| HostError::Open {
-                        what: format!("cannot open Zenoh for {scene}/{user}"),
-                        source: e,
-                    },
-                )?,
-            ),
-            Transport::Custom(link) => link,
-        };
-        if shm {
-            refuse_keys_over_shm(&self.security)?;
-        }
-        Ok(match self.security {
-            Some(security) => {
-                let channel = SecureChannel::new(security)
-                    .map_err(|e| HostError::Node(NodeError::Config(e.to_string())))?;
-                Box::new(SecureLink::new(inner, channel))
-            }
-            None => inner,
-        })
-    }
-}
-
-/// Keys with iceoryx2 are a mistake to say, not to ignore.
-fn refuse_keys_over_shm(security: &Option<SecureConfig>) -> Result<(), HostError> {
-    match security {
-        Some(_) => Err(HostError::Node(NodeError::Config(
-            "iceoryx2 stays on this machine and is not authenticated: no keys with \
-             --transport shm"
-                .into(),
-        ))),
-        None => Ok(()),
-    }
-}
-
-/// The error of an iceoryx2 service that did not open.
-#[cfg(feature = "shm")]
-fn shm_open_error(service: &str, source: LinkError) -> HostError {
-    HostError::Open { what: format!("cannot open iceoryx2 service {service}"), source }
-}
-
-/// A sans-IO node the host can drive: the device and VE nodes implement it.
-pub trait Node {
-    /// What one tick returns.
-    type Tick;
-    /// One received datagram.
-    fn handle_datagram(&mut self, now: Duration, frame: &[u8]) -> Result<(), NodeError>;
-    /// The Hello timer alone; whether the peer is known.
-    fn handshake(&mut self, now: Duration) -> bool;
-    /// One tick.
-    fn tick(&mut self, now: Duration) -> Result<Self::Tick, NodeError>;
-    /// The next packet to send.
-    fn poll_transmit(&mut self) -> Option<Packet>;
-    /// Counts a packet that went to the link.
-    fn count_sent(&mut self);
-    /// Ends the session (queues the Byes).
-    fn close(&mut self, now: Duration) -> Result<(), NodeError>;
-    /// Receiving counters.
-    fn endpoint_stats(&self) -> EndpointStats;
-    /// The round trip, where the node measures it.
-    fn rtt(&self) -> Option<RttSummary> {
-        None
-    }
-    /// Whether the last frame handled was the peer's answer to the newest state this node
-    /// sent, with no tick since (the device: [`DeviceNode::answered`]); for
-    /// [`Host::step`]'s lock-step read. False by default.
-    fn answered(&self) -> bool {
-        false
-    }
-    /// Answers the peer's newest state without a tick, where the node answers states (the VE:
-    /// [`EnvironmentNode::repeat_reply`]); for [`Host::run_clocked`], when a tick of its own
-    /// clock already stood in for that state. Nothing by default.
-    fn repeat_reply(&mut self, _now: Duration) {}
-    /// Records one tick (`delay`: the emulator's current outgoing delay, s).
-    #[cfg(feature = "record")]
-    fn record_tick(&self, tick: &Self::Tick, recorder: &NodeRecorder, delay: f64);
-}
-
-impl<const N: usize, D: HapticDevice<N>> Node for DeviceNode<N, D> {
-    type Tick = DeviceTick<N>;
-    fn handle_datagram(&mut self, now: Duration, frame: &[u8]) -> Result<(), NodeError> {
-        DeviceNode::handle_datagram(self, now, frame)
-    }
-    fn handshake(&mut self, now: Duration) -> bool {
-        DeviceNode::handshake(self, now)
-    }
-    fn tick(&mut self, now: Duration) -> Result<DeviceTick<N>, NodeError> {
-        DeviceNode::tick(self, now)
-    }
-    fn poll_transmit(&mut self) -> Option<Packet> {
-        DeviceNode::poll_transmit(self)
-    }
-    fn count_sent(&mut self) {
-        DeviceNode::count_sent(self)
-    }
-    fn close(&mut self, now: Duration) -> Result<(), NodeError> {
-        DeviceNode::close(self, now)
-    }
-    fn endpoint_stats(&self) -> EndpointStats {
-        DeviceNode::endpoint_stats(self)
-    }
-    fn rtt(&self) -> Option<RttSummary> {
-        Some(DeviceNode::rtt(self))
-    }
-    fn answered(&self) -> bool {
-        DeviceNode::answered(self)
-    }
-    #[cfg(feature = "record")]
-    fn record_tick(&self, tick: &DeviceTick<N>, recorder: &NodeRecorder, delay: f64) {
-        recorder.device_tick(tick, self.config().dt(), delay);
-    }
-}
-
-impl<const N: usize, W: World<N>> Node for EnvironmentNode<N, W> {
-    type Tick = EnvironmentTick<N>;
-    fn handle_datagram(&mut self, now: Duration, frame: &[u8]) -> Result<(), NodeError> {
-        EnvironmentNode::handle_datagram(self, now, frame)
-    }
-    fn handshake(&mut self, now: Duration) -> bool {
-        EnvironmentNode::handshake(self, now)
-    }
-    fn tick(&mut self, now: Duration) -> Result<EnvironmentTick<N>, NodeError> {
-        EnvironmentNode::tick(self, now)
-    }
-    fn poll_transmit(&mut self) -> Option<Packet> {
-        EnvironmentNode::poll_transmit(self)
-    }
-    fn count_sent(&mut self) {
-        EnvironmentNode::count_sent(self)
-    }
-    fn close(&mut self, now: Duration) -> Result<(), NodeError> {
-        EnvironmentNode::close(self, now);
-        Ok(())
-    }
-    fn endpoint_stats(&self) -> EndpointStats {
-        EnvironmentNode::endpoint_stats(self)
-    }
-    fn repeat_reply(&mut self, now: Duration) {
-        EnvironmentNode::repeat_reply(self, now);
-    }
-    #[cfg(feature = "record")]
-    fn record_tick(&self, tick: &EnvironmentTick<N>, recorder: &NodeRecorder, delay: f64) {
-        recorder.environment_tick(tick, delay);
-    }
-}
-
-/// What a finished host reports.
+/// What a finished host reports: one entry per seat (a device's one, a VE's user i), and the
+/// endpoint's own counters.
 #[derive(Debug, Clone)]
 pub struct HostReport {
-    /// Receiving counters of the node (and packets sent).
-    pub endpoint: EndpointStats,
-    /// The transport's counters (foreign and oversize datagrams dropped, send errors).
+    /// Each seat's receiving counters (and packets sent).
+    pub endpoint: Vec<EndpointStats>,
+    /// What each seat's emulated network did (sent, lost, reordered, still held after the
+    /// drain).
+    pub emulator: Vec<EmulatorStats>,
+    /// The endpoint's counters (foreign and oversize datagrams dropped, send errors; with
+    /// keys, handshakes and what did not authenticate), every seat's together.
     pub link: LinkStats,
-    /// What the emulator did (sent, lost, reordered, still held after the drain).
-    pub emulator: EmulatorStats,
-    /// Send attempts that would have blocked (the frame was dropped).
+    /// Which transport: `udp`, `shm`, `zenoh`, `custom`.
+    pub transport: &'static str,
+    /// How the frames were protected ([`LinkSpec::security_name`]).
+    pub security: &'static str,
+    /// Send attempts that would have blocked, or that found their peer gone (the frame was
+    /// dropped).
     pub sends_dropped: u64,
     /// The recording, if there was one.
     #[cfg(feature = "record")]
     pub recording: Option<RecordingReport>,
 }
 
-/// Drives one sans-IO node over a link; see the module docs.
+impl HostReport {
+    /// Seat `seat`'s packets.
+    pub fn seat_packets(&self, seat: usize) -> SeatPackets {
+        match (self.endpoint.get(seat), self.emulator.get(seat)) {
+            (Some(endpoint), Some(emulator)) => SeatPackets::new(endpoint, emulator),
+            _ => SeatPackets::default(),
+        }
+    }
+
+    /// Every seat's packets together, with the endpoint's counters.
+    pub fn packets(&self) -> PacketReport {
+        let seats = (0..self.endpoint.len()).map(|s| self.seat_packets(s));
+        PacketReport::new(seats, &self.link, self.security)
+    }
+}
+
+/// Drives one sans-IO node over its endpoint; see the module docs.
 ///
-/// `L` is the link under the emulator: by default one that may move to another thread with
-/// the host ([`Host::new`]); a [`LocalHost`] ([`Host::new_local`]) stays on the thread that
-/// built it, and over iceoryx2 runs on ports that take no locks.
-pub struct Host<Nd: Node, L: Link = Box<dyn Link + Send>> {
+/// `S` is the endpoint: by default one that may move to another thread with the host
+/// ([`Host::new`]); a [`LocalHost`] ([`Host::new_local`]) stays on the thread that built it,
+/// and over iceoryx2 runs on ports that take no locks. `C` is the clock it reads and waits
+/// on.
+pub struct Host<
+    Nd: Node,
+    S: PeerServer + ?Sized = dyn PeerServer + Send,
+    C: HostClock = MonotonicClock,
+> {
     node: Nd,
-    link: Emulated<L>,
+    network: Box<S>,
+    /// What seat i is sent goes through `out[i]`.
+    out: Vec<DelayLine>,
+    clock: C,
     transport: &'static str,
-    origin: Instant,
+    security: &'static str,
     rx: [u8; MAX_FRAME_LEN],
     tx: [u8; MAX_PACKET_LEN],
     sends_dropped: u64,
     wait: Wait,
-    /// When a wait last handed the node a datagram after which it was [`Node::answered`]
-    /// (cleared by every tick and every other read): [`Host::step`]'s lock-step read.
-    answered_at: Option<Instant>,
+    /// Node time of the wait that last handed the node a datagram after which it was
+    /// [`Node::answered`] (cleared by every tick and every other read): [`Host::step`]'s
+    /// lock-step read.
+    answered_at: Option<Duration>,
     #[cfg(feature = "record")]
     recorder: Option<NodeRecorder>,
 }
 
-/// A [`Host`] whose link stays on the thread that built it ([`LinkSpec::open_local`]).
-pub type LocalHost<Nd> = Host<Nd, Box<dyn Link>>;
+/// A [`Host`] whose endpoint stays on the thread that built it ([`Host::new_local`]).
+pub type LocalHost<Nd> = Host<Nd, dyn PeerServer>;
 
 impl<Nd: Node> Host<Nd> {
-    /// Opens `spec` for `node` ([`LinkSpec::open`]): the host may move to another thread.
-    /// Node time starts now ([`Host::elapsed`]).
+    /// Opens `spec` for `node`: the host may move to another thread. Node time starts now
+    /// ([`Host::elapsed`]).
     pub fn new(node: Nd, spec: LinkSpec) -> Result<Self, HostError> {
-        let transport = spec.transport.name();
-        Ok(Self::over(node, spec.open()?, transport))
+        Self::with_clock(node, spec, MonotonicClock::new())
+    }
+}
+
+impl<Nd: Node, C: HostClock> Host<Nd, dyn PeerServer + Send, C> {
+    /// [`Host::new`] on `clock` (node time is its reading; a manual clock in a test).
+    pub fn with_clock(node: Nd, spec: LinkSpec, clock: C) -> Result<Self, HostError> {
+        let opened = spec.open(node.seats())?;
+        Self::over(node, opened, clock)
     }
 }
 
 impl<Nd: Node> LocalHost<Nd> {
-    /// Opens `spec` for `node` on a link that stays on this thread ([`LinkSpec::open_local`]),
-    /// for a host that runs where it was built, as the CLI's and the Python nodes' do. Node
-    /// time starts now ([`Host::elapsed`]).
+    /// Opens `spec` for `node` on an endpoint that stays on this thread, for a host that runs
+    /// where it was built, as the CLI's and the Python nodes' do. Node time starts now
+    /// ([`Host::elapsed`]).
     pub fn new_local(node: Nd, spec: LinkSpec) -> Result<Self, HostError> {
-        let transport = spec.transport.name();
-        Ok(Self::over(node, spec.open_local()?, transport))
+        let opened = spec.open_local(node.seats())?;
+        Self::over(node, opened, MonotonicClock::new())
     }
 }
 
-impl<Nd: Node, L: Link> Host<Nd, L> {
-    /// `node` over the opened `link` of transport `transport`.
-    fn over(node: Nd, link: Emulated<L>, transport: &'static str) -> Self {
-        Self {
+impl<Nd: Node, S: PeerServer + ?Sized, C: HostClock> Host<Nd, S, C> {
+    /// `node` over the opened endpoint: the peers fixed from the start are bound to their
+    /// seats, each seat gets its emulated network.
+    fn over(mut node: Nd, opened: Opened<S>, clock: C) -> Result<Self, HostError> {
+        let Opened { network, emulators, transport, security } = opened;
+        for seat in 0..node.seats() {
+            if let Some(peer) = network.fixed_peer(seat) {
+                node.bind_peer(PeerId(peer), seat);
+            }
+        }
+        let out = emulators.into_iter().map(DelayLine::new).collect::<Result<Vec<_>, _>>()?;
+        Ok(Self {
             node,
-            link,
+            network,
+            out,
+            clock,
             transport,
-            origin: Instant::now(),
+            security,
             rx: [0; MAX_FRAME_LEN],
             tx: [0; MAX_PACKET_LEN],
             sends_dropped: 0,
@@ -573,7 +273,7 @@ impl<Nd: Node, L: Link> Host<Nd, L> {
             answered_at: None,
             #[cfg(feature = "record")]
             recorder: None,
-        }
+        })
     }
 
     /// How the host waits for datagrams ([`Host::wait_datagram`], between the ticks of
@@ -587,25 +287,31 @@ impl<Nd: Node, L: Link> Host<Nd, L> {
         self.wait
     }
 
-    /// Records the session to `recorder` from now on.
+    /// Records the session to `recorder` from now on (made with
+    /// [`NodeRecorder::create_shared`] for a VE of a shared scene).
     #[cfg(feature = "record")]
     pub fn record(&mut self, recorder: NodeRecorder) {
         self.recorder = Some(recorder);
     }
 
-    /// Time since the host was built: the node time to pass to [`Host::step`].
+    /// Node time now: the node time to pass to [`Host::step`].
     pub fn elapsed(&self) -> Duration {
-        self.origin.elapsed()
+        self.clock.now()
     }
 
-    /// The node time of `at`, a clock reading already made.
-    fn node_time(&self, at: Instant) -> Duration {
-        at.saturating_duration_since(self.origin)
+    /// The clock the host reads.
+    pub fn clock(&self) -> &C {
+        &self.clock
     }
 
-    /// The transport's name ("udp", "shm", "custom").
+    /// The transport's name ("udp", "shm", "zenoh", "custom").
     pub fn transport(&self) -> &'static str {
         self.transport
+    }
+
+    /// How the frames are protected ([`LinkSpec::security_name`]).
+    pub fn security(&self) -> &'static str {
+        self.security
     }
 
     /// The node.
@@ -618,29 +324,90 @@ impl<Nd: Node, L: Link> Host<Nd, L> {
         &mut self.node
     }
 
-    /// The transport's counters (the secure channel's among them).
+    /// The endpoint's counters (the secure channel's among them), every seat's together.
     pub fn link_stats(&self) -> LinkStats {
-        self.link.stats()
+        self.network.stats()
     }
 
-    /// The emulator's counters.
-    pub fn emulator_stats(&self) -> EmulatorStats {
-        self.link.emulator_stats()
+    /// Seat `seat`'s emulator counters.
+    pub fn emulator_stats(&self, seat: usize) -> EmulatorStats {
+        self.out.get(seat).map(DelayLine::stats).unwrap_or_default()
     }
 
-    /// The emulator's base delay τ(t) (s) for a frame sent now (without jitter).
-    pub fn delay_now(&self) -> f64 {
-        self.link.config().delay.at(self.link.clock().now().as_secs_f64())
+    /// The base delay τ(t) (s) of what seat `seat` is sent now (without jitter).
+    pub fn delay_now(&self, seat: usize) -> f64 {
+        self.out.get(seat).map_or(0.0, |l| l.delay_at(self.clock.now()))
     }
 
-    /// Hands every waiting frame to the node, until [`MAX_UNDECODABLE_PER_TICK`] of them
-    /// failed to decode (the rest wait for the next tick).
+    /// Hands every held frame that is due to the endpoint.
+    fn deliver_due(&mut self) {
+        if self.out.iter().all(|l| l.held() == 0) {
+            return;
+        }
+        let now = self.clock.now();
+        let network = &mut self.network;
+        for line in &mut self.out {
+            if line.held() > 0 {
+                line.poll(now, |to, frame| network.send_to(to, frame));
+            }
+        }
+    }
+
+    /// When the next held frame is due, if one is held.
+    fn next_due(&self) -> Option<Duration> {
+        self.out.iter().filter_map(DelayLine::next_due).min()
+    }
+
+    /// Waits up to `timeout` for one frame as `wait` says, delivering held frames as they
+    /// fall due meanwhile (module docs, and the clock's for a manual clock).
+    fn wait_frame(
+        &mut self,
+        timeout: Duration,
+        wait: Wait,
+    ) -> Result<Option<(u64, usize)>, LinkError> {
+        if self.clock.is_real() && self.next_due().is_none() {
+            // (Nothing held: one wait, no clock read.)
+            return self.network.recv_wait_from(&mut self.rx, timeout, wait);
+        }
+        let deadline = self.clock.now().saturating_add(timeout);
+        loop {
+            self.deliver_due();
+            let now = self.clock.now();
+            let left = deadline.saturating_sub(now);
+            let slice = match self.next_due() {
+                Some(due) => left.min(due.saturating_sub(now)),
+                None => left,
+            };
+            let got = if self.clock.is_real() {
+                self.network.recv_wait_from(&mut self.rx, slice, wait)?
+            } else {
+                match self.network.try_recv_from(&mut self.rx)? {
+                    Some(got) => Some(got),
+                    None => {
+                        self.clock.sleep(slice.min(VIRTUAL_POLL));
+                        None
+                    }
+                }
+            };
+            if got.is_some() {
+                return Ok(got);
+            }
+            if self.clock.now() >= deadline {
+                self.deliver_due();
+                return Ok(None);
+            }
+        }
+    }
+
+    /// Hands every waiting frame to the node, until [`MAX_DRAIN`] per seat were read or
+    /// [`MAX_UNDECODABLE_PER_TICK`] of them failed to decode (the rest wait for the next tick).
     fn receive(&mut self, now: Duration) -> Result<(), HostError> {
         self.answered_at = None;
-        let undecodable_before = self.node.endpoint_stats().decode_errors.total();
-        for _ in 0..MAX_DRAIN {
-            let n = match self.link.try_recv(&mut self.rx) {
-                Ok(Some(n)) => n,
+        self.deliver_due();
+        let undecodable_before = self.node.undecodable();
+        for _ in 0..MAX_DRAIN * self.node.seats().max(1) {
+            let (peer, n) = match self.network.try_recv_from(&mut self.rx) {
+                Ok(Some(got)) => got,
                 // Nothing more; or an in-process peer that is gone: its last frames (the Byes)
                 // came before this, and silence is what the node's watchdog is for.
                 Ok(None) | Err(LinkError::Disconnected) => break,
@@ -651,22 +418,38 @@ impl<Nd: Node, L: Link> Host<Nd, L> {
             if let Some(r) = &self.recorder {
                 r.frame_received(&self.rx[..n]);
             }
-            self.node.handle_datagram(now, &self.rx[..n])?;
-            let undecodable = self.node.endpoint_stats().decode_errors.total();
-            if undecodable - undecodable_before >= MAX_UNDECODABLE_PER_TICK {
+            self.node.handle_datagram(now, PeerId(peer), &self.rx[..n])?;
+            if self.node.undecodable() - undecodable_before >= MAX_UNDECODABLE_PER_TICK {
                 break;
             }
         }
         Ok(())
     }
 
-    /// Sends everything the node transmits.
+    /// Sends everything the node transmits to the peer it names: to a seat through that
+    /// seat's emulated network, a refusal straight.
     fn transmit(&mut self) -> Result<(), HostError> {
-        while let Some(packet) = self.node.poll_transmit() {
+        while let Some((to, packet)) = self.node.poll_transmit() {
             let n = encode(&packet, &mut self.tx).map_err(NodeError::from)?;
-            match self.link.send(&self.tx[..n]) {
+            // A free seat's Hellos are for nobody.
+            let Some(PeerId(peer)) = self.node.peer_for(to) else { continue };
+            let frame = &self.tx[..n];
+            let network = &mut self.network;
+            let sent = match to {
+                Destination::Seat(seat) => match self.out.get_mut(seat) {
+                    Some(line) => {
+                        // (A transparent line reads no clock.)
+                        let now =
+                            if line.is_transparent() { Duration::ZERO } else { self.clock.now() };
+                        line.send(now, peer, frame, |to, f| network.send_to(to, f))
+                    }
+                    None => Err(LinkError::Disconnected),
+                },
+                Destination::Peer(_) => network.send_to(peer, frame),
+            };
+            match sent {
                 Ok(()) => {
-                    self.node.count_sent();
+                    self.node.count_sent(to);
                     #[cfg(feature = "record")]
                     if let Some(r) = &self.recorder {
                         r.frame_sent(&self.tx[..n]);
@@ -674,88 +457,105 @@ impl<Nd: Node, L: Link> Host<Nd, L> {
                 }
                 // A full buffer or a transient network error loses this one datagram, which the
                 // protocol tolerates; so does a peer end that is gone (as a datagram to a host
-                // that left is lost).
+                // that left is lost), or one without keys yet.
                 Err(e) if e.is_transient() || matches!(e, LinkError::Disconnected) => {
                     self.sends_dropped += 1
                 }
                 Err(e) => return Err(HostError::Send(e)),
             }
         }
-        // (Frames the emulator holds go out later; a permanent error then comes back from a
-        // later `send`, just as fatal.)
+        // (Frames the emulation holds go out later; a permanent error then comes back from a
+        // later send, just as fatal.)
         Ok(())
     }
 
     /// One tick at node time `now`: receive, tick, transmit, record (module docs). In lock
     /// step — right after a wait ([`Host::wait_answer`], [`Host::wait_datagram`]) that handed
-    /// over the answer to what the node sent last, within [`LOCK_STEP_WINDOW`] — the link is
-    /// not read first: the answer
-    /// was the last frame there, and what came after it is read by the next wait or step.
-    pub fn step(&mut self, now: Duration) -> Result<Nd::Tick, HostError> {
-        let lock_step = self.answered_at.is_some_and(|at| at.elapsed() <= LOCK_STEP_WINDOW)
-            && self.node.answered();
-        self.step_receiving(now, !lock_step)
+    /// over the answer to what the node sent last, within [`LOCK_STEP_WINDOW`] of node time
+    /// — the endpoint is not read first: the answer was the last frame there, and what came
+    /// after it is read by the next wait or step.
+    pub fn step(&mut self, now: Duration) -> Result<&Nd::Tick, HostError> {
+        let lock_step =
+            self.answered_at.is_some_and(|at| now.saturating_sub(at) <= LOCK_STEP_WINDOW)
+                && self.node.answered();
+        self.step_receiving(now, !lock_step)?;
+        Ok(self.node.last_tick())
     }
 
-    /// [`Host::step`], taking what waits on the link first only if `receive`.
-    fn step_receiving(&mut self, now: Duration, receive: bool) -> Result<Nd::Tick, HostError> {
+    /// [`Host::step`], taking what waits on the endpoint first only if `receive`.
+    fn step_receiving(&mut self, now: Duration, receive: bool) -> Result<(), HostError> {
         self.answered_at = None;
         #[cfg(feature = "record")]
         let started = self.recorder.as_mut().map(|r| r.begin_tick(now));
         if receive {
             self.receive(now)?;
         }
-        let tick = self.node.tick(now)?;
+        self.node.tick(now)?;
         self.transmit()?;
         #[cfg(feature = "record")]
         if let Some(started) = started {
-            let delay = self.delay_now();
-            let r = self.recorder.as_mut().expect("started only when recording");
-            self.node.record_tick(&tick, r, delay);
-            if r.end_tick(started) {
-                r.link(
-                    self.node.endpoint_stats(),
-                    self.link.stats(),
-                    self.link.emulator_stats(),
-                    self.node.rtt(),
-                );
-            }
+            self.record_tick(started);
         }
-        Ok(tick)
+        Ok(())
+    }
+
+    /// Step 4 of the module docs.
+    #[cfg(feature = "record")]
+    fn record_tick(&mut self, started: std::time::Instant) {
+        if let Some(r) = &self.recorder {
+            self.node.record_tick(r, &|seat| self.delay_now(seat));
+        }
+        let due = self.recorder.as_mut().is_some_and(|r| r.end_tick(started));
+        if due && let Some(r) = &self.recorder {
+            self.record_links(r);
+        }
+    }
+
+    /// Each seat's link counters (the endpoint's are every seat's).
+    #[cfg(feature = "record")]
+    fn record_links(&self, recorder: &NodeRecorder) {
+        let link = self.network.stats();
+        let rtt = self.node.rtt();
+        for seat in 0..self.node.seats() {
+            let emulator = self.emulator_stats(seat);
+            recorder.link(seat, self.node.endpoint_stats(seat), link, emulator, rtt);
+        }
     }
 
     /// Waits up to `timeout` for one datagram and hands it to the node (recorded like every
-    /// received frame, stamped `now`); returns whether one came. For a loop clocked by the
-    /// peer's packets rather than a pacer: wait, then [`Host::step`].
-    pub fn wait_datagram(&mut self, now: Duration, timeout: Duration) -> Result<bool, HostError> {
-        let came = self.wait_datagram_as(now, timeout, self.wait)?;
-        if came {
+    /// received frame, stamped with its arrival); returns whether one came. For a loop clocked
+    /// by the peer's packets rather than a pacer: wait, then [`Host::step`].
+    pub fn wait_datagram(&mut self, timeout: Duration) -> Result<bool, HostError> {
+        let Some(arrived) = self.wait_datagram_as(timeout, self.wait)? else { return Ok(false) };
+        if self.node.answered() {
             // (Here, not in the waits of `run`, whose ticks always read first.)
-            self.answered_at = self.node.answered().then(Instant::now);
+            self.answered_at = Some(arrived);
         }
-        Ok(came)
+        Ok(true)
     }
 
-    /// [`Host::wait_datagram`], waiting as `wait` says.
+    /// [`Host::wait_datagram`], waiting as `wait` says; the node time the datagram arrived
+    /// at (one clock read, after the wait), if one came.
     fn wait_datagram_as(
         &mut self,
-        now: Duration,
         timeout: Duration,
         wait: Wait,
-    ) -> Result<bool, HostError> {
-        let n = match self.link.recv_wait(&mut self.rx, timeout, wait) {
-            Ok(Some(n)) => n,
-            Ok(None) | Err(LinkError::Disconnected) => return Ok(false),
-            Err(LinkError::BufferTooSmall { .. }) => return Ok(false),
+    ) -> Result<Option<Duration>, HostError> {
+        self.answered_at = None;
+        let (peer, n) = match self.wait_frame(timeout, wait) {
+            Ok(Some(got)) => got,
+            Ok(None) | Err(LinkError::Disconnected) => return Ok(None),
+            Err(LinkError::BufferTooSmall { .. }) => return Ok(None),
             Err(e) => return Err(HostError::Recv(e)),
         };
+        let now = self.clock.now();
         #[cfg(feature = "record")]
         if let Some(r) = &self.recorder {
             r.set_time(now);
             r.frame_received(&self.rx[..n]);
         }
-        self.node.handle_datagram(now, &self.rx[..n])?;
-        Ok(true)
+        self.node.handle_datagram(now, PeerId(peer), &self.rx[..n])?;
+        Ok(Some(now))
     }
 
     /// Waits until the node took the answer to its newest state ([`Node::answered`]: for
@@ -765,20 +565,18 @@ impl<Nd: Node, L: Link> Host<Nd, L> {
     /// answered, while the peer's own clock may keep sending forces (each a datagram, none the
     /// answer), so a wait per datagram would never end.
     pub fn wait_answer(&mut self, timeout: Duration) -> Result<bool, HostError> {
-        let deadline = steadyhand_transport::link::deadline_after(timeout);
+        let deadline = self.clock.now().saturating_add(timeout);
         while !self.node.answered() {
-            // One clock read for both the time left and the node time.
-            let now = Instant::now();
-            let left = deadline.saturating_duration_since(now);
+            let left = deadline.saturating_sub(self.clock.now());
             if left.is_zero() {
                 return Ok(false);
             }
-            self.wait_datagram(self.node_time(now), left)?;
+            self.wait_datagram(left)?;
         }
         Ok(true)
     }
 
-    /// Runs the handshake alone (receive, Hello timer, transmit) at `now`; whether the peer is
+    /// Runs the handshake alone (receive, Hello timer, transmit) at `now`; whether a peer is
     /// known.
     pub fn handshake(&mut self, now: Duration) -> Result<bool, HostError> {
         #[cfg(feature = "record")]
@@ -791,59 +589,57 @@ impl<Nd: Node, L: Link> Host<Nd, L> {
         Ok(known)
     }
 
-    /// Hellos until the peer answers, polling every millisecond, for at most `timeout`; fails
+    /// Hellos until a peer answers, looking every millisecond, for at most `timeout`; fails
     /// with [`HostError::NoPeer`] then, or [`HostError::Interrupted`] when `stop` is set.
     pub fn wait_for_peer(
         &mut self,
         timeout: Duration,
         stop: Option<&AtomicBool>,
     ) -> Result<(), HostError> {
-        let start = Instant::now();
+        let start = self.clock.now();
         loop {
             if self.handshake(self.elapsed())? {
                 return Ok(());
             }
-            if start.elapsed() > timeout {
+            if self.clock.now().saturating_sub(start) > timeout {
                 return Err(HostError::NoPeer(timeout));
             }
             if stop.is_some_and(|s| s.load(Ordering::Relaxed)) {
                 return Err(HostError::Interrupted);
             }
-            std::thread::sleep(Duration::from_millis(1));
+            self.clock.sleep(Duration::from_millis(1));
         }
     }
 
     /// Runs [`Host::step`] paced by `pacer` until `duration` (of this loop) has passed, `stop`
     /// is set, or `on_tick` breaks; `on_tick` sees the host after each tick (its node, its
-    /// link's counters). Node time continues from [`Host::elapsed`] at the start. Between
-    /// ticks the host waits on its link and hands each datagram to the node as it arrives
-    /// (module docs): with [`Wait::SpinThenBlock`] it polls for at most that long after each
-    /// tick (at most a quarter of the period; the answer to what the tick sent comes then),
-    /// then sleeps on the link until the pacer spins for the next tick. A failing step ends
-    /// the loop with its error.
+    /// link's counters) and what the tick did. Node time continues from [`Host::elapsed`] at
+    /// the start. Between ticks the host waits on its endpoint and hands each datagram to the
+    /// node as it arrives (module docs): with [`Wait::SpinThenBlock`] it polls for at most
+    /// that long after each tick (at most a quarter of the period; the answer to what the
+    /// tick sent comes then), then sleeps on the endpoint until the pacer spins for the next
+    /// tick. A failing step ends the loop with its error.
     pub fn run(
         &mut self,
-        mut pacer: Pacer,
+        mut pacer: Pacer<C>,
         duration: Option<Duration>,
         stop: Option<&AtomicBool>,
         mut on_tick: impl FnMut(&Self, &Nd::Tick) -> ControlFlow<()>,
     ) -> Result<LoopSummary, HostError> {
         let offset = self.elapsed();
-        let origin = pacer.start();
         let answer_spin = match self.wait {
             Wait::SpinThenBlock(spin) => spin.min(pacer.period() / 4),
             Wait::Spin | Wait::Block => Duration::ZERO,
         };
         let mut failed = None;
-        let mut ticked = Instant::now();
+        let mut ticked = offset;
         loop {
             let scheduled = pacer.wait_with(|left| {
                 if failed.is_some() {
-                    return std::thread::sleep(left);
+                    return self.clock.sleep(left);
                 }
-                // Node time of whatever arrives now: the pacer's clock, as the ticks'.
-                let now = offset + origin.elapsed();
-                let spin_left = answer_spin.saturating_sub(ticked.elapsed());
+                let now = self.clock.now();
+                let spin_left = answer_spin.saturating_sub(now.saturating_sub(ticked));
                 let (wait, timeout) = match self.wait {
                     Wait::SpinThenBlock(_) if !spin_left.is_zero() => {
                         (Wait::Spin, spin_left.min(left))
@@ -851,7 +647,7 @@ impl<Nd: Node, L: Link> Host<Nd, L> {
                     Wait::SpinThenBlock(_) => (Wait::Block, left),
                     wait => (wait, left),
                 };
-                if let Err(e) = self.wait_datagram_as(now, timeout, wait) {
+                if let Err(e) = self.wait_datagram_as(timeout, wait) {
                     failed = Some(e);
                 }
             });
@@ -863,9 +659,9 @@ impl<Nd: Node, L: Link> Host<Nd, L> {
             }
             // (Always reading first: the pacer's last spin before the tick reads nothing.)
             match self.step_receiving(offset + scheduled, true) {
-                Ok(tick) => {
-                    ticked = Instant::now();
-                    if on_tick(self, &tick).is_break() {
+                Ok(()) => {
+                    ticked = self.clock.now();
+                    if on_tick(self, self.node.last_tick()).is_break() {
                         break;
                     }
                 }
@@ -878,29 +674,18 @@ impl<Nd: Node, L: Link> Host<Nd, L> {
         failed.map_or(Ok(pacer.summary()), Err)
     }
 
-    /// Runs the node clocked by its peer's state packets (module docs) until `duration` has
-    /// passed, `stop` is set, or `on_tick` breaks: the host waits for datagrams one at a time
-    /// ([`Host::set_wait`]; with [`Wait::SpinThenBlock`] of `s` it sleeps until `s` before
-    /// the next state packet is due and polls from then on) and ticks at once after each that
-    /// the node accepts, without looking for more (each is answered by its own tick), or after
-    /// [`CLOCK_FALLBACK`] periods without one, and every `period` after that until the peer
-    /// speaks again.
-    ///
-    /// The ticks its own clock made stand in for the peer's: the states that come after them
-    /// (a peer that stalled catches up in a burst) are taken in without a tick of their own,
-    /// as many as the own clock made, so the loop steps once per peer tick in all — the peer's
-    /// ticks counted by its sequence numbers, so a state lost on the way is not made up twice.
-    /// A silence of more than [`CLOCK_CATCH_UP`] own ticks is a gap, not a stall: the next
-    /// state is answered at once, and the world's time runs on from where it is. A state taken
-    /// in without a tick is still answered, with the last tick's force again
-    /// ([`Node::repeat_reply`]; the world has not moved since): a peer that waits for each
-    /// answer before its next state (a lock-step driver) would otherwise, after a pause of
-    /// more than 1.5 periods, wait for the own clock's next tick for every state, for good.
+    /// Runs a node of one seat clocked by its peer's state packets (the rule is
+    /// [`PeerClock`](crate::peer_clock)'s) until `duration` has passed, `stop` is set, or
+    /// `on_tick` breaks: the host waits for datagrams one at a time ([`Host::set_wait`]; with
+    /// [`Wait::SpinThenBlock`] of `s` it sleeps until `s` before the next state packet is due
+    /// and polls from then on) and ticks at once after each that the node accepts, without
+    /// looking for more (each is answered by its own tick), or after [`CLOCK_FALLBACK`]
+    /// periods without one, and every `period` after that until the peer speaks again; a
+    /// state an own tick stood in for is answered without a tick ([`Node::repeat_reply`]).
     ///
     /// The summary's period errors are the spacing of the ticks against `period`, its missed
     /// deadlines the ticks the host's own clock made, and its skipped ticks the peer's states
-    /// they stood in for. (The rules are the crate's `PeerClock`, a state machine tested on
-    /// explicit instants; this loop waits and does what it says.)
+    /// they stood in for.
     pub fn run_clocked(
         &mut self,
         period: Duration,
@@ -911,23 +696,30 @@ impl<Nd: Node, L: Link> Host<Nd, L> {
         if period.is_zero() {
             return Err(HostError::Node(NodeError::Config("a clocked loop needs a period".into())));
         }
-        let start = Instant::now();
+        if self.node.seats() != 1 {
+            return Err(HostError::Node(NodeError::Config(format!(
+                "a loop clocked by its peer serves one seat, not {}: a shared VE keeps its own \
+                 clock (one device cannot set the pace of the others' world)",
+                self.node.seats()
+            ))));
+        }
+        let start = self.clock.now();
         // The peer's ticks as its state packets' sequence numbers count them.
         let peer_ticks = |host: &Self| {
-            let state = host.node.endpoint_stats().state;
+            let state = host.node.endpoint_stats(0).state;
             state.accepted + state.skipped
         };
         let mut clock = PeerClock::new(period, start, peer_ticks(self));
         loop {
             // (`stop` is looked at in the wait below, before anything else.)
-            if duration.is_some_and(|d| start.elapsed() >= d) {
+            if duration.is_some_and(|d| self.clock.now().saturating_sub(start) >= d) {
                 break;
             }
             let (expected, deadline) = (clock.expected(), clock.deadline());
-            // What comes next, and when that was known (the tick's node time): one clock read
-            // between the state's arrival and the tick that answers it.
+            // What comes next, and when that was known (the tick's node time): the state's
+            // arrival, read once, is the tick's time.
             let (next, at) = loop {
-                let now = Instant::now();
+                let now = self.clock.now();
                 if stop.is_some_and(|s| s.load(Ordering::Relaxed)) {
                     // Now, not after the wait for the next state (up to 1.5 periods).
                     return Ok(clock.summary());
@@ -942,85 +734,82 @@ impl<Nd: Node, L: Link> Host<Nd, L> {
                     Wait::SpinThenBlock(_) => (Wait::Spin, deadline - now),
                     wait => (wait, deadline - now),
                 };
-                let node_now = self.node_time(now);
-                if self.wait_datagram_as(node_now, wait.1, wait.0)? {
-                    let arrived = Instant::now();
+                if let Some(arrived) = self.wait_datagram_as(wait.1, wait.0)? {
                     match clock.on_datagram(arrived, peer_ticks(self)) {
                         Next::Wait => {}
                         next => break (next, arrived),
                     }
                 }
             };
-            let node_now = self.node_time(at);
             if next == Next::Answer {
                 // The own clock already stepped for this state: no tick. It is answered all
                 // the same (the last tick's force again), or a peer that waits for each
                 // answer would wait for the own clock's next tick, and after it the same
                 // again, for good.
-                self.node.repeat_reply(node_now);
+                self.node.repeat_reply(at);
                 self.transmit()?;
                 continue;
             }
-            let tick = self.step_receiving(node_now, false)?;
-            if on_tick(self, &tick).is_break() {
+            self.step_receiving(at, false)?;
+            if on_tick(self, self.node.last_tick()).is_break() {
                 break;
             }
         }
         Ok(clock.summary())
     }
 
-    /// Ends the session at `now`: the node says Bye, the link is told it is closing
-    /// ([`Link::closing`]: a secure link starts no handshake now), the emulator's held frames
-    /// (the Byes among them) are delivered — waiting at most the largest emulated delay plus
-    /// [`DRAIN_MARGIN`] — and the recording is closed.
+    /// Ends the session at `now`: the node says Bye, the endpoint is told it is closing
+    /// ([`PeerServer::closing`]: a secure link starts no handshake now), the emulation's held
+    /// frames (the Byes among them) are delivered — waiting at most the largest emulated
+    /// delay plus [`DRAIN_MARGIN`] — and the recording is closed.
     pub fn finish(mut self, now: Duration) -> Result<HostReport, HostError> {
         #[cfg(feature = "record")]
         if let Some(r) = &self.recorder {
             r.set_time(now);
         }
-        // Whatever fails here, the Byes still go out, the emulator is drained and the recording
-        // is closed; the first error is returned afterwards.
+        // Whatever fails here, the Byes still go out, the emulation is drained and the
+        // recording is closed; the first error is returned afterwards.
         let closed = self.node.close(now).map_err(HostError::from);
         // (Nothing is read from here on, so a secure link would soon hear nothing and start a
         // handshake that nobody finishes.)
-        self.link.closing();
+        self.network.closing();
         let sent = self.transmit();
         self.drain();
         #[cfg(feature = "record")]
         let recording = match self.recorder.take() {
             Some(r) => {
-                r.link(
-                    self.node.endpoint_stats(),
-                    self.link.stats(),
-                    self.link.emulator_stats(),
-                    self.node.rtt(),
-                );
-                let link = self.link.stats();
+                self.record_links(&r);
+                let link = self.network.stats();
                 Some(r.finish(Some(&link)).map_err(|e| HostError::Record(e.to_string()))?)
             }
             None => None,
         };
         closed?;
         sent?;
+        let seats = 0..self.node.seats();
         Ok(HostReport {
-            endpoint: self.node.endpoint_stats(),
-            link: self.link.stats(),
-            emulator: self.link.emulator_stats(),
+            endpoint: seats.clone().map(|s| self.node.endpoint_stats(s)).collect(),
+            emulator: seats.map(|s| self.emulator_stats(s)).collect(),
+            link: self.network.stats(),
+            transport: self.transport,
+            security: self.security,
             sends_dropped: self.sends_dropped,
             #[cfg(feature = "record")]
             recording,
         })
     }
 
-    /// Delivers the frames the emulator still holds (bounded wait).
+    /// Delivers the frames the emulation still holds (bounded wait).
     fn drain(&mut self) {
-        let longest =
-            Duration::try_from_secs_f64(self.link.config().max_hold()).unwrap_or(Duration::MAX);
-        let limit = longest.saturating_add(DRAIN_MARGIN);
-        let start = Instant::now();
-        while self.link.held() > 0 && start.elapsed() < limit {
-            self.link.poll();
-            std::thread::sleep(Duration::from_millis(1));
+        let longest = self.out.iter().map(|l| l.config().max_hold()).fold(0.0, f64::max);
+        let limit = Duration::try_from_secs_f64(longest).unwrap_or(Duration::MAX);
+        let limit = limit.saturating_add(DRAIN_MARGIN);
+        let start = self.clock.now();
+        while self.out.iter().any(|l| l.held() > 0)
+            && self.clock.now().saturating_sub(start) < limit
+        {
+            self.deliver_due();
+            self.clock.sleep(Duration::from_millis(1));
         }
     }
 }

@@ -1,43 +1,49 @@
 //! steadyhand runtime: the device and VE nodes as sans-IO state machines, and the host that
 //! drives one over a real link.
 //!
-//! Like quinn-proto beside quinn: a node ([`DeviceNode`], [`EnvironmentNode`]) owns a
-//! compensator half from the core (the same code the simulator runs), its safety (force
-//! limiter, link watchdog on the device; plausibility checks, non-finite guard and smooth
-//! playout on the VE) and the handshake, but no socket and no clock. Datagrams go in with
-//! `handle_datagram(now, bytes)`, a tick runs with `tick(now)`, packets come out of
-//! `poll_transmit()`. Every behaviour is therefore testable on a manual clock, packet by
-//! packet. [`host::Host`] adds the I/O: a link from a [`host::LinkSpec`] (UDP, iceoryx2 with
-//! feature `shm`, or the app's own), the network emulator, pacing ([`Pacer`]), MCAP recording
-//! (feature `record`) and the end-of-session drain.
+//! Like quinn-proto beside quinn: a node ([`DeviceNode`], [`EnvironmentNode`]: one user's VE
+//! or a shared one of K users) owns compensator halves from the core (the same code the
+//! simulator runs), its safety (force limiter, link watchdog on the device; plausibility
+//! checks, non-finite guard, smooth playout and seats on the VE) and the handshake, but no
+//! socket and no clock. Datagrams go in with `handle_datagram(now, from, bytes)`, a tick runs
+//! with `tick(now)`, packets come out of `poll_transmit()` with where they go. Every
+//! behaviour is therefore testable on a manual clock, packet by packet. [`Host`] adds the
+//! I/O, the same for every node ([`Node`]): an endpoint from a [`LinkSpec`] (UDP to one peer
+//! or a socket for many, iceoryx2 with feature `shm`, Zenoh with feature `zenoh`, or the
+//! app's own), each seat's network emulation, pacing ([`Pacer`]) on a clock it is given,
+//! MCAP recording (feature `record`) and the end-of-session drain.
 //!
 //! The architecture, with the loop and its invariants, is in the repository's
 //! `docs/ARCHITECTURE.md`.
 
 #![deny(missing_docs)]
 
+pub mod clock;
 pub mod connection;
 pub mod device;
 pub mod device_node;
 pub mod environment_node;
 pub mod host;
 pub mod identify;
+mod link_spec;
+pub mod node;
 pub mod pacer;
-mod peer_clock;
+pub mod peer_clock;
 mod port;
 pub mod realtime;
 #[cfg(feature = "record")]
 pub mod recording;
+pub mod report;
 pub mod safety;
 pub mod seat;
+mod seats;
 pub mod session;
-pub mod shared_host;
-pub mod shared_node;
 
 use hdrhistogram::Histogram;
 use serde::Serialize;
 use thiserror::Error;
 
+pub use clock::HostClock;
 pub use device::{
     DeviceError, DeviceReading, DeviceSpec, HapticDevice, PLAUSIBLE_FORCE_FACTOR, SimulatedDevice,
 };
@@ -49,21 +55,20 @@ pub use environment_node::{
     EnvironmentTick,
 };
 pub use host::{
-    CLOCK_CATCH_UP, CLOCK_FALLBACK, Host, HostError, HostReport, LOCK_STEP_WINDOW, LinkSpec,
-    LocalHost, MAX_UNDECODABLE_PER_TICK, Node, Transport,
+    Host, HostError, HostReport, LOCK_STEP_WINDOW, LinkSpec, LocalHost, MAX_UNDECODABLE_PER_TICK,
+    Transport,
 };
 pub use identify::{IdentifyError, NoisySensor, identify_device, identify_simulated};
+pub use node::{Destination, Node, PeerId};
 pub use pacer::{LoopSummary, Overrun, Pacer};
+pub use peer_clock::{CLOCK_CATCH_UP, CLOCK_FALLBACK};
 pub use realtime::{Realtime, RealtimeError, RealtimeMode};
 #[cfg(feature = "record")]
 pub use recording::{NodeRecorder, RecordingReport};
+pub use report::{LinkPackets, PacketReport, SeatPackets};
 pub use safety::{ForceLimiter, LinkEvent, LinkState, Watchdog, WatchdogConfig};
 pub use seat::{Seat, ask_for_seat};
 pub use session::{PeerEvent, Session, new_session_id};
-pub use shared_host::{SharedHost, SharedHostReport, SharedLinks};
-pub use shared_node::{
-    Destination, PeerId, SharedEnvironmentNode, SharedEnvironmentNodeConfig, SharedUserStats,
-};
 
 /// Why a node could not be built or could not step.
 #[derive(Debug, Error)]

@@ -14,14 +14,20 @@
 //!   ticks are idempotent samplers.
 //!
 //! Either way a stall longer than `max_burst` periods is not caught up beyond that.
+//!
+//! The pacer reads time from a [`HostClock`]: the monotonic clock by default, a manual one in
+//! tests, on which it lets time pass instead of sleeping and spinning.
 
 use std::ops::ControlFlow;
 use std::sync::atomic::{AtomicBool, Ordering};
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
 use hdrhistogram::Histogram;
 use serde::Serialize;
 use steadyhand_core::ParamError;
+use steadyhand_transport::MonotonicClock;
+
+use crate::clock::HostClock;
 
 /// The slowest loop a pacer runs (Hz): one tick a second. Slower "loops" are not haptic, and
 /// a period of hours would make a stop request wait that long.
@@ -82,13 +88,15 @@ pub struct LoopSummary {
 
 /// Schedules ticks at a fixed rate; see the module docs.
 #[derive(Debug)]
-pub struct Pacer {
+pub struct Pacer<C: HostClock = MonotonicClock> {
+    clock: C,
     period: Duration,
     overrun: Overrun,
     spin_window: Duration,
-    start: Instant,
-    next: Instant,
-    last_tick: Option<Instant>,
+    /// Clock readings of tick 0, of the next tick and of the last.
+    start: Duration,
+    next: Duration,
+    last_tick: Option<Duration>,
     ticks: u64,
     missed: u64,
     skipped: u64,
@@ -104,14 +112,23 @@ impl Pacer {
 
     /// A pacer at `rate_hz` with the given overrun policy.
     pub fn with_overrun(rate_hz: f64, overrun: Overrun) -> Result<Self, ParamError> {
+        Pacer::with_clock(rate_hz, overrun, MonotonicClock::new())
+    }
+}
+
+impl<C: HostClock> Pacer<C> {
+    /// A pacer at `rate_hz` with the given overrun policy on `clock` (a manual clock in a
+    /// test; tick 0 is its reading now).
+    pub fn with_clock(rate_hz: f64, overrun: Overrun, clock: C) -> Result<Self, ParamError> {
         if !(rate_hz.is_finite() && (MIN_RATE_HZ..=MAX_RATE_HZ).contains(&rate_hz)) {
             return Err(ParamError::Invalid {
                 field: "rate".into(),
                 reason: format!("must be in [{MIN_RATE_HZ}, {MAX_RATE_HZ}] Hz (got {rate_hz})"),
             });
         }
-        let now = Instant::now();
+        let now = clock.now();
         Ok(Self {
+            clock,
             period: Duration::from_secs_f64(1.0 / rate_hz),
             overrun,
             spin_window: SPIN_WINDOW,
@@ -137,14 +154,20 @@ impl Pacer {
         self.period
     }
 
-    /// When the pacer started (tick 0).
-    pub fn start(&self) -> Instant {
-        self.start
+    /// Time since tick 0 (the schedule's time base).
+    pub fn elapsed(&self) -> Duration {
+        self.clock.now().saturating_sub(self.start)
+    }
+
+    /// The clock it reads.
+    pub fn clock(&self) -> &C {
+        &self.clock
     }
 
     /// Waits for the next tick and returns its scheduled time since the start.
     pub fn wait(&mut self) -> Duration {
-        self.wait_with(std::thread::sleep)
+        let clock = self.clock.clone();
+        self.wait_with(|d| clock.sleep(d))
     }
 
     /// [`Pacer::wait`], handing the time before the spin window to `idle` instead of sleeping
@@ -152,18 +175,20 @@ impl Pacer {
     /// there), and is called again with what is left if it returns early.
     pub fn wait_with(&mut self, mut idle: impl FnMut(Duration)) -> Duration {
         loop {
-            let now = Instant::now();
+            let now = self.clock.now();
             if now >= self.next {
                 break;
             }
             let left = self.next - now;
             if left > self.spin_window {
                 idle(left - self.spin_window);
-            } else {
+            } else if self.clock.is_real() {
                 std::hint::spin_loop();
+            } else {
+                self.clock.sleep(left);
             }
         }
-        let now = Instant::now();
+        let now = self.clock.now();
         let late = now - self.next;
         if late > self.period {
             self.missed += 1;
@@ -202,7 +227,7 @@ impl Pacer {
 #[derive(Debug)]
 pub(crate) struct ClockedTiming {
     period: Duration,
-    last: Option<Instant>,
+    last: Option<Duration>,
     ticks: u64,
     own_clock: u64,
     /// Peer states taken in without a tick: an own-clock tick stood in for each.
@@ -223,7 +248,7 @@ impl ClockedTiming {
     }
 
     /// A tick at `now`, clocked by the peer or (not `clocked`) by the loop's own clock.
-    pub(crate) fn tick(&mut self, now: Instant, clocked: bool) {
+    pub(crate) fn tick(&mut self, now: Duration, clocked: bool) {
         if let Some(prev) = self.last {
             let err = (now - prev).abs_diff(self.period).as_nanos() as u64;
             self.errors.saturating_record(err.max(1));
@@ -278,9 +303,9 @@ pub fn run(
     Ok(run_with(Pacer::new(rate_hz)?, duration, stop, tick))
 }
 
-/// [`run`] with a pacer of the caller's (e.g. another [`Overrun`] policy).
-pub fn run_with(
-    mut pacer: Pacer,
+/// [`run`] with a pacer of the caller's (e.g. another [`Overrun`] policy, or a manual clock).
+pub fn run_with<C: HostClock>(
+    mut pacer: Pacer<C>,
     duration: Option<Duration>,
     stop: Option<&AtomicBool>,
     mut tick: impl FnMut(Duration) -> ControlFlow<()>,
@@ -345,6 +370,30 @@ mod tests {
         let (s, seen) = stall_at_tick_3(Pacer::with_overrun(1000.0, Overrun::Skip).unwrap());
         assert!(s.skipped_ticks >= 15, "{s:?}");
         assert!(seen[3] >= Duration::from_millis(20), "the schedule jumped past the stall");
+    }
+
+    #[test]
+    fn on_a_manual_clock_the_schedule_is_kept_to_the_nanosecond_and_a_stall_caught_up() {
+        use steadyhand_transport::Clock;
+        let clock = steadyhand_transport::ManualClock::new();
+        let pacer = Pacer::with_clock(1000.0, Overrun::default(), clock.clone()).unwrap();
+        let mut seen = Vec::new();
+        let s = run_with(pacer, None, None, |now| {
+            seen.push((now, clock.now()));
+            if seen.len() == 3 {
+                clock.advance(Duration::from_micros(4_500));
+            }
+            if seen.len() == 10 { ControlFlow::Break(()) } else { ControlFlow::Continue(()) }
+        });
+        let ms = |k: u64| Duration::from_millis(k);
+        // Each tick runs at its scheduled time but those the stall made late (3 to 6, run at
+        // 6.5 ms back to back), and after it on time again.
+        let at: Vec<Duration> = seen.iter().map(|(_, at)| *at).collect();
+        let late = Duration::from_micros(6_500);
+        assert_eq!(at, [ms(0), ms(1), ms(2), late, late, late, late, ms(7), ms(8), ms(9)]);
+        assert!(seen.iter().enumerate().all(|(k, (now, _))| *now == ms(k as u64)));
+        // Ticks 3, 4 and 5 began more than a period late.
+        assert_eq!((s.ticks, s.missed_deadlines, s.skipped_ticks), (10, 3, 0), "{s:?}");
     }
 
     #[test]

@@ -1,23 +1,38 @@
-//! [`PeerClock`]: when a loop clocked by its peer's state packets ticks ([`Host::run_clocked`],
-//! `serve --clock device`), as a plain state machine on explicit instants: the host tells it
-//! each state that arrived and each deadline that passed without one, and it says whether to
-//! tick, to answer without a tick, or to go on waiting.
+//! `PeerClock`: when a loop clocked by its peer's state packets ticks ([`Host::run_clocked`],
+//! `serve --clock device`), as a plain state machine on explicit instants (node time): the
+//! host tells it each state that arrived and each deadline that passed without one, and it
+//! says whether to tick, to answer without a tick, or to go on waiting.
 //!
-//! The rules (docs/ARCHITECTURE.md, "Crate map"): each new peer state is answered by a tick
-//! of its own; after [`CLOCK_FALLBACK`] periods without one the loop ticks on its own clock,
-//! and every period after that. Those own ticks stand in for the peer's: the states that
-//! come after them (a peer that stalled catches up in a burst) are taken in without a tick,
-//! as many as the own clock made, so the loop steps once per peer tick in all. The peer's
-//! ticks are counted by its sequence numbers (accepted + skipped), so a state lost on the way
-//! is not made up twice; more than [`CLOCK_CATCH_UP`] own ticks in a row are a gap, not a
-//! stall, and are not made up.
+//! **The device-clocked loop's rule** (the one place it is written; docs link here). Two
+//! free-running loops make every answer wait for the device's next tick, so a VE of one user
+//! may instead step on each state packet its device sends and answer at once: the answer
+//! comes within the device's tick and the VE steps exactly as often as the device. Each new
+//! peer state is answered by a tick of its own; after [`CLOCK_FALLBACK`] periods without one
+//! the loop ticks on its own clock, and every period after that, so a lost packet does not
+//! stall the world. Those own ticks stand in for the peer's: the states that come after them
+//! (a peer that stalled catches up in a burst) are taken in without a tick, as many as the own
+//! clock made, so the loop steps once per peer tick in all. The peer's ticks are counted by
+//! its sequence numbers (accepted + skipped), so a state lost on the way is not made up
+//! twice; more than [`CLOCK_CATCH_UP`] own ticks in a row are a gap, not a stall, and are not
+//! made up. A state taken in without a tick is still answered, with the last tick's force
+//! again ([`crate::Node::repeat_reply`]; the world has not moved since), so a device that
+//! waits for each answer before its next state (a lock-step driver) is never left waiting
+//! for the own clock. A shared VE keeps its own clock: one device cannot set the pace of the
+//! others' world.
 //!
 //! [`Host::run_clocked`]: crate::Host::run_clocked
 
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
-use crate::host::{CLOCK_CATCH_UP, CLOCK_FALLBACK};
 use crate::pacer::{ClockedTiming, LoopSummary};
+
+/// How many periods a device-clocked loop waits for the peer's next state packet before it
+/// ticks on its own clock.
+pub const CLOCK_FALLBACK: f64 = 1.5;
+
+/// The most ticks a device-clocked loop's own clock makes for a silent peer that the peer's
+/// next states still make up (100 ms at 1 kHz); a longer silence is a gap in the session.
+pub const CLOCK_CATCH_UP: u64 = 100;
 
 /// What the loop does next.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -36,7 +51,7 @@ pub(crate) struct PeerClock {
     period: Duration,
     timing: ClockedTiming,
     /// The last tick, or the last state answered without one.
-    last: Instant,
+    last: Duration,
     /// Whether `last` was the peer's (the own clock then waits [`CLOCK_FALLBACK`] periods,
     /// not one).
     after_peer: bool,
@@ -50,7 +65,7 @@ pub(crate) struct PeerClock {
 impl PeerClock {
     /// A loop starting at `now` with a period of `period`, the peer's ticks counted
     /// `peer_ticks` so far.
-    pub(crate) fn new(period: Duration, now: Instant, peer_ticks: u64) -> Self {
+    pub(crate) fn new(period: Duration, now: Duration, peer_ticks: u64) -> Self {
         Self {
             period,
             timing: ClockedTiming::new(period),
@@ -63,13 +78,13 @@ impl PeerClock {
     }
 
     /// When the next state is due: a period after the last tick.
-    pub(crate) fn expected(&self) -> Instant {
+    pub(crate) fn expected(&self) -> Duration {
         self.last + self.period
     }
 
     /// When the own clock ticks if no new state has come: [`CLOCK_FALLBACK`] periods after the
     /// peer's last tick, a period after an own one.
-    pub(crate) fn deadline(&self) -> Instant {
+    pub(crate) fn deadline(&self) -> Duration {
         if self.after_peer {
             self.last + self.period.mul_f64(CLOCK_FALLBACK)
         } else {
@@ -78,7 +93,7 @@ impl PeerClock {
     }
 
     /// A datagram came at `now`, after which the peer's ticks count `peer_ticks`.
-    pub(crate) fn on_datagram(&mut self, now: Instant, peer_ticks: u64) -> Next {
+    pub(crate) fn on_datagram(&mut self, now: Duration, peer_ticks: u64) -> Next {
         if peer_ticks <= self.seen {
             return Next::Wait;
         }
@@ -100,7 +115,7 @@ impl PeerClock {
     }
 
     /// The deadline passed at `now` without a new state: an own tick.
-    pub(crate) fn on_silence(&mut self, now: Instant) -> Next {
+    pub(crate) fn on_silence(&mut self, now: Duration) -> Next {
         // Before the peer's first state there is nothing for the peer to make up.
         self.ahead += u64::from(self.seen > self.first);
         self.timing.tick(now, false);
@@ -123,7 +138,7 @@ mod tests {
 
     /// Runs `events` (`Some(peer_ticks)`: a datagram, `None`: the deadline passed) at their
     /// own instants, one period apart; what the clock said to each.
-    fn run(clock: &mut PeerClock, t0: Instant, events: &[Option<u64>]) -> Vec<Next> {
+    fn run(clock: &mut PeerClock, t0: Duration, events: &[Option<u64>]) -> Vec<Next> {
         let mut at = t0;
         events
             .iter()
@@ -139,7 +154,7 @@ mod tests {
 
     #[test]
     fn each_new_state_is_a_tick_and_a_datagram_without_one_is_not() {
-        let t0 = Instant::now();
+        let t0 = Duration::from_secs(3);
         let mut clock = PeerClock::new(P, t0, 0);
         let next = run(&mut clock, t0, &[Some(1), Some(2), Some(2), Some(3)]);
         assert_eq!(next, [Next::Tick, Next::Tick, Next::Wait, Next::Tick]);
@@ -149,7 +164,7 @@ mod tests {
 
     #[test]
     fn the_own_clock_waits_one_and_a_half_periods_after_a_state_and_one_after_its_own_tick() {
-        let t0 = Instant::now();
+        let t0 = Duration::from_secs(3);
         let mut clock = PeerClock::new(P, t0, 0);
         assert_eq!(clock.deadline(), t0 + P.mul_f64(CLOCK_FALLBACK));
         assert_eq!(clock.on_datagram(t0 + P, 1), Next::Tick);
@@ -162,7 +177,7 @@ mod tests {
 
     #[test]
     fn states_after_a_stall_are_answered_without_ticks_as_many_as_the_own_clock_made() {
-        let t0 = Instant::now();
+        let t0 = Duration::from_secs(3);
         let mut clock = PeerClock::new(P, t0, 0);
         // Two states, three own ticks, then the peer's burst of three and two more.
         let events = [Some(1), Some(2), None, None, None, Some(3), Some(4), Some(5), Some(6)];
@@ -178,7 +193,7 @@ mod tests {
 
     #[test]
     fn a_state_lost_on_the_way_is_not_made_up_twice() {
-        let t0 = Instant::now();
+        let t0 = Duration::from_secs(3);
         let mut clock = PeerClock::new(P, t0, 0);
         // One own tick for state 2, which was lost: state 3 comes, its sequence number says
         // two peer ticks (2 and 3) since the last, one of them stood in for.
@@ -189,7 +204,7 @@ mod tests {
 
     #[test]
     fn a_silence_longer_than_the_catch_up_is_a_gap_and_not_made_up() {
-        let t0 = Instant::now();
+        let t0 = Duration::from_secs(3);
         let mut clock = PeerClock::new(P, t0, 0);
         let mut events = vec![Some(1)];
         events.extend(std::iter::repeat_n(None, CLOCK_CATCH_UP as usize + 1));
@@ -201,7 +216,7 @@ mod tests {
 
     #[test]
     fn own_ticks_before_the_peer_s_first_state_are_not_made_up() {
-        let t0 = Instant::now();
+        let t0 = Duration::from_secs(3);
         let mut clock = PeerClock::new(P, t0, 0);
         let next = run(&mut clock, t0, &[None, None, Some(1), Some(2)]);
         assert_eq!(next, [Next::Tick; 4]);

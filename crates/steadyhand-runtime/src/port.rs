@@ -1,29 +1,166 @@
 //! One device's side of a VE: the session, the held sample and its playout, and the
-//! compensator's VE half, for world port `index`. The [`EnvironmentNode`] is one such port
-//! over a one-port world; the [`SharedEnvironmentNode`] is K of them over one world.
+//! compensator's VE half, for world port `index`. The [`EnvironmentNode`] is K such ports
+//! (one per user) around one world; one user's VE is K = 1.
 //!
 //! A port's tick is split in two around the world's step, so that K ports can share one:
 //! [`DevicePort::begin`] turns the newest device sample x_h(t − τ1) into the reference
 //! (MMSP: eq. 5, x_mr = x_h(t − τ1) − x_s), the world steps with every port's reference, and
 //! [`DevicePort::finish`] hands the port's F_e to the half and queues it for the device.
 //!
+//! # Starting a session
+//!
+//! At the first sample of a session the probe is placed at the reference (moved out of any
+//! wall it would be inside, its velocity into the wall removed). When it had to be moved, a
+//! VE half that can ([`EnvironmentHalf::offset_reference`], MMSP) shifts its reference onto
+//! the probe, position and velocity, so the coupling starts relaxed and at rest and F_e rises
+//! from zero as the operator pushes: a VE restarted while the user presses on a wall brings
+//! the force back smoothly instead of starting with the coupling stretched across the
+//! penetration.
+//!
+//! # Smooth playout of device samples
+//!
+//! Two free-running 1 kHz loops on two machines do not tick in lockstep: from one VE tick to
+//! the next, zero, one or two new device samples arrive. Under MMSP that matters more than
+//! usual, because x_h is the device's *free* motion and keeps moving while the VE's x_mr rests
+//! on a wall: holding a sample for a tick, then jumping two, shakes x_mr by ±ẋ_h·dt and the
+//! stiff coupling turns that into a buzz of F_e.
+//!
+//! So the port keeps a playout index p, in device ticks, that advances by one per VE tick and
+//! is pulled toward the newest sample's sequence number s when one arrives
+//! (`p ← p + 1 + g·(s − p − 1)`, g = [`PLAYOUT_GAIN`]), and it feeds the VE half the newest
+//! sample moved along its own velocity to p: `x_h + ẋ_h·(p − s)·dt`, with `p − s` limited to
+//! [−[`MAX_DRAW_BACK_TICKS`], [`MAX_HOLD_TICKS`]]. With one sample per tick, as in the
+//! simulator, p = s and the sample is used unchanged; a late sample is extrapolated, an early
+//! one drawn back, and a silent link is held after [`MAX_HOLD_TICKS`].
+//!
 //! [`EnvironmentNode`]: crate::EnvironmentNode
-//! [`SharedEnvironmentNode`]: crate::SharedEnvironmentNode
 
 use std::time::Duration;
 
+use serde::Serialize;
 use steadyhand_core::compensator::BoxedEnvironmentHalf;
 use steadyhand_core::limits;
-use steadyhand_core::{BackwardSample, EnvironmentHalf, ForwardSample, Latest, Vector, World};
+use steadyhand_core::{
+    BackwardSample, EnvironmentHalf, ForwardSample, Latest, ParamError, Vector, World,
+};
 use steadyhand_transport::{ANY_USER, Body, EndpointStats, EnvironmentForce, Packet};
 
 use crate::NodeError;
 use crate::connection::{Connection, Received};
-use crate::environment_node::{
-    EnvironmentHalfFactory, EnvironmentNodeConfig, EnvironmentNodeStats, EnvironmentTick,
-    MAX_DRAW_BACK_TICKS, MAX_HOLD_TICKS, PLAYOUT_GAIN,
-};
 use crate::session::PeerEvent;
+
+/// The longest a received sample is extrapolated (ticks); after that it is held.
+pub const MAX_HOLD_TICKS: f64 = 20.0;
+/// The farthest a sample that arrived early is drawn back along its velocity (ticks): a
+/// catch-up burst after a stall finds many samples at once.
+pub const MAX_DRAW_BACK_TICKS: f64 = 50.0;
+/// How strongly the playout index follows the arriving sequence numbers (per arrival).
+pub const PLAYOUT_GAIN: f64 = 0.1;
+
+/// Builds a fresh VE half (at start and at every new session).
+pub type EnvironmentHalfFactory<const N: usize> =
+    Box<dyn Fn() -> Result<BoxedEnvironmentHalf<N>, ParamError> + Send>;
+
+/// What a port checks of the samples it takes, and how it plays them out (the node's
+/// configuration, the same for every port).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(crate) struct PortRules {
+    /// The step (s).
+    pub(crate) dt: f64,
+    /// Samples with ‖x‖ above this (m) are implausible and dropped.
+    pub(crate) max_plausible_position: f64,
+    /// Samples with ‖ẋ‖ above this (m/s) are implausible and dropped.
+    pub(crate) max_plausible_velocity: f64,
+    /// Smooth playout (module docs); off: the newest sample as is.
+    pub(crate) smooth_playout: bool,
+}
+
+/// Everything one user's VE tick did.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct EnvironmentTick<const N: usize> {
+    /// Node time.
+    pub now: Duration,
+    /// Whether a device session is active (a DeviceState has arrived).
+    pub active: bool,
+    /// x_mr.
+    pub x_mr: Vector<N>,
+    /// ẋ_mr.
+    pub v_mr: Vector<N>,
+    /// x_e.
+    pub x_e: Vector<N>,
+    /// ẋ_e.
+    pub v_e: Vector<N>,
+    /// F_e.
+    pub f_e: Vector<N>,
+}
+
+impl<const N: usize> EnvironmentTick<N> {
+    /// The tick of a port that has not ticked yet.
+    pub(crate) fn idle() -> Self {
+        let zero = Vector::zeros();
+        EnvironmentTick {
+            now: Duration::ZERO,
+            active: false,
+            x_mr: zero,
+            v_mr: zero,
+            x_e: zero,
+            v_e: zero,
+            f_e: zero,
+        }
+    }
+}
+
+/// One user's counters of a VE node.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct EnvironmentNodeStats {
+    /// Ticks run.
+    pub steps: u64,
+    /// Ticks with an active device session.
+    pub active_steps: u64,
+    /// DeviceState packets accepted.
+    pub states_received: u64,
+    /// Device sessions joined.
+    pub peer_joins: u64,
+    /// Device sessions ended with Bye.
+    pub peer_byes: u64,
+    /// DeviceState samples dropped as implausibly large.
+    pub states_rejected: u64,
+    /// EnvironmentForces sent again without a tick ([`crate::EnvironmentNode::repeat_reply`]).
+    pub replies_repeated: u64,
+    /// Times the world and the half were reset because their state became non-finite.
+    pub resets: u64,
+    /// Times the user's probe was parked: they left (Bye), their seat was given up, or
+    /// (with [`crate::EnvironmentNodeConfig::park_silent`]) they fell silent.
+    pub parked: u64,
+    /// Of those, for silence.
+    pub parked_silent: u64,
+    /// Largest ‖F_e‖ sent (N).
+    pub peak_f_e: f64,
+    /// Largest ‖x_e‖ (m).
+    pub peak_x_e: f64,
+    /// Whether every F_e computed was finite.
+    pub all_finite: bool,
+}
+
+impl Default for EnvironmentNodeStats {
+    fn default() -> Self {
+        Self {
+            steps: 0,
+            active_steps: 0,
+            states_received: 0,
+            peer_joins: 0,
+            peer_byes: 0,
+            states_rejected: 0,
+            replies_repeated: 0,
+            resets: 0,
+            parked: 0,
+            parked_silent: 0,
+            peak_f_e: 0.0,
+            peak_x_e: 0.0,
+            all_finite: true,
+        }
+    }
+}
 
 /// The held device sample of the current session and where its playout stands.
 #[derive(Debug, Clone, Copy)]
@@ -33,8 +170,7 @@ struct HeldSample<const N: usize> {
     sequence: u64,
     /// Whether it arrived since the last tick.
     fresh: bool,
-    /// Playout index p in device ticks (see `environment_node`'s docs); `None` before the
-    /// first tick with it.
+    /// Playout index p in device ticks (module docs); `None` before the first tick with it.
     playout: Option<f64>,
 }
 
@@ -47,6 +183,8 @@ pub(crate) enum PortEvent {
     Joined,
     /// The device said Bye (its probe was reset).
     Left,
+    /// Not a valid frame (dropped and counted).
+    Undecodable,
 }
 
 /// One device's session and VE half at world port `index`.
@@ -65,11 +203,13 @@ pub(crate) struct DevicePort<const N: usize> {
 }
 
 impl<const N: usize> DevicePort<N> {
-    /// Port `index` of `users` announcing `config.session_id`, with a half from `make_half`.
+    /// Port `index` of `users` announcing `session_id` at `rate_hz`, with a half from
+    /// `make_half`.
     pub(crate) fn new(
         index: usize,
         users: usize,
-        config: &EnvironmentNodeConfig,
+        session_id: u64,
+        rate_hz: f64,
         make_half: &EnvironmentHalfFactory<N>,
     ) -> Result<Self, NodeError> {
         let seat = |n: usize| {
@@ -77,7 +217,7 @@ impl<const N: usize> DevicePort<N> {
                 NodeError::Config(format!("at most {} users (got {n})", ANY_USER - 1))
             })
         };
-        let mut connection = Connection::new(config.session_id, N, config.rate_hz)?;
+        let mut connection = Connection::new(session_id, N, rate_hz)?;
         connection.set_seat(seat(index)?, seat(users)?);
         Ok(Self {
             index,
@@ -111,12 +251,12 @@ impl<const N: usize> DevicePort<N> {
         &mut self,
         now: Duration,
         frame: &[u8],
-        config: &EnvironmentNodeConfig,
+        rules: &PortRules,
         make_half: &EnvironmentHalfFactory<N>,
         world: &mut W,
     ) -> Result<PortEvent, NodeError> {
         let received = self.connection.handle_datagram(now, frame);
-        self.handle_received(now, received, config, make_half, world)
+        self.handle_received(now, received, rules, make_half, world)
     }
 
     /// One decoded packet that arrived at `now`.
@@ -124,19 +264,19 @@ impl<const N: usize> DevicePort<N> {
         &mut self,
         now: Duration,
         packet: Packet,
-        config: &EnvironmentNodeConfig,
+        rules: &PortRules,
         make_half: &EnvironmentHalfFactory<N>,
         world: &mut W,
     ) -> Result<PortEvent, NodeError> {
         let received = self.connection.handle_packet(now, packet);
-        self.handle_received(now, received, config, make_half, world)
+        self.handle_received(now, received, rules, make_half, world)
     }
 
     fn handle_received<W: World<N>>(
         &mut self,
         now: Duration,
         received: Received,
-        config: &EnvironmentNodeConfig,
+        rules: &PortRules,
         make_half: &EnvironmentHalfFactory<N>,
         world: &mut W,
     ) -> Result<PortEvent, NodeError> {
@@ -155,8 +295,8 @@ impl<const N: usize> DevicePort<N> {
                 let hand_plausible = sample.hand.is_none_or(|h| {
                     limits::STIFFNESS.contains(h.stiffness) && limits::DAMPING.contains(h.damping)
                 });
-                if !(sample.x.norm() <= config.max_plausible_position
-                    && sample.v.norm() <= config.max_plausible_velocity
+                if !(sample.x.norm() <= rules.max_plausible_position
+                    && sample.v.norm() <= rules.max_plausible_velocity
                     && sample.energy.is_finite()
                     && hand_plausible)
                 {
@@ -185,14 +325,15 @@ impl<const N: usize> DevicePort<N> {
             }
             // (A VE is never refused: only its devices are.)
             Received::Peer(PeerEvent::Refused { .. }) | Received::Nothing => Ok(PortEvent::None),
+            Received::Undecodable => Ok(PortEvent::Undecodable),
         }
     }
 
-    /// The sample to feed the VE half this tick (smooth playout, see `environment_node`).
-    fn playout(&mut self, config: &EnvironmentNodeConfig) -> Option<ForwardSample<N>> {
-        let dt = config.dt();
+    /// The sample to feed the VE half this tick (smooth playout, module docs).
+    fn playout(&mut self, rules: &PortRules) -> Option<ForwardSample<N>> {
+        let dt = rules.dt;
         let latest = self.latest.as_mut()?;
-        if !config.smooth_playout {
+        if !rules.smooth_playout {
             return Some(latest.sample);
         }
         let s = latest.sequence as f64;
@@ -219,7 +360,7 @@ impl<const N: usize> DevicePort<N> {
     pub(crate) fn begin<W: World<N>>(
         &mut self,
         now: Duration,
-        config: &EnvironmentNodeConfig,
+        rules: &PortRules,
         make_half: &EnvironmentHalfFactory<N>,
         world: &mut W,
     ) -> Result<Option<(Vector<N>, Vector<N>)>, NodeError> {
@@ -232,7 +373,7 @@ impl<const N: usize> DevicePort<N> {
             self.starting = false;
             self.start_session(make_half, world)?;
         }
-        let Some(sample) = self.playout(config) else { return Ok(None) };
+        let Some(sample) = self.playout(rules) else { return Ok(None) };
         Ok(Some(self.half.reference(&Latest::of(sample))))
     }
 
@@ -299,7 +440,7 @@ impl<const N: usize> DevicePort<N> {
     }
 
     /// First sample of a session: the probe starts where the device is, so the coupling does
-    /// not begin stretched from the origin (see `environment_node`: starting a session).
+    /// not begin stretched from the origin (module docs: starting a session).
     fn start_session<W: World<N>>(
         &mut self,
         make_half: &EnvironmentHalfFactory<N>,
@@ -362,5 +503,11 @@ impl<const N: usize> DevicePort<N> {
     /// Counts a packet handed to the link.
     pub(crate) fn count_sent(&mut self) {
         self.connection.count_sent();
+    }
+
+    /// The user's probe is out of the world (they left, or fell silent): counted.
+    pub(crate) fn count_parked(&mut self, silent: bool) {
+        self.stats.parked += 1;
+        self.stats.parked_silent += u64::from(silent);
     }
 }

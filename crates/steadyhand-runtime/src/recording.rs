@@ -43,6 +43,11 @@ pub struct NodeRecorder {
     period: Duration,
     tick: u64,
     last_start: Option<Instant>,
+    /// Each user's records go under `/users/{i}/` (a shared scene's VE); otherwise seat 0's
+    /// are the node's own topics.
+    shared: bool,
+    /// It draws the world's scene on `/scene` (a shared rigid world).
+    scene: bool,
 }
 
 impl NodeRecorder {
@@ -52,7 +57,8 @@ impl NodeRecorder {
     }
 
     /// Creates `path` for a shared VE node of `layout`'s users (per-user topics under
-    /// `/users/{i}/`, and the scene of a rigid world; see `steadyhand_record::shared`).
+    /// `/users/{i}/`, and the scene of a rigid world on `/scene`; see
+    /// `steadyhand_record::shared`).
     pub fn create_shared(
         path: &Path,
         session: &SessionInfo,
@@ -91,6 +97,8 @@ impl NodeRecorder {
             period,
             tick: 0,
             last_start: None,
+            shared: layout.is_some(),
+            scene: layout.is_some_and(|l| l.rigid.is_some()),
         })
     }
 
@@ -118,17 +126,26 @@ impl NodeRecorder {
         self.sender.try_record(self.now_ns(), record);
     }
 
-    /// Queues a record of the node (`None`) or of one user of a shared VE.
-    fn record_for(&self, user: Option<u16>, record: Record) {
-        match user {
-            Some(user) => self.sender.try_record_user(user, self.now_ns(), record),
-            None => self.sender.try_record(self.now_ns(), record),
-        };
+    /// Queues a record of seat `seat`: of user `seat` in a shared recording, of the node
+    /// otherwise.
+    fn record_for(&self, seat: usize, record: Record) {
+        if self.shared {
+            let user = u16::try_from(seat).unwrap_or(u16::MAX);
+            self.sender.try_record_user(user, self.now_ns(), record);
+        } else {
+            self.sender.try_record(self.now_ns(), record);
+        }
     }
 
     /// Queues one part of a shared rigid world's scene (never blocks, never allocates).
     pub fn scene(&self, part: ScenePart) {
         self.sender.try_scene(self.now_ns(), part);
+    }
+
+    /// Whether this tick draws the scene: a recording of a shared rigid world, every
+    /// [`SCENE_EVERY`](steadyhand_record::shared::SCENE_EVERY) ticks.
+    pub fn scene_due(&self) -> bool {
+        self.scene && self.tick.is_multiple_of(steadyhand_record::shared::SCENE_EVERY as u64)
     }
 
     /// Starts a tick at node time `now`: returns when its work started.
@@ -156,31 +173,11 @@ impl NodeRecorder {
         self.tick % LINK_EVERY_TICKS == 1
     }
 
-    /// Records the link, endpoint and emulator counters (and the RTT on the device).
+    /// Records seat `seat`'s link, endpoint and emulator counters (and the RTT on the
+    /// device).
     pub fn link(
         &self,
-        endpoint: EndpointStats,
-        link: LinkStats,
-        emulator: EmulatorStats,
-        rtt: Option<RttSummary>,
-    ) {
-        self.link_for(None, endpoint, link, emulator, rtt);
-    }
-
-    /// [`NodeRecorder::link`] of user `user` of a shared VE.
-    pub fn user_link(
-        &self,
-        user: u16,
-        endpoint: EndpointStats,
-        link: LinkStats,
-        emulator: EmulatorStats,
-    ) {
-        self.link_for(Some(user), endpoint, link, emulator, None);
-    }
-
-    fn link_for(
-        &self,
-        user: Option<u16>,
+        seat: usize,
         endpoint: EndpointStats,
         link: LinkStats,
         emulator: EmulatorStats,
@@ -188,7 +185,7 @@ impl NodeRecorder {
     ) {
         let rtt = rtt.filter(|r| r.count > 0);
         self.record_for(
-            user,
+            seat,
             Record::Link(LinkRecord {
                 t: self.now_ns() as f64 / 1e9,
                 packets_sent: endpoint.packets_sent,
@@ -252,25 +249,11 @@ impl NodeRecorder {
         }
     }
 
-    /// Records one VE tick (outgoing delay `tau2`): VE state, F_e and delay, when a device
-    /// session is active.
-    pub fn environment_tick<const N: usize>(&self, tick: &EnvironmentTick<N>, tau2: f64) {
-        self.environment_tick_for(None, tick, tau2);
-    }
-
-    /// [`NodeRecorder::environment_tick`] of user `user` of a shared VE.
-    pub fn user_environment_tick<const N: usize>(
+    /// Records user `user`'s VE tick (outgoing delay `tau2`): VE state, F_e and delay, when
+    /// their device session is active.
+    pub fn environment_tick<const N: usize>(
         &self,
-        user: u16,
-        tick: &EnvironmentTick<N>,
-        tau2: f64,
-    ) {
-        self.environment_tick_for(Some(user), tick, tau2);
-    }
-
-    fn environment_tick_for<const N: usize>(
-        &self,
-        user: Option<u16>,
+        user: usize,
         tick: &EnvironmentTick<N>,
         tau2: f64,
     ) {

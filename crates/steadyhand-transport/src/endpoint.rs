@@ -147,8 +147,10 @@ pub enum Inbound {
     State(Packet),
     /// A control packet (Hello, Bye, Heartbeat), never filtered.
     Control(Packet),
-    /// Undecodable, stale or duplicate: dropped and counted.
+    /// Stale, duplicate or too far ahead: dropped and counted.
     Dropped,
+    /// Not a valid frame (or one of another DOF): dropped and counted.
+    Undecodable,
 }
 
 /// The receiving policy of the module docs without a link: frames in, verdicts out (sans-IO,
@@ -191,7 +193,7 @@ impl Inbox {
             Ok(p) => self.handle_decoded(p),
             Err(e) => {
                 self.stats.decode_errors.record(&e);
-                Inbound::Dropped
+                Inbound::Undecodable
             }
         }
     }
@@ -201,7 +203,7 @@ impl Inbox {
         self.stats.frames_received += 1;
         if packet.dof != self.dof {
             self.stats.decode_errors.dof_mismatch += 1;
-            return Inbound::Dropped;
+            return Inbound::Undecodable;
         }
         self.handle_decoded(packet)
     }
@@ -379,7 +381,7 @@ impl Endpoint {
                             }
                             self.control.push_back(p);
                         }
-                        Inbound::Dropped => {}
+                        Inbound::Dropped | Inbound::Undecodable => {}
                     }
                 }
                 Ok(None) => break,

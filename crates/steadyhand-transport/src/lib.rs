@@ -7,9 +7,11 @@
 //!   frames: [`UdpLink`] (UDP datagrams to one peer, foreign sources dropped and counted),
 //!   [`ShmLink`] (iceoryx2 publish-subscribe in shared memory), `ZenohLink` (Zenoh
 //!   publish-subscribe between sites, feature `zenoh`) and [`InProcessLink`] (a connected
-//!   pair in one process); [`PeerServer`]: one endpoint for many devices of a shared VE
-//!   ([`UdpServer`], `ZenohServer`).
-//! - [`emulator`]: [`Emulated`] wraps any link and delays (constant, any
+//!   pair in one process); [`PeerServer`]: one endpoint through which a node reaches its
+//!   peers ([`UdpServer`], `ZenohServer`, [`LinkSet`]: a single-peer link is a server with
+//!   one fixed peer).
+//! - [`emulator`]: [`DelayLine`], the emulated network of one direction, and [`Emulated`],
+//!   which wraps any link in one: it delays (constant, any
 //!   [`DelayProfile`](steadyhand_core::delay::DelayProfile), jitter), loses (Bernoulli,
 //!   Gilbert–Elliott) and duplicates frames, reproducibly from a seed, on an injectable
 //!   [`Clock`].
@@ -76,7 +78,9 @@ pub mod zenoh_link;
 #[cfg(feature = "zenoh")]
 pub use ::zenoh;
 pub use clock::{Clock, ManualClock, MonotonicClock};
-pub use emulator::{Emulated, EmulatorConfig, EmulatorConfigError, EmulatorStats, Jitter, Loss};
+pub use emulator::{
+    DelayLine, Emulated, EmulatorConfig, EmulatorConfigError, EmulatorStats, Jitter, Loss,
+};
 pub use endpoint::{DecodeErrorCounts, Endpoint, EndpointError, EndpointStats, Inbound, Inbox};
 pub use in_process::InProcessLink;
 pub use link::{DEFAULT_SPIN, Link, LinkError, LinkStats, MAX_FRAME_LEN, Wait, spin_until};
@@ -85,7 +89,7 @@ pub use packet::{
     MAX_PACKET_LEN, Packet, PacketKind, Refusal, decode, decode_expecting_dof, encode,
     encode_to_vec,
 };
-pub use peer_server::{PeerLink, PeerSend, PeerServer};
+pub use peer_server::{Joined, LinkSet, PeerServer};
 pub use receiver::{MAX_SEQUENCE_JUMP, NewestWins, NewestWinsStats, Verdict};
 pub use replay::ReplayWindow;
 pub use secure::{
@@ -93,10 +97,10 @@ pub use secure::{
     SecureStats, StaticKeys,
 };
 pub use secure_link::SecureLink;
-pub use secure_server::{SealingLink, SecureServer, SharedChannel};
+pub use secure_server::{SealedServer, SecureServer};
 #[cfg(feature = "shm")]
 pub use shm::{ShmConfig, ShmLink, ShmLinkThreadsafe, ShmRole};
 pub use udp::{MAX_SKIPPED_PER_RECV, UdpLink};
-pub use udp_server::{UdpPeer, UdpPeerLink, UdpServer};
+pub use udp_server::UdpServer;
 #[cfg(feature = "zenoh")]
 pub use zenoh_link::{ZenohConfig, ZenohLink, ZenohMode, ZenohRole, ZenohServer};

@@ -147,6 +147,25 @@ impl LinkStats {
             ..self
         }
     }
+
+    /// Two links' counters added up: authenticated only if both are.
+    pub fn plus(self, o: Self) -> Self {
+        LinkStats {
+            sent: self.sent + o.sent,
+            received: self.received + o.received,
+            foreign_dropped: self.foreign_dropped + o.foreign_dropped,
+            oversize_dropped: self.oversize_dropped + o.oversize_dropped,
+            send_errors: self.send_errors + o.send_errors,
+            recv_errors: self.recv_errors + o.recv_errors,
+            queue_dropped: self.queue_dropped + o.queue_dropped,
+            authenticated: self.authenticated && o.authenticated,
+            handshakes: self.handshakes + o.handshakes,
+            dropped_unauthenticated: self.dropped_unauthenticated + o.dropped_unauthenticated,
+            dropped_replayed: self.dropped_replayed + o.dropped_replayed,
+            peers_refused: self.peers_refused + o.peers_refused,
+            peers_unreadable: self.peers_unreadable + o.peers_unreadable,
+        }
+    }
 }
 
 /// A bidirectional, unreliable, frame-oriented connection to one peer.

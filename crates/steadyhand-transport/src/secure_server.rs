@@ -6,9 +6,10 @@
 //!
 //! Sans-IO like the channel: datagrams go in with [`SecureServer::handle_datagram`] (the
 //! opened frame comes out), handshake datagrams come out of [`SecureServer::poll_transmit`]
-//! with the peer to send them to, and [`SecureServer::sealer`] gives the sending side of a
-//! peer's channel, to seal that peer's frames where they leave (after the emulator, as a
-//! single device's [`crate::SecureLink`] does).
+//! with the peer to send them to, and [`SecureServer::seal`] seals a frame for one peer where
+//! it leaves (after the emulator, as a single device's [`crate::SecureLink`] does).
+//! [`SealedServer`] is any [`PeerServer`] through it: what it hands up opened, what it sends
+//! sealed.
 //!
 //! A channel is kept only once its handshake completed: a datagram from an address without
 //! one is looked at only if it is a first message, in a channel made for it and dropped
@@ -18,23 +19,22 @@
 //! the one heard from longest ago.
 
 use std::collections::VecDeque;
-use std::sync::{Arc, Mutex, MutexGuard};
 use std::time::Duration;
 
-use crate::link::{Link, LinkError, LinkStats, MAX_FRAME_LEN};
+use crate::clock::{Clock, MonotonicClock};
+use crate::link::{LinkError, LinkStats, MAX_FRAME_LEN, Wait};
+use crate::peer_server::PeerServer;
 use crate::secure::{
     HANDSHAKE_RETRY, HandshakeBook, INIT, REJECT, Role, SEAL_OVERHEAD, SecureChannel, SecureConfig,
     SecureError, SecureStats,
 };
-
-/// One device address's channel, shared with the link that seals what goes to it.
-pub type SharedChannel = Arc<Mutex<SecureChannel>>;
+use crate::secure_link::MAX_OPEN_PER_RECV;
 
 /// The responder for many devices; see the module docs.
 pub struct SecureServer {
     config: SecureConfig,
     book: HandshakeBook,
-    channels: Vec<(u64, SharedChannel)>,
+    channels: Vec<(u64, SecureChannel)>,
     max_channels: usize,
     outbox: VecDeque<(u64, Vec<u8>)>,
     last_reject: Option<Duration>,
@@ -49,11 +49,6 @@ impl std::fmt::Debug for SecureServer {
             .field("stats", &self.stats())
             .finish_non_exhaustive()
     }
-}
-
-fn lock(channel: &SharedChannel) -> MutexGuard<'_, SecureChannel> {
-    // A panic elsewhere while sealing leaves the channel as consistent as before it.
-    channel.lock().unwrap_or_else(std::sync::PoisonError::into_inner)
 }
 
 impl SecureServer {
@@ -88,12 +83,17 @@ impl SecureServer {
         datagram: &[u8],
         out: &mut [u8],
     ) -> Option<usize> {
-        if let Some((_, channel)) = self.channels.iter().find(|(id, _)| *id == peer) {
-            let channel = Arc::clone(channel);
-            let mut c = lock(&channel);
+        if let Some(i) = self.channels.iter().position(|(id, _)| *id == peer) {
+            let c = &mut self.channels[i].1;
             // A responder's channel fails on nothing it is sent.
             let opened = c.handle_datagram_with(now, datagram, out, &mut self.book).ok().flatten();
-            self.take_transmits(peer, &mut c, now);
+            let mut transmits = Vec::new();
+            while let Some(datagram) = c.poll_transmit() {
+                transmits.push(datagram);
+            }
+            for datagram in transmits {
+                self.queue_transmit(peer, datagram, now);
+            }
             return opened;
         }
         if datagram.first() != Some(&INIT) {
@@ -111,17 +111,22 @@ impl SecureServer {
         None
     }
 
-    /// Moves what `channel` (peer `peer`'s) wants sent to the outbox, Rejects rate-limited.
+    /// Moves what `channel` (peer `peer`'s) wants sent to the outbox.
     fn take_transmits(&mut self, peer: u64, channel: &mut SecureChannel, now: Duration) {
         while let Some(datagram) = channel.poll_transmit() {
-            if datagram.first() == Some(&REJECT) {
-                if self.last_reject.is_some_and(|t| now.saturating_sub(t) < HANDSHAKE_RETRY) {
-                    continue;
-                }
-                self.last_reject = Some(now);
-            }
-            self.outbox.push_back((peer, datagram));
+            self.queue_transmit(peer, datagram, now);
         }
+    }
+
+    /// Queues a handshake datagram for `peer`, Rejects rate-limited.
+    fn queue_transmit(&mut self, peer: u64, datagram: Vec<u8>, now: Duration) {
+        if datagram.first() == Some(&REJECT) {
+            if self.last_reject.is_some_and(|t| now.saturating_sub(t) < HANDSHAKE_RETRY) {
+                return;
+            }
+            self.last_reject = Some(now);
+        }
+        self.outbox.push_back((peer, datagram));
     }
 
     fn keep(&mut self, peer: u64, channel: SecureChannel) {
@@ -130,14 +135,14 @@ impl SecureServer {
                 .channels
                 .iter()
                 .enumerate()
-                .min_by_key(|(_, (_, c))| lock(c).last_heard())
+                .min_by_key(|(_, (_, c))| c.last_heard())
                 .map(|(i, _)| i);
             if let Some(i) = oldest {
                 let (_, old) = self.channels.swap_remove(i);
-                self.retired += lock(&old).stats();
+                self.retired += old.stats();
             }
         }
-        self.channels.push((peer, Arc::new(Mutex::new(channel))));
+        self.channels.push((peer, channel));
     }
 
     /// The next handshake datagram to send, and the peer it goes to.
@@ -145,14 +150,26 @@ impl SecureServer {
         self.outbox.pop_front()
     }
 
-    /// Peer `peer`'s channel, once its handshake completed: what seals frames to it.
-    pub fn sealer(&self, peer: u64) -> Option<SharedChannel> {
-        self.channels.iter().find(|(id, _)| *id == peer).map(|(_, c)| Arc::clone(c))
+    /// Seals `frame` for peer `peer` into `out` (its length), with that peer's channel once
+    /// its handshake completed; `None` for a peer without one.
+    pub fn seal(
+        &mut self,
+        peer: u64,
+        frame: &[u8],
+        out: &mut [u8],
+    ) -> Option<Result<usize, SecureError>> {
+        let (_, channel) = self.channels.iter_mut().find(|(id, _)| *id == peer)?;
+        Some(channel.seal(frame, out))
+    }
+
+    /// Whether peer `peer` has a channel (its handshake completed).
+    pub fn has_channel(&self, peer: u64) -> bool {
+        self.channels.iter().any(|(id, _)| *id == peer)
     }
 
     /// The static key peer `peer` authenticated with.
     pub fn peer_key(&self, peer: u64) -> Option<[u8; crate::secure::KEY_LEN]> {
-        self.sealer(peer).and_then(|c| lock(&c).peer_key())
+        self.channels.iter().find(|(id, _)| *id == peer).and_then(|(_, c)| c.peer_key())
     }
 
     /// Forgets the channels of peers `keep` says no (e.g. addresses the socket forgot).
@@ -161,7 +178,7 @@ impl SecureServer {
         self.channels.retain(|(id, c)| {
             let kept = keep(*id);
             if !kept {
-                retired += lock(c).stats();
+                retired += c.stats();
             }
             kept
         });
@@ -177,71 +194,150 @@ impl SecureServer {
     pub fn stats(&self) -> SecureStats {
         let mut s = self.retired;
         for (_, c) in &self.channels {
-            s += lock(c).stats();
+            s += c.stats();
         }
         s
     }
 }
 
-/// A [`Link`] that seals every frame with a peer's [`SharedChannel`] before `inner` sends it;
-/// it receives nothing (the server opens what arrives). Frames offered while the channel has
-/// no session are dropped and counted in [`LinkStats::send_errors`].
-pub struct SealingLink<L: Link> {
-    inner: L,
-    channel: SharedChannel,
+/// A [`PeerServer`] through a [`SecureServer`]: every datagram that arrives is opened (the
+/// handshakes answered at once, what does not authenticate dropped and counted), and every
+/// frame sent is sealed for its peer as it leaves. Sending to a peer without a channel yet
+/// is [`LinkError::Disconnected`], as to a peer that is gone: nothing goes out clear. One
+/// receive opens at most [`MAX_OPEN_PER_RECV`] datagrams looking for a frame (as a
+/// [`crate::SecureLink`] does), so a flood costs a bounded time. A channel is kept only while
+/// the server beneath still knows its peer (an address its table forgot loses its channel
+/// when the next one is made).
+pub struct SealedServer<S: PeerServer, C: Clock = MonotonicClock> {
+    inner: S,
+    secure: SecureServer,
+    clock: C,
+    rx: [u8; MAX_FRAME_LEN],
     tx: [u8; MAX_FRAME_LEN],
-    unsealed: u64,
 }
 
-impl<L: Link> std::fmt::Debug for SealingLink<L> {
+impl<S: PeerServer, C: Clock> std::fmt::Debug for SealedServer<S, C> {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.debug_struct("SealingLink").finish_non_exhaustive()
+        f.debug_struct("SealedServer")
+            .field("inner", &self.inner)
+            .field("secure", &self.secure)
+            .finish_non_exhaustive()
     }
 }
 
-impl<L: Link> SealingLink<L> {
-    /// Seals what goes over `inner` with `channel`.
-    pub fn new(inner: L, channel: SharedChannel) -> Self {
-        Self { inner, channel, tx: [0; MAX_FRAME_LEN], unsealed: 0 }
+impl<S: PeerServer> SealedServer<S> {
+    /// `inner` sealed by `secure`, its handshakes timed by a clock started now.
+    pub fn new(inner: S, secure: SecureServer) -> Self {
+        Self::with_clock(inner, secure, MonotonicClock::new())
     }
 }
 
-impl<L: Link> Link for SealingLink<L> {
-    fn send(&mut self, frame: &[u8]) -> Result<(), LinkError> {
+impl<S: PeerServer, C: Clock> SealedServer<S, C> {
+    /// `inner` sealed by `secure`, its handshakes timed by `clock`.
+    pub fn with_clock(inner: S, secure: SecureServer, clock: C) -> Self {
+        Self { inner, secure, clock, rx: [0; MAX_FRAME_LEN], tx: [0; MAX_FRAME_LEN] }
+    }
+
+    /// The secure server (its channels and counters).
+    pub fn secure(&self) -> &SecureServer {
+        &self.secure
+    }
+
+    /// The server beneath.
+    pub fn inner(&self) -> &S {
+        &self.inner
+    }
+
+    /// Opens what `recv` hands up, until a frame opens or [`MAX_OPEN_PER_RECV`] did not.
+    fn open(
+        &mut self,
+        buf: &mut [u8],
+        mut recv: impl FnMut(&mut S, &mut [u8]) -> Result<Option<(u64, usize)>, LinkError>,
+    ) -> Result<Option<(u64, usize)>, LinkError> {
+        for _ in 0..MAX_OPEN_PER_RECV {
+            let Some((peer, n)) = recv(&mut self.inner, &mut self.rx)? else { return Ok(None) };
+            let channels = self.secure.channels();
+            let opened = self.secure.handle_datagram(self.clock.now(), peer, &self.rx[..n], buf);
+            while let Some((to, datagram)) = self.secure.poll_transmit() {
+                // A lost answer is asked for again by the device's retries.
+                let _ = self.inner.send_to(to, &datagram);
+            }
+            if self.secure.channels() > channels {
+                let inner = &self.inner;
+                self.secure.retain(|id| inner.knows(id));
+            }
+            if let Some(m) = opened {
+                return Ok(Some((peer, m)));
+            }
+        }
+        Ok(None)
+    }
+}
+
+impl<S: PeerServer, C: Clock> PeerServer for SealedServer<S, C> {
+    fn try_recv_from(&mut self, buf: &mut [u8]) -> Result<Option<(u64, usize)>, LinkError> {
+        self.open(buf, |inner, rx| inner.try_recv_from(rx))
+    }
+
+    fn recv_timeout_from(
+        &mut self,
+        buf: &mut [u8],
+        timeout: Duration,
+    ) -> Result<Option<(u64, usize)>, LinkError> {
+        self.recv_wait_from(buf, timeout, Wait::Block)
+    }
+
+    fn recv_wait_from(
+        &mut self,
+        buf: &mut [u8],
+        timeout: Duration,
+        wait: Wait,
+    ) -> Result<Option<(u64, usize)>, LinkError> {
+        let deadline = crate::link::deadline_after(timeout);
+        loop {
+            let left = deadline.saturating_duration_since(std::time::Instant::now());
+            if let Some(got) = self.open(buf, |inner, rx| inner.recv_wait_from(rx, left, wait))? {
+                return Ok(Some(got));
+            }
+            if left.is_zero() || std::time::Instant::now() >= deadline {
+                return Ok(None);
+            }
+        }
+    }
+
+    fn send_to(&mut self, id: u64, frame: &[u8]) -> Result<(), LinkError> {
         if frame.len() + SEAL_OVERHEAD > MAX_FRAME_LEN {
             return Err(LinkError::FrameTooLarge {
                 len: frame.len(),
                 max: MAX_FRAME_LEN - SEAL_OVERHEAD,
             });
         }
-        let sealed = lock(&self.channel).seal(frame, &mut self.tx);
-        match sealed {
-            Ok(n) => self.inner.send(&self.tx[..n]),
-            Err(_) => {
-                self.unsealed += 1;
-                Ok(())
-            }
+        match self.secure.seal(id, frame, &mut self.tx) {
+            Some(Ok(n)) => self.inner.send_to(id, &self.tx[..n]),
+            Some(Err(e)) => Err(e.into()),
+            None => Err(LinkError::Disconnected),
         }
     }
 
-    fn try_recv(&mut self, _buf: &mut [u8]) -> Result<Option<usize>, LinkError> {
-        Ok(None)
+    fn knows(&self, id: u64) -> bool {
+        self.inner.knows(id)
     }
 
-    fn recv_timeout(
-        &mut self,
-        _buf: &mut [u8],
-        _timeout: Duration,
-    ) -> Result<Option<usize>, LinkError> {
-        Ok(None)
+    fn fixed_peer(&self, i: usize) -> Option<u64> {
+        self.inner.fixed_peer(i)
+    }
+
+    /// The server beneath's counters with the secure server's (handshakes, frames that did
+    /// not authenticate, handshakes refused).
+    fn stats(&self) -> LinkStats {
+        self.inner.stats().sealed_by(self.secure.stats())
+    }
+
+    fn transport(&self) -> &'static str {
+        self.inner.transport()
     }
 
     fn closing(&mut self) {
         self.inner.closing()
-    }
-
-    fn stats(&self) -> LinkStats {
-        let s = self.inner.stats();
-        LinkStats { send_errors: s.send_errors + self.unsealed, ..s }
     }
 }

@@ -1,9 +1,8 @@
 //! [`UdpServer`]: one UDP socket for a VE that serves several devices (a shared scene): it
 //! receives from any source address, names each new one with a peer id the first time it is
 //! heard from (ids are never reused, so a new address can never inherit what an old one
-//! held), and sends to a peer by id — directly, or through a [`UdpPeerLink`] (a
-//! [`Link`](crate::Link) to one peer over the shared socket, so that each peer's outgoing
-//! frames can go through their own emulator). It is a [`crate::PeerServer`], as a Zenoh session for a shared scene is.
+//! held), and sends to a peer by id. It is a [`crate::PeerServer`], as a Zenoh session for a
+//! shared scene is.
 //!
 //! Like [`crate::UdpLink`] the socket is non-blocking and not `connect`ed; datagrams longer
 //! than [`MAX_FRAME_LEN`] are dropped and counted. The table holds at most `max_peers`
@@ -15,11 +14,9 @@
 
 use std::io::ErrorKind;
 use std::net::{SocketAddr, ToSocketAddrs, UdpSocket};
-use std::sync::Arc;
-use std::time::Instant;
+use std::time::{Duration, Instant};
 
 use crate::link::{LinkError, LinkStats, MAX_FRAME_LEN};
-use crate::peer_server::{PeerLink, PeerSend};
 pub use crate::peer_table::FORGET_AFTER;
 use crate::peer_table::PeerTable;
 use crate::udp::{check_peer, send_frame};
@@ -27,7 +24,7 @@ use crate::udp::{check_peer, send_frame};
 /// A UDP socket serving many peers; see the module docs.
 #[derive(Debug)]
 pub struct UdpServer {
-    socket: Arc<UdpSocket>,
+    socket: UdpSocket,
     local: SocketAddr,
     peers: PeerTable<SocketAddr, ()>,
     scratch: [u8; MAX_FRAME_LEN + 1],
@@ -45,7 +42,7 @@ impl UdpServer {
         socket.set_nonblocking(true)?;
         Ok(Self {
             local: socket.local_addr()?,
-            socket: Arc::new(socket),
+            socket,
             peers: PeerTable::new(max_peers),
             scratch: [0; MAX_FRAME_LEN + 1],
             stats: LinkStats::default(),
@@ -115,43 +112,34 @@ impl UdpServer {
         r
     }
 
-    /// A [`Link`](crate::Link) to peer `id` over this socket: it sends to that peer and
-    /// receives nothing (the server reads for everyone with [`UdpServer::try_recv_from`]).
-    pub fn link_to(&self, id: u64) -> Option<UdpPeerLink> {
-        let peer = self.peer_addr(id)?;
-        Some(PeerLink::new(UdpPeer { socket: Arc::clone(&self.socket), peer }))
+    /// Like [`UdpServer::try_recv_from`], waiting up to `timeout` for a datagram, asleep in
+    /// the kernel (`ppoll(2)` on the socket, µs-exact).
+    pub fn recv_timeout_from(
+        &mut self,
+        buf: &mut [u8],
+        timeout: Duration,
+    ) -> Result<Option<(u64, usize)>, LinkError> {
+        let deadline = crate::link::deadline_after(timeout);
+        loop {
+            if let Some(got) = self.try_recv_from(buf)? {
+                return Ok(Some(got));
+            }
+            let left = deadline.saturating_duration_since(Instant::now());
+            if left.is_zero() {
+                return Ok(None);
+            }
+            #[cfg(unix)]
+            {
+                use std::os::fd::AsRawFd;
+                crate::readable::wait_readable(self.socket.as_raw_fd(), left)?;
+            }
+            #[cfg(not(unix))]
+            std::thread::sleep(left.min(Duration::from_micros(100)));
+        }
     }
 
-    /// Counters of what the server read and sent itself (a [`UdpPeerLink`] counts its own).
+    /// Counters of what the server read and sent.
     pub fn stats(&self) -> LinkStats {
         self.stats
-    }
-}
-
-/// The server's socket and one peer's address: what a [`UdpPeerLink`] sends through.
-#[derive(Debug)]
-pub struct UdpPeer {
-    socket: Arc<UdpSocket>,
-    peer: SocketAddr,
-}
-
-impl PeerSend for UdpPeer {
-    fn send_counted(&self, frame: &[u8], stats: &mut LinkStats) -> Result<(), LinkError> {
-        let r = send_frame(&self.socket, self.peer, frame);
-        match r {
-            Ok(()) => stats.sent += 1,
-            Err(_) => stats.send_errors += 1,
-        }
-        r
-    }
-}
-
-/// A [`Link`](crate::Link) to one peer of a [`UdpServer`], over its socket; sends only.
-pub type UdpPeerLink = PeerLink<UdpPeer>;
-
-impl UdpPeerLink {
-    /// The peer's address.
-    pub fn peer_addr(&self) -> SocketAddr {
-        self.to().peer
     }
 }

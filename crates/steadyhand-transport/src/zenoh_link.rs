@@ -44,7 +44,6 @@ use zenoh::qos::CongestionControl;
 use zenoh::sample::Sample;
 
 use crate::link::{Link, LinkError, LinkStats, MAX_FRAME_LEN};
-use crate::peer_server::{PeerLink, PeerSend};
 use crate::peer_table::PeerTable;
 
 /// The first chunk of every steadyhand key expression.
@@ -573,16 +572,46 @@ impl ZenohServer {
     }
 }
 
+impl ZenohServer {
+    /// The frame `got` popped from the hand-off queue with its peer id, if its user has one
+    /// (a full table drops it, counted).
+    fn named(&mut self, got: Option<(Name, usize)>) -> Option<Option<(u64, usize)>> {
+        let Some((user, n)) = got else { return Some(None) };
+        match self.id_of(user) {
+            Some(id) => {
+                self.stats.received += 1;
+                Some(Some((id, n)))
+            }
+            None => {
+                self.stats.foreign_dropped += 1;
+                None
+            }
+        }
+    }
+}
+
 impl crate::PeerServer for ZenohServer {
     fn try_recv_from(&mut self, buf: &mut [u8]) -> Result<Option<(u64, usize)>, LinkError> {
         loop {
-            let Some((user, n)) = self.inbox.pop(buf)? else { return Ok(None) };
-            match self.id_of(user) {
-                Some(id) => {
-                    self.stats.received += 1;
-                    return Ok(Some((id, n)));
-                }
-                None => self.stats.foreign_dropped += 1,
+            let got = self.inbox.pop(buf)?;
+            if let Some(named) = self.named(got) {
+                return Ok(named);
+            }
+        }
+    }
+
+    /// Waits on the hand-off queue's condition variable.
+    fn recv_timeout_from(
+        &mut self,
+        buf: &mut [u8],
+        timeout: Duration,
+    ) -> Result<Option<(u64, usize)>, LinkError> {
+        let deadline = crate::link::deadline_after(timeout);
+        loop {
+            let left = deadline.saturating_duration_since(Instant::now());
+            let got = self.inbox.pop_wait(buf, left)?;
+            if let Some(named) = self.named(got) {
+                return Ok(named);
             }
         }
     }
@@ -590,11 +619,6 @@ impl crate::PeerServer for ZenohServer {
     fn send_to(&mut self, id: u64, frame: &[u8]) -> Result<(), LinkError> {
         let publisher = Arc::clone(self.peers.get(id).ok_or(LinkError::Disconnected)?.1);
         publish(&publisher, frame, &mut self.stats)
-    }
-
-    fn link_to(&self, id: u64) -> Option<Box<dyn Link + Send>> {
-        let publisher = Arc::clone(self.peers.get(id)?.1);
-        Some(Box::new(PeerLink::new(ZenohPeer(publisher))))
     }
 
     fn knows(&self, id: u64) -> bool {
@@ -607,16 +631,6 @@ impl crate::PeerServer for ZenohServer {
 
     fn transport(&self) -> &'static str {
         "zenoh"
-    }
-}
-
-/// One user's force publisher: what the [`ZenohServer`]'s link to that user sends through.
-#[derive(Debug)]
-struct ZenohPeer(Arc<Publisher<'static>>);
-
-impl PeerSend for ZenohPeer {
-    fn send_counted(&self, frame: &[u8], stats: &mut LinkStats) -> Result<(), LinkError> {
-        publish(&self.0, frame, stats)
     }
 }
 

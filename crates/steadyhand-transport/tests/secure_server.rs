@@ -7,7 +7,7 @@
 use std::time::Duration;
 
 use steadyhand_transport::secure::{SecureChannel, SecureConfig, StaticKeys};
-use steadyhand_transport::{InProcessLink, Link, SealingLink, SecureServer};
+use steadyhand_transport::{InProcessLink, Link, LinkSet, PeerServer, SealedServer, SecureServer};
 
 fn ms(k: u64) -> Duration {
     Duration::from_millis(k)
@@ -68,13 +68,10 @@ fn two_authorised_devices_each_get_their_own_channel_and_a_stranger_none() {
     let from_bob = seal(&mut bob, b"bob's state");
     assert_eq!(open_at(&mut server, 2, &from_bob).as_deref(), Some(&b"bob's state"[..]));
 
-    // What the VE sends each is sealed for them alone, as it leaves (a SealingLink after the
-    // emulator): alice opens hers, bob cannot.
-    let (tx, mut rx) = InProcessLink::pair();
-    let mut to_alice = SealingLink::new(tx, server.sealer(1).unwrap());
-    to_alice.send(b"F_e for alice").unwrap();
+    // What the VE sends each is sealed for them alone, as it leaves: alice opens hers, bob
+    // cannot.
     let mut wire = [0u8; 256];
-    let len = rx.try_recv(&mut wire).unwrap().unwrap();
+    let len = server.seal(1, b"F_e for alice", &mut wire).unwrap().unwrap();
     let mut out = [0u8; 256];
     assert_eq!(bob.handle_datagram(ms(6), &wire[..len], &mut out).unwrap(), None);
     let n = alice.handle_datagram(ms(6), &wire[..len], &mut out).unwrap().unwrap();
@@ -106,7 +103,7 @@ fn a_first_message_captured_at_one_address_starts_nothing_from_another() {
     // handshakes is shared by every address), at most the same useless answer.
     server.handle_datagram(ms(10), 7, &init, &mut out);
     assert_eq!(server.channels(), 1, "no channel for the replayer");
-    assert!(server.sealer(7).is_none());
+    assert!(!server.has_channel(7));
     // Data from an address without a channel is dropped and counted, never opened.
     assert_eq!(open_at(&mut server, 7, &[3u8; 60]), None);
     assert!(server.stats().dropped_unauthenticated >= 1);
@@ -125,11 +122,54 @@ fn the_table_of_channels_is_bounded_and_forgets_the_longest_silent() {
     }
     assert_eq!(server.channels(), 3, "never more than max_channels");
     // The two heard from longest ago (addresses 0 and 1) went.
-    assert!(server.sealer(0).is_none() && server.sealer(1).is_none());
-    assert!((2..5).all(|i| server.sealer(i).is_some()));
+    assert!(!server.has_channel(0) && !server.has_channel(1));
+    assert!((2..5).all(|i| server.has_channel(i)));
     // Their counters stay in the totals.
     assert_eq!(server.stats().handshakes, 5);
     server.retain(|id| id != 4);
     assert_eq!(server.channels(), 2);
     assert_eq!(server.stats().handshakes, 5);
+}
+
+#[test]
+fn a_sealed_server_hands_up_what_opens_and_seals_what_it_sends() {
+    // A device over an in-process link, seen by the VE as a server with one fixed peer.
+    let ve = StaticKeys::generate().unwrap();
+    let (mut device, device_keys) = device(&ve);
+    let (mut to_ve, at_ve) = InProcessLink::pair();
+    let config = SecureConfig::responder(ve, vec![device_keys.public]);
+    let mut server =
+        SealedServer::new(LinkSet::one(at_ve, "custom"), SecureServer::new(config, 4).unwrap());
+    let mut buf = [0u8; 256];
+    // Nothing goes out clear before the handshake.
+    assert!(matches!(
+        server.send_to(0, b"early"),
+        Err(steadyhand_transport::LinkError::Disconnected)
+    ));
+    device.poll(ms(0)).unwrap();
+    let init = device.poll_transmit().unwrap();
+    to_ve.send(&init).unwrap();
+    assert_eq!(server.try_recv_from(&mut buf).unwrap(), None, "a handshake hands up nothing");
+    let answer_len = to_ve.try_recv(&mut buf).unwrap().expect("answered at once");
+    let answer = buf[..answer_len].to_vec();
+    let mut out = [0u8; 256];
+    let _ = device.handle_datagram(ms(1), &answer, &mut out);
+    assert!(device.is_established());
+    // A sealed frame opens; garbage and a replay are dropped and counted.
+    let sealed = seal(&mut device, b"x_h");
+    to_ve.send(&[9u8; 60]).unwrap();
+    to_ve.send(&sealed).unwrap();
+    to_ve.send(&sealed).unwrap();
+    let got = server.try_recv_from(&mut buf).unwrap();
+    assert_eq!(got.map(|(id, n)| (id, buf[..n].to_vec())), Some((0, b"x_h".to_vec())));
+    assert_eq!(server.try_recv_from(&mut buf).unwrap(), None);
+    let stats = server.stats();
+    assert!(stats.authenticated && stats.handshakes == 1, "{stats:?}");
+    assert_eq!((stats.dropped_unauthenticated, stats.dropped_replayed), (1, 1), "{stats:?}");
+    // What it sends is sealed: the device opens it, and it is not the frame in clear.
+    server.send_to(0, b"F_e").unwrap();
+    let n = to_ve.try_recv(&mut buf).unwrap().unwrap();
+    assert_ne!(&buf[..n], b"F_e");
+    let opened = device.handle_datagram(ms(2), &buf[..n], &mut out).unwrap().unwrap();
+    assert_eq!(&out[..opened], b"F_e");
 }

@@ -5,7 +5,7 @@ use std::net::UdpSocket;
 use std::time::{Duration, Instant};
 
 use steadyhand_transport::udp_server::FORGET_AFTER;
-use steadyhand_transport::{Link, UdpServer};
+use steadyhand_transport::{PeerServer, UdpServer, Wait};
 
 fn client() -> UdpSocket {
     let s = UdpSocket::bind("127.0.0.1:0").unwrap();
@@ -41,10 +41,9 @@ fn peers_get_their_own_ids_and_replies_reach_the_right_address() {
     // Again from a: the same id.
     a.send_to(b"again", addr).unwrap();
     assert_eq!(recv(&mut server).unwrap().0, ida);
-    // Replies: directly and through a per-peer link.
+    // Replies reach the right address.
     server.send_to(idb, b"to b").unwrap();
-    let mut link = server.link_to(ida).unwrap();
-    link.send(b"to a").unwrap();
+    server.send_to(ida, b"to a").unwrap();
     let mut buf = [0u8; 16];
     let (n, from) = b.recv_from(&mut buf).unwrap();
     assert_eq!((&buf[..n], from), (&b"to b"[..], addr));
@@ -73,4 +72,26 @@ fn a_full_table_drops_newcomers_while_its_peer_talks_and_takes_them_after_its_si
     assert_eq!(server.peer_addr(ida), None);
     assert_eq!(server.peer_addr(idb), Some(b.local_addr().unwrap()));
     assert!(server.send_to(ida, b"x").is_err(), "a has left the table");
+}
+
+#[test]
+fn a_server_s_wait_sleeps_until_a_datagram_comes_or_its_timeout_ends() {
+    let mut server = UdpServer::bind("127.0.0.1:0", 8).unwrap();
+    let addr = server.local_addr().unwrap();
+    let mut buf = [0u8; 64];
+    // Nothing comes: the wait ends, with nothing, no earlier than asked.
+    let start = Instant::now();
+    assert_eq!(server.recv_timeout_from(&mut buf, Duration::from_millis(30)).unwrap(), None);
+    assert!(start.elapsed() >= Duration::from_millis(30), "{:?}", start.elapsed());
+    // A datagram sent while it sleeps ends the wait with it (2 s: a hang bound).
+    let a = client();
+    let sender = std::thread::spawn(move || {
+        std::thread::sleep(Duration::from_millis(20));
+        a.send_to(b"late", addr).unwrap();
+        a
+    });
+    let got = server.recv_wait_from(&mut buf, Duration::from_secs(2), Wait::Block).unwrap();
+    let a = sender.join().unwrap();
+    let (id, n) = got.expect("the datagram ended the wait");
+    assert_eq!((&buf[..n], server.peer_addr(id)), (&b"late"[..], Some(a.local_addr().unwrap())));
 }

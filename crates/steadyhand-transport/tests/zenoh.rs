@@ -146,9 +146,19 @@ fn a_server_tells_users_apart_by_their_key_and_answers_each_alone() {
     }
     assert_ne!(ids["alice"], ids["bob"]);
     assert!(!ids.contains_key("carol"), "another scene is not this server's");
-    // What goes to alice reaches alice only, directly or through her link.
-    let mut to_alice = server.link_to(ids["alice"]).unwrap();
-    assert_eq!(until_received(&mut *to_alice, b"for alice", &mut alice), b"for alice");
+    // What goes to alice reaches alice only; a server's wait hands over what comes.
+    let start = Instant::now();
+    let for_alice = loop {
+        assert!(start.elapsed() < Duration::from_secs(10), "nothing reached alice");
+        server.send_to(ids["alice"], b"for alice").unwrap();
+        if let Some(n) = alice.recv_timeout(&mut buf, Duration::from_millis(10)).unwrap() {
+            break buf[..n].to_vec();
+        }
+    };
+    assert_eq!(for_alice, b"for alice");
+    alice.send(b"alice").unwrap();
+    let got = server.recv_timeout_from(&mut buf, Duration::from_secs(5)).unwrap();
+    assert_eq!(got.map(|(id, n)| (id, buf[..n].to_vec())), Some((ids["alice"], b"alice".to_vec())));
     server.send_to(ids["bob"], b"for bob").unwrap();
     assert_eq!(bob.recv_timeout(&mut buf, Duration::from_secs(5)).unwrap(), Some(7));
     assert_eq!(&buf[..7], b"for bob");

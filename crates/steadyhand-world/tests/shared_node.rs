@@ -6,8 +6,8 @@ use std::time::Duration;
 
 use steadyhand_core::Scenario;
 use steadyhand_runtime::{
-    DeviceNode, DeviceNodeConfig, DeviceSpec, EnvironmentNodeConfig, PeerId, SharedEnvironmentNode,
-    SharedEnvironmentNodeConfig, SimulatedDevice,
+    DeviceNode, DeviceNodeConfig, DeviceSpec, EnvironmentNode, EnvironmentNodeConfig, PeerId,
+    SimulatedDevice,
 };
 use steadyhand_transport::encode_to_vec;
 use steadyhand_world::RigidWorld;
@@ -20,9 +20,8 @@ fn ms(k: u64) -> Duration {
 fn only_the_users_who_are_there_have_a_probe_in_the_rigid_world() {
     let shared = Scenario::preset("shared-push").unwrap();
     let world = RigidWorld::from_scenario(&shared).unwrap();
-    let port = EnvironmentNodeConfig::from_scenario(&shared);
-    let config = SharedEnvironmentNodeConfig::from_scenario(&shared, port).unwrap();
-    let mut ve = SharedEnvironmentNode::new(world, config).unwrap();
+    let config = EnvironmentNodeConfig::from_scenario(&shared).unwrap();
+    let mut ve = EnvironmentNode::new(world, config).unwrap();
     assert!(ve.world().is_parked(0) && ve.world().is_parked(1), "nobody joined yet");
 
     // User 0's device joins and runs; user 1 never comes.
@@ -38,7 +37,7 @@ fn only_the_users_who_are_there_have_a_probe_in_the_rigid_world() {
         }
         dev.tick(ms(k)).unwrap();
         while let Some(p) = dev.poll_transmit() {
-            ve.handle_datagram_from(ms(k), PeerId(0), &encode_to_vec(&p).unwrap()).unwrap();
+            ve.handle_datagram(ms(k), PeerId(0), &encode_to_vec(&p).unwrap()).unwrap();
         }
         ve.tick(ms(k)).unwrap();
         while let Some((_, p)) = ve.poll_transmit() {
@@ -50,7 +49,7 @@ fn only_the_users_who_are_there_have_a_probe_in_the_rigid_world() {
     // User 0 leaves: their probe leaves the world with them.
     dev.close(ms(300)).unwrap();
     while let Some(p) = dev.poll_transmit() {
-        ve.handle_datagram_from(ms(300), PeerId(0), &encode_to_vec(&p).unwrap()).unwrap();
+        ve.handle_datagram(ms(300), PeerId(0), &encode_to_vec(&p).unwrap()).unwrap();
     }
     assert!(ve.world().is_parked(0));
     assert_eq!(ve.seat(0), None);
@@ -67,9 +66,8 @@ fn push_through_the_node(
 ) -> (Vec<f64>, Vec<u64>) {
     let shared = Scenario::preset("shared-push").unwrap();
     let world = RigidWorld::from_scenario(&shared).unwrap();
-    let port = EnvironmentNodeConfig::from_scenario(&shared);
-    let config = SharedEnvironmentNodeConfig::from_scenario(&shared, port).unwrap();
-    let mut ve = SharedEnvironmentNode::new(world, config).unwrap();
+    let config = EnvironmentNodeConfig::from_scenario(&shared).unwrap();
+    let mut ve = EnvironmentNode::new(world, config).unwrap();
     let users = shared.user_scenarios().unwrap();
     let mut devices: Vec<_> = users
         .iter()
@@ -92,7 +90,7 @@ fn push_through_the_node(
                 let mut dev = slot.take().unwrap();
                 dev.close(ms(k)).unwrap();
                 while let Some(p) = dev.poll_transmit() {
-                    ve.handle_datagram_from(ms(k), PeerId(1), &encode_to_vec(&p).unwrap()).unwrap();
+                    ve.handle_datagram(ms(k), PeerId(1), &encode_to_vec(&p).unwrap()).unwrap();
                 }
             }
             let Some(dev) = slot.as_mut() else { continue };
@@ -104,8 +102,7 @@ fn push_through_the_node(
                 felt.push(tick.f_e_recv[0]);
             }
             while let Some(p) = dev.poll_transmit() {
-                ve.handle_datagram_from(ms(k), PeerId(i as u64), &encode_to_vec(&p).unwrap())
-                    .unwrap();
+                ve.handle_datagram(ms(k), PeerId(i as u64), &encode_to_vec(&p).unwrap()).unwrap();
             }
         }
         if poison == Some(k) {

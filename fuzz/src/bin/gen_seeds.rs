@@ -22,7 +22,7 @@ use steadyhand_core::{ProbeWorld, Scenario, VirtualEnvironment, presets};
 use steadyhand_fuzz::{DEVICE_SESSION, MAX_FORCE, OpWriter, VE_SESSION};
 use steadyhand_runtime::{
     Destination, DeviceNode, DeviceNodeConfig, DeviceSpec, EnvironmentNode, EnvironmentNodeConfig,
-    PeerId, SharedEnvironmentNode, SharedEnvironmentNodeConfig, SimulatedDevice,
+    PeerId, SimulatedDevice,
 };
 use steadyhand_transport::secure::{KEY_LEN, Role, SecureChannel, SecureConfig, StaticKeys};
 use steadyhand_transport::{
@@ -57,9 +57,11 @@ fn session<const N: usize>(scenario: &Scenario, ticks: u64, bye_at: Option<u64>)
     let world = VirtualEnvironment::<N>::new(&scenario.environment, scenario.dt).unwrap();
     let config = EnvironmentNodeConfig {
         session_id: VE_SESSION,
-        ..EnvironmentNodeConfig::from_scenario(scenario)
+        ..EnvironmentNodeConfig::from_scenario(scenario).unwrap()
     };
     let mut ve = EnvironmentNode::new(world, config).unwrap();
+    // Its device is the peer of its one link (as the `environment_node` target has it).
+    ve.bind_peer(PeerId(0), 0);
     let mut out = Session { to_device: Vec::new(), to_ve: Vec::new() };
     let mut to_device: Vec<Vec<u8>> = Vec::new();
     for k in 0..ticks {
@@ -71,7 +73,7 @@ fn session<const N: usize>(scenario: &Scenario, ticks: u64, bye_at: Option<u64>)
         let to_ve: Vec<_> =
             std::iter::from_fn(|| device.poll_transmit()).map(|p| frame(&p)).collect();
         for f in &to_ve {
-            ve.handle_datagram(ms(k), f).unwrap();
+            ve.handle_datagram(ms(k), PeerId(0), f).unwrap();
         }
         out.to_ve.push(to_ve);
         if bye_at == Some(k) {
@@ -79,7 +81,7 @@ fn session<const N: usize>(scenario: &Scenario, ticks: u64, bye_at: Option<u64>)
         } else if bye_at.is_none_or(|b| k < b) {
             ve.tick(ms(k)).unwrap();
         }
-        to_device = std::iter::from_fn(|| ve.poll_transmit()).map(|p| frame(&p)).collect();
+        to_device = std::iter::from_fn(|| ve.poll_transmit()).map(|(_, p)| frame(&p)).collect();
     }
     out
 }
@@ -236,9 +238,10 @@ fn shared_seed(by_peer: bool, ticks: u64) -> Vec<u8> {
     let world = ProbeWorld::<1>::new(&s.environment, s.dt, 2).unwrap();
     let port = EnvironmentNodeConfig {
         session_id: VE_SESSION,
-        ..EnvironmentNodeConfig::from_scenario(&s)
+        ..EnvironmentNodeConfig::from_scenario(&s).unwrap()
     };
-    let mut ve = SharedEnvironmentNode::new(world, SharedEnvironmentNodeConfig::new(port)).unwrap();
+    let mut ve =
+        EnvironmentNode::new(world, EnvironmentNodeConfig { park_silent: true, ..port }).unwrap();
     let route = |i: usize| if by_peer { 0x80 | i as u8 } else { i as u8 };
     let mut w = OpWriter::new();
     let mut to_devices: Vec<Vec<Vec<u8>>> = vec![Vec::new(), Vec::new()];
@@ -252,9 +255,9 @@ fn shared_seed(by_peer: bool, ticks: u64) -> Vec<u8> {
                 let f = frame(&p);
                 w.raw(route(i), &f);
                 if by_peer {
-                    ve.handle_datagram_from(ms(k), PeerId(i as u64), &f).unwrap();
+                    ve.handle_datagram(ms(k), PeerId(i as u64), &f).unwrap();
                 } else {
-                    ve.handle_datagram(ms(k), i, &f).unwrap();
+                    ve.handle_user_datagram(ms(k), i, &f).unwrap();
                 }
             }
         }
@@ -262,8 +265,8 @@ fn shared_seed(by_peer: bool, ticks: u64) -> Vec<u8> {
         w.tick(1);
         while let Some((to, p)) = ve.poll_transmit() {
             let user = match to {
-                Destination::User(u) if by_peer => ve.seat(u).map(|PeerId(p)| p as usize),
-                Destination::User(u) => Some(u),
+                Destination::Seat(u) if by_peer => ve.seat(u).map(|PeerId(p)| p as usize),
+                Destination::Seat(u) => Some(u),
                 Destination::Peer(PeerId(p)) => Some(p as usize),
             };
             if let Some(u) = user.filter(|&u| u < 2) {
