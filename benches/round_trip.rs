@@ -58,7 +58,7 @@ use steadyhand::runtime::{
     DeviceNode, DeviceNodeConfig, DeviceSpec, EnvironmentNode, EnvironmentNodeConfig, LinkSpec,
     LocalHost, SimulatedDevice,
 };
-use steadyhand::transport::{InProcessLink, ShmRole, UdpLink, Wait};
+use steadyhand::transport::{InProcessLink, Side, UdpLink, Wait};
 use steadyhand::{Scenario, VirtualEnvironment};
 
 const REQUEST_LEN: usize = 64;
@@ -577,7 +577,7 @@ fn run_child() -> bool {
         "zenoh-ours" => {
             let link = steadyhand::transport::ZenohLink::open(
                 &zenoh_bench::connecting(&arg),
-                steadyhand::transport::ZenohRole::Environment,
+                steadyhand::transport::Side::Environment,
                 "bench",
                 "ours",
             )
@@ -586,7 +586,7 @@ fn run_child() -> bool {
             serve_ours(LinkSpec::custom(Box::new(link)), waiting, false, None);
         }
         "shm-ours" => {
-            serve_ours(LinkSpec::shm(ShmRole::Environment, &arg), waiting, true, None);
+            serve_ours(LinkSpec::shm(Side::Environment, &arg), waiting, true, None);
         }
         other => panic!("unknown child role {other}"),
     }
@@ -634,7 +634,7 @@ fn shm(waiting: Waiting) -> Pair {
     let bare = BareShm { ports, waiting, child: bare_child, n: 0 };
 
     let our_prefix = format!("{prefix}/ours");
-    let mut ours = Ours::open(LinkSpec::shm(ShmRole::Device, &our_prefix), waiting);
+    let mut ours = Ours::open(LinkSpec::shm(Side::Device, &our_prefix), waiting);
     let (our_child, _) = spawn_child("shm-ours", &our_prefix, waiting);
     ours.peer = Some(Peer::Process(our_child));
     (Box::new(bare), Box::new(ours))
@@ -783,7 +783,7 @@ mod zenoh_bench {
     use steadyhand::transport::zenoh::pubsub::{Publisher, Subscriber};
     use steadyhand::transport::zenoh::qos::CongestionControl;
     use steadyhand::transport::zenoh::sample::Sample;
-    use steadyhand::transport::{ZenohConfig, ZenohLink, ZenohRole};
+    use steadyhand::transport::{Side, ZenohConfig, ZenohLink};
 
     pub fn listening(endpoint: &str) -> ZenohConfig {
         ZenohConfig { listen: vec![endpoint.into()], ..ZenohConfig::default() }
@@ -894,7 +894,7 @@ mod zenoh_bench {
         let bare = Bare { ports, waiting, child, n: 0 };
 
         let endpoint = free_endpoint();
-        let link = ZenohLink::open(&listening(&endpoint), ZenohRole::Device, "bench", "ours")
+        let link = ZenohLink::open(&listening(&endpoint), Side::Device, "bench", "ours")
             .expect("Zenoh link");
         let (child, _) = spawn_child("zenoh-ours", &endpoint, waiting);
         let link = LinkSpec::custom(Box::new(link));

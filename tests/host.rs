@@ -10,7 +10,7 @@ use steadyhand::runtime::{
     HostError, LinkSpec, LocalHost, SimulatedDevice,
 };
 use steadyhand::transport::{
-    EmulatorConfig, InProcessLink, PeerServer, SecureConfig, ShmRole, StaticKeys,
+    EmulatorConfig, InProcessLink, PeerServer, SecureConfig, Side, StaticKeys,
 };
 use steadyhand::{DelayProfile, Scenario, VirtualEnvironment};
 
@@ -159,10 +159,10 @@ fn over_iceoryx2_a_host_moved_to_its_thread_and_a_local_host_answer_every_tick()
     let world = VirtualEnvironment::<1>::new(&s.environment, s.dt).unwrap();
     let node =
         EnvironmentNode::new(world, EnvironmentNodeConfig::from_scenario(&s).unwrap()).unwrap();
-    let mut ve = Host::new(node, LinkSpec::shm(ShmRole::Environment, &prefix)).unwrap();
+    let mut ve = Host::new(node, LinkSpec::shm(Side::Environment, &prefix)).unwrap();
     let device = SimulatedDevice::<1>::new(&s, DeviceSpec::new(20.0)).unwrap();
     let node = DeviceNode::new(device, DeviceNodeConfig::from_scenario(&s)).unwrap();
-    let mut dev = LocalHost::new_local(node, LinkSpec::shm(ShmRole::Device, &prefix)).unwrap();
+    let mut dev = LocalHost::new_local(node, LinkSpec::shm(Side::Device, &prefix)).unwrap();
     assert_eq!((ve.transport(), dev.transport()), ("shm", "shm"));
     let ve_loop = std::thread::spawn(move || {
         // 60 s: a hang bound; the VE ends on the device's Bye.
@@ -184,7 +184,7 @@ fn over_iceoryx2_a_host_moved_to_its_thread_and_a_local_host_answer_every_tick()
 fn keys_with_iceoryx2_are_refused_by_either_host() {
     let keys = StaticKeys::generate().unwrap();
     let security = || SecureConfig::initiator(keys.clone(), keys.public);
-    let spec = || LinkSpec::shm(ShmRole::Device, "steadyhand-test-keys").with_security(security());
+    let spec = || LinkSpec::shm(Side::Device, "steadyhand-test-keys").with_security(security());
     let s = Scenario::preset("fig4").unwrap();
     let node = || {
         let device = SimulatedDevice::<1>::new(&s, DeviceSpec::new(20.0)).unwrap();

@@ -312,8 +312,8 @@ fn another_ve_key_or_psk_fails_the_handshake_and_both_ends_say_so_while_one_psk_
         assert!(!ok, "the device must fail ({peer_key}, {dev_psk:?})");
         assert!(
             err.contains(
-                "handshake failed: the peer could not read our handshake (wrong --peer-key, or \
-                 another --psk?)"
+                "handshake failed: the peer could not read our handshake (does it hold another \
+                 public key for us, or another pre-shared key?)"
             ),
             "{err}"
         );

@@ -286,21 +286,30 @@ def _enter_realtime(realtime: int | bool | None, cpu: int | None) -> str:
 
 
 class EnvironmentNode(_LiveNode):
-    """The Rust VE node (VE half + VE + session handshake, driven over its link by the
-    runtime's host); call :meth:`step` once per tick from your own loop with a monotonic time
-    in seconds.
+    """The Rust VE node (each user's VE half, the scenario's world, seats and the session
+    handshake, driven over its link by the runtime's host, as ``steadyhand serve`` runs it);
+    call :meth:`step` once per tick from your own loop with a monotonic time in seconds.
+
+    A single-user scenario is a VE of one user, over a link to its one device (UDP: it binds
+    ``bind``, default ``127.0.0.1:7700``, and answers ``peer``, default ``127.0.0.1:7701``). A
+    shared scenario (``[[users]]``, ``[world]``: e.g. ``"shared-push"``) is one VE for its K
+    users in one world, over one UDP socket at ``bind`` that seats each device by its address
+    and the user it asks for, one Zenoh session subscribed to the scene's every user, or one
+    iceoryx2 service per user (``{service}/user{i}``; ``with_shm=True`` adds these beside the
+    socket).
 
     The link emulates a network on what this node sends, as the command line's options do:
-    a constant ``delay`` (s), or the delay profile of the scenario ``profile`` (its τ2 for a
-    VE, τ1 for a device; a preset name or a :class:`Scenario`), plus an extra delay uniform in
-    ``[0, jitter]`` s (it may reorder), each datagram lost with probability ``loss``, the
-    randomness seeded with ``seed``.
+    by default the scenario's own τ2 (each user's τ2ᵢ in a shared scene), or a constant
+    ``delay`` (s), or the delay profile of the scenario ``profile`` (its τ2; a preset name or
+    a :class:`Scenario`), plus an extra delay uniform in ``[0, jitter]`` s (it may reorder),
+    each datagram lost with probability ``loss``, the randomness seeded with ``seed``.
 
-    Over UDP every datagram is sealed and authenticated: ``key`` is this node's private key
-    file (from :func:`keygen` or ``steadyhand keygen``) and ``peer_key`` the device's public
-    key (a file or hex, or a list of them, one per device it lets in); ``psk`` adds a
-    pre-shared key file. Without keys the node refuses to start unless ``insecure=True``
-    (clear text: anyone who can send from the device's address can then speak for it).
+    Over UDP and Zenoh every datagram is sealed and authenticated: ``key`` is this node's
+    private key file (from :func:`keygen` or ``steadyhand keygen``) and ``peer_key`` the
+    device's public key (a file or hex, or a list of them, one per device it lets in;
+    ``authorized_keys`` a file of them, one hex key per line); ``psk`` adds a pre-shared key
+    file. Without keys the node refuses to start unless ``insecure=True`` (clear text: anyone
+    who can send from a device's address can then speak for it).
 
     ``realtime`` (a SCHED_FIFO priority 1–99, or True for 50) runs the thread that constructs
     the node — the one that should call :meth:`step` — in real time with memory locked, and
@@ -317,7 +326,8 @@ class EnvironmentNode(_LiveNode):
         bind: str | None = None,
         peer: str | None = None,
         service: str = "steadyhand",
-        delay: float = 0.0,
+        with_shm: bool = False,
+        delay: float | None = None,
         profile: Scenario | str | None = None,
         jitter: float = 0.0,
         loss: float = 0.0,
@@ -325,6 +335,7 @@ class EnvironmentNode(_LiveNode):
         record: str | os.PathLike[str] | None = None,
         key: str | os.PathLike[str] | None = None,
         peer_key: str | os.PathLike[str] | Sequence[str | os.PathLike[str]] | None = None,
+        authorized_keys: str | os.PathLike[str] | None = None,
         psk: str | os.PathLike[str] | None = None,
         insecure: bool = False,
         realtime: int | bool | None = None,
@@ -344,6 +355,7 @@ class EnvironmentNode(_LiveNode):
             bind=bind,
             peer=peer,
             service=service,
+            with_shm=with_shm,
             delay=delay,
             profile=None if profile is None else _scenario_data(profile),
             jitter=jitter,
@@ -352,6 +364,7 @@ class EnvironmentNode(_LiveNode):
             record=None if record is None else os.fspath(record),
             key=_path(key),
             peer_key=_peer_keys(peer_key),
+            authorized_keys=_path(authorized_keys),
             psk=_path(psk),
             insecure=insecure,
             zenoh_mode=zenoh_mode,
@@ -363,18 +376,22 @@ class EnvironmentNode(_LiveNode):
         )
 
     def step(self, now: float) -> dict[str, Any]:
-        """One tick at node time ``now`` (s): ``{"active", "x_mr", "x_e", "f_e"}``."""
+        """One tick at node time ``now`` (s): ``{"users": [...], ...}``, each user's
+        ``{"active", "x_mr", "x_e", "f_e"}`` in ``users``, and user 0's (a single-user VE's
+        one user) at the top."""
         return self._ticked(now, self._node.step(now))
 
     def peer_left(self) -> bool:
-        """Whether the device ended its session with Bye."""
+        """Whether every device that joined has ended its session with Bye (and one did)."""
         return self._node.peer_left()
 
     def stats(self) -> dict[str, Any]:
-        """Node counters (steps, states received, peak F_e, …), how the datagrams were
-        protected (``security``: ``authenticated``, ``insecure`` or ``local``) and the link's
-        counters (``handshakes``, ``dropped_unauthenticated``, ``dropped_replayed``,
-        ``peers_refused``, ``peers_unreadable``, ``dropped_foreign``)."""
+        """Node counters as ``serve``'s report gives them: every user's added up (steps,
+        states received, peer joins, …; peak F_e the largest) at the top, each user's in
+        ``users``, ``dropped_unseated``, how the datagrams were protected (``security``:
+        ``authenticated``, ``insecure`` or ``local``) and the endpoint's counters
+        (``handshakes``, ``dropped_unauthenticated``, ``dropped_replayed``, ``peers_refused``,
+        ``peers_unreadable``, ``dropped_foreign``)."""
         return self._node.stats()
 
 
@@ -383,6 +400,10 @@ class DeviceNode(_LiveNode):
     """The Rust device node with the scenario's simulated device (plant + operator): call
     :meth:`handshake` until it returns True, then :meth:`step` once per tick. Every commanded
     force is finite and at most ``max_force``; a silent VE fades the force out.
+
+    What it sends is delayed by the scenario's τ1 unless ``delay`` or ``profile`` says
+    otherwise (as for :class:`EnvironmentNode`); over UDP it binds ``bind``, default
+    ``127.0.0.1:7701``, and talks to the VE at ``peer``, default ``127.0.0.1:7700``.
 
     ``user`` is the user of a shared VE this device asks to be (None: any free one). With a
     shared scenario it is required, and the device is that user: their device, model,
@@ -405,7 +426,7 @@ class DeviceNode(_LiveNode):
         bind: str | None = None,
         peer: str | None = None,
         service: str = "steadyhand",
-        delay: float = 0.0,
+        delay: float | None = None,
         profile: Scenario | str | None = None,
         jitter: float = 0.0,
         loss: float = 0.0,

@@ -29,7 +29,7 @@ def _pair(
     device_public = sh.keygen(keys / "device")
     ve_port, dev_port = _free_port(), _free_port()
     ve = sh.EnvironmentNode(
-        "fig4", bind=f"127.0.0.1:{ve_port}", peer=f"127.0.0.1:{dev_port}",
+        "fig4", bind=f"127.0.0.1:{ve_port}", peer=f"127.0.0.1:{dev_port}", delay=0.0,
         key=keys / "ve", peer_key=device_public,
     )
     dev = sh.DeviceNode(
@@ -98,8 +98,9 @@ def test_a_port_already_taken_or_a_bad_peer_is_an_os_error() -> None:
     with pytest.raises(sh.Error, match="peer `nowhere`"):
         sh.DeviceNode("fig4", bind="127.0.0.1:0", peer="nowhere", insecure=True)
     # UDP without keys and without insecure=True is refused, saying what to give.
-    with pytest.raises(sh.Error, match=r"UDP sessions are authenticated: give key= .* insecure=True"):
+    with pytest.raises(sh.Error, match=r"UDP sessions are authenticated: give key \(.* peer_key .* insecure=True for clear text") as refused:
         sh.DeviceNode("fig4", bind="127.0.0.1:0", peer="127.0.0.1:9")
+    assert "--" not in str(refused.value), "Python's names, not the command line's flags"
 
 
 def test_a_half_holds_the_newest_sample_between_arrivals() -> None:

@@ -267,11 +267,11 @@ def test_python_nodes_with_keys_talk_sealed_and_refuse_a_key_they_do_not_know(
     stranger = _keygen(steadyhand_bin, tmp_path / "stranger")
     ve_port, dev_port = _free_port(), _free_port()
     ve = sh.EnvironmentNode(
-        "fig4", bind=f"127.0.0.1:{ve_port}", peer=f"127.0.0.1:{dev_port}",
+        "fig4", bind=f"127.0.0.1:{ve_port}", peer=f"127.0.0.1:{dev_port}", delay=0.0,
         key=ve_key, peer_key=[tmp_path / "device.pub"],
     )
     device = sh.DeviceNode(
-        "fig4", bind=f"127.0.0.1:{dev_port}", peer=f"127.0.0.1:{ve_port}",
+        "fig4", bind=f"127.0.0.1:{dev_port}", peer=f"127.0.0.1:{ve_port}", delay=0.0,
         key=dev_key, peer_key=tmp_path / "ve.pub",
     )
     for k in range(2000):
@@ -328,11 +328,11 @@ def test_python_nodes_with_a_pre_shared_key_talk_and_another_one_is_unreadable(
     def pair(dev_psk: Path, ve_psk: Path) -> tuple[sh.DeviceNode, sh.EnvironmentNode]:
         ve_port, dev_port = _free_port(), _free_port()
         ve = sh.EnvironmentNode(
-            "fig4", bind=f"127.0.0.1:{ve_port}", peer=f"127.0.0.1:{dev_port}",
+            "fig4", bind=f"127.0.0.1:{ve_port}", peer=f"127.0.0.1:{dev_port}", delay=0.0,
             key=ve_key, peer_key=tmp_path / "device.pub", psk=ve_psk,
         )
         device = sh.DeviceNode(
-            "fig4", bind=f"127.0.0.1:{dev_port}", peer=f"127.0.0.1:{ve_port}",
+            "fig4", bind=f"127.0.0.1:{dev_port}", peer=f"127.0.0.1:{ve_port}", delay=0.0,
             key=dev_key, peer_key=tmp_path / "ve.pub", psk=dev_psk,
         )
         return device, ve
@@ -344,11 +344,13 @@ def test_python_nodes_with_a_pre_shared_key_talk_and_another_one_is_unreadable(
     ve.finish(now)
 
     device, ve = pair(psk_b, psk_a)
-    with pytest.raises(OSError, match="could not read our handshake .wrong --peer-key, or another --psk"):
+    # (The reason names no command-line flag: the transport's errors are everyone's.)
+    with pytest.raises(OSError, match="could not read our handshake .does it hold another public key for us, or another pre-shared key") as refused:
         for k in range(2000):
             device.handshake(k * 0.001)
             ve.step(k * 0.001)
             time.sleep(0.0002)
+    assert "--" not in str(refused.value), refused.value
     assert ve.stats()["peers_unreadable"] >= 1 and ve.stats()["handshakes"] == 0, ve.stats()
     # The refused handshake did not move the device's time on: it still finishes at the time
     # of the last call that went through, as a `with` block's exit does.
@@ -387,7 +389,8 @@ def test_closing_a_node_delivers_its_bye_through_the_delay_releases_its_port_and
     # 0.2 s of emulated delay on the device's side: its Bye is still in the emulator when
     # `close()` is called, and nothing steps the device afterwards.
     with sh.EnvironmentNode(
-        "fig4", bind=f"127.0.0.1:{ve_port}", peer=f"127.0.0.1:{dev_port}", insecure=True
+        "fig4", bind=f"127.0.0.1:{ve_port}", peer=f"127.0.0.1:{dev_port}", delay=0.0,
+        insecure=True,
     ) as ve:
         with sh.DeviceNode(
             "fig4", bind=f"127.0.0.1:{dev_port}", peer=f"127.0.0.1:{ve_port}", delay=0.2,
@@ -446,7 +449,8 @@ def test_nodes_take_the_command_lines_emulator_options(tmp_path: Path) -> None:
     # Everything the device sends is lost, its Hellos and states too: the VE (whose own
     # Hellos do arrive) never hears of it.
     with sh.EnvironmentNode(
-        "fig4", bind=f"127.0.0.1:{ve_port}", peer=f"127.0.0.1:{dev_port}", insecure=True
+        "fig4", bind=f"127.0.0.1:{ve_port}", peer=f"127.0.0.1:{dev_port}", delay=0.0,
+        insecure=True,
     ) as ve, sh.DeviceNode(
         "fig4", bind=f"127.0.0.1:{dev_port}", peer=f"127.0.0.1:{ve_port}", insecure=True,
         profile="fig5-tau1", jitter=0.01, loss=1.0, seed=7, record=record,
@@ -465,7 +469,7 @@ def test_nodes_take_the_command_lines_emulator_options(tmp_path: Path) -> None:
     session = sh.read_recording(record).session
     assert json.loads(session["outgoing_delay"]) == sh.Scenario.preset("fig5-tau1").delays.tau1.to_dict()
     assert (session["loss"], session["jitter"], session["seed"]) == ("1", "0.01", "7")
-    with pytest.raises(sh.Error, match=r"^give delay= or profile=, not both$"):
+    with pytest.raises(sh.Error, match=r"^give delay or profile, not both$"):
         sh.DeviceNode("fig4", bind="127.0.0.1:0", peer="127.0.0.1:9", insecure=True, delay=0.1, profile="fig4")
     with pytest.raises(sh.Error, match=r"loss\.p must be a probability in \[0, 1\] \(got 1\.5\)"):
         sh.DeviceNode("fig4", bind="127.0.0.1:0", peer="127.0.0.1:9", insecure=True, loss=1.5)
@@ -511,10 +515,10 @@ def test_python_nodes_over_zenoh_talk_sealed_and_refuse_settings_that_cannot_wor
     dev_key = _keygen(steadyhand_bin, tmp_path / "device")
     endpoint = _zenoh_endpoint()
     with sh.EnvironmentNode(
-        "fig4", transport="zenoh", zenoh_listen=[endpoint], zenoh_scene="pytest",
+        "fig4", transport="zenoh", zenoh_listen=[endpoint], zenoh_scene="pytest", delay=0.0,
         key=ve_key, peer_key=tmp_path / "device.pub",
     ) as ve, sh.DeviceNode(
-        "fig4", transport="zenoh", zenoh_connect=[endpoint], zenoh_scene="pytest",
+        "fig4", transport="zenoh", zenoh_connect=[endpoint], zenoh_scene="pytest", delay=0.0,
         key=dev_key, peer_key=tmp_path / "ve.pub",
     ) as device:
         run_session(device, ve, 1500, time.monotonic())
@@ -539,3 +543,42 @@ def test_python_nodes_over_zenoh_talk_sealed_and_refuse_settings_that_cannot_wor
             sh.DeviceNode("fig4", transport="zenoh", insecure=True, **bad)  # type: ignore[arg-type]
     with pytest.raises(ValueError, match="bad user name `a/b`"):
         sh.DeviceNode("fig4", transport="zenoh", insecure=True, zenoh_user="a/b")
+
+
+def test_python_nodes_default_to_what_the_command_line_does_with_the_same_scenario(
+    tmp_path: Path,
+) -> None:
+    """Without delay= or profile=, a node delays what it sends as its scenario says (fig4:
+    τ1 = 1 s on the device, τ2 = 0.5 s on the VE), as `device`/`serve --scenario fig4` do;
+    and over UDP they bind and talk to the command line's default addresses unless told."""
+    ve_port, dev_port = _free_port(), _free_port()
+    device_record, ve_record = tmp_path / "device.mcap", tmp_path / "ve.mcap"
+    with sh.EnvironmentNode(
+        "fig4", bind=f"127.0.0.1:{ve_port}", peer=f"127.0.0.1:{dev_port}", insecure=True,
+        record=ve_record,
+    ) as ve, sh.DeviceNode(
+        "fig4", bind=f"127.0.0.1:{dev_port}", peer=f"127.0.0.1:{ve_port}", insecure=True,
+        record=device_record,
+    ) as device:
+        start = time.monotonic()
+        run_session(device, ve, 2600, start)
+    fig4 = sh.Scenario.preset("fig4")
+    for record, tau in ((device_record, fig4.delays.tau1), (ve_record, fig4.delays.tau2)):
+        session = sh.read_recording(record).session
+        assert json.loads(session["outgoing_delay"]) == tau.to_dict(), session
+    # The round trip the device measured is at least those delays' (1.5 s).
+    from mcap.reader import make_reader
+
+    rtts = []
+    with open(device_record, "rb") as f:
+        for _schema, _channel, message in make_reader(f).iter_messages(topics=["/link"]):
+            p50 = json.loads(message.data).get("rtt_p50_ms")
+            if p50 is not None:
+                rtts.append(p50)
+    assert rtts and rtts[-1] >= 1500.0, rtts
+    # The command line's default addresses (the VE's 7700, the device's 7701), not none.
+    node = sh.DeviceNode("fig4", insecure=True)
+    try:
+        assert not _bindable(7701), "the device binds 127.0.0.1:7701 by default"
+    finally:
+        node.close()

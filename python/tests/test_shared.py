@@ -1,5 +1,6 @@
-"""Shared scenes from Python: users, worlds, per-user traces, bodies, sweeps over users, and the
-guards where only one user can be served."""
+"""Shared scenes from Python: users, worlds, per-user traces, bodies, sweeps over users, a
+shared VE hosted in Python for Rust devices, and the guards where a device must say which
+user it is."""
 
 from __future__ import annotations
 
@@ -127,9 +128,6 @@ def test_a_live_device_of_a_shared_scenario_is_one_of_its_users() -> None:
         sh.DeviceNode(sh.Scenario.preset("shared-walls"), peer="127.0.0.1:9")
     with pytest.raises(sh.Error, match="user 5: `shared-walls` has 3 users"):
         sh.DeviceNode(sh.Scenario.preset("shared-walls"), peer="127.0.0.1:9", user=5)
-    # The single-user VE node is still one user's.
-    with pytest.raises(sh.Error, match="shared scenario .* takes one user"):
-        sh.EnvironmentNode(sh.Scenario.preset("shared-walls"), peer="127.0.0.1:9")
 
 
 def test_hello_seats_and_refusals_round_trip_through_the_wire() -> None:
@@ -220,3 +218,70 @@ def test_a_live_shared_ves_recording_reads_back_with_the_mcap_package(tmp_path, 
     # Each device recorded itself, named after its user.
     for name in ("near", "far"):
         assert (tmp_path / f"push.{name}.mcap").stat().st_size > 0
+
+
+def _free_port() -> int:
+    import socket
+
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+def test_a_python_shared_ve_serves_two_rust_devices_over_sealed_udp(tmp_path, steadyhand_bin) -> None:  # type: ignore[no-untyped-def]
+    """`shared-push` (two users pushing one box in the rigid world) with the VE in Python and
+    each user's device a `steadyhand device` process: one sealed socket seats each device by
+    its key file's entry and the user it asks for, and each user's loop is their own."""
+    import json
+    import subprocess
+    import time
+
+    ve_public = sh.keygen(tmp_path / "ve")
+    devices = [sh.keygen(tmp_path / f"device{i}") for i in range(2)]
+    (tmp_path / "devices").write_text("".join(f"{key}  # user {i}\n" for i, key in enumerate(devices)))
+    port = _free_port()
+    ve = sh.EnvironmentNode(
+        "shared-push", bind=f"127.0.0.1:{port}", key=tmp_path / "ve",
+        authorized_keys=tmp_path / "devices",
+    )
+    procs = [
+        subprocess.Popen(
+            [str(steadyhand_bin), "device", "--scenario", "shared-push", "--user", str(i)]
+            + ["--bind", f"127.0.0.1:{_free_port()}", "--peer", f"127.0.0.1:{port}"]
+            + ["--duration", "3", "--wait-for-peer", "30", "--json"]
+            + ["--key", str(tmp_path / f"device{i}"), "--peer-key", ve_public],
+            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+        )
+        for i in range(2)
+    ]
+    start = time.monotonic()
+    try:
+        def tick(now: float) -> bool:
+            ve.step(now)
+            # Until both devices said Bye (a minute: a hang bound).
+            return not ve.peer_left() and time.monotonic() - start < 60.0
+
+        timing = sh.run_paced(tick, 1000.0)
+        ve.finish(time.monotonic() - start)
+    finally:
+        outputs = [p.communicate(timeout=60) for p in procs]
+    reports = []
+    for proc, (out, err) in zip(procs, outputs):
+        assert proc.returncode == 0, err
+        reports.append(json.loads(out))
+    stats = ve.stats()
+    assert timing.ticks > 2000
+    assert stats["security"] == "authenticated" and stats["handshakes"] == 2, stats
+    assert stats["peers_refused"] == 0 and stats["dropped_unauthenticated"] == 0, stats
+    assert len(stats["users"]) == 2
+    for i, (report, round_trip) in enumerate(zip(reports, (0.05, 0.3))):
+        assert report["bounded"] is True and report["user"] == i, report
+        assert report["steps"] >= 2900, report
+        user = stats["users"][i]
+        assert user["peer_joins"] == 1 and user["peer_byes"] == 1, stats
+        assert user["active_steps"] > 2000 and user["peak_f_e"] > 0.1, f"user {i} pushed: {user}"
+        # Each user's round trip is their own delays' (50 ms and 300 ms).
+        rtt = report["rtt"]["p50_ms"] / 1000.0
+        assert abs(rtt - round_trip) < 0.02, f"user {i}: RTT {rtt} s, delays {round_trip} s"
+    assert stats["steps"] == stats["users"][0]["steps"] == stats["users"][1]["steps"]
+    assert stats["active_steps"] == sum(u["active_steps"] for u in stats["users"])

@@ -29,7 +29,7 @@ use steadyhand::{BoundednessRule, CompensatorKind};
 use super::args;
 use super::device::{DeviceArgs, DeviceReport, run_session};
 use super::live::{LiveArgs, Transport};
-use super::serve::Clock;
+use super::serve::{Clock, ServeArgs};
 use super::sim::parse_compensator;
 use super::trace::user_path;
 use steadyhand::transport::keys::{public_key_path, write_key_pair};
@@ -207,61 +207,31 @@ impl DemoArgs {
     }
 }
 
+/// The VE child's command line: `serve` with the VE's options `live` as they are
+/// (`LiveArgs::to_args`, the inverse of parsing them), outliving the devices by a margin and
+/// ending at their Byes or with the demo.
 pub fn serve_command(
     args: &DemoArgs,
     live: &LiveArgs,
 ) -> Result<Command, Box<dyn std::error::Error>> {
-    let mut cmd = Command::new(std::env::current_exe()?);
-    cmd.arg("serve")
-        .args(["--transport", live.transport_name()])
-        .args(["--service", &live.service])
-        .args(["--zenoh-scene", &live.zenoh_scene])
-        .args(["--rate", &live.rate.to_string()])
-        .args(["--scenario", &live.scenario])
-        .args(["--compensator", args.compensator.name()])
-        .args(["--loss", &live.loss.to_string()])
-        .args(["--jitter", &live.jitter.to_string()])
-        .args(["--seed", &(live.seed + 1).to_string()])
-        // Outlive the device by a margin; --until-bye ends it as soon as the device is done.
-        .args(["--duration", &(args.duration + 30.0).to_string()])
-        .args(["--until-bye", "--json", "--exit-on-stdin-eof"])
-        .args(["--wait", live.wait.name()])
-        .args(["--clock", if args.clock == Clock::Device { "device" } else { "own" }]);
-    if let Some(priority) = live.realtime {
-        cmd.arg(format!("--realtime={priority}"));
-    }
-    if let Some(cpu) = live.cpu {
-        cmd.args(["--cpu", &cpu.to_string()]);
-    }
-    if let Some(bind) = live.bind {
-        cmd.args(["--bind", &bind.to_string()]);
-    }
-    if let Some(peer) = live.peer {
-        cmd.args(["--peer", &peer.to_string()]);
-    }
-    for endpoint in &live.zenoh_listen {
-        cmd.args(["--zenoh-listen", endpoint]);
-    }
-    for endpoint in &live.zenoh_connect {
-        cmd.args(["--zenoh-connect", endpoint]);
-    }
-    if let Some(path) = &args.record {
-        cmd.arg("--record").arg(ve_recording_path(path));
-    }
-    if let Some(key) = &live.key {
-        cmd.arg("--key").arg(key);
-    }
-    for peer_key in &live.peer_key {
-        cmd.args(["--peer-key", peer_key]);
-    }
-    if live.insecure {
-        cmd.arg("--insecure");
-    }
-    match (live.delay, &live.profile) {
-        (Some(d), _) => cmd.args(["--delay", &d.to_string()]),
-        (None, Some(p)) => cmd.args(["--profile", p]),
-        (None, None) => &mut cmd,
+    let serve = ServeArgs {
+        live: LiveArgs {
+            // Its own random stream.
+            seed: live.seed + 1,
+            // Outlive the devices by a margin; --until-bye ends it as soon as they are done.
+            duration: Some(args.duration + 30.0),
+            json: true,
+            record: args.record.as_deref().map(ve_recording_path),
+            ..live.clone()
+        },
+        until_bye: true,
+        no_smoothing: false,
+        clock: args.clock,
+        with_shm: false,
+        exit_on_stdin_eof: true,
     };
+    let mut cmd = Command::new(std::env::current_exe()?);
+    cmd.arg("serve").args(serve.to_args());
     // The child's stdin is a pipe only this process holds: it reaches EOF when the demo ends,
     // however it ends, and the child then stops (`--exit-on-stdin-eof`). On Linux the kernel
     // also sends it SIGTERM when the demo dies.

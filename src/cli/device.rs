@@ -9,16 +9,17 @@ use std::time::Duration;
 use clap::Args;
 use indicatif::ProgressBar;
 use serde::Serialize;
+use steadyhand::runtime::LinkOptions;
 use steadyhand::runtime::{
     DeviceNode, DeviceNodeConfig, DeviceSpec, HostError, LocalHost, LoopSummary, NodeRecorder,
     PacketReport, RecordingReport, RttSummary, SimulatedDevice, WatchdogConfig, ask_for_seat,
     new_session_id,
 };
-use steadyhand::transport::{ANY_USER, Link, SecureChannel, SecureLink, UdpLink};
+use steadyhand::transport::{ANY_USER, Link, SecureChannel, SecureLink, Side, UdpLink};
 use steadyhand::{BoundednessRule, Scenario};
 
 use super::args;
-use super::live::{LiveArgs, Role, Transport, columns, print_table, seconds};
+use super::live::{LiveArgs, Transport, columns, flagged, print_table, seconds};
 use super::trace::TraceWriter;
 
 #[derive(Debug, Clone, Args)]
@@ -50,14 +51,15 @@ pub struct DeviceArgs {
 
 impl DeviceArgs {
     /// The scenario this device runs of the loaded `scenario` (a shared scenario's user
-    /// `--user`), the user it asks for, and its link options (the iceoryx2 service of that
-    /// user).
+    /// `--user`), the user it asks for, and its link options (that user's own iceoryx2
+    /// service and Zenoh name, `LinkOptions::for_user`).
     fn own_scenario(
         &self,
         scenario: Scenario,
-    ) -> Result<(Scenario, u16, LiveArgs), Box<dyn std::error::Error>> {
+    ) -> Result<(Scenario, u16, LinkOptions), Box<dyn std::error::Error>> {
+        let options = self.live.options(false)?;
         if !scenario.is_shared() {
-            return Ok((scenario, self.user.unwrap_or(ANY_USER), self.live.clone()));
+            return Ok((scenario, self.user.unwrap_or(ANY_USER), options));
         }
         let users = scenario.user_scenarios()?;
         let Some(user) = self.user else {
@@ -79,10 +81,7 @@ impl DeviceArgs {
             )
             .into());
         };
-        let mut live = self.live.clone();
-        live.service = format!("{}/user{user}", self.live.service);
-        live.zenoh_user = Some(self.live.zenoh_user(Some(user)));
-        Ok((own.clone(), user, live))
+        Ok((own.clone(), user, options.for_user(user)))
     }
 }
 
@@ -98,7 +97,8 @@ fn take_free_seat(
     if !scenario.is_shared() || args.user.is_some() || args.live.transport != Transport::Udp {
         return Ok((args.clone(), udp));
     }
-    let (bind, peer) = args.live.udp_addresses(Role::Device);
+    let options = args.live.options(false)?;
+    let (bind, peer) = options.udp_addresses(Side::Device);
     let socket = match udp {
         Some(socket) => socket,
         None => UdpSocket::bind(bind).map_err(|e| format!("cannot bind UDP {bind}: {e}"))?,
@@ -108,7 +108,7 @@ fn take_free_seat(
     let dof = u8::try_from(scenario.dof).map_err(|_| "the scenario's DOF does not fit a packet")?;
     // The question goes over the session's own kind of link: sealed unless --insecure.
     let udp = UdpLink::from_socket(socket.try_clone()?, peer)?;
-    let mut link: Box<dyn Link> = match args.live.security(Role::Device)? {
+    let mut link: Box<dyn Link> = match options.security(Side::Device).map_err(flagged)? {
         Some(config) => Box::new(SecureLink::new(udp, SecureChannel::new(config)?)),
         None => Box::new(udp),
     };
@@ -194,15 +194,16 @@ pub fn run_session(
 ) -> Result<DeviceReport, Box<dyn std::error::Error>> {
     let loaded = args.live.load_scenario()?;
     let (seated, udp) = take_free_seat(args, &loaded, udp, stop)?;
-    let (scenario, user, live) = seated.own_scenario(loaded)?;
-    let args = &DeviceArgs { live, user: Some(user), ..seated };
+    let (scenario, user, options) = seated.own_scenario(loaded)?;
+    let args = &DeviceArgs { user: Some(user), ..seated };
+    let link = (&options, udp);
     match scenario.dof {
-        1 => session::<1>(args, &scenario, udp, progress, stop),
-        2 => session::<2>(args, &scenario, udp, progress, stop),
-        3 => session::<3>(args, &scenario, udp, progress, stop),
-        4 => session::<4>(args, &scenario, udp, progress, stop),
-        5 => session::<5>(args, &scenario, udp, progress, stop),
-        6 => session::<6>(args, &scenario, udp, progress, stop),
+        1 => session::<1>(args, &scenario, link, progress, stop),
+        2 => session::<2>(args, &scenario, link, progress, stop),
+        3 => session::<3>(args, &scenario, link, progress, stop),
+        4 => session::<4>(args, &scenario, link, progress, stop),
+        5 => session::<5>(args, &scenario, link, progress, stop),
+        6 => session::<6>(args, &scenario, link, progress, stop),
         n => Err(format!("unsupported DOF {n}").into()),
     }
 }
@@ -210,7 +211,7 @@ pub fn run_session(
 fn session<const N: usize>(
     args: &DeviceArgs,
     scenario: &Scenario,
-    udp: Option<UdpSocket>,
+    (options, udp): (&LinkOptions, Option<UdpSocket>),
     progress: Option<&ProgressBar>,
     stop: &AtomicBool,
 ) -> Result<DeviceReport, Box<dyn std::error::Error>> {
@@ -238,13 +239,14 @@ fn session<const N: usize>(
         .chain(columns(&["gain", "link"], 1))
         .collect();
     let mut rec = TraceWriter::create_if(args.live.trace.as_deref(), header)?;
-    let spec = args.live.link_spec(Role::Device, scenario, udp, false)?;
+    let spec = LiveArgs::link_spec(options, Side::Device, scenario, udp)?;
     let mut host = LocalHost::new_local(node, spec)?;
     host.set_wait(args.live.wait.wait());
     let host_wait = host.wait();
     args.live.warn_if_insecure("device");
     if let Some(path) = &args.live.record {
-        host.record(NodeRecorder::create(path, &args.live.session_info("device", scenario)?)?);
+        let session = args.live.session_info(options, Side::Device, scenario)?;
+        host.record(NodeRecorder::create(path, &session)?);
     }
 
     // Hello until the VE answers, so the operator does not start pushing into nothing.

@@ -1,5 +1,6 @@
-//! What `serve`, `device` and `demo` share: link options, the link they give the host, and
-//! the final report.
+//! What `serve`, `device` and `demo` share: the link options (as flags: the runtime's
+//! `LinkOptions` says what they mean, and renders its errors with these flags), the loop's
+//! options, and the final report's tables.
 
 use std::net::SocketAddr;
 use std::path::PathBuf;
@@ -8,11 +9,13 @@ use std::time::{Duration, Instant};
 use clap::{Args, ValueEnum};
 use serde::Serialize;
 use steadyhand::record::SessionInfo;
-use steadyhand::runtime::host::{LinkSpec, Transport as HostTransport};
-use steadyhand::runtime::{Pacer, Realtime};
-use steadyhand::transport::keys::{KeyOptions, Protection};
-use steadyhand::transport::{EmulatorConfig, LinkStats, SecureConfig, ShmRole, Wait};
-use steadyhand::{CompensatorKind, DelayProfile, Scenario};
+use steadyhand::runtime::link_options::{EmulationOptions, ZenohOptions, ZenohSessionMode};
+use steadyhand::runtime::{
+    Field, LinkOptions, LinkSpec, OptionsError, Pacer, Realtime, TransportKind,
+};
+use steadyhand::transport::keys::{KeyField, KeyOptions, Protection};
+use steadyhand::transport::{LinkStats, Side, Wait};
+use steadyhand::{CompensatorKind, Scenario};
 
 use super::args;
 use super::sim::parse_compensator;
@@ -29,6 +32,17 @@ pub enum Transport {
     Zenoh,
 }
 
+impl Transport {
+    /// As the runtime's options take it.
+    pub fn kind(self) -> TransportKind {
+        match self {
+            Transport::Udp => TransportKind::Udp,
+            Transport::Shm => TransportKind::Shm,
+            Transport::Zenoh => TransportKind::Zenoh,
+        }
+    }
+}
+
 /// `--zenoh-mode`.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum, Serialize)]
 #[serde(rename_all = "snake_case")]
@@ -37,20 +51,6 @@ pub enum ZenohModeArg {
     Peer,
     /// Talks to the one router or peer it connects to (--zenoh-connect).
     Client,
-}
-
-/// What `--transport zenoh` says in a build without the feature.
-#[cfg(not(feature = "zenoh"))]
-pub const NO_ZENOH: &str = "--transport zenoh: this steadyhand was built without Zenoh; build \
-                            it with `cargo build --release --features zenoh`";
-
-/// The Zenoh end of `role`.
-#[cfg(feature = "zenoh")]
-fn zenoh_role(role: Role) -> steadyhand::transport::ZenohRole {
-    match role {
-        Role::Device => steadyhand::transport::ZenohRole::Device,
-        Role::Environment => steadyhand::transport::ZenohRole::Environment,
-    }
 }
 
 /// How a live node waits for datagrams (`--wait`): the runtime's [`Wait`].
@@ -86,7 +86,7 @@ impl WaitArg {
 }
 
 /// Options of a live node.
-#[derive(Debug, Clone, Args)]
+#[derive(Debug, Clone, PartialEq, Args)]
 pub struct LiveArgs {
     /// Transport: udp | shm | zenoh.
     #[arg(long, value_enum, default_value = "udp")]
@@ -192,15 +192,6 @@ pub struct LiveArgs {
     pub wait: WaitArg,
 }
 
-/// Which end of the loop a node is.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Role {
-    /// The device side; sends through τ1.
-    Device,
-    /// The VE side; sends through τ2.
-    Environment,
-}
-
 impl LiveArgs {
     /// `--realtime` and `--cpu` as the runtime takes them.
     pub fn realtime(&self) -> Realtime {
@@ -235,85 +226,68 @@ impl LiveArgs {
         Ok(s)
     }
 
-    /// The delay profile of what `role` sends.
-    pub fn outgoing_delay(
-        &self,
-        role: Role,
-        scenario: &Scenario,
-    ) -> Result<DelayProfile, Box<dyn std::error::Error>> {
-        let from = match &self.profile {
-            Some(p) => super::load_scenario(p)?,
-            None => scenario.clone(),
-        };
-        let profile = match (self.delay, role) {
-            (Some(d), _) => DelayProfile::constant(d)?,
-            (None, Role::Device) => from.delays.tau1,
-            (None, Role::Environment) => from.delays.tau2,
-        };
-        Ok(profile)
+    /// The link options these flags say (`with_shm`: serve's `--with-shm`), the `--profile`
+    /// scenario loaded.
+    pub fn options(&self, with_shm: bool) -> Result<LinkOptions, Box<dyn std::error::Error>> {
+        Ok(LinkOptions {
+            transport: self.transport.kind(),
+            bind: self.bind,
+            peer: self.peer,
+            service: Some(self.service.clone()),
+            with_shm,
+            zenoh: ZenohOptions {
+                mode: match self.zenoh_mode {
+                    ZenohModeArg::Peer => ZenohSessionMode::Peer,
+                    ZenohModeArg::Client => ZenohSessionMode::Client,
+                },
+                connect: self.zenoh_connect.clone(),
+                listen: self.zenoh_listen.clone(),
+                scouting: self.zenoh_scouting,
+                scene: self.zenoh_scene.clone(),
+                user: self.zenoh_user.clone(),
+            },
+            emulation: EmulationOptions {
+                delay: self.delay,
+                profile: self.profile.as_deref().map(super::load_scenario).transpose()?,
+                jitter: self.jitter,
+                loss: self.loss,
+                seed: self.seed,
+            },
+            keys: KeyOptions {
+                key: self.key.clone(),
+                peer_keys: self.peer_key.clone(),
+                authorized_keys: self.authorized_keys.clone(),
+                psk: self.psk.clone(),
+                insecure: self.insecure,
+            },
+        })
     }
 
-    /// The session metadata of a recording made by this node (`role` is `device` or `ve`).
+    /// The link `side` opens for `scenario` with `options` (the runtime's
+    /// `LinkOptions::link_spec`), its errors said with these flags.
+    pub fn link_spec(
+        options: &LinkOptions,
+        side: Side,
+        scenario: &Scenario,
+        udp: Option<std::net::UdpSocket>,
+    ) -> Result<LinkSpec, String> {
+        options.link_spec(side, scenario, udp).map_err(flagged)
+    }
+
+    /// The session metadata of a recording made by a node of `side` with `options`.
     pub fn session_info(
         &self,
-        role: &str,
+        options: &LinkOptions,
+        side: Side,
         scenario: &Scenario,
     ) -> Result<SessionInfo, Box<dyn std::error::Error>> {
-        let mut info =
-            SessionInfo::live(role, scenario, self.compensator, self.rate, Some(self.seed))?;
-        let direction = if role == "device" { Role::Device } else { Role::Environment };
-        let delay = serde_json::to_string(&self.outgoing_delay(direction, scenario)?)?;
-        let transport = self.transport_name();
-        for (k, v) in [
-            ("transport", transport.to_owned()),
-            ("outgoing_delay", delay),
-            ("loss", self.loss.to_string()),
-            ("jitter", self.jitter.to_string()),
-            // How the session's datagrams were protected; `/link` counts the handshakes.
-            ("security", self.protection().name().to_owned()),
-        ] {
-            info.extra.insert(k.to_owned(), v);
-        }
-        Ok(info)
-    }
-
-    /// The emulator settings for `role`.
-    pub fn emulator(
-        &self,
-        role: Role,
-        scenario: &Scenario,
-    ) -> Result<EmulatorConfig, Box<dyn std::error::Error>> {
-        let delay = self.outgoing_delay(role, scenario)?;
-        Ok(EmulatorConfig::live(delay, self.jitter, self.loss, self.seed)?)
-    }
-
-    /// The key options as the transport crate takes them.
-    fn key_options(&self) -> KeyOptions {
-        KeyOptions {
-            key: self.key.clone(),
-            peer_keys: self.peer_key.clone(),
-            authorized_keys: self.authorized_keys.clone(),
-            psk: self.psk.clone(),
-            insecure: self.insecure,
-        }
-    }
-
-    /// The secure channel of `role` on UDP (`--key` / `--peer-key` / `--authorized-keys` /
-    /// `--psk`; an error without them unless `--insecure`): the device initiates to its VE's
-    /// key, the VE answers the devices whose keys it was given. `None` on iceoryx2 (local,
-    /// keys refused) and with `--insecure`.
-    pub fn security(&self, role: Role) -> Result<Option<SecureConfig>, String> {
-        let options = self.key_options();
-        match self.transport {
-            // Sealed end to end on top of Zenoh's own transport, as UDP.
-            Transport::Udp | Transport::Zenoh => options.udp_security(role == Role::Device),
-            Transport::Shm => options.check_local().map(|()| None),
-        }
+        options.session_info(side, scenario, self.compensator, self.rate)
     }
 
     /// How this node's datagrams are protected (every report says it).
     pub fn protection(&self) -> Protection {
-        self.key_options().protection(self.transport == Transport::Shm)
+        KeyOptions { insecure: self.insecure, ..KeyOptions::default() }
+            .protection(self.transport == Transport::Shm)
     }
 
     /// Says on stderr, at start, when the session is clear text on purpose.
@@ -326,133 +300,127 @@ impl LiveArgs {
         }
     }
 
-    /// The UDP address `role` binds and its peer's: `--bind` and `--peer`, or the defaults
-    /// (VE 127.0.0.1:7700, device 127.0.0.1:7701).
-    pub fn udp_addresses(&self, role: Role) -> (SocketAddr, SocketAddr) {
-        let (default_bind, default_peer) = match role {
-            Role::Environment => ("127.0.0.1:7700", "127.0.0.1:7701"),
-            Role::Device => ("127.0.0.1:7701", "127.0.0.1:7700"),
-        };
-        (
-            self.bind.unwrap_or_else(|| default_bind.parse().expect("literal")),
-            self.peer.unwrap_or_else(|| default_peer.parse().expect("literal")),
-        )
-    }
-
     /// The transport's name in reports and recordings.
     pub fn transport_name(&self) -> &'static str {
-        match self.transport {
-            Transport::Udp => "udp",
-            Transport::Shm => "shm",
-            Transport::Zenoh => "zenoh",
-        }
+        self.transport.kind().name()
     }
 
-    /// This node's Zenoh user name (`--zenoh-user`, else `user{I}` for `--user I`, else
-    /// `user0`).
-    pub fn zenoh_user(&self, user: Option<u16>) -> String {
-        match (&self.zenoh_user, user) {
-            (Some(name), _) => name.clone(),
-            (None, Some(i)) => format!("user{i}"),
-            (None, None) => "user0".to_owned(),
-        }
-    }
-
-    /// The Zenoh session settings of `role` (endpoints as given, or the loopback default:
-    /// the VE listens, the device connects).
-    #[cfg(feature = "zenoh")]
-    pub fn zenoh_config(&self, role: Role) -> steadyhand::transport::ZenohConfig {
-        use steadyhand::transport::{ZenohConfig, ZenohMode};
-        let mode = match self.zenoh_mode {
-            ZenohModeArg::Peer => ZenohMode::Peer,
-            ZenohModeArg::Client => ZenohMode::Client,
+    /// These flags as a command line (`serve`'s or `device`'s after its name): the inverse of
+    /// parsing them, so a program that starts a node (the demo) passes its options on as
+    /// they are. `--json` and `--realtime`'s priority included; the defaults left out.
+    pub fn to_args(&self) -> Vec<String> {
+        let mut a: Vec<String> = Vec::new();
+        let mut flag = |name: &str, value: String| {
+            a.push(name.to_owned());
+            a.push(value);
         };
-        ZenohConfig {
-            mode,
-            connect: self.zenoh_connect.clone(),
-            listen: self.zenoh_listen.clone(),
-            multicast_scouting: self.zenoh_scouting,
-            ..Default::default()
+        flag("--transport", self.transport_name().to_owned());
+        flag(
+            "--zenoh-mode",
+            match self.zenoh_mode {
+                ZenohModeArg::Peer => "peer".to_owned(),
+                ZenohModeArg::Client => "client".to_owned(),
+            },
+        );
+        for e in &self.zenoh_connect {
+            flag("--zenoh-connect", e.clone());
         }
-        .or_loopback(zenoh_role(role))
+        for e in &self.zenoh_listen {
+            flag("--zenoh-listen", e.clone());
+        }
+        flag("--zenoh-scene", self.zenoh_scene.clone());
+        if let Some(user) = &self.zenoh_user {
+            flag("--zenoh-user", user.clone());
+        }
+        if let Some(bind) = self.bind {
+            flag("--bind", bind.to_string());
+        }
+        if let Some(peer) = self.peer {
+            flag("--peer", peer.to_string());
+        }
+        flag("--service", self.service.clone());
+        flag("--rate", self.rate.to_string());
+        flag("--scenario", self.scenario.clone());
+        if let Some(delay) = self.delay {
+            flag("--delay", delay.to_string());
+        }
+        if let Some(profile) = &self.profile {
+            flag("--profile", profile.clone());
+        }
+        flag("--loss", self.loss.to_string());
+        flag("--jitter", self.jitter.to_string());
+        flag("--seed", self.seed.to_string());
+        if let Some(duration) = self.duration {
+            flag("--duration", duration.to_string());
+        }
+        flag("--compensator", self.compensator.name().to_owned());
+        if let Some(path) = &self.trace {
+            flag("--trace", path.display().to_string());
+        }
+        if let Some(path) = &self.record {
+            flag("--record", path.display().to_string());
+        }
+        if let Some(key) = &self.key {
+            flag("--key", key.display().to_string());
+        }
+        for key in &self.peer_key {
+            flag("--peer-key", key.clone());
+        }
+        if let Some(path) = &self.authorized_keys {
+            flag("--authorized-keys", path.display().to_string());
+        }
+        if let Some(path) = &self.psk {
+            flag("--psk", path.display().to_string());
+        }
+        if let Some(cpu) = self.cpu {
+            flag("--cpu", cpu.to_string());
+        }
+        flag("--wait", self.wait.name().to_owned());
+        if self.json {
+            a.push("--json".to_owned());
+        }
+        if self.zenoh_scouting {
+            a.push("--zenoh-scouting".to_owned());
+        }
+        if self.insecure {
+            a.push("--insecure".to_owned());
+        }
+        if let Some(priority) = self.realtime {
+            a.push(format!("--realtime={priority}"));
+        }
+        a
     }
+}
 
-    /// The Zenoh transport of `role` as user `--zenoh-user` of `--zenoh-scene`; a shared
-    /// scene's VE subscribes to every user of the scene.
-    #[cfg(feature = "zenoh")]
-    fn zenoh_transport(&self, role: Role, shared: bool) -> Result<HostTransport, String> {
-        let config = self.zenoh_config(role);
-        Ok(match (role, shared) {
-            (Role::Environment, true) => {
-                HostTransport::ZenohServer { config, scene: self.zenoh_scene.clone() }
-            }
-            _ => HostTransport::Zenoh {
-                role: zenoh_role(role),
-                config,
-                scene: self.zenoh_scene.clone(),
-                user: self.zenoh_user(None),
-            },
-        })
+/// The flag of a link option.
+pub fn flag(field: Field) -> &'static str {
+    match field {
+        Field::Transport => "--transport",
+        Field::Bind => "--bind",
+        Field::Peer => "--peer",
+        Field::Service => "--service",
+        Field::WithShm => "--with-shm",
+        Field::ZenohMode => "--zenoh-mode",
+        Field::ZenohConnect => "--zenoh-connect",
+        Field::ZenohListen => "--zenoh-listen",
+        Field::ZenohScene => "--zenoh-scene",
+        Field::ZenohUser => "--zenoh-user",
+        Field::Delay => "--delay",
+        Field::Profile => "--profile",
+        Field::Jitter => "--jitter",
+        Field::Loss => "--loss",
+        Field::Seed => "--seed",
+        Field::Keys(KeyField::Key) => "--key",
+        Field::Keys(KeyField::PeerKey) => "--peer-key",
+        Field::Keys(KeyField::AuthorizedKeys) => "--authorized-keys",
+        Field::Keys(KeyField::Psk) => "--psk",
+        Field::Keys(KeyField::Insecure) => "--insecure",
     }
+}
 
-    #[cfg(not(feature = "zenoh"))]
-    fn zenoh_transport(&self, _role: Role, _shared: bool) -> Result<HostTransport, String> {
-        Err(NO_ZENOH.into())
-    }
-
-    /// The link of `role` for `scenario`: the transport (UDP on `udp` if given, else bound to
-    /// `--bind`; iceoryx2; Zenoh) — for a shared scene's VE one socket, one Zenoh session or
-    /// one iceoryx2 service per user for every user, with `with_shm` per-user services
-    /// beside the socket — the emulator on what this node sends (a shared VE: each user's
-    /// own τ2ᵢ, and their own random stream), and the secure channel.
-    pub fn link_spec(
-        &self,
-        role: Role,
-        scenario: &Scenario,
-        udp: Option<std::net::UdpSocket>,
-        with_shm: bool,
-    ) -> Result<LinkSpec, Box<dyn std::error::Error>> {
-        // A shared scene's VE serves every user; its devices each run one user's scenario.
-        let shared = role == Role::Environment && scenario.is_shared();
-        let emulators = if shared {
-            scenario
-                .user_scenarios()?
-                .iter()
-                .enumerate()
-                .map(|(i, user)| {
-                    self.emulator(role, user)
-                        .map(|e| EmulatorConfig { seed: e.seed.wrapping_add(i as u64), ..e })
-                })
-                .collect::<Result<Vec<_>, _>>()?
-        } else {
-            vec![self.emulator(role, scenario)?]
-        };
-        let transport = match (self.transport, shared) {
-            (Transport::Udp, false) => {
-                let (bind, peer) = self.udp_addresses(role);
-                match udp {
-                    Some(socket) => HostTransport::UdpSocket { socket, peer },
-                    None => HostTransport::Udp { bind, peer },
-                }
-            }
-            (Transport::Udp, true) => match udp {
-                Some(socket) => HostTransport::UdpServerSocket { socket },
-                None => HostTransport::UdpServer { bind: self.udp_addresses(role).0 },
-            },
-            (Transport::Shm, false) => HostTransport::Shm {
-                role: match role {
-                    Role::Device => ShmRole::Device,
-                    Role::Environment => ShmRole::Environment,
-                },
-                service: self.service.clone(),
-            },
-            (Transport::Shm, true) => HostTransport::ShmUsers { service: self.service.clone() },
-            (Transport::Zenoh, shared) => self.zenoh_transport(role, shared)?,
-        };
-        let shm_users =
-            (shared && with_shm && self.transport != Transport::Shm).then(|| self.service.clone());
-        Ok(LinkSpec { transport, shm_users, emulators, security: self.security(role)? })
-    }
+/// A link option's error, said with the flags.
+pub fn flagged(e: OptionsError) -> String {
+    e.describe(&flag, "`steadyhand keygen --out NAME`")
 }
 
 /// Tells whoever runs the VE that a device's handshake failed, as the device is told: a key

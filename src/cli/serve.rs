@@ -28,10 +28,11 @@ use steadyhand::runtime::{
     EnvironmentNode, EnvironmentNodeConfig, EnvironmentTick, LocalHost, LoopSummary, NodeRecorder,
     PacketReport, RecordingReport, SeatPackets,
 };
+use steadyhand::transport::Side;
 use steadyhand::world_config::WorldConfig;
 use steadyhand::{BoundednessRule, ProbeWorld, Scenario, VirtualEnvironment, World};
 
-use super::live::{HandshakeNotices, LiveArgs, Role, Transport, columns, print_table, seconds};
+use super::live::{HandshakeNotices, LiveArgs, Transport, columns, print_table, seconds};
 use super::trace::{TraceWriter, user_path};
 
 /// What steps the VE (`--clock`).
@@ -45,7 +46,7 @@ pub enum Clock {
     Device,
 }
 
-#[derive(Debug, Clone, Args)]
+#[derive(Debug, Clone, PartialEq, Args)]
 pub struct ServeArgs {
     #[command(flatten)]
     pub live: LiveArgs,
@@ -67,6 +68,35 @@ pub struct ServeArgs {
     /// the pipe, so its VE child ends with it however it ends.
     #[arg(long, hide = true)]
     pub exit_on_stdin_eof: bool,
+}
+
+impl ServeArgs {
+    /// These options as `serve`'s command line (the inverse of parsing them).
+    pub fn to_args(&self) -> Vec<String> {
+        let mut a = self.live.to_args();
+        a.extend(["--clock".to_owned(), self.clock.name().to_owned()]);
+        for (on, flag) in [
+            (self.until_bye, "--until-bye"),
+            (self.no_smoothing, "--no-smoothing"),
+            (self.with_shm, "--with-shm"),
+            (self.exit_on_stdin_eof, "--exit-on-stdin-eof"),
+        ] {
+            if on {
+                a.push(flag.to_owned());
+            }
+        }
+        a
+    }
+}
+
+impl Clock {
+    /// Its name on the command line.
+    pub fn name(self) -> &'static str {
+        match self {
+            Clock::Own => "own",
+            Clock::Device => "device",
+        }
+    }
 }
 
 /// One user's part of the VE's report.
@@ -231,12 +261,13 @@ fn serve<const N: usize, W: World<N>>(
     };
     let node = EnvironmentNode::new(world, config)?;
     let users = node.users();
-    let spec = args.live.link_spec(Role::Environment, scenario, None, args.with_shm)?;
+    let options = args.live.options(args.with_shm)?;
+    let spec = LiveArgs::link_spec(&options, Side::Environment, scenario, None)?;
     let mut host = LocalHost::new_local(node, spec)?;
     host.set_wait(args.live.wait.wait());
     let host_wait = host.wait();
     if let Some(path) = &args.live.record {
-        let session = args.live.session_info("ve", scenario)?;
+        let session = args.live.session_info(&options, Side::Environment, scenario)?;
         let recorder = if scenario.is_shared() {
             let layout = steadyhand::record::SharedLayout::of(scenario);
             NodeRecorder::create_shared(path, &session, &layout)?
@@ -260,7 +291,7 @@ fn serve<const N: usize, W: World<N>>(
     eprintln!("steadyhand serve: VE up for {} ({}), waiting for devices", who(users), {
         let network = match args.live.transport {
             Transport::Udp if scenario.is_shared() => {
-                Some(format!("UDP {}", args.live.udp_addresses(Role::Environment).0))
+                Some(format!("UDP {}", options.udp_addresses(Side::Environment).0))
             }
             Transport::Udp => Some("UDP".to_owned()),
             Transport::Zenoh => Some(format!("Zenoh steadyhand/{}/*", args.live.zenoh_scene)),
@@ -390,4 +421,79 @@ pub fn trace_tick<const N: usize>(rec: &mut TraceWriter, tick: &EnvironmentTick<
             .chain(tick.v_e.iter().copied())
             .chain(tick.f_e.iter().copied()),
     );
+}
+
+#[cfg(test)]
+mod tests {
+    use clap::Parser;
+
+    use super::*;
+    use crate::cli::live::{Transport, WaitArg, ZenohModeArg};
+
+    #[derive(Debug, Parser)]
+    struct Serve {
+        #[command(flatten)]
+        args: ServeArgs,
+    }
+
+    #[test]
+    fn serve_options_as_a_command_line_parse_back_to_themselves() {
+        let defaults = Serve::try_parse_from(["serve"]).unwrap().args;
+        let live = LiveArgs {
+            transport: Transport::Zenoh,
+            zenoh_mode: ZenohModeArg::Client,
+            zenoh_connect: vec!["tcp/127.0.0.1:1".into(), "tcp/127.0.0.1:2".into()],
+            zenoh_listen: vec!["tcp/127.0.0.1:3".into()],
+            zenoh_scouting: true,
+            zenoh_scene: "lab".into(),
+            zenoh_user: Some("alice".into()),
+            bind: Some("127.0.0.1:9".parse().unwrap()),
+            peer: Some("127.0.0.1:10".parse().unwrap()),
+            service: "svc".into(),
+            rate: 500.0,
+            scenario: "fig6".into(),
+            delay: Some(0.25),
+            profile: None,
+            loss: 0.125,
+            jitter: 0.0625,
+            seed: 42,
+            duration: Some(3.5),
+            compensator: steadyhand::CompensatorKind::Tdpa,
+            json: true,
+            trace: Some("t.csv".into()),
+            record: Some("r.mcap".into()),
+            key: Some("ve".into()),
+            peer_key: vec!["a.pub".into(), "b.pub".into()],
+            authorized_keys: Some("devices".into()),
+            psk: Some("psk".into()),
+            insecure: true,
+            realtime: Some(7),
+            cpu: Some(1),
+            wait: WaitArg::Block,
+        };
+        let all = ServeArgs {
+            live,
+            until_bye: true,
+            no_smoothing: true,
+            clock: Clock::Device,
+            with_shm: true,
+            exit_on_stdin_eof: true,
+        };
+        for args in [
+            defaults.clone(),
+            all.clone(),
+            ServeArgs {
+                live: LiveArgs {
+                    delay: None,
+                    profile: Some("fig5-both".into()),
+                    ..all.live.clone()
+                },
+                ..all
+            },
+        ] {
+            let line = std::iter::once("serve".to_owned()).chain(args.to_args());
+            let parsed = Serve::try_parse_from(line).unwrap().args;
+            assert_eq!(parsed, args);
+        }
+    }
 }

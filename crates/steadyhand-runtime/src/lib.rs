@@ -25,6 +25,7 @@ pub mod device_node;
 pub mod environment_node;
 pub mod host;
 pub mod identify;
+pub mod link_options;
 mod link_spec;
 pub mod node;
 pub mod pacer;
@@ -59,6 +60,10 @@ pub use host::{
     Transport,
 };
 pub use identify::{IdentifyError, NoisySensor, identify_device, identify_simulated};
+pub use link_options::{
+    EmulationOptions, Field, LinkOptions, OptionsError, TransportKind, ZenohOptions,
+    ZenohSessionMode,
+};
 pub use node::{Destination, Node, PeerId};
 pub use pacer::{LoopSummary, Overrun, Pacer};
 pub use peer_clock::{CLOCK_CATCH_UP, CLOCK_FALLBACK};

@@ -53,7 +53,7 @@ pub enum Transport {
     #[cfg(feature = "shm")]
     Shm {
         /// Which end.
-        role: steadyhand_transport::ShmRole,
+        role: steadyhand_transport::Side,
         /// Service name prefix both ends agree on.
         service: String,
     },
@@ -69,7 +69,7 @@ pub enum Transport {
     #[cfg(feature = "zenoh")]
     Zenoh {
         /// Which end.
-        role: steadyhand_transport::ZenohRole,
+        role: steadyhand_transport::Side,
         /// Mode, endpoints, scouting, hand-off queue.
         config: steadyhand_transport::ZenohConfig,
         /// The scene's name.
@@ -186,7 +186,7 @@ impl LinkSpec {
     /// iceoryx2 shared memory for `role` on the services under `service`, no emulation (and
     /// no keys: the link stays on this machine).
     #[cfg(feature = "shm")]
-    pub fn shm(role: steadyhand_transport::ShmRole, service: &str) -> Self {
+    pub fn shm(role: steadyhand_transport::Side, service: &str) -> Self {
         Self::new(Transport::Shm { role, service: service.into() })
     }
 
@@ -411,7 +411,7 @@ fn shm_users_links(
         .map(|i| {
             let service = format!("{prefix}/user{i}");
             steadyhand_transport::ShmLinkThreadsafe::with_config(
-                steadyhand_transport::ShmRole::Environment,
+                steadyhand_transport::Side::Environment,
                 &steadyhand_transport::ShmConfig::new(&service),
             )
             .map_err(|e| shm_open_error(&service, e))

@@ -83,7 +83,7 @@ pub use emulator::{
 };
 pub use endpoint::{DecodeErrorCounts, Endpoint, EndpointError, EndpointStats, Inbound, Inbox};
 pub use in_process::InProcessLink;
-pub use link::{DEFAULT_SPIN, Link, LinkError, LinkStats, MAX_FRAME_LEN, Wait, spin_until};
+pub use link::{DEFAULT_SPIN, Link, LinkError, LinkStats, MAX_FRAME_LEN, Side, Wait, spin_until};
 pub use packet::{
     ANY_USER, Body, DecodeError, DeviceState, EncodeError, EnvironmentForce, MAX_DOF,
     MAX_PACKET_LEN, Packet, PacketKind, Refusal, decode, decode_expecting_dof, encode,
@@ -99,8 +99,8 @@ pub use secure::{
 pub use secure_link::SecureLink;
 pub use secure_server::{SealedServer, SecureServer};
 #[cfg(feature = "shm")]
-pub use shm::{ShmConfig, ShmLink, ShmLinkThreadsafe, ShmRole};
+pub use shm::{ShmConfig, ShmLink, ShmLinkThreadsafe};
 pub use udp::{MAX_SKIPPED_PER_RECV, UdpLink};
 pub use udp_server::UdpServer;
 #[cfg(feature = "zenoh")]
-pub use zenoh_link::{ZenohConfig, ZenohLink, ZenohMode, ZenohRole, ZenohServer};
+pub use zenoh_link::{ZenohConfig, ZenohLink, ZenohMode, ZenohServer};

@@ -168,6 +168,17 @@ impl LinkStats {
     }
 }
 
+/// Which end of the loop a node is: what it sends (a device x_h, a VE F_e), and so which
+/// direction of a link's services or key expressions it publishes on (a device publishes
+/// iceoryx2's `…/to_ve` and Zenoh's `…/state`, a VE `…/to_device` and `…/force`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum Side {
+    /// The haptic device; what it sends goes through τ1.
+    Device,
+    /// The virtual environment; what it sends goes through τ2.
+    Environment,
+}
+
 /// A bidirectional, unreliable, frame-oriented connection to one peer.
 ///
 /// Object safe: the runtime holds a `Box<dyn Link>`.

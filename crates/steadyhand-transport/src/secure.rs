@@ -197,9 +197,12 @@ impl std::fmt::Display for RejectReason {
         f.write_str(match self {
             RejectReason::NotAuthorized => "peer key not authorised",
             RejectReason::Unreadable => {
-                "the peer could not read our handshake (wrong --peer-key, or another --psk?)"
+                "the peer could not read our handshake (does it hold another public key for \
+                 us, or another pre-shared key?)"
             }
-            RejectReason::BadAnswer => "the peer's answer did not authenticate (another --psk?)",
+            RejectReason::BadAnswer => {
+                "the peer's answer did not authenticate (another pre-shared key?)"
+            }
         })
     }
 }

@@ -53,24 +53,14 @@ use iceoryx2::service::port_factory::PortFactory as _;
 use iceoryx2::service::port_factory::event::PortFactory as EventFactory;
 use iceoryx2::service::port_factory::publish_subscribe::PortFactory;
 
-use crate::link::{Link, LinkError, LinkStats, MAX_FRAME_LEN};
+use crate::link::{Link, LinkError, LinkStats, MAX_FRAME_LEN, Side};
 
-/// Which side of the loop this process is.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum ShmRole {
-    /// The haptic device: publishes `to_ve`, subscribes `to_device`.
-    Device,
-    /// The virtual environment: publishes `to_device`, subscribes `to_ve`.
-    Environment,
-}
-
-impl ShmRole {
-    /// (publish, subscribe) service suffixes.
-    fn directions(self) -> (&'static str, &'static str) {
-        match self {
-            ShmRole::Device => ("to_ve", "to_device"),
-            ShmRole::Environment => ("to_device", "to_ve"),
-        }
+/// The (publish, subscribe) service suffixes of `side`: a device publishes `to_ve` and
+/// subscribes `to_device`, a VE the reverse.
+fn directions(side: Side) -> (&'static str, &'static str) {
+    match side {
+        Side::Device => ("to_ve", "to_device"),
+        Side::Environment => ("to_device", "to_ve"),
     }
 }
 
@@ -116,7 +106,7 @@ pub struct ShmLink<S: Service = ipc::Service> {
     notify_service: EventFactory<S>,
     listen_service: EventFactory<S>,
     node: Node<S>,
-    role: ShmRole,
+    role: Side,
     stats: LinkStats,
 }
 
@@ -189,17 +179,17 @@ fn is_transient_event(e: &EventOpenOrCreateError) -> bool {
 
 impl ShmLink<ipc::Service> {
     /// Opens the link for `role` with [`ShmConfig::new`]`(prefix)`.
-    pub fn open(role: ShmRole, prefix: &str) -> Result<Self, LinkError> {
+    pub fn open(role: Side, prefix: &str) -> Result<Self, LinkError> {
         Self::with_config(role, &ShmConfig::new(prefix))
     }
 }
 
 impl<S: Service> ShmLink<S> {
     /// Creates a node, cleans up dead nodes, opens (or creates) both services and the ports.
-    pub fn with_config(role: ShmRole, config: &ShmConfig) -> Result<Self, LinkError> {
+    pub fn with_config(role: Side, config: &ShmConfig) -> Result<Self, LinkError> {
         let node_name = match role {
-            ShmRole::Device => "steadyhand-device",
-            ShmRole::Environment => "steadyhand-environment",
+            Side::Device => "steadyhand-device",
+            Side::Environment => "steadyhand-environment",
         };
         // iceoryx2 warns on stdout-adjacent stderr that no config file was loaded (harmless,
         // defaults are what we want); keep its log to errors unless IOX2_LOG_LEVEL says else.
@@ -211,7 +201,7 @@ impl<S: Service> ShmLink<S> {
             .map_err(|e| shm_err("create node", e))?;
         node.try_cleanup_dead_nodes();
 
-        let (pub_suffix, sub_suffix) = role.directions();
+        let (pub_suffix, sub_suffix) = directions(role);
         let pub_service = open_service(&node, config, pub_suffix)?;
         let sub_service = open_service(&node, config, sub_suffix)?;
         let notify_service = open_event(&node, config, pub_suffix)?;
@@ -246,7 +236,7 @@ impl<S: Service> ShmLink<S> {
     }
 
     /// This end's role.
-    pub fn role(&self) -> ShmRole {
+    pub fn role(&self) -> Side {
         self.role
     }
 

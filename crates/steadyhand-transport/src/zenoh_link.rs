@@ -43,7 +43,7 @@ use zenoh::pubsub::{Publisher, Subscriber};
 use zenoh::qos::CongestionControl;
 use zenoh::sample::Sample;
 
-use crate::link::{Link, LinkError, LinkStats, MAX_FRAME_LEN};
+use crate::link::{Link, LinkError, LinkStats, MAX_FRAME_LEN, Side};
 use crate::peer_table::PeerTable;
 
 /// The first chunk of every steadyhand key expression.
@@ -140,11 +140,11 @@ fn json_strings(items: &[String]) -> String {
 impl ZenohConfig {
     /// These settings, or, when they name no endpoint at all, the loopback default for
     /// `role`: the VE listens on [`DEFAULT_ENDPOINT`] and the device connects to it.
-    pub fn or_loopback(mut self, role: ZenohRole) -> Self {
+    pub fn or_loopback(mut self, role: Side) -> Self {
         if self.connect.is_empty() && self.listen.is_empty() {
             let endpoints = match role {
-                ZenohRole::Device => &mut self.connect,
-                ZenohRole::Environment => &mut self.listen,
+                Side::Device => &mut self.connect,
+                Side::Environment => &mut self.listen,
             };
             endpoints.push(DEFAULT_ENDPOINT.to_owned());
         }
@@ -161,17 +161,10 @@ impl ZenohConfig {
             )));
         }
         if self.mode == ZenohMode::Client && self.connect.is_empty() {
-            return Err(LinkError::Zenoh(
-                "client mode needs an endpoint to connect to (--zenoh-connect)".into(),
-            ));
+            return Err(LinkError::Zenoh("client mode needs an endpoint to connect to".into()));
         }
         for endpoint in self.connect.iter().chain(&self.listen) {
-            let parsed: Result<zenoh::config::EndPoint, _> = endpoint.parse();
-            if parsed.is_err() || endpoint.contains(['"', '\\']) {
-                return Err(LinkError::Zenoh(format!(
-                    "bad endpoint `{endpoint}` (expected e.g. tcp/127.0.0.1:7447)"
-                )));
-            }
+            check_endpoint(endpoint)?;
         }
         let mut config = zenoh::Config::default();
         let mut set = |key: &str, value: String| {
@@ -197,6 +190,17 @@ impl ZenohConfig {
         let config = self.session_config()?;
         zenoh::open(config).wait().map_err(|e| zenoh_err("cannot open a session", e))
     }
+}
+
+/// Checks a Zenoh endpoint (`tcp/127.0.0.1:7447`).
+pub fn check_endpoint(endpoint: &str) -> Result<(), LinkError> {
+    let parsed: Result<zenoh::config::EndPoint, _> = endpoint.parse();
+    if parsed.is_err() || endpoint.contains(['"', '\\']) {
+        return Err(LinkError::Zenoh(format!(
+            "bad endpoint `{endpoint}` (expected e.g. tcp/127.0.0.1:7447)"
+        )));
+    }
+    Ok(())
 }
 
 /// Checks a scene or user name: 1 to [`MAX_NAME_LEN`] bytes of ASCII letters, digits, `-`,
@@ -394,15 +398,6 @@ fn publish(
     }
 }
 
-/// Which end of a single-user Zenoh link this is.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum ZenohRole {
-    /// The haptic device: publishes `…/state`, subscribes `…/force`.
-    Device,
-    /// The virtual environment: publishes `…/force`, subscribes `…/state`.
-    Environment,
-}
-
 /// One end of a link to one peer over Zenoh; see the module docs.
 pub struct ZenohLink {
     // Field order is drop order: the ports before their session.
@@ -426,14 +421,14 @@ impl ZenohLink {
     /// `role`'s end of user `user`'s link in scene `scene` ([`state_key`], [`force_key`]).
     pub fn open(
         config: &ZenohConfig,
-        role: ZenohRole,
+        role: Side,
         scene: &str,
         user: &str,
     ) -> Result<Self, LinkError> {
         let (state, force) = (state_key(scene, user)?, force_key(scene, user)?);
         let (publish, subscribe) = match role {
-            ZenohRole::Device => (state, force),
-            ZenohRole::Environment => (force, state),
+            Side::Device => (state, force),
+            Side::Environment => (force, state),
         };
         Self::with_keys(config, publish, subscribe)
     }
@@ -662,7 +657,8 @@ mod tests {
     #[test]
     fn settings_that_cannot_work_are_refused_before_anything_opens() {
         let client = ZenohConfig { mode: ZenohMode::Client, ..ZenohConfig::default() };
-        assert!(client.session_config().unwrap_err().to_string().contains("--zenoh-connect"));
+        let e = client.session_config().unwrap_err().to_string();
+        assert!(e.contains("client mode needs an endpoint to connect to"), "{e}");
         for bad in ["127.0.0.1:7447", "tcp", "", "tcp/\"x\""] {
             let c = ZenohConfig { connect: vec![bad.into()], ..ZenohConfig::default() };
             let e = c.session_config().unwrap_err().to_string();
@@ -676,12 +672,12 @@ mod tests {
         // No endpoint at all: the VE listens on loopback and the device connects there;
         // endpoints that are given are kept as they are.
         let none = ZenohConfig::default();
-        let ve = none.clone().or_loopback(ZenohRole::Environment);
+        let ve = none.clone().or_loopback(Side::Environment);
         assert_eq!((ve.listen, ve.connect), (vec![DEFAULT_ENDPOINT.to_owned()], vec![]));
-        let device = none.or_loopback(ZenohRole::Device);
+        let device = none.or_loopback(Side::Device);
         assert_eq!((device.listen, device.connect), (vec![], vec![DEFAULT_ENDPOINT.to_owned()]));
         let given = ZenohConfig { listen: vec!["tcp/127.0.0.1:9".into()], ..Default::default() };
-        assert_eq!(given.clone().or_loopback(ZenohRole::Device), given);
+        assert_eq!(given.clone().or_loopback(Side::Device), given);
         let ok = ZenohConfig {
             connect: vec!["tcp/127.0.0.1:7447".into()],
             listen: vec!["tcp/127.0.0.1:0".into()],

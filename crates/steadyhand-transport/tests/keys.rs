@@ -85,33 +85,49 @@ fn an_authorised_keys_file_takes_one_key_a_line_with_comments_and_names_a_bad_li
 
 #[test]
 fn without_keys_udp_is_refused_unless_insecure_and_keys_with_insecure_are_a_mistake() {
-    use steadyhand_transport::keys::{KeyOptions, Protection};
+    use steadyhand_transport::keys::{KeyError, KeyField, KeyOptions, Protection};
     let none = KeyOptions::default();
-    let e = none.udp_security(true).unwrap_err();
-    assert!(e.starts_with("UDP sessions are authenticated: give --key NAME"), "{e}");
-    assert!(e.contains("or --insecure for clear text"), "{e}");
+    let e = none.security(true, false).unwrap_err();
+    assert_eq!((e.clone(), e.field()), (KeyError::NoKeys, KeyField::Key));
+    // Each caller names the options its own way; the error names none of them.
+    let flags = |f: KeyField| match f {
+        KeyField::Key => "--key",
+        KeyField::PeerKey => "--peer-key",
+        KeyField::AuthorizedKeys => "--authorized-keys",
+        KeyField::Psk => "--psk",
+        KeyField::Insecure => "--insecure",
+    };
+    let text = e.describe(&flags, "`keygen`");
+    assert!(text.starts_with("UDP sessions are authenticated: give --key (this node"), "{text}");
+    assert!(
+        text.contains("make pairs with `keygen`") && text.ends_with("or --insecure for clear text")
+    );
+    assert!(!e.to_string().contains("--"), "plain names: {e}");
     assert_eq!(none.protection(false), Protection::Authenticated);
 
     let insecure = KeyOptions { insecure: true, ..KeyOptions::default() };
-    assert!(insecure.udp_security(true).unwrap().is_none());
+    assert!(insecure.security(true, false).unwrap().is_none());
     assert_eq!(insecure.protection(false).name(), "insecure");
     assert_eq!(insecure.protection(true).name(), "local", "iceoryx2 is local whatever is said");
 
     let dir = scratch("options");
     write_key_pair(&dir.join("ve")).unwrap();
     let both = KeyOptions { key: Some(dir.join("ve")), insecure: true, ..KeyOptions::default() };
-    assert!(
-        both.udp_security(false).unwrap_err().starts_with("--insecure: clear text takes no keys")
-    );
+    let e = both.security(false, false).unwrap_err();
+    assert_eq!(e.field(), KeyField::Insecure);
+    assert!(e.describe(&flags, "").starts_with("--insecure: clear text takes no keys"), "{e}");
     let keyed = KeyOptions { insecure: false, ..both };
-    assert!(keyed.check_local().unwrap_err().contains("iceoryx2 stays on this machine"));
+    let e = keyed.security(false, true).unwrap_err();
+    assert!(e.to_string().contains("iceoryx2 stays on this machine"), "{e}");
     let device = KeyOptions { authorized_keys: Some(dir.join("ve.pub")), ..keyed.clone() };
-    assert!(device.udp_security(true).unwrap_err().starts_with("--authorized-keys is the VE's"));
+    let e = device.security(true, false).unwrap_err();
+    assert_eq!(e.field(), KeyField::AuthorizedKeys);
+    assert!(e.describe(&flags, "").starts_with("--authorized-keys is the VE's"), "{e}");
 }
 
 #[test]
 fn a_key_of_zeros_and_a_node_named_as_its_own_peer_are_refused() {
-    use steadyhand_transport::keys::KeyOptions;
+    use steadyhand_transport::keys::{KeyField, KeyOptions};
     let zeros = "0".repeat(64);
     let e = read_public_key(&zeros).unwrap_err();
     assert!(e.ends_with("a key of all zeros is a placeholder, not a key"), "{e}");
@@ -124,13 +140,15 @@ fn a_key_of_zeros_and_a_node_named_as_its_own_peer_are_refused() {
         peer_keys: vec![peer.display().to_string()],
         ..KeyOptions::default()
     };
-    let e = own(public_key_path(&ve)).udp_security(false).unwrap_err();
+    let e = own(public_key_path(&ve)).security(false, false).unwrap_err();
+    assert_eq!(e.field(), KeyField::PeerKey);
+    let e = e.to_string();
     assert!(e.ends_with("that is this node's own public key, not its peer's"), "{e}");
-    assert!(e.starts_with("--peer-key "), "{e}");
-    // The private key file itself given as the peer's key (`--peer-key ve`, not `ve.pub`).
-    let e = own(ve.clone()).udp_security(true).unwrap_err();
+    assert!(e.starts_with("peer_key "), "{e}");
+    // The private key file itself given as the peer's key (`ve`, not `ve.pub`).
+    let e = own(ve.clone()).security(true, false).unwrap_err().to_string();
     assert!(
-        e.ends_with("that is this node's private key (--key); give the peer's public key"),
+        e.ends_with("that is this node's private key (key); give the peer's public key"),
         "{e}"
     );
     // Through the VE's list of devices too.
@@ -138,8 +156,10 @@ fn a_key_of_zeros_and_a_node_named_as_its_own_peer_are_refused() {
     std::fs::write(&list, std::fs::read_to_string(public_key_path(&ve)).unwrap()).unwrap();
     let listed =
         KeyOptions { key: Some(ve.clone()), authorized_keys: Some(list), ..KeyOptions::default() };
-    let e = listed.udp_security(false).unwrap_err();
-    assert!(e.starts_with("--authorized-keys: that is this node's own public key"), "{e}");
+    let e = listed.security(false, false).unwrap_err();
+    assert_eq!(e.field(), KeyField::AuthorizedKeys);
+    let e = e.to_string();
+    assert!(e.starts_with("authorized_keys: that is this node's own public key"), "{e}");
 }
 
 #[test]

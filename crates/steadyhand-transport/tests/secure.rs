@@ -297,8 +297,8 @@ fn a_wrong_ve_key_or_psk_is_refused_as_unreadable() {
         assert_eq!(retry + 1, u64::from(REFUSALS_TO_FAIL), "at the third refusal, not before");
         assert_eq!(
             e,
-            "handshake failed: the peer could not read our handshake (wrong --peer-key, or \
-             another --psk?)"
+            "handshake failed: the peer could not read our handshake (does it hold another \
+             public key for us, or another pre-shared key?)"
         );
         // The VE knows too, and counts it apart from a key it does not authorise.
         assert_eq!(v.stats().unreadable, u64::from(REFUSALS_TO_FAIL), "{psk_d:?}");

@@ -9,7 +9,7 @@ use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
 
 use steadyhand_transport::packet::{Body, DeviceState, Packet, decode, encode_to_vec};
 use steadyhand_transport::shm::{ShmConfig, ShmLinkThreadsafe};
-use steadyhand_transport::{Link, MAX_FRAME_LEN, ShmLink, ShmRole};
+use steadyhand_transport::{Link, MAX_FRAME_LEN, ShmLink, Side};
 
 const WAIT: Duration = Duration::from_secs(5);
 
@@ -109,8 +109,8 @@ fn ping_pong(link: &mut impl Link, first_seq: u64) {
 #[test]
 fn two_nodes_in_one_process() {
     let prefix = unique_prefix("two_nodes");
-    let mut device = ShmLink::open(ShmRole::Device, &prefix).unwrap();
-    let mut env = ShmLink::open(ShmRole::Environment, &prefix).unwrap();
+    let mut device = ShmLink::open(Side::Device, &prefix).unwrap();
+    let mut env = ShmLink::open(Side::Environment, &prefix).unwrap();
     let mut buf = [0u8; MAX_FRAME_LEN];
     for seq in 0..100 {
         device.send(&state(seq)).unwrap();
@@ -131,8 +131,8 @@ fn two_nodes_in_one_process() {
 #[test]
 fn subscriber_buffers_a_burst_of_64() {
     let prefix = unique_prefix("burst");
-    let mut device = ShmLink::open(ShmRole::Device, &prefix).unwrap();
-    let mut env = ShmLink::open(ShmRole::Environment, &prefix).unwrap();
+    let mut device = ShmLink::open(Side::Device, &prefix).unwrap();
+    let mut env = ShmLink::open(Side::Environment, &prefix).unwrap();
     for seq in 0..64 {
         device.send(&state(seq)).unwrap();
     }
@@ -159,7 +159,7 @@ fn subscriber_buffers_a_burst_of_64() {
 #[test]
 fn recv_timeout_is_bounded() {
     let prefix = unique_prefix("timeout");
-    let mut device = ShmLink::open(ShmRole::Device, &prefix).unwrap();
+    let mut device = ShmLink::open(Side::Device, &prefix).unwrap();
     let mut buf = [0u8; MAX_FRAME_LEN];
     let start = Instant::now();
     assert_eq!(device.recv_timeout(&mut buf, Duration::from_millis(30)).unwrap(), None);
@@ -172,8 +172,8 @@ fn threadsafe_flavour_moves_between_threads() {
     fn assert_send<T: Send>() {}
     assert_send::<ShmLinkThreadsafe>();
     let config = ShmConfig::new(unique_prefix("threadsafe"));
-    let mut device = ShmLinkThreadsafe::with_config(ShmRole::Device, &config).unwrap();
-    let mut env = ShmLinkThreadsafe::with_config(ShmRole::Environment, &config).unwrap();
+    let mut device = ShmLinkThreadsafe::with_config(Side::Device, &config).unwrap();
+    let mut env = ShmLinkThreadsafe::with_config(Side::Environment, &config).unwrap();
     let echo = std::thread::spawn(move || {
         let mut buf = [0u8; MAX_FRAME_LEN];
         let n = env.recv_timeout(&mut buf, WAIT).unwrap().expect("frame");
@@ -194,7 +194,7 @@ fn threadsafe_flavour_moves_between_threads() {
 fn two_processes_exchange_frames() {
     let prefix = unique_prefix("two_processes");
     let peer = Peer::spawn(&prefix);
-    let mut device = ShmLink::open(ShmRole::Device, &prefix).unwrap();
+    let mut device = ShmLink::open(Side::Device, &prefix).unwrap();
     ping_pong(&mut device, 1);
     device.send(b"quit").unwrap();
     assert!(peer.wait_exit().success());
@@ -203,7 +203,7 @@ fn two_processes_exchange_frames() {
 #[test]
 fn restart_after_the_peer_was_killed() {
     let prefix = unique_prefix("restart");
-    let mut device = ShmLink::open(ShmRole::Device, &prefix).unwrap();
+    let mut device = ShmLink::open(Side::Device, &prefix).unwrap();
     let first = Peer::spawn(&prefix);
     ping_pong(&mut device, 1);
     first.kill();
@@ -221,7 +221,7 @@ fn restart_after_a_lone_creator_was_killed() {
     let prefix = unique_prefix("lone_creator");
     Peer::spawn(&prefix).kill();
     let second = Peer::spawn(&prefix);
-    let mut device = ShmLink::open(ShmRole::Device, &prefix).unwrap();
+    let mut device = ShmLink::open(Side::Device, &prefix).unwrap();
     ping_pong(&mut device, 1);
     device.send(b"quit").unwrap();
     assert!(second.wait_exit().success());
@@ -232,7 +232,7 @@ fn every_way_of_waiting_gets_every_frame_of_a_peer_process() {
     use steadyhand_transport::Wait;
     let prefix = unique_prefix("waits");
     let _peer = Peer::spawn(&prefix);
-    let mut link = ShmLink::open(ShmRole::Device, &prefix).unwrap();
+    let mut link = ShmLink::open(Side::Device, &prefix).unwrap();
     let hello = state(1);
     assert_eq!(echo_once(&mut link, &hello), hello);
     let mut buf = [0u8; MAX_FRAME_LEN];
@@ -253,8 +253,8 @@ fn every_way_of_waiting_gets_every_frame_of_a_peer_process() {
 fn a_receiver_asleep_on_the_wake_up_event_gets_the_frame_sent_during_its_wait() {
     let prefix = unique_prefix("wake");
     let config = ShmConfig::new(&prefix);
-    let mut device = ShmLinkThreadsafe::with_config(ShmRole::Device, &config).unwrap();
-    let mut env = ShmLinkThreadsafe::with_config(ShmRole::Environment, &config).unwrap();
+    let mut device = ShmLinkThreadsafe::with_config(Side::Device, &config).unwrap();
+    let mut env = ShmLinkThreadsafe::with_config(Side::Environment, &config).unwrap();
     let mut buf = [0u8; MAX_FRAME_LEN];
     // The first wait makes the listener; from then on each send wakes it.
     assert_eq!(env.recv_timeout(&mut buf, Duration::from_millis(1)).unwrap(), None);

@@ -6,7 +6,7 @@ use std::time::{Duration, Instant};
 
 use steadyhand_transport::zenoh_link::{force_key, state_key};
 use steadyhand_transport::{
-    Link, MAX_FRAME_LEN, PeerServer, ZenohConfig, ZenohLink, ZenohRole, ZenohServer,
+    Link, MAX_FRAME_LEN, PeerServer, Side, ZenohConfig, ZenohLink, ZenohServer,
 };
 
 /// A loopback endpoint on a port that was free a moment ago.
@@ -39,10 +39,8 @@ fn until_received(tx: &mut dyn Link, frame: &[u8], rx: &mut dyn Link) -> Vec<u8>
 #[test]
 fn frames_cross_both_ways_and_oversize_payloads_are_dropped_and_counted() {
     let endpoint = free_endpoint();
-    let mut ve =
-        ZenohLink::open(&listening(&endpoint), ZenohRole::Environment, "lab", "alice").unwrap();
-    let mut device =
-        ZenohLink::open(&connecting(&endpoint), ZenohRole::Device, "lab", "alice").unwrap();
+    let mut ve = ZenohLink::open(&listening(&endpoint), Side::Environment, "lab", "alice").unwrap();
+    let mut device = ZenohLink::open(&connecting(&endpoint), Side::Device, "lab", "alice").unwrap();
     assert_eq!(until_received(&mut device, b"x_h", &mut ve), b"x_h");
     assert_eq!(until_received(&mut ve, b"F_e", &mut device), b"F_e");
     // A frame larger than any link carries is refused at the sender...
@@ -73,9 +71,8 @@ fn frames_cross_both_ways_and_oversize_payloads_are_dropped_and_counted() {
 fn a_full_hand_off_queue_keeps_the_newest_frames() {
     let endpoint = free_endpoint();
     let small = ZenohConfig { inbox: 4, ..listening(&endpoint) };
-    let mut ve = ZenohLink::open(&small, ZenohRole::Environment, "lab", "q").unwrap();
-    let mut device =
-        ZenohLink::open(&connecting(&endpoint), ZenohRole::Device, "lab", "q").unwrap();
+    let mut ve = ZenohLink::open(&small, Side::Environment, "lab", "q").unwrap();
+    let mut device = ZenohLink::open(&connecting(&endpoint), Side::Device, "lab", "q").unwrap();
     until_received(&mut device, &[0], &mut ve);
     // Let the first frames in flight land, then empty the queue.
     std::thread::sleep(Duration::from_millis(100));
@@ -121,11 +118,10 @@ fn a_full_hand_off_queue_keeps_the_newest_frames() {
 fn a_server_tells_users_apart_by_their_key_and_answers_each_alone() {
     let endpoint = free_endpoint();
     let mut server = ZenohServer::open(&listening(&endpoint), "lab", 8).unwrap();
-    let mut alice =
-        ZenohLink::open(&connecting(&endpoint), ZenohRole::Device, "lab", "alice").unwrap();
-    let mut bob = ZenohLink::open(&connecting(&endpoint), ZenohRole::Device, "lab", "bob").unwrap();
+    let mut alice = ZenohLink::open(&connecting(&endpoint), Side::Device, "lab", "alice").unwrap();
+    let mut bob = ZenohLink::open(&connecting(&endpoint), Side::Device, "lab", "bob").unwrap();
     let mut elsewhere =
-        ZenohLink::open(&connecting(&endpoint), ZenohRole::Device, "other", "carol").unwrap();
+        ZenohLink::open(&connecting(&endpoint), Side::Device, "other", "carol").unwrap();
     let mut buf = [0u8; MAX_FRAME_LEN];
     let mut ids = std::collections::BTreeMap::new();
     // A hang bound: 1000 rounds, 10 ms apart.

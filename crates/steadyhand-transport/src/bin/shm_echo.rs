@@ -14,7 +14,7 @@ use std::io::Write;
 use std::process::ExitCode;
 use std::time::{Duration, Instant};
 
-use steadyhand_transport::{Link, MAX_FRAME_LEN, ShmLink, ShmRole};
+use steadyhand_transport::{Link, MAX_FRAME_LEN, ShmLink, Side};
 
 fn main() -> ExitCode {
     let args: Vec<String> = std::env::args().skip(1).collect();
@@ -23,8 +23,8 @@ fn main() -> ExitCode {
         return ExitCode::from(2);
     };
     let role = match args.get(1).map(String::as_str) {
-        None | Some("environment") => ShmRole::Environment,
-        Some("device") => ShmRole::Device,
+        None | Some("environment") => Side::Environment,
+        Some("device") => Side::Device,
         Some(other) => {
             eprintln!("shm_echo: unknown role {other:?} (device | environment)");
             return ExitCode::from(2);
