@@ -18,7 +18,7 @@ use steadyhand::record::shared::USERS_METADATA;
 
 use steadyhand::delay::DelayProfile;
 use steadyhand::scenario::Delays;
-use steadyhand::world_config::WorldConfig;
+use steadyhand::world::config::WorldConfig;
 use steadyhand::{CompensatorKind, Scenario, UserConfig, simulate};
 
 /// fig4's device, operator and wall for three users with short constant delays of their own.

@@ -1895,7 +1895,7 @@ class _ScenarioFields(_Node):
 
     @property
     def world(self) -> World | None:
-        """The world the users touch (``world_config``); none: one probe per user among
+        """The world the users touch (``world::config``); none: one probe per user among
         ``environment.walls``."""
         return self._values.get("world")
 

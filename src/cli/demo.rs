@@ -33,7 +33,7 @@ use super::serve::{Clock, ServeArgs};
 use super::sim::parse_compensator;
 use super::trace::user_path;
 use steadyhand::transport::keys::{public_key_path, write_key_pair};
-use steadyhand::world_config::WorldConfig;
+use steadyhand::world::config::WorldConfig;
 
 #[derive(Debug, Clone, Args)]
 pub struct DemoArgs {

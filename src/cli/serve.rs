@@ -29,7 +29,7 @@ use steadyhand::runtime::{
     PacketReport, RecordingReport, SeatPackets,
 };
 use steadyhand::transport::Side;
-use steadyhand::world_config::WorldConfig;
+use steadyhand::world::config::WorldConfig;
 use steadyhand::{BoundednessRule, ProbeWorld, Scenario, VirtualEnvironment, World};
 
 use super::live::{HandshakeNotices, LiveArgs, Transport, columns, print_table, seconds};

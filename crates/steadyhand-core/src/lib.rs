@@ -52,7 +52,6 @@ pub mod users;
 pub mod verdict;
 pub mod workspace;
 pub mod world;
-pub mod world_config;
 
 pub use compensator::{
     BackwardSample, BaselineParams, CompensatorKind, CompensatorParams, DeviceCommand, DeviceHalf,
@@ -74,8 +73,8 @@ pub use sim::{Simulator, UserLoop, simulate};
 pub use trace::Trace;
 pub use users::UserConfig;
 pub use verdict::{Judgement, Verdict, VerdictRule};
+pub use world::config::WorldConfig;
 pub use world::{ProbeContact, ProbeWorld, World};
-pub use world_config::WorldConfig;
 
 /// Largest number of degrees of freedom a scenario, trace or packet may have.
 pub const MAX_DOF: usize = 6;

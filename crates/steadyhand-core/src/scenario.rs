@@ -36,7 +36,7 @@ use crate::hand::ModelParams;
 use crate::model::MassDamperParams;
 use crate::operator::OperatorConfig;
 use crate::users::UserConfig;
-use crate::world_config::WorldConfig;
+use crate::world::config::WorldConfig;
 
 /// Largest number of steps a scenario may ask for (≈ 11.6 days at 1 kHz): a guard against a
 /// typo allocating all memory for the trace.
@@ -96,7 +96,7 @@ pub struct Scenario {
     /// The users of a shared scenario ([`crate::users`]); empty: one user, the top level.
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub users: Vec<UserConfig>,
-    /// The world the users touch ([`crate::world_config`]); none: one probe per user among
+    /// The world the users touch ([`crate::world::config`]); none: one probe per user among
     /// `environment.walls`.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub world: Option<WorldConfig>,

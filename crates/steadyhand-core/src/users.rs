@@ -207,7 +207,7 @@ impl Scenario {
                 });
             }
         }
-        let rigid = matches!(self.world, Some(crate::world_config::WorldConfig::Rigid(_)));
+        let rigid = matches!(self.world, Some(crate::world::config::WorldConfig::Rigid(_)));
         for (j, u) in self.users.iter().enumerate() {
             if let Some(dof) = u.dof
                 && dof != self.dof

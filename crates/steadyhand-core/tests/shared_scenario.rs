@@ -1,7 +1,7 @@
 //! Shared scenarios as data: `[[users]]` and `[world]` read, merged and checked, with one-line
 //! errors naming the field.
 
-use steadyhand_core::world_config::{Motion, ShapeConfig, WorldConfig};
+use steadyhand_core::world::config::{Motion, ShapeConfig, WorldConfig};
 use steadyhand_core::{CompensatorKind, ParamError, Scenario, simulate};
 
 /// fig4's top level (a single-user scenario) followed by `extra`.

@@ -68,6 +68,7 @@ pub mod scene;
 pub mod schema;
 pub mod shared;
 mod tap;
+mod trace_file;
 mod writer;
 
 use std::collections::BTreeMap;
@@ -82,11 +83,12 @@ pub use schema::{
     DelayRecord, DeviceRecord, DofVec, EnvironmentRecord, ForceRecord, FrameRecord, LinkRecord,
     LoopRecord, Record, WatchdogRecord,
 };
-pub use shared::{BodyPath, ScenePart, SharedLayout, write_shared_trace};
+pub use shared::{ScenePart, SharedLayout};
 pub use tap::TapLink;
+pub use trace_file::{BodyPath, log_time_of, write_shared_trace, write_trace, write_trace_to};
 pub use writer::{
     LINK_METADATA, McapSink, RECORDER_METADATA, RecordSender, Recorder, RecordingStats,
-    SESSION_METADATA, log_time_of, write_trace, write_trace_to,
+    SESSION_METADATA,
 };
 
 /// Version of the recording layout (topics and fields) written into the session metadata.

@@ -4,7 +4,7 @@
 //! thin square) and one sphere per user's probe, in frame `world`, z up.
 
 use serde_json::{Value, json};
-use steadyhand_core::world_config::{RigidWorldConfig, ShapeConfig};
+use steadyhand_core::world::config::{RigidWorldConfig, ShapeConfig};
 
 /// The topic of the scene.
 pub const SCENE: &str = "/scene";

@@ -1,5 +1,5 @@
-//! Recording a shared run, simulated ([`write_shared_trace`]) or live (a shared VE node's
-//! [`crate::Recorder::create_shared`]): every user's signals under `/users/{i}/…` and, for a
+//! The layout of a shared recording, simulated ([`crate::write_shared_trace`]) or live (a
+//! shared VE node's [`crate::Recorder::create_shared`]): every user's signals under `/users/{i}/…` and, for a
 //! rigid world, the scene as Foxglove `SceneUpdate` messages on [`SCENE`].
 //!
 //! | topic | fields |
@@ -12,17 +12,15 @@
 //! The metadata record [`USERS_METADATA`] names the users (`user.{i}` → name, `users` → K).
 
 use std::collections::BTreeMap;
-use std::path::Path;
 
 use mcap::records::Metadata;
 use serde_json::Value;
-use steadyhand_core::world_config::{RigidWorldConfig, WorldConfig};
-use steadyhand_core::{Scenario, Trace};
+use steadyhand_core::Scenario;
+use steadyhand_core::world::config::{RigidWorldConfig, WorldConfig};
 
+use crate::RecordError;
 use crate::scene::{SCENE, SCENE_SCHEMA_NAME, ScenePose, scene_schema, scene_update};
 use crate::schema;
-use crate::writer::{McapSink, RecordingStats, log_time_of, step_records};
-use crate::{Compression, RecordError, SessionInfo};
 
 /// The metadata record naming a shared recording's users.
 pub const USERS_METADATA: &str = "steadyhand.users";
@@ -149,63 +147,4 @@ impl SceneBuilder {
         };
         scene_update(&self.world, &self.names, pose, log_time)
     }
-}
-
-/// One body's path through a run, in the order of `world.bodies`.
-#[derive(Debug, Clone, Copy)]
-pub struct BodyPath<'a> {
-    /// Its centre after each step (m).
-    pub positions: &'a [[f64; 3]],
-    /// Its orientation `[x, y, z, w]` after each step.
-    pub rotations: &'a [[f64; 4]],
-}
-
-/// Writes a shared run of `scenario` to `path`: `users[i]` is user i's trace (all of one
-/// length), `bodies` the rigid world's body paths (empty for a probe world). See the module
-/// docs for the topics.
-pub fn write_shared_trace(
-    path: &Path,
-    scenario: &Scenario,
-    users: &[Trace],
-    bodies: &[BodyPath<'_>],
-    session: &SessionInfo,
-    compression: Compression,
-) -> Result<RecordingStats, RecordError> {
-    let steps = users.first().map_or(0, Trace::len);
-    if users.iter().any(|u| u.len() != steps || u.dof != usize::from(session.dof)) {
-        return Err(RecordError::Format("the users' traces differ in length or DOF".into()));
-    }
-    if bodies.iter().any(|b| b.positions.len() < steps || b.rotations.len() < steps) {
-        return Err(RecordError::Format("a body path is shorter than the traces".into()));
-    }
-    let layout = SharedLayout::of(scenario);
-    if layout.names.len() != users.len() {
-        return Err(RecordError::Format(format!(
-            "{} traces for the scenario's {} users",
-            users.len(),
-            layout.names.len()
-        )));
-    }
-    let mut sink = McapSink::create_shared(path, session, &layout, compression)?;
-    for k in 0..steps {
-        let log_time = log_time_of(users[0].t[k]);
-        for (i, trace) in users.iter().enumerate() {
-            for record in &step_records(trace, k)? {
-                sink.write_user(i, log_time, record)?;
-            }
-        }
-        if layout.rigid.is_some() && k % SCENE_EVERY == 0 {
-            for (index, b) in (0u16..).zip(bodies) {
-                let (position, rotation) = (b.positions[k], b.rotations[k]);
-                sink.write_scene(log_time, ScenePart::Body { index, position, rotation })?;
-            }
-            for (user, trace) in (0u16..).zip(users) {
-                let x_e = trace.at("x_e", k).and_then(|x| x.try_into().ok()).unwrap_or([0.0; 3]);
-                let part = ScenePart::Probe { user, x_e, present: true };
-                sink.write_scene(log_time, part)?;
-            }
-            sink.write_scene(log_time, ScenePart::End)?;
-        }
-    }
-    sink.finish(0, 0)
 }

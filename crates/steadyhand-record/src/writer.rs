@@ -1,6 +1,5 @@
-//! Writing recordings: [`McapSink`] (one MCAP file, written in the caller's thread),
-//! [`Recorder`] (a writer thread behind a bounded queue, for live loops) and
-//! [`write_trace`] (a whole simulated trace).
+//! Writing recordings: [`McapSink`] (one MCAP file, written in the caller's thread) and
+//! [`Recorder`] (a writer thread behind a bounded queue, for live loops).
 
 use std::collections::BTreeMap;
 use std::fs::File;
@@ -13,12 +12,8 @@ use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
 use mcap::records::{MessageHeader, Metadata};
-use steadyhand_core::Trace;
 
-use super::schema::{
-    self, DelayRecord, DeviceRecord, DofVec, EnvironmentRecord, ForceRecord, Record,
-    RecorderRecord, TOPICS,
-};
+use super::schema::{self, Record, RecorderRecord, TOPICS};
 use super::shared::{SceneBuilder, ScenePart, SharedLayout, user_topic};
 use super::{Compression, RecordError, RecorderConfig, SessionInfo};
 
@@ -346,85 +341,6 @@ impl<W: Write + Seek> McapSink<W> {
         self.writer.finish()?;
         Ok(RecordingStats { written, dropped })
     }
-}
-
-/// `round(t · 10⁹)` as the log time of step time `t` (s); negative or non-finite times give 0.
-pub fn log_time_of(t: f64) -> u64 {
-    let ns = (t * 1e9).round();
-    if ns.is_finite() && ns > 0.0 { ns as u64 } else { 0 }
-}
-
-/// Writes a whole simulated trace to `path`: for every step one message on each of
-/// [`schema::DEVICE`], [`schema::ENVIRONMENT`], [`schema::FORCES`] and [`schema::DELAYS`], with
-/// log time `round(t · 10⁹)` ns. [`super::Recording::trace`] reads it back exactly.
-pub fn write_trace(
-    path: &Path,
-    trace: &Trace,
-    session: &SessionInfo,
-    compression: Compression,
-) -> Result<RecordingStats, RecordError> {
-    if usize::from(session.dof) != trace.dof {
-        return Err(RecordError::Format(format!(
-            "session says {} DOF, trace has {}",
-            session.dof, trace.dof
-        )));
-    }
-    let mut sink = McapSink::create(path, session, compression)?;
-    write_trace_to(&mut sink, trace)?;
-    sink.finish(0, 0)
-}
-
-/// Writes every row of `trace` to `sink` (see [`write_trace`]).
-pub fn write_trace_to<W: Write + Seek>(
-    sink: &mut McapSink<W>,
-    trace: &Trace,
-) -> Result<(), RecordError> {
-    for k in 0..trace.len() {
-        let log_time = log_time_of(trace.t[k]);
-        for r in &step_records(trace, k)? {
-            sink.write(log_time, r)?;
-        }
-    }
-    Ok(())
-}
-
-/// The [`schema::DEVICE`], [`schema::ENVIRONMENT`], [`schema::FORCES`] and [`schema::DELAYS`]
-/// records of step `k` of `trace`.
-pub(crate) fn step_records(trace: &Trace, k: usize) -> Result<[Record; 4], RecordError> {
-    let short = |name: &str| RecordError::Format(format!("trace column {name} is too short"));
-    let vec = |name: &str| -> Result<DofVec, RecordError> {
-        trace.at(name, k).map(DofVec::new).ok_or_else(|| short(name))
-    };
-    let t = *trace.t.get(k).ok_or_else(|| short("t"))?;
-    Ok([
-        Record::Device(DeviceRecord {
-            t,
-            x_m: vec("x_m")?,
-            v_m: vec("v_m")?,
-            x_h: vec("x_h")?,
-            v_h: vec("v_h")?,
-        }),
-        Record::Environment(EnvironmentRecord {
-            t,
-            x_mr: vec("x_mr")?,
-            v_mr: vec("v_mr")?,
-            x_e: vec("x_e")?,
-            v_e: vec("v_e")?,
-        }),
-        Record::Forces(ForceRecord {
-            t,
-            f_h: Some(vec("f_h")?),
-            f_e: Some(vec("f_e")?),
-            f_e_recv: Some(vec("f_e_recv")?),
-            force: None,
-            gain: None,
-        }),
-        Record::Delays(DelayRecord {
-            t,
-            tau1: Some(*trace.tau1.get(k).ok_or_else(|| short("tau1"))?),
-            tau2: Some(*trace.tau2.get(k).ok_or_else(|| short("tau2"))?),
-        }),
-    ])
 }
 
 // Records travel by value, so that queueing one never allocates; the size is the point.

@@ -15,7 +15,7 @@
 //!    handed to the node with its peer — except in lock step, where a driver waits for each
 //!    answer ([`Host::wait_answer`]: until [`DeviceNode::answered`]) and steps at once: the
 //!    answer was the last frame on the link, and a read that finds nothing costs a system
-//!    call (about 1 µs over UDP on a VM) of a round trip of a few;
+//!    call, a large part of a round trip over UDP (docs/BENCHMARKS.md);
 //! 2. the node ticks;
 //! 3. everything the node transmits is encoded, recorded on `/packets/tx` and sent to the
 //!    peer it names: to a seat through that seat's emulated network (a device's τ1, a VE's
@@ -74,13 +74,13 @@ use std::time::Duration;
 /// transport's `Endpoint`), so a flood cannot stall the loop.
 pub use steadyhand_transport::endpoint::MAX_DRAIN;
 use steadyhand_transport::{
-    DelayLine, EmulatorConfigError, EmulatorStats, EndpointStats, LinkError, LinkStats,
-    MAX_FRAME_LEN, MAX_PACKET_LEN, MonotonicClock, PeerServer, Wait, encode,
+    DelayLine, EmulatorStats, EndpointStats, LinkError, LinkStats, MAX_FRAME_LEN, MAX_PACKET_LEN,
+    MonotonicClock, PeerServer, Wait, encode,
 };
-use thiserror::Error;
 
 #[allow(unused_imports)] // (Named in the docs.)
 use crate::DeviceNode;
+use crate::HostError;
 use crate::NodeError;
 use crate::clock::{HostClock, VIRTUAL_POLL};
 use crate::link_spec::Opened;
@@ -110,44 +110,6 @@ pub const LOCK_STEP_WINDOW: Duration = Duration::from_micros(50);
 /// How long [`Host::finish`] waits, beyond the longest emulated delay and jitter, for held
 /// frames (the Byes) to go out.
 pub const DRAIN_MARGIN: Duration = Duration::from_millis(500);
-
-/// Why the host failed.
-#[derive(Debug, Error)]
-pub enum HostError {
-    /// The node refused.
-    #[error(transparent)]
-    Node(#[from] NodeError),
-    /// The emulator settings are invalid.
-    #[error(transparent)]
-    Emulator(#[from] EmulatorConfigError),
-    /// The link could not be opened.
-    #[error("{what}: {source}")]
-    Open {
-        /// What was being opened (e.g. "cannot bind UDP 127.0.0.1:7700").
-        what: String,
-        /// The cause.
-        source: LinkError,
-    },
-    /// The link refused its configuration (e.g. a peer address no datagram can reach).
-    #[error(transparent)]
-    Link(LinkError),
-    /// Sending failed for another reason than a full buffer (an unreachable or forbidden
-    /// peer address, a closed link): the session cannot work.
-    #[error("sending to the peer failed: {0}")]
-    Send(LinkError),
-    /// The link failed while receiving.
-    #[error("receiving failed: {0}")]
-    Recv(LinkError),
-    /// No peer answered in time.
-    #[error("no peer answered within {:.1} s", .0.as_secs_f64())]
-    NoPeer(Duration),
-    /// Stopped (the stop flag was set) before the peer answered.
-    #[error("interrupted while waiting for the peer")]
-    Interrupted,
-    /// Recording failed to start or finish.
-    #[error("{0}")]
-    Record(String),
-}
 
 /// What a finished host reports: one entry per seat (a device's one, a VE's user i), and the
 /// endpoint's own counters.

@@ -23,6 +23,7 @@ pub mod connection;
 pub mod device;
 pub mod device_node;
 pub mod environment_node;
+mod error;
 pub mod host;
 pub mod identify;
 pub mod link_options;
@@ -42,7 +43,6 @@ pub mod session;
 
 use hdrhistogram::Histogram;
 use serde::Serialize;
-use thiserror::Error;
 
 pub use clock::HostClock;
 pub use device::{
@@ -55,9 +55,9 @@ pub use environment_node::{
     EnvironmentHalfFactory, EnvironmentNode, EnvironmentNodeConfig, EnvironmentNodeStats,
     EnvironmentTick,
 };
+pub use error::{HostError, NodeError};
 pub use host::{
-    Host, HostError, HostReport, LOCK_STEP_WINDOW, LinkSpec, LocalHost, MAX_UNDECODABLE_PER_TICK,
-    Transport,
+    Host, HostReport, LOCK_STEP_WINDOW, LinkSpec, LocalHost, MAX_UNDECODABLE_PER_TICK, Transport,
 };
 pub use identify::{IdentifyError, NoisySensor, identify_device, identify_simulated};
 pub use link_options::{
@@ -74,46 +74,6 @@ pub use report::{LinkPackets, PacketReport, SeatPackets};
 pub use safety::{ForceLimiter, LinkEvent, LinkState, Watchdog, WatchdogConfig};
 pub use seat::{Seat, ask_for_seat};
 pub use session::{PeerEvent, Session, new_session_id};
-
-/// Why a node could not be built or could not step.
-#[derive(Debug, Error)]
-pub enum NodeError {
-    /// Invalid parameters.
-    #[error(transparent)]
-    Param(#[from] steadyhand_core::ParamError),
-    /// The endpoint or link failed.
-    #[error(transparent)]
-    Endpoint(#[from] steadyhand_transport::EndpointError),
-    /// The link failed while receiving.
-    #[error(transparent)]
-    Link(#[from] steadyhand_transport::LinkError),
-    /// The device failed.
-    #[error(transparent)]
-    Device(#[from] DeviceError),
-    /// A packet could not be encoded.
-    #[error(transparent)]
-    Encode(#[from] steadyhand_transport::EncodeError),
-    /// Inconsistent configuration.
-    #[error("{0}")]
-    Config(String),
-    /// A datagram for a user the shared world has no port for.
-    #[error("no user {user}: the world serves {users} users (0..{})", .users.saturating_sub(1))]
-    UnknownUser {
-        /// The user index asked for.
-        user: usize,
-        /// How many users the world has.
-        users: usize,
-    },
-    /// The VE refused this device a seat (`server full: 2 users`, …).
-    #[error("{0}")]
-    Refused(String),
-    /// The node was closed; it ticks no more.
-    #[error("the node is closed")]
-    Closed,
-    /// Recording could not start or finish.
-    #[error("{0}")]
-    Record(String),
-}
 
 /// Percentiles of a latency histogram in milliseconds.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]

@@ -17,8 +17,8 @@ use steadyhand_transport::{
     SecureConfig, SecureLink, SecureServer, UdpLink, UdpServer,
 };
 
+use crate::HostError;
 use crate::NodeError;
-use crate::host::HostError;
 
 /// Which transport carries the frames.
 pub enum Transport {

@@ -41,8 +41,8 @@ pub const SPIN_WINDOW: Duration = Duration::from_micros(200);
 /// The largest share of a period a real-time (SCHED_FIFO) loop spins ([`crate::Realtime`]):
 /// such a thread must leave the CPU between ticks. One that spins through whole periods
 /// (200 µs of spin is all of a 10 kHz period) runs into the kernel's real-time throttling
-/// (`sched_rt_runtime_us`, 95 % of each second) and is stopped for 50 ms at a time (measured:
-/// docs/BENCHMARKS.md).
+/// (`sched_rt_runtime_us`, 95 % of each second) and is stopped for tens of ms at a time
+/// (docs/BENCHMARKS.md).
 pub const REALTIME_SPIN_SHARE: f64 = 0.5;
 
 /// What the pacer does after a missed deadline (see the module docs).

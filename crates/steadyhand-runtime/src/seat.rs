@@ -17,8 +17,8 @@ use std::time::{Duration, Instant};
 use steadyhand_transport::Packet;
 use steadyhand_transport::{ANY_USER, Body, Link, LinkError, MAX_FRAME_LEN, decode, encode_to_vec};
 
+use crate::HostError;
 use crate::NodeError;
-use crate::host::HostError;
 use crate::session::HELLO_INTERVAL;
 
 /// The seat a shared VE gave a device.

@@ -1,8 +1,8 @@
 //! The CRC-32C (Castagnoli) that ends every packet ([`crate::packet`]): on x86-64 with SSE4.2
 //! the `crc32` instruction over 8-byte words, elsewhere the `crc32c` crate. Every round trip
 //! computes four (two encodes, two decodes), and for frames of our size (56–100 bytes) the
-//! crate's path, built for long buffers, spends more on its setup than on the bytes: 26 ns for
-//! 56 bytes against 11 ns here (docs/BENCHMARKS.md).
+//! crate's path, built for long buffers, spends more on its setup than on the bytes (the two
+//! side by side: docs/BENCHMARKS.md).
 
 /// The CRC-32C of `bytes`, as `crc32c::crc32c` computes it.
 pub(crate) fn crc32c(bytes: &[u8]) -> u32 {

@@ -31,7 +31,7 @@ use crate::packet::{
     Body, DecodeError, DeviceState, EncodeError, EnvironmentForce, MAX_DOF, MAX_PACKET_LEN, Packet,
     PacketKind, decode_expecting_dof, encode,
 };
-use crate::receiver::{NewestWins, NewestWinsStats, Verdict};
+use crate::receiver::{Arrival, NewestWins, NewestWinsStats};
 
 /// Most frames one [`Endpoint::poll`] drains, so a flood cannot stall the caller's loop.
 pub const MAX_DRAIN: usize = 4096;
@@ -219,11 +219,11 @@ impl Inbox {
         };
         // (The filters count their verdicts; `stats` adds the two up.)
         match filter.offer(packet.sequence) {
-            Verdict::Accepted => {
+            Arrival::Accepted => {
                 self.peer_sent_ns = Some(self.peer_sent_ns.unwrap_or(0).max(packet.sent_ns));
                 Inbound::State(packet)
             }
-            Verdict::Stale | Verdict::Duplicate | Verdict::TooFar => Inbound::Dropped,
+            Arrival::Stale | Arrival::Duplicate | Arrival::TooFar => Inbound::Dropped,
         }
     }
 

@@ -90,11 +90,10 @@ pub use packet::{
     encode_to_vec,
 };
 pub use peer_server::{Joined, LinkSet, PeerServer};
-pub use receiver::{MAX_SEQUENCE_JUMP, NewestWins, NewestWinsStats, Verdict};
+pub use receiver::{Arrival, MAX_SEQUENCE_JUMP, NewestWins, NewestWinsStats};
 pub use replay::ReplayWindow;
 pub use secure::{
-    HandshakeBook, RejectReason, Role as SecureRole, SecureChannel, SecureConfig, SecureError,
-    SecureStats, StaticKeys,
+    HandshakeBook, RejectReason, SecureChannel, SecureConfig, SecureError, SecureStats, StaticKeys,
 };
 pub use secure_link::SecureLink;
 pub use secure_server::{SealedServer, SecureServer};

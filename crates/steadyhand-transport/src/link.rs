@@ -270,9 +270,9 @@ impl<L: Link + ?Sized> Link for Box<L> {
 
 /// How a receiver waits for a frame ([`Link::recv_wait`]).
 ///
-/// The choice is a trade of CPU for latency, and benchmarks must make both sides of a
-/// comparison wait the same way (docs/BENCHMARKS.md): on this kind of VM a kernel wake-up
-/// costs 5–70 µs, a poll of a link 0.1–1 µs.
+/// The choice is a trade of CPU for latency (a kernel wake-up costs tens of µs, a poll of a
+/// link well under one; docs/BENCHMARKS.md), and benchmarks must make both sides of a
+/// comparison wait the same way.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Wait {
     /// Poll the link until the frame comes or the time is up: the fastest wake-up, a core
@@ -320,8 +320,8 @@ pub fn deadline_after(timeout: Duration) -> std::time::Instant {
 /// Polls `poll` until it yields a frame or `timeout` has passed, yielding the CPU between
 /// polls. The yield matters on a machine with few cores: a thread woken on the CPU this one
 /// spins on (the kernel often places the peer there, woken by our own send) would otherwise
-/// wait for the scheduler to preempt the spinner — measured here: half-period stalls of both
-/// loops of a session on two vCPUs, gone with the yield.
+/// wait for the scheduler to preempt the spinner: on two cores, stalls of half a period of
+/// both loops of a session (docs/BENCHMARKS.md).
 pub fn spin_until<T>(
     timeout: Duration,
     mut poll: impl FnMut() -> Result<Option<T>, LinkError>,

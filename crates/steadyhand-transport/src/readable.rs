@@ -1,7 +1,7 @@
 //! Waiting for a file descriptor to become readable, with a µs-exact timeout: `ppoll(2)` on
 //! Linux, `poll(2)` (whole milliseconds, rounded up) on other Unix systems. The UDP link waits
 //! on its socket this way, and the iceoryx2 link on its listener's socket (iceoryx2's own
-//! timed wait sleeps whole scheduler ticks: 8 ms for a 100 µs timeout, measured here).
+//! timed wait sleeps whole scheduler ticks, whatever its timeout).
 
 use std::os::fd::RawFd;
 use std::time::Duration;

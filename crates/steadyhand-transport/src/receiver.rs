@@ -19,7 +19,7 @@ pub const MAX_SEQUENCE_JUMP: u64 = 1 << 20;
 
 /// What [`NewestWins::offer`] decided.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Verdict {
+pub enum Arrival {
     /// Newer than anything before: use it.
     Accepted,
     /// Older than the last accepted packet: drop it.
@@ -76,25 +76,25 @@ impl NewestWins {
     }
 
     /// Judges `sequence` and, if accepted, remembers it as the newest.
-    pub fn offer(&mut self, sequence: u64) -> Verdict {
+    pub fn offer(&mut self, sequence: u64) -> Arrival {
         match self.last {
             Some(last) if sequence == last => {
                 self.stats.duplicate += 1;
-                Verdict::Duplicate
+                Arrival::Duplicate
             }
             Some(last) if sequence < last => {
                 self.stats.stale += 1;
-                Verdict::Stale
+                Arrival::Stale
             }
             last if sequence - last.unwrap_or(0) > MAX_SEQUENCE_JUMP => {
                 self.stats.too_far += 1;
-                Verdict::TooFar
+                Arrival::TooFar
             }
             last => {
                 self.stats.skipped += last.map_or(0, |last| sequence - last - 1);
                 self.last = Some(sequence);
                 self.stats.accepted += 1;
-                Verdict::Accepted
+                Arrival::Accepted
             }
         }
     }

@@ -20,8 +20,8 @@
 //! service has a listener (a look at its listener count in shared memory), so a peer that
 //! only polls ([`crate::Wait::Spin`]) costs the sender no notification. The listener's
 //! socket is polled with the wait's own timeout (iceoryx2's timed wait sleeps whole scheduler
-//! ticks: 8 ms for 100 µs, measured). A wake-up goes through a Unix datagram socket: tens of
-//! µs here, against about 1 µs for a poll (docs/BENCHMARKS.md).
+//! ticks). A wake-up goes through a Unix datagram socket, a kernel wake-up against a poll's
+//! look at shared memory (what each costs: docs/BENCHMARKS.md).
 //!
 //! Restarts: a process killed with SIGKILL leaves its node and ports behind. Creating a
 //! [`ShmLink`] first removes dead nodes (`try_cleanup_dead_nodes`) and then opens or creates

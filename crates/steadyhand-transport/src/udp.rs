@@ -3,9 +3,8 @@
 //! The socket is `connect`ed to the peer, so the kernel itself drops every
 //! datagram whose source is not exactly the peer (IP and port) before it reaches the socket's
 //! buffer: a flood from another address cannot crowd the peer's datagrams out of that buffer
-//! (measured: a one-core flood of 300 000 datagrams a second from elsewhere lost half of an
-//! unconnected device's forces and its link; tests/spoofed_udp.rs), and reading costs one
-//! `recv` per datagram of the peer's. What the kernel drops is not counted here (its
+//! (an unconnected socket lets it: tests/spoofed_udp.rs), and reading costs one `recv` per
+//! datagram of the peer's. What the kernel drops is not counted here (its
 //! `UdpNoPorts` counts it). Where `connect` fails (no route to the peer yet), the link stays
 //! unconnected and filters itself: every datagram is read with `recv_from`, and one from
 //! another address is dropped and counted in [`LinkStats::foreign_dropped`]. Datagrams from
@@ -19,7 +18,7 @@
 //! (`MSG_DONTWAIT`), so no wait switches a mode or sets a timeout. [`Link::recv_timeout`]
 //! sleeps in blocking reads while more than [`READ_TIMEOUT`] + [`TIMEOUT_ROUNDING`] of it is
 //! left: one system call per datagram, as a plain blocking socket's. The kernel rounds a
-//! read timeout up to its scheduler tick (4 ms here), too coarse for the rest of the wait, so
+//! read timeout up to its scheduler tick (milliseconds), too coarse for the rest of the wait, so
 //! the last part waits for the socket to become readable in one `ppoll(2)` with the
 //! remaining time, µs-exact, and then reads: two system calls. The waits of a paced 1 kHz
 //! loop are all of that second kind; a lock-step driver's wait for its answer, or a VE's wait

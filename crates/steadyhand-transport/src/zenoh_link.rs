@@ -14,12 +14,13 @@
 //! **Never blocking the loop.** Zenoh runs its own async runtime. What arrives is copied by
 //! Zenoh's thread into a bounded hand-off queue ([`ZenohConfig::inbox`] frames,
 //! preallocated); when it is full the *oldest* frame is dropped and counted
-//! ([`LinkStats::queue_dropped`]): the newest sample wins, as every receiver here wants. The loop only takes from the queue (a lock held for one copy) and
+//! ([`LinkStats::queue_dropped`]): the newest sample wins, as every receiver of this crate
+//! wants. The loop only takes from the queue (a lock held for one copy) and
 //! waits on its condition variable ([`crate::Wait::Block`]). Sending publishes with
 //! congestion control *drop* and express (not batched), and waits at most
 //! [`WAIT_BEFORE_DROP_US`] for room in Zenoh's transmit queue before the frame is dropped
-//! (Zenoh's default is 1 ms, a whole period; with 0 it dropped every frame of a burst of 100
-//! here, since each express frame needs a batch the transmit task has not yet given back).
+//! (Zenoh's default is 1 ms, a whole period; with 0 a burst loses its frames, since each
+//! express frame needs a batch the transmit task has not yet given back).
 //!
 //! **Configuration** ([`ZenohConfig`]): peer or client mode, the endpoints to connect to
 //! and to listen on, exactly as given (no listening unless asked; Zenoh's default would

@@ -7,8 +7,8 @@ use std::time::Duration;
 use steadyhand_core::delay::DelayProfile;
 use steadyhand_transport::packet::{Body, DeviceState, EnvironmentForce, Packet, encode_to_vec};
 use steadyhand_transport::{
-    Emulated, EmulatorConfig, Endpoint, EndpointError, InProcessLink, Jitter, Link, LinkError,
-    ManualClock, NewestWins, Verdict,
+    Arrival, Emulated, EmulatorConfig, Endpoint, EndpointError, InProcessLink, Jitter, Link,
+    LinkError, ManualClock, NewestWins,
 };
 
 fn state(seq: u64) -> Packet {
@@ -24,8 +24,8 @@ fn control(seq: u64, body: Body) -> Packet {
 #[test]
 fn newest_wins_counts_stale_and_duplicates_separately() {
     let mut f = NewestWins::new();
-    let verdicts: Vec<Verdict> = [1, 2, 2, 1, 5, 3, 6, 6, 0].iter().map(|&s| f.offer(s)).collect();
-    use Verdict::*;
+    let verdicts: Vec<Arrival> = [1, 2, 2, 1, 5, 3, 6, 6, 0].iter().map(|&s| f.offer(s)).collect();
+    use Arrival::*;
     assert_eq!(
         verdicts,
         [Accepted, Accepted, Duplicate, Stale, Accepted, Stale, Accepted, Duplicate, Stale]

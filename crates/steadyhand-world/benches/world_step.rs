@@ -13,7 +13,7 @@ use std::time::{Duration, Instant};
 use criterion::{Criterion, criterion_group, criterion_main};
 use hdrhistogram::Histogram;
 use steadyhand_core::environment::{CouplingParams, EnvironmentConfig, ProbeParams, WallParams};
-use steadyhand_core::world_config::{
+use steadyhand_core::world::config::{
     BallProbeParams, BodyConfig, Motion, RigidWorldConfig, ShapeConfig,
 };
 use steadyhand_core::{ProbeWorld, Vector, World};

@@ -5,7 +5,7 @@ use rapier3d_f64::prelude::{
     ColliderHandle, IntegrationParameters, PhysicsWorld, Pose, RigidBody, RigidBodyHandle, Vector,
 };
 use steadyhand_core::environment::{CouplingParams, ProbeParams};
-use steadyhand_core::world_config::{RigidWorldConfig, ShapeConfig, SolverParams, WorldConfig};
+use steadyhand_core::world::config::{RigidWorldConfig, ShapeConfig, SolverParams, WorldConfig};
 use steadyhand_core::{ParamError, ProbeContact, Scenario, Vector as CoreVector, World};
 
 use crate::convert::{to_array, to_core, to_rapier, vec3};

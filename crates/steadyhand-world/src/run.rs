@@ -1,7 +1,7 @@
 //! Shared scenarios end to end: every user of a scenario in its world, for its duration.
 
 use steadyhand_core::sim::Row;
-use steadyhand_core::world_config::WorldConfig;
+use steadyhand_core::world::config::WorldConfig;
 use steadyhand_core::{CompensatorKind, ParamError, ProbeWorld, Scenario, SharedSimulator, Trace};
 
 use crate::rigid::RigidWorld;

@@ -8,7 +8,7 @@
 use rapier3d_f64::prelude::{
     CoefficientCombineRule, ColliderBuilder, RigidBodyBuilder, SharedShape, Vector,
 };
-use steadyhand_core::world_config::{BodyConfig, Motion, ShapeConfig};
+use steadyhand_core::world::config::{BodyConfig, Motion, ShapeConfig};
 
 use crate::convert::vec3;
 

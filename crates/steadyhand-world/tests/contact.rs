@@ -5,10 +5,10 @@ mod common;
 
 use common::{SOLVER, body, ground, hold, peak_to_peak, plate, v3, world};
 use steadyhand_core::World;
-use steadyhand_core::world_config::{ShapeConfig, SolverParams};
+use steadyhand_core::world::config::{ShapeConfig, SolverParams};
 
 /// The 1 cm plate: half extents 0.1 × 0.1 × 0.005 m at the origin, top face at z = 0.005.
-fn thin_plate() -> Vec<steadyhand_core::world_config::BodyConfig> {
+fn thin_plate() -> Vec<steadyhand_core::world::config::BodyConfig> {
     vec![plate("plate", [0.1, 0.1, 0.005], [0.0; 3])]
 }
 

@@ -1,7 +1,7 @@
 //! Bad input is a one-line error, never a panic; probe worlds of any DOF run through the same
 //! entry point as rigid ones.
 
-use steadyhand_core::world_config::{Motion, WorldConfig};
+use steadyhand_core::world::config::{Motion, WorldConfig};
 use steadyhand_core::{CompensatorKind, ParamError, ProbeWorld, Scenario, SharedSimulator};
 use steadyhand_world::{RigidWorld, simulate};
 

@@ -4,7 +4,7 @@
 mod common;
 
 use common::{SOLVER, body, ground, hold, plate, v3, world};
-use steadyhand_core::world_config::ShapeConfig;
+use steadyhand_core::world::config::ShapeConfig;
 use steadyhand_core::{Vector, World};
 use steadyhand_world::RigidWorld;
 

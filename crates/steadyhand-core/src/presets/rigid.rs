@@ -22,7 +22,7 @@ use crate::model::MassDamperParams;
 use crate::operator::{OperatorConfig, Signal};
 use crate::scenario::{Delays, Scenario};
 use crate::users::UserConfig;
-use crate::world_config::{
+use crate::world::config::{
     BallProbeParams, BodyConfig, Motion, RigidWorldConfig, ShapeConfig, SolverParams, TargetConfig,
     WorldConfig,
 };

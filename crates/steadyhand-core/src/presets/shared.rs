@@ -5,7 +5,7 @@ use crate::delay::DelayProfile;
 use crate::operator::{OperatorConfig, Signal};
 use crate::scenario::{Delays, Scenario};
 use crate::users::UserConfig;
-use crate::world_config::WorldConfig;
+use crate::world::config::WorldConfig;
 
 use super::{fig4, varying_delay};
 

@@ -12,7 +12,7 @@ use std::time::Duration;
 
 use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyList};
-use steadyhand_core::world_config::WorldConfig;
+use steadyhand_core::world::config::WorldConfig;
 use steadyhand_core::{CompensatorKind, ProbeWorld, Scenario, VirtualEnvironment, World};
 use steadyhand_runtime::{
     DeviceNode as RsDeviceNode, DeviceNodeConfig, DeviceNodeStats, DeviceSpec,

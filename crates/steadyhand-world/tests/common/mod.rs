@@ -2,7 +2,7 @@
 #![allow(dead_code)]
 
 use steadyhand_core::environment::{CouplingParams, ProbeParams};
-use steadyhand_core::world_config::{
+use steadyhand_core::world::config::{
     BallProbeParams, BodyConfig, Motion, RigidWorldConfig, ShapeConfig, SolverParams,
 };
 use steadyhand_core::{Vector, World};

@@ -12,6 +12,8 @@
 //! implements this trait and gets the VE node's session handling, plausibility checks,
 //! non-finite guard, timestamp echo and smooth playout for free (`examples/own_physics.rs`).
 
+pub mod config;
+
 use crate::environment::{EnvironmentConfig, VirtualEnvironment};
 use crate::error::ParamError;
 use crate::model::Vector;
