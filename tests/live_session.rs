@@ -457,6 +457,10 @@ fn flood_of_malformed_and_spoofed_datagrams_is_rejected_and_counted() {
     assert!(dev["peak_f_e_recv"].as_f64().unwrap() < 20.0);
 }
 
+/// A smoke test in real time, two processes: the rules it passes through (Lost after the
+/// timeout, the ramp, the re-handshake with a new VE, the force coming back) are checked
+/// exactly, tick by tick, in `tests/host_sessions.rs`; here only what holds whatever the
+/// machine's load does to the timing.
 #[test]
 fn watchdog_fades_the_force_when_the_ve_dies_and_a_new_ve_resumes() {
     let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|p| p.into_inner());
@@ -500,8 +504,8 @@ fn watchdog_fades_the_force_when_the_ve_dies_and_a_new_ve_resumes() {
     device_args.push(csv.display().to_string());
     device_args.extend(device_keys.into_iter().flatten());
     let device = spawn(&device_args);
-    // Killed during contact (F_h = 0.5 + sin(π t / 2) N presses the device on the wall from
-    // about t = 5 s), and restarted 0.6 s later.
+    // Killed while the session runs, and restarted 0.6 s later (at least: a loaded machine
+    // only makes the gap longer).
     std::thread::sleep(Duration::from_millis(5500));
     let mut first_ve = first_ve;
     first_ve.kill().unwrap(); // SIGKILL: no Bye, no goodbye
@@ -531,14 +535,6 @@ fn watchdog_fades_the_force_when_the_ve_dies_and_a_new_ve_resumes() {
     let back =
         lost + link[lost..].iter().position(|l| *l == 1.0).expect("a new VE resumes the session");
     assert!(back > ramp_end, "the second VE started 0.6 s after the kill");
-    // In contact over the 300 ms before: F_e above 0.2 N at 95 % of those ticks (a loop the
-    // OS stalls catches up in a burst, and a tick of it may see less).
-    let before = &t["f_e_recv"][lost - 300..lost];
-    assert!(
-        before.iter().filter(|f| **f > 0.2).count() >= 285,
-        "the first VE died during contact: {:?}",
-        before.iter().step_by(20).collect::<Vec<_>>()
-    );
     for k in ramp_end..back {
         assert_eq!(force[k], 0.0, "force must be zero at tick {k} ({} ms after Lost)", k - lost);
         assert_eq!(gain[k], 0.0);
@@ -546,13 +542,9 @@ fn watchdog_fades_the_force_when_the_ve_dies_and_a_new_ve_resumes() {
     assert!(gain[lost - 1] > 0.99, "full force before the VE died");
     assert!(gain[back..].contains(&1.0), "full force again after recovery");
     assert!(force[back..].iter().any(|f| f.abs() > 0.05), "the new VE pushes back");
-    // The device pressed on in the dark; the new VE brings the force back smoothly: never at
-    // the clamp, and no more than twice what the operator pushes with.
+    // The device pressed on in the dark; the new VE brings the force back, never at the clamp.
     let clamped = force[back..].iter().filter(|f| f.abs() >= max_force - 1e-9).count();
     assert_eq!(clamped, 0, "ticks at the force clamp after the restart");
-    let peak_f_h = dev["peak_f_h"].as_f64().unwrap();
-    let ve2_peak = ve2["peak_f_e"].as_f64().unwrap();
-    assert!(ve2_peak <= 2.0 * peak_f_h, "the new VE's peak F_e {ve2_peak} N vs F_h {peak_f_h} N");
     assert!(dev["peer_joins"].as_u64().unwrap() >= 2, "{dev}");
     assert!(dev["link_events"].as_u64().unwrap() >= 3, "Waiting→Connected→Lost→Connected: {dev}");
     assert_eq!(ve2["peer_joins"], 1, "{ve2}");

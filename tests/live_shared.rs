@@ -114,16 +114,17 @@ fn three_users_over_udp_and_iceoryx2_one_leaves_and_rejoins_the_others_undisturb
     let user0 = device("0", "udp", "8", Some(&csv0), 0);
     let user2 = device("2", "shm", "8", None, 2);
     let user1_first = device("1", "udp", "2.5", None, 1);
-    std::thread::sleep(Duration::from_millis(1000));
-    // A fourth device asking for user 0, which is taken: refused, and it says so.
+    // No sleeps: each step waits for the one before it to end, so a loaded machine only
+    // stretches the gaps (the same rules, tick by tick: tests/host_sessions.rs).
+    let (ok, out, err) = finish(user1_first, Duration::from_secs(20));
+    let first = report(ok, &out, &err);
+    // A fourth device asking for user 0, who came before user 1 did and is still there:
+    // refused, and it says so.
     let intruder = device("0", "udp", "2", None, 3);
     let (ok, _, err) = finish(intruder, Duration::from_secs(20));
     assert!(!ok, "the intruder must fail");
     assert!(err.contains("user 0 is taken by another device"), "{err}");
-    let (ok, out, err) = finish(user1_first, Duration::from_secs(20));
-    let first = report(ok, &out, &err);
     // User 1 comes back as a new session while the others keep pushing.
-    std::thread::sleep(Duration::from_millis(700));
     let user1_again = device("1", "udp", "3", None, 1);
 
     let reports = reports([user0, user2, user1_again], Duration::from_secs(40));
@@ -169,10 +170,11 @@ fn three_users_over_udp_and_iceoryx2_one_leaves_and_rejoins_the_others_undisturb
         assert_eq!(csv["f_e"], forces.column("f_e_0").unwrap(), "user {i}: CSV = recording");
         assert!(rec.tables[&format!("/users/{i}/link")].len() > 10, "user {i}'s counters");
     }
-    // User 1 came twice: the ticks of both sessions, with the gap between them.
+    // User 1 came twice: the ticks of both sessions, with the gap between them (at least
+    // the intruder's whole run and user 1's second start).
     let t1 = rec.tables["/users/1/ve"].column("t").unwrap();
     let gap = t1.windows(2).map(|w| w[1] - w[0]).fold(0.0, f64::max);
-    assert!(gap > 0.5, "user 1's two sessions: largest gap {gap} s");
+    assert!(gap > 0.02, "user 1's two sessions: largest gap {gap} s");
     assert!(!rec.tables.contains_key("/scene"), "a probe world has no scene");
     assert!(rec.tables["/loop"].len() >= users[0]["steps"].as_u64().unwrap() as usize);
 }

@@ -15,8 +15,9 @@ use steadyhand_transport::{Clock, ManualClock, MonotonicClock};
 /// How far a wait on a manual clock moves the clock between two looks at the link.
 pub const VIRTUAL_POLL: Duration = Duration::from_micros(10);
 
-/// A clock a host waits on; see the module docs.
-pub trait HostClock: Clock + Clone {
+/// A clock a host waits on; see the module docs. The host's keyed channels read it too
+/// (their handshake retries and re-handshakes).
+pub trait HostClock: Clock + Clone + Send + 'static {
     /// Lets `d` pass: sleeps (the monotonic clock) or moves the clock on (a manual one).
     fn sleep(&self, d: Duration);
 

@@ -195,7 +195,7 @@ impl<Nd: Node> Host<Nd> {
 impl<Nd: Node, C: HostClock> Host<Nd, dyn PeerServer + Send, C> {
     /// [`Host::new`] on `clock` (node time is its reading; a manual clock in a test).
     pub fn with_clock(node: Nd, spec: LinkSpec, clock: C) -> Result<Self, HostError> {
-        let opened = spec.open(node.seats())?;
+        let opened = spec.open(node.seats(), &clock)?;
         Self::over(node, opened, clock)
     }
 }
@@ -205,8 +205,9 @@ impl<Nd: Node> LocalHost<Nd> {
     /// where it was built, as the CLI's and the Python nodes' do. Node time starts now
     /// ([`Host::elapsed`]).
     pub fn new_local(node: Nd, spec: LinkSpec) -> Result<Self, HostError> {
-        let opened = spec.open_local(node.seats())?;
-        Self::over(node, opened, MonotonicClock::new())
+        let clock = MonotonicClock::new();
+        let opened = spec.open_local(node.seats(), &clock)?;
+        Self::over(node, opened, clock)
     }
 }
 

@@ -13,7 +13,7 @@ use std::net::{SocketAddr, UdpSocket};
 #[cfg(feature = "shm")]
 use steadyhand_transport::Joined;
 use steadyhand_transport::{
-    EmulatorConfig, Link, LinkError, LinkSet, PeerServer, SealedServer, SecureChannel,
+    Clock, EmulatorConfig, Link, LinkError, LinkSet, PeerServer, SealedServer, SecureChannel,
     SecureConfig, SecureLink, SecureServer, UdpLink, UdpServer,
 };
 
@@ -241,12 +241,17 @@ impl LinkSpec {
 
     /// Opens the endpoint for a node of `seats` seats; one that may move to another thread
     /// (over iceoryx2 the thread-safe `ipc_threadsafe` ports), what [`Host::new`] runs over.
+    /// The keyed channels' timers (handshake retries, re-handshakes) read `clock`, the host's.
     ///
     /// [`Host::new`]: crate::Host::new
-    pub(crate) fn open(self, seats: usize) -> Result<Opened<dyn PeerServer + Send>, HostError> {
+    pub(crate) fn open<C: Clock + Clone + Send + 'static>(
+        self,
+        seats: usize,
+        clock: &C,
+    ) -> Result<Opened<dyn PeerServer + Send>, HostError> {
         let emulators = self.seat_emulators(seats)?;
         let (transport, security) = (self.transport.name(), self.security_name());
-        let network = self.endpoint(seats)?;
+        let network = self.endpoint(seats, clock)?;
         Ok(Opened { network, emulators, transport, security })
     }
 
@@ -257,7 +262,11 @@ impl LinkSpec {
     /// runs over.
     ///
     /// [`Host::new_local`]: crate::Host::new_local
-    pub(crate) fn open_local(self, seats: usize) -> Result<Opened<dyn PeerServer>, HostError> {
+    pub(crate) fn open_local<C: Clock + Clone + Send + 'static>(
+        self,
+        seats: usize,
+        clock: &C,
+    ) -> Result<Opened<dyn PeerServer>, HostError> {
         let emulators = self.seat_emulators(seats)?;
         let (transport, security) = (self.transport.name(), self.security_name());
         #[cfg(feature = "shm")]
@@ -268,13 +277,17 @@ impl LinkSpec {
             let network: Box<dyn PeerServer> = Box::new(LinkSet::one(link, "shm"));
             return Ok(Opened { network, emulators, transport, security });
         }
-        let network: Box<dyn PeerServer> = self.endpoint(seats)?;
+        let network: Box<dyn PeerServer> = self.endpoint(seats, clock)?;
         Ok(Opened { network, emulators, transport, security })
     }
 
     /// The transport as one endpoint, sealed if there are keys, with the per-user iceoryx2
     /// services joined to it.
-    fn endpoint(self, seats: usize) -> Result<Box<dyn PeerServer + Send>, HostError> {
+    fn endpoint<C: Clock + Clone + Send + 'static>(
+        self,
+        seats: usize,
+        clock: &C,
+    ) -> Result<Box<dyn PeerServer + Send>, HostError> {
         let LinkSpec { transport, shm_users, security, .. } = self;
         if transport.is_shm() {
             refuse_keys_over_shm(&security)?;
@@ -287,27 +300,27 @@ impl LinkSpec {
                     LinkError::InvalidPeer { .. } => HostError::Link(e),
                     e => HostError::Open { what: format!("cannot bind UDP {bind}"), source: e },
                 })?;
-                one_peer(link, "udp", security)?
+                one_peer(link, "udp", security, clock)?
             }
             Transport::UdpSocket { socket, peer } => {
                 let link = UdpLink::from_socket(socket, peer).map_err(|e| match e {
                     LinkError::InvalidPeer { .. } => HostError::Link(e),
                     e => HostError::Open { what: "cannot use the UDP socket".into(), source: e },
                 })?;
-                one_peer(link, "udp", security)?
+                one_peer(link, "udp", security, clock)?
             }
             Transport::UdpServer { bind } => {
                 let server = UdpServer::bind(bind, 64 * k).map_err(|e| HostError::Open {
                     what: format!("cannot bind UDP {bind}"),
                     source: e,
                 })?;
-                many_peers(server, k, security)?
+                many_peers(server, k, security, clock)?
             }
             Transport::UdpServerSocket { socket } => {
                 let server = UdpServer::from_socket(socket, 64 * k).map_err(|e| {
                     HostError::Open { what: "cannot use the UDP socket".into(), source: e }
                 })?;
-                many_peers(server, k, security)?
+                many_peers(server, k, security, clock)?
             }
             #[cfg(feature = "shm")]
             Transport::Shm { role, service } => {
@@ -327,7 +340,7 @@ impl LinkSpec {
                         what: format!("cannot open Zenoh for {scene}/{user}"),
                         source: e,
                     })?;
-                one_peer(link, "zenoh", security)?
+                one_peer(link, "zenoh", security, clock)?
             }
             #[cfg(feature = "zenoh")]
             Transport::ZenohServer { config, scene } => {
@@ -337,10 +350,10 @@ impl LinkSpec {
                         what: format!("cannot open Zenoh for {scene}/*"),
                         source: e,
                     })?;
-                many_peers(server, k, security)?
+                many_peers(server, k, security, clock)?
             }
-            Transport::Custom(link) => one_peer(link, "custom", security)?,
-            Transport::CustomServer(server) => many_peers(server, k, security)?,
+            Transport::Custom(link) => one_peer(link, "custom", security, clock)?,
+            Transport::CustomServer(server) => many_peers(server, k, security, clock)?,
         };
         match shm_users {
             None => Ok(network),
@@ -353,33 +366,38 @@ fn config(message: String) -> HostError {
     HostError::Node(NodeError::Config(message))
 }
 
-/// `link` to one fixed peer, sealed by a channel of `security` if there is one.
-fn one_peer<L: Link + Send + 'static>(
+/// `link` to one fixed peer, sealed by a channel of `security` (timed by `clock`) if there
+/// is one.
+fn one_peer<L: Link + Send + 'static, C: Clock + Clone + Send + 'static>(
     link: L,
     transport: &'static str,
     security: Option<SecureConfig>,
+    clock: &C,
 ) -> Result<Box<dyn PeerServer + Send>, HostError> {
     Ok(match security {
         Some(security) => {
             let channel = SecureChannel::new(security).map_err(|e| config(e.to_string()))?;
-            Box::new(LinkSet::one(SecureLink::new(link, channel), transport))
+            let sealed = SecureLink::with_clock(link, channel, clock.clone());
+            Box::new(LinkSet::one(sealed, transport))
         }
         None => Box::new(LinkSet::one(link, transport)),
     })
 }
 
-/// `server` for `users` users, sealed by a [`SecureServer`] of `security` if there is one
-/// (room for every user twice over: a device restarted at a new port).
-fn many_peers<S: PeerServer + Send + 'static>(
+/// `server` for `users` users, sealed by a [`SecureServer`] of `security` (timed by
+/// `clock`) if there is one (room for every user twice over: a device restarted at a new
+/// port).
+fn many_peers<S: PeerServer + Send + 'static, C: Clock + Clone + Send + 'static>(
     server: S,
     users: usize,
     security: Option<SecureConfig>,
+    clock: &C,
 ) -> Result<Box<dyn PeerServer + Send>, HostError> {
     Ok(match security {
         Some(security) => {
             let secure =
                 SecureServer::new(security, 2 * users + 2).map_err(|e| config(e.to_string()))?;
-            Box::new(SealedServer::new(server, secure))
+            Box::new(SealedServer::with_clock(server, secure, clock.clone()))
         }
         None => Box::new(server),
     })

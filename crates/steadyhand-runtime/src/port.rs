@@ -199,6 +199,10 @@ pub(crate) struct DevicePort<const N: usize> {
     /// The reply of this session's last active tick (F_e and the half's energy), for
     /// [`DevicePort::repeat_reply`].
     last_reply: Option<EnvironmentForce>,
+    /// The probe is parked and counted so: a seat given up after its device said Bye or
+    /// fell silent is not counted again. A sample of a session (a new one, or one back from
+    /// silence) brings the probe back.
+    parked: bool,
     stats: EnvironmentNodeStats,
 }
 
@@ -227,6 +231,7 @@ impl<const N: usize> DevicePort<N> {
             starting: false,
             last_heard: None,
             last_reply: None,
+            parked: false,
             stats: EnvironmentNodeStats::default(),
         })
     }
@@ -305,7 +310,9 @@ impl<const N: usize> DevicePort<N> {
                 }
                 self.stats.states_received += 1;
                 if self.latest.is_none() {
+                    // The probe comes (back) into the world at the next tick.
                     self.starting = true;
+                    self.parked = false;
                 }
                 let playout = self.latest.and_then(|l| l.playout);
                 self.latest =
@@ -505,9 +512,12 @@ impl<const N: usize> DevicePort<N> {
         self.connection.count_sent();
     }
 
-    /// The user's probe is out of the world (they left, or fell silent): counted.
+    /// The user's probe is out of the world (they left, fell silent, or their seat was given
+    /// up): counted once per session.
     pub(crate) fn count_parked(&mut self, silent: bool) {
-        self.stats.parked += 1;
-        self.stats.parked_silent += u64::from(silent);
+        if !std::mem::replace(&mut self.parked, true) {
+            self.stats.parked += 1;
+            self.stats.parked_silent += u64::from(silent);
+        }
     }
 }
