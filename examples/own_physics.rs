@@ -122,22 +122,17 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         LinkSpec::udp(device_addr, ve_addr, device_security).with_emulator(delayed(0.05)),
     )?;
 
-    let ve_thread = std::thread::spawn(move || -> Result<f64, String> {
+    type Failure = Box<dyn std::error::Error + Send + Sync>;
+    let ve_thread = std::thread::spawn(move || -> Result<f64, Failure> {
         let mut peak = 0.0f64;
-        ve.run(
-            Pacer::new(1000.0).map_err(|e| e.to_string())?,
-            Some(Duration::from_secs(8)),
-            None,
-            |host, ticks| {
-                // (One user: the VE's tick of its one seat.)
-                peak = peak.max(ticks[0].f_e[0].abs());
-                let left = host.node().peers_left();
-                if left { ControlFlow::Break(()) } else { ControlFlow::Continue(()) }
-            },
-        )
-        .map_err(|e| e.to_string())?;
+        ve.run(Pacer::new(1000.0)?, Some(Duration::from_secs(8)), None, |host, ticks| {
+            // (One user: the VE's tick of its one seat.)
+            peak = peak.max(ticks[0].f_e[0].abs());
+            let left = host.node().peers_left();
+            if left { ControlFlow::Break(()) } else { ControlFlow::Continue(()) }
+        })?;
         let end = ve.elapsed();
-        ve.finish(end).map_err(|e| e.to_string())?;
+        ve.finish(end)?; // Byes sent and drained, recording closed
         Ok(peak)
     });
 
@@ -149,7 +144,8 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     })?;
     let end = device.elapsed();
     let report = device.finish(end)?;
-    let ve_peak = ve_thread.join().map_err(|_| "the VE thread panicked")??;
+    let ve_peak =
+        ve_thread.join().map_err(|_| "the VE thread panicked")?.map_err(|e| e.to_string())?;
     let last = last.ok_or("no tick ran")?;
     println!(
         "device at x_m = {:.4} m pressing the app's wall at 0.1 m with {:.3} N (hand: 1 N); \

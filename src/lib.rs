@@ -11,7 +11,7 @@
 //! |---|---|---|
 //! | the root | `steadyhand-core` | models, compensator halves, VE, delays, simulator, metrics (no I/O) |
 //! | [`transport`] | `steadyhand-transport` | wire format, links (UDP, iceoryx2 with `shm`, in-process), emulator |
-//! | [`runtime`] | `steadyhand-runtime` | sans-IO device and VE nodes, and the [`runtime::host::Host`] that drives one over a link |
+//! | [`runtime`] | `steadyhand-runtime` | sans-IO device and VE nodes, and the [`runtime::Host`] that drives one over a link |
 //! | [`record`] | `steadyhand-record` | MCAP recording and reading (feature `record`) |
 //! | [`physics`] | `steadyhand-world` | the rigid-body shared world (rapier3d-f64) and shared runs (feature `physics`) |
 //!

@@ -11,19 +11,17 @@ mod common;
 use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
-use common::ms;
+use common::{ms, three_users};
 
 use steadyhand::runtime::{
     DeviceNode, DeviceNodeConfig, DeviceSpec, DeviceTick, EnvironmentNode, EnvironmentNodeConfig,
     Host, HostError, LinkSpec, LinkState, NodeError, SimulatedDevice, Transport,
 };
-use steadyhand::scenario::Delays;
 use steadyhand::transport::{
     Clock, EmulatorConfig, InProcessLink, Link, LinkError, LinkSet, LinkStats, ManualClock,
     PeerServer, SecureConfig, StaticKeys,
 };
-use steadyhand::world::config::WorldConfig;
-use steadyhand::{DelayProfile, ProbeWorld, Scenario, UserConfig, VirtualEnvironment};
+use steadyhand::{DelayProfile, ProbeWorld, Scenario, VirtualEnvironment};
 
 const MAX_FORCE: f64 = 20.0;
 
@@ -214,22 +212,6 @@ fn a_keyed_ve_killed_in_contact_and_replaced_fades_the_force_and_brings_it_back_
         (peak(&run.f_e[restart + 1000..]), peak(&steady.f_e[restart + 1000..]));
     assert!(after > 0.5, "the wall is felt again: {after} N");
     assert!(after <= 1.05 * steady_after, "{after} N after the restart, {steady_after} N without");
-}
-
-/// fig4's device, operator and wall for three users with short constant delays of their own,
-/// in one probe world.
-fn three_users() -> Scenario {
-    let mut s = Scenario::preset("fig4").unwrap();
-    let delays = |d1: f64, d2: f64| Delays {
-        tau1: DelayProfile::Constant { delay: d1 },
-        tau2: DelayProfile::Constant { delay: d2 },
-    };
-    s.users = [(0.02, 0.02), (0.04, 0.03), (0.01, 0.01)]
-        .into_iter()
-        .map(|(d1, d2)| UserConfig { delays: Some(delays(d1, d2)), ..UserConfig::default() })
-        .collect();
-    s.world = Some(WorldConfig::Probes);
-    s
 }
 
 /// A device of a shared session: which user it asks for, over which of the VE's links

@@ -10,34 +10,17 @@ use std::path::Path;
 use std::time::Duration;
 
 use common::{
-    finish, free_port, key_options, read_csv, report, reports, scratch, spawn, strings, tube_error,
+    finish, free_port, key_options, read_csv, report, reports, scratch, spawn, strings,
+    three_users, tube_error,
 };
 
 use steadyhand::record::Recording;
 use steadyhand::record::shared::USERS_METADATA;
 
-use steadyhand::delay::DelayProfile;
-use steadyhand::scenario::Delays;
 use steadyhand::world::config::WorldConfig;
-use steadyhand::{CompensatorKind, Scenario, UserConfig, simulate};
+use steadyhand::{CompensatorKind, Scenario, simulate};
 
-/// fig4's device, operator and wall for three users with short constant delays of their own.
-fn three_users() -> Scenario {
-    let mut s = Scenario::preset("fig4").unwrap();
-    s.name = "three-on-fig4".into();
-    let delays = |d1: f64, d2: f64| Delays {
-        tau1: DelayProfile::Constant { delay: d1 },
-        tau2: DelayProfile::Constant { delay: d2 },
-    };
-    s.users = [(0.02, 0.02), (0.04, 0.03), (0.01, 0.01)]
-        .into_iter()
-        .map(|(d1, d2)| UserConfig { delays: Some(delays(d1, d2)), ..UserConfig::default() })
-        .collect();
-    s.world = Some(WorldConfig::Probes);
-    s
-}
-
-/// [`three_users`] written to `dir/three.toml`: the scenario and the file's path.
+/// [`common::three_users`] written to `dir/three.toml`: the scenario and the file's path.
 fn three_users_in(dir: &Path) -> (Scenario, String) {
     let file = dir.join("three.toml");
     let scenario = three_users();
@@ -289,10 +272,12 @@ fn devices_that_name_no_user_take_the_free_seats_in_turn_and_run_as_those_users(
     for (i, (r, round_trip_ms)) in reports.iter().zip(round_trips).enumerate() {
         assert_eq!(r["user"], i, "{r}");
         assert_eq!(r["bounded"], true, "{r}");
-        // Never shorter than the emulated delays, and nearer this user's than any other's
-        // (which user's delays it ran, not how fast the machine is).
+        // Nearer this user's emulated delays than any other's (which user's delays it ran,
+        // not how fast the machine is). Not necessarily above them: a device loop running
+        // behind on a loaded machine takes in what waits at a tick with that tick's scheduled
+        // time, so its round trips read short by its lag (5 ms at most, here).
         let p50 = r["rtt"]["p50_ms"].as_f64().unwrap();
-        assert!(p50 >= round_trip_ms - 0.5, "user {i}: RTT p50 {p50} ms");
+        assert!(p50 >= round_trip_ms - 5.0, "user {i}: RTT p50 {p50} ms");
         let nearest = round_trips
             .iter()
             .min_by(|a, b| (p50 - **a).abs().total_cmp(&(p50 - **b).abs()))

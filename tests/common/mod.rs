@@ -9,7 +9,10 @@ use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
+use steadyhand::scenario::Delays;
 use steadyhand::transport::{Body, DeviceState, EnvironmentForce, MAX_DOF, Packet, encode_to_vec};
+use steadyhand::world::config::WorldConfig;
+use steadyhand::{DelayProfile, Scenario, UserConfig};
 
 /// The `steadyhand` program under test.
 pub fn bin() -> &'static str {
@@ -226,4 +229,21 @@ pub fn random_frames(seed: u64, count: usize) -> Vec<Vec<u8>> {
             forged_frame(next() % 4, body)
         })
         .collect()
+}
+
+/// fig4's device, operator and wall for three users in one probe world, with short constant
+/// delays of their own.
+pub fn three_users() -> Scenario {
+    let mut s = Scenario::preset("fig4").unwrap();
+    s.name = "three-on-fig4".into();
+    let delays = |d1: f64, d2: f64| Delays {
+        tau1: DelayProfile::Constant { delay: d1 },
+        tau2: DelayProfile::Constant { delay: d2 },
+    };
+    s.users = [(0.02, 0.02), (0.04, 0.03), (0.01, 0.01)]
+        .into_iter()
+        .map(|(d1, d2)| UserConfig { delays: Some(delays(d1, d2)), ..UserConfig::default() })
+        .collect();
+    s.world = Some(WorldConfig::Probes);
+    s
 }
