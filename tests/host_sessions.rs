@@ -1,6 +1,7 @@
-//! Whole keyed sessions of hosts on one manual clock: device hosts and a VE host, every frame
+//! Whole keyed sessions of hosts on manual clocks: device hosts and a VE host, every frame
 //! sealed (Noise) and carried by in-process links, every delay emulated by the hosts, all
-//! stepped tick by tick in one thread. The rules that the process tests
+//! stepped tick by tick in one thread, each host's clock set to the same instant at every
+//! tick. The rules that the process tests
 //! (`tests/live_session.rs`, `tests/live_shared.rs`) can only see through wall-clock sleeps
 //! are exact here: a VE killed in contact and replaced (the device's watchdog, its
 //! re-handshake with the new VE, the force coming back), and a shared VE's users coming, being
