@@ -427,6 +427,18 @@ fn a_seat_whose_peer_only_said_hello_is_free_again_after_the_silence_timeout() {
 }
 
 #[test]
+fn a_peer_bound_to_a_user_the_world_has_not_asks_for_a_seat_as_any_other() {
+    // (The fuzz target `shared_node` found the VE indexing past its seats here.)
+    let s = &users(1.0)[0];
+    let mut ve = seating_ve(s, 2);
+    ve.bind_peer(PeerId(0), 2);
+    ve.handle_datagram(ms(0), PeerId(0), &state_frame()).unwrap();
+    assert_eq!((ve.seat(0), ve.seat(1)), (None, None), "a state is no Hello: no seat");
+    ve.handle_datagram(ms(1), PeerId(0), &hello_frame(10, 1)).unwrap();
+    assert_eq!((ve.seat(0), ve.seat(1)), (None, Some(PeerId(0))), "its Hello seats it");
+}
+
+#[test]
 fn a_device_restarted_at_the_same_address_as_another_user_gets_that_user() {
     let s = &users(1.0)[0];
     let mut ve = seating_ve(s, 2);

@@ -324,9 +324,12 @@ impl<const N: usize, W: World<N>> EnvironmentNode<N, W> {
 
     /// Lets `peer` only ever be user `user` (a link that is that user's alone: the one peer
     /// of a single-peer link, user i's iceoryx2 service): it holds that seat whenever no
-    /// other peer does (module docs).
+    /// other peer does (module docs). A user the world has not binds nothing: the peer
+    /// asks for a seat as any other does.
     pub fn bind_peer(&mut self, peer: PeerId, user: usize) {
-        self.seats.bind(peer, user);
+        if user < self.users() {
+            self.seats.bind(peer, user);
+        }
     }
 
     /// Gives up user `user`'s seat: their probe leaves the world and their port starts over.
