@@ -22,9 +22,23 @@
 //! (default 10) s: tick work p50/p99/max, missed deadlines (ticks started more than a period
 //! late), the VE's CPU share, and the users' round trips (the median of their p50s, the
 //! largest of their p99s), with the generator's own missed deadlines to show it kept up.
-//! The K = 1 rows are the single-user numbers of the same run. `cargo bench --bench capacity`
-//! (`-- probe` or `-- rigid` runs one world's rows, `STEADYHAND_BENCH_CAPACITY_USERS=64` one
-//! K's); results in docs/BENCHMARKS.md.
+//! The K = 1 rows are the single-user numbers of the same run.
+//!
+//! - **The floor** (`udp-floor` rows): what the kernel alone takes to send a tick's K
+//!   datagrams, measured the same way in the same run: this process sends K datagrams of
+//!   [`FLOOR_DATAGRAM_LEN`] bytes (about a sealed force frame) with `sendto` from one
+//!   unconnected socket every 1 ms, to K sockets of a child process that polls them as the
+//!   load generator polls its devices'. Its "tick work" is those K `sendto`s and nothing
+//!   else: no node, no world, no sealing. The VE's tick work less the floor's is what the
+//!   middleware adds. The `udp-floor-mmsg` rows send the same K datagrams with one
+//!   `sendmmsg(2)`: what batching a tick's sends would give back.
+//!
+//! - **The rigid world alone** (`rigid-world` rows): the same world's step for K users, paced
+//!   at 1 kHz in this process, with no network and no node: each probe's reference held 1 cm
+//!   below where it starts (so it presses on its crate). Its "tick work" is the step.
+//!
+//! `cargo bench --bench capacity` (`-- probe`, `-- rigid` or `-- floor` runs those rows only,
+//! `STEADYHAND_BENCH_CAPACITY_USERS=64` one K's); results in docs/BENCHMARKS.md.
 
 use std::io::{BufRead, BufReader};
 use std::net::{SocketAddr, UdpSocket};
@@ -48,23 +62,34 @@ const CRATES: usize = 47;
 /// Longest wait for every user to join.
 const JOIN_TIMEOUT: Duration = Duration::from_secs(20);
 
-/// Which world the users share.
+/// The length of the floor's datagrams: a 3-DOF force frame sealed is 89 bytes.
+const FLOOR_DATAGRAM_LEN: usize = 100;
+
+/// Which world the users share (or the floor: no world, only the sends).
 #[derive(Clone, Copy, PartialEq)]
 enum Kind {
+    Floor,
+    FloorBatched,
     Probe,
     Rigid,
+    RigidWorld,
 }
 
 impl Kind {
     fn name(self) -> &'static str {
         match self {
+            Kind::Floor => "udp-floor",
+            Kind::FloorBatched => "udp-floor-mmsg",
             Kind::Probe => "probe",
             Kind::Rigid => "rigid",
+            Kind::RigidWorld => "rigid-world",
         }
     }
 
     fn parse(name: &str) -> Self {
         match name {
+            "udp-floor" => Kind::Floor,
+            "udp-floor-mmsg" => Kind::FloorBatched,
             "probe" => Kind::Probe,
             "rigid" => Kind::Rigid,
             other => panic!("no world {other}"),
@@ -75,13 +100,13 @@ impl Kind {
     /// loopback's, not emulated).
     fn scenario(self, users: usize) -> Scenario {
         let mut s = match self {
-            Kind::Probe => {
+            Kind::Probe | Kind::Floor | Kind::FloorBatched => {
                 let mut s = Scenario::preset("fig4").unwrap();
                 s.world = Some(WorldConfig::Probes);
                 s.users = vec![UserConfig::default(); users];
                 s
             }
-            Kind::Rigid => rigid_scene(users),
+            Kind::Rigid | Kind::RigidWorld => rigid_scene(users),
         };
         let zero = DelayProfile::Constant { delay: 0.0 };
         s.delays = steadyhand::scenario::Delays { tau1: zero.clone(), tau2: zero };
@@ -286,6 +311,137 @@ fn load<const N: usize>(scenario: &Scenario, users: usize, ve: SocketAddr, secon
     println!("{}", serde_json::json!({ "generator_missed": missed_from }));
 }
 
+/// The floor's VE side (module docs): waits for the child's K sockets to say hello, then
+/// sends each a datagram every tick for `seconds` s, timing the K `sendto`s (`batched`: the
+/// one `sendmmsg`).
+fn run_floor(users: usize, seconds: f64, batched: bool) -> (VeRun, Vec<serde_json::Value>) {
+    let socket = UdpSocket::bind("127.0.0.1:0").unwrap();
+    let addr = socket.local_addr().unwrap();
+    let mut child = Command::new(std::env::current_exe().unwrap())
+        .env(CHILD, format!("{},{users},{addr},{seconds}", Kind::Floor.name()))
+        .stdout(Stdio::piped())
+        .spawn()
+        .unwrap();
+    socket.set_read_timeout(Some(JOIN_TIMEOUT)).unwrap();
+    let mut peers: Vec<SocketAddr> = Vec::with_capacity(users);
+    let mut hello = [0u8; 16];
+    while peers.len() < users {
+        let (_, from) = socket.recv_from(&mut hello).expect("the floor's sockets said hello");
+        if !peers.contains(&from) {
+            peers.push(from);
+        }
+    }
+    socket.set_nonblocking(true).unwrap();
+    let datagram = [0x5a; FLOOR_DATAGRAM_LEN];
+    let mut pacer = Pacer::new(RATE_HZ).unwrap();
+    let mut work = Histogram::<u64>::new_with_bounds(1, 1_000_000_000, 3).unwrap();
+    let (from, cpu_from) = (Instant::now(), cpu_time());
+    while from.elapsed().as_secs_f64() < seconds {
+        pacer.wait_with(std::thread::sleep);
+        let t0 = Instant::now();
+        if batched {
+            send_batch(&socket, &peers, &datagram);
+        } else {
+            for peer in &peers {
+                // A full buffer drops the datagram, as a VE's send would.
+                let _ = socket.send_to(&datagram, peer);
+            }
+        }
+        work.saturating_record(t0.elapsed().as_nanos() as u64);
+    }
+    let cpu_share = (cpu_time() - cpu_from).as_secs_f64() / from.elapsed().as_secs_f64();
+    let missed = pacer.summary().missed_deadlines;
+    let lines: Vec<serde_json::Value> = BufReader::new(child.stdout.take().unwrap())
+        .lines()
+        .map(|l| serde_json::from_str(&l.unwrap()).unwrap())
+        .collect();
+    assert!(child.wait().unwrap().success(), "the floor's child failed");
+    (VeRun { work, missed, cpu_share }, lines)
+}
+
+/// The rigid world alone (module docs): its step for `users` users at 1 kHz for `seconds` s.
+fn run_world_alone(scenario: &Scenario, users: usize, seconds: f64) -> VeRun {
+    let mut world = steadyhand::physics::RigidWorld::from_scenario(scenario).unwrap();
+    let press = steadyhand::Vector::<3>::new(0.0, 0.0, -0.01);
+    let references: Vec<_> = (0..users)
+        .map(|u| (World::<3>::probe(&world, u).0 + press, steadyhand::Vector::<3>::zeros()))
+        .collect();
+    let mut f_e = vec![steadyhand::Vector::<3>::zeros(); users];
+    let mut pacer = Pacer::new(RATE_HZ).unwrap();
+    let mut work = Histogram::<u64>::new_with_bounds(1, 1_000_000_000, 3).unwrap();
+    let (from, cpu_from) = (Instant::now(), cpu_time());
+    while from.elapsed().as_secs_f64() < seconds {
+        pacer.wait_with(std::thread::sleep);
+        let t0 = Instant::now();
+        World::<3>::step(&mut world, &references, &mut f_e);
+        work.saturating_record(t0.elapsed().as_nanos() as u64);
+    }
+    assert!(f_e.iter().all(|f| f.iter().all(|x| x.is_finite())), "finite contact forces");
+    let cpu_share = (cpu_time() - cpu_from).as_secs_f64() / from.elapsed().as_secs_f64();
+    VeRun { work, missed: pacer.summary().missed_deadlines, cpu_share }
+}
+
+/// `datagram` to every one of `peers` (IPv4) in one `sendmmsg(2)`.
+fn send_batch(socket: &UdpSocket, peers: &[SocketAddr], datagram: &[u8]) {
+    use std::os::fd::AsRawFd;
+    let mut addrs: Vec<libc::sockaddr_in> = peers
+        .iter()
+        .map(|p| {
+            let SocketAddr::V4(p) = p else { unreachable!("the floor's sockets are IPv4") };
+            libc::sockaddr_in {
+                sin_family: libc::AF_INET as libc::sa_family_t,
+                sin_port: p.port().to_be(),
+                sin_addr: libc::in_addr { s_addr: u32::from(*p.ip()).to_be() },
+                sin_zero: [0; 8],
+            }
+        })
+        .collect();
+    let mut iov = libc::iovec { iov_base: datagram.as_ptr() as *mut _, iov_len: datagram.len() };
+    let mut messages: Vec<libc::mmsghdr> = addrs
+        .iter_mut()
+        .map(|a| {
+            // SAFETY: an all-zero msghdr is valid (no name, no data, no control).
+            let mut hdr: libc::msghdr = unsafe { std::mem::zeroed() };
+            hdr.msg_name = (a as *mut libc::sockaddr_in).cast();
+            hdr.msg_namelen = std::mem::size_of::<libc::sockaddr_in>() as libc::socklen_t;
+            hdr.msg_iov = &mut iov;
+            hdr.msg_iovlen = 1;
+            libc::mmsghdr { msg_hdr: hdr, msg_len: 0 }
+        })
+        .collect();
+    // SAFETY: every header points at an address and the one iovec, all alive for the call;
+    // the kernel only reads them (and writes msg_len). A short count drops the rest, as a
+    // full buffer would.
+    unsafe {
+        libc::sendmmsg(socket.as_raw_fd(), messages.as_mut_ptr(), messages.len() as u32, 0);
+    }
+}
+
+/// The floor's child: `users` sockets that say hello to `ve`, then are polled (as the load
+/// generator polls its devices' sockets) for `seconds` s and a margin.
+fn drain(users: usize, ve: SocketAddr, seconds: f64) {
+    let sockets: Vec<UdpSocket> = (0..users)
+        .map(|_| {
+            let s = UdpSocket::bind("127.0.0.1:0").unwrap();
+            s.set_nonblocking(true).unwrap();
+            s.send_to(b"hello", ve).unwrap();
+            s
+        })
+        .collect();
+    let mut buf = [0u8; 2048];
+    let mut received = 0u64;
+    let until = Instant::now() + Duration::from_secs_f64(seconds + 1.0);
+    while Instant::now() < until {
+        for s in &sockets {
+            while s.recv_from(&mut buf).is_ok() {
+                received += 1;
+            }
+        }
+        std::thread::yield_now();
+    }
+    println!("{}", serde_json::json!({ "received": received, "generator_missed": 0 }));
+}
+
 fn child(spec: &str) {
     let parts: Vec<&str> = spec.split(',').collect();
     let kind = Kind::parse(parts[0]);
@@ -294,8 +450,10 @@ fn child(spec: &str) {
     let seconds: f64 = parts[3].parse().unwrap();
     let scenario = kind.scenario(users);
     match kind {
+        Kind::Floor | Kind::FloorBatched => drain(users, ve, seconds),
         Kind::Probe => load::<1>(&scenario, users, ve, seconds),
         Kind::Rigid => load::<3>(&scenario, users, ve, seconds),
+        Kind::RigidWorld => unreachable!("the rigid world alone has no child"),
     }
 }
 
@@ -321,13 +479,19 @@ fn main() {
          RTT p50 (ms) | RTT p99 (ms) | generator missed |"
     );
     println!("|---|---|---|---|---|---|---|---|---|---|");
-    for kind in [Kind::Probe, Kind::Rigid] {
+    for kind in [Kind::Floor, Kind::FloorBatched, Kind::Probe, Kind::Rigid, Kind::RigidWorld] {
         if !filter.is_empty() && !filter.iter().any(|f| kind.name().contains(f.as_str())) {
             continue;
         }
         for users in USERS.into_iter().filter(|k| only.is_none_or(|only| only == *k)) {
             let scenario = kind.scenario(users);
             let (ve, lines) = match kind {
+                Kind::Floor => run_floor(users, seconds, false),
+                Kind::FloorBatched => run_floor(users, seconds, true),
+                Kind::RigidWorld => {
+                    let alone = run_world_alone(&scenario, users, seconds);
+                    (alone, vec![serde_json::json!({ "generator_missed": 0 })])
+                }
                 Kind::Probe => {
                     let world =
                         ProbeWorld::<1>::new(&scenario.environment, scenario.dt, users).unwrap();
@@ -343,17 +507,24 @@ fn main() {
             p50s.sort_by(f64::total_cmp);
             let p99 = lines.iter().filter_map(|l| field(l, "rtt_p99_ms")).fold(0.0, f64::max);
             let generator = lines.iter().find_map(|l| l["generator_missed"].as_u64()).unwrap();
-            assert_eq!(p50s.len(), users, "every user's round trip");
+            let rtt = if matches!(kind, Kind::Floor | Kind::FloorBatched) {
+                let received = lines.iter().find_map(|l| l["received"].as_u64()).unwrap();
+                assert!(received > 0, "the floor's datagrams arrived");
+                "– | –".to_string()
+            } else if kind == Kind::RigidWorld {
+                "– | –".to_string()
+            } else {
+                assert_eq!(p50s.len(), users, "every user's round trip");
+                format!("{:.3} | {p99:.3}", p50s[p50s.len() / 2])
+            };
             println!(
-                "| {} | {users} | {:.1} | {:.1} | {:.1} | {} | {:.0} % | {:.3} | {:.3} | {generator} |",
+                "| {} | {users} | {:.1} | {:.1} | {:.1} | {} | {:.0} % | {rtt} | {generator} |",
                 kind.name(),
                 us(ve.work.value_at_quantile(0.5)),
                 us(ve.work.value_at_quantile(0.99)),
                 us(ve.work.max()),
                 ve.missed,
                 100.0 * ve.cpu_share,
-                p50s[p50s.len() / 2],
-                p99,
             );
         }
     }

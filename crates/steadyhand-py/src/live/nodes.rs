@@ -6,7 +6,7 @@
 //! [`enter_realtime`].
 //!
 //! Behind each class is a host of some DOF over some world: a trait object
-//! (`VeHost`, `DeviceHost`) chosen when the node is built.
+//! (`VeHost`, `DeviceHost`, both a `LinkHost`) chosen when the node is built.
 
 use std::time::Duration;
 
@@ -152,15 +152,33 @@ struct UserTick {
     f_e: Vec<f64>,
 }
 
+/// What either Python node needs of its host, whatever the node.
+trait LinkHost {
+    fn link_stats(&self) -> LinkStats;
+    fn security(&self) -> &'static str;
+    fn finish(self: Box<Self>, now: Duration) -> Result<HostReport, HostError>;
+}
+
+impl<Nd: Node> LinkHost for LocalHost<Nd> {
+    fn link_stats(&self) -> LinkStats {
+        LocalHost::link_stats(self)
+    }
+
+    fn security(&self) -> &'static str {
+        LocalHost::security(self)
+    }
+
+    fn finish(self: Box<Self>, now: Duration) -> Result<HostReport, HostError> {
+        LocalHost::finish(*self, now)
+    }
+}
+
 /// What a Python VE node needs of its host, whatever its DOF and world.
-trait VeHost {
+trait VeHost: LinkHost {
     fn step(&mut self, now: Duration) -> Result<Vec<UserTick>, HostError>;
     fn peers_left(&self) -> bool;
     fn users(&self) -> Vec<EnvironmentNodeStats>;
     fn unseated_dropped(&self) -> u64;
-    fn link_stats(&self) -> LinkStats;
-    fn security(&self) -> &'static str;
-    fn finish(self: Box<Self>, now: Duration) -> Result<HostReport, HostError>;
 }
 
 impl<const N: usize, W: World<N>> VeHost for LocalHost<RsEnvironmentNode<N, W>> {
@@ -187,18 +205,6 @@ impl<const N: usize, W: World<N>> VeHost for LocalHost<RsEnvironmentNode<N, W>> 
 
     fn unseated_dropped(&self) -> u64 {
         self.node().unseated_dropped()
-    }
-
-    fn link_stats(&self) -> LinkStats {
-        LocalHost::link_stats(self)
-    }
-
-    fn security(&self) -> &'static str {
-        LocalHost::security(self)
-    }
-
-    fn finish(self: Box<Self>, now: Duration) -> Result<HostReport, HostError> {
-        LocalHost::finish(*self, now)
     }
 }
 
@@ -460,13 +466,10 @@ struct DeviceTickOut {
 }
 
 /// What a Python device node needs of its host, whatever its DOF.
-trait DeviceHost {
+trait DeviceHost: LinkHost {
     fn handshake(&mut self, now: Duration) -> Result<bool, HostError>;
     fn step(&mut self, now: Duration) -> Result<DeviceTickOut, HostError>;
     fn stats(&self) -> DeviceNodeStats;
-    fn link_stats(&self) -> LinkStats;
-    fn security(&self) -> &'static str;
-    fn finish(self: Box<Self>, now: Duration) -> Result<HostReport, HostError>;
 }
 
 impl<const N: usize> DeviceHost for LocalHost<RsDeviceNode<N, SimulatedDevice<N>>> {
@@ -488,18 +491,6 @@ impl<const N: usize> DeviceHost for LocalHost<RsDeviceNode<N, SimulatedDevice<N>
 
     fn stats(&self) -> DeviceNodeStats {
         self.node().stats()
-    }
-
-    fn link_stats(&self) -> LinkStats {
-        LocalHost::link_stats(self)
-    }
-
-    fn security(&self) -> &'static str {
-        LocalHost::security(self)
-    }
-
-    fn finish(self: Box<Self>, now: Duration) -> Result<HostReport, HostError> {
-        LocalHost::finish(*self, now)
     }
 }
 

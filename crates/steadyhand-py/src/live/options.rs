@@ -11,29 +11,12 @@ use steadyhand_transport::keys::{KeyField, KeyOptions};
 use super::value_err;
 use crate::scenario_from_py;
 
-/// The Python argument of a link option, as an error names it.
+/// The Python argument of a link option, as an error names it: its plain name
+/// ([`Field::name`], the keyword argument), `insecure` said as the value that turns it on.
 pub(crate) fn argument(field: Field) -> &'static str {
     match field {
-        Field::Transport => "transport",
-        Field::Bind => "bind",
-        Field::Peer => "peer",
-        Field::Service => "service",
-        Field::WithShm => "with_shm",
-        Field::ZenohMode => "zenoh_mode",
-        Field::ZenohConnect => "zenoh_connect",
-        Field::ZenohListen => "zenoh_listen",
-        Field::ZenohScene => "zenoh_scene",
-        Field::ZenohUser => "zenoh_user",
-        Field::Delay => "delay",
-        Field::Profile => "profile",
-        Field::Jitter => "jitter",
-        Field::Loss => "loss",
-        Field::Seed => "seed",
-        Field::Keys(KeyField::Key) => "key",
-        Field::Keys(KeyField::PeerKey) => "peer_key",
-        Field::Keys(KeyField::AuthorizedKeys) => "authorized_keys",
-        Field::Keys(KeyField::Psk) => "psk",
         Field::Keys(KeyField::Insecure) => "insecure=True",
+        other => other.name(),
     }
 }
 
