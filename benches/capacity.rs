@@ -333,12 +333,7 @@ fn run_floor(users: usize, seconds: f64, batched: bool) -> (VeRun, Vec<serde_jso
     }
     socket.set_nonblocking(true).unwrap();
     let datagram = [0x5a; FLOOR_DATAGRAM_LEN];
-    let mut pacer = Pacer::new(RATE_HZ).unwrap();
-    let mut work = Histogram::<u64>::new_with_bounds(1, 1_000_000_000, 3).unwrap();
-    let (from, cpu_from) = (Instant::now(), cpu_time());
-    while from.elapsed().as_secs_f64() < seconds {
-        pacer.wait_with(std::thread::sleep);
-        let t0 = Instant::now();
+    let run = paced(seconds, || {
         if batched {
             send_batch(&socket, &peers, &datagram);
         } else {
@@ -347,16 +342,13 @@ fn run_floor(users: usize, seconds: f64, batched: bool) -> (VeRun, Vec<serde_jso
                 let _ = socket.send_to(&datagram, peer);
             }
         }
-        work.saturating_record(t0.elapsed().as_nanos() as u64);
-    }
-    let cpu_share = (cpu_time() - cpu_from).as_secs_f64() / from.elapsed().as_secs_f64();
-    let missed = pacer.summary().missed_deadlines;
+    });
     let lines: Vec<serde_json::Value> = BufReader::new(child.stdout.take().unwrap())
         .lines()
         .map(|l| serde_json::from_str(&l.unwrap()).unwrap())
         .collect();
     assert!(child.wait().unwrap().success(), "the floor's child failed");
-    (VeRun { work, missed, cpu_share }, lines)
+    (run, lines)
 }
 
 /// The rigid world alone (module docs): its step for `users` users at 1 kHz for `seconds` s.
@@ -367,16 +359,23 @@ fn run_world_alone(scenario: &Scenario, users: usize, seconds: f64) -> VeRun {
         .map(|u| (World::<3>::probe(&world, u).0 + press, steadyhand::Vector::<3>::zeros()))
         .collect();
     let mut f_e = vec![steadyhand::Vector::<3>::zeros(); users];
+    let run = paced(seconds, || World::<3>::step(&mut world, &references, &mut f_e));
+    assert!(f_e.iter().all(|f| f.iter().all(|x| x.is_finite())), "finite contact forces");
+    run
+}
+
+/// Runs `tick` at 1 kHz for `seconds` s, sleeping between ticks: its time each tick, the
+/// missed deadlines and the process's CPU share.
+fn paced(seconds: f64, mut tick: impl FnMut()) -> VeRun {
     let mut pacer = Pacer::new(RATE_HZ).unwrap();
     let mut work = Histogram::<u64>::new_with_bounds(1, 1_000_000_000, 3).unwrap();
     let (from, cpu_from) = (Instant::now(), cpu_time());
     while from.elapsed().as_secs_f64() < seconds {
         pacer.wait_with(std::thread::sleep);
         let t0 = Instant::now();
-        World::<3>::step(&mut world, &references, &mut f_e);
+        tick();
         work.saturating_record(t0.elapsed().as_nanos() as u64);
     }
-    assert!(f_e.iter().all(|f| f.iter().all(|x| x.is_finite())), "finite contact forces");
     let cpu_share = (cpu_time() - cpu_from).as_secs_f64() / from.elapsed().as_secs_f64();
     VeRun { work, missed: pacer.summary().missed_deadlines, cpu_share }
 }
