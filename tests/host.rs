@@ -250,11 +250,11 @@ fn garbage_to_a_shared_ve_costs_a_tick_a_bounded_number_of_frames_too() {
     for i in 0..200u8 {
         attacker.send_to(&[i; 40], addr).unwrap();
     }
-    // (The kernel hands them over as they come: wait, bounded, until all 200 are there.)
-    let start = std::time::Instant::now();
+    // (The kernel hands them over as they come: wait, bounded, until all 200 are there; the
+    // bound is a count of ticks each a 1 ms sleep apart, so at least 10 s.)
     let (mut tick, mut seen) = (0, 0);
     while seen < 200 {
-        assert!(start.elapsed() < Duration::from_secs(10), "{seen} of 200 arrived");
+        assert!(tick < 10_000, "{seen} of 200 arrived in {tick} ticks");
         tick += 1;
         ve.step(ms(tick)).unwrap();
         let now = ve.node().undecodable();

@@ -20,6 +20,9 @@ use steadyhand::record::shared::USERS_METADATA;
 use steadyhand::world::config::WorldConfig;
 use steadyhand::{CompensatorKind, Scenario, simulate};
 
+/// How long a device may take to start and be given its seat: a hang bound.
+const JOIN_LIMIT: Duration = Duration::from_secs(30);
+
 /// [`common::three_users`] written to `dir/three.toml`: the scenario and the file's path.
 fn three_users_in(dir: &Path) -> (Scenario, String) {
     let file = dir.join("three.toml");
@@ -254,10 +257,14 @@ fn devices_that_name_no_user_take_the_free_seats_in_turn_and_run_as_those_users(
         args.extend(device_keys[key].iter().cloned());
         spawn(&args)
     };
+    // Each device asks once the one before it has its seat (it says so), so the seats go in
+    // turn however slow the machine.
     let mut seated = Vec::new();
     for i in 0..3 {
-        seated.push(device("3", i));
-        std::thread::sleep(Duration::from_millis(300));
+        let mut d = device("3", i);
+        let said = common::stderr_line(&mut d, "the VE gave this device user", JOIN_LIMIT);
+        assert!(said.ends_with(&format!("user {i} of 3")), "device {i}: {said}");
+        seated.push(d);
     }
     let fourth = device("2", 3);
     let (ok, _, err) = finish(fourth, Duration::from_secs(20));

@@ -90,8 +90,38 @@ pub fn finish(mut child: Child, limit: Duration) -> (bool, String, String) {
     };
     let (mut out, mut err) = (String::new(), String::new());
     child.stdout.take().unwrap().read_to_string(&mut out).unwrap();
-    child.stderr.take().unwrap().read_to_string(&mut err).unwrap();
+    // (None once `stderr_line` took it.)
+    if let Some(mut stderr) = child.stderr.take() {
+        stderr.read_to_string(&mut err).unwrap();
+    }
     (ok, out, err)
+}
+
+/// Waits at most `limit` (a hang bound) for a line of `child`'s stderr containing `needle`
+/// and returns it: a step that waits for what a process says it did, not for a time. The
+/// stderr is then the reader thread's, which drains the rest so the child never blocks on
+/// a full pipe; [`finish`] reports it empty.
+pub fn stderr_line(child: &mut Child, needle: &str, limit: Duration) -> String {
+    use std::io::BufRead;
+    let stderr = child.stderr.take().expect("stderr captured (spawn)");
+    let (tx, rx) = std::sync::mpsc::channel();
+    let needle_owned = needle.to_owned();
+    std::thread::spawn(move || {
+        let mut lines = std::io::BufReader::new(stderr).lines().map_while(Result::ok);
+        let mut before = String::new();
+        let found = lines.by_ref().find(|line| {
+            before.push_str(line);
+            before.push('\n');
+            line.contains(&needle_owned)
+        });
+        let _ = tx.send(found.ok_or(before));
+        lines.for_each(drop);
+    });
+    match rx.recv_timeout(limit) {
+        Ok(Ok(line)) => line,
+        Ok(Err(said)) => panic!("the process ended without saying `{needle}`; it said:\n{said}"),
+        Err(_) => panic!("the process did not say `{needle}` within {limit:?}"),
+    }
 }
 
 /// The JSON report a successful process printed.

@@ -399,9 +399,10 @@ fn a_connected_link_never_sees_another_address_s_datagrams() {
         intruder.send_to(b"flood", target).unwrap();
     }
     a.send(b"genuine").unwrap();
-    std::thread::sleep(Duration::from_millis(50));
     let mut buf = [0u8; 64];
-    let n = b.try_recv(&mut buf).unwrap().expect("the genuine datagram, first");
+    // (5 s: a hang bound. Loopback delivers in order, so nothing can come behind it.)
+    let n = b.recv_timeout(&mut buf, Duration::from_secs(5)).unwrap();
+    let n = n.expect("the genuine datagram, first");
     assert_eq!(&buf[..n], b"genuine");
     assert_eq!(b.try_recv(&mut buf).unwrap(), None, "nothing of the flood behind it");
     assert_eq!((b.stats().foreign_dropped, b.stats().received), (0, 1));

@@ -143,14 +143,14 @@ fn a_server_tells_users_apart_by_their_key_and_answers_each_alone() {
     assert_ne!(ids["alice"], ids["bob"]);
     assert!(!ids.contains_key("carol"), "another scene is not this server's");
     // What goes to alice reaches alice only; a server's wait hands over what comes.
-    let start = Instant::now();
-    let for_alice = loop {
-        assert!(start.elapsed() < Duration::from_secs(10), "nothing reached alice");
-        server.send_to(ids["alice"], b"for alice").unwrap();
-        if let Some(n) = alice.recv_timeout(&mut buf, Duration::from_millis(10)).unwrap() {
-            break buf[..n].to_vec();
-        }
-    };
+    // (At most 1000 tries, each waiting 10 ms at least: a hang bound, not a speed.)
+    let for_alice = (0..1000)
+        .find_map(|_| {
+            server.send_to(ids["alice"], b"for alice").unwrap();
+            let got = alice.recv_timeout(&mut buf, Duration::from_millis(10)).unwrap();
+            got.map(|n| buf[..n].to_vec())
+        })
+        .expect("nothing reached alice in 1000 tries");
     assert_eq!(for_alice, b"for alice");
     alice.send(b"alice").unwrap();
     let got = server.recv_timeout_from(&mut buf, Duration::from_secs(5)).unwrap();
