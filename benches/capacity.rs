@@ -468,20 +468,28 @@ fn main() {
     let filter: Vec<String> =
         std::env::args().skip(1).filter(|a| !a.starts_with('-') && a != "capacity").collect();
     let seconds: f64 = std::env::var("STEADYHAND_BENCH_CAPACITY_SECONDS")
-        .map(|s| s.parse().expect("STEADYHAND_BENCH_CAPACITY_SECONDS: seconds"))
+        .map(|s| match s.parse::<f64>() {
+            Ok(v) if v.is_finite() && (0.1..=3600.0).contains(&v) => v,
+            _ => panic!("STEADYHAND_BENCH_CAPACITY_SECONDS: seconds from 0.1 to 3600, not `{s}`"),
+        })
         .unwrap_or(10.0);
-    let only: Option<usize> = std::env::var("STEADYHAND_BENCH_CAPACITY_USERS")
-        .ok()
-        .map(|k| k.parse().expect("STEADYHAND_BENCH_CAPACITY_USERS: a number of users"));
+    let only: Option<usize> =
+        std::env::var("STEADYHAND_BENCH_CAPACITY_USERS").ok().map(|k| match k.parse::<usize>() {
+            Ok(n) if USERS.contains(&n) => n,
+            _ => panic!("STEADYHAND_BENCH_CAPACITY_USERS: one of {USERS:?}, not `{k}`"),
+        });
+    let kinds = [Kind::Floor, Kind::FloorBatched, Kind::Probe, Kind::Rigid, Kind::RigidWorld];
+    let chosen = |kind: &Kind| filter.is_empty() || filter.iter().any(|f| kind.name().contains(f));
+    if !kinds.iter().any(chosen) {
+        let names: Vec<&str> = kinds.iter().map(|k| k.name()).collect();
+        panic!("no rows named like {filter:?}: the rows are {names:?}");
+    }
     println!(
         "| world | users | tick work p50 (µs) | p99 (µs) | max (µs) | missed deadlines | VE CPU | \
          RTT p50 (ms) | RTT p99 (ms) | generator missed |"
     );
     println!("|---|---|---|---|---|---|---|---|---|---|");
-    for kind in [Kind::Floor, Kind::FloorBatched, Kind::Probe, Kind::Rigid, Kind::RigidWorld] {
-        if !filter.is_empty() && !filter.iter().any(|f| kind.name().contains(f.as_str())) {
-            continue;
-        }
+    for kind in kinds.into_iter().filter(chosen) {
         for users in USERS.into_iter().filter(|k| only.is_none_or(|only| only == *k)) {
             let scenario = kind.scenario(users);
             let (ve, lines) = match kind {
