@@ -74,10 +74,23 @@ fn a_full_hand_off_queue_keeps_the_newest_frames() {
     let mut ve = ZenohLink::open(&small, Side::Environment, "lab", "q").unwrap();
     let mut device = ZenohLink::open(&connecting(&endpoint), Side::Device, "lab", "q").unwrap();
     until_received(&mut device, &[0], &mut ve);
-    // Let the first frames in flight land, then empty the queue.
-    std::thread::sleep(Duration::from_millis(100));
+    // Empty the queue until the first frames still in flight have landed: 40 looks in a row,
+    // 5 ms apart, found nothing (a loaded machine only makes that quiet longer). A hang
+    // bound: 2000 looks.
     let mut buf = [0u8; MAX_FRAME_LEN];
-    while ve.try_recv(&mut buf).unwrap().is_some() {}
+    let mut quiet = 0;
+    for looks in 0.. {
+        assert!(looks < 2000, "frames kept coming");
+        let mut any = false;
+        while ve.try_recv(&mut buf).unwrap().is_some() {
+            any = true;
+        }
+        quiet = if any { 0 } else { quiet + 1 };
+        if quiet == 40 {
+            break;
+        }
+        std::thread::sleep(Duration::from_millis(5));
+    }
     // 100 frames in bursts of ten. Zenoh's sender may itself drop some when its transmit
     // queue is full for 50 µs (a loaded machine: once the last burst), so what arrives is
     // counted, not assumed.
