@@ -352,7 +352,7 @@ fn paced_under_flood(seconds: f64, flood: Flood) -> (Histogram<u64>, f64, f64) {
     stop.store(true, Ordering::Relaxed);
     let rate = flooder.map_or(0.0, |f| f.join().unwrap());
     if flood == Flood::AtUnconnected {
-        assert!(link.stats().foreign_dropped > 0, "the flood reached the loop");
+        assert!(link.stats().dropped_foreign > 0, "the flood reached the loop");
     }
     let delivered = link.stats().received as f64 / genuine_sent.max(1) as f64;
     (errors, rate, delivered)

@@ -448,7 +448,8 @@ pub struct LinkRecord {
     pub duplicate: u64,
     /// Frames that failed to decode.
     pub decode_errors: u64,
-    /// Datagrams from a foreign address.
+    /// Datagrams from a foreign address: the link's `dropped_foreign` (the transport's
+    /// `LinkStats`), under the name format 1 recorded it with.
     pub foreign_dropped: u64,
     /// Outgoing frames the emulator lost.
     pub emulated_lost: u64,

@@ -194,7 +194,7 @@ impl NodeRecorder {
                 stale: endpoint.state.stale,
                 duplicate: endpoint.state.duplicate,
                 decode_errors: endpoint.decode_errors.total(),
-                foreign_dropped: link.foreign_dropped,
+                foreign_dropped: link.dropped_foreign,
                 emulated_lost: emulator.lost,
                 emulated_reordered: emulator.reordered,
                 emulator_held: emulator.held,
@@ -323,7 +323,7 @@ fn link_metadata(link: &LinkStats) -> BTreeMap<String, String> {
         count("dropped_replayed", link.dropped_replayed),
         count("peers_refused", link.peers_refused),
         count("peers_unreadable", link.peers_unreadable),
-        count("dropped_foreign", link.foreign_dropped),
+        count("dropped_foreign", link.dropped_foreign),
         count("sent", link.sent),
         count("received", link.received),
     ])
@@ -347,7 +347,7 @@ mod tests {
             assert_eq!(handshake_outcome(&link), outcome, "{link:?}");
             assert_eq!(link_metadata(&link)["handshake"], outcome);
         }
-        let m = link_metadata(&LinkStats { dropped_replayed: 7, foreign_dropped: 9, ..sealed });
+        let m = link_metadata(&LinkStats { dropped_replayed: 7, dropped_foreign: 9, ..sealed });
         assert_eq!((m["dropped_replayed"].as_str(), m["dropped_foreign"].as_str()), ("7", "9"));
         assert_eq!(m["authenticated"], "true");
     }

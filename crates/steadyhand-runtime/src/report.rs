@@ -119,9 +119,9 @@ impl LinkPackets {
     /// ([`crate::LinkSpec::security_name`]).
     pub fn new(link: &LinkStats, security: &'static str) -> Self {
         Self {
-            dropped_foreign: link.foreign_dropped,
-            dropped_oversize: link.oversize_dropped,
-            dropped_queue: link.queue_dropped,
+            dropped_foreign: link.dropped_foreign,
+            dropped_oversize: link.dropped_oversize,
+            dropped_queue: link.dropped_queue,
             security,
             authenticated: link.authenticated,
             handshakes: link.handshakes,

@@ -144,7 +144,7 @@ fn take(stats: &mut LinkStats, q: &mut Queue, buf: &mut [u8]) -> Result<Option<u
         return if q.closed { Err(LinkError::Disconnected) } else { Ok(None) };
     };
     let taken = if len > buf.len() {
-        stats.oversize_dropped += 1;
+        stats.dropped_oversize += 1;
         Err(LinkError::BufferTooSmall { needed: len, got: buf.len() })
     } else {
         buf[..len].copy_from_slice(&bytes[..len]);

@@ -107,16 +107,16 @@ pub struct LinkStats {
     /// Frames returned to the caller by `try_recv` / `recv_timeout`.
     pub received: u64,
     /// Datagrams from a source other than the configured peer, dropped (UDP).
-    pub foreign_dropped: u64,
+    pub dropped_foreign: u64,
     /// Incoming frames larger than the link's limit (or than the caller's buffer), dropped.
-    pub oversize_dropped: u64,
+    pub dropped_oversize: u64,
     /// Sends that failed (would block, too large, I/O error); the frame was not sent.
     pub send_errors: u64,
     /// Receive calls that failed with an error other than "nothing there".
     pub recv_errors: u64,
     /// Frames the hand-off queue between a transport's own threads and the loop dropped
     /// when full, the oldest first (Zenoh: the newest sample wins).
-    pub queue_dropped: u64,
+    pub dropped_queue: u64,
     /// Whether frames are sealed and authenticated ([`crate::SecureLink`]).
     pub authenticated: bool,
     /// Secure handshakes completed.
@@ -153,11 +153,11 @@ impl LinkStats {
         LinkStats {
             sent: self.sent + o.sent,
             received: self.received + o.received,
-            foreign_dropped: self.foreign_dropped + o.foreign_dropped,
-            oversize_dropped: self.oversize_dropped + o.oversize_dropped,
+            dropped_foreign: self.dropped_foreign + o.dropped_foreign,
+            dropped_oversize: self.dropped_oversize + o.dropped_oversize,
             send_errors: self.send_errors + o.send_errors,
             recv_errors: self.recv_errors + o.recv_errors,
-            queue_dropped: self.queue_dropped + o.queue_dropped,
+            dropped_queue: self.dropped_queue + o.dropped_queue,
             authenticated: self.authenticated && o.authenticated,
             handshakes: self.handshakes + o.handshakes,
             dropped_unauthenticated: self.dropped_unauthenticated + o.dropped_unauthenticated,

@@ -348,11 +348,11 @@ where
             let len = frame.len();
             if len > MAX_FRAME_LEN {
                 // (A publisher of another build with a larger slice.)
-                self.stats.oversize_dropped += 1;
+                self.stats.dropped_oversize += 1;
                 continue;
             }
             if len > buf.len() {
-                self.stats.oversize_dropped += 1;
+                self.stats.dropped_oversize += 1;
                 return Err(LinkError::BufferTooSmall { needed: len, got: buf.len() });
             }
             buf[..len].copy_from_slice(frame);

@@ -7,11 +7,11 @@
 //! datagram of the peer's. What the kernel drops is not counted here (its
 //! `UdpNoPorts` counts it). Where `connect` fails (no route to the peer yet), the link stays
 //! unconnected and filters itself: every datagram is read with `recv_from`, and one from
-//! another address is dropped and counted in [`LinkStats::foreign_dropped`]. Datagrams from
+//! another address is dropped and counted in [`LinkStats::dropped_foreign`]. Datagrams from
 //! the peer's own address are the peer's as far as UDP can tell; only the seal
 //! ([`crate::SecureLink`]) tells them apart. Datagrams longer than [`MAX_FRAME_LEN`] are
 //! dropped and counted in
-//! [`LinkStats::oversize_dropped`].
+//! [`LinkStats::dropped_oversize`].
 //!
 //! Waiting: the socket stays in blocking mode with one read timeout, [`READ_TIMEOUT`], set
 //! when the link is made, and every read or send that must not wait says so itself
@@ -82,7 +82,7 @@ impl UdpLink {
     }
 
     /// [`UdpLink::from_socket`] without connecting the socket: the link reads every datagram
-    /// and drops and counts those from other addresses itself ([`LinkStats::foreign_dropped`]),
+    /// and drops and counts those from other addresses itself ([`LinkStats::dropped_foreign`]),
     /// at most [`MAX_SKIPPED_PER_RECV`] a receive. For diagnosing stray traffic; a flood from
     /// elsewhere can then crowd the peer's datagrams out of the socket's buffer.
     pub fn unconnected(socket: UdpSocket, peer: SocketAddr) -> Result<Self, LinkError> {
@@ -131,15 +131,15 @@ impl UdpLink {
         buf: &mut [u8],
     ) -> Result<Option<usize>, LinkError> {
         if from != self.peer {
-            self.stats.foreign_dropped += 1;
+            self.stats.dropped_foreign += 1;
             return Ok(None);
         }
         if n > MAX_FRAME_LEN {
-            self.stats.oversize_dropped += 1;
+            self.stats.dropped_oversize += 1;
             return Ok(None);
         }
         if n > buf.len() {
-            self.stats.oversize_dropped += 1;
+            self.stats.dropped_oversize += 1;
             return Err(LinkError::BufferTooSmall { needed: n, got: buf.len() });
         }
         buf[..n].copy_from_slice(&self.scratch[..n]);

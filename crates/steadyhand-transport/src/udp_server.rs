@@ -8,7 +8,7 @@
 //! than [`MAX_FRAME_LEN`] are dropped and counted. The table holds at most `max_peers`
 //! addresses: when it is full, a new address takes the place of the one heard from longest
 //! ago if that one has been silent for [`FORGET_AFTER`], and is dropped and counted in
-//! [`LinkStats::foreign_dropped`] otherwise. A flood of spoofed sources therefore neither
+//! [`LinkStats::dropped_foreign`] otherwise. A flood of spoofed sources therefore neither
 //! grows the table nor holds it for longer than that, and never pushes out a peer that is
 //! talking. Which peer may do what is the VE's business (its seats), not the socket's.
 
@@ -76,11 +76,11 @@ impl UdpServer {
                 }
             };
             if n > MAX_FRAME_LEN || n > buf.len() {
-                self.stats.oversize_dropped += 1;
+                self.stats.dropped_oversize += 1;
                 continue;
             }
             let Some(id) = self.id_of(from) else {
-                self.stats.foreign_dropped += 1;
+                self.stats.dropped_foreign += 1;
                 continue;
             };
             buf[..n].copy_from_slice(&self.scratch[..n]);

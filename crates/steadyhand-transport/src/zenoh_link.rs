@@ -14,7 +14,7 @@
 //! **Never blocking the loop.** Zenoh runs its own async runtime. What arrives is copied by
 //! Zenoh's thread into a bounded hand-off queue ([`ZenohConfig::inbox`] frames,
 //! preallocated); when it is full the *oldest* frame is dropped and counted
-//! ([`LinkStats::queue_dropped`]): the newest sample wins, as every receiver of this crate
+//! ([`LinkStats::dropped_queue`]): the newest sample wins, as every receiver of this crate
 //! wants. The loop only takes from the queue (a lock held for one copy) and
 //! waits on its condition variable ([`crate::Wait::Block`]). Sending publishes with
 //! congestion control *drop* and express (not batched), and waits at most
@@ -29,8 +29,8 @@
 //! within about a second.
 //!
 //! Frames longer than [`MAX_FRAME_LEN`] are dropped and counted
-//! ([`LinkStats::oversize_dropped`]), and so are samples on a server's key expression whose
-//! user chunk is not a valid name ([`LinkStats::foreign_dropped`]). Everything else is the
+//! ([`LinkStats::dropped_oversize`]), and so are samples on a server's key expression whose
+//! user chunk is not a valid name ([`LinkStats::dropped_foreign`]). Everything else is the
 //! decoder's business: a malformed payload is counted as undecodable like any other.
 
 use std::collections::VecDeque;
@@ -269,8 +269,8 @@ struct Inbox {
     queue: Mutex<VecDeque<Slot>>,
     arrived: Condvar,
     capacity: usize,
-    queue_dropped: AtomicU64,
-    oversize_dropped: AtomicU64,
+    dropped_queue: AtomicU64,
+    dropped_oversize: AtomicU64,
     unnamed_dropped: AtomicU64,
 }
 
@@ -280,8 +280,8 @@ impl Inbox {
             queue: Mutex::new(VecDeque::with_capacity(capacity)),
             arrived: Condvar::new(),
             capacity,
-            queue_dropped: AtomicU64::new(0),
-            oversize_dropped: AtomicU64::new(0),
+            dropped_queue: AtomicU64::new(0),
+            dropped_oversize: AtomicU64::new(0),
             unnamed_dropped: AtomicU64::new(0),
         })
     }
@@ -295,7 +295,7 @@ impl Inbox {
     fn push(&self, from: Name, payload: &ZBytes) {
         let len = payload.len();
         if len > MAX_FRAME_LEN {
-            self.oversize_dropped.fetch_add(1, Ordering::Relaxed);
+            self.dropped_oversize.fetch_add(1, Ordering::Relaxed);
             return;
         }
         let mut slot = Slot { from, len, bytes: [0; MAX_FRAME_LEN] };
@@ -304,7 +304,7 @@ impl Inbox {
             let mut queue = self.lock();
             if queue.len() >= self.capacity {
                 queue.pop_front();
-                self.queue_dropped.fetch_add(1, Ordering::Relaxed);
+                self.dropped_queue.fetch_add(1, Ordering::Relaxed);
             }
             queue.push_back(slot);
         }
@@ -345,7 +345,7 @@ impl Inbox {
 
     fn deliver(&self, slot: Slot, buf: &mut [u8]) -> Result<Option<(Name, usize)>, LinkError> {
         if slot.len > buf.len() {
-            self.oversize_dropped.fetch_add(1, Ordering::Relaxed);
+            self.dropped_oversize.fetch_add(1, Ordering::Relaxed);
             return Err(LinkError::BufferTooSmall { needed: slot.len, got: buf.len() });
         }
         buf[..slot.len].copy_from_slice(&slot.bytes[..slot.len]);
@@ -355,10 +355,10 @@ impl Inbox {
     /// `stats` with the queue's drop counters.
     fn add_to(&self, stats: LinkStats) -> LinkStats {
         LinkStats {
-            queue_dropped: self.queue_dropped.load(Ordering::Relaxed),
-            oversize_dropped: stats.oversize_dropped
-                + self.oversize_dropped.load(Ordering::Relaxed),
-            foreign_dropped: stats.foreign_dropped + self.unnamed_dropped.load(Ordering::Relaxed),
+            dropped_queue: self.dropped_queue.load(Ordering::Relaxed),
+            dropped_oversize: stats.dropped_oversize
+                + self.dropped_oversize.load(Ordering::Relaxed),
+            dropped_foreign: stats.dropped_foreign + self.unnamed_dropped.load(Ordering::Relaxed),
             ..stats
         }
     }
@@ -579,7 +579,7 @@ impl ZenohServer {
                 Some(Some((id, n)))
             }
             None => {
-                self.stats.foreign_dropped += 1;
+                self.stats.dropped_foreign += 1;
                 None
             }
         }
@@ -702,6 +702,6 @@ mod tests {
         assert!(inbox.pop(&mut buf).unwrap().is_none());
         assert!(inbox.pop_wait(&mut buf, Duration::from_millis(5)).unwrap().is_none());
         let stats = inbox.add_to(LinkStats::default());
-        assert_eq!((stats.queue_dropped, stats.oversize_dropped), (1, 1));
+        assert_eq!((stats.dropped_queue, stats.dropped_oversize), (1, 1));
     }
 }

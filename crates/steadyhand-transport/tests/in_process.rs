@@ -31,7 +31,7 @@ fn full_queue_would_block_and_oversize_is_refused() {
     assert_eq!(a.stats().send_errors, 2);
     let mut small = [0u8; 0];
     assert!(matches!(b.try_recv(&mut small), Err(LinkError::BufferTooSmall { .. })));
-    assert_eq!(b.stats().oversize_dropped, 1);
+    assert_eq!(b.stats().dropped_oversize, 1);
     assert_eq!(b.pending(), 1);
 }
 

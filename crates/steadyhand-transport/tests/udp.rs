@@ -59,7 +59,7 @@ fn two_sockets_exchange_frames_both_ways() {
     assert_eq!(a.stats().sent, 20);
     assert_eq!(a.stats().received, 20);
     assert_eq!(b.stats().received, 20);
-    assert_eq!(b.stats().foreign_dropped, 0);
+    assert_eq!(b.stats().dropped_foreign, 0);
     let mut buf = [0u8; 64];
     assert_eq!(a.try_recv(&mut buf).unwrap(), None);
 }
@@ -173,7 +173,7 @@ fn a_stranger_s_datagram_during_a_wait_does_not_end_it() {
     });
     drop(sender.join().unwrap());
     assert_eq!(got.as_deref(), Some(&b"peer!"[..]));
-    assert_eq!((b.stats().foreign_dropped, b.stats().received), (1, 1));
+    assert_eq!((b.stats().dropped_foreign, b.stats().received), (1, 1));
 }
 
 /// Runs `f` on its own thread and returns its result, failing the test if it has not returned
@@ -196,11 +196,11 @@ fn third_socket_is_dropped_and_counted_as_foreign() {
     a.send(b"genuine").unwrap();
     assert_eq!(recv(&mut b).unwrap(), b"genuine");
     let deadline = Instant::now() + WAIT;
-    while b.stats().foreign_dropped < 2 && Instant::now() < deadline {
+    while b.stats().dropped_foreign < 2 && Instant::now() < deadline {
         let mut buf = [0u8; 64];
         assert_eq!(b.recv_timeout(&mut buf, Duration::from_millis(10)).unwrap(), None);
     }
-    assert_eq!(b.stats().foreign_dropped, 2);
+    assert_eq!(b.stats().dropped_foreign, 2);
     assert_eq!(b.stats().received, 1);
 }
 
@@ -214,7 +214,7 @@ fn oversize_datagrams_are_dropped_and_counted() {
     peer.send_to(&[7u8; 9000], target).unwrap();
     peer.send_to(b"fits", target).unwrap();
     assert_eq!(recv(&mut b).unwrap(), b"fits");
-    assert_eq!(b.stats().oversize_dropped, 2);
+    assert_eq!(b.stats().dropped_oversize, 2);
     // Sending one is refused locally.
     let err = b.send(&[0u8; MAX_FRAME_LEN + 1]).unwrap_err();
     assert!(matches!(err, LinkError::FrameTooLarge { .. }));
@@ -282,7 +282,7 @@ fn malformed_datagrams_from_the_real_peer_are_counted_by_the_endpoint() {
     assert_eq!(e.dof_mismatch, 1, "{e:?}");
     assert_eq!(e.malformed(), 3);
     assert_eq!(e.total(), 6);
-    assert_eq!(ep.link_stats().foreign_dropped, 0);
+    assert_eq!(ep.link_stats().dropped_foreign, 0);
 }
 
 #[test]
@@ -373,9 +373,9 @@ fn a_flood_from_another_address_costs_each_receive_a_bounded_number_of_reads() {
     let mut calls = 0;
     let got = loop {
         calls += 1;
-        let before = b.stats().foreign_dropped;
+        let before = b.stats().dropped_foreign;
         let got = b.try_recv(&mut buf).unwrap();
-        let read = b.stats().foreign_dropped - before;
+        let read = b.stats().dropped_foreign - before;
         assert!(read as usize <= MAX_SKIPPED_PER_RECV, "one receive read {read} foreign datagrams");
         if let Some(n) = got {
             break n;
@@ -383,7 +383,7 @@ fn a_flood_from_another_address_costs_each_receive_a_bounded_number_of_reads() {
         assert!(calls < 10, "the genuine datagram never came");
     };
     assert_eq!(&buf[..got], b"genuine");
-    assert_eq!(b.stats().foreign_dropped, flood as u64);
+    assert_eq!(b.stats().dropped_foreign, flood as u64);
     assert_eq!(calls, 4, "three bounded receives of the flood, then the genuine one");
 }
 
@@ -405,7 +405,7 @@ fn a_connected_link_never_sees_another_address_s_datagrams() {
     let n = n.expect("the genuine datagram, first");
     assert_eq!(&buf[..n], b"genuine");
     assert_eq!(b.try_recv(&mut buf).unwrap(), None, "nothing of the flood behind it");
-    assert_eq!((b.stats().foreign_dropped, b.stats().received), (0, 1));
+    assert_eq!((b.stats().dropped_foreign, b.stats().received), (0, 1));
     // Changing the peer reconnects: the old peer is the stranger now.
     let (mut c, c_addr) = {
         let (sc, ac) = socket();

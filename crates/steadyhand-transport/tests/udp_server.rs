@@ -63,7 +63,7 @@ fn a_full_table_drops_newcomers_while_its_peer_talks_and_takes_them_after_its_si
     b.send_to(b"b", addr).unwrap();
     a.send_to(b"a", addr).unwrap();
     assert_eq!(recv(&mut server).unwrap().0, ida);
-    assert_eq!(server.stats().foreign_dropped, 1);
+    assert_eq!(server.stats().dropped_foreign, 1);
     // a falls silent past FORGET_AFTER: b takes the place, under a new id.
     std::thread::sleep(FORGET_AFTER + Duration::from_millis(100));
     b.send_to(b"b", addr).unwrap();

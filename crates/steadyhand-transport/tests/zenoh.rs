@@ -51,11 +51,11 @@ fn frames_cross_both_ways_and_oversize_payloads_are_dropped_and_counted() {
     // intruder's own link would refuse it: it publishes through Zenoh directly).
     let key = state_key("lab", "alice").unwrap();
     let intruder = connecting(&endpoint).open().unwrap();
-    let before = ve.stats().oversize_dropped;
+    let before = ve.stats().dropped_oversize;
     let mut buf = [0u8; MAX_FRAME_LEN];
     // A hang bound: 1000 tries, 10 ms apart.
     for tries in 0.. {
-        if ve.stats().oversize_dropped > before {
+        if ve.stats().dropped_oversize > before {
             break;
         }
         assert!(tries < 1000, "the oversize sample never came");
@@ -104,7 +104,7 @@ fn a_full_hand_off_queue_keeps_the_newest_frames() {
     // A hang bound: 2000 looks, 5 ms apart.
     for looks in 0.. {
         assert!(looks < 2000, "the counter never settled: {:?}", ve.stats());
-        let dropped = ve.stats().queue_dropped;
+        let dropped = ve.stats().dropped_queue;
         if dropped != settled.0 {
             settled = (dropped, Instant::now());
         } else if settled.1.elapsed() > Duration::from_millis(200) {
@@ -117,7 +117,7 @@ fn a_full_hand_off_queue_keeps_the_newest_frames() {
         assert_eq!(n, 1);
         got.push(buf[0]);
     }
-    let dropped = ve.stats().queue_dropped;
+    let dropped = ve.stats().dropped_queue;
     let arrived = dropped + got.len() as u64;
     assert!(dropped >= 1 && arrived <= 100, "{arrived} of 100 arrived: {:?}", ve.stats());
     assert_eq!(got.len(), 4, "the queue held its four");
