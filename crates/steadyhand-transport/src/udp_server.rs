@@ -62,6 +62,26 @@ impl UdpServer {
     /// Copies the next waiting datagram into `buf`: `Some((peer id, length))`, or `None`
     /// when nothing is waiting. Never blocks.
     pub fn try_recv_from(&mut self, buf: &mut [u8]) -> Result<Option<(u64, usize)>, LinkError> {
+        self.recv_now(buf, Instant::now)
+    }
+
+    /// Like [`UdpServer::try_recv_from`], with the table's rules (who is silent, who is
+    /// forgotten: module docs) applied as of `now` instead of the clock's instant: the rules
+    /// on explicit instants, for tests.
+    pub fn try_recv_from_at(
+        &mut self,
+        buf: &mut [u8],
+        now: Instant,
+    ) -> Result<Option<(u64, usize)>, LinkError> {
+        self.recv_now(buf, || now)
+    }
+
+    /// One read, the table's instant taken from `now` only once a datagram is there.
+    fn recv_now(
+        &mut self,
+        buf: &mut [u8],
+        now: impl Fn() -> Instant,
+    ) -> Result<Option<(u64, usize)>, LinkError> {
         loop {
             let (n, from) = match self.socket.recv_from(&mut self.scratch) {
                 Ok(v) => v,
@@ -79,7 +99,7 @@ impl UdpServer {
                 self.stats.dropped_oversize += 1;
                 continue;
             }
-            let Some(id) = self.id_of(from) else {
+            let Some(id) = self.id_of(from, now()) else {
                 self.stats.dropped_foreign += 1;
                 continue;
             };
@@ -90,8 +110,7 @@ impl UdpServer {
     }
 
     /// The id of `from`, named now if it is new and there is room (module docs).
-    fn id_of(&mut self, from: SocketAddr) -> Option<u64> {
-        let now = Instant::now();
+    fn id_of(&mut self, from: SocketAddr, now: Instant) -> Option<u64> {
         if let Some(id) = self.peers.heard(&from, now) {
             return Some(id);
         }

@@ -13,12 +13,19 @@ fn client() -> UdpSocket {
     s
 }
 
-/// The next datagram at the server within 2 s: (peer id, bytes).
+/// The next datagram at the server within 2 s (a hang bound): (peer id, bytes).
 fn recv(server: &mut UdpServer) -> Option<(u64, Vec<u8>)> {
     let mut buf = [0u8; 256];
-    let deadline = Instant::now() + Duration::from_secs(2);
-    while Instant::now() < deadline {
-        if let Some((id, n)) = server.try_recv_from(&mut buf).unwrap() {
+    let got = server.recv_timeout_from(&mut buf, Duration::from_secs(2)).unwrap();
+    got.map(|(id, n)| (id, buf[..n].to_vec()))
+}
+
+/// The next datagram at the server, the table's rules applied as of `now`: polled at most
+/// 2000 times 1 ms apart (a hang bound).
+fn recv_at(server: &mut UdpServer, now: Instant) -> Option<(u64, Vec<u8>)> {
+    let mut buf = [0u8; 256];
+    for _ in 0..2000 {
+        if let Some((id, n)) = server.try_recv_from_at(&mut buf, now).unwrap() {
             return Some((id, buf[..n].to_vec()));
         }
         std::thread::sleep(Duration::from_millis(1));
@@ -64,10 +71,11 @@ fn a_full_table_drops_newcomers_while_its_peer_talks_and_takes_them_after_its_si
     a.send_to(b"a", addr).unwrap();
     assert_eq!(recv(&mut server).unwrap().0, ida);
     assert_eq!(server.stats().dropped_foreign, 1);
-    // a falls silent past FORGET_AFTER: b takes the place, under a new id.
-    std::thread::sleep(FORGET_AFTER + Duration::from_millis(100));
+    // a falls silent past FORGET_AFTER (an instant that far on, not a wait): b takes the
+    // place, under a new id.
+    let later = Instant::now() + FORGET_AFTER + Duration::from_millis(100);
     b.send_to(b"b", addr).unwrap();
-    let (idb, _) = recv(&mut server).unwrap();
+    let (idb, _) = recv_at(&mut server, later).unwrap();
     assert_ne!(idb, ida, "ids are never reused");
     assert_eq!(server.peer_addr(ida), None);
     assert_eq!(server.peer_addr(idb), Some(b.local_addr().unwrap()));
